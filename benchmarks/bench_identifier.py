@@ -15,8 +15,8 @@ from road_id.identification.defaults import default_model
 from road_id.identification.identify import identify
 from road_id.identification.online import OnlineIdentifier
 from road_id.signals import from_body
-from road_id.simulation import DriveStream
-from road_id.vehicle import load_vehicle
+from road_id.model.simulation import DriveStream
+from road_id.model.vehicle import load_vehicle
 
 CHUNK = 20  # samples per push: what the node batches at 1 kHz
 

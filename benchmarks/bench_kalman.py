@@ -11,12 +11,12 @@ import time
 import numpy as np
 
 from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
-from road_id.identification.metrics import score
+from road_id.evaluation.metrics import score
 from road_id.identification.targets import bandpass_distance, to_distance_grid
-from road_id.iso8608 import class_gd_n0
-from road_id.road import make_profile
-from road_id.simulation import simulate_drive
-from road_id.vehicle import load_vehicle
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import simulate_drive
+from road_id.model.vehicle import load_vehicle
 
 SPEED_KMH = 80.0
 LENGTH_M = 500.0

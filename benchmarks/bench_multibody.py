@@ -12,11 +12,11 @@ import time
 
 import numpy as np
 
-from road_id.iso8608 import class_gd_n0
-from road_id.multibody import simulate_multibody_drive
-from road_id.road import make_profile
-from road_id.simulation import simulate_drive
-from road_id.vehicle import load_vehicle
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.multibody import simulate_multibody_drive
+from road_id.model.road import make_profile
+from road_id.model.simulation import simulate_drive
+from road_id.model.vehicle import load_vehicle
 
 SPEED_MPS = 80.0 / 3.6
 DURATION_S = 10.0

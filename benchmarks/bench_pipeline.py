@@ -13,7 +13,7 @@ from pathlib import Path
 
 def main() -> None:
     from msg_adapters import diagnostic_values
-    from road_id.bags import read_topic_arrays
+    from road_id.io.bags import read_topic_arrays
     from road_id.demo import DemoConfig, run_demo
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -10,7 +10,7 @@ import numpy as np
 from scipy import signal
 
 from benchmarks._timing import best_time
-from road_id.road import make_profile
+from road_id.model.road import make_profile
 
 LENGTH_M, DX_M = 5000.0, 0.1
 

@@ -11,9 +11,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from benchmarks._timing import best_time
-from road_id.road import make_profile, wheel_inputs
-from road_id.simulation import Simulator
-from road_id.vehicle import load_vehicle, state_space, static_deflection
+from road_id.model.road import make_profile, wheel_inputs
+from road_id.model.simulation import Simulator
+from road_id.model.vehicle import load_vehicle, state_space, static_deflection
 
 
 def main() -> None:

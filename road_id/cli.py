@@ -24,7 +24,7 @@ def _progress_bar(total: int, desc: str, unit: str = "it"):
 
 
 def _vehicle(path: str | None):
-    from road_id.vehicle import load_vehicle
+    from road_id.model.vehicle import load_vehicle
 
     return load_vehicle(path)
 
@@ -40,7 +40,7 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def _classes(text: str) -> tuple[str, ...]:
-    from road_id.iso8608 import class_gd_n0
+    from road_id.model.iso8608 import class_gd_n0
 
     names = tuple(v.strip().upper() for v in text.split(",") if v.strip())
     for name in names:
@@ -79,10 +79,10 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from road_id.drive_io import write_drive_csv
-    from road_id.iso8608 import class_gd_n0
-    from road_id.road import make_profile, profile_from_samples
-    from road_id.simulation import simulate_drive
+    from road_id.io.drive_csv import write_drive_csv
+    from road_id.model.iso8608 import class_gd_n0
+    from road_id.model.road import make_profile, profile_from_samples
+    from road_id.model.simulation import simulate_drive
 
     vehicle = _vehicle(args.vehicle)
     if not args.speed_kmh > 0:
@@ -93,7 +93,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise UserError("--noise is a fraction of each channel's RMS, in [0, 1)")
     u = args.speed_kmh / 3.6
     if args.road_csv:
-        from road_id.profile_io import read_profile_csv
+        from road_id.io.profile_csv import read_profile_csv
 
         table = read_profile_csv(args.road_csv)
         tracks = table.estimate_tracks()
@@ -126,7 +126,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         if args.engine == "multibody":
-            from road_id.multibody import simulate_multibody_drive
+            from road_id.model.multibody import simulate_multibody_drive
 
             drive = simulate_multibody_drive(vehicle, road, u, duration_s=duration, rate_hz=args.rate_hz,
                                              noise=args.noise, seed=args.seed, start_m=start, progress=progress)
@@ -204,7 +204,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _add_identify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="estimate the road profile from a recorded drive",
                        description="Estimate the band-limited front-track profile from a drive CSV (body or IMU "
-                                   "layout, see road_id.drive_io) or a bag directory.")
+                                   "layout, see road_id.io.drive_csv) or a bag directory.")
     p.add_argument("input", help="drive CSV or rosbag2 directory")
     p.add_argument("--model", help="model file from 'road-id train' (default: the packaged default model)")
     p.add_argument("--method", choices=("grnn", "grnn-window", "grnn-paper", "ridge", "kalman"), default=None,
@@ -257,7 +257,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from road_id.identification.evaluation import ALL_METHODS, evaluate, markdown_table, plan
+    from road_id.evaluation.evaluate import ALL_METHODS, evaluate, markdown_table, plan
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     unknown = [m for m in methods if m not in ALL_METHODS]
@@ -298,7 +298,8 @@ def _add_iri(sub: argparse._SubParsersAction) -> None:
 def _cmd_iri(args: argparse.Namespace) -> int:
     import warnings
 
-    from road_id import profile_io, roughness
+    from road_id import roughness
+    from road_id.io import profile_csv as profile_io
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", roughness.RoughnessWarning)
@@ -426,14 +427,14 @@ def _add_bag(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_bag_info(args: argparse.Namespace) -> int:
-    from road_id.bags import bag_info
+    from road_id.io.bags import bag_info
 
     print(bag_info(args.dir).format())
     return 0
 
 
 def _cmd_bag_recover(args: argparse.Namespace) -> int:
-    from road_id.bags import recover_bag
+    from road_id.io.bags import recover_bag
 
     report = recover_bag(args.dir, keep_backup=not args.no_backup)
     print(report.format())
@@ -461,7 +462,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from road_id.demo import DemoConfig, run_demo
-    from road_id.iso8608 import class_gd_n0
+    from road_id.model.iso8608 import class_gd_n0
 
     class_gd_n0(args.road_class)
     if not (args.length_m > 100 and args.speed_kmh > 0 and args.time_scale > 0):

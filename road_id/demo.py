@@ -67,7 +67,7 @@ def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
 def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     """Run the demo; returns the figures it printed."""
     from road_id.identification.defaults import default_model, default_model_path
-    from road_id.vehicle import load_vehicle
+    from road_id.model.vehicle import load_vehicle
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     vehicle = load_vehicle()
@@ -119,9 +119,9 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
 
 def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     """Score the live profile against the recorded truth, compare with offline identification, report."""
-    from road_id.bag_drive import PROFILE_TOPIC, TRUTH_TOPIC, read_profile_topic, truth_on_grid
-    from road_id.bags import bag_info
-    from road_id.identification.metrics import score
+    from road_id.io.bag_drive import PROFILE_TOPIC, TRUTH_TOPIC, read_profile_topic, truth_on_grid
+    from road_id.io.bags import bag_info
+    from road_id.evaluation.metrics import score
     from road_id.identification.pipeline import identify_input
     from road_id.report import write_report
     from road_id.roughness import RoughnessWarning, segment_roughness

@@ -8,12 +8,12 @@
 - ``psd.png``: displacement PSD of each track against the ISO 8608 class bands A-H;
 - ``iri.png``: IRI (HRI) per segment, bars coloured by ISO class, truth as markers;
 - ``segments.csv`` (and ``segments_truth.csv`` with truth), written by
-  :func:`road_id.profile_io.write_segments_csv`;
+  :func:`road_id.io.profile_csv.write_segments_csv`;
 - ``index.html``: self-contained (plots embedded as base64 PNG), with the segment
   tables printed from the very strings of the CSVs.
 
 Input for ``road-id report`` is loaded by :func:`load_report_input` (one reader per file
-kind; profile CSVs as described in :mod:`road_id.profile_io`). Matplotlib runs on Agg.
+kind; profile CSVs as described in :mod:`road_id.io.profile_csv`). Matplotlib runs on Agg.
 """
 from __future__ import annotations
 
@@ -32,8 +32,8 @@ import numpy as np  # noqa: E402
 import scipy.signal  # noqa: E402
 
 from road_id.errors import UserError  # noqa: E402
-from road_id.iso8608 import CLASSES, displacement_psd  # noqa: E402
-from road_id.profile_io import (SEGMENT_COLUMNS, format_segment_row, read_profile_csv,  # noqa: E402
+from road_id.model.iso8608 import CLASSES, displacement_psd  # noqa: E402
+from road_id.io.profile_csv import (SEGMENT_COLUMNS, format_segment_row, read_profile_csv,  # noqa: E402
                                 write_segments_csv)
 from road_id.roughness import (DEFAULT_BAND_WAVELENGTH_M, SegmentRoughness, iri,  # noqa: E402
                                segment_roughness)
@@ -72,7 +72,7 @@ def load_report_input(path: str | Path) -> ReportInput:
     if not p.exists():
         raise UserError(f"input {p} does not exist")
     if p.is_dir():  # a rosbag2 directory: the live profile it recorded, against its truth
-        from road_id.bag_drive import report_input_from_bag
+        from road_id.io.bag_drive import report_input_from_bag
 
         return report_input_from_bag(p)
     reader = INPUT_READERS.get(p.suffix.lower())

@@ -34,7 +34,7 @@ import scipy.linalg
 import scipy.signal
 
 from road_id.errors import UserError
-from road_id.iso8608 import N0_CYCLES_PER_M, WAVINESS, classify_gd_n0
+from road_id.model.iso8608 import N0_CYCLES_PER_M, WAVINESS, classify_gd_n0
 
 # Golden quarter car of ASTM E1926, parameters per unit sprung mass.
 GOLDEN_K1 = 653.0       # tyre stiffness, 1/s^2

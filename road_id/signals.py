@@ -14,7 +14,7 @@ import numpy as np
 from scipy import signal
 
 from road_id.errors import UserError
-from road_id.simulation import GRAVITY_MPS2, Drive
+from road_id.model.simulation import GRAVITY_MPS2, Drive
 
 SG_WINDOW_S = 0.021
 SG_ORDER = 2

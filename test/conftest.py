@@ -21,7 +21,7 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session")
 def micro_car():
-    from road_id.vehicle import load_vehicle
+    from road_id.model.vehicle import load_vehicle
 
     return load_vehicle()
 

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from road_id.cli import main
-from road_id.drive_io import DRIVE_COLUMNS, read_numeric_csv
+from road_id.io.drive_csv import DRIVE_COLUMNS, read_numeric_csv
 from road_id.resources import default_vehicle_file
 
 

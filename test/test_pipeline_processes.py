@@ -15,8 +15,8 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from road_id.bag_drive import PROFILE_TOPIC, read_profile_topic
-    from road_id.bags import bag_info
+    from road_id.io.bag_drive import PROFILE_TOPIC, read_profile_topic
+    from road_id.io.bags import bag_info
     from road_id.demo import DemoConfig, run_demo
 
     speed = 80.0

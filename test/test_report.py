@@ -13,7 +13,7 @@ import pytest
 
 from road_id.cli import main
 from road_id.errors import UserError
-from road_id.profile_io import write_profile_csv
+from road_id.io.profile_csv import write_profile_csv
 from road_id.report import load_report_input, write_report
 from road_id.roughness import segment_roughness
 

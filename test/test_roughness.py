@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from road_id.errors import UserError
-from road_id.iso8608 import class_gd_n0, displacement_psd
+from road_id.model.iso8608 import class_gd_n0, displacement_psd
 from road_id.roughness import (RoughnessWarning, StreamingRoughness, fit_gd_n0, iri, iri_cumulative, iri_steps,
                                quarter_car_transition, segment_roughness)
 

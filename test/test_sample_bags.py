@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from road_id.bag_drive import PROFILE_TOPIC, read_profile_topic
-from road_id.bags import bag_info
+from road_id.io.bag_drive import PROFILE_TOPIC, read_profile_topic
+from road_id.io.bags import bag_info
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "sample_c80"
 
@@ -90,7 +90,7 @@ def test_playing_the_bag_into_a_live_identifier_reproduces_its_profile(default_g
 
 def test_report_from_the_bag(tmp_path):
     from road_id.cli import main
-    from road_id.profile_io import read_segments_csv
+    from road_id.io.profile_csv import read_segments_csv
 
     assert main(["report", str(SAMPLE), "--out", str(tmp_path / "r")]) == 0
     est = read_segments_csv(tmp_path / "r" / "segments.csv")

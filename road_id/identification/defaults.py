@@ -11,7 +11,7 @@ from pathlib import Path
 from road_id.identification.model_file import SCHEMA, load_model, save_model
 from road_id.identification.training import TrainedModel, TrainingSpec, train
 from road_id.resources import cache_dir
-from road_id.vehicle import Vehicle
+from road_id.model.vehicle import Vehicle
 
 
 def default_model_path(vehicle: Vehicle, method: str = "grnn", use_roll: bool = False) -> Path:

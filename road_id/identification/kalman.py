@@ -7,7 +7,7 @@ the front axle's distance from the first input sample (spacing ``grid_dx_m``).
 
 Model (from the vehicle YAML and the measured speed; nothing is trained):
 
-* Car: the 14-state model of :func:`road_id.vehicle.state_space`, discretised exactly for a road
+* Car: the 14-state model of :func:`road_id.model.vehicle.state_space`, discretised exactly for a road
   that is linear between sub-steps (first-order hold, so the tyre damping sees the road rate).
 * Anti-alias filter: the input is low-passed by a Butterworth filter before it is decimated to
   ``rate_hz``. The same analog filter is part of the model (a few states per channel, driven by
@@ -61,8 +61,8 @@ import numpy as np
 from scipy import linalg, signal
 
 from road_id.errors import ConfigError, UserError
-from road_id.road import N00_CYCLES_PER_M, coherence_tf_distance, fwn_psd, fwn_variance
-from road_id.vehicle import BOUNCE, N_DOF, N_STATES, Vehicle, body_acceleration_frf, matrices, state_space
+from road_id.model.road import N00_CYCLES_PER_M, coherence_tf_distance, fwn_psd, fwn_variance
+from road_id.model.vehicle import BOUNCE, N_DOF, N_STATES, Vehicle, body_acceleration_frf, matrices, state_space
 
 CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")  # columns of body_acc
 AA_ORDER = 4                 # order of the anti-alias Butterworth low-pass (even)
@@ -204,7 +204,7 @@ def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: fl
                                 cutoff_hz: float | None, max_hz: float) -> np.ndarray:
     """Variance (3,) of [z5'', z6'', z7''] on a filtered-white-noise road, low-passed as the estimator does.
 
-    Both tracks have the prior's PSD and the coherence of :func:`road_id.road.coherence_tf_distance`
+    Both tracks have the prior's PSD and the coherence of :func:`road_id.model.road.coherence_tf_distance`
     (the paper's model of real roads); the rear tyres see the front tracks one wheelbase later.
     ``cutoff_hz``: the anti-alias Butterworth's cut-off (None: no filter); integrated to ``max_hz``.
     """

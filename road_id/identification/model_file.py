@@ -19,7 +19,7 @@ from road_id.identification.estimators import (PAPER_FEATURES, PLAIN_WINDOW, Pap
 from road_id.identification.features import FeatureConfig
 from road_id.identification.grnn import GRNN
 from road_id.identification.training import METHODS, TrainedModel, TrainingSpec
-from road_id.vehicle import Vehicle
+from road_id.model.vehicle import Vehicle
 
 SCHEMA = 1
 

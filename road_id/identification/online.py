@@ -23,7 +23,7 @@ from road_id.identification.estimators import SCALE_WINDOW_S
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.identification.training import TrainedModel
 from road_id.signals import Measurements
-from road_id.vehicle import Vehicle
+from road_id.model.vehicle import Vehicle
 
 PAST_CONTEXT_S = SCALE_WINDOW_S + 2.5
 KALMAN_BAND_MARGIN_M = 90.0

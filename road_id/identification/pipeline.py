@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from road_id.drive_io import CsvTable, read_numeric_csv
+from road_id.io.drive_csv import CsvTable, read_numeric_csv
 from road_id.errors import UserError
 from road_id.identification.identify import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw, identify
-from road_id.identification.metrics import Score
-from road_id.identification.scoring import score_estimate, truth_on_estimate
+from road_id.evaluation.metrics import Score
+from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.signals import Measurements, from_body, from_imu
-from road_id.vehicle import Vehicle
+from road_id.model.vehicle import Vehicle
 
 
 @dataclass
@@ -43,7 +43,7 @@ class IdentifyResult:
 
 
 def measurements_from_table(table: CsvTable) -> DriveInput:
-    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see road_id.drive_io)."""
+    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see road_id.io.drive_csv)."""
     t = table.get("time_s")
     if table.has("speed_mps"):
         speed = table.get("speed_mps")
@@ -67,7 +67,7 @@ def load_drive(path: str | Path) -> DriveInput:
     """A drive CSV file or a rosbag2 directory."""
     p = Path(path)
     if p.is_dir():
-        from road_id.bag_drive import drive_from_bag
+        from road_id.io.bag_drive import drive_from_bag
 
         return drive_from_bag(p)
     return measurements_from_table(read_numeric_csv(p))

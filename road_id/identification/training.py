@@ -1,7 +1,7 @@
 """Training: simulate drives over ISO roads with the vehicle model and fit an identifier.
 
 Seeds are allocated from disjoint ranges: training and validation drives draw from
-``TRAIN_SEED_BASE``; evaluation (:mod:`road_id.identification.evaluation`) draws from
+``TRAIN_SEED_BASE``; evaluation (:mod:`road_id.evaluation.evaluate`) draws from
 ``HELDOUT_SEED_BASE`` and refuses any seed a model was trained on.
 """
 from __future__ import annotations
@@ -17,11 +17,11 @@ from road_id.identification.estimators import (PaperGRNN, ProjectedGRNN, SpeedRi
                                                train_projected_grnn, train_speed_ridge, train_window_grnn)
 from road_id.identification.features import FeatureConfig
 from road_id.identification.targets import DEFAULT_BAND_M
-from road_id.iso8608 import class_gd_n0
-from road_id.road import make_profile
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
 from road_id.signals import from_drive
-from road_id.simulation import simulate_drive
-from road_id.vehicle import Vehicle
+from road_id.model.simulation import simulate_drive
+from road_id.model.vehicle import Vehicle
 
 TRAIN_SEED_BASE = 10_000
 HELDOUT_SEED_BASE = 500_000

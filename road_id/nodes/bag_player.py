@@ -43,7 +43,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from road_id.bags import BagInfo, bag_info, read_messages, resolve_msg_class
+from road_id.io.bags import BagInfo, bag_info, read_messages, resolve_msg_class
 from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_player"

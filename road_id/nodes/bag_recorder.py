@@ -1,7 +1,7 @@
 """``bag_recorder`` node: record topics of any type into a rosbag2 MCAP bag.
 
 Thin by design: each subscription hands its serialized message (``raw=True``, no
-decoding) to :class:`road_id.bags.BagWriter` with the receive time of this node's clock
+decoding) to :class:`road_id.io.bags.BagWriter` with the receive time of this node's clock
 (``now()``, as rosbag2's recorder does; with ``use_sim_time`` that is ``/clock`` time).
 The message's own ``header.stamp`` stays inside the message.
 
@@ -53,8 +53,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
-from road_id.bags import BagWriter, WriteSummary, resolve_msg_class
-from road_id.bags.qos import qos_from_rmw
+from road_id.io.bags import BagWriter, WriteSummary, resolve_msg_class
+from road_id.io.bags.qos import qos_from_rmw
 from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_recorder"

@@ -41,7 +41,7 @@ from road_id.errors import UserError
 from road_id.nodes.startup import start_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.signals import StreamingImuConverter
-from road_id.vehicle import load_vehicle
+from road_id.model.vehicle import load_vehicle
 
 METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge", "kalman")
 PARAMETERS: dict[str, object] = {

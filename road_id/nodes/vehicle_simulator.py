@@ -1,6 +1,6 @@
 """``vehicle_simulator`` node: the 7-DOF car driving an ISO 8608 road, published like a real vehicle.
 
-Thin wrapper over :class:`road_id.simulation.DriveStream`: parameters in, messages out.
+Thin wrapper over :class:`road_id.model.simulation.DriveStream`: parameters in, messages out.
 
 Publishes (sensor-data QoS: best effort, keep-last ``qos_depth``):
 
@@ -40,9 +40,9 @@ from msg_adapters import (OdometrySample, body_accel_msg, clock_msg, diagonal_co
                           odometry_to_msg, profile_to_cloud)
 from road_id.errors import UserError
 from road_id.nodes.startup import start_node
-from road_id.iso8608 import class_gd_n0
-from road_id.simulation import DriveStream
-from road_id.vehicle import load_vehicle
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.simulation import DriveStream
+from road_id.model.vehicle import load_vehicle
 
 CHUNK_S = 0.02
 PARAMETERS: dict[str, object] = {
@@ -139,8 +139,8 @@ class VehicleSimulator(Node):
         road = None
         gd = float(p["gd_n0_m3"]) or None
         if p["road_csv"]:
-            from road_id.profile_io import read_profile_csv
-            from road_id.road import profile_from_samples
+            from road_id.io.profile_csv import read_profile_csv
+            from road_id.model.road import profile_from_samples
 
             table = read_profile_csv(str(p["road_csv"]))
             tracks = table.estimate_tracks()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from road_id.errors import UserError
-from road_id.identification.evaluation import Case, check_held_out, run_case, simulate_case
+from road_id.evaluation.evaluate import Case, check_held_out, run_case, simulate_case
 from road_id.identification.identify import identify
 from road_id.identification.model_file import load_model, save_model
 from road_id.identification.online import OnlineIdentifier
@@ -44,7 +44,7 @@ def test_paper_literal_grnn_has_no_skill_on_a_held_out_road(micro_car, paper_grn
 
 
 def test_paper_literal_grnn_looks_good_only_on_its_training_road(micro_car, paper_grnn):
-    from road_id.identification.evaluation import _paper_on_training_road
+    from road_id.evaluation.evaluate import _paper_on_training_road
 
     leak = _paper_on_training_road(micro_car, paper_grnn)
     assert leak["training_road"]["raw_left"]["correlation"] > 0.8  # memorised: what the paper's check shows

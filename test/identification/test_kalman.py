@@ -21,12 +21,12 @@ from road_id.identification.kalman import (
     estimate_gd_n0,
     estimate_noise_std,
 )
-from road_id.identification.metrics import score
+from road_id.evaluation.metrics import score
 from road_id.identification.targets import bandpass_distance, to_distance_grid
-from road_id.iso8608 import class_gd_n0
-from road_id.road import make_profile
-from road_id.simulation import Drive, noise_from_fraction, simulate_drive
-from road_id.vehicle import load_vehicle
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import Drive, noise_from_fraction, simulate_drive
+from road_id.model.vehicle import load_vehicle
 
 VEHICLE = load_vehicle()
 GRID = 0.05

@@ -28,7 +28,7 @@ from rosbags.interfaces import (  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
-from road_id.bags import BagWriter  # noqa: E402
+from road_id.io.bags import BagWriter  # noqa: E402
 from road_id.errors import ConfigError, UserError  # noqa: E402
 from road_id.nodes.bag_player import BagPlayer, PlayOptions  # noqa: E402
 

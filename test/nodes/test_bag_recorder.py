@@ -23,7 +23,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # 
 from rosbags.rosbag2 import Reader  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
-from road_id.bags import bag_info, deserialize, read_messages  # noqa: E402
+from road_id.io.bags import bag_info, deserialize, read_messages  # noqa: E402
 from road_id.errors import ConfigError  # noqa: E402
 from road_id.nodes.bag_recorder import BagRecorder  # noqa: E402
 

@@ -7,12 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from road_id.iso8608 import class_gd_n0
-from road_id.multibody import (CENTROID_ABOVE_WHEELS_M, MultibodyCar, MultibodyDrive, build_mjcf,
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.multibody import (CENTROID_ABOVE_WHEELS_M, MultibodyCar, MultibodyDrive, build_mjcf,
                                simulate_multibody_drive)
-from road_id.road import TrackProfile, make_profile, wheel_inputs
-from road_id.simulation import GRAVITY_MPS2, Drive, simulate_drive
-from road_id.vehicle import BOUNCE, PITCH, ROLL, load_vehicle, matrices
+from road_id.model.road import TrackProfile, make_profile, wheel_inputs
+from road_id.model.simulation import GRAVITY_MPS2, Drive, simulate_drive
+from road_id.model.vehicle import BOUNCE, PITCH, ROLL, load_vehicle, matrices
 
 SPEED_MPS = 80.0 / 3.6
 

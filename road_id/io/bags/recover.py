@@ -35,7 +35,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from road_id.bags.metadata import (
+from road_id.io.bags.metadata import (
     METADATA_FILE,
     FileStats,
     TopicSpec,
@@ -45,9 +45,9 @@ from road_id.bags.metadata import (
     topics_from_metadata,
     write_metadata,
 )
-from road_id.bags.msgtypes import message_definition, register_definition
-from road_id.bags.qos import parse_offered_qos
-from road_id.bags.writer import StorageFile
+from road_id.io.bags.msgtypes import message_definition, register_definition
+from road_id.io.bags.qos import parse_offered_qos
+from road_id.io.bags.writer import StorageFile
 from road_id.errors import UserError
 
 BACKUP_SUFFIX = ".orig"

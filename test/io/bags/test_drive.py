@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from road_id.bags import BagWriter, bag_info, read_messages, read_topic_arrays
+from road_id.io.bags import BagWriter, bag_info, read_messages, read_topic_arrays
 from road_id.errors import UserError
 
 from .conftest import T0_NS, imu_bytes, make_imu

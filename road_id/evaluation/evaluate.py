@@ -20,14 +20,14 @@ from road_id.identification import dataset
 from road_id.identification.defaults import default_model
 from road_id.identification.identify import ProfileEstimate, identify
 from road_id.identification.pipeline import kalman_profile
-from road_id.identification.scoring import score_estimate, truth_on_estimate
+from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.identification.training import HELDOUT_SEED_BASE, TRAIN_SEED_BASE, TrainedModel
-from road_id.iso8608 import class_gd_n0
-from road_id.road import make_profile
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
 from road_id.signals import from_drive
-from road_id.simulation import Drive, simulate_drive
-from road_id.vehicle import Vehicle
+from road_id.model.simulation import Drive, simulate_drive
+from road_id.model.vehicle import Vehicle
 
 LEARNED = ("grnn-paper", "grnn-window", "ridge", "grnn")
 ALL_METHODS = (*LEARNED, "kalman")
@@ -102,7 +102,7 @@ def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
     road = make_profile(class_gd_n0(case.road_class), case.length_m + 2 * margin, method=road_method,
                         seed=case.seed, x0_m=-margin)
     if case.engine == "multibody":
-        from road_id.multibody import simulate_multibody_drive
+        from road_id.model.multibody import simulate_multibody_drive
 
         return simulate_multibody_drive(vehicle, road, u, duration_s=case.length_m / u, noise=case.noise,
                                         seed=case.seed, start_m=0.0)
@@ -200,7 +200,7 @@ def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bo
         result, est, truth = run_case(vehicle, case, models)
         out.results.append(result)
         if plot_dir is not None and case.label == "base":
-            from road_id.identification.plots import plot_estimate
+            from road_id.evaluation.plots import plot_estimate
 
             plot_estimate(plot_dir / f"estimate_{case.method}.png", est, truth,
                           title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "
@@ -232,7 +232,7 @@ def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float
     memoriser = PaperGRNN(config=PAPER_FEATURES, grnn=GRNN(spread).fit(X / std, train_drive.target_raw),
                           input_std=std)
     out: dict = {"spread": spread, "note": "scored on its own training road: not a valid accuracy figure"}
-    from road_id.identification.metrics import score
+    from road_id.evaluation.metrics import score
 
     for name, d in (("training_road", train_drive), ("held_out_road", held_out)):
         est = memoriser.predict(d.dec)

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.iso8608 import CLASSES
+from road_id.model.iso8608 import CLASSES
 from road_id.roughness import TRACK_NAMES, SegmentRoughness
 
 DISTANCE_COLUMN = "distance_m"

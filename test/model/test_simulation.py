@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from road_id.response import body_acceleration_rms
-from road_id.road import make_profile
-from road_id.simulation import GRAVITY_MPS2, ImuModel, Simulator, simulate_drive
-from road_id.vehicle import load_vehicle, state_space, static_deflection
+from road_id.model.response import body_acceleration_rms
+from road_id.model.road import make_profile
+from road_id.model.simulation import GRAVITY_MPS2, ImuModel, Simulator, simulate_drive
+from road_id.model.vehicle import load_vehicle, state_space, static_deflection
 
 U = 80 / 3.6
 

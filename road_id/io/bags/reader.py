@@ -17,8 +17,8 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from road_id.bags.metadata import METADATA_FILE, load_metadata
-from road_id.bags.msgtypes import resolve_msg_class
+from road_id.io.bags.metadata import METADATA_FILE, load_metadata
+from road_id.io.bags.msgtypes import resolve_msg_class
 from road_id.errors import UserError
 
 

@@ -1,7 +1,7 @@
 """An independent multibody "virtual experiment" of the car on a four-poster rig, in MuJoCo.
 
 The paper (section 6) checks its identifier on data from an ADAMS model; this module plays that
-part. It builds a MuJoCo model from the :class:`~road_id.vehicle.Vehicle`'s physical parameters
+part. It builds a MuJoCo model from the :class:`~road_id.model.vehicle.Vehicle`'s physical parameters
 only (never the 7-DOF matrices) and drives it over a road:
 
 * the sprung body is one rigid body on a free joint (full nonlinear 6-DOF rigid-body dynamics,
@@ -25,7 +25,7 @@ road is held at the midpoint of each step (second order). Before the drive, the 
 static equilibrium on the road heights at t = 0 (Newton iteration on MuJoCo's own forces).
 
 Outputs (REP 103 body frame: x forward, y left, z up), as a :class:`MultibodyDrive` (a
-:class:`~road_id.simulation.Drive`, so every identifier runs on it unchanged):
+:class:`~road_id.model.simulation.Drive`, so every identifier runs on it unchanged):
 
 * ``states``: the 7-DOF model's generalised coordinates measured in MuJoCo, relative to the static
   equilibrium on a flat road at height 0: wheel-centre heights (4), centroid height, roll and pitch
@@ -60,9 +60,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from road_id.road import TrackProfile, wheel_inputs
-from road_id.simulation import GRAVITY_MPS2, Drive, noise_from_fraction
-from road_id.vehicle import N_DOF, Vehicle
+from road_id.model.road import TrackProfile, wheel_inputs
+from road_id.model.simulation import GRAVITY_MPS2, Drive, noise_from_fraction
+from road_id.model.vehicle import N_DOF, Vehicle
 
 TYRE_MODELS = ("point", "lift_off")
 INTEGRATORS = ("RK4", "implicitfast")
@@ -399,7 +399,7 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
                              progress: Callable[[int], None] | None = None) -> MultibodyDrive:
     """Drive the MuJoCo car over ``road`` at constant ``speed_mps`` for ``duration_s``, sampled at ``rate_hz``.
 
-    Same conventions as :func:`road_id.simulation.simulate_drive`: ``start_m`` is the road
+    Same conventions as :func:`road_id.model.simulation.simulate_drive`: ``start_m`` is the road
     coordinate of the front axle at t = 0 (default one wheelbase in), ``noise`` is white noise as a
     fraction of each measured channel's RMS, ``progress(n)`` gets the number of samples done.
     ``timestep_s`` (default: the largest step <= 0.5 ms dividing the sample period) must divide

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, signal
 
-from road_id.road import TrackProfile, wheel_inputs
-from road_id.vehicle import BOUNCE, N_DOF, N_STATES, PITCH, ROLL, Vehicle, state_space, static_deflection
+from road_id.model.road import TrackProfile, wheel_inputs
+from road_id.model.vehicle import BOUNCE, N_DOF, N_STATES, PITCH, ROLL, Vehicle, state_space, static_deflection
 
 GRAVITY_MPS2 = 9.80665
 
@@ -313,7 +313,7 @@ class DriveStream:
         self._restart()
 
     def _restart(self) -> None:
-        from road_id.road import FilteredNoiseRoad
+        from road_id.model.road import FilteredNoiseRoad
 
         wb = self.vehicle.wheelbase_m
         if self._fixed_road is not None:

@@ -8,7 +8,7 @@ import pytest
 
 from road_id.cli import main
 from road_id.errors import UserError
-from road_id.profile_io import (SEGMENT_COLUMNS, read_profile_csv, read_segments_csv, write_profile_csv,
+from road_id.io.profile_csv import (SEGMENT_COLUMNS, read_profile_csv, read_segments_csv, write_profile_csv,
                                 write_segments_csv)
 from road_id.roughness import SegmentRoughness, iri, segment_roughness
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.simulation import Drive
+from road_id.model.simulation import Drive
 
 DRIVE_COLUMNS = ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
                  "accel_z_mps2", "roll_acc_radps2", "pitch_acc_radps2", "gyro_x_radps", "gyro_y_radps",

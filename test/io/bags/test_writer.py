@@ -12,7 +12,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from road_id.bags import BagWriter, bag_info, deserialize, message_definition, read_messages
+from road_id.io.bags import BagWriter, bag_info, deserialize, message_definition, read_messages
 from road_id.errors import UserError
 
 from .conftest import T0_NS, imu_bytes, make_imu, official_hash

@@ -5,7 +5,7 @@ import numpy as np
 
 from road_id.identification.dataset import band_truth
 from road_id.identification.identify import ProfileEstimate
-from road_id.identification.metrics import Score, score
+from road_id.evaluation.metrics import Score, score
 
 EDGE_TRIM_M = 30.0
 

@@ -6,8 +6,8 @@ import pytest
 from scipy import signal
 
 from road_id.errors import UserError
-from road_id.iso8608 import CLASSES, class_gd_n0, classify_gd_n0, displacement_psd
-from road_id.road import (FilteredNoiseRoad, coherence_magnitude_squared, fwn_psd, fwn_variance, make_profile,
+from road_id.model.iso8608 import CLASSES, class_gd_n0, classify_gd_n0, displacement_psd
+from road_id.model.road import (FilteredNoiseRoad, coherence_magnitude_squared, fwn_psd, fwn_variance, make_profile,
                           wheel_inputs)
 
 DX = 0.05

@@ -13,12 +13,12 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from road_id.bags import BagWriter, deserialize, read_messages, recover_bag
+from road_id.io.bags import BagWriter, deserialize, read_messages, recover_bag
 from road_id.errors import UserError
 
 from .conftest import T0_NS, imu_bytes, make_imu, official_hash
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _odom_bytes(i: int) -> bytes:
@@ -102,9 +102,9 @@ def test_a_killed_recording_is_recovered_up_to_the_last_written_chunk(bag_path: 
     script = f"""
 import os, sys
 sys.path.insert(0, {str(ROOT)!r})
-sys.path.insert(0, {str(ROOT / 'test')!r})
+sys.path.insert(0, {str(ROOT / 'test' / 'io')!r})
 from bags.conftest import imu_bytes, T0_NS
-from road_id.bags import BagWriter
+from road_id.io.bags import BagWriter
 w = BagWriter({str(bag_path)!r}, max_duration_s=0.5, chunk_interval_s=0).open()
 w.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
 for i in range(1000):

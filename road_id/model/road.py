@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from road_id.iso8608 import N0_CYCLES_PER_M, displacement_psd
+from road_id.model.iso8608 import N0_CYCLES_PER_M, displacement_psd
 
 N00_CYCLES_PER_M = 0.011
 COHERENCE_REFERENCE_SPEED_MPS = 80.0 / 3.6

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from road_id.road import coherence_tf_distance, fwn_psd
-from road_id.vehicle import Vehicle, body_acceleration_frf
+from road_id.model.road import coherence_tf_distance, fwn_psd
+from road_id.model.vehicle import Vehicle, body_acceleration_frf
 
 
 def body_acceleration_psd(vehicle: Vehicle, gd_n0_m3: float, speed_mps: float,

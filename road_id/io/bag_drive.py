@@ -13,7 +13,7 @@ import numpy as np
 
 from msg_adapters import (accel_batch_from_msgs, cloud_to_profile, header_stamp_ns, imu_batch_from_msgs,
                           odometry_from_msg)
-from road_id.bags import bag_info, read_topic_arrays
+from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.errors import UserError
 from road_id.identification.pipeline import DriveInput
 from road_id.signals import from_body, from_imu

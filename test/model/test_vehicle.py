@@ -10,7 +10,7 @@ import yaml
 
 from road_id.errors import ConfigError
 from road_id.resources import default_vehicle_file
-from road_id.vehicle import Corner, body_acceleration_frf, load_vehicle, matrices, modes
+from road_id.model.vehicle import Corner, body_acceleration_frf, load_vehicle, matrices, modes
 
 
 def _unequal_car():

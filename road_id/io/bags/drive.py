@@ -9,8 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from road_id.bags.reader import read_messages
-from road_id.bags.msgtypes import resolve_msg_class
+from road_id.io.bags.reader import read_messages
+from road_id.io.bags.msgtypes import resolve_msg_class
 
 
 def read_topic_arrays(bag_dir: str | Path, topic: str) -> list[tuple[int, Any]]:

@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 from rosbags.interfaces import Qos
 
-from road_id.bags.qos import metadata_qos, parse_offered_qos
+from road_id.io.bags.qos import metadata_qos, parse_offered_qos
 from road_id.errors import UserError
 
 METADATA_FILE = "metadata.yaml"

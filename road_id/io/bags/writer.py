@@ -5,7 +5,7 @@ format version 9); this module adds what rosbag2's recorder does on top:
 
 * files named ``<bag>_0.mcap``, ``<bag>_1.mcap`` ... in the bag directory, a new one
   started when the current file spans ``max_duration_s`` or reaches ``max_size_bytes``;
-* one combined ``metadata.yaml`` (see :mod:`road_id.bags.metadata`), rewritten at every
+* one combined ``metadata.yaml`` (see :mod:`road_id.io.bags.metadata`), rewritten at every
   split and on close, so a crash leaves a readable bag of every completed file;
 * optional zstd compression of MCAP chunks (rosbag2's storage-level compression, so
   ``compression_mode`` stays empty in metadata.yaml, as rosbag2 writes it);
@@ -32,9 +32,9 @@ from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 
-from road_id.bags.metadata import FileStats, TopicSpec, build_metadata, write_metadata
-from road_id.bags.msgtypes import message_definition, normalize_msgtype
-from road_id.bags.qos import parse_offered_qos
+from road_id.io.bags.metadata import FileStats, TopicSpec, build_metadata, write_metadata
+from road_id.io.bags.msgtypes import message_definition, normalize_msgtype
+from road_id.io.bags.qos import parse_offered_qos
 from road_id.errors import UserError
 
 COMPRESSIONS = ("none", "zstd")
