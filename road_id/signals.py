@@ -21,19 +21,43 @@ SG_ORDER = 2
 
 
 @dataclass
+class ImuChannels:
+    """An IMU's own signals on the :class:`Measurements` time grid, rotated into the body frame.
+
+    Kept beside the centroid accelerations so that a model-based identifier can use what the
+    sensor measured (gyro rates, the specific force at the mounting point) instead of derived
+    quantities. Body axes per REP 103 (x forward, y left, z up); the mounting rotation has
+    already been applied, the lever arm has not.
+    """
+
+    specific_force_mps2: np.ndarray   # (n, 3) at the IMU point, body axes; +g on z when level at rest
+    gyro_radps: np.ndarray            # (n, 3) body angular rate; NaN columns where not measured
+    position_m: np.ndarray            # (3,) IMU point relative to the body centroid, body axes (m)
+
+
+@dataclass
 class Measurements:
-    """Time-sampled inputs of an identifier. ``body_acc[:, 1]`` is NaN when roll is not measured."""
+    """Time-sampled inputs of an identifier. ``body_acc[:, 1]`` is NaN when roll is not measured.
+
+    ``body_acc`` holds the body-centroid accelerations ``[z5'', z6'', z7'']``; ``imu`` the sensor's
+    own channels on the same samples when the source was an IMU, else None.
+    """
 
     time_s: np.ndarray
     speed_mps: np.ndarray
     body_acc: np.ndarray
     has_roll: bool
     valid: np.ndarray
+    imu: ImuChannels | None = None
 
     def __post_init__(self) -> None:
         n = self.time_s.size
         if self.speed_mps.shape != (n,) or self.body_acc.shape != (n, 3) or self.valid.shape != (n,):
             raise ValueError("time, speed, body_acc and valid must have matching lengths")
+        if self.imu is not None and (self.imu.specific_force_mps2.shape != (n, 3)
+                                     or self.imu.gyro_radps.shape != (n, 3)
+                                     or self.imu.position_m.shape != (3,)):
+            raise ValueError("IMU channels must be (n, 3) on the measurement samples, position (3,)")
 
     def __len__(self) -> int:
         return self.time_s.size
