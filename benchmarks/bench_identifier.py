@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from road_id.identification.defaults import default_model
-from road_id.identification.identify import identify
+from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.online import OnlineIdentifier
 from road_id.signals import from_body
 from road_id.model.simulation import DriveStream
@@ -43,9 +43,9 @@ def main() -> None:
     for method in ("ridge", "grnn"):
         model = default_model(car, method, False)
         t0 = time.process_time()
-        est = identify(model, m)
+        est = LearnedIdentifier(model).estimate(m)
         cpu = time.process_time() - t0
-        per_push, n_out = _online(OnlineIdentifier(car, model, 1000.0), chunk)
+        per_push, n_out = _online(OnlineIdentifier(LearnedIdentifier(model), 1000.0), chunk)
         base = base or per_push.sum()
         updates = per_push[per_push > 1e-3]
         print(f"   {method:6s} offline {1e6 * cpu / len(est):7.1f} us/sample, real-time factor {duration / cpu:6.0f}x | "

@@ -14,7 +14,7 @@ from pathlib import Path
 def main() -> None:
     from msg_adapters import diagnostic_values
     from road_id.io.bags import read_topic_arrays
-    from road_id.demo import DemoConfig, run_demo
+    from road_id.cli.demo_run import DemoConfig, run_demo
 
     with tempfile.TemporaryDirectory() as tmp:
         run_demo(DemoConfig(length_m=30 * 80 / 3.6, time_scale=1.0, bags_dir=Path(tmp), name="bench"),

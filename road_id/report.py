@@ -67,14 +67,10 @@ INPUT_READERS: dict[str, Callable[[Path], ReportInput]] = {".csv": _read_csv_inp
 
 
 def load_report_input(path: str | Path) -> ReportInput:
-    """Load a report input: a profile CSV, or a bag directory with ``road/profile`` (and ``road/truth``)."""
+    """Load a report input file (a profile CSV); bags are read by the caller (road_id.cli)."""
     p = Path(path)
     if not p.exists():
         raise UserError(f"input {p} does not exist")
-    if p.is_dir():  # a rosbag2 directory: the live profile it recorded, against its truth
-        from road_id.io.bag_drive import report_input_from_bag
-
-        return report_input_from_bag(p)
     reader = INPUT_READERS.get(p.suffix.lower())
     if reader is None:
         raise UserError(f"input {p}: cannot read this kind of file yet "

@@ -46,9 +46,15 @@ def test_simulate_from_a_measured_profile_and_the_multibody_engine(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["simulate", "--road-class", "Q", "--out", "x.csv"], "valid classes: A, B, C, D, E, F, G, H"),
-    (["simulate", "--speed-kmh", "-3", "--out", "x.csv"], "--speed-kmh must be > 0"),
+    (["simulate", "--speed-kmh", "-3", "--out", "x.csv"], "--speed-kmh must be a finite number > 0"),
+    (["simulate", "--speed-kmh", "inf", "--out", "x.csv"], "--speed-kmh must be a finite number > 0"),
+    (["simulate", "--length-m", "0", "--out", "x.csv"], "--length-m must be a finite number > 0"),
+    (["simulate", "--length-m", "1e9", "--out", "x.csv"], "too long to simulate at once"),
     (["identify", "missing.csv", "--out", "e.csv"], "cannot read missing.csv"),
-    (["evaluate", "--methods", "magic"], "unknown method(s) magic"),
+    (["identify", "missing.csv", "--dx-m", "0", "--out", "e.csv"], "--dx-m must be > 0"),
+    (["train", "--centres", "0", "--out", "m.npz"], "--centres must be at least 1"),
+    (["train", "--length-m", "0", "--out", "m.npz"], "--length-m must be a finite number > 0"),
+    (["evaluate", "--methods", "magic"], "unknown identifier 'magic'"),
 ])
 def test_user_errors_exit_2_with_a_message_and_no_traceback(tmp_path, args, message):
     out = subprocess.run([sys.executable, "-m", "road_id.cli", *args], capture_output=True, text=True,
@@ -97,6 +103,16 @@ def test_train_then_identify_a_simulated_drive_and_its_imu_layout(tmp_path, caps
     t2 = read_numeric_csv(tmp_path / "e2.csv")
     err2 = np.sqrt(np.mean((t2.get("avg_m") - t2.get("truth_avg_m")) ** 2) / np.mean(t2.get("truth_avg_m") ** 2))
     assert err2 < 0.2
+    # --roll with a model trained without roll is refused, not silently ignored.
+    capsys.readouterr()
+    assert main(["identify", str(drive), "--model", str(model), "--roll", "--out",
+                 str(tmp_path / "e3.csv")]) == 2
+    assert "trained without roll" in capsys.readouterr().err
+    assert not (tmp_path / "e3.csv").exists()
+    # An output into a folder that does not exist yet is created (checked before the work).
+    nested = tmp_path / "new" / "folder" / "est.csv"
+    assert main(["identify", str(drive), "--model", str(model), "--out", str(nested)]) == 0
+    assert nested.is_file()
 
 
 def test_a_model_for_another_vehicle_is_refused(tmp_path):

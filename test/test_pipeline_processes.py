@@ -17,7 +17,7 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
 
     from road_id.io.bag_drive import PROFILE_TOPIC, read_profile_topic
     from road_id.io.bags import bag_info
-    from road_id.demo import DemoConfig, run_demo
+    from road_id.cli.demo_run import DemoConfig, run_demo
 
     speed = 80.0
     length = 60.0 * speed / 3.6  # 60 s of driving

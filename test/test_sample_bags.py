@@ -29,9 +29,9 @@ def test_the_sample_bag_is_small_and_complete():
 
 
 def test_offline_identification_of_the_bag_equals_what_the_live_node_published(micro_car, default_grnn):
-    from road_id.identification.pipeline import identify_input
+    from road_id.cli.inputs import identify_file
 
-    result = identify_input(SAMPLE, micro_car, method="grnn", use_roll=False)
+    result = identify_file(SAMPLE, micro_car, method="grnn", use_roll=False)
     live = read_profile_topic(SAMPLE, PROFILE_TOPIC)
     d = result.estimate.distance_m + result.distance_offset_m
     both = (live.distance_m > d[0]) & (live.distance_m < d[-1])

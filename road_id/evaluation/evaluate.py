@@ -16,21 +16,28 @@ from pathlib import Path
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.identification import dataset
-from road_id.identification.defaults import default_model
-from road_id.identification.identify import ProfileEstimate, identify
-from road_id.identification.pipeline import kalman_profile
+from road_id.evaluation.metrics import score
+from road_id.evaluation.plots import plot_estimate
 from road_id.evaluation.scoring import score_estimate, truth_on_estimate
-from road_id.identification.targets import DEFAULT_BAND_M
-from road_id.identification.training import HELDOUT_SEED_BASE, TRAIN_SEED_BASE, TrainedModel
+from road_id.identification import dataset, registry
+from road_id.identification.defaults import default_model
+from road_id.identification.estimators import PAPER_FEATURES, PaperGRNN
+from road_id.identification.grnn import GRNN
+from road_id.identification.identify import identify_measurements
+from road_id.identification.learned import LearnedIdentifier
+from road_id.identification.profile import ProfileEstimate
+from road_id.identification.protocol import Identifier
+from road_id.model.multibody import simulate_multibody_drive
+from road_id.identification.training import (HELDOUT_SEED_BASE, TRAIN_SEED_BASE, TrainedModel,
+                                             simulate_prepared)
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.signals import from_drive
 from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle
+from road_id.roughness import segment_roughness
 
-LEARNED = ("grnn-paper", "grnn-window", "ridge", "grnn")
-ALL_METHODS = (*LEARNED, "kalman")
+ALL_METHODS = registry.names()
 
 
 @dataclass(frozen=True)
@@ -83,11 +90,12 @@ def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Ca
             add(cls=c, label="class")
         for n in ((0.10,) if quick else (0.0, 0.10)):
             add(noise=n, label="noise")
-        if method != "grnn-paper":
+        entry = registry.entry(method)
+        if entry.separates_tracks:
             add(roll=True, label="roll")
         if not quick:
             add(engine="multibody", label="multibody")
-            if method == "kalman":
+            if not entry.learned:  # it knows the speed: the whole speed x class grid
                 for s in (40.0, 60.0, 80.0, 100.0, 120.0):
                     for c in ("B", "C", "D", "E"):
                         add(speed=s, cls=c, label="kalman-grid")
@@ -102,8 +110,6 @@ def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
     road = make_profile(class_gd_n0(case.road_class), case.length_m + 2 * margin, method=road_method,
                         seed=case.seed, x0_m=-margin)
     if case.engine == "multibody":
-        from road_id.model.multibody import simulate_multibody_drive
-
         return simulate_multibody_drive(vehicle, road, u, duration_s=case.length_m / u, noise=case.noise,
                                         seed=case.seed, start_m=0.0)
     return simulate_drive(vehicle, road, u, duration_s=case.length_m / u, noise=case.noise, seed=case.seed,
@@ -120,7 +126,6 @@ def check_held_out(model: TrainedModel, seeds: list[int]) -> None:
 def _segment_agreement(est: ProfileEstimate, truth_distance: np.ndarray, q_front: np.ndarray,
                        separable: bool) -> tuple[float | None, float | None, int]:
     """Fraction of 100 m segments whose HRI (and left IRI when separable) is within 10 % of the truth."""
-    from road_id.roughness import segment_roughness
 
     lo, hi = est.distance_m[0] + 20.0, est.distance_m[-1] - 20.0
     if hi - lo < 100.0:
@@ -149,16 +154,18 @@ def run_case(vehicle: Vehicle, case: Case, models: dict[tuple[str, bool], Traine
              drive: Drive | None = None) -> tuple[CaseResult, ProfileEstimate, np.ndarray]:
     drive = drive or simulate_case(vehicle, case)
     m = from_drive(drive, use_roll=case.use_roll)
-    if case.method == "kalman":
-        est = kalman_profile(vehicle, m, case.use_roll, DEFAULT_BAND_M)
-        band = DEFAULT_BAND_M
-    else:
+    entry = registry.entry(case.method)
+    identifier: Identifier
+    if entry.learned:
         model = models[(case.method, case.use_roll)]
         check_held_out(model, [case.seed])
-        est = identify(model, m)
-        band = model.spec.band_m
+        identifier = LearnedIdentifier(model)
+    else:
+        identifier = entry.make(vehicle, case.use_roll)
+    est = identify_measurements(identifier, m)
+    band = identifier.band_m
     dist = dataset.front_axle_distance(m.time_s, m.speed_mps)
-    raw = case.method == "grnn-paper"
+    raw = entry.raw_target
     scores = score_estimate(est, dist, drive.q[:, :2], band)
     result = {k: v.as_dict() for k, v in scores.items()}
     if raw:
@@ -189,7 +196,7 @@ def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bo
     say = progress or (lambda _m: None)
     cases = plan(methods, quick)
     models = dict(models or {})
-    for key in sorted({(c.method, c.use_roll) for c in cases if c.method != "kalman"}):
+    for key in sorted({(c.method, c.use_roll) for c in cases if registry.entry(c.method).learned}):
         if key not in models:
             say(f"model {key[0]} {'with' if key[1] else 'without'} roll")
             models[key] = default_model(vehicle, key[0], key[1])
@@ -200,13 +207,12 @@ def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bo
         result, est, truth = run_case(vehicle, case, models)
         out.results.append(result)
         if plot_dir is not None and case.label == "base":
-            from road_id.evaluation.plots import plot_estimate
-
             plot_estimate(plot_dir / f"estimate_{case.method}.png", est, truth,
                           title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "
                                 f"{100 * case.noise:g} % noise")
-    if ("grnn-paper", False) in models:
-        out.training_road = _paper_on_training_road(vehicle, models[("grnn-paper", False)])
+    paper = [key for key in models if key[0] == PaperGRNN.method and not key[1]]
+    if paper:
+        out.training_road = _paper_on_training_road(vehicle, models[paper[0]])
     return out
 
 
@@ -217,10 +223,6 @@ def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float
     small ones) is fitted on one training drive, rebuilt exactly as training made it, then scored on
     that same drive and on a held-out drive of the same speed and class.
     """
-    from road_id.identification.estimators import PAPER_FEATURES, PaperGRNN
-    from road_id.identification.grnn import GRNN
-    from road_id.identification.training import simulate_prepared
-
     spec = model.spec
     seed = model.seeds[0] if model.seeds else TRAIN_SEED_BASE + 1
     kw = dict(length_m=spec.length_m, noise=spec.noise, input_rate_hz=spec.input_rate_hz, rate_hz=spec.rate_hz,
@@ -232,8 +234,6 @@ def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float
     memoriser = PaperGRNN(config=PAPER_FEATURES, grnn=GRNN(spread).fit(X / std, train_drive.target_raw),
                           input_std=std)
     out: dict = {"spread": spread, "note": "scored on its own training road: not a valid accuracy figure"}
-    from road_id.evaluation.metrics import score
-
     for name, d in (("training_road", train_drive), ("held_out_road", held_out)):
         est = memoriser.predict(d.dec)
         inner = slice(200, -200)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from road_id.identification.identify import ProfileEstimate
+from road_id.identification.profile import ProfileEstimate
 
 
 def plot_estimate(path: str | Path, est: ProfileEstimate, truth: np.ndarray | None, title: str,

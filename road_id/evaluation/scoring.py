@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from road_id.identification.dataset import band_truth
-from road_id.identification.identify import ProfileEstimate
+from road_id.identification.profile import ProfileEstimate
 from road_id.evaluation.metrics import Score, score
 
 EDGE_TRIM_M = 30.0

@@ -6,11 +6,12 @@ grid, band-passed there (zero phase) and read back at each identifier sample's f
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from road_id.identification.features import Decimated, decimate
+from road_id.identification.features import Decimated, FeatureConfig, decimate
 from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
 from road_id.signals import Measurements
 
@@ -36,6 +37,31 @@ class PreparedDrive:
 
     def __len__(self) -> int:
         return self.distance_m.size
+
+
+@dataclass
+class TrainingDrives:
+    """Simulated drives a learned identifier is fitted on, by training speed (m/s).
+
+    ``first`` holds one drive per speed and class, ``validation`` one class-C drive per speed (for
+    penalty and spread selection); ``more()`` simulates a second, independent set on demand (for a
+    stage fitted on the residuals of the first).
+    """
+
+    config: FeatureConfig
+    first: dict[float, list[PreparedDrive]]
+    validation: dict[float, list[PreparedDrive]]
+    more: Callable[[], list[PreparedDrive]]
+    n_centres: int | None
+    progress: Callable[[str], None]
+
+    @property
+    def all_first(self) -> list[PreparedDrive]:
+        return [d for ds in self.first.values() for d in ds]
+
+    @property
+    def all_validation(self) -> list[PreparedDrive]:
+        return [d for ds in self.validation.values() for d in ds]
 
 
 def band_truth(distance_m: np.ndarray, q_front: np.ndarray, at_m: np.ndarray,

@@ -17,28 +17,20 @@ front axle at that sample's time; the centred window gives a fixed latency).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
-from road_id.identification.dataset import PreparedDrive
+from road_id.identification.dataset import PreparedDrive, TrainingDrives
 from road_id.identification.features import (Decimated, FeatureConfig, apply_window_filter, trailing_rms,
                                              window_matrix, window_valid)
 from road_id.identification.grnn import GRNN
 from road_id.identification.linear import RidgeAccumulator, RidgeSolution, solve_ridge
+from road_id.identification.profile import EstimateSamples
 
 SCALE_WINDOW_S = 10.0
 SCALE_FLOOR_M = 1e-4
 TRACKS = ("left", "right", "avg")
-
-
-@dataclass
-class EstimateSamples:
-    """Per-identifier-sample estimates (n, 3) [left, right, avg] (m), 1-sigma (m), validity and OOD flags."""
-
-    value: np.ndarray
-    sigma: np.ndarray
-    valid: np.ndarray
-    out_of_distribution: np.ndarray
 
 
 def _tracks_from_avg(avg: np.ndarray) -> np.ndarray:
@@ -63,6 +55,13 @@ class SpeedRidge:
     alphas: np.ndarray              # (S,)
 
     method = "ridge"
+    uses_more_drives: ClassVar[bool] = False  # fit() calls drives.more()
+    separates_tracks: ClassVar[bool] = True
+    row_subset: ClassVar[bool] = False
+
+    @classmethod
+    def fit(cls, drives: TrainingDrives) -> "SpeedRidge":
+        return train_speed_ridge(drives.first, drives.validation, drives.config)
 
     def projections(self, dec: Decimated) -> np.ndarray:
         """Filter outputs (S, n, 3) of the speeds' filters; filters no sample's speed needs are left at 0."""
@@ -168,6 +167,22 @@ class ProjectedGRNN:
     speed_unit_mps: float
 
     method = "grnn"
+    uses_more_drives: ClassVar[bool] = True  # fit() calls drives.more()
+    separates_tracks: ClassVar[bool] = True   # with roll, left and right are separate estimates
+    row_subset: ClassVar[bool] = True         # predict(rows=...) runs the costly stage only there
+
+    @classmethod
+    def fit(cls, drives: TrainingDrives) -> "ProjectedGRNN":
+        ridge = SpeedRidge.fit(drives)
+        second = drives.more()
+        drives.progress("fitting the GRNN correction")
+        return train_projected_grnn(ridge, second, drives.all_validation, drives.n_centres)
+
+    @classmethod
+    def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "ProjectedGRNN":
+        return cls(ridge=SpeedRidge.from_arrays(config, arrays),
+                   grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
+                   speed_unit_mps=float(arrays["speed_unit_mps"]))
 
     @property
     def config(self) -> FeatureConfig:
@@ -262,6 +277,18 @@ class WindowGRNN:
     grnn: GRNN
 
     method = "grnn-window"
+    uses_more_drives: ClassVar[bool] = False  # fit() calls drives.more()
+    separates_tracks: ClassVar[bool] = True
+    row_subset: ClassVar[bool] = False
+
+    @classmethod
+    def fit(cls, drives: TrainingDrives) -> "WindowGRNN":
+        return train_window_grnn(drives.all_first, drives.all_validation, drives.config.use_roll,
+                                 drives.n_centres)
+
+    @classmethod
+    def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "WindowGRNN":
+        return cls(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"))
 
     def _inputs(self, dec: Decimated, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_win = int(SCALE_WINDOW_S * self.config.rate_hz)
@@ -321,6 +348,18 @@ class PaperGRNN:
     input_std: np.ndarray
 
     method = "grnn-paper"
+    uses_more_drives: ClassVar[bool] = False  # fit() calls drives.more()
+    separates_tracks: ClassVar[bool] = False  # bounce and pitch only: one value for both tracks
+    row_subset: ClassVar[bool] = False
+
+    @classmethod
+    def fit(cls, drives: TrainingDrives) -> "PaperGRNN":
+        return train_paper_grnn(drives.all_first, drives.all_validation)
+
+    @classmethod
+    def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "PaperGRNN":
+        return cls(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
+                   input_std=np.asarray(arrays["paper_input_std"], dtype=float))
 
     def predict(self, dec: Decimated, rows: np.ndarray | None = None) -> EstimateSamples:
         if rows is not None:

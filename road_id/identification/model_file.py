@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.identification.estimators import (PAPER_FEATURES, PLAIN_WINDOW, PaperGRNN, ProjectedGRNN, SpeedRidge,
-                                               WindowGRNN)
+from road_id.identification.estimators import PAPER_FEATURES, PLAIN_WINDOW
 from road_id.identification.features import FeatureConfig
-from road_id.identification.grnn import GRNN
-from road_id.identification.training import METHODS, TrainedModel, TrainingSpec
+from road_id.identification.registry import learned_entry, learned_names
+from road_id.identification.training import TrainedModel, TrainingSpec
 from road_id.model.vehicle import Vehicle
 
 SCHEMA = 1
@@ -77,30 +76,17 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
                                tap_step=int(f["tap_step"]), use_roll=bool(f["use_roll"]))
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise UserError(f"{path}: model metadata is invalid: {exc}") from None
-    if method not in METHODS:
-        raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(METHODS)})")
+    if method not in learned_names():
+        raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(learned_names())})")
     if vehicle is not None and meta["vehicle_digest"] != vehicle.digest():
         raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
                         f"'{vehicle.name}' ({vehicle.digest()}); retrain with 'road-id train --vehicle ...'")
     try:
-        estimator = _estimator(method, config, arrays)
+        estimator = learned_entry(method).estimator.from_arrays(config, arrays)
     except (KeyError, ValueError) as exc:
         raise UserError(f"{path}: model arrays are invalid for method {method}: {exc}") from None
     return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=meta["vehicle_digest"],
                         vehicle_name=meta["vehicle_name"], seeds=list(meta.get("seeds", [])))
-
-
-def _estimator(method: str, config: FeatureConfig, arrays: dict[str, np.ndarray]):
-    if method == "ridge":
-        return SpeedRidge.from_arrays(config, arrays)
-    if method == "grnn":
-        grnn = GRNN.from_arrays(arrays, prefix="grnn_")
-        return ProjectedGRNN(ridge=SpeedRidge.from_arrays(config, arrays), grnn=grnn,
-                             speed_unit_mps=float(arrays["speed_unit_mps"]))
-    if method == "grnn-window":
-        return WindowGRNN(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"))
-    return PaperGRNN(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
-                     input_std=np.asarray(arrays["paper_input_std"], dtype=float))
 
 
 __all__ = ["SCHEMA", "load_model", "save_model", "PAPER_FEATURES", "PLAIN_WINDOW"]

@@ -12,10 +12,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from road_id.identification import dataset
-from road_id.identification.dataset import PreparedDrive
-from road_id.identification.estimators import (PaperGRNN, ProjectedGRNN, SpeedRidge, WindowGRNN, train_paper_grnn,
-                                               train_projected_grnn, train_speed_ridge, train_window_grnn)
+from road_id.identification.dataset import PreparedDrive, TrainingDrives
+from road_id.identification.estimators import PaperGRNN, ProjectedGRNN, SpeedRidge, WindowGRNN
 from road_id.identification.features import FeatureConfig
+from road_id.identification.registry import learned_entry, learned_names
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -25,7 +25,6 @@ from road_id.model.vehicle import Vehicle
 
 TRAIN_SEED_BASE = 10_000
 HELDOUT_SEED_BASE = 500_000
-METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge")
 Estimator = ProjectedGRNN | WindowGRNN | PaperGRNN | SpeedRidge
 
 
@@ -47,8 +46,9 @@ class TrainingSpec:
     source: str = "body"          # train on 'body' accelerations or on 'imu' signals (gyro-derived)
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.method not in learned_names():
+            raise ValueError(f"unknown method {self.method!r}; choose one of "
+                             f"{', '.join(learned_names())}")
         if not self.speeds_kmh or any(not s > 0 for s in self.speeds_kmh):
             raise ValueError("training speeds must be positive km/h values")
         for c in self.classes:
@@ -107,6 +107,14 @@ class _Seeds:
         return self._next
 
 
+def planned_drives(spec: TrainingSpec) -> int:
+    """How many drives :func:`train` simulates for ``spec`` (for a progress bar)."""
+    n = len(spec.speeds_kmh) * (len(spec.classes) + 1)
+    if learned_entry(spec.method).estimator.uses_more_drives:
+        n += len(spec.speeds_kmh) * len(spec.classes)
+    return n
+
+
 def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] | None = None) -> TrainedModel:
     """Simulate the training and validation drives and fit ``spec.method``.
 
@@ -123,23 +131,13 @@ def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] 
                                  use_roll=spec.use_roll, source=spec.source)
 
     config = FeatureConfig(rate_hz=spec.rate_hz, window_s=spec.window_s, use_roll=spec.use_roll)
-    first = {u / 3.6: [make(u, c) for c in spec.classes] for u in spec.speeds_kmh}
-    validation = {u / 3.6: [make(u, "C")] for u in spec.speeds_kmh}
-    all_first = [d for ds in first.values() for d in ds]
-    all_val = [d for ds in validation.values() for d in ds]
+    drives = TrainingDrives(
+        config=config,
+        first={u / 3.6: [make(u, c) for c in spec.classes] for u in spec.speeds_kmh},
+        validation={u / 3.6: [make(u, "C")] for u in spec.speeds_kmh},
+        more=lambda: [make(u, c) for u in spec.speeds_kmh for c in spec.classes],
+        n_centres=spec.n_centres, progress=say)
     say(f"fitting {spec.method}")
-    estimator: Estimator
-    if spec.method == "grnn-paper":
-        estimator = train_paper_grnn(all_first, all_val)
-    elif spec.method == "grnn-window":
-        estimator = train_window_grnn(all_first, all_val, spec.use_roll, spec.n_centres)
-    else:
-        ridge = train_speed_ridge(first, validation, config)
-        if spec.method == "ridge":
-            estimator = ridge
-        else:
-            second = [make(u, c) for u in spec.speeds_kmh for c in spec.classes]
-            say("fitting the GRNN correction")
-            estimator = train_projected_grnn(ridge, second, all_val, spec.n_centres)
+    estimator: Estimator = learned_entry(spec.method).estimator.fit(drives)
     return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=vehicle.digest(),
                         vehicle_name=vehicle.name, seeds=seeds.used)

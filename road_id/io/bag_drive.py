@@ -15,7 +15,9 @@ from msg_adapters import (accel_batch_from_msgs, cloud_to_profile, header_stamp_
                           odometry_from_msg)
 from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.errors import UserError
-from road_id.identification.pipeline import DriveInput
+from road_id.identification.dataset import TRUTH_GRID_DX_M
+from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
+from road_id.io.drives import DriveInput
 from road_id.signals import from_body, from_imu
 
 IMU_TOPIC, ACCEL_TOPIC, ODOM_TOPIC = "/imu/data_raw", "/body/accel", "/odom"
@@ -114,32 +116,8 @@ def drive_from_bag(bag_dir: str | Path) -> DriveInput:
 
 def truth_on_grid(truth: BagProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A recorded true profile on the uniform scoring grid: (grid m, raw tracks (n, 2), band-limited (n, 2))."""
-    from road_id.identification.dataset import TRUTH_GRID_DX_M
-    from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
-
     grid, tracks = to_distance_grid(truth.distance_m, np.column_stack([truth.left_m, truth.right_m]), TRUTH_GRID_DX_M)
     return grid, tracks, bandpass_distance(tracks, TRUTH_GRID_DX_M, DEFAULT_BAND_M)
 
 
-def report_input_from_bag(bag_dir: str | Path, dx_m: float = 0.1):
-    """The live profile a bag recorded (and its band-limited truth) on a uniform grid, for reports."""
-    from road_id.report import ReportInput
-
-    live = read_profile_topic(bag_dir, PROFILE_TOPIC)
-    if live is None:
-        raise UserError(f"{bag_dir}: no {PROFILE_TOPIC} recorded; run 'road-id identify {bag_dir} --out est.csv' "
-                        "and report on est.csv")
-    grid = np.arange(live.distance_m[0], live.distance_m[-1], dx_m)
-    left, right = np.interp(grid, live.distance_m, live.left_m), np.interp(grid, live.distance_m, live.right_m)
-    separable = not np.allclose(left, right)
-    estimate = {"left": left, "right": right} if separable else {"avg": left}
-    truth = None
-    raw = read_profile_topic(bag_dir, TRUTH_TOPIC)
-    if raw is not None:
-        g, _, band = truth_on_grid(raw)
-        t_left, t_right = np.interp(grid, g, band[:, 0]), np.interp(grid, g, band[:, 1])
-        truth = {"left": t_left, "right": t_right} if separable else {"avg": 0.5 * (t_left + t_right)}
-    return ReportInput(source=str(bag_dir), distance_m=grid, estimate=estimate, truth=truth)
-
-
-__all__ = ["BagProfile", "drive_from_bag", "read_profile_topic", "report_input_from_bag", "truth_on_grid"]
+__all__ = ["BagProfile", "drive_from_bag", "read_profile_topic", "truth_on_grid"]

@@ -38,12 +38,14 @@ from sensor_msgs.msg import Imu, PointCloud2
 from msg_adapters import (RoughnessSegment, StatusSpec, diagnostic_array, header_stamp_ns, profile_to_cloud,
                           roughness_to_msg, speed_from_odometry)
 from road_id.errors import UserError
+from road_id.identification import registry
+from road_id.identification.identify import build_identifier
+from road_id.identification.online import OnlineIdentifier
 from road_id.nodes.startup import start_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.signals import StreamingImuConverter
 from road_id.model.vehicle import load_vehicle
 
-METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge", "kalman")
 PARAMETERS: dict[str, object] = {
     "input": "imu",              # 'imu' (imu/data_raw) or 'accel' (body/accel)
     "method": "grnn",
@@ -71,8 +73,8 @@ def check_parameter(name: str, value: object) -> str | None:
     """A reason ``value`` is not acceptable for ``name``, or None."""
     if name == "input" and value not in ("imu", "accel"):
         return "input must be 'imu' or 'accel'"
-    if name == "method" and value not in METHODS:
-        return f"method must be one of {', '.join(METHODS)}"
+    if name == "method" and value not in registry.names():
+        return f"method must be one of {', '.join(registry.names())}"
     if name in ("input_rate_hz", "update_period_s", "segment_m", "max_gap_s", "odom_timeout_s",
                 "diagnostics_period_s") and not float(value) > 0:
         return f"{name} must be > 0"
@@ -133,22 +135,16 @@ class RoadIdentifier(Node):
                                f"{self.identifier.latency_s:.2f} s, input {self.p['input']}")
 
     # ------------------------------------------------------------------ setup
-    def _make_identifier(self):
-        from road_id.identification.online import OnlineIdentifier
-
-        method, roll = self.p["method"], bool(self.p["use_roll"])
-        if method == "kalman":
-            return OnlineIdentifier(self.vehicle, None, float(self.p["input_rate_hz"]), use_roll=roll)
-        if self.p["model_file"]:
-            from road_id.identification.model_file import load_model
-
-            model = load_model(self.p["model_file"], self.vehicle)
-        else:
-            from road_id.identification.defaults import default_model
-
+    def _make_identifier(self) -> OnlineIdentifier:
+        model_file = self.p["model_file"] or None
+        if model_file is None and registry.entry(self.p["method"]).learned:
             self.get_logger().info("loading the default model (training it on first use)")
-            model = default_model(self.vehicle, method, roll)
-        return OnlineIdentifier(self.vehicle, model, float(self.p["input_rate_hz"]))
+        # A model file carries its own method and roll choice.
+        identifier = build_identifier(
+            self.vehicle, model_path=model_file,
+            method=None if model_file else self.p["method"],
+            use_roll=None if model_file else bool(self.p["use_roll"]))
+        return OnlineIdentifier(identifier, float(self.p["input_rate_hz"]))
 
     def _make_roughness(self):
         from road_id.roughness import StreamingRoughness

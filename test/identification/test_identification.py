@@ -12,7 +12,7 @@ import pytest
 
 from road_id.errors import UserError
 from road_id.evaluation.evaluate import Case, check_held_out, run_case, simulate_case
-from road_id.identification.identify import identify
+from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.model_file import load_model, save_model
 from road_id.identification.online import OnlineIdentifier
 from road_id.identification.training import HELDOUT_SEED_BASE, TrainingSpec, train
@@ -81,8 +81,8 @@ def test_model_file_round_trip_and_refusals(tmp_path, micro_car, small_ridge):
     path = save_model(small_ridge, tmp_path / "ridge.npz")
     loaded = load_model(path, micro_car)
     drive = simulate_case(micro_car, _case("ridge", 3, length=300.0))
-    a = identify(small_ridge, from_drive(drive, use_roll=False))
-    b = identify(loaded, from_drive(drive, use_roll=False))
+    a = LearnedIdentifier(small_ridge).estimate(from_drive(drive, use_roll=False))
+    b = LearnedIdentifier(loaded).estimate(from_drive(drive, use_roll=False))
     np.testing.assert_array_equal(a.avg_m, b.avg_m)
     # another vehicle
     other = replace(micro_car, mass_kg=micro_car.mass_kg * 1.2, name="heavier")
@@ -109,7 +109,7 @@ def test_nan_and_inf_samples_are_masked_and_reported(micro_car, small_ridge):
     m.body_acc[10_000:10_050, 0] = np.nan
     m.body_acc[12_000, 2] = np.inf
     m.valid &= np.all(np.isfinite(m.body_acc[:, [0, 2]]), axis=1)
-    est = identify(small_ridge, m)
+    est = LearnedIdentifier(small_ridge).estimate(m)
     assert len(est) > 0 and np.all(np.isfinite(est.avg_m)) and np.all(np.isfinite(est.sigma_avg_m))
     assert len(est.gaps) >= 1
     t_gap = drive.time_s[10_000]
@@ -119,8 +119,8 @@ def test_nan_and_inf_samples_are_masked_and_reported(micro_car, small_ridge):
 def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_ridge):
     drive = simulate_case(micro_car, _case("ridge", 5, length=700.0))
     m = from_drive(drive, use_roll=False)
-    offline = identify(small_ridge, m)
-    online = OnlineIdentifier(micro_car, small_ridge, m.rate_hz)
+    offline = LearnedIdentifier(small_ridge).estimate(m)
+    online = OnlineIdentifier(LearnedIdentifier(small_ridge), m.rate_hz)
     parts = []
     for start in range(0, len(m), 37):
         parts += online.push(m.time_s[start:start + 37], m.speed_mps[start:start + 37],

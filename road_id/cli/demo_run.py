@@ -22,7 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
+from road_id.cli.common import training_bar
+from road_id.cli.inputs import identify_file
 from road_id.errors import UserError
+from road_id.evaluation.metrics import score
+from road_id.identification.defaults import default_model, default_model_path
+from road_id.identification.training import TrainingSpec
+from road_id.io.bag_drive import PROFILE_TOPIC, TRUTH_TOPIC, read_profile_topic, truth_on_grid
+from road_id.io.bags import bag_info
+from road_id.model.vehicle import load_vehicle
+from road_id.report import write_report
+from road_id.roughness import RoughnessWarning, segment_roughness
 
 NODE_START_TIMEOUT_S = 60.0
 
@@ -66,21 +76,13 @@ def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
 
 def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     """Run the demo; returns the figures it printed."""
-    from road_id.identification.defaults import default_model, default_model_path
-    from road_id.model.vehicle import load_vehicle
-
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     vehicle = load_vehicle()
     started = time.monotonic()
     if not default_model_path(vehicle, cfg.method, False).is_file():
         say(f"training the default {cfg.method} model (first use; cached afterwards) ...")
-        from road_id.cli import _train_with_progress
-        from road_id.identification.model_file import save_model
-        from road_id.identification.training import TrainingSpec
-
-        model = _train_with_progress(vehicle, TrainingSpec(method=cfg.method))
-        path = default_model_path(vehicle, cfg.method, False)
-        save_model(model, path.with_name(path.name + ".tmp.npz")).replace(path)
+        with training_bar(TrainingSpec(method=cfg.method)) as progress:
+            default_model(vehicle, cfg.method, False, progress=progress)
     default_model(vehicle, cfg.method, False)
     name = cfg.name or "demo_" + datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     bag = cfg.bags_dir / name
@@ -119,13 +121,6 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
 
 def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     """Score the live profile against the recorded truth, compare with offline identification, report."""
-    from road_id.io.bag_drive import PROFILE_TOPIC, TRUTH_TOPIC, read_profile_topic, truth_on_grid
-    from road_id.io.bags import bag_info
-    from road_id.evaluation.metrics import score
-    from road_id.identification.pipeline import identify_input
-    from road_id.report import write_report
-    from road_id.roughness import RoughnessWarning, segment_roughness
-
     info = bag_info(bag)
     counts = {t.name: t.message_count for t in info.topics}
     say(f"bag {bag}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
@@ -138,7 +133,7 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     live_avg = 0.5 * (live.left_m + live.right_m)
     inner = (live.distance_m > live.distance_m[0] + 30) & (live.distance_m < live.distance_m[-1] - 30)
     s_live = score(live_avg[inner], truth_avg[inner])
-    offline = identify_input(bag, vehicle, method=cfg.method, use_roll=False)
+    offline = identify_file(bag, vehicle, method=cfg.method, use_roll=False)
     off_d = offline.estimate.distance_m + offline.distance_offset_m
     off_avg = np.interp(live.distance_m, off_d, offline.estimate.avg_m)
     both = inner & (live.distance_m >= off_d[0]) & (live.distance_m <= off_d[-1])

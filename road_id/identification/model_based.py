@@ -1,0 +1,95 @@
+"""The model-based identifier: the Kalman filter and fixed-lag smoother on the 7-DOF car.
+
+It needs no training: it knows the car (its YAML) and the speed, estimates the raw elevation
+under each tyre and band-limits it on the same distance grid as the learned identifiers. See
+docs/identifiers/kalman.md.
+"""
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+
+from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
+from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw
+from road_id.identification.targets import DEFAULT_BAND_M
+from road_id.model.vehicle import Vehicle
+from road_id.signals import Measurements
+
+BAND_MARGIN_M = 90.0   # online: a point is final once this much road lies beyond it (band-pass edge)
+BUFFER_M = 400.0       # online: raw estimate kept for the zero-phase band-pass
+
+
+class KalmanIdentifier:
+    """Offline and streaming model-based identification of one car (the :class:`Identifier` protocol)."""
+
+    name = "kalman"
+
+    def __init__(self, vehicle: Vehicle, use_roll: bool = False,
+                 band_m: tuple[float, float] = DEFAULT_BAND_M) -> None:
+        self.vehicle = vehicle
+        self.use_roll = bool(use_roll)
+        self.band_m = band_m
+        self.config = KalmanConfig(use_roll=self.use_roll)
+
+    @property
+    def tracks_separable(self) -> bool:
+        return self.use_roll
+
+    def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
+        """Smooth the whole record; points the smoother flags ``missing`` are left out."""
+        body = m.body_acc.copy()
+        body[~m.valid] = np.nan
+        raw = KalmanRoadEstimator(self.vehicle, self.config).estimate(m.time_s, m.speed_mps, body)
+        return band_limit_raw(raw, self.band_m, dx_m, self.use_roll, self.name)
+
+    def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":
+        return KalmanStream(self, dx_m)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}
+
+
+class KalmanStream:
+    """The smoother's fixed-lag output band-limited on a sliding distance buffer, as offline."""
+
+    def __init__(self, identifier: KalmanIdentifier, dx_m: float) -> None:
+        self.identifier = identifier
+        self.dx_m = dx_m
+        self._kalman = KalmanRoadEstimator(identifier.vehicle, identifier.config)
+        self.reset()
+
+    @property
+    def out_of_distribution(self) -> float:
+        return 0.0
+
+    def reset(self) -> None:
+        self._kalman.reset()
+        self._raw: RoadEstimate | None = None
+        self._emitted_to_m = -np.inf
+
+    def latency_s(self, speed_mps: float) -> float:
+        u = speed_mps if speed_mps > 0 else 80 / 3.6
+        return self._kalman.latency_s(u) + BAND_MARGIN_M / u
+
+    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
+             valid: np.ndarray, distance_m: np.ndarray) -> list[ProfileEstimate]:
+        a = np.where(valid[:, None], body_acc, np.nan)
+        self._raw = RoadEstimate.concatenate([self._raw, self._kalman.push(time_s, speed_mps, a)])
+        buf = self._raw
+        if buf is None or buf.distance_m[-1] - buf.distance_m[0] < 2 * BAND_MARGIN_M:
+            return []
+        ident = self.identifier
+        est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
+        final = ((est.distance_m > self._emitted_to_m + 1e-9)
+                 & (est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M))
+        cut = int(np.searchsorted(buf.distance_m, buf.distance_m[-1] - BUFFER_M))
+        self._raw = RoadEstimate(**{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)})
+        if not final.any():
+            return []
+        out = est.subset(final)
+        self._emitted_to_m = float(out.distance_m[-1])
+        return [out]
+
+    def flush(self) -> list[ProfileEstimate]:
+        return []
