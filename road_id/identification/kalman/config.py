@@ -1,0 +1,120 @@
+"""Settings and output type of the model-based road estimator, and its fixed constants."""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from road_id.errors import ConfigError
+
+CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")  # columns of body_acc
+AA_ORDER = 4                 # order of the anti-alias Butterworth low-pass (even)
+AA_CUTOFF_FRACTION = 0.3     # its cut-off as a fraction of the estimator's rate (60 Hz at 200 Hz)
+INIT_SAMPLES = 16            # samples buffered before the sampling interval is fixed
+MAX_SUBSTEPS = 64            # cap on the sub-steps of one step (a speed glitch must not stall it)
+R_FRACTION = 1e-4            # direct measurement noise, as a fraction of the filtered noise
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    """Settings of :class:`KalmanRoadEstimator` (SI units).
+
+    rate_hz: the estimator's internal rate; the input is low-passed and decimated by the integer
+        factor nearest to (input rate / rate_hz), none if the input is not faster.
+    lag_s, lag_m: fixed-lag smoothing horizon. Estimates are smoothed in blocks; a block's pass
+        starts once the car has driven ``lag_m`` beyond its end, or ``lag_s`` seconds have passed
+        since (whichever comes first: ``lag_s`` bounds the latency when the car is slow or
+        stops). The horizon is in distance because the long waves that dominate the 0.5-30 m
+        band are pinned down only by the response over some of their lengths.
+    block_m, block_s: a block closes after ``block_m`` of travel or ``block_s`` seconds. A block
+        is published (cross-faded into the next pass) when the next block's pass is done, so the
+        streaming latency is at most lag + 2 blocks (:meth:`KalmanRoadEstimator.latency_s`). The
+        smoother costs about (lag + 2 block) / block backward steps per step for the estimate and
+        (lag + block) / block for its variance.
+    use_roll: measure ``z6''`` too (separates the left and right tracks).
+    noise_std: white-noise std of the [z5'', z6'', z7''] input samples at the input rate
+        (m/s^2, rad/s^2, rad/s^2); None estimates it from the high-frequency floor of the input
+        (the whole record offline; the first ``init_window_s`` seconds when streaming).
+    gd_n0_m3: road prior level Gd(n0) (m^3); the default is ISO class C's geometric mean.
+    estimate_gd: estimate the prior level from the data instead (:func:`estimate_gd_n0`: the
+        whole record offline, the first ``init_window_s`` seconds when streaming); ``gd_n0_m3``
+        is then the fallback when that is impossible (the car hardly moves).
+    grid_dx_m: spacing in distance of the road states, and of the published estimates.
+    init_window_s: seconds buffered at the start of a stream to estimate the noise (when
+        ``noise_std`` is None) and the road level (when ``estimate_gd``).
+    max_gap_s: the largest time-stamp gap filled with missing samples; a larger one is an error.
+    """
+
+    rate_hz: float = 200.0
+    lag_s: float = 10.0
+    use_roll: bool = False
+    noise_std: tuple[float, float, float] | None = None
+    gd_n0_m3: float = 256e-6
+    lag_m: float = 60.0
+    block_m: float = 60.0
+    block_s: float = 10.0
+    grid_dx_m: float = 0.1
+    estimate_gd: bool = True
+    init_window_s: float = 10.0
+    max_gap_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("rate_hz", "gd_n0_m3", "grid_dx_m", "block_m", "block_s", "init_window_s",
+                     "max_gap_s"):
+            if not _is_number(getattr(self, name)) or getattr(self, name) <= 0:
+                raise ConfigError(f"KalmanConfig.{name} must be a finite number > 0, "
+                                  f"got {getattr(self, name)!r}")
+        for name in ("lag_s", "lag_m"):
+            if not _is_number(getattr(self, name)) or getattr(self, name) < 0:
+                raise ConfigError(f"KalmanConfig.{name} must be a finite number >= 0, "
+                                  f"got {getattr(self, name)!r}")
+        for name in ("use_roll", "estimate_gd"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"KalmanConfig.{name} must be true or false, "
+                                  f"got {getattr(self, name)!r}")
+        if self.noise_std is not None:
+            std = np.asarray(self.noise_std, dtype=float)
+            if std.shape != (3,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+                raise ConfigError("KalmanConfig.noise_std must be None or three finite numbers "
+                                  f">= 0 for [z5'', z6'', z7''], got {self.noise_std!r}")
+
+
+def _is_number(value: object) -> bool:
+    """A finite int or float (not a bool)."""
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and bool(np.isfinite(value)))
+
+
+@dataclass(frozen=True)
+class RoadEstimate:
+    """Front-track elevation estimates (m), raw (not band-passed), one per road grid state.
+
+    distance_m: front-axle distance from the first input sample (m), uniform in steps of
+    ``grid_dx_m``; time_s: when the front axle passed that point (s, the input's clock).
+    sigma_*: the smoother's standard deviation (m): that of the fixed-lag smoother with the
+    configured horizon, an upper bound for the published (cross-faded) estimate. missing: True
+    where a measurement was missing (non-finite input, a filled time gap, an unknown speed, or the
+    first ~50 ms while the anti-alias filter settles) while the front axle passed.
+    """
+
+    time_s: np.ndarray
+    distance_m: np.ndarray
+    left_m: np.ndarray
+    right_m: np.ndarray
+    avg_m: np.ndarray
+    sigma_left_m: np.ndarray
+    sigma_right_m: np.ndarray
+    sigma_avg_m: np.ndarray
+    missing: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    @staticmethod
+    def concatenate(parts: list[RoadEstimate | None]) -> RoadEstimate | None:
+        """Join consecutive estimates; None when there are none."""
+        kept = [p for p in parts if p is not None and len(p)]
+        if not kept:
+            return None
+        return RoadEstimate(**{f.name: np.concatenate([getattr(p, f.name) for p in kept])
+                               for f in fields(RoadEstimate)})

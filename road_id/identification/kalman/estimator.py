@@ -1,0 +1,268 @@
+"""Streaming front end of the model-based road estimator: validation, priors, gaps, decimation.
+
+:class:`KalmanRoadEstimator` takes time-stamped samples (any chunking), fills dropped samples
+with missing ones, low-passes and decimates them (:class:`Decimator`), integrates the front
+axle's distance and drives the filter/smoother (:class:`RoadKalman`). See
+``docs/identifiers/kalman.md``.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import replace
+
+import numpy as np
+
+from road_id.errors import ConfigError, UserError
+from road_id.identification.kalman.antialias import Decimator
+from road_id.identification.kalman.config import (
+    AA_CUTOFF_FRACTION,
+    CHANNELS,
+    INIT_SAMPLES,
+    KalmanConfig,
+    RoadEstimate,
+)
+from road_id.identification.kalman.priors import estimate_gd_n0, estimate_noise_std
+from road_id.identification.kalman.smoother import RoadKalman
+from road_id.model.vehicle import Vehicle
+
+
+class KalmanRoadEstimator:
+    """Road elevation under the front axle from body accelerations and speed.
+
+    Offline: :meth:`estimate` on a whole record. Streaming: :meth:`push` chunks (any size) as they
+    come, :meth:`finish` at the end of the record, :meth:`reset` before a new one.
+    """
+
+    def __init__(self, vehicle: Vehicle, config: KalmanConfig = KalmanConfig()) -> None:
+        if not isinstance(config, KalmanConfig):
+            raise ConfigError(f"config must be a KalmanConfig, got {type(config).__name__}")
+        self.vehicle = vehicle
+        self.config = config
+        self.last_noise_std: np.ndarray | None = None  # what the last estimate() used
+        self.last_gd_n0_m3: float | None = None
+        self.reset()
+
+    # ---- streaming
+    def reset(self) -> None:
+        """Forget everything: the next push starts a new record (distance 0 at its first one)."""
+        self._filter: RoadKalman | None = None
+        self._decimator: Decimator | None = None
+        self._noise_std: np.ndarray | None = (None if self.config.noise_std is None
+                                              else np.asarray(self.config.noise_std, dtype=float))
+        # Samples buffered before initialisation.
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._dt_in: float | None = None
+        self._last_time: float | None = None
+        self._last_speed = 0.0
+        self._distance = 0.0
+        self._n_in = 0                      # input samples consumed (after gap filling)
+        # (step, time, distance, speed ok) of the decimated steps still in the decimator.
+        self._queue: deque[tuple[int, float, float, bool]] = deque()
+        self.n_missing_samples = 0          # non-finite or filled input samples so far
+        self.gd_n0_m3: float | None = None  # the road prior level in use, once known
+
+    @property
+    def noise_std(self) -> np.ndarray | None:
+        """The input-rate noise std in use (given or estimated), None before it is known."""
+        return None if self._noise_std is None else self._noise_std.copy()
+
+    def latency_s(self, speed_mps: float) -> float:
+        """Longest wait (s) from the front axle passing a point to its estimate being published by
+        :meth:`push`, at a steady ``speed_mps``: a block plus its lag, plus the held block's
+        cross-fade (the stream's first ``init_window_s`` come on top once, at its start)."""
+        c = self.config
+        u = max(float(speed_mps), 1e-9)
+        return min(c.lag_m / u, c.lag_s) + 2.0 * min(c.block_m / u, c.block_s)
+
+    @property
+    def internal_rate_hz(self) -> float | None:
+        """The actual rate (input rate / decimation factor), None before initialisation."""
+        return None if self._filter is None else 1.0 / self._filter.dt
+
+    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
+             body_acc: np.ndarray) -> RoadEstimate | None:
+        """Feed input samples; returns the newly final (lag-delayed) estimates, or None."""
+        t, u, acc = self._validate(time_s, speed_mps, body_acc)
+        if not t.size:
+            return None
+        if self._filter is None:
+            if self._pending:  # a jump between chunks (a jump within one is checked at the start)
+                t_prev = np.concatenate([p[0] for p in self._pending])
+                dt = float(np.median(np.diff(t_prev))) if t_prev.size > 1 else 0.0
+                if t[0] - t_prev[-1] > self.config.max_gap_s + dt:
+                    raise UserError(f"time_s jumps by {t[0] - t_prev[-1]:.3f} s (more than "
+                                    f"max_gap_s = {self.config.max_gap_s} s): start a new record "
+                                    "with reset()")
+            self._pending.append((t, u, acc))
+            self._last_time = float(t[-1])
+            t_all = np.concatenate([p[0] for p in self._pending])
+            need = INIT_SAMPLES
+            if (self._noise_std is None or self.config.estimate_gd) and t_all.size >= 2:
+                need = max(need, int(self.config.init_window_s / np.median(np.diff(t_all))))
+            if t_all.size < need:
+                return None
+            return self._start_pending()
+        return self._feed(t, u, acc)
+
+    def finish(self) -> RoadEstimate | None:
+        """End of the record: smooth and return everything not yet returned."""
+        first = None
+        if self._filter is None:
+            if not self._pending:
+                return None
+            if sum(p[0].size for p in self._pending) < 2:
+                raise UserError("too few samples to estimate the road (need at least 2)")
+            first = self._start_pending()
+        return RoadEstimate.concatenate([first, self._filter.finish()])
+
+    # ---- offline
+    def estimate(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
+                 body_acc: np.ndarray) -> RoadEstimate:
+        """Whole-record estimate (fixed-lag smoother; the end is smoothed with the data there is).
+
+        Uses a fresh internal state, so it does not disturb a stream in progress. With
+        ``noise_std=None`` the noise, and with ``estimate_gd`` the road level, are estimated from
+        the whole record (``self.noise_std`` and ``self.gd_n0_m3`` then report them).
+        """
+        t, u, acc = self._validate(time_s, speed_mps, body_acc, fresh=True)
+        if t.size < 2:
+            raise UserError("too few samples to estimate the road (need at least 2)")
+        config = self.config
+        given = None if config.noise_std is None else np.asarray(config.noise_std)
+        std, gd = self._priors(t, u, acc, given)
+        config = replace(config, noise_std=tuple(float(v) for v in std), gd_n0_m3=gd,
+                         estimate_gd=False)
+        self.last_noise_std, self.last_gd_n0_m3 = std, gd
+        worker = KalmanRoadEstimator(self.vehicle, config)
+        result = RoadEstimate.concatenate([worker.push(t, u, acc), worker.finish()])
+        if result is None:
+            raise UserError("the vehicle did not move: no road to estimate")
+        return result
+
+    # ---- internals
+    def _validate(self, time_s, speed_mps, body_acc, fresh: bool = False):
+        t = np.atleast_1d(np.asarray(time_s, dtype=float))
+        if t.ndim != 1:
+            raise UserError(f"time_s must be 1-D, got shape {t.shape}")
+        acc = np.asarray(body_acc, dtype=float)
+        if acc.ndim == 1 and acc.size == 3 and t.size == 1:
+            acc = acc[None, :]
+        if acc.ndim != 2 or acc.shape != (t.size, 3):
+            raise UserError(f"body_acc must have shape ({t.size}, 3) for [z5'', z6'', z7''], "
+                            f"got {acc.shape}")
+        if np.ndim(speed_mps) == 0:
+            u = np.full(t.shape, float(speed_mps))
+        else:
+            u = np.asarray(speed_mps, dtype=float)
+        if u.shape != t.shape:
+            raise UserError(f"speed_mps must have shape ({t.size},), got {u.shape}")
+        if not np.all(np.isfinite(t)):
+            raise UserError("time_s has non-finite values")
+        if t.size > 1 and np.any(np.diff(t) <= 0):
+            raise UserError("time_s must be strictly increasing")
+        last = None if fresh else self._last_time
+        if last is not None and t.size and t[0] <= last:
+            raise UserError(f"time_s goes back: {t[0]} s after {last} s")
+        ok = np.isfinite(u)
+        if np.any(u[ok] < 0):
+            raise UserError("speed_mps must be >= 0 (reversing is not modelled), "
+                            f"got {u[ok].min()}")
+        return t, u, acc
+
+    def _priors(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray,
+                noise_std: np.ndarray | None) -> tuple[np.ndarray, float]:
+        """The noise std (3,) and the road level to use: given, or estimated from these samples."""
+        dt = float(np.median(np.diff(t)))
+        used = np.array([0, 1, 2] if self.config.use_roll else [0, 2])
+        if noise_std is None:
+            noise_std = estimate_noise_std(acc, 1.0 / dt)
+            for j in used:
+                if not np.isfinite(noise_std[j]):
+                    raise UserError(f"cannot estimate the noise of {CHANNELS[j]}: too few "
+                                    "finite samples (give KalmanConfig.noise_std)")
+        noise_std = np.where(np.isfinite(noise_std), noise_std, 0.0)
+        gd = self.config.gd_n0_m3
+        if self.config.estimate_gd:
+            factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
+            cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
+            gd = estimate_gd_n0(self.vehicle, u, acc, 1.0 / dt, noise_std, used, cutoff) or gd
+        return noise_std, gd
+
+    def _start_pending(self) -> RoadEstimate | None:
+        t = np.concatenate([p[0] for p in self._pending])
+        u = np.concatenate([p[1] for p in self._pending])
+        acc = np.concatenate([p[2] for p in self._pending])
+        self._pending = []
+        dt = float(np.median(np.diff(t)))
+        self._dt_in = dt
+        factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
+        cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
+        self._decimator = Decimator(factor, dt, cutoff or 1.0, 3)
+        self._noise_std, self.gd_n0_m3 = self._priors(t, u, acc, self._noise_std)
+        config = replace(self.config, gd_n0_m3=self.gd_n0_m3)
+        self._filter = RoadKalman(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
+        self._last_time = None
+        return self._feed(t, u, acc)
+
+    def _fill_gaps(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray):
+        """Insert missing samples where the time step is a multiple of the sampling interval."""
+        dt = self._dt_in
+        prev = self._last_time
+        full_t = t if prev is None else np.concatenate([[prev], t])
+        steps = np.diff(full_t)
+        if steps.size and np.max(steps) > self.config.max_gap_s + dt:
+            raise UserError(f"time_s jumps by {np.max(steps):.3f} s (more than max_gap_s = "
+                            f"{self.config.max_gap_s} s): start a new record with reset()")
+        count = np.maximum(1, np.rint(steps / dt).astype(int))
+        if not steps.size or np.all(count == 1):
+            return t, u, acc
+        out_t, out_u, out_acc = [], [], []
+        shift = 0 if prev is None else 1
+        if prev is None:
+            out_t.append(t[:1]), out_u.append(u[:1]), out_acc.append(acc[:1])
+        for i, c in enumerate(count):
+            j = i + 1 - shift  # index into t of the sample this interval ends at
+            if c > 1:
+                fill = full_t[i] + dt * np.arange(1, c)
+                fill = fill[fill < t[j] - 0.5 * dt]
+                out_t.append(fill)
+                out_u.append(np.full(fill.size, np.nan))
+                out_acc.append(np.full((fill.size, 3), np.nan))
+            out_t.append(t[j:j + 1]), out_u.append(u[j:j + 1]), out_acc.append(acc[j:j + 1])
+        return np.concatenate(out_t), np.concatenate(out_u), np.concatenate(out_acc)
+
+    def _feed(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray) -> RoadEstimate | None:
+        t, u, acc = self._fill_gaps(t, u, acc)
+        speed_ok = np.isfinite(u)
+        u = u.copy()
+        for i in np.flatnonzero(~speed_ok):  # hold the last valid speed across a missing one
+            u[i] = u[i - 1] if i > 0 else self._last_speed
+        acc = acc.copy()
+        if not self.config.use_roll:
+            acc[:, 1] = 0.0  # unused channel: its NaNs must not count as missing data
+        self.n_missing_samples += int(np.count_nonzero(~np.isfinite(acc).all(axis=1) | ~speed_ok))
+        # Front-axle distance by the trapezoidal rule (as the simulator integrates it).
+        prev_t = self._last_time if self._last_time is not None else t[0]
+        prev_u = self._last_speed if self._last_time is not None else u[0]
+        tt = np.concatenate([[prev_t], t])
+        uu = np.concatenate([[prev_u], u])
+        # Summed in one running sequence across chunks, so any chunking gives the same bits.
+        increments = 0.5 * (uu[1:] + uu[:-1]) * np.diff(tt)
+        dist = np.cumsum(np.concatenate([[self._distance], increments]))[1:]
+        factor = self._decimator.factor
+        index = self._n_in + np.arange(t.size)
+        for i in np.flatnonzero(index % factor == 0):  # an unknown speed skips the update
+            self._queue.append((int(index[i] // factor), float(t[i]), float(dist[i]),
+                                bool(speed_ok[i])))
+        self._n_in += t.size
+        self._distance = float(dist[-1])
+        self._last_time = float(t[-1])
+        self._last_speed = float(u[-1])
+        steps, values, valid = self._decimator.push(acc)
+        parts = []
+        for step, y, ok in zip(steps, values, valid):
+            number, time_s, distance, speed_good = self._queue.popleft()
+            assert number == step
+            valid = ok if speed_good else np.zeros(3, bool)
+            parts.append(self._filter.step(time_s, distance, y, valid))
+        return RoadEstimate.concatenate(parts)
