@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from road_id.axis import check_increasing_axis
 from road_id.errors import UserError
 from road_id.model.iso8608 import CLASSES
 from road_id.roughness import TRACK_NAMES, SegmentRoughness
@@ -127,15 +128,7 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
                     raise UserError(f"{p} line {line}: column {header[c]} is not a number: {text.strip()!r}") from None
                 non_numeric.add(c)
     dist = values[:, header.index(DISTANCE_COLUMN)]
-    bad = np.flatnonzero(~np.isfinite(dist))
-    if bad.size:
-        raise UserError(f"{p} line {rows[bad[0]][0]}: {DISTANCE_COLUMN} is missing or not finite")
-    steps = np.diff(dist)
-    bad = np.flatnonzero(steps <= 0)
-    if bad.size:
-        i = bad[0] + 1
-        raise UserError(f"{p} line {rows[i][0]}: {DISTANCE_COLUMN} {dist[i]:.6g} does not increase "
-                        f"(previous row {dist[i - 1]:.6g})")
+    check_increasing_axis(dist, DISTANCE_COLUMN, lambda i: f"{p} line {rows[i][0]}")
     columns = {name: values[:, c].copy() for c, name in enumerate(header)
                if name != DISTANCE_COLUMN and c not in non_numeric}
     return ProfileTable(path=str(p), distance_m=dist.copy(), columns=columns)
