@@ -200,7 +200,7 @@ def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bo
         result, est, truth = run_case(vehicle, case, models)
         out.results.append(result)
         if plot_dir is not None and case.label == "base":
-            from road_id.evaluation.plots import plot_estimate
+            from road_id.report.plots import plot_estimate
 
             plot_estimate(plot_dir / f"estimate_{case.method}.png", est, truth,
                           title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "

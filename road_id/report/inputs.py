@@ -1,0 +1,47 @@
+"""What a report is made from, loaded by file kind (profile CSVs; bag folders)."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from road_id.errors import UserError
+from road_id.io.profile_csv import read_profile_csv
+
+
+@dataclass(frozen=True)
+class ReportInput:
+    """What a report is made from: distance (m), estimated and (optionally) true tracks (m)."""
+
+    source: str
+    distance_m: np.ndarray
+    estimate: dict[str, np.ndarray]
+    truth: dict[str, np.ndarray] | None
+
+
+def _read_csv_input(path: Path) -> ReportInput:
+    table = read_profile_csv(path)
+    return ReportInput(source=str(path), distance_m=table.distance_m,
+                       estimate=table.estimate_tracks(), truth=table.truth_tracks())
+
+
+# File suffix -> reader. Bag input (a reader for .mcap / rosbag2 folders) goes here.
+INPUT_READERS: dict[str, Callable[[Path], ReportInput]] = {".csv": _read_csv_input}
+
+
+def load_report_input(path: str | Path) -> ReportInput:
+    """Load a report input: a profile CSV, or a bag folder with ``road/profile`` (and truth)."""
+    p = Path(path)
+    if not p.exists():
+        raise UserError(f"input {p} does not exist")
+    if p.is_dir():  # a rosbag2 directory: the live profile it recorded, against its truth
+        from road_id.io.bag_drive import report_input_from_bag
+
+        return report_input_from_bag(p)
+    reader = INPUT_READERS.get(p.suffix.lower())
+    if reader is None:
+        raise UserError(f"input {p}: cannot read this kind of file yet "
+                        f"(readable: {', '.join(sorted(INPUT_READERS))})")
+    return reader(p)
