@@ -17,7 +17,7 @@ import numpy as np
 
 from road_id.errors import UserError
 from road_id.evaluation.metrics import score
-from road_id.evaluation.plots import plot_estimate
+from road_id.report.plots import plot_estimate
 from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification import dataset, registry
 from road_id.identification.defaults import default_model
