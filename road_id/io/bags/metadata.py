@@ -121,11 +121,15 @@ def write_metadata(bag_dir: Path, document: Mapping[str, Any]) -> Path:
     path = Path(bag_dir) / METADATA_FILE
     tmp = path.with_name(METADATA_FILE + ".tmp")
     text = yaml.safe_dump(dict(document), sort_keys=False, default_flow_style=False)
-    with tmp.open("w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    tmp.replace(path)
+    try:
+        with tmp.open("w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # the previous metadata.yaml stays as it was
+        raise
     return path
 
 

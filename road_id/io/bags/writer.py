@@ -1,117 +1,42 @@
 """Write rosbag2 MCAP bags from serialized (CDR) messages, split by duration or size.
 
-The records are rosbags' (``rosbags.rosbag2.Writer`` with the MCAP storage plugin,
-format version 9); this module adds what rosbag2's recorder does on top:
+Each file is a :class:`~road_id.io.bags.storage.StorageFile` (the public ``mcap`` Writer,
+records as rosbag2's MCAP plugin writes them, chunk CRCs on); this module adds what
+rosbag2's recorder does on top:
 
 * files named ``<bag>_0.mcap``, ``<bag>_1.mcap`` ... in the bag directory, a new one
   started when the current file spans ``max_duration_s`` or reaches ``max_size_bytes``;
 * one combined ``metadata.yaml`` (see :mod:`road_id.io.bags.metadata`), rewritten at every
-  split and on close, so a crash leaves a readable bag of every completed file;
+  split and on close, listing only closed files, so a crash leaves a readable bag of
+  every completed file;
 * optional zstd compression of MCAP chunks (rosbag2's storage-level compression, so
   ``compression_mode`` stays empty in metadata.yaml, as rosbag2 writes it);
-* crash safety: rosbags keeps up to 1 MiB of messages in an open chunk; every
-  ``chunk_interval_s`` of wall time the chunk is closed and the file flushed, so
-  ``road-id bag recover`` loses at most that much after a crash.
-
-rosbags names the storage file after the directory it is given. Each file is
-therefore opened as a one-file rosbags bag ``<bag>/<bag>_N/`` and its MCAP file moved
-into the bag directory at once (the open handle keeps writing to it).
+* crash safety: the open chunk is closed once it holds ``chunk_size_bytes`` and, every
+  ``chunk_interval_s`` of wall time, by :meth:`BagWriter.write` or by a caller's timer
+  through :meth:`BagWriter.flush_if_due`, so a crash loses at most that much;
+* a failing file system (full disk, I/O error) ends the bag with :class:`BagWriteError`
+  naming the complete files and the incomplete one; later calls raise it again.
 """
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
-from rosbags.interfaces import Connection, Qos
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.rosbag2.errors import WriterError
+from rosbags.interfaces import Qos
 
+from road_id.errors import UserError
 from road_id.io.bags.metadata import FileStats, TopicSpec, build_metadata, write_metadata
 from road_id.io.bags.msgtypes import message_definition, normalize_msgtype
 from road_id.io.bags.qos import parse_offered_qos
-from road_id.errors import UserError
-
-COMPRESSIONS = ("none", "zstd")
+from road_id.io.bags.storage import CHUNK_SIZE_BYTES, COMPRESSIONS, StorageFile
 
 
-class StorageFile:
-    """One MCAP file of a bag, written through rosbags' Writer (format version 9).
-
-    Used by :class:`BagWriter` and by recovery. ``compression`` is ``'none'`` or ``'zstd'``
-    (chunk compression).
-    """
-
-    def __init__(self, bag_dir: Path, stem: str, compression: str = "none") -> None:
-        self.path = bag_dir / f"{stem}.mcap"
-        if self.path.exists():
-            raise UserError(f"{self.path} exists already; not overwriting")
-        self.stats = FileStats(self.path.name)
-        self._connections: dict[str, Connection] = {}
-        self._writer = Writer(bag_dir / stem, version=9, storage_plugin=StoragePlugin.MCAP)
-        if compression == "zstd":
-            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._writer.open()
-        storage = self._writer.storage
-        assert storage is not None
-        os.replace(storage.path, self.path)
-        # rosbags writes a one-file metadata.yaml on close; keep it out of the bag.
-        self._writer.metapath = bag_dir / f".{stem}.metadata.yaml"
-        (bag_dir / stem).rmdir()
-
-    def add(self, spec: TopicSpec) -> None:
-        """Declare a topic (schema and channel records)."""
-        if spec.name in self._connections:
-            return
-        self._connections[spec.name] = self._writer.add_connection(
-            spec.name, spec.msgtype, msgdef=spec.msgdef, rihs01=spec.type_description_hash,
-            serialization_format=spec.serialization_format,
-            offered_qos_profiles=list(spec.offered_qos_profiles))
-
-    def write(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
-        """Append one serialized message with its log time (ns since epoch)."""
-        self._writer.write(self._connections[topic], stamp_ns, data)
-        self.stats.add(topic, stamp_ns)
-
-    def size_bytes(self) -> int:
-        """Bytes written so far, the open chunk included (uncompressed)."""
-        storage: Any = self._writer.storage
-        try:
-            return int(storage.bio.tell() + storage.chunk.bio.tell())
-        except AttributeError:  # another rosbags layout: count the file only
-            return self.path.stat().st_size
-
-    def flush(self) -> None:
-        """Close the open chunk (if it holds messages) and push the file to the OS.
-
-        Relies on rosbags' ``McapWriter.close_chunk``; without it the file is only flushed.
-        """
-        storage: Any = self._writer.storage
-        if storage is None:
-            return
-        chunk = getattr(storage, "chunk", None)
-        if chunk is not None and getattr(chunk, "msgs", None) and hasattr(storage, "close_chunk"):
-            storage.close_chunk()
-        bio = getattr(storage, "bio", None)
-        if bio is not None:
-            bio.flush()
-
-    def close(self) -> FileStats:
-        """Write the summary and footer; return the file's figures."""
-        try:
-            self._writer.close()
-        finally:
-            self._writer.metapath.unlink(missing_ok=True)
-        return self.stats
-
-    def abort(self) -> None:
-        """Close the handle without a summary (the file then needs recovery)."""
-        self._writer.abort()
+class BagWriteError(UserError):
+    """The file system refused a write (full disk, I/O error): the recording ended."""
 
 
 @dataclass(frozen=True)
@@ -133,17 +58,19 @@ class BagWriter:
         max_size_bytes: start a new file once the current one holds this many bytes; 0 = never.
         compression: ``'none'`` or ``'zstd'`` (MCAP chunk compression).
         chunk_interval_s: wall-clock interval (s) after which the open chunk is written out;
-            it bounds what a crash can lose. 0 leaves chunking to rosbags (1 MiB chunks).
+            it bounds what a crash can lose. 0 = only by size.
+        chunk_size_bytes: close the open chunk once its messages hold this many bytes.
         custom_data: string pairs for metadata.yaml's ``custom_data``.
 
     Use as a context manager, or call :meth:`open` and :meth:`close`. ``close`` always
-    leaves a valid bag with metadata.yaml, also when the ``with`` block raised. Methods
-    are serialised by a lock, so executor threads may share one writer.
+    leaves a valid bag with metadata.yaml, also when the ``with`` block raised (unless the
+    file system itself fails: :class:`BagWriteError`). Methods are serialised by a lock,
+    so executor threads may share one writer.
     """
 
     def __init__(self, bag_dir: str | Path, *, max_duration_s: float = 0.0,
                  max_size_bytes: int = 0, compression: str = "none",
-                 chunk_interval_s: float = 1.0,
+                 chunk_interval_s: float = 1.0, chunk_size_bytes: int = CHUNK_SIZE_BYTES,
                  custom_data: Mapping[str, str] | None = None) -> None:
         self.path = Path(bag_dir)
         if not self.path.name:
@@ -157,6 +84,8 @@ class BagWriter:
                             f"got {compression!r}")
         if not (chunk_interval_s >= 0):
             raise UserError(f"chunk_interval_s must be >= 0, got {chunk_interval_s}")
+        if not (chunk_size_bytes >= 1):
+            raise UserError(f"chunk_size_bytes must be >= 1, got {chunk_size_bytes}")
         if custom_data and not all(isinstance(k, str) and isinstance(v, str)
                                    for k, v in custom_data.items()):
             raise UserError("custom_data keys and values must be strings")
@@ -164,11 +93,13 @@ class BagWriter:
         self.max_size_bytes = int(max_size_bytes)
         self.compression = compression
         self.chunk_interval_s = float(chunk_interval_s)
+        self.chunk_size_bytes = int(chunk_size_bytes)
         self.custom_data = dict(custom_data or {})
         self._topics: dict[str, TopicSpec] = {}
         self._done: list[FileStats] = []
         self._current: StorageFile | None = None
         self._closed = False
+        self._failure: BagWriteError | None = None
         self._last_flush = time.monotonic()
         self._lock = threading.RLock()
 
@@ -185,20 +116,29 @@ class BagWriter:
                 self.path.mkdir(parents=True)
             except OSError as exc:
                 raise UserError(f"cannot create bag directory {self.path}: {exc}") from None
-            self._current = self._new_file(0)
-            self._write_metadata()
+            try:
+                self._current = self._new_file(0)
+                self._write_metadata()
+            except OSError as exc:
+                raise self._fail(exc, "starting the bag") from None
         return self
 
     def close(self) -> WriteSummary:
-        """Finish the current file and write the final metadata.yaml. Idempotent."""
+        """Finish the current file and write the final metadata.yaml. Idempotent.
+
+        After a :class:`BagWriteError` it only returns what was completed.
+        """
         with self._lock:
             if not self._closed and self._current is not None:
                 current, self._current = self._current, None
+                self._closed = True
                 try:
-                    self._done.append(current.close())
-                finally:
-                    self._closed = True
+                    self._done.append(current.close(self.custom_data))
                     self._write_metadata()
+                except OSError as exc:
+                    current.abort()
+                    raise self._fail(exc, f"closing {current.path.name}",
+                                     incomplete=current.path.name) from None
             self._closed = True
             return self._summary()
 
@@ -240,9 +180,12 @@ class BagWriter:
             msgdef, rihs01 = message_definition(msgtype)
             spec = TopicSpec(topic, msgtype, msgdef, type_description_hash or rihs01, qos)
             assert self._current is not None
-            self._current.add(spec)
-            self._topics[topic] = spec
-            self._write_metadata()
+            try:
+                self._current.add(spec)
+                self._topics[topic] = spec
+                self._write_metadata()
+            except OSError as exc:
+                raise self._fail(exc, f"adding topic {topic}") from None
             return spec
 
     def write(self, topic: str, stamp_ns: int, data: bytes | bytearray | memoryview) -> None:
@@ -253,20 +196,35 @@ class BagWriter:
                 raise UserError(f"topic {topic} was not added to bag {self.path}")
             current = self._current
             assert current is not None
-            if current.stats.message_count and self._split_due(current, stamp_ns):
-                current = self._split()
-            current.write(topic, int(stamp_ns), bytes(data) if isinstance(data, bytearray)
-                          else data)
-            if self.chunk_interval_s and time.monotonic() - self._last_flush >= self.chunk_interval_s:
-                current.flush()
-                self._last_flush = time.monotonic()
+            try:
+                if current.stats.message_count and self._split_due(current, stamp_ns):
+                    current = self._split()
+                current.write(topic, int(stamp_ns), bytes(data) if isinstance(data, bytearray)
+                              else data)
+                self._flush_if_due(current)
+            except OSError as exc:
+                raise self._fail(exc, "writing a message") from None
 
     def flush(self) -> None:
         """Write the open chunk out now (see ``chunk_interval_s``)."""
         with self._lock:
-            if self._current is not None:
-                self._current.flush()
+            if self._current is not None and self._failure is None:
+                try:
+                    self._current.flush()
+                except OSError as exc:
+                    raise self._fail(exc, "flushing the open chunk") from None
                 self._last_flush = time.monotonic()
+
+    def flush_if_due(self) -> bool:
+        """Write the open chunk out if ``chunk_interval_s`` has passed; for a caller's timer,
+        so an idle writer loses at most that interval. True when a chunk was written."""
+        with self._lock:
+            if self._current is None or self._failure is not None:
+                return False
+            try:
+                return self._flush_if_due(self._current)
+            except OSError as exc:
+                raise self._fail(exc, "flushing the open chunk") from None
 
     # ------------------------------------------------------------------ state
     @property
@@ -294,18 +252,31 @@ class BagWriter:
         """File names so far, the open one last."""
         return [f.path for f in self._done] + ([self._current.stats.path] if self._current else [])
 
+    @property
+    def failure(self) -> BagWriteError | None:
+        """The error that ended the recording, if one did."""
+        return self._failure
+
     # ------------------------------------------------------------------ internals
     def _require_open(self) -> None:
+        if self._failure is not None:
+            raise self._failure
         if self._closed:
             raise UserError(f"bag {self.path} is closed")
         if self._current is None:
             raise UserError(f"bag {self.path} is not open (call open() or use 'with')")
 
+    def _flush_if_due(self, current: StorageFile) -> bool:
+        if not (self.chunk_interval_s and current.pending_bytes
+                and time.monotonic() - self._last_flush >= self.chunk_interval_s):
+            return False
+        current.flush()
+        self._last_flush = time.monotonic()
+        return True
+
     def _new_file(self, index: int) -> StorageFile:
-        try:
-            file = StorageFile(self.path, f"{self.path.name}_{index}", self.compression)
-        except WriterError as exc:
-            raise UserError(f"cannot start file {index} of bag {self.path}: {exc}") from None
+        file = StorageFile(self.path, f"{self.path.name}_{index}", self.compression,
+                           self.chunk_size_bytes)
         for spec in self._topics.values():
             file.add(spec)
         return file
@@ -317,16 +288,34 @@ class BagWriter:
 
     def _split(self) -> StorageFile:
         assert self._current is not None
-        self._done.append(self._current.close())
+        self._done.append(self._current.close(self.custom_data))
         self._current = None
+        self._write_metadata()  # lists the file just closed before the next one exists
         self._current = self._new_file(len(self._done))
-        self._write_metadata()
         return self._current
 
     def _write_metadata(self) -> None:
         # Only closed files are listed: every listed file is then readable at any moment.
         write_metadata(self.path, build_metadata(self._done, list(self._topics.values()),
                                                  self.custom_data))
+
+    def _fail(self, exc: OSError, during: str, incomplete: str | None = None) -> BagWriteError:
+        """Stop the bag after a file-system error; the message says what is left on disk."""
+        if self._failure is not None:
+            return self._failure
+        if self._current is not None:
+            incomplete = self._current.path.name
+            self._current.abort()
+            self._current = None
+        self._closed = True
+        done = ", ".join(f.path for f in self._done) or "none"
+        text = (f"cannot write bag {self.path} ({during}): {exc.strerror or exc}; recording "
+                f"stopped. Complete files (listed in metadata.yaml): {done}.")
+        if incomplete:
+            text += (f" {incomplete} is incomplete: once there is space, run "
+                     f"'road-id bag recover {self.path}' to restore its complete chunks.")
+        self._failure = BagWriteError(text)
+        return self._failure
 
     def _summary(self) -> WriteSummary:
         counts = self.topic_counts
