@@ -1,40 +1,37 @@
-"""Restore a rosbag2 MCAP bag left unfinished by a crash.
+"""Restore a rosbag2 MCAP bag left unfinished by a crash, or holding damaged chunks.
 
 A recording killed before ``close()`` leaves its last MCAP file without summary and
 footer, and ``metadata.yaml`` missing or stale (listing only the files closed before
-the crash). :func:`recover_bag`:
+the crash); a damaged disk or copy leaves chunks that fail their CRC. :func:`recover_bag`:
 
-1. keeps every intact file (one whose footer and summary read back) as it is;
-2. reads every other file from the start with ``mcap``'s stream reader, takes each
-   complete record (schemas, channels, and the messages of each complete chunk) and
-   stops at the first incomplete one (the truncated tail);
-3. rewrites those messages, unchanged and in file order, into a valid MCAP file of the
-   same name through rosbags' Writer, chunks zstd-compressed when the original's were
-   compressed (zstd or lz4), else uncompressed (the damaged original is kept as
+1. keeps every intact file (footer and summary read back, every chunk passes its check)
+   as it is;
+2. reads every other file with :class:`road_id.io.bags.chunks.McapFile` (through its chunk
+   index when the summary is good, else record by record, resynchronising after a damaged
+   record on the next good chunk) and takes every good chunk's schemas, channels and
+   messages, before and after any damaged one, up to the incomplete tail;
+3. rewrites those messages, unchanged and in order, into a valid MCAP file of the same
+   name (:class:`road_id.io.bags.storage.StorageFile`), chunks zstd-compressed when the
+   original's were compressed, else uncompressed (the damaged original is kept as
    ``<file>.mcap.orig`` unless ``keep_backup=False``);
-4. writes a fresh metadata.yaml for all files and checks it reads back with rosbags.
+4. writes a fresh metadata.yaml for all files and checks that the bag reads back.
 
 What cannot be recovered is reported, never dropped silently: the bytes of the
 truncated tail and which record they began (an incomplete chunk loses its messages;
-an incomplete message index or summary loses none), chunks that do not decode, and
-messages whose channel record was lost.
+an incomplete message index or summary loses none), each damaged chunk (offset, time
+range, reason), and messages whose channel record was lost.
 """
 from __future__ import annotations
 
-import struct
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Footer, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
-from rosbags.rosbag2 import Reader
-from rosbags.rosbag2.errors import ReaderError
+from mcap.records import Channel, Message, Schema
 
+from road_id.errors import UserError
+from road_id.io.bags.chunks import ChunkDamage, McapFile, record_name
 from road_id.io.bags.metadata import (
     METADATA_FILE,
     FileStats,
@@ -47,8 +44,7 @@ from road_id.io.bags.metadata import (
 )
 from road_id.io.bags.msgtypes import message_definition, register_definition
 from road_id.io.bags.qos import parse_offered_qos
-from road_id.io.bags.writer import StorageFile
-from road_id.errors import UserError
+from road_id.io.bags.storage import StorageFile
 
 BACKUP_SUFFIX = ".orig"
 _LOSES_MESSAGES = {Opcode.CHUNK, Opcode.MESSAGE}
@@ -64,13 +60,18 @@ class FileReport:
     lost_bytes: int = 0            #: bytes after the last complete record
     lost_record: str = ""          #: kind of the record the lost tail began, '' if none
     lost_messages_unknown: bool = False  #: the tail began a chunk/message: its count is unknown
-    bad_chunks: int = 0            #: complete chunks that failed to decode
+    damage: list[ChunkDamage] = field(default_factory=list)  #: damaged chunks skipped
     orphan_messages: int = 0       #: messages whose channel record was never found
     backup: Path | None = None
 
     @property
     def message_count(self) -> int:
         return sum(self.topic_counts.values())
+
+    @property
+    def bad_chunks(self) -> int:
+        """Damaged chunks skipped (their messages are lost)."""
+        return sum(d.kind == "chunk" for d in self.damage)
 
 
 @dataclass
@@ -111,12 +112,13 @@ class RecoveryReport:
                 line += (" (its messages are lost)" if f.lost_messages_unknown
                          else " (no messages in it)")
             if f.bad_chunks:
-                line += f"; {f.bad_chunks} undecodable chunk(s) skipped"
+                line += f"; {f.bad_chunks} damaged chunk(s) skipped (their messages are lost)"
             if f.orphan_messages:
                 line += f"; {f.orphan_messages} messages without channel dropped"
             if f.backup:
                 line += f"; original kept as {f.backup.name}"
             lines.append(line)
+            lines.extend(f"    {d.describe()}" for d in f.damage)
         lines.append("  messages per topic (recovered / in old metadata.yaml):")
         for topic in sorted(set(self.recovered) | set(self.previous)):
             prev = self.previous.get(topic)
@@ -221,40 +223,59 @@ def _spec(channel: Channel, schema: Schema | None, old_topics: dict[str, dict[st
 
 
 def _read_intact(file: Path) -> tuple[FileStats, list[TopicSpec]] | None:
-    """Figures of a file with a readable summary, or None when it needs recovery."""
-    try:
-        with file.open("rb") as fh:
-            reader = make_reader(fh)
-            reader.get_header()
-            summary = reader.get_summary()
-            if summary is None:
-                return None
-            stats = FileStats(file.name)
-            by_id = summary.channels
-            if summary.statistics is not None:
-                st = summary.statistics
-                for cid, n in st.channel_message_counts.items():
-                    if cid in by_id and n:
-                        stats.topic_counts[by_id[cid].topic] = (
-                            stats.topic_counts.get(by_id[cid].topic, 0) + n)
-                stats.message_count = st.message_count
-                if st.message_count:
-                    stats.start_ns, stats.end_ns = st.message_start_time, st.message_end_time
-            else:
-                for _, channel, message in reader.iter_messages(log_time_order=False):
-                    stats.add(channel.topic, message.log_time)
-            specs = [_spec(ch, summary.schemas.get(ch.schema_id), {}) for ch in by_id.values()]
-    except UserError:
-        raise
-    except Exception:  # noqa: BLE001 - any failure to read the summary means "damaged"
-        return None
+    """Figures of a closed file whose every chunk is good, or None when it needs a rewrite."""
+    with McapFile(file) as mfile:
+        summary = mfile.summary
+        if mfile.status != "closed" or summary is None:
+            return None
+        if any(block.damage is not None for block in mfile.blocks()):
+            return None
+        stats = FileStats(file.name)
+        by_id = summary.channels
+        st = summary.statistics
+        if st is None:
+            return None
+        for cid, n in st.channel_message_counts.items():
+            if cid in by_id and n:
+                topic = by_id[cid].topic
+                stats.topic_counts[topic] = stats.topic_counts.get(topic, 0) + n
+        stats.message_count = st.message_count
+        if st.message_count:
+            stats.start_ns, stats.end_ns = st.message_start_time, st.message_end_time
+        specs = [_spec(ch, summary.schemas.get(ch.schema_id), {}) for ch in by_id.values()]
     return stats, specs
 
 
-def _stream(fh: Any) -> Iterator[tuple[Any, int]]:
-    """Complete records of a possibly truncated file, each with the offset after it."""
-    for record in StreamReader(fh, emit_chunks=True).records:
-        yield record, fh.tell()
+class _Rewriter:
+    """Copies the good records of a damaged file into a new file of the same name."""
+
+    def __init__(self, bag_dir: Path, stem: str, old_topics: dict[str, dict[str, Any]],
+                 report: FileReport) -> None:
+        self.bag_dir, self.stem, self.old_topics, self.report = bag_dir, stem, old_topics, report
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.specs: dict[int, TopicSpec] = {}
+        self.out: StorageFile | None = None
+        self.compression = "none"
+
+    def take(self, records: list[Any]) -> None:
+        for rec in records:
+            if isinstance(rec, Schema):
+                self.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                self.channels[rec.id] = rec
+            elif isinstance(rec, Message):
+                channel = self.channels.get(rec.channel_id)
+                if channel is None:
+                    self.report.orphan_messages += 1
+                    continue
+                if rec.channel_id not in self.specs:
+                    self.specs[rec.channel_id] = _spec(
+                        channel, self.schemas.get(channel.schema_id), self.old_topics)
+                if self.out is None:
+                    self.out = StorageFile(self.bag_dir, self.stem, self.compression)
+                self.out.add(self.specs[rec.channel_id])
+                self.out.write(channel.topic, rec.log_time, rec.data)
 
 
 def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
@@ -264,65 +285,30 @@ def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
         raise UserError(f"{backup} exists (an earlier recovery?); move it away and retry")
     file.replace(backup)
     report = FileReport(file.name, "recovered", backup=backup)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    specs: dict[int, TopicSpec] = {}
-    out: StorageFile | None = None
-    size = backup.stat().st_size
-    end = 0
+    rewriter = _Rewriter(bag_dir, file.stem, old_topics, report)
     try:
-        with backup.open("rb") as fh:
-            def sink(records: list[Any]) -> None:
-                nonlocal out
-                for rec in records:
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, Message):
-                        channel = channels.get(rec.channel_id)
-                        if channel is None:
-                            report.orphan_messages += 1
-                            continue
-                        if rec.channel_id not in specs:
-                            specs[rec.channel_id] = _spec(channel, schemas.get(channel.schema_id),
-                                                          old_topics)
-                        if out is None:
-                            out = StorageFile(bag_dir, file.stem, compression)
-                        out.add(specs[rec.channel_id])
-                        out.write(channel.topic, rec.log_time, rec.data)
-
-            compression = "none"
-            try:
-                for record, offset in _stream(fh):
-                    if isinstance(record, Chunk):
-                        if record.compression and out is None:
-                            compression = "zstd"
-                        try:
-                            inner = breakup_chunk(record)
-                        except Exception:  # noqa: BLE001 - a corrupt chunk: skip, count it
-                            report.bad_chunks += 1
-                        else:
-                            sink(inner)
-                    else:
-                        sink([record])
-                    end = offset
-                    if isinstance(record, Footer):
-                        break
-            except (McapError, EOFError, struct.error, ValueError, OSError, UnicodeDecodeError):
-                pass  # the truncated tail: everything before ``end`` was taken
-            if end < size:
-                report.lost_bytes = size - end
-                fh.seek(end)
-                opcode = fh.read(1)
-                kind = _record_name(opcode[0]) if opcode else "a partial record"
-                report.lost_record = kind
-                report.lost_messages_unknown = bool(opcode) and opcode[0] in _LOSES_MESSAGES
-        stats = out.close() if out is not None else None
+        with McapFile(backup) as mfile:
+            if mfile.summary is not None:  # closed: the schemas and channels are all known
+                rewriter.take([*mfile.summary.schemas.values(), *mfile.summary.channels.values()])
+            elif mfile.status == "summary damaged":
+                report.damage.append(ChunkDamage(file.name, 0, 0, mfile.problem,
+                                                 kind="summary"))
+            for block in mfile.blocks():
+                if block.damage is not None:
+                    report.damage.append(block.damage)
+                    continue
+                if rewriter.out is None and block.compression:
+                    rewriter.compression = "zstd"
+                rewriter.take(block.records)
+            if mfile.tail_offset < mfile.size:
+                report.lost_bytes = mfile.size - mfile.tail_offset
+                report.lost_record = record_name(mfile.tail_opcode)
+                report.lost_messages_unknown = mfile.tail_opcode in _LOSES_MESSAGES
+        stats = rewriter.out.close() if rewriter.out is not None else None
     except BaseException:
-        if out is not None:
-            out.abort()
-            out.path.unlink(missing_ok=True)
+        if rewriter.out is not None:
+            rewriter.out.abort()
+            rewriter.out.path.unlink(missing_ok=True)
         backup.replace(file)
         raise
     if stats is None:
@@ -331,29 +317,24 @@ def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
     if not keep_backup:
         backup.unlink()
         report.backup = None
-    return report, stats, list(specs.values())
-
-
-def _record_name(opcode: int) -> str:
-    try:
-        return "a " + Opcode(opcode).name.lower().replace("_", " ") + " record"
-    except ValueError:
-        return f"an unknown record (opcode 0x{opcode:02x})"
+    return report, stats, list(rewriter.specs.values())
 
 
 def _verify(bag_dir: Path, stats: list[FileStats]) -> dict[str, int]:
-    """Read the restored bag back with rosbags and check its counts per topic."""
+    """Read the restored bag back (every chunk checked) and compare its counts per topic."""
+    from road_id.io.bags.reader import read_messages
+
     expected: dict[str, int] = {}
     for s in stats:
         for topic, n in s.topic_counts.items():
             expected[topic] = expected.get(topic, 0) + n
     counts: dict[str, int] = {}
-    try:
-        with Reader(bag_dir) as reader:
-            for conn, _, _ in reader.messages():
-                counts[conn.topic] = counts.get(conn.topic, 0) + 1
-    except (ReaderError, OSError) as exc:
-        raise UserError(f"the recovered bag {bag_dir} does not read back: {exc}") from None
+
+    def damaged(d: ChunkDamage) -> None:
+        raise UserError(f"the recovered bag {bag_dir} does not read back: {d.describe()}")
+
+    for topic, *_ in read_messages(bag_dir, on_damage=damaged):
+        counts[topic] = counts.get(topic, 0) + 1
     counts = {t: counts.get(t, 0) for t in set(counts) | set(expected)}
     if counts != {t: expected.get(t, 0) for t in counts}:
         raise UserError(f"the recovered bag {bag_dir} reads back {counts}, expected {expected}")

@@ -118,8 +118,11 @@ os._exit(0)
     assert proc.returncode == 0, proc.stderr
     names = sorted(p.name for p in bag_path.iterdir())
     assert names == ["drive_0.mcap", "drive_1.mcap", "metadata.yaml"]
-    stale = [m[2] for m in read_messages(bag_path)]  # the stale metadata lists file 0 only
-    assert len(stale) == 500
+    # the stale metadata lists file 0 only: reading it alone would pass for the whole drive
+    with pytest.raises(UserError, match=r"was not closed .*drive_1\.mcap not listed.*: 900 "
+                                        r"messages are recoverable \(400 in complete chunks.*"
+                                        r"run 'road-id bag recover "):
+        list(read_messages(bag_path))
 
     report = recover_bag(bag_path, keep_backup=False)
 
