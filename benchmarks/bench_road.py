@@ -2,7 +2,7 @@
 
 5 km at 0.1 m spacing, class C. Prints the time of each, the ratio against roadprofile measured in
 this run, and each road's PSD level at n0 = 0.1 cycles/m (Welch) next to the class's geometric
-mean 256e-6 m^3 (roadprofile uses the class's upper bound 512e-6 m^3; see NOTES.md).
+mean 256e-6 m^3 (roadprofile uses the class's upper bound 512e-6 m^3; see docs/road.md section 1).
 """
 from __future__ import annotations
 

@@ -1,8 +1,9 @@
 """Drives prepared for identification: decimated inputs, front-axle distance, band-limited truth.
 
 Ground truth, when known, is the road under the front tyres. The fair target is band-limited
-(0.5-30 m wavelength by default, NOTES.md section 3): truth is resampled onto a uniform distance
-grid, band-passed there (zero phase) and read back at each identifier sample's front-axle position.
+(0.5-30 m wavelength by default, docs/identifiability.md section 1): truth is resampled onto a
+uniform distance grid, band-passed there (zero phase) and read back at each identifier sample's
+front-axle position.
 """
 from __future__ import annotations
 

@@ -2,17 +2,19 @@
 
 * ``grnn-paper`` -- the paper's literal form: a GRNN from the instantaneous body-centroid vertical
   and pitch accelerations ``[z5''(t), z7''(t)]`` to the raw road elevation under the front tyres.
-  Faithful, and without skill on roads it was not trained on (NOTES.md section 3).
+  Faithful, and without skill on roads it was not trained on (docs/identifiability.md section 6).
 * ``grnn-window`` -- a plain sliding-window GRNN: the kernel works on a normalised centred window
   of accelerations (+-0.25 s). Better, but kernel bias in ~40 dimensions limits it.
-* ``ridge`` -- a windowed linear inverse filter (+-1 s) per training speed, interpolated in speed.
+* ``ridge`` -- a windowed linear inverse filter (+-1.5 s by default) per training speed,
+  interpolated in speed.
 * ``grnn`` (default) -- kernel regression over a learned low-dimensional projection: the inputs are
   the speed-interpolated ridge outputs (normalised by their trailing RMS, so the map is
   independent of road class) and the speed; the GRNN learns the correction those linear outputs
   need, with a kernel-weighted uncertainty and an out-of-distribution flag.
 
 All estimate the band-limited front-track elevation at each identifier sample (the road under the
-front axle at that sample's time; the centred window gives a fixed latency).
+front axle at that sample's time; the centred window gives a fixed latency). Design and measured
+figures of each: docs/identifiers/.
 """
 from __future__ import annotations
 
@@ -256,7 +258,7 @@ PLAIN_WINDOW = FeatureConfig(window_s=(-0.25, 0.25), tap_step=5)
 
 @dataclass
 class WindowGRNN:
-    """GRNN on a normalised window of accelerations (each channel divided by its trailing RMS)."""
+    """GRNN on a window of accelerations, every channel divided by the trailing RMS of z5''."""
 
     config: FeatureConfig
     grnn: GRNN

@@ -1,8 +1,9 @@
 """What is identified: band-limited track elevation on a uniform distance grid.
 
-Raw elevation is dominated by wavelengths over 30 m that barely move the body (NOTES.md
-section 3), so estimates and truth are compared, and published, band-limited: a zero-phase
-Butterworth band-pass in distance, 0.5-30 m wavelength by default. IRI lives inside that band.
+Raw elevation is dominated by wavelengths over 30 m that barely move the body
+(docs/identifiability.md section 1), so estimates and truth are compared, and published,
+band-limited: a zero-phase Butterworth band-pass in distance, 0.5-30 m wavelength by default.
+IRI lives inside that band.
 """
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ distance along the path (m, frame ``odom`` x). Wheel inputs for the full car com
 :func:`wheel_inputs`: the front wheels at the front axle's position, the rear wheels at the same
 tracks one wheelbase behind (the exact rear delay ``(a + b) / u`` at any speed).
 
-Two generators (NOTES.md section 2):
+Two generators (docs/road.md sections 2 and 3):
 
 * filtered white noise (paper eq. 10, completed), an exact AR(1) in distance with one-sided PSD
   ``Gq(n0) n0^2 / (n00^2 + n^2)``, ``n00 = 0.011`` 1/m; streaming in chunks (:class:`FilteredNoiseRoad`);

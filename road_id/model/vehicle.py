@@ -9,7 +9,7 @@ Signs follow REP 103: z up; roll z6 > 0 is a rotation about +x (forward) and lif
 pitch z7 > 0 is a rotation about +y (left) and lowers the nose. The body height above corner i is
 ``zb_i = z5 + s_i (L/2) z6 + p_i z7`` with ``s = [+1, -1, +1, -1]`` and ``p = [-a, -a, +b, +b]``;
 K and C follow from that geometry (Lagrange), which reproduces the paper's printed matrices with
-their bracket typos corrected (NOTES.md section 1).
+their bracket typos corrected (docs/method.md sections 2 and 3).
 """
 from __future__ import annotations
 

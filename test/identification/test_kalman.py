@@ -1,8 +1,9 @@
 """Model-based road estimator (Kalman filter + fixed-lag smoother) against simulated ground truth.
 
 Every road here is held out: its seed (20001 and up) was never used while the estimator's
-settings were chosen. Accuracy is scored as NOTES.md section 3 does: estimate and truth on the
-same 0.05 m distance grid, both band-passed 0.5-30 m, 30 m discarded at each end.
+settings were chosen. Accuracy is scored as docs/identifiability.md sections 1-2 describe:
+estimate and truth on the same 0.05 m distance grid, both band-passed 0.5-30 m, 30 m discarded
+at each end.
 """
 from __future__ import annotations
 
