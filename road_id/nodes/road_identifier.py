@@ -144,7 +144,8 @@ class RoadIdentifier(Node):
             self.vehicle, model_path=model_file,
             method=None if model_file else self.p["method"],
             use_roll=None if model_file else bool(self.p["use_roll"]))
-        return OnlineIdentifier(identifier, float(self.p["input_rate_hz"]))
+        return OnlineIdentifier(identifier, float(self.p["input_rate_hz"]),
+                                update_s=float(self.p["update_period_s"]))
 
     def _make_roughness(self):
         from road_id.roughness import StreamingRoughness
