@@ -304,14 +304,14 @@ def _cmd_iri(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", roughness.RoughnessWarning)
         table = profile_io.read_profile_csv(args.profile)
-        tracks = table.estimate_tracks()
+        tracks = table.index_tracks()  # the axle average alone when left/right were not separated
         segments = roughness.segment_roughness(table.distance_m, tracks, args.segment_m, tuple(args.band_m))
-        whole = {("hri" if name == "avg" else name): roughness.iri(table.distance_m, y)
-                 for name, y in tracks.items()}
-        if "left" in tracks and "avg" not in tracks:
-            whole["hri"] = roughness.iri(table.distance_m, 0.5 * (tracks["left"] + tracks["right"]))
+        whole = roughness.whole_profile_iri(table.distance_m, tracks)
     for w in dict.fromkeys(str(w.message) for w in caught):
         print(f"road-id iri: warning: {w}", file=sys.stderr)
+    if not table.tracks_separable:
+        print("road-id iri: note: left_m and right_m are the axle average (tracks not separated "
+              "without roll): HRI only", file=sys.stderr)
     print("whole-profile IRI (m/km): " + ", ".join(f"{k} {v:.4f}" for k, v in whole.items()))
     if args.out:
         path = profile_io.write_segments_csv(args.out, segments)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id.io.drive_csv import CsvTable, read_numeric_csv
+from road_id.io.profile_csv import SEPARABLE_COLUMN
 from road_id.errors import UserError
 from road_id.identification.identify import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw, identify
 from road_id.evaluation.metrics import Score
@@ -164,12 +165,14 @@ def identify_input(path: str | Path, vehicle: Vehicle, *, model_path: str | Path
 
 
 def write_estimate_csv(path: str | Path, result: IdentifyResult) -> None:
-    """Columns ``distance_m, time_s, left_m, right_m, avg_m, sigma_left_m, sigma_right_m, sigma_avg_m``
-    and, when truth is known, ``truth_left_m, truth_right_m, truth_avg_m`` (band-limited like the estimate)."""
+    """Columns ``distance_m, time_s, left_m, right_m, avg_m``, ``sigma_left_m, sigma_right_m,
+    sigma_avg_m``, ``tracks_separable`` (1/0, see road_id.io.profile_csv) and, when truth is
+    known, ``truth_left_m, truth_right_m, truth_avg_m`` (band-limited like the estimate)."""
     est = result.estimate
-    names = ["distance_m", "time_s", "left_m", "right_m", "avg_m", "sigma_left_m", "sigma_right_m", "sigma_avg_m"]
+    names = ["distance_m", "time_s", "left_m", "right_m", "avg_m", "sigma_left_m", "sigma_right_m",
+             "sigma_avg_m", SEPARABLE_COLUMN]
     cols = [est.distance_m, est.time_s, est.left_m, est.right_m, est.avg_m, est.sigma_left_m, est.sigma_right_m,
-            est.sigma_avg_m]
+            est.sigma_avg_m, np.full(len(est), 1.0 if est.tracks_separable else 0.0)]
     if result.truth is not None:
         names += ["truth_left_m", "truth_right_m", "truth_avg_m"]
         cols += [result.truth[:, 0], result.truth[:, 1], result.truth[:, 2]]

@@ -8,6 +8,12 @@ skipped. Columns (elevations in m, up; distance in m along the travelled path):
   average as estimated), or ``elevation_m`` (one track), or ``avg_m`` alone;
 - optional ground truth, same naming with a ``truth_`` prefix: ``truth_left_m``,
   ``truth_right_m``, ``truth_avg_m``, ``truth_elevation_m``;
+- optional ``tracks_separable`` (the same 1 or 0 on every row): whether ``left_m`` and
+  ``right_m`` were identified as two tracks (1) or are the axle average written under both
+  names (0: identification without roll cannot separate them). ``road-id identify`` writes
+  it. Without the column, ``left_m`` and ``right_m`` identical at every sample count as 0.
+  Roughness indices of a profile with 0 are the HRI of the average only
+  (:meth:`ProfileTable.index_tracks`), never left/right rows under a track's name;
 - any other columns are allowed and read if numeric (e.g. ``time_s``).
 
 An empty field or ``nan`` in an elevation column is missing data (kept as NaN).
@@ -35,6 +41,7 @@ DISTANCE_COLUMN = "distance_m"
 # Column name -> track name (as road_id.roughness.segment_roughness takes them).
 TRACK_COLUMNS = {"left_m": "left", "right_m": "right", "avg_m": "avg", "elevation_m": "single"}
 TRUTH_PREFIX = "truth_"
+SEPARABLE_COLUMN = "tracks_separable"
 
 SEGMENT_COLUMNS = ("start_m", "end_m", "track", "iri_m_per_km", "gd_n0_m3", "iso_class", "valid_fraction")
 _SEGMENT_FORMATS = {"start_m": "{:.3f}", "end_m": "{:.3f}", "iri_m_per_km": "{:.4f}",
@@ -68,6 +75,33 @@ class ProfileTable:
             raise UserError(f"{self.path}: no profile columns; need 'elevation_m' or 'left_m,right_m' "
                             f"(optionally 'avg_m'); found {', '.join(self.columns) or 'none'}")
         return found
+
+    @property
+    def tracks_separable(self) -> bool:
+        """Whether ``left_m``/``right_m`` are two separately identified tracks (module docstring).
+
+        True for a file without ``left_m``/``right_m`` (nothing to separate).
+        """
+        flag = self.columns.get(SEPARABLE_COLUMN)
+        if flag is not None:
+            values = set(np.unique(flag).tolist())
+            if values not in ({0.0}, {1.0}):
+                raise UserError(f"{self.path}: column {SEPARABLE_COLUMN} must be 1 or 0, the "
+                                f"same on every row; found {sorted(values)}")
+            return values == {1.0}
+        left, right = self.columns.get("left_m"), self.columns.get("right_m")
+        if left is None or right is None:
+            return True
+        return not np.array_equal(left, right, equal_nan=True)
+
+    def index_tracks(self) -> dict[str, np.ndarray]:
+        """Tracks for roughness indices: :meth:`estimate_tracks`, but only the axle average
+        (``avg``, from ``avg_m`` or ``(left_m + right_m) / 2``) when the tracks were not
+        separated."""
+        found = self.estimate_tracks()
+        if "left" not in found or self.tracks_separable:
+            return found
+        return {"avg": found["avg"] if "avg" in found else 0.5 * (found["left"] + found["right"])}
 
     def truth_tracks(self) -> dict[str, np.ndarray] | None:
         """Ground-truth tracks from the ``truth_`` columns, or None when the file has none."""
@@ -114,7 +148,8 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
     if len(rows) < 2:
         raise UserError(f"{p}: needs at least 2 data rows, found {len(rows)}")
 
-    known = {DISTANCE_COLUMN} | set(TRACK_COLUMNS) | {TRUTH_PREFIX + c for c in TRACK_COLUMNS}
+    known = ({DISTANCE_COLUMN, SEPARABLE_COLUMN} | set(TRACK_COLUMNS)
+             | {TRUTH_PREFIX + c for c in TRACK_COLUMNS})
     values = np.full((len(rows), len(header)), math.nan)
     non_numeric: set[int] = set()
     for r, (line, fields) in enumerate(rows):

@@ -324,7 +324,7 @@ class RoadIdentifier(Node):
         self.latency_s.append(latest_t - float(est.time_s[-1]))
         samples = ({"left": est.left_m, "right": est.right_m} if self.identifier.use_roll
                    else {"single": est.avg_m})
-        rows = self.roughness.push(samples)
+        rows = self.roughness.push(samples, est.distance_m)  # placed by the profile's distance
         if rows:
             segs = [RoughnessSegment(start_m=r.start_m, end_m=r.end_m, track=r.track, iri_m_per_km=r.iri_m_per_km,
                                      gd_n0_m3=r.gd_n0_m3, iso_class=r.iso_class) for r in rows]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import base64
 import html
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,8 @@ import numpy as np
 from road_id.errors import UserError
 from road_id.io.profile_csv import SEGMENT_COLUMNS, format_segment_row, write_segments_csv
 from road_id.report.plots import TRACK_LABELS, plot_error, plot_iri, plot_profiles, plot_psd
-from road_id.roughness import DEFAULT_BAND_WAVELENGTH_M, SegmentRoughness, iri, segment_roughness
+from road_id.roughness import (DEFAULT_BAND_WAVELENGTH_M, SegmentRoughness, segment_roughness,
+                               whole_profile_iri)
 
 
 def _table(segments: Sequence[SegmentRoughness], table_id: str) -> str:
@@ -49,21 +50,6 @@ _CSS = ("body{font-family:DejaVu Sans,Arial,sans-serif;margin:24px;color:#222}\n
         "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}\n"
         "th{background:#eee}img{max-width:100%;border:1px solid #ddd}figure{margin:12px 0}\n"
         "figcaption{font-size:12px;color:#555}")
-
-
-def _whole_iri(x: np.ndarray, tracks: Mapping[str, np.ndarray]) -> dict[str, float]:
-    out = {}
-    for name, y in tracks.items():
-        try:
-            out["hri" if name == "avg" else name] = iri(x, y)
-        except UserError:
-            pass
-    if "left" in tracks and "right" in tracks and "avg" not in tracks:
-        try:
-            out["hri"] = iri(x, 0.5 * (tracks["left"] + tracks["right"]))
-        except UserError:
-            pass
-    return out
 
 
 def write_report(out_dir: str | Path, distance_m: np.ndarray, estimate: dict[str, np.ndarray],
@@ -106,8 +92,8 @@ def write_report(out_dir: str | Path, distance_m: np.ndarray, estimate: dict[str
          "IRI per segment, coloured by ISO class"),
     ]
 
-    whole_est = _whole_iri(x, est)
-    whole_true = _whole_iri(x, tru) if tru else {}
+    whole_est = whole_profile_iri(x, est, skip_unresolved=True)
+    whole_true = whole_profile_iri(x, tru, skip_unresolved=True) if tru else {}
     summary_rows = "".join(
         f"<tr><td>{html.escape(TRACK_LABELS.get(t, t))}</td><td>{v:.4f}</td>"
         + (f"<td>{whole_true[t]:.4f}</td>" if t in whole_true else ("<td>-</td>" if tru else ""))

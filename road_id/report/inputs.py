@@ -13,7 +13,11 @@ from road_id.io.profile_csv import read_profile_csv
 
 @dataclass(frozen=True)
 class ReportInput:
-    """What a report is made from: distance (m), estimated and (optionally) true tracks (m)."""
+    """What a report is made from: distance (m), estimated and (optionally) true tracks (m).
+
+    A profile CSV whose left/right tracks were not separated gives the estimate's average
+    (``avg``) alone (see :meth:`road_id.io.profile_csv.ProfileTable.index_tracks`).
+    """
 
     source: str
     distance_m: np.ndarray
@@ -24,7 +28,7 @@ class ReportInput:
 def _read_csv_input(path: Path) -> ReportInput:
     table = read_profile_csv(path)
     return ReportInput(source=str(path), distance_m=table.distance_m,
-                       estimate=table.estimate_tracks(), truth=table.truth_tracks())
+                       estimate=table.index_tracks(), truth=table.truth_tracks())
 
 
 # File suffix -> reader. Bag input (a reader for .mcap / rosbag2 folders) goes here.

@@ -10,6 +10,17 @@ E1926). HRI is the same quarter car run on the average of the left and right tra
 
 The quarter car restarts after every stretch of missing data (its own 11 m start-up); a
 stretch shorter than the start-up is excluded with a warning.
+
+Sample spacing: E1926 is meant for profiles sampled every 0.3 m or finer (its 250 mm moving
+average is less than one sample at coarser spacing). Coarser profiles lose the short
+wavelengths the golden car responds to (wheel hop near 10 Hz is a 2.2 m wavelength at
+80 km/h). Measured on four 4 km class C roads sampled every 0.05 m and decimated
+(``test/roughness/test_faults.py`` checks 0.3, 0.5 and 2 m), IRI comes out -1 % at 0.3 m,
+-4 % at 0.4 m, -6 % at 0.5 m, -8 to -11 % from 0.6 to 1.1 m, then falls off: -18 % at
+1.2 m, -44 % at 1.5 m, -69 % at 2 m. So :func:`check_iri_spacing` accepts up to
+``MAX_SPACING_M`` (0.3 m) silently, warns (:class:`RoughnessWarning`, with the expected
+bias) up to ``MAX_WARN_SPACING_M`` (1.0 m), and refuses coarser profiles with a
+:class:`~road_id.errors.UserError`.
 """
 from __future__ import annotations
 
@@ -33,6 +44,10 @@ GOLDEN_MU = 0.15        # unsprung / sprung mass
 IRI_SPEED_M_PER_S = 80.0 / 3.6
 STARTUP_LENGTH_M = 11.0
 SMOOTHING_BASE_M = 0.25
+#: Coarsest spacing (m) E1926 IRI is computed at without a warning.
+MAX_SPACING_M = 0.3
+#: Coarsest spacing (m) computed at all (with a warning: about 10 % low there).
+MAX_WARN_SPACING_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -111,6 +126,19 @@ def run_quarter_car(st: np.ndarray, pr: np.ndarray, slopes: np.ndarray,
     return out, (vec @ w_last).real
 
 
+def check_iri_spacing(dx: float) -> None:
+    """Refuse (UserError) or warn on a sample spacing ``dx`` (m) too coarse for E1926 IRI."""
+    if dx > MAX_WARN_SPACING_M * (1.0 + 1e-6):
+        raise UserError(f"the profile is sampled every {dx:.4g} m: too coarse for ASTM E1926 "
+                        f"IRI (needs {MAX_SPACING_M:g} m or finer; at 2 m it comes out about "
+                        f"70 % low); resample it finer (road-id identify --dx-m 0.1)")
+    if dx > MAX_SPACING_M * (1.0 + 1e-6):
+        warnings.warn(f"the profile is sampled every {dx:.4g} m, coarser than the "
+                      f"{MAX_SPACING_M:g} m ASTM E1926 expects: IRI comes out low (on ISO "
+                      f"8608 roads -4 % at 0.4 m, -6 % at 0.5 m, about -10 % at 0.6-1 m)",
+                      RoughnessWarning, stacklevel=3)
+
+
 def smoothing_samples(dx: float) -> int:
     """ASTM E1926 moving-average base: nint(0.25 m / dx) samples, at least one."""
     return max(1, int(math.floor(SMOOTHING_BASE_M / dx + 0.5)))
@@ -156,6 +184,7 @@ def iri_steps(distance_m: np.ndarray, elevation_m: np.ndarray) -> IriSteps:
     The profile is resampled first if its spacing is irregular (with a warning).
     """
     prof = uniform_profile(distance_m, {"profile": elevation_m}, STARTUP_LENGTH_M)
+    check_iri_spacing(prof.dx)
     y = prof.tracks["profile"]
     warn_missing(prof.x, y, "profile")
     return iri_steps_uniform(prof.x, y, prof.dx, "profile")

@@ -2,7 +2,8 @@
 
 A profile is elevations z (m, up) of one or more tracks sampled along the travelled distance
 x (m, forward). Irregular spacing is resampled to a uniform grid (linear interpolation) with a
-:class:`RoughnessWarning`; missing elevations (NaN or inf) stay missing.
+:class:`RoughnessWarning`; missing elevations (NaN or inf) stay missing, and so does a hole in
+the distance axis (a step of more than two spacings): a gap is a gap.
 """
 from __future__ import annotations
 
@@ -16,7 +17,15 @@ import numpy as np
 from road_id.axis import check_increasing_axis
 from road_id.errors import UserError
 
+#: A step up to this many times the median spacing (one missing sample) is bridged by the
+#: resampling; a longer step is a hole, left without profile.
+MAX_BRIDGED_STEPS = 2.0
 _REGULAR_SPACING_RTOL = 1e-3
+# Samples within this fraction of a spacing of a grid point count as on the grid.
+_ON_GRID_TOL = 1e-2
+# A hole may grow the grid to this many times the samples measured (or this many samples).
+_MAX_GRID_GROWTH = 100
+_MAX_GRID_SAMPLES = 10_000_000
 
 
 class RoughnessWarning(UserWarning):
@@ -46,7 +55,13 @@ def as_1d(values: object, name: str) -> np.ndarray:
 
 def uniform_profile(distance_m: object, tracks: Mapping[str, object],
                     min_length_m: float) -> UniformProfile:
-    """Check the distance axis and put all tracks on one uniform grid (resampled, warning)."""
+    """Check the distance axis and put all tracks on one uniform grid.
+
+    The spacing is the median step. A hole (a step longer than ``MAX_BRIDGED_STEPS`` times
+    the spacing) stays a hole: the grid points inside it are missing (NaN), never
+    interpolated, with a :class:`RoughnessWarning` naming it. Irregular spacing elsewhere is
+    resampled by linear interpolation, with a warning.
+    """
     x = as_1d(distance_m, "distance_m")
     ys = {name: as_1d(y, f"elevation of track {name!r}") for name, y in tracks.items()}
     for name, y in ys.items():
@@ -63,17 +78,67 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
                         f"{min_length_m:g} m (the ASTM E1926 start-up uses the slope over "
                         f"the first 11 m)")
     dx = float(np.median(steps))
-    if np.all(np.abs(steps - dx) <= _REGULAR_SPACING_RTOL * dx):
+    hole = steps > MAX_BRIDGED_STEPS * dx * (1.0 + _REGULAR_SPACING_RTOL)
+    regular = bool(np.all(np.abs(steps[~hole] - dx) <= _REGULAR_SPACING_RTOL * dx))
+    if regular and not hole.any():
         return UniformProfile(x=x, dx=float(length / (x.size - 1)), tracks=ys, resampled=False)
     n = int(math.floor(length / dx + 1e-9)) + 1
+    if n > max(_MAX_GRID_GROWTH * x.size, _MAX_GRID_SAMPLES):
+        i = int(np.argmax(steps))
+        raise UserError(f"distance_m jumps from {x[i]:.6g} to {x[i + 1]:.6g} m: the profile "
+                        f"spans {length:.6g} m at {dx:.6g} m spacing ({n} grid samples for "
+                        f"{x.size} measured); split it at the hole")
     grid = x[0] + dx * np.arange(n)
-    warnings.warn(
-        f"irregular sample spacing (from {steps.min():.6g} to {steps.max():.6g} m): resampled by "
-        f"linear interpolation to a uniform spacing of {dx:.6g} m ({n} samples)",
-        RoughnessWarning, stacklevel=3)
-    # np.interp turns an interval next to a missing sample into a missing sample, as it should.
-    return UniformProfile(x=grid, dx=dx, tracks={k: np.interp(grid, x, y) for k, y in ys.items()},
-                          resampled=True)
+    placed = _grid_index(x, dx) if regular else None
+    index = None
+    if placed is not None:      # samples on one grid with holes between: placed, not resampled
+        index, dx = placed
+        grid = x[0] + dx * np.arange(int(index[-1]) + 1)
+        out = {k: np.full(grid.size, np.nan) for k in ys}
+        for k, y in ys.items():
+            out[k][index] = y
+    else:
+        warnings.warn(
+            f"irregular sample spacing (from {steps[~hole].min():.6g} to "
+            f"{steps[~hole].max():.6g} m): resampled by linear interpolation to a uniform "
+            f"spacing of {dx:.6g} m ({n} samples)", RoughnessWarning, stacklevel=3)
+        # np.interp turns an interval next to a missing sample into a missing sample.
+        out = {k: np.interp(grid, x, y) for k, y in ys.items()}
+        tol = _REGULAR_SPACING_RTOL * dx
+        for i in np.flatnonzero(hole):
+            inside = (grid > x[i] + tol) & (grid < x[i + 1] - tol)
+            for y in out.values():
+                y[inside] = np.nan
+    if hole.any():
+        _warn_holes(x, np.flatnonzero(hole))
+    return UniformProfile(x=grid, dx=dx, tracks=out, resampled=index is None)
+
+
+def _grid_index(x: np.ndarray, dx: float) -> tuple[np.ndarray, float] | None:
+    """(grid index of each sample, spacing) when all lie on one grid ``x[0] + k dx``, or None.
+
+    The spacing is refined from the whole length first, so that the rounding of written
+    distances does not accumulate.
+    """
+    index = np.rint((x - x[0]) / dx)
+    if index[-1] > 0:
+        dx = float((x[-1] - x[0]) / index[-1])
+        index = np.rint((x - x[0]) / dx)
+    if np.any(np.abs((x - x[0]) / dx - index) > _ON_GRID_TOL) or np.any(np.diff(index) < 1):
+        return None
+    return index.astype(np.intp), dx
+
+
+def _warn_holes(x: np.ndarray, starts: np.ndarray) -> None:
+    """One RoughnessWarning naming the holes (steps ``x[i] .. x[i+1]``) of the profile."""
+    parts = [f"{x[i]:.2f}-{x[i + 1]:.2f} m" for i in starts[:8]]
+    if starts.size > 8:
+        parts.append(f"and {starts.size - 8} more")
+    total = float(np.sum(x[starts + 1] - x[starts]))
+    warnings.warn(f"distance_m jumps over {starts.size} hole(s) ({total:.2f} m): "
+                  f"{', '.join(parts)}; no profile there (nothing is interpolated across): "
+                  f"segments across a hole count it as missing and the quarter car restarts "
+                  f"after it", RoughnessWarning, stacklevel=4)
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -10,7 +10,7 @@ import numpy as np
 
 from road_id.errors import UserError
 from road_id.model.iso8608 import classify_gd_n0
-from road_id.roughness.iri import STARTUP_LENGTH_M, iri_steps_uniform
+from road_id.roughness.iri import STARTUP_LENGTH_M, check_iri_spacing, iri, iri_steps_uniform
 from road_id.roughness.iso_class import DEFAULT_BAND_WAVELENGTH_M, check_band, gd_uniform
 from road_id.roughness.profile import RoughnessWarning, uniform_profile, warn_missing
 
@@ -66,6 +66,24 @@ def named_tracks(tracks: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
+def whole_profile_iri(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
+                      skip_unresolved: bool = False) -> dict[str, float]:
+    """IRI (m/km) of each output track over the whole profile, named as segment rows are.
+
+    ``tracks`` as for :func:`segment_roughness`: ``hri`` is the quarter car on ``avg`` (or on
+    ``(left + right) / 2``). ``skip_unresolved`` leaves out a track whose IRI cannot be
+    computed (a UserError, e.g. no stretch as long as the start-up) instead of raising.
+    """
+    out: dict[str, float] = {}
+    for name, y in named_tracks(tracks).items():
+        try:
+            out[name] = iri(distance_m, y)
+        except UserError:
+            if not skip_unresolved:
+                raise
+    return out
+
+
 def segment_edges(x0: float, x1: float, segment_m: float) -> list[tuple[float, float]]:
     """``[start, end)`` of each segment from x0 to x1 (m); a tail under half a segment is cut."""
     n_full = int(math.floor((x1 - x0) / segment_m + 1e-9))
@@ -104,6 +122,7 @@ def segment_roughness(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
     named = named_tracks(tracks)
     prof = uniform_profile(distance_m, named, STARTUP_LENGTH_M)
     x, dx = prof.x, prof.dx
+    check_iri_spacing(dx)
     edges = segment_edges(float(x[0]), float(x[-1]), seg_len)
     per_track = {}
     for name, y in prof.tracks.items():
@@ -126,23 +145,27 @@ def segment_roughness(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
 def segment_rows(start: float, end: float, last: bool, x: np.ndarray, dx: float,
                  centre: np.ndarray, ys: Mapping[str, np.ndarray],
                  steps: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                 band: tuple[float, float]) -> tuple[list[SegmentRoughness], list[str]]:
+                 band: tuple[float, float],
+                 nominal: bool = False) -> tuple[list[SegmentRoughness], list[str]]:
     """Rows of one segment ``[start, end)`` (``last``: end included) and labels of dropped tracks.
 
     ``x`` and ``ys`` are the samples, ``centre`` the step centres with each track's
     ``(rectified, valid)`` steps; the step and sample arrays may start anywhere before
-    ``start``.
+    ``start``. ``nominal``: the samples may cover only part of the segment (a stream that
+    starts, restarts or ends inside it); the valid fraction then also counts the part not
+    covered as missing.
     """
     lo = int(np.searchsorted(centre, start, side="left"))
     hi = int(np.searchsorted(centre, end, side="right" if last else "left"))
     s_lo = int(np.searchsorted(x, start - 1e-9 * dx, side="left"))
     s_hi = int(np.searchsorted(x, end + 1e-9 * dx, side="right") if last
                else np.searchsorted(x, end - 1e-9 * dx, side="left"))
+    coverage = min(1.0, (s_hi - s_lo) * dx / (end - start)) if nominal else 1.0
     rows, dropped = [], []
     for name, (rect, valid) in steps.items():
         ok = valid[lo:hi]
         n_ok = int(np.count_nonzero(ok))
-        frac = n_ok / (hi - lo) if hi > lo else 0.0
+        frac = coverage * n_ok / (hi - lo) if hi > lo else 0.0
         gd = gd_uniform(ys[name][s_lo:s_hi], dx, band) if n_ok else None
         if frac < MIN_VALID_FRACTION or gd is None:
             dropped.append(f"{name} {start:.2f}-{end:.2f} m")

@@ -34,29 +34,35 @@ def test_streaming_gives_the_batch_rows(dx: float, n: int, tracks: tuple[str, ..
         live, i, emitted_before_end = [], 0, 0
         while i < n:
             m = int(rng.integers(1, 400))
-            live += stream.push({t: v[i:i + m] for t, v in data.items()})
+            live += stream.push({t: v[i:i + m] for t, v in data.items()}, x[i:i + m])
             i += m
         emitted_before_end = len(live)
         live += stream.finish()
     assert emitted_before_end >= len(batch) - 2 * len(stream.track_names)
     assert len(live) == len(batch) > 0
     for a, b in zip(batch, live):
-        assert (a.start_m, a.end_m, a.track, a.iso_class, a.valid_fraction) == \
-            (b.start_m, b.end_m, b.track, b.iso_class, b.valid_fraction)
+        assert (a.start_m, a.track, a.iso_class) == (b.start_m, b.track, b.iso_class)
+        if a.end_m - a.start_m < 100.0 - 1e-9:
+            # The batch's shorter tail segment is, live, the whole segment partly driven.
+            assert b.end_m == a.start_m + 100.0
+            assert b.valid_fraction == pytest.approx(a.valid_fraction * (x[-1] - a.start_m + dx)
+                                                     / 100.0, abs=1e-9)
+        else:
+            assert (a.end_m, a.valid_fraction) == (b.end_m, b.valid_fraction)
         assert b.iri_m_per_km == pytest.approx(a.iri_m_per_km, rel=1e-9)
         assert b.gd_n0_m3 == pytest.approx(a.gd_n0_m3, rel=1e-9)
 
 
 def test_streaming_memory_is_bounded_and_bad_pushes_are_errors() -> None:
     stream = StreamingRoughness(0.25, ("single",))
-    for _ in range(20):
-        stream.push({"single": np.zeros(400)})
-    assert stream._y["single"].size < 2 * 400 + 20
+    for i in range(20):
+        stream.push({"single": np.zeros(400)}, 0.25 * np.arange(400 * i, 400 * (i + 1)))
+    assert stream._run is not None and stream._run._y["single"].size < 2 * 400 + 20
     with pytest.raises(UserError, match="needs the tracks"):
-        stream.push({"left": np.zeros(3)})
+        stream.push({"left": np.zeros(3)}, np.arange(3.0))
     stereo = StreamingRoughness(0.25)
     with pytest.raises(UserError, match="same number"):
-        stereo.push({"left": np.zeros(3), "right": np.zeros(4)})
+        stereo.push({"left": np.zeros(3), "right": np.zeros(4)}, np.arange(3.0))
     stream.finish()
     with pytest.raises(UserError, match="finished"):
-        stream.push({"single": np.zeros(3)})
+        stream.push({"single": np.zeros(3)}, np.arange(3.0))
