@@ -1,4 +1,4 @@
-"""Checks of a sampled axis (distance in m, or time in s): every sample finite, strictly increasing.
+"""Checks of a sampled axis (distance in m, or time in s): all finite, strictly increasing.
 
 Shared by the profile CSV reader and the roughness indices, so that both refuse the same axes
 with the same words; the caller names the offending sample (a file line, a sample index).

@@ -186,7 +186,7 @@ def iri_steps(distance_m: np.ndarray, elevation_m: np.ndarray) -> IriSteps:
     prof = uniform_profile(distance_m, {"profile": elevation_m}, STARTUP_LENGTH_M)
     check_iri_spacing(prof.dx)
     y = prof.tracks["profile"]
-    warn_missing(prof.x, y, "profile")
+    warn_missing(prof.x, y, "profile", prof.hole)
     return iri_steps_uniform(prof.x, y, prof.dx, "profile")
 
 

@@ -97,7 +97,7 @@ def fit_gd_n0(distance_m: np.ndarray, elevation_m: np.ndarray,
     band = check_band(band_wavelength_m)
     prof = uniform_profile(distance_m, {"profile": elevation_m}, 0.0)
     y = prof.tracks["profile"]
-    warn_missing(prof.x, y, "profile")
+    warn_missing(prof.x, y, "profile", prof.hole)
     gd = gd_uniform(y, prof.dx, band)
     if gd is None:
         raise UserError(f"the profile ({prof.x[-1] - prof.x[0]:.3f} m at {prof.dx:.4g} m "

@@ -34,12 +34,16 @@ class RoughnessWarning(UserWarning):
 
 @dataclass(frozen=True)
 class UniformProfile:
-    """Tracks on one uniform grid: distances x (m), spacing dx (m), elevations per track (m)."""
+    """Tracks on one uniform grid: distances x (m), spacing dx (m), elevations per track (m).
+
+    ``hole``: grid points inside a hole of the distance axis (None when there is none).
+    """
 
     x: np.ndarray
     dx: float
     tracks: dict[str, np.ndarray]
     resampled: bool
+    hole: np.ndarray | None = None
 
 
 def as_1d(values: object, name: str) -> np.ndarray:
@@ -97,6 +101,8 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
         out = {k: np.full(grid.size, np.nan) for k in ys}
         for k, y in ys.items():
             out[k][index] = y
+        inside = np.ones(grid.size, dtype=bool)
+        inside[index] = False
     else:
         warnings.warn(
             f"irregular sample spacing (from {steps[~hole].min():.6g} to "
@@ -105,13 +111,15 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
         # np.interp turns an interval next to a missing sample into a missing sample.
         out = {k: np.interp(grid, x, y) for k, y in ys.items()}
         tol = _REGULAR_SPACING_RTOL * dx
+        inside = np.zeros(grid.size, dtype=bool)
         for i in np.flatnonzero(hole):
-            inside = (grid > x[i] + tol) & (grid < x[i + 1] - tol)
-            for y in out.values():
-                y[inside] = np.nan
+            inside |= (grid > x[i] + tol) & (grid < x[i + 1] - tol)
+        for y in out.values():
+            y[inside] = np.nan
     if hole.any():
         _warn_holes(x, np.flatnonzero(hole))
-    return UniformProfile(x=grid, dx=dx, tracks=out, resampled=index is None)
+    return UniformProfile(x=grid, dx=dx, tracks=out, resampled=index is None,
+                          hole=inside if hole.any() else None)
 
 
 def _grid_index(x: np.ndarray, dx: float) -> tuple[np.ndarray, float] | None:
@@ -163,9 +171,13 @@ def describe_ranges(x: np.ndarray, ranges: list[tuple[int, int]], limit: int = 8
     return ", ".join(parts)
 
 
-def warn_missing(x: np.ndarray, y: np.ndarray, label: str) -> None:
-    """A RoughnessWarning naming the stretches where ``y`` is NaN or inf."""
-    missing = runs(~np.isfinite(y))
+def warn_missing(x: np.ndarray, y: np.ndarray, label: str,
+                 hole: np.ndarray | None = None) -> None:
+    """A RoughnessWarning naming the stretches where ``y`` is NaN or inf (holes not counted)."""
+    bad = ~np.isfinite(y)
+    if hole is not None:
+        bad &= ~hole
+    missing = runs(bad)
     if missing:
         warnings.warn(f"{label}: elevation missing (NaN/inf) at "
                       f"{describe_ranges(x, missing)}; these stretches are excluded from "

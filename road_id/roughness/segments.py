@@ -126,7 +126,7 @@ def segment_roughness(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
     edges = segment_edges(float(x[0]), float(x[-1]), seg_len)
     per_track = {}
     for name, y in prof.tracks.items():
-        warn_missing(x, y, f"track {name}")
+        warn_missing(x, y, f"track {name}", prof.hole)
         per_track[name] = iri_steps_uniform(x, y, dx, f"track {name}")
     centre = next(iter(per_track.values())).centre_m
     rows: list[SegmentRoughness] = []
