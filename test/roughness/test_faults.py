@@ -157,6 +157,8 @@ def test_without_roll_iri_writes_the_average_as_hri_only(tmp_path: Path,
     assert {r.track for r in read_segments_csv(out)} == {"hri"}
     assert "whole-profile IRI (m/km): hri " in stdout and "left" not in stdout
     assert "HRI only" in stderr
+    assert main(["report", str(path), "--out", str(tmp_path / "report")]) == 0
+    assert {r.track for r in read_segments_csv(tmp_path / "report" / "segments.csv")} == {"hri"}
 
 
 def test_separated_tracks_keep_their_rows(tmp_path: Path) -> None:
