@@ -279,7 +279,8 @@ class RoadIdentifier(Node):
     def _reset_state(self) -> None:
         self.identifier.reset()
         self.imu_converter.reset()
-        self.roughness = self._make_roughness()
+        # The roughness stream is kept: placed by distance, it closes the open segment as partial
+        # when the distance jumps back (or far ahead) after the reset, instead of losing it.
 
     # ------------------------------------------------------------------ worker
     def start_worker(self) -> None:
