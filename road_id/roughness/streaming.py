@@ -187,18 +187,20 @@ class StreamingRoughness:
     """Segment rows while a drive goes on: push samples with their distances, get segments.
 
     Gives the rows :func:`segment_roughness` gives for the whole profile (same start-up, gap
-    handling and quarter car), one segment at a time: a segment is returned by :meth:`push`
-    as soon as a sample beyond its end has arrived and its steps are final. Segments are
-    placed by absolute distance (module docstring); a segment the stream only partly drove
-    (its start, a long hole, a reset, the end) reports its true valid fraction and is left
-    out, with a :class:`RoughnessWarning`, below ``MIN_VALID_FRACTION``. Memory stays
-    bounded (about two segments per track).
+    handling and quarter car; for a profile that starts on a segment boundary the rows are
+    the same, except that the last segment is reported whole and partly driven where the
+    batch reports a shorter one), one segment at a time: a segment is returned by
+    :meth:`push` as soon as a sample beyond its end has arrived and its steps are final.
+    Segments are placed by absolute distance (module docstring); a segment the stream only
+    partly drove (its start, a long hole, a reset, the end) reports its true valid fraction
+    and is left out, with a :class:`RoughnessWarning`, below ``MIN_VALID_FRACTION``. Memory
+    stays bounded (about two segments per track).
 
     ``dx_m`` is the sample spacing (m; at most 1 m, see
     :func:`~road_id.roughness.iri.check_iri_spacing`), ``tracks`` the names pushed (``left``,
     ``right``, optionally ``avg``; ``avg`` alone (rows ``hri``); or ``single``), ``origin_m``
-    the distance (m) where segment 0 starts. ``holes`` and ``restarts`` count the forward
-    holes and the backward jumps / resets seen.
+    the distance (m) where segment 0 starts. ``holes`` counts the forward jumps seen,
+    ``restarts`` the backward ones.
     """
 
     def __init__(self, dx_m: float, tracks: tuple[str, ...] = ("left", "right"),
