@@ -22,6 +22,7 @@ from road_id.io.profile_csv import read_profile_csv, read_segments_csv, write_pr
 from road_id.model.iso8608 import class_gd_n0
 from road_id.roughness import (RoughnessWarning, StreamingRoughness, iri, iri_steps,
                                segment_roughness)
+from road_id.roughness.iri import iri_steps_uniform
 
 from .roads import iso_road
 
@@ -132,6 +133,33 @@ def test_moderately_coarse_spacing_warns_with_the_documented_bias() -> None:
         warnings.simplefilter("error")                      # 0.3 m: E1926's own, no warning
         fine = iri(x[::6], y[::6])
     assert abs(fine / reference - 1) < 0.03
+
+
+# The figures in road_id/roughness/iri.py's docstring: mean IRI bias (%) of four 4 km class C
+# roads sampled every 0.05 m and decimated to the spacing.
+DOCUMENTED_SPACING_BIAS = {0.3: -1.3, 0.4: -3.8, 0.5: -6.3, 0.6: -8.4, 1.0: -7.8, 1.1: -10.7,
+                           1.2: -18.2, 1.5: -43.8, 2.0: -68.7}
+
+
+def test_the_documented_spacing_bias_is_what_iri_gives() -> None:
+    roads = [_road(length_m=4000.0, dx=0.05, seed=50 + s) for s in range(4)]
+    reference = [iri(x, y) for x, y in roads]
+    for dx, documented in DOCUMENTED_SPACING_BIAS.items():
+        step = int(round(dx / 0.05))
+        if dx > 1.0:   # refused by iri: measure with the quarter car directly
+            bias = [100 * (_steps_iri(x[::step], y[::step]) / ref - 1)
+                    for (x, y), ref in zip(roads, reference)]
+        else:
+            bias = [100 * (_quiet(iri, x[::step], y[::step]) / ref - 1)
+                    for (x, y), ref in zip(roads, reference)]
+        assert np.mean(bias) == pytest.approx(documented, abs=0.2), dx
+
+
+def _steps_iri(x: np.ndarray, y: np.ndarray) -> float:
+    """Whole-profile IRI without the spacing check (what iri gave before it refused)."""
+    dx = float(x[1] - x[0])
+    steps = iri_steps_uniform(x, y, dx, "profile")
+    return float(steps.rectified_m_per_km[steps.valid].mean())
 
 
 # --------------------------------------------------------------------------- tracks
