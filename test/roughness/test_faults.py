@@ -17,7 +17,7 @@ import pytest
 from road_id.cli import main
 from road_id.errors import UserError
 from road_id.identification.identify import ProfileEstimate
-from road_id.identification.pipeline import IdentifyResult, write_estimate_csv
+from road_id.io.estimate_csv import write_estimate_csv
 from road_id.io.profile_csv import read_profile_csv, read_segments_csv, write_profile_csv
 from road_id.model.iso8608 import class_gd_n0
 from road_id.roughness import (RoughnessWarning, StreamingRoughness, iri, iri_steps,
@@ -176,7 +176,7 @@ def test_without_roll_iri_writes_the_average_as_hri_only(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture) -> None:
     x, avg = _road(length_m=600.0)
     path = tmp_path / "no_roll.csv"
-    write_estimate_csv(path, IdentifyResult(estimate=_estimate(x, avg, False), band_m=(0.5, 30)))
+    write_estimate_csv(path, _estimate(x, avg, False))
     table = read_profile_csv(path)
     assert table.tracks_separable is False and set(table.index_tracks()) == {"avg"}
     out = tmp_path / "segments.csv"
@@ -194,7 +194,7 @@ def test_separated_tracks_keep_their_rows(tmp_path: Path) -> None:
     _, right = _road(length_m=600.0, seed=25)
     est = _estimate(x, 0.5 * (left + right), True, left, right)
     path = tmp_path / "roll.csv"
-    write_estimate_csv(path, IdentifyResult(estimate=est, band_m=(0.5, 30)))
+    write_estimate_csv(path, est)
     assert read_profile_csv(path).tracks_separable is True
     out = tmp_path / "segments.csv"
     assert main(["iri", str(path), "--out", str(out)]) == 0
