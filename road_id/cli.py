@@ -411,25 +411,47 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- bag
 def _add_bag(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bag", help="bag utilities: info, recover")
+    p = sub.add_parser("bag", help="bag utilities: info, recover, copy")
     actions = p.add_subparsers(dest="bag_action", required=True, metavar="ACTION")
-    info = actions.add_parser("info", help="topics, types, counts and duration of a bag")
+    info = actions.add_parser("info", help="topics, types, counts and duration of a bag",
+                              description="Print a bag's summary after checking every chunk "
+                                          "(CRC); exit 1 when a chunk is damaged.")
     info.add_argument("dir", metavar="DIR", help="bag directory")
     info.set_defaults(handler=_cmd_bag_info)
     rec = actions.add_parser("recover", help="restore a bag left unfinished by a crash",
-                             description="Rewrite every damaged MCAP file of the bag from its "
-                                         "complete chunks and write a fresh metadata.yaml. "
-                                         "Damaged originals are kept as <file>.mcap.orig.")
+                             description="Rewrite every unfinished or damaged MCAP file of the "
+                                         "bag from its good chunks and write a fresh "
+                                         "metadata.yaml. Originals are kept as "
+                                         "<file>.mcap.orig.")
     rec.add_argument("dir", metavar="DIR", help="bag directory")
     rec.add_argument("--no-backup", action="store_true",
                      help="delete the damaged originals after a successful rewrite")
     rec.set_defaults(handler=_cmd_bag_recover)
+    cp = actions.add_parser("copy", help="copy a bag with this writer (chunk CRCs)",
+                            description="Copy every message of SRC into a new bag DST, one file "
+                                        "per source file, chunks closed every second of log "
+                                        "time, each with a CRC.")
+    cp.add_argument("src", metavar="SRC", help="bag directory to copy")
+    cp.add_argument("dst", metavar="DST", help="new bag directory")
+    cp.add_argument("--compression", choices=("none", "zstd"), default=None,
+                    help="chunk compression (default: the source's)")
+    cp.set_defaults(handler=_cmd_bag_copy)
 
 
 def _cmd_bag_info(args: argparse.Namespace) -> int:
     from road_id.io.bags import bag_info
 
-    print(bag_info(args.dir).format())
+    info = bag_info(args.dir, verify=True)
+    print(info.format())
+    return 1 if info.damage else 0
+
+
+def _cmd_bag_copy(args: argparse.Namespace) -> int:
+    from road_id.io.bags.copy import copy_bag
+
+    summary = copy_bag(args.src, args.dst, compression=args.compression)
+    print(f"copied {summary.message_count} messages into {summary.path} "
+          f"({len(summary.files)} file(s))")
     return 0
 
 

@@ -43,7 +43,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from road_id.io.bags import BagInfo, bag_info, read_messages, resolve_msg_class
+from road_id.io.bags import BagInfo, ChunkDamage, bag_info, read_messages, resolve_msg_class
 from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_player"
@@ -170,6 +170,7 @@ class BagPlayer(Node):
                 publisher_qos(topic.offered_qos_profiles, self.options.qos_depth))
         self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) \
             if self.options.clock else None
+        self.damage: list[ChunkDamage] = []  #: damaged chunks skipped (each reported once)
         self.get_logger().info(f"bag {self.options.bag}: {len(names)} topic(s), "
                                f"{self.info.duration_s:.3f} s, rate {self.options.rate}")
 
@@ -233,7 +234,8 @@ class BagPlayer(Node):
         bag0 = start_ns
         next_tick = 0
         last_wall = 0
-        messages = read_messages(opts.bag, list(self._topic_pubs) or None)
+        messages = read_messages(opts.bag, list(self._topic_pubs) or None,
+                                 on_damage=self._on_damage)
         try:
             for topic, _msgtype, stamp, raw in messages:
                 if stamp < start_ns:
@@ -266,6 +268,11 @@ class BagPlayer(Node):
         finally:
             messages.close()
         return True, wall0, last_wall
+
+    def _on_damage(self, damage: ChunkDamage) -> None:
+        if damage not in self.damage:
+            self.damage.append(damage)
+            self.get_logger().warning(f"bag {self.options.bag}: {damage.describe()}")
 
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None

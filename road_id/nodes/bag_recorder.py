@@ -22,13 +22,15 @@ Parameters (read-only once recording):
 ``compression``       string         ``none`` or ``zstd`` (MCAP chunk compression)
 ``qos_depth``         int            subscription history depth (>= 1)
 ``discovery_period_s``double         how often to look for topics not yet found (s)
-``chunk_interval_s``  double         write the open chunk out this often (s); bounds crash loss
+``chunk_interval_s``  double         write the open chunk out this often (s), also when idle
+                                     (a timer); bounds what a crash loses. 0 = by size only
 ``executor``          string         ``events`` (rclpy's experimental EventsExecutor, about 4x
                                      less CPU per message) or ``single`` (SingleThreadedExecutor)
 ===================== ============== ==========================================================
 
 SIGINT and SIGTERM close the bag cleanly (summary, footer, metadata.yaml) and the node
-logs the message count per topic.
+logs the message count per topic. A file-system error (a full disk) ends the recording:
+the node logs what is complete and what ``road-id bag recover`` can restore, and exits 1.
 """
 from __future__ import annotations
 
@@ -53,12 +55,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
-from road_id.io.bags import BagWriter, WriteSummary, resolve_msg_class
+from road_id.io.bags import BagWriteError, BagWriter, WriteSummary, resolve_msg_class
 from road_id.io.bags.qos import qos_from_rmw
 from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_recorder"
 DRAIN_S = 0.2  #: after a stop signal, keep taking queued messages this long (s)
+FLUSH_CHECKS = 4  #: flush-timer ticks per chunk_interval_s (loss <= 1.25 intervals)
 _PARAMETERS = ("topics", "output", "max_duration_s", "max_size_mb", "compression", "qos_depth",
                "discovery_period_s", "chunk_interval_s", "executor")
 EXECUTORS = ("events", "single")
@@ -188,9 +191,14 @@ class BagRecorder(Node):
         self._pending = {self.resolve_topic_name(t) for t in self.config.topics}
         self._recording_subs: dict[str, Any] = {}
         self._closed = False
+        self.failure: BagWriteError | None = None  #: set when the file system failed
         self._lock = threading.Lock()
         self.get_logger().info(f"recording {sorted(self._pending)} into {self.config.output}")
         self._timer = self.create_timer(self.config.discovery_period_s, self._discover)
+        # An idle recorder must also write its open chunk out, or a crash loses it.
+        self._flush_timer = self.create_timer(
+            max(self.config.chunk_interval_s / FLUSH_CHECKS, 0.01), self._flush) \
+            if self.config.chunk_interval_s else None
         self._discover()
 
     # ------------------------------------------------------------------ discovery
@@ -215,6 +223,9 @@ class BagRecorder(Node):
                               if p.topic_type == msgtype and p.topic_type_hash.version > 0}
                     self.writer.add_topic(topic, msgtype, offered_qos(publishers),
                                           hashes.pop() if len(hashes) == 1 else None)
+                except BagWriteError as exc:
+                    self._fail(exc)
+                    return
                 except UserError as exc:
                     self.get_logger().error(f"cannot record {topic}: {exc}")
                     continue
@@ -229,8 +240,27 @@ class BagRecorder(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         stamp = self.get_clock().now().nanoseconds
         with self._lock:
-            if not self._closed:
+            if self._closed or self.failure is not None:
+                return
+            try:
                 self.writer.write(topic, stamp, data)
+            except BagWriteError as exc:
+                self._fail(exc)
+
+    def _flush(self) -> None:
+        with self._lock:
+            if self._closed or self.failure is not None:
+                return
+            try:
+                self.writer.flush_if_due()
+            except BagWriteError as exc:
+                self._fail(exc)
+
+    def _fail(self, exc: BagWriteError) -> None:
+        """Stop recording after a file-system error (called with the lock held)."""
+        if self.failure is None:
+            self.failure = exc
+            self.get_logger().error(str(exc))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         fixed = [p.name for p in params if p.name in _PARAMETERS]
@@ -261,11 +291,22 @@ class BagRecorder(Node):
             for sub in self._recording_subs.values():
                 self.destroy_subscription(sub)
             self._timer.cancel()
-        summary = self.writer.close()
+            if self._flush_timer is not None:
+                self._flush_timer.cancel()
+        try:
+            summary = self.writer.close()
+        except BagWriteError as exc:
+            with self._lock:
+                self._fail(exc)
+            summary = self.writer.close()  # after the failure: what was completed
         if first:
             log = self.get_logger()
-            log.info(f"closed bag {summary.path}: {summary.message_count} messages in "
-                     f"{len(summary.files)} file(s)")
+            if self.failure is not None:
+                log.error(f"recording ended by a write failure; {summary.message_count} "
+                          f"messages in {len(summary.files)} complete file(s)")
+            else:
+                log.info(f"closed bag {summary.path}: {summary.message_count} messages in "
+                         f"{len(summary.files)} file(s)")
             for topic, n in sorted(summary.topic_counts.items()):
                 log.info(f"  {topic}: {n}")
             for topic in sorted(self._pending):
@@ -290,13 +331,14 @@ def main(args: Sequence[str] | None = None) -> int:
         executor = EventsExecutor() if node.config.executor == "events" \
             else SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and rclpy.ok() and node.failure is None:
             executor.spin_once(timeout_sec=0.1)
         # Take what arrived before the signal but is still queued in the middleware.
         deadline = time.monotonic() + DRAIN_S
-        while rclpy.ok() and time.monotonic() < deadline:
+        while rclpy.ok() and time.monotonic() < deadline and node.failure is None:
             executor.spin_once(timeout_sec=0.01)
-        return 0
+        node.close()
+        return 1 if node.failure is not None else 0
     except UserError as exc:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         return 2

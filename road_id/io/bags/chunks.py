@@ -103,9 +103,9 @@ class McapFile:
     ``tail_offset`` / ``tail_opcode`` (where an unclosed file's incomplete tail begins).
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, name: str | None = None) -> None:
         self.path = Path(path)
-        self.name = self.path.name
+        self.name = name or self.path.name  #: the name damage reports use
         try:
             self._fh = self.path.open("rb")
         except OSError as exc:

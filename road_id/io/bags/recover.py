@@ -287,7 +287,7 @@ def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
     report = FileReport(file.name, "recovered", backup=backup)
     rewriter = _Rewriter(bag_dir, file.stem, old_topics, report)
     try:
-        with McapFile(backup) as mfile:
+        with McapFile(backup, name=file.name) as mfile:
             if mfile.summary is not None:  # closed: the schemas and channels are all known
                 rewriter.take([*mfile.summary.schemas.values(), *mfile.summary.channels.values()])
             elif mfile.status == "summary damaged":

@@ -100,6 +100,7 @@ class BagWriter:
         self._current: StorageFile | None = None
         self._closed = False
         self._failure: BagWriteError | None = None
+        self._listed: set[str] = set()  # files in the metadata.yaml on disk
         self._last_flush = time.monotonic()
         self._lock = threading.RLock()
 
@@ -137,8 +138,7 @@ class BagWriter:
                     self._write_metadata()
                 except OSError as exc:
                     current.abort()
-                    raise self._fail(exc, f"closing {current.path.name}",
-                                     incomplete=current.path.name) from None
+                    raise self._fail(exc, f"closing {current.path.name}") from None
             self._closed = True
             return self._summary()
 
@@ -214,6 +214,17 @@ class BagWriter:
                 except OSError as exc:
                     raise self._fail(exc, "flushing the open chunk") from None
                 self._last_flush = time.monotonic()
+
+    def split(self) -> None:
+        """Close the current file now and continue in a new one (if it holds messages)."""
+        with self._lock:
+            self._require_open()
+            assert self._current is not None
+            if self._current.stats.message_count:
+                try:
+                    self._split()
+                except OSError as exc:
+                    raise self._fail(exc, "starting a new file") from None
 
     def flush_if_due(self) -> bool:
         """Write the open chunk out if ``chunk_interval_s`` has passed; for a caller's timer,
@@ -298,22 +309,30 @@ class BagWriter:
         # Only closed files are listed: every listed file is then readable at any moment.
         write_metadata(self.path, build_metadata(self._done, list(self._topics.values()),
                                                  self.custom_data))
+        self._listed = {f.path for f in self._done}
 
-    def _fail(self, exc: OSError, during: str, incomplete: str | None = None) -> BagWriteError:
+    def _fail(self, exc: OSError, during: str) -> BagWriteError:
         """Stop the bag after a file-system error; the message says what is left on disk."""
         if self._failure is not None:
             return self._failure
         if self._current is not None:
-            incomplete = self._current.path.name
             self._current.abort()
             self._current = None
         self._closed = True
-        done = ", ".join(f.path for f in self._done) or "none"
+        done = [f.path for f in self._done]
+        listed = ", ".join(n for n in done if n in self._listed) or "none"
         text = (f"cannot write bag {self.path} ({during}): {exc.strerror or exc}; recording "
-                f"stopped. Complete files (listed in metadata.yaml): {done}.")
+                f"stopped. Complete files listed in metadata.yaml: {listed}.")
+        unlisted = [n for n in done if n not in self._listed]
+        if unlisted:
+            text += f" Complete but not listed (metadata.yaml not updated): {', '.join(unlisted)}."
+        incomplete = sorted((p.name for p in self.path.glob("*.mcap") if p.name not in done),
+                            key=lambda n: (len(n), n))
         if incomplete:
-            text += (f" {incomplete} is incomplete: once there is space, run "
-                     f"'road-id bag recover {self.path}' to restore its complete chunks.")
+            text += (f" Incomplete: {', '.join(incomplete)}.")
+        if incomplete or unlisted:
+            text += (f" Once there is space, 'road-id bag recover {self.path}' restores "
+                     "every complete chunk.")
         self._failure = BagWriteError(text)
         return self._failure
 

@@ -43,6 +43,35 @@ def official_hash(msgtype: str) -> str:
     pytest.skip(f"no type description JSON for {msgtype}")
 
 
+def odom_bytes(i: int) -> bytes:
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    msg = Odometry()
+    msg.pose.pose.position.x = 0.5 * i
+    return serialize_message(msg)
+
+
+def write_drive(path: Path, n: int, **kwargs) -> list[tuple[str, str, int, bytes]]:
+    """n Imu at 1 kHz plus Odometry at 100 Hz; chunks closed every 100 Imu messages.
+
+    Returns every message as read back.
+    """
+    from road_id.io.bags import BagWriter, read_messages
+
+    with BagWriter(path, chunk_interval_s=0, **kwargs) as writer:
+        writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
+        writer.add_topic("/odom", "nav_msgs/msg/Odometry")
+        for i in range(n):
+            stamp = T0_NS + i * 1_000_000
+            writer.write("/imu/data_raw", stamp, imu_bytes(i))
+            if i % 10 == 0:
+                writer.write("/odom", stamp, odom_bytes(i // 10))
+            if i % 100 == 99:
+                writer.flush()
+    return list(read_messages(path))
+
+
 @pytest.fixture
 def bag_path(tmp_path: Path) -> Path:
     """A not-yet-existing bag directory."""

@@ -13,36 +13,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from road_id.io.bags import BagWriter, deserialize, read_messages, recover_bag
+from road_id.io.bags import deserialize, read_messages, recover_bag
 from road_id.errors import UserError
 
 from .conftest import T0_NS, imu_bytes, make_imu, official_hash
+from .conftest import write_drive as _write_drive
 
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def _odom_bytes(i: int) -> bytes:
-    from nav_msgs.msg import Odometry
-    from rclpy.serialization import serialize_message
-
-    msg = Odometry()
-    msg.pose.pose.position.x = 0.5 * i
-    return serialize_message(msg)
-
-
-def _write_drive(path: Path, n: int, **kwargs) -> list[tuple[str, str, int, bytes]]:
-    """n Imu at 1 kHz plus Odometry at 100 Hz; chunks closed every 100 Imu messages."""
-    with BagWriter(path, chunk_interval_s=0, **kwargs) as writer:
-        writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
-        writer.add_topic("/odom", "nav_msgs/msg/Odometry")
-        for i in range(n):
-            stamp = T0_NS + i * 1_000_000
-            writer.write("/imu/data_raw", stamp, imu_bytes(i))
-            if i % 10 == 0:
-                writer.write("/odom", stamp, _odom_bytes(i // 10))
-            if i % 100 == 99:
-                writer.flush()
-    return list(read_messages(path))
 
 
 def _chunks(file: Path) -> list:
