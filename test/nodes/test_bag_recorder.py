@@ -201,3 +201,137 @@ def test_signal_closes_the_bag_of_the_real_executable(ctx: Context, tmp_path: Pa
     assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
         make_imu(i) for i in range(n)]
     assert not [p for p in out.iterdir() if p.name not in info.files + ("metadata.yaml",)]
+
+
+def test_an_idle_recorder_writes_its_open_chunk_within_a_second(ctx: Context, spin,
+                                                                tmp_path: Path) -> None:
+    from road_id.io.bags.chunks import McapFile, iter_messages
+
+    n = 20
+    out = tmp_path / "bag"
+    source = Node("imu_source", context=ctx)
+    pub = source.create_publisher(Imu, "imu/data_raw",
+                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    rec = recorder(ctx, out, topics=["imu/data_raw"])
+    spin(source, rec)
+    assert wait_for(lambda: pub.get_subscription_count() == 1)
+    for i in range(n):
+        pub.publish(make_imu(i))
+    assert wait_for(lambda: rec.writer.topic_counts[TOPIC] == n)
+    t_last = time.monotonic()
+
+    def on_disk() -> int:  # what a crash now would leave: complete chunks only
+        with McapFile(out / "bag_0.mcap") as mfile:
+            return sum(1 for _ in iter_messages(mfile, lambda d: None))
+
+    assert on_disk() < n  # the messages sit in the open chunk at first
+    assert wait_for(lambda: on_disk() == n, timeout=3.0)
+    assert time.monotonic() - t_last < 1.5  # chunk_interval_s 1 s, checked every 0.25 s
+    rec.close()
+    assert bag_info(out).message_count == n
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "road_id.cli", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def _start_recorder(out: Path, *params: str) -> subprocess.Popen[str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    args = [sys.executable, "-m", "road_id.nodes.bag_recorder", "--ros-args",
+            "-p", "topics:=[imu/data_raw]", "-p", f"output:={out}",
+            "-p", "discovery_period_s:=0.05"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.slow
+def test_a_killed_recorder_is_reported_by_every_reader_and_recovered(ctx: Context,
+                                                                     tmp_path: Path) -> None:
+    n = 300
+    out = tmp_path / "bag"
+    source = Node("imu_source", context=ctx)
+    pub = source.create_publisher(Imu, "imu/data_raw",
+                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    proc = _start_recorder(out)
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() == 1, timeout=30), "no recorder"
+        for i in range(n):
+            pub.publish(make_imu(i))
+        assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+        time.sleep(1.6)  # idle: the flush timer writes the open chunk out
+        proc.kill()
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        source.destroy_node()
+    assert proc.returncode == -signal.SIGKILL
+    for args in (("bag", "info", str(out)), ("play", str(out)),
+                 ("identify", str(out), "--out", str(tmp_path / "x.csv"))):
+        result = _cli(*args)
+        assert result.returncode == 2, (args, result.stdout, result.stderr)
+        assert "Traceback" not in result.stderr
+        assert "was not closed" in result.stderr and f"{n} messages are recoverable" in \
+            result.stderr and f"road-id bag recover {out}" in result.stderr, result.stderr
+    result = _cli("bag", "recover", str(out))
+    assert result.returncode == 0 and f"total: {n} messages" in result.stdout, result.stdout
+    assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
+        make_imu(i) for i in range(n)]
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 2 MB tmpfs (needs root); skipped where it cannot be mounted."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+@pytest.mark.slow
+def test_a_full_disk_ends_the_recording_with_every_earlier_file_intact(
+        ctx: Context, small_disk: Path) -> None:
+    from road_id.io.bags.chunks import McapFile
+    from road_id.io.bags.layout import open_layout
+
+    out = small_disk / "bag"
+    source = Node("imu_source", context=ctx)
+    pub = source.create_publisher(Imu, "imu/data_raw",
+                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    proc = _start_recorder(out, "max_size_mb:=0.4")
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() == 1, timeout=30), "no recorder"
+        i = 0
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            pub.publish(make_imu(i))  # about 6000 messages fill the disk
+            i += 1
+            if i % 100 == 0:
+                time.sleep(0.01)
+        output, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        source.destroy_node()
+    assert proc.returncode == 1, output
+    assert "No space left on device" in output and "Traceback" not in output, output
+    assert "recording stopped" in output and "road-id bag recover" in output
+    layout = open_layout(out, check_closed=False)
+    assert len(layout.files) >= 3  # 0.4 MB files on a 2 MB disk
+    for file in layout.files:  # every listed file is complete and every chunk good
+        with McapFile(file) as mfile:
+            assert mfile.status == "closed"
+            assert mfile.summary.statistics.message_count > 500
+            assert all(block.damage is None for block in mfile.blocks())
+    assert f"Complete files listed in metadata.yaml: {', '.join(f.name for f in layout.files)}" \
+        in output

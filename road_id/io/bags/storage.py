@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
@@ -42,6 +42,11 @@ _NO_AUTO_CHUNKING = 2**62      #: mcap's own size rule is never reached: this cl
 LIBRARY = f"road_id ({LIBRARY_IDENTIFIER})"
 
 
+def _create(path: Path) -> BinaryIO:
+    """A new file open for writing; FileExistsError when it exists."""
+    return path.open("xb")
+
+
 class StorageFile:
     """A new MCAP file ``<bag_dir>/<stem>.mcap`` (refused if it exists).
 
@@ -56,7 +61,7 @@ class StorageFile:
                             f"got {compression!r}")
         self.path = Path(bag_dir) / f"{stem}.mcap"
         try:
-            self._fh = self.path.open("xb")
+            self._fh = _create(self.path)
         except FileExistsError:
             raise UserError(f"{self.path} exists already; not overwriting") from None
         self.stats = FileStats(self.path.name)

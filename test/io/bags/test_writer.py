@@ -2,6 +2,7 @@
 splitting, zstd, refusals."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -230,3 +231,56 @@ def test_a_type_missing_from_the_typestore_comes_from_its_msg_file() -> None:
     assert rihs01 == official_hash("nav_msgs/msg/Goals")
     assert msgdef.startswith("std_msgs/Header header\ngeometry_msgs/PoseStamped[] goals\n")
     assert "MSG: geometry_msgs/PoseStamped" in msgdef
+
+
+def test_a_full_disk_ends_the_bag_with_every_earlier_file_intact(
+        bag_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """ENOSPC injected below the MCAP files (a size-limited raw file under the buffer),
+    as a full disk raises it."""
+    import errno
+    import io
+
+    from road_id.io.bags import BagWriteError, recover_bag, storage
+    from road_id.io.bags.chunks import McapFile
+
+    space = [200_000]
+
+    class SmallDisk(io.FileIO):
+        def write(self, b) -> int:  # type: ignore[override]
+            if len(b) > space[0]:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            space[0] -= len(b)
+            return super().write(b)
+
+    monkeypatch.setattr(storage, "_create", lambda p: io.BufferedWriter(SmallDisk(p, "xb")))
+    writer = BagWriter(bag_path, max_size_bytes=64 * 1024, chunk_interval_s=0,
+                       chunk_size_bytes=8 * 1024).open()
+    writer.add_topic("/imu/data_raw", IMU)
+    written = 0
+    with pytest.raises(BagWriteError) as failure:
+        for i in range(100_000):
+            writer.write("/imu/data_raw", T0_NS + i * 1_000_000, imu_bytes(i))
+            written += 1
+    text = str(failure.value)
+    assert "No space left on device" in text and "recording stopped" in text
+    assert "Complete files listed in metadata.yaml: drive_0.mcap, drive_1.mcap" in text
+    assert "Incomplete: drive_2.mcap" in text and f"road-id bag recover {bag_path}" in text
+    with pytest.raises(BagWriteError):  # the bag stays ended
+        writer.write("/imu/data_raw", T0_NS, imu_bytes(0))
+    summary = writer.close()  # no second error
+    assert summary.files == ("drive_0.mcap", "drive_1.mcap")
+    info = yaml.safe_load((bag_path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["drive_0.mcap", "drive_1.mcap"]
+    for name in summary.files:
+        with McapFile(bag_path / name) as mfile:
+            assert mfile.status == "closed"
+            assert all(block.damage is None for block in mfile.blocks())
+    with pytest.raises(UserError, match="drive_2.mcap not listed"):
+        bag_info(bag_path)
+    space[0] = 10**9  # space freed
+    report = recover_bag(bag_path)
+    assert [f.status for f in report.files] == ["intact", "intact", "recovered"]
+    got = [stamp for _, _, stamp, _ in read_messages(bag_path)]
+    # every message up to the last complete chunk of the incomplete file
+    assert got == [T0_NS + i * 1_000_000 for i in range(len(got))]
+    assert summary.message_count < len(got) < written
