@@ -1,7 +1,10 @@
 """The sample bags in bags/ (recorded by the pipeline): offline identification and live replay.
 
 ``bags/sample_c80``: 400 m of class C at 80 km/h, 5 % noise, zstd chunks, recorded by
-``road-id demo --length-m 400 --seed 808 --time-scale 1 --name sample_c80 --compression zstd``.
+``road-id demo --length-m 400 --seed 808 --time-scale 1 --name sample_c80 --compression zstd``,
+then rewritten with chunk CRCs (same messages, log times and metadata.yaml) by
+``road-id bag copy bags/sample_c80 /tmp/sample_c80`` (the copy's ``sample_c80_0.mcap``
+replaced the original, which the rosbags-based writer had written without CRCs).
 """
 from __future__ import annotations
 
@@ -25,6 +28,8 @@ def test_the_sample_bag_is_small_and_complete():
     counts = {t.name: t.message_count for t in info.topics}
     assert counts["/imu/data_raw"] == 18001 and counts["/odom"] > 0 and counts["/road/truth"] > 0
     assert info.chunk_compression == "zstd"
+    checked = bag_info(SAMPLE, verify=True)  # every chunk carries a CRC, and passes it
+    assert checked.chunks == 21 and checked.unchecked_chunks == 0 and checked.damage == ()
     assert sum(p.stat().st_size for p in SAMPLE.iterdir()) < 5e6
 
 
