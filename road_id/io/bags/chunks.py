@@ -20,6 +20,7 @@ files) cannot be checked: :attr:`McapFile.unchecked_chunks` counts them.
 """
 from __future__ import annotations
 
+import bisect
 import heapq
 import io
 import mmap
@@ -282,15 +283,13 @@ def iter_messages(mfile: McapFile, on_damage: Callable[[ChunkDamage], None],
     summary = mfile.summary
     schemas: dict[int, Schema] = dict(summary.schemas) if summary is not None else {}
     channels: dict[int, Channel] = dict(summary.channels) if summary is not None else {}
-    heap: list[tuple[int, int, Message]] = []
-    seq = 0
+    pending: list[Message] = []  # sorted by log time; all >= the last emitted
     for block in mfile.blocks():
         if block.damage is not None:
             found.damage.append(block.damage)
             on_damage(block.damage)
             continue
-        while heap and heap[0][0] < block.start_ns:
-            yield _emit(heapq.heappop(heap)[2], channels, schemas)
+        new: list[Message] = []
         for rec in block.records:
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
@@ -301,10 +300,23 @@ def iter_messages(mfile: McapFile, on_damage: Callable[[ChunkDamage], None],
                 if channel is None:
                     found.orphans += 1
                 elif topics is None or channel.topic in topics:
-                    heapq.heappush(heap, (rec.log_time, seq, rec))
-                    seq += 1
-    while heap:
-        yield _emit(heapq.heappop(heap)[2], channels, schemas)
+                    new.append(rec)
+        new.sort(key=_log_time)  # stable: ties keep file order
+        # what is older than this chunk's start cannot be preceded by anything later
+        cut = bisect.bisect_left(pending, block.start_ns, key=_log_time)
+        for message in pending[:cut]:
+            yield _emit(message, channels, schemas)
+        del pending[:cut]
+        if pending and new and new[0].log_time < pending[-1].log_time:  # chunks overlap
+            pending = list(heapq.merge(pending, new, key=_log_time))
+        else:
+            pending.extend(new)
+    for message in pending:
+        yield _emit(message, channels, schemas)
+
+
+def _log_time(message: Message) -> int:
+    return message.log_time
 
 
 def _emit(message: Message, channels: dict[int, Channel], schemas: dict[int, Schema]
