@@ -73,7 +73,8 @@ def main() -> None:
         for compression in ("none", "zstd"):
             t_theirs = best_time(lambda: theirs(compression))
             t_ours = best_time(lambda: ours(compression))
-            print(f"   write {compression:4s}  rosbags Writer (baseline) {N / t_theirs:10,.0f} msg/s"
+            print(f"   write {compression:4s}  rosbags Writer (baseline) "
+                  f"{N / t_theirs:10,.0f} msg/s"
                   f"   BagWriter {N / t_ours:10,.0f} msg/s   {t_theirs / t_ours:5.2f}x")
             ours_bag, theirs_bag = ours(compression), theirs(compression)
 
@@ -86,7 +87,8 @@ def main() -> None:
 
             assert read_ours() == read_theirs() == N
             r_theirs, r_ours = best_time(read_theirs), best_time(read_ours)
-            print(f"   read  {compression:4s}  rosbags Reader (baseline) {N / r_theirs:10,.0f} msg/s"
+            print(f"   read  {compression:4s}  rosbags Reader (baseline) "
+                  f"{N / r_theirs:10,.0f} msg/s"
                   f"   read_messages (CRC checked) {N / r_ours:10,.0f} msg/s"
                   f"   {r_theirs / r_ours:5.2f}x")
     finally:

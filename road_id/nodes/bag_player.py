@@ -65,7 +65,8 @@ class PlayOptions:
     start_offset_s: float = 0.0
     delay_s: float = 0.0
     qos_depth: int = 100
-    wait_for_subscribers: int = 0   # before playing, wait (up to 30 s) for this many subscribers per topic
+    #: before playing, wait (up to 30 s) for this many subscribers per topic
+    wait_for_subscribers: int = 0
 
     def validate(self) -> PlayOptions:
         if not (self.rate > 0 and self.rate < float("inf")):
@@ -74,13 +75,15 @@ class PlayOptions:
             raise ConfigError(f"parameter 'clock_rate_hz' must be >= 0 (0 = with each "
                               f"message), got {self.clock_rate_hz}")
         if not self.start_offset_s >= 0:
-            raise ConfigError(f"parameter 'start_offset_s' must be >= 0, got {self.start_offset_s}")
+            raise ConfigError(f"parameter 'start_offset_s' must be >= 0, "
+                              f"got {self.start_offset_s}")
         if not self.delay_s >= 0:
             raise ConfigError(f"parameter 'delay_s' must be >= 0, got {self.delay_s}")
         if self.qos_depth < 1:
             raise ConfigError(f"parameter 'qos_depth' must be >= 1, got {self.qos_depth}")
         if self.wait_for_subscribers < 0:
-            raise ConfigError(f"parameter 'wait_for_subscribers' must be >= 0, got {self.wait_for_subscribers}")
+            raise ConfigError(f"parameter 'wait_for_subscribers' must be >= 0, "
+                              f"got {self.wait_for_subscribers}")
         return self
 
 
@@ -143,8 +146,10 @@ class BagPlayer(Node):
         self.declare_parameter("delay_s", float(d.delay_s), ParameterDescriptor(
             description="wait this long before playing (s)", **ro))
         self.declare_parameter("qos_depth", int(d.qos_depth), ParameterDescriptor(**ro))
-        self.declare_parameter("wait_for_subscribers", int(d.wait_for_subscribers), ParameterDescriptor(
-            description="wait (up to 30 s) until every played topic has this many subscribers", **ro))
+        self.declare_parameter(
+            "wait_for_subscribers", int(d.wait_for_subscribers), ParameterDescriptor(
+                description="wait (up to 30 s) until every played topic has this many "
+                            "subscribers", **ro))
         get = self.get_parameter
         try:
             topics = tuple(t for t in (get("topics").value or []) if t.strip())
@@ -303,7 +308,8 @@ def run_player(options: PlayOptions | None = None, args: Sequence[str] | None = 
     rclpy.init(args=list(args) if args is not None else None, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, lambda *_: stop.set())
+                for s in (signal.SIGINT, signal.SIGTERM)}
     node: BagPlayer | None = None
     executor = SingleThreadedExecutor(context=context)
     spinner: threading.Thread | None = None

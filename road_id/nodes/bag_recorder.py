@@ -104,7 +104,8 @@ def validate_config(topics: Sequence[str], output: str, max_duration_s: float,
         raise ConfigError(f"parameter 'max_duration_s' must be >= 0 (0 = no split), "
                           f"got {max_duration_s}")
     if not max_size_mb >= 0:
-        raise ConfigError(f"parameter 'max_size_mb' must be >= 0 (0 = no split), got {max_size_mb}")
+        raise ConfigError(f"parameter 'max_size_mb' must be >= 0 (0 = no split), "
+                          f"got {max_size_mb}")
     if compression not in ("none", "zstd"):
         raise ConfigError(f"parameter 'compression' must be 'none' or 'zstd', got {compression!r}")
     if qos_depth < 1:
@@ -127,7 +128,8 @@ def validate_config(topics: Sequence[str], output: str, max_duration_s: float,
 def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int) -> QoSProfile:
     """A QoS that matches every publisher (see the module docstring)."""
     profiles = [p.qos_profile for p in publishers]
-    reliable = bool(profiles) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in profiles)
+    reliable = bool(profiles) and all(
+        q.reliability == ReliabilityPolicy.RELIABLE for q in profiles)
     latched = bool(profiles) and all(
         q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles)
     return QoSProfile(

@@ -135,7 +135,8 @@ def listener(ctx: Context) -> Iterator[Listener]:
 def _player(ctx: Context, options: PlayOptions, listener: Listener) -> BagPlayer:
     player = BagPlayer(options, context=ctx)
     deadline = time.monotonic() + 10
-    topics = [t for t in player.topics if t in listener.got] + (["/clock"] if options.clock else [])
+    topics = [t for t in player.topics if t in listener.got] + (
+        ["/clock"] if options.clock else [])
     while time.monotonic() < deadline and not all(
             player.publisher_for(t).get_subscription_count() >= 1 for t in topics):
         time.sleep(0.01)
@@ -235,7 +236,8 @@ def test_stop_event_ends_a_loop(ctx, bag) -> None:
 
 
 @pytest.mark.parametrize("options, field", [
-    (dict(rate=0.0), "rate"), (dict(rate=-2.0), "rate"), (dict(start_offset_s=-1.0), "start_offset_s"),
+    (dict(rate=0.0), "rate"), (dict(rate=-2.0), "rate"),
+    (dict(start_offset_s=-1.0), "start_offset_s"),
     (dict(clock_rate_hz=-5.0), "clock_rate_hz"),
 ])
 def test_bad_options_name_the_field(ctx, bag, options, field) -> None:

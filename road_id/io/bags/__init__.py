@@ -21,7 +21,8 @@ from road_id.io.bags.writer import BagWriteError, BagWriter, WriteSummary
 
 __all__ = [
     "BagInfo", "BagWriteError", "BagWriter", "ChunkDamage", "FileReport", "FileStats",
-    "RecoveryReport", "TopicInfo", "TopicSpec", "WriteSummary", "bag_info", "deserialize", "log_damage", "message_definition",
+    "RecoveryReport", "TopicInfo", "TopicSpec", "WriteSummary", "bag_info", "deserialize",
+    "log_damage", "message_definition",
     "normalize_msgtype", "read_messages", "read_topic_arrays", "recover_bag",
     "resolve_msg_class",
 ]

@@ -102,7 +102,8 @@ def register_definition(msgtype: str, msgdef: str) -> str:
 
 
 def _share_roots() -> list[Path]:
-    roots = [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    roots = [Path(p) / "share" for p in prefixes if p]
     roots.append(Path(sys.prefix) / "share")
     return roots
 

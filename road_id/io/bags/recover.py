@@ -108,7 +108,8 @@ class RecoveryReport:
         for f in self.files:
             line = f"  {f.name}: {f.status}, {f.message_count} messages"
             if f.lost_bytes:
-                line += f"; lost tail of {f.lost_bytes} bytes starting {f.lost_record or 'a record'}"
+                line += (f"; lost tail of {f.lost_bytes} bytes starting "
+                         f"{f.lost_record or 'a record'}")
                 line += (" (its messages are lost)" if f.lost_messages_unknown
                          else " (no messages in it)")
             if f.bad_chunks:

@@ -9,7 +9,14 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -102,7 +109,8 @@ def test_metadata_is_rosbag2_jazzy_version_9(bag_path: Path) -> None:
     assert meta["serialization_format"] == "cdr"
     assert meta["type_description_hash"] == official_hash(IMU)
     assert odom["topic_metadata"]["type"] == "nav_msgs/msg/Odometry"
-    assert odom["topic_metadata"]["type_description_hash"] == official_hash("nav_msgs/msg/Odometry")
+    assert odom["topic_metadata"]["type_description_hash"] == official_hash(
+        "nav_msgs/msg/Odometry")
     assert odom["topic_metadata"]["offered_qos_profiles"] == []
     assert meta["offered_qos_profiles"] == [{
         "history": "unknown", "depth": 0, "reliability": "best_effort", "durability": "volatile",
@@ -177,7 +185,8 @@ def test_zstd_chunks_are_compressed_and_readable(bag_path: Path, tmp_path: Path)
     with (bag_path / "drive_0.mcap").open("rb") as fh:
         decoded = list(make_reader(fh, decoder_factories=[DecoderFactory()])
                        .iter_decoded_messages())
-    assert len(decoded) == n and decoded[-1][3].angular_velocity.y == make_imu(n - 1).angular_velocity.y
+    assert len(decoded) == n
+    assert decoded[-1][3].angular_velocity.y == make_imu(n - 1).angular_velocity.y
 
 
 def test_refuses_to_overwrite(bag_path: Path) -> None:
