@@ -262,3 +262,33 @@ def test_cli_play(listener, bag, capsys) -> None:
     assert listener.values("/odom") == [float(i) for i in range(20)]
     assert cli_main(["play", str(bag), "--rate", "0"]) == 2
     assert "rate" in capsys.readouterr().err
+
+
+def test_a_damaged_chunk_is_skipped_with_a_warning_and_the_rest_played(
+        ctx, listener, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    path = tmp_path / "damaged"
+    with BagWriter(path, chunk_interval_s=0) as writer:
+        writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu", [_qos(QosReliability.RELIABLE)])
+        for i in range(100):
+            writer.write("/imu/data_raw", T0 + i * 1_000_000, serialize_message(_imu(i)))
+            if i % 25 == 24:
+                writer.flush()
+    file = path / "damaged_0.mcap"
+    with file.open("rb") as fh:
+        chunks = sorted(make_reader(fh).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    data = bytearray(file.read_bytes())
+    data[chunks[1].chunk_start_offset + chunks[1].chunk_length // 2] ^= 0x10
+    file.write_bytes(bytes(data))
+    player = _player(ctx, PlayOptions(path, rate=20.0), listener)
+    try:
+        stats = player.play()
+    finally:
+        player.destroy_node()
+    assert stats.published == {"/imu/data_raw": 75}
+    assert [d.offset for d in player.damage] == [chunks[1].chunk_start_offset]
+    assert listener.wait_count("/imu/data_raw", 75)
+    assert listener.values("/imu/data_raw") == [float(i) for i in range(100)
+                                                if not 25 <= i < 50]
