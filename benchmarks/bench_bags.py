@@ -71,18 +71,18 @@ def main() -> None:
 
     try:
         for compression in ("none", "zstd"):
-            t_theirs = best_time(lambda: theirs(compression))
-            t_ours = best_time(lambda: ours(compression))
+            t_theirs = best_time(lambda c=compression: theirs(c))
+            t_ours = best_time(lambda c=compression: ours(c))
             print(f"   write {compression:4s}  rosbags Writer (baseline) "
                   f"{N / t_theirs:10,.0f} msg/s"
                   f"   BagWriter {N / t_ours:10,.0f} msg/s   {t_theirs / t_ours:5.2f}x")
             ours_bag, theirs_bag = ours(compression), theirs(compression)
 
-            def read_ours() -> int:
-                return sum(1 for _ in read_messages(ours_bag))
+            def read_ours(bag: Path = ours_bag) -> int:
+                return sum(1 for _ in read_messages(bag))
 
-            def read_theirs() -> int:
-                with Reader(theirs_bag) as reader:
+            def read_theirs(bag: Path = theirs_bag) -> int:
+                with Reader(bag) as reader:
                     return sum(1 for _ in reader.messages())
 
             assert read_ours() == read_theirs() == N

@@ -16,7 +16,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from road_id.io.bags import deserialize, read_messages, recover_bag
 from road_id.errors import UserError
 
-from .conftest import T0_NS, imu_bytes, make_imu, official_hash
+from .conftest import T0_NS, make_imu, official_hash
 from .conftest import write_drive as _write_drive
 
 ROOT = Path(__file__).resolve().parents[3]
