@@ -167,6 +167,6 @@ def topics_from_metadata(info: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
                 "qos": qos,
                 "count": int(entry.get("message_count", 0)),
             }
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, AttributeError):
             continue
     return out

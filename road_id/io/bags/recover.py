@@ -150,7 +150,7 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
     metadata_before = "missing"
     if (path / METADATA_FILE).is_file():
         try:
-            old_info = load_metadata(path)
+            old_info = _usable(load_metadata(path))
             metadata_before = "present"
         except UserError:
             metadata_before = "unreadable"
@@ -195,6 +195,18 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
 
 
 # --------------------------------------------------------------------------- internals
+def _usable(info: dict[str, Any]) -> dict[str, Any]:
+    """``info`` when the fields recovery reads have their types; UserError otherwise."""
+    files = info.get("relative_file_paths") or []
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise UserError("relative_file_paths is malformed")
+    if not isinstance(info.get("topics_with_message_count") or [], list):
+        raise UserError("topics_with_message_count is malformed")
+    if not isinstance(info.get("storage_identifier", "mcap"), str):
+        raise UserError("storage_identifier is malformed")
+    return info
+
+
 def _remove_writer_leftovers(bag_dir: Path) -> None:
     """Temporary files BagWriter may leave when killed between two steps."""
     for tmp in [*bag_dir.glob(".*.metadata.yaml"), *bag_dir.glob(".*.metadata.yaml.tmp"),

@@ -185,6 +185,11 @@ def test_malformed_metadata_is_one_clear_error(tmp_path: Path, capsys: pytest.Ca
     assert cli_main(["bag", "info", str(bag)]) == 2
     err = capsys.readouterr().err
     assert field in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    if "missing" not in field:  # recovery rebuilds a malformed metadata.yaml
+        report = recover_bag(bag)
+        assert report.metadata_before in ("unreadable", "present")
+        assert report.recovered == {"/imu/data_raw": 50, "/odom": 5}
+        assert bag_info(bag).message_count == 55
 
 
 def test_metadata_that_is_not_a_mapping(tmp_path: Path) -> None:
