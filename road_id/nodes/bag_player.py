@@ -43,7 +43,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from road_id.io.bags import BagInfo, bag_info, read_messages, resolve_msg_class
+from road_id.io.bags import BagInfo, ChunkDamage, bag_info, read_messages, resolve_msg_class
 from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_player"
@@ -65,7 +65,8 @@ class PlayOptions:
     start_offset_s: float = 0.0
     delay_s: float = 0.0
     qos_depth: int = 100
-    wait_for_subscribers: int = 0   # before playing, wait (up to 30 s) for this many subscribers per topic
+    #: before playing, wait (up to 30 s) for this many subscribers per topic
+    wait_for_subscribers: int = 0
 
     def validate(self) -> PlayOptions:
         if not (self.rate > 0 and self.rate < float("inf")):
@@ -74,13 +75,15 @@ class PlayOptions:
             raise ConfigError(f"parameter 'clock_rate_hz' must be >= 0 (0 = with each "
                               f"message), got {self.clock_rate_hz}")
         if not self.start_offset_s >= 0:
-            raise ConfigError(f"parameter 'start_offset_s' must be >= 0, got {self.start_offset_s}")
+            raise ConfigError(f"parameter 'start_offset_s' must be >= 0, "
+                              f"got {self.start_offset_s}")
         if not self.delay_s >= 0:
             raise ConfigError(f"parameter 'delay_s' must be >= 0, got {self.delay_s}")
         if self.qos_depth < 1:
             raise ConfigError(f"parameter 'qos_depth' must be >= 1, got {self.qos_depth}")
         if self.wait_for_subscribers < 0:
-            raise ConfigError(f"parameter 'wait_for_subscribers' must be >= 0, got {self.wait_for_subscribers}")
+            raise ConfigError(f"parameter 'wait_for_subscribers' must be >= 0, "
+                              f"got {self.wait_for_subscribers}")
         return self
 
 
@@ -143,8 +146,10 @@ class BagPlayer(Node):
         self.declare_parameter("delay_s", float(d.delay_s), ParameterDescriptor(
             description="wait this long before playing (s)", **ro))
         self.declare_parameter("qos_depth", int(d.qos_depth), ParameterDescriptor(**ro))
-        self.declare_parameter("wait_for_subscribers", int(d.wait_for_subscribers), ParameterDescriptor(
-            description="wait (up to 30 s) until every played topic has this many subscribers", **ro))
+        self.declare_parameter(
+            "wait_for_subscribers", int(d.wait_for_subscribers), ParameterDescriptor(
+                description="wait (up to 30 s) until every played topic has this many "
+                            "subscribers", **ro))
         get = self.get_parameter
         try:
             topics = tuple(t for t in (get("topics").value or []) if t.strip())
@@ -170,6 +175,7 @@ class BagPlayer(Node):
                 publisher_qos(topic.offered_qos_profiles, self.options.qos_depth))
         self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) \
             if self.options.clock else None
+        self.damage: list[ChunkDamage] = []  #: damaged chunks skipped (each reported once)
         self.get_logger().info(f"bag {self.options.bag}: {len(names)} topic(s), "
                                f"{self.info.duration_s:.3f} s, rate {self.options.rate}")
 
@@ -233,7 +239,8 @@ class BagPlayer(Node):
         bag0 = start_ns
         next_tick = 0
         last_wall = 0
-        messages = read_messages(opts.bag, list(self._topic_pubs) or None)
+        messages = read_messages(opts.bag, list(self._topic_pubs) or None,
+                                 on_damage=self._on_damage)
         try:
             for topic, _msgtype, stamp, raw in messages:
                 if stamp < start_ns:
@@ -267,6 +274,11 @@ class BagPlayer(Node):
             messages.close()
         return True, wall0, last_wall
 
+    def _on_damage(self, damage: ChunkDamage) -> None:
+        if damage not in self.damage:
+            self.damage.append(damage)
+            self.get_logger().warning(f"bag {self.options.bag}: {damage.describe()}")
+
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None
         self._clock_pub.publish(Clock(clock=_time_msg(bag_ns)))
@@ -296,7 +308,8 @@ def run_player(options: PlayOptions | None = None, args: Sequence[str] | None = 
     rclpy.init(args=list(args) if args is not None else None, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, lambda *_: stop.set())
+                for s in (signal.SIGINT, signal.SIGTERM)}
     node: BagPlayer | None = None
     executor = SingleThreadedExecutor(context=context)
     spinner: threading.Thread | None = None

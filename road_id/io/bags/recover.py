@@ -108,7 +108,8 @@ class RecoveryReport:
         for f in self.files:
             line = f"  {f.name}: {f.status}, {f.message_count} messages"
             if f.lost_bytes:
-                line += f"; lost tail of {f.lost_bytes} bytes starting {f.lost_record or 'a record'}"
+                line += (f"; lost tail of {f.lost_bytes} bytes starting "
+                         f"{f.lost_record or 'a record'}")
                 line += (" (its messages are lost)" if f.lost_messages_unknown
                          else " (no messages in it)")
             if f.bad_chunks:
@@ -149,7 +150,7 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
     metadata_before = "missing"
     if (path / METADATA_FILE).is_file():
         try:
-            old_info = load_metadata(path)
+            old_info = _usable(load_metadata(path))
             metadata_before = "present"
         except UserError:
             metadata_before = "unreadable"
@@ -194,6 +195,18 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
 
 
 # --------------------------------------------------------------------------- internals
+def _usable(info: dict[str, Any]) -> dict[str, Any]:
+    """``info`` when the fields recovery reads have their types; UserError otherwise."""
+    files = info.get("relative_file_paths") or []
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise UserError("relative_file_paths is malformed")
+    if not isinstance(info.get("topics_with_message_count") or [], list):
+        raise UserError("topics_with_message_count is malformed")
+    if not isinstance(info.get("storage_identifier", "mcap"), str):
+        raise UserError("storage_identifier is malformed")
+    return info
+
+
 def _remove_writer_leftovers(bag_dir: Path) -> None:
     """Temporary files BagWriter may leave when killed between two steps."""
     for tmp in [*bag_dir.glob(".*.metadata.yaml"), *bag_dir.glob(".*.metadata.yaml.tmp"),
@@ -287,7 +300,7 @@ def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
     report = FileReport(file.name, "recovered", backup=backup)
     rewriter = _Rewriter(bag_dir, file.stem, old_topics, report)
     try:
-        with McapFile(backup) as mfile:
+        with McapFile(backup, name=file.name) as mfile:
             if mfile.summary is not None:  # closed: the schemas and channels are all known
                 rewriter.take([*mfile.summary.schemas.values(), *mfile.summary.channels.values()])
             elif mfile.status == "summary damaged":
