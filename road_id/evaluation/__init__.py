@@ -1,0 +1,1 @@
+"""Scoring identified profiles against a ground truth: the only stage that sees a truth."""
