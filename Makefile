@@ -13,7 +13,7 @@ export AMENT_PREFIX_PATH := $(VENV)
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test bench lint clean
 
 install: $(DEPS_STAMP)
 	@$(VPY) -m pip install --quiet --no-deps --force-reinstall --no-build-isolation .
@@ -35,6 +35,14 @@ test: install
 
 bench: install
 	$(VPY) -m benchmarks
+
+# Style gate (ruff.toml): not yet a prerequisite of `test` until the whole tree passes.
+LINT_PATHS := road_id msg_adapters test benchmarks
+lint: $(DEPS_STAMP)
+	@status=0; \
+	$(VPY) -m ruff check $(LINT_PATHS) || status=1; \
+	$(VPY) -m ruff format --check $(LINT_PATHS) || status=1; \
+	exit $$status
 
 clean:
 	rm -rf $(VENV) build install log road_id.egg-info
