@@ -1,4 +1,5 @@
 """Run the benchmarks: ``python -m benchmarks [simulator grnn ...]``."""
+
 from __future__ import annotations
 
 import importlib
@@ -10,8 +11,11 @@ import benchmarks
 
 
 def main(argv: list[str]) -> int:
-    names = sorted(m.name[len("bench_"):] for m in pkgutil.iter_modules(benchmarks.__path__)
-                   if m.name.startswith("bench_"))
+    names = sorted(
+        m.name[len("bench_") :]
+        for m in pkgutil.iter_modules(benchmarks.__path__)
+        if m.name.startswith("bench_")
+    )
     wanted = argv or names
     unknown = [n for n in wanted if n not in names]
     if unknown:

@@ -1,4 +1,5 @@
 """Small timing helpers shared by the benchmarks (best of N after a warm-up call)."""
+
 from __future__ import annotations
 
 import time

@@ -5,6 +5,7 @@ and real-time factor (seconds of driving per CPU second); online update p50/p99 
 at 1 kHz. The baseline measured in the same run is the linear ridge filter: ratios are CPU
 relative to it. Default models are trained on first use (cached).
 """
+
 from __future__ import annotations
 
 import time
@@ -14,9 +15,9 @@ import numpy as np
 from road_id.identification.defaults import default_model
 from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.online import OnlineIdentifier
-from road_id.signals import from_body
 from road_id.model.simulation import DriveStream
 from road_id.model.vehicle import load_vehicle
+from road_id.signals import from_body
 
 CHUNK = 20  # samples per push: what the node batches at 1 kHz
 
@@ -48,7 +49,9 @@ def main() -> None:
         per_push, n_out = _online(OnlineIdentifier(LearnedIdentifier(model), 1000.0), chunk)
         base = base or per_push.sum()
         updates = per_push[per_push > 1e-3]
-        print(f"   {method:6s} offline {1e6 * cpu / len(est):7.1f} us/sample, real-time factor {duration / cpu:6.0f}x | "
-              f"online update p50 {1e3 * np.percentile(updates, 50):6.2f} ms p99 {1e3 * np.percentile(updates, 99):6.2f} ms,"
-              f" CPU share {per_push.sum() / duration:6.1%}, {1e6 * per_push.sum() / max(n_out, 1):6.1f} us per "
-              f"output sample, {per_push.sum() / base:5.2f}x ridge")
+        print(
+            f"   {method:6s} offline {1e6 * cpu / len(est):7.1f} us/sample, real-time factor {duration / cpu:6.0f}x | "
+            f"online update p50 {1e3 * np.percentile(updates, 50):6.2f} ms p99 {1e3 * np.percentile(updates, 99):6.2f} ms,"
+            f" CPU share {per_push.sum() / duration:6.1%}, {1e6 * per_push.sum() / max(n_out, 1):6.1f} us per "
+            f"output sample, {per_push.sum() / base:5.2f}x ridge"
+        )

@@ -3,6 +3,7 @@
 Prints steps per second of each and the ratios against solve_ivp (LSODA, rtol 1e-6), all measured
 in this run on the same road input. Targets: batch >= 1e6 steps/s and >= 500x solve_ivp.
 """
+
 from __future__ import annotations
 
 import time
@@ -45,10 +46,17 @@ def main() -> None:
         return ss.A @ state + ss.Bq @ (q[k] + slopes[k] * (time_s - t[k])) + ss.Bqd @ slopes[k]
 
     x0 = np.concatenate([static_deflection(car, q[0]), np.zeros(7)])
-    t_ivp = best_time(lambda: solve_ivp(rhs, (0, t[-1]), x0, method="LSODA", t_eval=t, rtol=1e-6, atol=1e-9),
-                      repeat=1, warmup=False)
+    t_ivp = best_time(
+        lambda: solve_ivp(rhs, (0, t[-1]), x0, method="LSODA", t_eval=t, rtol=1e-6, atol=1e-9),
+        repeat=1,
+        warmup=False,
+    )
     ivp_sps = (n_ivp - 1) / t_ivp
     print(f"   solve_ivp LSODA (baseline)   {ivp_sps:12,.0f} steps/s")
-    print(f"   streaming Simulator.step     {step_sps:12,.0f} steps/s   {step_sps / ivp_sps:8.1f}x solve_ivp")
-    print(f"   batch Simulator.advance      {batch_sps:12,.0f} steps/s   {batch_sps / ivp_sps:8.1f}x solve_ivp"
-          f"   (target >= 1,000,000 steps/s and >= 500x)")
+    print(
+        f"   streaming Simulator.step     {step_sps:12,.0f} steps/s   {step_sps / ivp_sps:8.1f}x solve_ivp"
+    )
+    print(
+        f"   batch Simulator.advance      {batch_sps:12,.0f} steps/s   {batch_sps / ivp_sps:8.1f}x solve_ivp"
+        f"   (target >= 1,000,000 steps/s and >= 500x)"
+    )

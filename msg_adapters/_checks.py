@@ -3,6 +3,7 @@
 Encoders refuse non-finite numbers so that no node ever publishes NaN or Inf;
 decoders return what the message holds and leave the judging to the caller.
 """
+
 from __future__ import annotations
 
 import math

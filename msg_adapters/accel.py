@@ -9,6 +9,7 @@ x forward, y left, z up, origin at the sprung-mass centroid):
 * ``accel.angular.y`` = z7'': pitch angular acceleration, rad/s^2, positive right-hand about y;
 * the other three components are 0 when the model does not produce them.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -23,8 +24,13 @@ from msg_adapters.time import make_header, to_ns
 DEFAULT_BODY_FRAME = "base_link"
 
 __all__ = [
-    "DEFAULT_BODY_FRAME", "AccelSample", "accel_to_msg", "accel_from_msg", "body_accel_msg",
-    "body_accel_from_msg", "accel_batch_from_msgs",
+    "DEFAULT_BODY_FRAME",
+    "AccelSample",
+    "accel_to_msg",
+    "accel_from_msg",
+    "body_accel_msg",
+    "body_accel_from_msg",
+    "accel_batch_from_msgs",
 ]
 
 
@@ -49,7 +55,9 @@ class AccelSample:
         set_(self, "stamp_ns", integer(self.stamp_ns, "stamp_ns"))
         set_(self, "frame_id", text(self.frame_id, "frame_id"))
         set_(self, "linear_mps2", vector(self.linear_mps2, 3, "linear_mps2", finite=False))
-        set_(self, "angular_radps2", vector(self.angular_radps2, 3, "angular_radps2", finite=False))
+        set_(
+            self, "angular_radps2", vector(self.angular_radps2, 3, "angular_radps2", finite=False)
+        )
 
 
 def accel_to_msg(sample: AccelSample, *, check_finite: bool = True) -> AccelStamped:
@@ -65,11 +73,20 @@ def accel_to_msg(sample: AccelSample, *, check_finite: bool = True) -> AccelStam
 def accel_from_msg(msg: AccelStamped) -> AccelSample:
     """:class:`AccelSample` with the message's values verbatim (NaN passed through)."""
     lin, ang = msg.accel.linear, msg.accel.angular
-    return AccelSample(to_ns(msg.header.stamp), msg.header.frame_id, (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
+    return AccelSample(
+        to_ns(msg.header.stamp), msg.header.frame_id, (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z)
+    )
 
 
-def body_accel_msg(stamp_ns: int, z5_mps2: float, roll_acc_radps2: float, pitch_acc_radps2: float,
-                   frame_id: str = DEFAULT_BODY_FRAME, *, check_finite: bool = True) -> AccelStamped:
+def body_accel_msg(
+    stamp_ns: int,
+    z5_mps2: float,
+    roll_acc_radps2: float,
+    pitch_acc_radps2: float,
+    frame_id: str = DEFAULT_BODY_FRAME,
+    *,
+    check_finite: bool = True,
+) -> AccelStamped:
     """``AccelStamped`` in road_id's convention (frame ``base_link``).
 
     linear.z = z5'' (m/s^2, gravity removed), angular.x = z6'', angular.y = z7'' (rad/s^2);
@@ -78,7 +95,9 @@ def body_accel_msg(stamp_ns: int, z5_mps2: float, roll_acc_radps2: float, pitch_
     z5 = scalar(z5_mps2, "z5_mps2", finite=check_finite)
     z6 = scalar(roll_acc_radps2, "roll_acc_radps2", finite=check_finite)
     z7 = scalar(pitch_acc_radps2, "pitch_acc_radps2", finite=check_finite)
-    return accel_to_msg(AccelSample(stamp_ns, frame_id, (0.0, 0.0, z5), (z6, z7, 0.0)), check_finite=check_finite)
+    return accel_to_msg(
+        AccelSample(stamp_ns, frame_id, (0.0, 0.0, z5), (z6, z7, 0.0)), check_finite=check_finite
+    )
 
 
 def body_accel_from_msg(msg: AccelStamped) -> tuple[int, float, float, float]:
@@ -99,5 +118,9 @@ def accel_batch_from_msgs(msgs: Iterable[AccelStamped]) -> dict[str, np.ndarray]
         stamp[i] = to_ns(msg.header.stamp)
         lin, ang = msg.accel.linear, msg.accel.angular
         values[i] = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
-    return {"stamp_ns": stamp, "linear": values[:, :3].copy(), "angular": values[:, 3:].copy(),
-            "valid": np.all(np.isfinite(values), axis=1)}
+    return {
+        "stamp_ns": stamp,
+        "linear": values[:, :3].copy(),
+        "angular": values[:, 3:].copy(),
+        "valid": np.all(np.isfinite(values), axis=1),
+    }

@@ -3,6 +3,7 @@
 A node driving ``use_sim_time`` publishes one Clock message per step on ``/clock``;
 the stamp is the simulated time in nanoseconds since the simulation's epoch.
 """
+
 from __future__ import annotations
 
 from rosgraph_msgs.msg import Clock

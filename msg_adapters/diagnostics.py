@@ -12,6 +12,7 @@ Each :class:`StatusSpec` becomes one ``DiagnosticStatus``; its values become
 numpy scalars count as their Python equivalents. Units belong in the key name
 (``latency_p99_ms``, ``input_rate_hz``).
 """
+
 from __future__ import annotations
 
 import math
@@ -27,12 +28,26 @@ from msg_adapters.time import make_header
 
 Value = Union[bool, int, float, str]
 
-LEVELS: dict[str, bytes] = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-                            "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+LEVELS: dict[str, bytes] = {
+    "OK": DiagnosticStatus.OK,
+    "WARN": DiagnosticStatus.WARN,
+    "ERROR": DiagnosticStatus.ERROR,
+    "STALE": DiagnosticStatus.STALE,
+}
 _LEVEL_NAMES = {code: name for name, code in LEVELS.items()}
 
-__all__ = ["Value", "LEVELS", "StatusSpec", "format_value", "level_byte", "level_name", "status_msg",
-           "diagnostic_array", "diagnostic_values", "diagnostic_statuses"]
+__all__ = [
+    "Value",
+    "LEVELS",
+    "StatusSpec",
+    "format_value",
+    "level_byte",
+    "level_name",
+    "status_msg",
+    "diagnostic_array",
+    "diagnostic_values",
+    "diagnostic_statuses",
+]
 
 
 def format_value(value: Value, key: str = "value") -> str:
@@ -44,12 +59,16 @@ def format_value(value: Value, key: str = "value") -> str:
     if isinstance(value, (float, np.floating)):
         number = float(value)
         if not math.isfinite(number):
-            raise ValueError(f"diagnostic value {key!r}: non-finite {number}; publish a string such as 'n/a'")
+            raise ValueError(
+                f"diagnostic value {key!r}: non-finite {number}; publish a string such as 'n/a'"
+            )
         return repr(number)
     if isinstance(value, str):
         return value
-    raise ValueError(f"diagnostic value {key!r}: unsupported type {type(value).__name__} "
-                     "(use bool, int, float or str)")
+    raise ValueError(
+        f"diagnostic value {key!r}: unsupported type {type(value).__name__} "
+        "(use bool, int, float or str)"
+    )
 
 
 def level_byte(level: str) -> bytes:
@@ -66,7 +85,9 @@ def level_name(level: bytes | int) -> str:
     try:
         return _LEVEL_NAMES[code]
     except KeyError:
-        raise ValueError(f"diagnostic level {level!r}: not one of the DiagnosticStatus constants") from None
+        raise ValueError(
+            f"diagnostic level {level!r}: not one of the DiagnosticStatus constants"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -99,9 +120,17 @@ class StatusSpec:
 
 def status_msg(spec: StatusSpec) -> DiagnosticStatus:
     """``diagnostic_msgs/DiagnosticStatus`` for ``spec`` (values formatted by :func:`format_value`)."""
-    values = [KeyValue(key=key, value=format_value(value, f"{spec.name}/{key}")) for key, value in spec.values.items()]
-    return DiagnosticStatus(level=level_byte(spec.level), name=spec.name, message=spec.message,
-                            hardware_id=spec.hardware_id, values=values)
+    values = [
+        KeyValue(key=key, value=format_value(value, f"{spec.name}/{key}"))
+        for key, value in spec.values.items()
+    ]
+    return DiagnosticStatus(
+        level=level_byte(spec.level),
+        name=spec.name,
+        message=spec.message,
+        hardware_id=spec.hardware_id,
+        values=values,
+    )
 
 
 def diagnostic_array(stamp_ns: int, statuses: Iterable[StatusSpec]) -> DiagnosticArray:
@@ -129,8 +158,15 @@ def diagnostic_statuses(msg: DiagnosticArray) -> list[StatusSpec]:
             if kv.key in values:
                 raise ValueError(f"diagnostic status {status.name!r}: key {kv.key!r} repeated")
             values[kv.key] = kv.value
-        specs.append(StatusSpec(name=status.name, hardware_id=status.hardware_id, level=level_name(status.level),
-                                message=status.message, values=values))
+        specs.append(
+            StatusSpec(
+                name=status.name,
+                hardware_id=status.hardware_id,
+                level=level_name(status.level),
+                message=status.message,
+                values=values,
+            )
+        )
     return specs
 
 

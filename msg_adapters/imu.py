@@ -13,6 +13,7 @@ Conventions (REP 103 axes of the IMU frame, default ``imu_link``: x forward, y l
   defines. ``-1`` in element 0 would tell every consumer to disregard that
   measurement, so it is used only for the absent orientation.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -30,8 +31,15 @@ STANDARD_GRAVITY_MPS2 = 9.80665
 NO_ESTIMATE = -1.0  # element 0 of a covariance: the measurement is absent (Imu.msg)
 
 __all__ = [
-    "DEFAULT_IMU_FRAME", "STANDARD_GRAVITY_MPS2", "NO_ESTIMATE", "ImuSample", "diagonal_covariance",
-    "make_imu_msg", "imu_to_msg", "imu_from_msg", "imu_batch_from_msgs",
+    "DEFAULT_IMU_FRAME",
+    "STANDARD_GRAVITY_MPS2",
+    "NO_ESTIMATE",
+    "ImuSample",
+    "diagonal_covariance",
+    "make_imu_msg",
+    "imu_to_msg",
+    "imu_from_msg",
+    "imu_batch_from_msgs",
 ]
 
 _UNKNOWN_COVARIANCE = np.zeros(9)
@@ -85,26 +93,48 @@ class ImuSample:
         set_ = object.__setattr__
         set_(self, "stamp_ns", integer(self.stamp_ns, "stamp_ns"))
         set_(self, "frame_id", text(self.frame_id, "frame_id"))
-        set_(self, "specific_force_mps2", vector(self.specific_force_mps2, 3, "specific_force_mps2", finite=False))
-        set_(self, "angular_velocity_radps",
-             vector(self.angular_velocity_radps, 3, "angular_velocity_radps", finite=False))
-        set_(self, "linear_acceleration_covariance",
-             _covariance(self.linear_acceleration_covariance, "linear_acceleration_covariance"))
-        set_(self, "angular_velocity_covariance",
-             _covariance(self.angular_velocity_covariance, "angular_velocity_covariance"))
+        set_(
+            self,
+            "specific_force_mps2",
+            vector(self.specific_force_mps2, 3, "specific_force_mps2", finite=False),
+        )
+        set_(
+            self,
+            "angular_velocity_radps",
+            vector(self.angular_velocity_radps, 3, "angular_velocity_radps", finite=False),
+        )
+        set_(
+            self,
+            "linear_acceleration_covariance",
+            _covariance(self.linear_acceleration_covariance, "linear_acceleration_covariance"),
+        )
+        set_(
+            self,
+            "angular_velocity_covariance",
+            _covariance(self.angular_velocity_covariance, "angular_velocity_covariance"),
+        )
 
     @property
     def has_valid_data(self) -> bool:
         """True when both vectors are finite and neither covariance carries the -1 "no estimate" marker."""
-        return bool(np.all(np.isfinite(self.specific_force_mps2))
-                    and np.all(np.isfinite(self.angular_velocity_radps))
-                    and self.linear_acceleration_covariance[0] != NO_ESTIMATE
-                    and self.angular_velocity_covariance[0] != NO_ESTIMATE)
+        return bool(
+            np.all(np.isfinite(self.specific_force_mps2))
+            and np.all(np.isfinite(self.angular_velocity_radps))
+            and self.linear_acceleration_covariance[0] != NO_ESTIMATE
+            and self.angular_velocity_covariance[0] != NO_ESTIMATE
+        )
 
 
-def make_imu_msg(stamp_ns: int, specific_force_mps2: Any, angular_velocity_radps: Any,
-                 frame_id: str = DEFAULT_IMU_FRAME, linear_acceleration_covariance: Any = None,
-                 angular_velocity_covariance: Any = None, *, check_finite: bool = True) -> Imu:
+def make_imu_msg(
+    stamp_ns: int,
+    specific_force_mps2: Any,
+    angular_velocity_radps: Any,
+    frame_id: str = DEFAULT_IMU_FRAME,
+    linear_acceleration_covariance: Any = None,
+    angular_velocity_covariance: Any = None,
+    *,
+    check_finite: bool = True,
+) -> Imu:
     """``sensor_msgs/Imu`` from plain values (the fast path for a publisher at 1 kHz).
 
     Args:
@@ -119,20 +149,32 @@ def make_imu_msg(stamp_ns: int, specific_force_mps2: Any, angular_velocity_radps
     rate = vector(angular_velocity_radps, 3, "angular_velocity_radps", finite=check_finite)
     msg = Imu(header=make_header(stamp_ns, frame_id))
     msg.orientation_covariance = _NO_ORIENTATION_COVARIANCE.copy()
-    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in force)
-    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in rate)
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (
+        float(v) for v in force
+    )
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (
+        float(v) for v in rate
+    )
     msg.linear_acceleration_covariance = np.array(
-        _covariance(linear_acceleration_covariance, "linear_acceleration_covariance"))
+        _covariance(linear_acceleration_covariance, "linear_acceleration_covariance")
+    )
     msg.angular_velocity_covariance = np.array(
-        _covariance(angular_velocity_covariance, "angular_velocity_covariance"))
+        _covariance(angular_velocity_covariance, "angular_velocity_covariance")
+    )
     return msg
 
 
 def imu_to_msg(sample: ImuSample, *, check_finite: bool = True) -> Imu:
     """``sensor_msgs/Imu`` for ``sample`` (REP 145, no orientation); ValueError on NaN/Inf unless check_finite=False."""
-    return make_imu_msg(sample.stamp_ns, sample.specific_force_mps2, sample.angular_velocity_radps,
-                        sample.frame_id, sample.linear_acceleration_covariance,
-                        sample.angular_velocity_covariance, check_finite=check_finite)
+    return make_imu_msg(
+        sample.stamp_ns,
+        sample.specific_force_mps2,
+        sample.angular_velocity_radps,
+        sample.frame_id,
+        sample.linear_acceleration_covariance,
+        sample.angular_velocity_covariance,
+        check_finite=check_finite,
+    )
 
 
 def imu_from_msg(msg: Imu) -> ImuSample:
@@ -165,7 +207,14 @@ def imu_batch_from_msgs(msgs: Iterable[Imu]) -> dict[str, np.ndarray]:
         stamp[i] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         la, av = msg.linear_acceleration, msg.angular_velocity
         values[i] = (la.x, la.y, la.z, av.x, av.y, av.z)
-        marked[i] = (msg.linear_acceleration_covariance[0] == NO_ESTIMATE
-                     or msg.angular_velocity_covariance[0] == NO_ESTIMATE)
+        marked[i] = (
+            msg.linear_acceleration_covariance[0] == NO_ESTIMATE
+            or msg.angular_velocity_covariance[0] == NO_ESTIMATE
+        )
     valid = np.all(np.isfinite(values), axis=1) & ~marked
-    return {"stamp_ns": stamp, "specific_force": values[:, :3].copy(), "gyro": values[:, 3:].copy(), "valid": valid}
+    return {
+        "stamp_ns": stamp,
+        "specific_force": values[:, :3].copy(),
+        "gyro": values[:, 3:].copy(),
+        "valid": valid,
+    }

@@ -13,6 +13,7 @@ Convention on road_id's ``odom`` topic (REP 105 frames):
   which would also count side slip).
 * covariances all zero = unknown.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,8 +26,14 @@ from msg_adapters.time import make_header, to_ns
 DEFAULT_ODOM_FRAME = "odom"
 DEFAULT_CHILD_FRAME = "base_link"
 
-__all__ = ["DEFAULT_ODOM_FRAME", "DEFAULT_CHILD_FRAME", "OdometrySample", "odometry_to_msg",
-           "odometry_from_msg", "speed_from_odometry"]
+__all__ = [
+    "DEFAULT_ODOM_FRAME",
+    "DEFAULT_CHILD_FRAME",
+    "OdometrySample",
+    "odometry_to_msg",
+    "odometry_from_msg",
+    "speed_from_odometry",
+]
 
 
 @dataclass(frozen=True)
@@ -61,7 +68,9 @@ def odometry_to_msg(sample: OdometrySample, *, check_finite: bool = True) -> Odo
 
     ValueError on a NaN/Inf distance or speed unless ``check_finite=False``.
     """
-    msg = Odometry(header=make_header(sample.stamp_ns, sample.frame_id), child_frame_id=sample.child_frame_id)
+    msg = Odometry(
+        header=make_header(sample.stamp_ns, sample.frame_id), child_frame_id=sample.child_frame_id
+    )
     msg.pose.pose.position.x = scalar(sample.distance_m, "distance_m", finite=check_finite)
     msg.twist.twist.linear.x = scalar(sample.speed_mps, "speed_mps", finite=check_finite)
     return msg

@@ -25,6 +25,7 @@ float64 distance grid.
 Non-finite values and negative sigmas are refused on encode (ValueError): the
 nodes must never publish NaN. An empty profile is refused too.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,15 +40,37 @@ from msg_adapters.time import make_header, to_ns
 DEFAULT_PROFILE_FRAME = "odom"
 FIELD_NAMES = ("x", "y", "z", "sigma")
 POINT_STEP = 16
-PROFILE_DTYPE = np.dtype({"names": list(FIELD_NAMES), "formats": ["<f4"] * 4,
-                          "offsets": [0, 4, 8, 12], "itemsize": POINT_STEP})
+PROFILE_DTYPE = np.dtype(
+    {
+        "names": list(FIELD_NAMES),
+        "formats": ["<f4"] * 4,
+        "offsets": [0, 4, 8, 12],
+        "itemsize": POINT_STEP,
+    }
+)
 
-__all__ = ["DEFAULT_PROFILE_FRAME", "FIELD_NAMES", "POINT_STEP", "PROFILE_DTYPE", "ProfileSegment",
-           "profile_fields", "profile_to_cloud", "segment_to_cloud", "cloud_to_profile"]
+__all__ = [
+    "DEFAULT_PROFILE_FRAME",
+    "FIELD_NAMES",
+    "POINT_STEP",
+    "PROFILE_DTYPE",
+    "ProfileSegment",
+    "profile_fields",
+    "profile_to_cloud",
+    "segment_to_cloud",
+    "cloud_to_profile",
+]
 
-_DATATYPE_NAMES = {PointField.INT8: "INT8", PointField.UINT8: "UINT8", PointField.INT16: "INT16",
-                   PointField.UINT16: "UINT16", PointField.INT32: "INT32", PointField.UINT32: "UINT32",
-                   PointField.FLOAT32: "FLOAT32", PointField.FLOAT64: "FLOAT64"}
+_DATATYPE_NAMES = {
+    PointField.INT8: "INT8",
+    PointField.UINT8: "UINT8",
+    PointField.INT16: "INT16",
+    PointField.UINT16: "UINT16",
+    PointField.INT32: "INT32",
+    PointField.UINT32: "UINT32",
+    PointField.FLOAT32: "FLOAT32",
+    PointField.FLOAT64: "FLOAT64",
+}
 
 
 @dataclass(frozen=True, eq=False)  # eq=False: numpy fields make == ambiguous
@@ -78,8 +101,10 @@ class ProfileSegment:
 
 def profile_fields() -> list[PointField]:
     """The four ``PointField`` descriptors of the layout (x, y, z, sigma; FLOAT32, count 1)."""
-    return [PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)
-            for i, name in enumerate(FIELD_NAMES)]
+    return [
+        PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+        for i, name in enumerate(FIELD_NAMES)
+    ]
 
 
 def _track(value: Any, n: int, name: str) -> np.ndarray:
@@ -91,14 +116,23 @@ def _track(value: Any, n: int, name: str) -> np.ndarray:
         raise ValueError(f"{name}: expected shape ({n},), got {array.shape}")
     bad = np.flatnonzero(~np.isfinite(array.astype(np.float32)))  # also catches float32 overflow
     if bad.size:
-        raise ValueError(f"{name}: {bad.size} non-finite value(s) (as float32), first at index {bad[0]}: "
-                         f"{array[bad[0]]!r}; refusing to publish NaN/Inf")
+        raise ValueError(
+            f"{name}: {bad.size} non-finite value(s) (as float32), first at index {bad[0]}: "
+            f"{array[bad[0]]!r}; refusing to publish NaN/Inf"
+        )
     return array
 
 
-def profile_to_cloud(stamp_ns: int, distance_m: Any, left_m: Any, right_m: Any, half_track_m: float,
-                     sigma_left: Any = None, sigma_right: Any = None,
-                     frame_id: str = DEFAULT_PROFILE_FRAME) -> PointCloud2:
+def profile_to_cloud(
+    stamp_ns: int,
+    distance_m: Any,
+    left_m: Any,
+    right_m: Any,
+    half_track_m: float,
+    sigma_left: Any = None,
+    sigma_right: Any = None,
+    frame_id: str = DEFAULT_PROFILE_FRAME,
+) -> PointCloud2:
     """Encode a two-track profile as ``PointCloud2`` (layout in the module docstring).
 
     Args:
@@ -153,8 +187,16 @@ def profile_to_cloud(stamp_ns: int, distance_m: Any, left_m: Any, right_m: Any, 
 
 def segment_to_cloud(segment: ProfileSegment) -> PointCloud2:
     """:func:`profile_to_cloud` applied to a :class:`ProfileSegment`."""
-    return profile_to_cloud(segment.stamp_ns, segment.distance_m, segment.left_m, segment.right_m,
-                            segment.half_track_m, segment.sigma_left, segment.sigma_right, segment.frame_id)
+    return profile_to_cloud(
+        segment.stamp_ns,
+        segment.distance_m,
+        segment.left_m,
+        segment.right_m,
+        segment.half_track_m,
+        segment.sigma_left,
+        segment.sigma_right,
+        segment.frame_id,
+    )
 
 
 def _point_dtype(msg: PointCloud2) -> np.dtype:
@@ -165,21 +207,33 @@ def _point_dtype(msg: PointCloud2) -> np.dtype:
         by_name[f.name] = f
     missing = [name for name in FIELD_NAMES if name not in by_name]
     if missing:
-        raise ValueError(f"PointCloud2: missing field(s) {missing}; a road profile needs {list(FIELD_NAMES)} "
-                         f"(has {list(by_name)})")
+        raise ValueError(
+            f"PointCloud2: missing field(s) {missing}; a road profile needs {list(FIELD_NAMES)} "
+            f"(has {list(by_name)})"
+        )
     endian = ">" if msg.is_bigendian else "<"
     offsets = []
     for name in FIELD_NAMES:
         f = by_name[name]
         if f.datatype != PointField.FLOAT32 or f.count != 1:
             kind = _DATATYPE_NAMES.get(f.datatype, f"unknown datatype {f.datatype}")
-            raise ValueError(f"PointCloud2: field {name!r} must be FLOAT32 with count 1, got {kind} count {f.count}")
+            raise ValueError(
+                f"PointCloud2: field {name!r} must be FLOAT32 with count 1, got {kind} count {f.count}"
+            )
         if f.offset + 4 > msg.point_step:
-            raise ValueError(f"PointCloud2: field {name!r} at offset {f.offset} does not fit "
-                             f"point_step {msg.point_step}")
+            raise ValueError(
+                f"PointCloud2: field {name!r} at offset {f.offset} does not fit "
+                f"point_step {msg.point_step}"
+            )
         offsets.append(int(f.offset))
-    return np.dtype({"names": list(FIELD_NAMES), "formats": [endian + "f4"] * 4, "offsets": offsets,
-                     "itemsize": int(msg.point_step)})
+    return np.dtype(
+        {
+            "names": list(FIELD_NAMES),
+            "formats": [endian + "f4"] * 4,
+            "offsets": offsets,
+            "itemsize": int(msg.point_step),
+        }
+    )
 
 
 def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
@@ -197,27 +251,42 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
             mismatched x, or unequal |y|.
     """
     dtype = _point_dtype(msg)
-    height, width, point_step, row_step = int(msg.height), int(msg.width), int(msg.point_step), int(msg.row_step)
+    height, width, point_step, row_step = (
+        int(msg.height),
+        int(msg.width),
+        int(msg.point_step),
+        int(msg.row_step),
+    )
     if row_step < point_step * width:
-        raise ValueError(f"PointCloud2: row_step {row_step} < point_step {point_step} * width {width}")
+        raise ValueError(
+            f"PointCloud2: row_step {row_step} < point_step {point_step} * width {width}"
+        )
     raw = np.frombuffer(msg.data, dtype=np.uint8)
     if raw.size != row_step * height:
-        raise ValueError(f"PointCloud2: data holds {raw.size} bytes, expected row_step {row_step} * height {height}")
+        raise ValueError(
+            f"PointCloud2: data holds {raw.size} bytes, expected row_step {row_step} * height {height}"
+        )
     if width * height == 0:
         raise ValueError("PointCloud2: the cloud has no points")
-    rows = raw.reshape(height, row_step)[:, :point_step * width]
+    rows = raw.reshape(height, row_step)[:, : point_step * width]
     points = np.ascontiguousarray(rows).view(dtype).reshape(-1)
     x, y = points["x"].astype(np.float64), points["y"].astype(np.float64)
     z, sigma = points["z"].astype(np.float64), points["sigma"].astype(np.float64)
 
     if not np.all(np.isfinite(y)) or np.any(y == 0):
-        raise ValueError("PointCloud2: every point needs a finite, non-zero y (+L/2 left track, -L/2 right track)")
+        raise ValueError(
+            "PointCloud2: every point needs a finite, non-zero y (+L/2 left track, -L/2 right track)"
+        )
     is_left = y > 0
     n = int(is_left.sum())
     if 2 * n != y.size:
-        raise ValueError(f"PointCloud2: {n} left-track points (y > 0) but {y.size - n} right-track points (y < 0)")
+        raise ValueError(
+            f"PointCloud2: {n} left-track points (y > 0) but {y.size - n} right-track points (y < 0)"
+        )
     if not np.array_equal(x[is_left], x[~is_left]):
-        raise ValueError("PointCloud2: left and right tracks have different x (distance) sequences")
+        raise ValueError(
+            "PointCloud2: left and right tracks have different x (distance) sequences"
+        )
     half = float(y[is_left][0])
     if not (np.all(y[is_left] == half) and np.all(y[~is_left] == -half)):
         raise ValueError(f"PointCloud2: track offsets |y| differ (expected all +-{half} m)")
@@ -225,6 +294,13 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
     arrays = [x[is_left], z[is_left], z[~is_left], sigma[is_left], sigma[~is_left]]
     for a in arrays:
         a.setflags(write=False)
-    return ProfileSegment(distance_m=arrays[0], left_m=arrays[1], right_m=arrays[2], sigma_left=arrays[3],
-                          sigma_right=arrays[4], half_track_m=half, stamp_ns=to_ns(msg.header.stamp),
-                          frame_id=msg.header.frame_id)
+    return ProfileSegment(
+        distance_m=arrays[0],
+        left_m=arrays[1],
+        right_m=arrays[2],
+        sigma_left=arrays[3],
+        sigma_right=arrays[4],
+        half_track_m=half,
+        stamp_ns=to_ns(msg.header.stamp),
+        frame_id=msg.header.frame_id,
+    )

@@ -18,6 +18,7 @@ One message per completed segment, stamped when the segment completed, holding o
   ``iri_m_per_km`` (IRI, m/km = mm/m), ``gd_n0_m3`` (ISO 8608 Gd(n0) at n0 = 0.1 cycle/m, m^3),
   ``iso_class`` (``A``-``H``). A quantity not computed (None) is left out, never sent as NaN.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,7 +36,14 @@ ROUGHNESS_PREFIX = "road_id/roughness/"
 TRACKS = ("left", "right", "single", "hri")
 ISO_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
 
-__all__ = ["ROUGHNESS_PREFIX", "TRACKS", "ISO_CLASSES", "RoughnessSegment", "roughness_to_msg", "roughness_from_msg"]
+__all__ = [
+    "ROUGHNESS_PREFIX",
+    "TRACKS",
+    "ISO_CLASSES",
+    "RoughnessSegment",
+    "roughness_to_msg",
+    "roughness_from_msg",
+]
 
 
 @dataclass(frozen=True)
@@ -92,30 +100,44 @@ class RoughnessSegment:
             details.append(f"IRI {self.iri_m_per_km:.2f} m/km")
         if self.iso_class is not None:
             details.append(f"class {self.iso_class}")
-        summary = f"{self.start_m:g}-{self.end_m:g} m" + (": " + ", ".join(details) if details else "")
+        summary = f"{self.start_m:g}-{self.end_m:g} m" + (
+            ": " + ", ".join(details) if details else ""
+        )
         return summary + (f"; {self.note}" if self.note else "")
 
 
 def _status(segment: RoughnessSegment, hardware_id: str) -> StatusSpec:
-    values: dict[str, float | str] = {"start_m": segment.start_m, "end_m": segment.end_m, "track": segment.track}
+    values: dict[str, float | str] = {
+        "start_m": segment.start_m,
+        "end_m": segment.end_m,
+        "track": segment.track,
+    }
     if segment.iri_m_per_km is not None:
         values["iri_m_per_km"] = segment.iri_m_per_km
     if segment.gd_n0_m3 is not None:
         values["gd_n0_m3"] = segment.gd_n0_m3
     if segment.iso_class is not None:
         values["iso_class"] = segment.iso_class
-    return StatusSpec(name=ROUGHNESS_PREFIX + segment.track, hardware_id=hardware_id, level=segment.level,
-                      message=segment.summary(), values=values)
+    return StatusSpec(
+        name=ROUGHNESS_PREFIX + segment.track,
+        hardware_id=hardware_id,
+        level=segment.level,
+        message=segment.summary(),
+        values=values,
+    )
 
 
-def roughness_to_msg(stamp_ns: int, segments: Iterable[RoughnessSegment],
-                     hardware_id: str = "road_id") -> DiagnosticArray:
+def roughness_to_msg(
+    stamp_ns: int, segments: Iterable[RoughnessSegment], hardware_id: str = "road_id"
+) -> DiagnosticArray:
     """``DiagnosticArray`` for one completed segment: one status per track (layout in the module docstring).
 
     ``stamp_ns`` (int ns) is when the segment completed. Raises ValueError when a track
     appears twice (a message carries one segment; publish one message per segment).
     """
-    return diagnostic_array(stamp_ns, [_status(s, text(hardware_id, "hardware_id")) for s in segments])
+    return diagnostic_array(
+        stamp_ns, [_status(s, text(hardware_id, "hardware_id")) for s in segments]
+    )
 
 
 def _optional_float(values: dict[str, str], key: str, name: str) -> Optional[float]:
@@ -124,7 +146,9 @@ def _optional_float(values: dict[str, str], key: str, name: str) -> Optional[flo
     try:
         number = float(values[key])
     except ValueError:
-        raise ValueError(f"roughness status {name!r}: {key} = {values[key]!r} is not a number") from None
+        raise ValueError(
+            f"roughness status {name!r}: {key} = {values[key]!r} is not a number"
+        ) from None
     if not math.isfinite(number):
         raise ValueError(f"roughness status {name!r}: {key} = {values[key]!r} is not finite")
     return number
@@ -141,21 +165,27 @@ def roughness_from_msg(msg: DiagnosticArray) -> tuple[int, list[RoughnessSegment
     for spec in diagnostic_statuses(msg):
         values = dict(spec.values)
         if not spec.name.startswith(ROUGHNESS_PREFIX):
-            raise ValueError(f"status {spec.name!r} is not a roughness status (name must start {ROUGHNESS_PREFIX!r})")
+            raise ValueError(
+                f"status {spec.name!r} is not a roughness status (name must start {ROUGHNESS_PREFIX!r})"
+            )
         missing = [k for k in ("start_m", "end_m", "track") if k not in values]
         if missing:
             raise ValueError(f"roughness status {spec.name!r}: missing key(s) {missing}")
         if spec.name != ROUGHNESS_PREFIX + values["track"]:
-            raise ValueError(f"roughness status {spec.name!r}: track value {values['track']!r} disagrees with the name")
+            raise ValueError(
+                f"roughness status {spec.name!r}: track value {values['track']!r} disagrees with the name"
+            )
         _, _, note = spec.message.partition("; ")
-        segments.append(RoughnessSegment(
-            start_m=_optional_float(values, "start_m", spec.name),  # type: ignore[arg-type]
-            end_m=_optional_float(values, "end_m", spec.name),  # type: ignore[arg-type]
-            track=values["track"],
-            iri_m_per_km=_optional_float(values, "iri_m_per_km", spec.name),
-            gd_n0_m3=_optional_float(values, "gd_n0_m3", spec.name),
-            iso_class=values.get("iso_class"),
-            level=spec.level,
-            note=note,
-        ))
+        segments.append(
+            RoughnessSegment(
+                start_m=_optional_float(values, "start_m", spec.name),  # type: ignore[arg-type]
+                end_m=_optional_float(values, "end_m", spec.name),  # type: ignore[arg-type]
+                track=values["track"],
+                iri_m_per_km=_optional_float(values, "iri_m_per_km", spec.name),
+                gd_n0_m3=_optional_float(values, "gd_n0_m3", spec.name),
+                iso_class=values.get("iso_class"),
+                level=spec.level,
+                note=note,
+            )
+        )
     return to_ns(msg.header.stamp), segments

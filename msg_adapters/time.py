@@ -5,6 +5,7 @@ All stamps inside road_id are integer nanoseconds (``int``) since the clock's ep
 nanoseconds are exact; float seconds lose nanosecond resolution after about
 104 days of epoch time, so use them only for display and arithmetic on short spans.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -18,7 +19,16 @@ NS_PER_S = 1_000_000_000
 _INT32_MIN = -(2**31)
 _INT32_MAX = 2**31 - 1
 
-__all__ = ["NS_PER_S", "to_ns", "from_ns", "to_sec", "from_sec", "duration_from_ns", "make_header", "header_stamp_ns"]
+__all__ = [
+    "NS_PER_S",
+    "to_ns",
+    "from_ns",
+    "to_sec",
+    "from_sec",
+    "duration_from_ns",
+    "make_header",
+    "header_stamp_ns",
+]
 
 
 def to_ns(stamp: Any) -> int:
@@ -29,7 +39,9 @@ def to_ns(stamp: Any) -> int:
 def _split(ns: int) -> tuple[int, int]:
     sec, nanosec = divmod(ns, NS_PER_S)  # floor division keeps 0 <= nanosec < 1e9 for negative ns
     if not _INT32_MIN <= sec <= _INT32_MAX:
-        raise ValueError(f"stamp {ns} ns: seconds {sec} outside the int32 range of builtin_interfaces/Time")
+        raise ValueError(
+            f"stamp {ns} ns: seconds {sec} outside the int32 range of builtin_interfaces/Time"
+        )
     return sec, nanosec
 
 
