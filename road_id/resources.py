@@ -4,6 +4,7 @@ Looked up, in order: the ament index (a colcon install or the Makefile's venv wi
 ``AMENT_PREFIX_PATH`` set), the source checkout, and ``<sys.prefix>/share/road_id``
 (a plain ``pip install`` without ``AMENT_PREFIX_PATH``).
 """
+
 from __future__ import annotations
 
 import os
@@ -18,7 +19,10 @@ def share_dirs() -> list[Path]:
     dirs: list[Path] = []
     if os.environ.get("AMENT_PREFIX_PATH"):
         try:
-            from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+            from ament_index_python.packages import (
+                PackageNotFoundError,
+                get_package_share_directory,
+            )
 
             try:
                 dirs.append(Path(get_package_share_directory(PACKAGE)))
@@ -53,7 +57,8 @@ def default_vehicle_file() -> Path:
 def cache_dir() -> Path:
     """Per-user cache for trained default models (``$ROAD_ID_CACHE`` or XDG cache)."""
     root = os.environ.get("ROAD_ID_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), PACKAGE)
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), PACKAGE
+    )
     path = Path(root)
     path.mkdir(parents=True, exist_ok=True)
     return path

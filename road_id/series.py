@@ -1,9 +1,14 @@
 """Small helpers on sampled series shared by every stage: runs of valid samples, distance, channels."""
+
 from __future__ import annotations
 
 import numpy as np
 
-BODY_CHANNELS = ("z5''", "z6''", "z7''")  # columns of a body-acceleration array: bounce, roll, pitch
+BODY_CHANNELS = (
+    "z5''",
+    "z6''",
+    "z7''",
+)  # columns of a body-acceleration array: bounce, roll, pitch
 
 
 def body_channels(use_roll: bool) -> list[int]:
@@ -17,7 +22,9 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
-def trapezoid_distance(time_s: np.ndarray, speed_mps: np.ndarray, start_m: float = 0.0) -> np.ndarray:
+def trapezoid_distance(
+    time_s: np.ndarray, speed_mps: np.ndarray, start_m: float = 0.0
+) -> np.ndarray:
     """Distance travelled (m) at each sample by the trapezoidal rule, ``start_m`` at the first one.
 
     Non-finite speeds count as no motion (the caller marks those samples invalid).

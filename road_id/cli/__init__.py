@@ -4,6 +4,7 @@ One module per command group; each has ``add(subparsers)`` and a handler ``run(a
 that turns arguments into calls on the core and prints results. User errors raise
 :class:`road_id.errors.UserError`; :func:`main` prints them without a traceback and exits 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -13,8 +14,17 @@ from collections.abc import Sequence
 from road_id.cli import bags, demo, evaluate, identify, roughness, simulate, train
 from road_id.errors import UserError
 
-COMMANDS = (simulate.add, train.add, identify.add, evaluate.add, roughness.add_iri,
-            roughness.add_report, bags.add_play, bags.add_bag, demo.add)
+COMMANDS = (
+    simulate.add,
+    train.add,
+    identify.add,
+    evaluate.add,
+    roughness.add_iri,
+    roughness.add_report,
+    bags.add_play,
+    bags.add_bag,
+    demo.add,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

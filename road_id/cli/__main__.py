@@ -1,4 +1,5 @@
 """``python -m road_id.cli``: the ``road-id`` command line."""
+
 import sys
 
 from road_id.cli import main

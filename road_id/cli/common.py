@@ -1,4 +1,5 @@
 """Helpers shared by the command handlers: progress bars, argument types, the vehicle."""
+
 from __future__ import annotations
 
 import argparse
@@ -17,8 +18,15 @@ from road_id.model.vehicle import Vehicle, load_vehicle
 
 def progress_bar(total: int, desc: str, unit: str = "it") -> tqdm:
     """A tqdm bar on stderr (silent when stderr is not a terminal)."""
-    return tqdm(total=total, desc=desc, unit=unit, unit_scale=True, leave=False, file=sys.stderr,
-                disable=None)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        unit_scale=True,
+        leave=False,
+        file=sys.stderr,
+        disable=None,
+    )
 
 
 def vehicle_arg(path: str | None) -> Vehicle:
@@ -35,7 +43,9 @@ def floats(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
     if not values:
         raise argparse.ArgumentTypeError("expected at least one number")
     return values
@@ -56,6 +66,7 @@ def classes(text: str) -> tuple[str, ...]:
 def training_bar(spec: TrainingSpec) -> Iterator[Callable[[str], None]]:
     """A progress callback for training ``spec``: a bar counting the simulated drives."""
     with progress_bar(planned_drives(spec), f"train {spec.method}", "drives") as bar:
+
         def progress(message: str) -> None:
             if message.startswith("simulating"):
                 bar.update(1)

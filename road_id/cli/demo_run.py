@@ -8,6 +8,7 @@
    ``road-id identify`` on the bag is compared with the live node, and a report (PNG plots, IRI
    per segment, HTML) is written next to the bag.
 """
+
 from __future__ import annotations
 
 import os
@@ -48,7 +49,7 @@ class DemoConfig:
     method: str = "grnn"
     bags_dir: Path = Path("bags")
     name: str = ""
-    compression: str = "none"    # the recorder's MCAP chunk compression: none or zstd
+    compression: str = "none"  # the recorder's MCAP chunk compression: none or zstd
 
 
 def _node(module: str, params: dict[str, object], log: Path) -> subprocess.Popen:
@@ -91,22 +92,44 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     logs = cfg.bags_dir / f"{name}_logs"
     logs.mkdir(parents=True, exist_ok=True)
     say(f"starting bag_recorder and road_identifier (logs in {logs}) ...")
-    recorder = _node("bag_recorder", {"output": str(bag), "compression": cfg.compression},
-                     logs / "bag_recorder.log")
-    identifier = _node("road_identifier", {"method": cfg.method, "input": "imu", "qos_reliability": "reliable",
-                                           "qos_depth": 5000}, logs / "road_identifier.log")
+    recorder = _node(
+        "bag_recorder",
+        {"output": str(bag), "compression": cfg.compression},
+        logs / "bag_recorder.log",
+    )
+    identifier = _node(
+        "road_identifier",
+        {"method": cfg.method, "input": "imu", "qos_reliability": "reliable", "qos_depth": 5000},
+        logs / "road_identifier.log",
+    )
     simulator = None
     try:
         duration = cfg.length_m / (cfg.speed_kmh / 3.6)
-        say(f"driving {cfg.length_m:g} m of class {cfg.road_class} at {cfg.speed_kmh:g} km/h "
-            f"({duration:.0f} s of driving at {cfg.time_scale:g}x real time) ...")
-        simulator = _node("vehicle_simulator", {
-            "length_m": cfg.length_m, "speed_kmh": cfg.speed_kmh, "road_class": cfg.road_class, "seed": cfg.seed,
-            "noise": cfg.noise, "time_scale": cfg.time_scale, "wait_for_subscribers": 2, "qos_reliability": "reliable", "qos_depth": 5000,
-            "wait_timeout_s": NODE_START_TIMEOUT_S}, logs / "vehicle_simulator.log")
+        say(
+            f"driving {cfg.length_m:g} m of class {cfg.road_class} at {cfg.speed_kmh:g} km/h "
+            f"({duration:.0f} s of driving at {cfg.time_scale:g}x real time) ..."
+        )
+        simulator = _node(
+            "vehicle_simulator",
+            {
+                "length_m": cfg.length_m,
+                "speed_kmh": cfg.speed_kmh,
+                "road_class": cfg.road_class,
+                "seed": cfg.seed,
+                "noise": cfg.noise,
+                "time_scale": cfg.time_scale,
+                "wait_for_subscribers": 2,
+                "qos_reliability": "reliable",
+                "qos_depth": 5000,
+                "wait_timeout_s": NODE_START_TIMEOUT_S,
+            },
+            logs / "vehicle_simulator.log",
+        )
         rc = simulator.wait(timeout=NODE_START_TIMEOUT_S + 4 * duration / cfg.time_scale + 60)
         if rc != 0:
-            raise UserError(f"vehicle_simulator exited with {rc}; see {logs / 'vehicle_simulator.log'}")
+            raise UserError(
+                f"vehicle_simulator exited with {rc}; see {logs / 'vehicle_simulator.log'}"
+            )
         time.sleep(3.0)  # the identifier publishes the last stretches; the recorder writes them
     finally:
         for proc in (identifier, recorder) + ((simulator,) if simulator else ()):
@@ -131,21 +154,36 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     grid, tracks, band = truth_on_grid(truth)
     truth_avg = np.interp(live.distance_m, grid, band.mean(axis=1))
     live_avg = 0.5 * (live.left_m + live.right_m)
-    inner = (live.distance_m > live.distance_m[0] + 30) & (live.distance_m < live.distance_m[-1] - 30)
+    inner = (live.distance_m > live.distance_m[0] + 30) & (
+        live.distance_m < live.distance_m[-1] - 30
+    )
     s_live = score(live_avg[inner], truth_avg[inner])
     offline = identify_file(bag, vehicle, method=cfg.method, use_roll=False)
     off_d = offline.estimate.distance_m + offline.distance_offset_m
     off_avg = np.interp(live.distance_m, off_d, offline.estimate.avg_m)
     both = inner & (live.distance_m >= off_d[0]) & (live.distance_m <= off_d[-1])
-    diff = float(np.sqrt(np.mean((off_avg[both] - live_avg[both]) ** 2)) / np.sqrt(np.mean(live_avg[both] ** 2)))
+    diff = float(
+        np.sqrt(np.mean((off_avg[both] - live_avg[both]) ** 2))
+        / np.sqrt(np.mean(live_avg[both] ** 2))
+    )
     # IRI per 100 m: the half-car index (average track), live estimate against the true profile.
     # (A trailing stretch shorter than half a segment is not reported; that is expected here.)
-    warnings.filterwarnings("ignore", message="the last .* are shorter than half", category=RoughnessWarning)
+    warnings.filterwarnings(
+        "ignore", message="the last .* are shorter than half", category=RoughnessWarning
+    )
     seg_grid = np.arange(live.distance_m[0], live.distance_m[-1], 0.05)
-    est_seg = segment_roughness(seg_grid, {"single": np.interp(seg_grid, live.distance_m, live_avg)},
-                                band_wavelength_m=(1.0, 20.0))  # inside the estimate's pass band
-    true_seg = segment_roughness(seg_grid, {"left": np.interp(seg_grid, grid, tracks[:, 0]),
-                                            "right": np.interp(seg_grid, grid, tracks[:, 1])})
+    est_seg = segment_roughness(
+        seg_grid,
+        {"single": np.interp(seg_grid, live.distance_m, live_avg)},
+        band_wavelength_m=(1.0, 20.0),
+    )  # inside the estimate's pass band
+    true_seg = segment_roughness(
+        seg_grid,
+        {
+            "left": np.interp(seg_grid, grid, tracks[:, 0]),
+            "right": np.interp(seg_grid, grid, tracks[:, 1]),
+        },
+    )
     true_hri = [s.iri_m_per_km for s in true_seg if s.track == "hri"]
     est_hri = [s.iri_m_per_km for s in est_seg]
     n = min(len(true_hri), len(est_hri))
@@ -163,19 +201,37 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
         f"| live profile vs truth: correlation | {s_live.correlation:.3f} |",
         f"| offline 'road-id identify BAG' vs live: relative RMS difference | {diff:.2e} |",
         f"| HRI per 100 m within 10 % of the true HRI | {int(np.sum(rel <= 0.10))} of {n} segments |",
-        f"| HRI per 100 m: median / max relative error | {np.median(rel):.3f} / {rel.max():.3f} |" if n else "",
+        f"| HRI per 100 m: median / max relative error | {np.median(rel):.3f} / {rel.max():.3f} |"
+        if n
+        else "",
     ]
     say("\n".join(line for line in lines if line))
     report_dir = bag.parent / f"{bag.name}_report"
     # The cloud carries float32 distances; lay them on an exact uniform grid for the report.
     uniform = np.arange(live.distance_m[0], live.distance_m[-1], 0.1)
-    write_report(report_dir, uniform, {"avg": np.interp(uniform, live.distance_m, live_avg)},
-                 {"avg": np.interp(uniform, live.distance_m, truth_avg)},
-                 est_seg, title=f"road_id demo: {bag.name}",
-                 meta={"method": cfg.method, "vehicle": vehicle.name, "speed_kmh": cfg.speed_kmh,
-                       "road_class": cfg.road_class, "noise": cfg.noise, "bag": str(bag)},
-                 truth_segments=[s for s in true_seg if s.track == "hri"])
+    write_report(
+        report_dir,
+        uniform,
+        {"avg": np.interp(uniform, live.distance_m, live_avg)},
+        {"avg": np.interp(uniform, live.distance_m, truth_avg)},
+        est_seg,
+        title=f"road_id demo: {bag.name}",
+        meta={
+            "method": cfg.method,
+            "vehicle": vehicle.name,
+            "speed_kmh": cfg.speed_kmh,
+            "road_class": cfg.road_class,
+            "noise": cfg.noise,
+            "bag": str(bag),
+        },
+        truth_segments=[s for s in true_seg if s.track == "hri"],
+    )
     say(f"report: {report_dir / 'index.html'} (plots: {report_dir})")
-    return {"relative_rms_error": s_live.relative_rms_error, "correlation": s_live.correlation,
-            "offline_vs_live": diff, "hri_within_10pct": float(np.mean(rel <= 0.10)) if n else None,
-            "imu_messages": imu_count, "report": str(report_dir)}
+    return {
+        "relative_rms_error": s_live.relative_rms_error,
+        "correlation": s_live.correlation,
+        "offline_vs_live": diff,
+        "hri_within_10pct": float(np.mean(rel <= 0.10)) if n else None,
+        "imu_messages": imu_count,
+        "report": str(report_dir),
+    }

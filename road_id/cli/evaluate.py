@@ -1,4 +1,5 @@
 """``road-id evaluate``: every identifier on held-out drives, against ground truth."""
+
 from __future__ import annotations
 
 import argparse
@@ -11,14 +12,20 @@ from road_id.identification import registry
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("evaluate", help="score every identifier on held-out drives",
-                       description="Run every identifier on held-out drives (fresh seeds, unseen "
-                                   "speeds and classes, noise levels, with and without roll, the "
-                                   "MuJoCo multibody car) and write JSON, a Markdown table and PNG "
-                                   "plots.")
+    p = sub.add_parser(
+        "evaluate",
+        help="score every identifier on held-out drives",
+        description="Run every identifier on held-out drives (fresh seeds, unseen "
+        "speeds and classes, noise levels, with and without roll, the "
+        "MuJoCo multibody car) and write JSON, a Markdown table and PNG "
+        "plots.",
+    )
     add_vehicle(p)
-    p.add_argument("--methods", default=",".join(registry.names()),
-                   help="comma-separated methods (default: all)")
+    p.add_argument(
+        "--methods",
+        default=",".join(registry.names()),
+        help="comma-separated methods (default: all)",
+    )
     p.add_argument("--quick", action="store_true", help="a smaller grid on shorter drives")
     p.add_argument("--out", default="evaluation", help="output directory (default ./evaluation)")
     p.set_defaults(handler=run)
@@ -37,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror}") from None
     with progress_bar(len(plan(methods, args.quick)), "evaluate", "cases") as bar:
+
         def progress(message: str) -> None:
             if not message.startswith("model"):
                 bar.update(1)

@@ -1,4 +1,5 @@
 """``road-id identify``: the road profile of a recorded drive (CSV or bag)."""
+
 from __future__ import annotations
 
 import argparse
@@ -12,21 +13,34 @@ from road_id.io.estimate_csv import write_estimate_csv
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("identify", help="estimate the road profile from a recorded drive",
-                       description="Estimate the band-limited front-track profile from a drive CSV "
-                                   "(body or IMU layout, see road_id.io.drive_csv) or a bag "
-                                   "directory.")
+    p = sub.add_parser(
+        "identify",
+        help="estimate the road profile from a recorded drive",
+        description="Estimate the band-limited front-track profile from a drive CSV "
+        "(body or IMU layout, see road_id.io.drive_csv) or a bag "
+        "directory.",
+    )
     p.add_argument("input", help="drive CSV or rosbag2 directory")
-    p.add_argument("--model",
-                   help="model file from 'road-id train' (default: the packaged default model)")
-    p.add_argument("--method", choices=registry.names(), default=None,
-                   help=f"identifier (default {registry.DEFAULT}, or the model's method)")
+    p.add_argument(
+        "--model", help="model file from 'road-id train' (default: the packaged default model)"
+    )
+    p.add_argument(
+        "--method",
+        choices=registry.names(),
+        default=None,
+        help=f"identifier (default {registry.DEFAULT}, or the model's method)",
+    )
     add_vehicle(p)
     p.add_argument("--dx-m", type=float, default=0.1, help="output grid spacing (default 0.1 m)")
     roll = p.add_mutually_exclusive_group()
-    roll.add_argument("--roll", dest="roll", action="store_true", default=None,
-                      help="use roll: separates the left and right tracks (needs roll in the "
-                           "input; the default roll model is trained on first use)")
+    roll.add_argument(
+        "--roll",
+        dest="roll",
+        action="store_true",
+        default=None,
+        help="use roll: separates the left and right tracks (needs roll in the "
+        "input; the default roll model is trained on first use)",
+    )
     roll.add_argument("--no-roll", dest="roll", action="store_false", help="ignore roll")
     p.add_argument("--out", required=True, help="estimate CSV")
     p.set_defaults(handler=run)
@@ -38,21 +52,36 @@ def run(args: argparse.Namespace) -> int:
     out = output_path(args.out)
     vehicle = vehicle_arg(args.vehicle)
     with progress_bar(0, "training the default model (first use)", "steps") as bar:
+
         def progress(message: str) -> None:
             bar.update(1)
             bar.set_postfix_str(message)
 
-        result = identify_file(args.input, vehicle, model_path=args.model, method=args.method,
-                               use_roll=args.roll, dx_m=args.dx_m, progress=progress)
+        result = identify_file(
+            args.input,
+            vehicle,
+            model_path=args.model,
+            method=args.method,
+            use_roll=args.roll,
+            dx_m=args.dx_m,
+            progress=progress,
+        )
     est = result.estimate
     write_estimate_csv(out, est, result.truth)
-    layout = ("left/right separated" if est.tracks_separable
-              else "axle average; tracks not separable without roll")
-    print(f"{est.method}: {len(est)} points over "
-          f"{est.distance_m[-1] - est.distance_m[0]:.1f} m ({layout}) -> {out}")
+    layout = (
+        "left/right separated"
+        if est.tracks_separable
+        else "axle average; tracks not separable without roll"
+    )
+    print(
+        f"{est.method}: {len(est)} points over "
+        f"{est.distance_m[-1] - est.distance_m[0]:.1f} m ({layout}) -> {out}"
+    )
     warn("identify", result.warnings)
     for track, sc in result.scores.items():
-        print(f"  vs truth ({track}, {result.band_m[0]:g}-{result.band_m[1]:g} m band): "
-              f"relative RMS error {sc.relative_rms_error:.3f}, correlation {sc.correlation:.3f}")
+        print(
+            f"  vs truth ({track}, {result.band_m[0]:g}-{result.band_m[1]:g} m band): "
+            f"relative RMS error {sc.relative_rms_error:.3f}, correlation {sc.correlation:.3f}"
+        )
     sys.stdout.flush()
     return 0

@@ -1,4 +1,5 @@
 """Choosing what a command reads: a drive CSV or a bag, and identifying it (scored if it can be)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -28,26 +29,39 @@ class IdentifyResult:
 
     estimate: ProfileEstimate
     band_m: tuple[float, float]
-    truth: np.ndarray | None = None    # (len(estimate), 3) band-limited truth at the estimate's points
+    truth: np.ndarray | None = (
+        None  # (len(estimate), 3) band-limited truth at the estimate's points
+    )
     scores: dict[str, Score] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
-    distance_offset_m: float = 0.0     # add to estimate.distance_m for the odom frame (bags)
+    distance_offset_m: float = 0.0  # add to estimate.distance_m for the odom frame (bags)
 
 
-def identify_file(path: str | Path, vehicle: Vehicle, *, model_path: str | Path | None = None,
-                  method: str | None = None, use_roll: bool | None = None,
-                  dx_m: float = DEFAULT_OUTPUT_DX_M,
-                  progress: Callable[[str], None] | None = None) -> IdentifyResult:
+def identify_file(
+    path: str | Path,
+    vehicle: Vehicle,
+    *,
+    model_path: str | Path | None = None,
+    method: str | None = None,
+    use_roll: bool | None = None,
+    dx_m: float = DEFAULT_OUTPUT_DX_M,
+    progress: Callable[[str], None] | None = None,
+) -> IdentifyResult:
     """Load a drive, identify it, and score it when it carries its true road."""
     drive = load_drive(path)
-    identifier = build_identifier(vehicle, method=method, model_path=model_path,
-                                  use_roll=use_roll, progress=progress)
+    identifier = build_identifier(
+        vehicle, method=method, model_path=model_path, use_roll=use_roll, progress=progress
+    )
     m = drive.measurements
     est = identify_measurements(identifier, m, dx_m)
-    result = IdentifyResult(estimate=est, band_m=identifier.band_m,
-                            warnings=drive.warnings + gap_warnings(m, est),
-                            distance_offset_m=drive.distance_offset_m)
+    result = IdentifyResult(
+        estimate=est,
+        band_m=identifier.band_m,
+        warnings=drive.warnings + gap_warnings(m, est),
+        distance_offset_m=drive.distance_offset_m,
+    )
     if drive.truth_front is not None:
-        result.truth, result.scores = score_against_truth(est, m, drive.truth_front,
-                                                          identifier.band_m)
+        result.truth, result.scores = score_against_truth(
+            est, m, drive.truth_front, identifier.band_m
+        )
     return result

@@ -1,4 +1,5 @@
 """``road-id simulate``: drive the vehicle model over a road and write a drive CSV."""
+
 from __future__ import annotations
 
 import argparse
@@ -16,29 +17,43 @@ from road_id.model.simulation import simulate_drive
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="drive the vehicle model over a road and write a CSV",
-                       description="Simulate the full car over an ISO 8608 road (or a measured "
-                                   "profile) and write time series of road inputs, body "
-                                   "accelerations and IMU signals.")
+    p = sub.add_parser(
+        "simulate",
+        help="drive the vehicle model over a road and write a CSV",
+        description="Simulate the full car over an ISO 8608 road (or a measured "
+        "profile) and write time series of road inputs, body "
+        "accelerations and IMU signals.",
+    )
     add_vehicle(p)
     road = p.add_mutually_exclusive_group()
-    road.add_argument("--road-class", default=None,
-                      help="ISO 8608 class A-H (geometric-mean level; default C)")
+    road.add_argument(
+        "--road-class", default=None, help="ISO 8608 class A-H (geometric-mean level; default C)"
+    )
     road.add_argument("--gd", type=float, help="Gd(n0) in m^3, e.g. 256e-6")
-    road.add_argument("--road-csv",
-                      help="measured profile CSV: distance_m,left_m,right_m (or elevation_m)")
-    p.add_argument("--road-method", choices=("fwn", "harmonic"), default="fwn",
-                   help="generator: filtered white noise (default) or harmonic superposition")
+    road.add_argument(
+        "--road-csv", help="measured profile CSV: distance_m,left_m,right_m (or elevation_m)"
+    )
+    p.add_argument(
+        "--road-method",
+        choices=("fwn", "harmonic"),
+        default="fwn",
+        help="generator: filtered white noise (default) or harmonic superposition",
+    )
     p.add_argument("--speed-kmh", type=float, default=80.0, help="constant speed (default 80)")
     span = p.add_mutually_exclusive_group()
     span.add_argument("--length-m", type=float, help="drive length (default 1000 m)")
     span.add_argument("--duration-s", type=float, help="drive duration")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="sample rate (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="road and noise seed (default 0)")
-    p.add_argument("--noise", type=float, default=0.0,
-                   help="white noise as a fraction of each channel's RMS")
-    p.add_argument("--engine", choices=("linear", "multibody"), default="linear",
-                   help="the exact 7-DOF model (default) or the MuJoCo multibody virtual experiment")
+    p.add_argument(
+        "--noise", type=float, default=0.0, help="white noise as a fraction of each channel's RMS"
+    )
+    p.add_argument(
+        "--engine",
+        choices=("linear", "multibody"),
+        default="linear",
+        help="the exact 7-DOF model (default) or the MuJoCo multibody virtual experiment",
+    )
     p.add_argument("--out", required=True, help="output CSV")
     p.set_defaults(handler=run)
 
@@ -56,23 +71,44 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--noise is a fraction of each channel's RMS, in [0, 1)")
     out = output_path(args.out)
     road = read_road_csv(args.road_csv) if args.road_csv else None
-    gd = None if road is not None else (
-        args.gd if args.gd is not None else class_gd_n0(args.road_class or "C"))
-    plan = plan_drive(vehicle, args.speed_kmh / 3.6, length_m=args.length_m,
-                      duration_s=args.duration_s, gd_n0_m3=gd, road=road,
-                      road_method=args.road_method, seed=args.seed)
+    gd = (
+        None
+        if road is not None
+        else (args.gd if args.gd is not None else class_gd_n0(args.road_class or "C"))
+    )
+    plan = plan_drive(
+        vehicle,
+        args.speed_kmh / 3.6,
+        length_m=args.length_m,
+        duration_s=args.duration_s,
+        gd_n0_m3=gd,
+        road=road,
+        road_method=args.road_method,
+        seed=args.seed,
+    )
     n = int(round(plan.duration_s * args.rate_hz)) + 1
     simulate = simulate_multibody_drive if args.engine == "multibody" else simulate_drive
     with progress_bar(n, "simulate", "samples") as bar:
+
         def progress(done: int) -> None:
             bar.update(done - bar.n)
 
-        drive = simulate(vehicle, plan.road, plan.speed_mps, duration_s=plan.duration_s,
-                         rate_hz=args.rate_hz, noise=args.noise, seed=args.seed,
-                         start_m=plan.start_m, progress=progress)
+        drive = simulate(
+            vehicle,
+            plan.road,
+            plan.speed_mps,
+            duration_s=plan.duration_s,
+            rate_hz=args.rate_hz,
+            noise=args.noise,
+            seed=args.seed,
+            start_m=plan.start_m,
+            progress=progress,
+        )
     write_drive_csv(out, drive)
     rms = np.sqrt(np.mean(drive.body_acc_true**2, axis=0))
-    print(f"{vehicle.name}: {len(drive)} samples, {drive.distance_m[-1]:.1f} m at "
-          f"{args.speed_kmh:g} km/h ({args.engine}); body RMS z5'' {rms[0]:.3f} m/s^2, "
-          f"roll {rms[1]:.3f} rad/s^2, pitch {rms[2]:.3f} rad/s^2 -> {out}")
+    print(
+        f"{vehicle.name}: {len(drive)} samples, {drive.distance_m[-1]:.1f} m at "
+        f"{args.speed_kmh:g} km/h ({args.engine}); body RMS z5'' {rms[0]:.3f} m/s^2, "
+        f"roll {rms[1]:.3f} rad/s^2, pitch {rms[2]:.3f} rad/s^2 -> {out}"
+    )
     return 0

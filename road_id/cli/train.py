@@ -1,11 +1,18 @@
 """``road-id train``: simulate training drives and fit a learned identifier."""
+
 from __future__ import annotations
 
 import argparse
 from dataclasses import replace
 
-from road_id.cli.common import (add_vehicle, classes, floats, output_path, train_with_progress,
-                               vehicle_arg)
+from road_id.cli.common import (
+    add_vehicle,
+    classes,
+    floats,
+    output_path,
+    train_with_progress,
+    vehicle_arg,
+)
 from road_id.errors import UserError
 from road_id.identification import registry
 from road_id.identification.model_file import save_model
@@ -13,29 +20,46 @@ from road_id.identification.training import TrainingSpec
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="simulate training drives and fit an identifier model",
-                       description="Simulate drives over ISO roads with the vehicle model (training "
-                                   "seeds only) and fit an identifier. Evaluate it with 'road-id "
-                                   "evaluate' on held-out drives.")
+    p = sub.add_parser(
+        "train",
+        help="simulate training drives and fit an identifier model",
+        description="Simulate drives over ISO roads with the vehicle model (training "
+        "seeds only) and fit an identifier. Evaluate it with 'road-id "
+        "evaluate' on held-out drives.",
+    )
     add_vehicle(p)
     p.add_argument("--method", choices=registry.learned_names(), default=registry.DEFAULT)
-    p.add_argument("--speeds-kmh", type=floats, default=None,
-                   help="training speeds, e.g. 40,60,80,100,120 (default 40 to 120 every 10)")
-    p.add_argument("--classes", type=classes, default=None,
-                   help="ISO classes, e.g. B,C,D (default)")
-    p.add_argument("--noise", type=float, default=0.05,
-                   help="training noise fraction (default 0.05)")
+    p.add_argument(
+        "--speeds-kmh",
+        type=floats,
+        default=None,
+        help="training speeds, e.g. 40,60,80,100,120 (default 40 to 120 every 10)",
+    )
+    p.add_argument(
+        "--classes", type=classes, default=None, help="ISO classes, e.g. B,C,D (default)"
+    )
+    p.add_argument(
+        "--noise", type=float, default=0.05, help="training noise fraction (default 0.05)"
+    )
     roll = p.add_mutually_exclusive_group()
-    roll.add_argument("--roll", dest="roll", action="store_true",
-                      help="use the roll channel (separates tracks)")
-    roll.add_argument("--no-roll", dest="roll", action="store_false",
-                      help="bounce and pitch only (default)")
-    p.add_argument("--length-m", type=float, default=None,
-                   help="length of each training drive (default 1500)")
-    p.add_argument("--centres", type=int, default=None,
-                   help="clustered GRNN with this many k-means centres")
-    p.add_argument("--source", choices=("body", "imu"), default="body",
-                   help="train on body accelerations or on IMU signals")
+    roll.add_argument(
+        "--roll", dest="roll", action="store_true", help="use the roll channel (separates tracks)"
+    )
+    roll.add_argument(
+        "--no-roll", dest="roll", action="store_false", help="bounce and pitch only (default)"
+    )
+    p.add_argument(
+        "--length-m", type=float, default=None, help="length of each training drive (default 1500)"
+    )
+    p.add_argument(
+        "--centres", type=int, default=None, help="clustered GRNN with this many k-means centres"
+    )
+    p.add_argument(
+        "--source",
+        choices=("body", "imu"),
+        default="body",
+        help="train on body accelerations or on IMU signals",
+    )
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(handler=run, roll=False)
 
@@ -47,18 +71,30 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--centres must be at least 1")
     if args.length_m is not None and not 0 < args.length_m < float("inf"):
         raise UserError("--length-m must be a finite number > 0")
-    changes = {k: v for k, v in (("speeds_kmh", args.speeds_kmh), ("classes", args.classes),
-                                 ("length_m", args.length_m), ("n_centres", args.centres))
-               if v is not None}
+    changes = {
+        k: v
+        for k, v in (
+            ("speeds_kmh", args.speeds_kmh),
+            ("classes", args.classes),
+            ("length_m", args.length_m),
+            ("n_centres", args.centres),
+        )
+        if v is not None
+    }
     try:
-        spec = replace(TrainingSpec(method=args.method, use_roll=args.roll, source=args.source),
-                       noise=args.noise, **changes)
+        spec = replace(
+            TrainingSpec(method=args.method, use_roll=args.roll, source=args.source),
+            noise=args.noise,
+            **changes,
+        )
     except ValueError as exc:
         raise UserError(str(exc)) from None
     model = train_with_progress(vehicle, spec)
     path = save_model(model, out)
-    print(f"trained {spec.method} ({'with' if spec.use_roll else 'without'} roll) for "
-          f"{vehicle.name} on {len(model.seeds)} drives: speeds "
-          f"{', '.join(f'{s:g}' for s in spec.speeds_kmh)} km/h, classes "
-          f"{','.join(spec.classes)}, noise {spec.noise:g} -> {path}")
+    print(
+        f"trained {spec.method} ({'with' if spec.use_roll else 'without'} roll) for "
+        f"{vehicle.name} on {len(model.seeds)} drives: speeds "
+        f"{', '.join(f'{s:g}' for s in spec.speeds_kmh)} km/h, classes "
+        f"{','.join(spec.classes)}, noise {spec.noise:g} -> {path}"
+    )
     return 0

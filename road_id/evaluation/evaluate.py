@@ -6,6 +6,7 @@ multibody virtual experiment, which the identifiers' vehicle model did not produ
 literal GRNN is also scored on its own training road, labelled as such, to show what evaluating
 on training data would have claimed.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,7 +18,6 @@ import numpy as np
 
 from road_id.errors import UserError
 from road_id.evaluation.metrics import score
-from road_id.report.plots import plot_estimate
 from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification import dataset, registry
 from road_id.identification.defaults import default_model
@@ -27,15 +27,20 @@ from road_id.identification.identify import identify_measurements
 from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.profile import ProfileEstimate
 from road_id.identification.protocol import Identifier
-from road_id.model.multibody import simulate_multibody_drive
-from road_id.identification.training import (HELDOUT_SEED_BASE, TRAIN_SEED_BASE, TrainedModel,
-                                             simulate_prepared)
+from road_id.identification.training import (
+    HELDOUT_SEED_BASE,
+    TRAIN_SEED_BASE,
+    TrainedModel,
+    simulate_prepared,
+)
 from road_id.model.iso8608 import class_gd_n0
+from road_id.model.multibody import simulate_multibody_drive
 from road_id.model.road import make_profile
-from road_id.signals import from_drive
 from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle
+from road_id.report.plots import plot_estimate
 from road_id.roughness import segment_roughness
+from road_id.signals import from_drive
 
 ALL_METHODS = registry.names()
 
@@ -66,9 +71,15 @@ class CaseResult:
     note: str = ""
 
     def as_dict(self) -> dict:
-        return {"case": asdict(self.case), "scores": self.scores, "hri_within_10pct": self.hri_within_10pct,
-                "iri_left_within_10pct": self.iri_left_within_10pct, "n_segments": self.n_segments,
-                "out_of_distribution_fraction": self.out_of_distribution_fraction, "note": self.note}
+        return {
+            "case": asdict(self.case),
+            "scores": self.scores,
+            "hri_within_10pct": self.hri_within_10pct,
+            "iri_left_within_10pct": self.iri_left_within_10pct,
+            "n_segments": self.n_segments,
+            "out_of_distribution_fraction": self.out_of_distribution_fraction,
+            "note": self.note,
+        }
 
 
 def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Case]:
@@ -79,8 +90,15 @@ def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Ca
     classes = ("B", "E") if quick else ("B", "D", "E")
     cases: list[Case] = []
     for method in methods:
-        def add(speed: float = 80.0, cls: str = "C", noise: float = 0.05, roll: bool = False,
-                engine: str = "linear", label: str = "") -> None:
+
+        def add(
+            speed: float = 80.0,
+            cls: str = "C",
+            noise: float = 0.05,
+            roll: bool = False,
+            engine: str = "linear",
+            label: str = "",
+        ) -> None:
             cases.append(Case(method, speed, cls, noise, roll, next(seeds), engine, length, label))
 
         add(label="base")
@@ -88,7 +106,7 @@ def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Ca
             add(speed=s, label="speed")
         for c in classes:
             add(cls=c, label="class")
-        for n in ((0.10,) if quick else (0.0, 0.10)):
+        for n in (0.10,) if quick else (0.0, 0.10):
             add(noise=n, label="noise")
         entry = registry.entry(method)
         if entry.separates_tracks:
@@ -107,34 +125,59 @@ def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
     u = case.speed_kmh / 3.6
     margin = vehicle.wheelbase_m + 5.0
     road_method = "harmonic" if case.engine == "multibody" else "fwn"
-    road = make_profile(class_gd_n0(case.road_class), case.length_m + 2 * margin, method=road_method,
-                        seed=case.seed, x0_m=-margin)
+    road = make_profile(
+        class_gd_n0(case.road_class),
+        case.length_m + 2 * margin,
+        method=road_method,
+        seed=case.seed,
+        x0_m=-margin,
+    )
     if case.engine == "multibody":
-        return simulate_multibody_drive(vehicle, road, u, duration_s=case.length_m / u, noise=case.noise,
-                                        seed=case.seed, start_m=0.0)
-    return simulate_drive(vehicle, road, u, duration_s=case.length_m / u, noise=case.noise, seed=case.seed,
-                          start_m=0.0)
+        return simulate_multibody_drive(
+            vehicle,
+            road,
+            u,
+            duration_s=case.length_m / u,
+            noise=case.noise,
+            seed=case.seed,
+            start_m=0.0,
+        )
+    return simulate_drive(
+        vehicle,
+        road,
+        u,
+        duration_s=case.length_m / u,
+        noise=case.noise,
+        seed=case.seed,
+        start_m=0.0,
+    )
 
 
 def check_held_out(model: TrainedModel, seeds: list[int]) -> None:
     """Refuse to score a model on any drive it was trained or validated on."""
     overlap = sorted(set(model.seeds) & set(seeds))
     if overlap:
-        raise UserError(f"refusing to evaluate {model.method} on its own training drives (seeds {overlap[:5]}...)")
+        raise UserError(
+            f"refusing to evaluate {model.method} on its own training drives (seeds {overlap[:5]}...)"
+        )
 
 
-def _segment_agreement(est: ProfileEstimate, truth_distance: np.ndarray, q_front: np.ndarray,
-                       separable: bool) -> tuple[float | None, float | None, int]:
+def _segment_agreement(
+    est: ProfileEstimate, truth_distance: np.ndarray, q_front: np.ndarray, separable: bool
+) -> tuple[float | None, float | None, int]:
     """Fraction of 100 m segments whose HRI (and left IRI when separable) is within 10 % of the truth."""
-
     lo, hi = est.distance_m[0] + 20.0, est.distance_m[-1] - 20.0
     if hi - lo < 100.0:
         return None, None, 0
     grid = np.arange(lo, hi, 0.05)
-    true_tracks = {"left": np.interp(grid, truth_distance, q_front[:, 0]),
-                   "right": np.interp(grid, truth_distance, q_front[:, 1])}
-    est_tracks = {"left": np.interp(grid, est.distance_m, est.left_m),
-                  "right": np.interp(grid, est.distance_m, est.right_m)}
+    true_tracks = {
+        "left": np.interp(grid, truth_distance, q_front[:, 0]),
+        "right": np.interp(grid, truth_distance, q_front[:, 1]),
+    }
+    est_tracks = {
+        "left": np.interp(grid, est.distance_m, est.left_m),
+        "right": np.interp(grid, est.distance_m, est.right_m),
+    }
     truth_seg = segment_roughness(grid, true_tracks, segment_m=100.0)
     est_seg = segment_roughness(grid, est_tracks, segment_m=100.0)
 
@@ -150,8 +193,12 @@ def _segment_agreement(est: ProfileEstimate, truth_distance: np.ndarray, q_front
     return hri, left, n
 
 
-def run_case(vehicle: Vehicle, case: Case, models: dict[tuple[str, bool], TrainedModel],
-             drive: Drive | None = None) -> tuple[CaseResult, ProfileEstimate, np.ndarray]:
+def run_case(
+    vehicle: Vehicle,
+    case: Case,
+    models: dict[tuple[str, bool], TrainedModel],
+    drive: Drive | None = None,
+) -> tuple[CaseResult, ProfileEstimate, np.ndarray]:
     drive = drive or simulate_case(vehicle, case)
     m = from_drive(drive, use_roll=case.use_roll)
     entry = registry.entry(case.method)
@@ -169,13 +216,26 @@ def run_case(vehicle: Vehicle, case: Case, models: dict[tuple[str, bool], Traine
     scores = score_estimate(est, dist, drive.q[:, :2], band)
     result = {k: v.as_dict() for k, v in scores.items()}
     if raw:
-        result.update({f"raw_{k}": v.as_dict() for k, v in
-                       score_estimate(est, dist, drive.q[:, :2], band, raw=True).items()})
+        result.update(
+            {
+                f"raw_{k}": v.as_dict()
+                for k, v in score_estimate(est, dist, drive.q[:, :2], band, raw=True).items()
+            }
+        )
     hri, left, n = _segment_agreement(est, dist, drive.q[:, :2], est.tracks_separable)
     truth = truth_on_estimate(est, dist, drive.q[:, :2], band)
-    return (CaseResult(case=case, scores=result, hri_within_10pct=hri, iri_left_within_10pct=left,
-                       n_segments=n, out_of_distribution_fraction=est.out_of_distribution_fraction),
-            est, truth)
+    return (
+        CaseResult(
+            case=case,
+            scores=result,
+            hri_within_10pct=hri,
+            iri_left_within_10pct=left,
+            n_segments=n,
+            out_of_distribution_fraction=est.out_of_distribution_fraction,
+        ),
+        est,
+        truth,
+    )
 
 
 @dataclass
@@ -184,14 +244,23 @@ class Evaluation:
     training_road: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_json(self) -> str:
-        return json.dumps({"results": [r.as_dict() for r in self.results],
-                           "paper_grnn_on_its_training_road": self.training_road}, indent=2)
+        return json.dumps(
+            {
+                "results": [r.as_dict() for r in self.results],
+                "paper_grnn_on_its_training_road": self.training_road,
+            },
+            indent=2,
+        )
 
 
-def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bool = False,
-             models: dict[tuple[str, bool], TrainedModel] | None = None,
-             progress: Callable[[str], None] | None = None,
-             plot_dir: Path | None = None) -> Evaluation:
+def evaluate(
+    vehicle: Vehicle,
+    methods: tuple[str, ...] = ALL_METHODS,
+    quick: bool = False,
+    models: dict[tuple[str, bool], TrainedModel] | None = None,
+    progress: Callable[[str], None] | None = None,
+    plot_dir: Path | None = None,
+) -> Evaluation:
     """Run the grid; trains (or loads cached) default models for the learned methods as needed."""
     say = progress or (lambda _m: None)
     cases = plan(methods, quick)
@@ -202,14 +271,20 @@ def evaluate(vehicle: Vehicle, methods: tuple[str, ...] = ALL_METHODS, quick: bo
             models[key] = default_model(vehicle, key[0], key[1])
     out = Evaluation()
     for case in cases:
-        say(f"{case.method} {case.label} {case.speed_kmh:g} km/h {case.road_class} noise {case.noise:g}"
-            f"{' roll' if case.use_roll else ''} {case.engine}")
+        say(
+            f"{case.method} {case.label} {case.speed_kmh:g} km/h {case.road_class} noise {case.noise:g}"
+            f"{' roll' if case.use_roll else ''} {case.engine}"
+        )
         result, est, truth = run_case(vehicle, case, models)
         out.results.append(result)
         if plot_dir is not None and case.label == "base":
-            plot_estimate(plot_dir / f"estimate_{case.method}.png", est, truth,
-                          title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "
-                                f"{100 * case.noise:g} % noise")
+            plot_estimate(
+                plot_dir / f"estimate_{case.method}.png",
+                est,
+                truth,
+                title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "
+                f"{100 * case.noise:g} % noise",
+            )
     paper = [key for key in models if key[0] == PaperGRNN.method and not key[1]]
     if paper:
         out.training_road = _paper_on_training_road(vehicle, models[paper[0]])
@@ -225,43 +300,65 @@ def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float
     """
     spec = model.spec
     seed = model.seeds[0] if model.seeds else TRAIN_SEED_BASE + 1
-    kw = dict(length_m=spec.length_m, noise=spec.noise, input_rate_hz=spec.input_rate_hz, rate_hz=spec.rate_hz,
-              band_m=spec.band_m, use_roll=False)
+    kw = dict(
+        length_m=spec.length_m,
+        noise=spec.noise,
+        input_rate_hz=spec.input_rate_hz,
+        rate_hz=spec.rate_hz,
+        band_m=spec.band_m,
+        use_roll=False,
+    )
     train_drive = simulate_prepared(vehicle, spec.speeds_kmh[0], spec.classes[0], seed, **kw)
-    held_out = simulate_prepared(vehicle, spec.speeds_kmh[0], spec.classes[0], HELDOUT_SEED_BASE - 1, **kw)
+    held_out = simulate_prepared(
+        vehicle, spec.speeds_kmh[0], spec.classes[0], HELDOUT_SEED_BASE - 1, **kw
+    )
     X = train_drive.dec.acc[:, [0, 2]]
     std = X.std(axis=0)
-    memoriser = PaperGRNN(config=PAPER_FEATURES, grnn=GRNN(spread).fit(X / std, train_drive.target_raw),
-                          input_std=std)
-    out: dict = {"spread": spread, "note": "scored on its own training road: not a valid accuracy figure"}
+    memoriser = PaperGRNN(
+        config=PAPER_FEATURES,
+        grnn=GRNN(spread).fit(X / std, train_drive.target_raw),
+        input_std=std,
+    )
+    out: dict = {
+        "spread": spread,
+        "note": "scored on its own training road: not a valid accuracy figure",
+    }
     for name, d in (("training_road", train_drive), ("held_out_road", held_out)):
         est = memoriser.predict(d.dec)
         inner = slice(200, -200)
-        out[name] = {"raw_left": score(est.value[inner, 0], d.target_raw[inner, 0]).as_dict(),
-                     "band_avg": score(est.value[inner, 2], d.target_band[inner, 2]).as_dict()}
+        out[name] = {
+            "raw_left": score(est.value[inner, 0], d.target_raw[inner, 0]).as_dict(),
+            "band_avg": score(est.value[inner, 2], d.target_band[inner, 2]).as_dict(),
+        }
     return out
 
 
 def markdown_table(ev: Evaluation) -> str:
     """One row per case: relative RMS error / correlation on the 0.5-30 m band (and raw for the paper)."""
-    lines = ["| method | case | speed km/h | class | noise | roll | engine | avg err / corr | left err / corr | "
-             "HRI within 10 % | IRI left within 10 % |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| method | case | speed km/h | class | noise | roll | engine | avg err / corr | left err / corr | "
+        "HRI within 10 % | IRI left within 10 % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in ev.results:
         c = r.case
         avg = r.scores.get("avg", {})
         left = r.scores.get("left", {}) if c.use_roll else {}
         fmt = lambda s: f"{s['relative_rms_error']:.3f} / {s['correlation']:.3f}" if s else "-"  # noqa: E731
         pct = lambda v: "-" if v is None else f"{100 * v:.0f} % of {r.n_segments}"  # noqa: E731
-        lines.append(f"| {c.method} | {c.label} | {c.speed_kmh:g} | {c.road_class} | {c.noise:g} | "
-                     f"{'yes' if c.use_roll else 'no'} | {c.engine} | {fmt(avg)} | {fmt(left)} | "
-                     f"{pct(r.hri_within_10pct)} | {pct(r.iri_left_within_10pct)} |")
+        lines.append(
+            f"| {c.method} | {c.label} | {c.speed_kmh:g} | {c.road_class} | {c.noise:g} | "
+            f"{'yes' if c.use_roll else 'no'} | {c.engine} | {fmt(avg)} | {fmt(left)} | "
+            f"{pct(r.hri_within_10pct)} | {pct(r.iri_left_within_10pct)} |"
+        )
     if ev.training_road:
         t, h = ev.training_road["training_road"], ev.training_road["held_out_road"]
         lines.append("")
-        lines.append(f"Why the paper looked good: a paper-literal GRNN (spread {ev.training_road['spread']:g}) scored on "
-                     f"its own training road reaches raw front-left correlation {t['raw_left']['correlation']:.3f} "
-                     f"(error {t['raw_left']['relative_rms_error']:.3f}); the same model on a held-out road of the "
-                     f"same class and speed: correlation {h['raw_left']['correlation']:.3f} (error "
-                     f"{h['raw_left']['relative_rms_error']:.3f}). Only the held-out figure is an accuracy figure.")
+        lines.append(
+            f"Why the paper looked good: a paper-literal GRNN (spread {ev.training_road['spread']:g}) scored on "
+            f"its own training road reaches raw front-left correlation {t['raw_left']['correlation']:.3f} "
+            f"(error {t['raw_left']['relative_rms_error']:.3f}); the same model on a held-out road of the "
+            f"same class and speed: correlation {h['raw_left']['correlation']:.3f} (error "
+            f"{h['raw_left']['relative_rms_error']:.3f}). Only the held-out figure is an accuracy figure."
+        )
     return "\n".join(lines) + "\n"

@@ -1,4 +1,5 @@
 """Accuracy figures of an estimate against ground truth (same grid, same band)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,7 +16,11 @@ class Score:
     n: int
 
     def as_dict(self) -> dict[str, float]:
-        return {"relative_rms_error": self.relative_rms_error, "correlation": self.correlation, "n": self.n}
+        return {
+            "relative_rms_error": self.relative_rms_error,
+            "correlation": self.correlation,
+            "n": self.n,
+        }
 
 
 def score(estimate: np.ndarray, truth: np.ndarray) -> Score:

@@ -4,6 +4,7 @@ Ground truth, when known, is the road under the front tyres. The fair target is 
 (0.5-30 m wavelength by default, NOTES.md section 3): truth is resampled onto a uniform distance
 grid, band-passed there (zero phase) and read back at each identifier sample's front-axle position.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -64,8 +65,12 @@ class TrainingDrives:
         return [d for ds in self.validation.values() for d in ds]
 
 
-def band_truth(distance_m: np.ndarray, q_front: np.ndarray, at_m: np.ndarray,
-               band_m: tuple[float, float] = DEFAULT_BAND_M) -> np.ndarray:
+def band_truth(
+    distance_m: np.ndarray,
+    q_front: np.ndarray,
+    at_m: np.ndarray,
+    band_m: tuple[float, float] = DEFAULT_BAND_M,
+) -> np.ndarray:
     """Band-limited [left, right, avg] truth (len(at_m), 3) from front-track heights q_front (n, 2)."""
     grid, tracks = to_distance_grid(distance_m, q_front, TRUTH_GRID_DX_M)
     filtered = bandpass_distance(tracks, TRUTH_GRID_DX_M, band_m)
@@ -74,14 +79,23 @@ def band_truth(distance_m: np.ndarray, q_front: np.ndarray, at_m: np.ndarray,
     return np.column_stack([left, right, 0.5 * (left + right)])
 
 
-def prepare(m: Measurements, rate_hz: float, q_front: np.ndarray | None = None,
-            band_m: tuple[float, float] = DEFAULT_BAND_M, meta: dict | None = None,
-            distance_m: np.ndarray | None = None) -> PreparedDrive:
+def prepare(
+    m: Measurements,
+    rate_hz: float,
+    q_front: np.ndarray | None = None,
+    band_m: tuple[float, float] = DEFAULT_BAND_M,
+    meta: dict | None = None,
+    distance_m: np.ndarray | None = None,
+) -> PreparedDrive:
     """Decimate measurements to ``rate_hz``; with ``q_front`` (n, 2) truth at the input samples, add targets.
 
     ``distance_m`` (front-axle distance per input sample) defaults to the integral of speed from 0.
     """
-    dist_full = front_axle_distance(m.time_s, m.speed_mps) if distance_m is None else np.asarray(distance_m)
+    dist_full = (
+        front_axle_distance(m.time_s, m.speed_mps)
+        if distance_m is None
+        else np.asarray(distance_m)
+    )
     dec = decimate(m, rate_hz)
     r = max(1, int(round(m.rate_hz / rate_hz)))
     dist = dist_full[::r]
@@ -91,5 +105,11 @@ def prepare(m: Measurements, rate_hz: float, q_front: np.ndarray | None = None,
         target_band = band_truth(dist_full, q_front, dist, band_m)
         raw = q_front[::r]
         target_raw = np.column_stack([raw, raw.mean(axis=1)])
-    return PreparedDrive(dec=dec, distance_m=dist, band_m=band_m, target_band=target_band,
-                         target_raw=target_raw, meta=dict(meta or {}))
+    return PreparedDrive(
+        dec=dec,
+        distance_m=dist,
+        band_m=band_m,
+        target_band=target_band,
+        target_raw=target_raw,
+        meta=dict(meta or {}),
+    )

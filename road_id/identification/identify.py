@@ -5,6 +5,7 @@ learned one from a model file or the packaged default model (trained on first us
 vehicle), or a model-based one built from the vehicle. No file is read here except a model file;
 the caller (CLI, demo, node) loads the drive and decides what to do with the estimate.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -23,9 +24,14 @@ from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
 
-def build_identifier(vehicle: Vehicle, *, method: str | None = None,
-                     model_path: str | Path | None = None, use_roll: bool | None = None,
-                     progress: Callable[[str], None] | None = None) -> Identifier:
+def build_identifier(
+    vehicle: Vehicle,
+    *,
+    method: str | None = None,
+    model_path: str | Path | None = None,
+    use_roll: bool | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Identifier:
     """The identifier to use: ``method`` (default: the model file's, else the registry default).
 
     ``use_roll=None`` means the model's choice (the default model: no roll). A model file must
@@ -36,8 +42,10 @@ def build_identifier(vehicle: Vehicle, *, method: str | None = None,
         if method is not None and method != model.method:
             raise UserError(f"--method {method} does not match the model's method {model.method}")
         if use_roll is not None and use_roll != model.config.use_roll:
-            raise UserError(f"{model_path} was trained {'with' if model.config.use_roll else 'without'} "
-                            f"roll; drop --roll/--no-roll or train another model")
+            raise UserError(
+                f"{model_path} was trained {'with' if model.config.use_roll else 'without'} "
+                f"roll; drop --roll/--no-roll or train another model"
+            )
         return LearnedIdentifier(model)
     entry = registry.entry(method or registry.DEFAULT)
     roll = bool(use_roll)
@@ -46,18 +54,23 @@ def build_identifier(vehicle: Vehicle, *, method: str | None = None,
     return entry.make(vehicle, roll)
 
 
-def identify_measurements(identifier: Identifier, m: Measurements,
-                          dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
+def identify_measurements(
+    identifier: Identifier, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M
+) -> ProfileEstimate:
     """The identifier's band-limited profile of a whole record."""
     if identifier.use_roll and not m.has_roll:
-        raise UserError(f"the {identifier.name} identifier uses roll; the input has no "
-                        "roll_acc_radps2 or gyro_x_radps")
+        raise UserError(
+            f"the {identifier.name} identifier uses roll; the input has no "
+            "roll_acc_radps2 or gyro_x_radps"
+        )
     if not identifier.use_roll and m.has_roll:
         m = Measurements(m.time_s, m.speed_mps, m.body_acc, False, m.valid, m.imu)
     est = identifier.estimate(m, dx_m)
     if len(est) == 0:
-        raise UserError("no valid estimate: the drive is too short for the identifier's window or "
-                        "has no valid data")
+        raise UserError(
+            "no valid estimate: the drive is too short for the identifier's window or "
+            "has no valid data"
+        )
     return est
 
 
@@ -70,6 +83,8 @@ def gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
     for a, b in est.gaps:
         out.append(f"no estimate from {a:.1f} m to {b:.1f} m (invalid input or standstill)")
     if est.out_of_distribution_fraction > 0.01:
-        out.append(f"{100 * est.out_of_distribution_fraction:.1f} % of the estimate lies outside "
-                   "the training data (speed or signal level); treat it with care")
+        out.append(
+            f"{100 * est.out_of_distribution_fraction:.1f} % of the estimate lies outside "
+            "the training data (speed or signal level); treat it with care"
+        )
     return out

@@ -6,6 +6,7 @@ A :class:`LearnedIdentifier` applies a :class:`~road_id.identification.training.
 (:data:`PAST_CONTEXT_S`) that every emitted value equals the whole-record estimate up to
 rounding; the latency is the estimator's look-ahead.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,11 +38,19 @@ class LearnedIdentifier:
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
         """Run the model over a whole record."""
         if self.use_roll and not m.has_roll:
-            raise UserError("this model needs roll (roll_acc_radps2 or gyro_x_radps) and the input has none")
+            raise UserError(
+                "this model needs roll (roll_acc_radps2 or gyro_x_radps) and the input has none"
+            )
         prepared = dataset.prepare(m, self.model.config.rate_hz, None, self.band_m)
         est = self.model.estimator.predict(prepared.dec)
-        return samples_to_grid(prepared.distance_m, prepared.dec.time_s, est, self.name,
-                               separable=self.tracks_separable, dx_m=dx_m)
+        return samples_to_grid(
+            prepared.distance_m,
+            prepared.dec.time_s,
+            est,
+            self.name,
+            separable=self.tracks_separable,
+            dx_m=dx_m,
+        )
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "LearnedStream":
         return LearnedStream(self, input_rate_hz, dx_m, update_s)
@@ -52,10 +61,12 @@ class LearnedIdentifier:
 
 class LearnedStream:
     """Sliding-buffer identification: every ``update_s`` of new data, the buffer is identified and
-    the grid points whose window now lies wholly inside it are emitted."""
+    the grid points whose window now lies wholly inside it are emitted.
+    """
 
-    def __init__(self, identifier: LearnedIdentifier, input_rate_hz: float, dx_m: float,
-                 update_s: float) -> None:
+    def __init__(
+        self, identifier: LearnedIdentifier, input_rate_hz: float, dx_m: float, update_s: float
+    ) -> None:
         self.identifier = identifier
         config = identifier.model.config
         self.dx_m = dx_m
@@ -82,8 +93,14 @@ class LearnedStream:
         self._emitted_to_t = -np.inf
         self._next_update_t = -np.inf
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             valid: np.ndarray, distance_m: np.ndarray) -> list[ProfileEstimate]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        valid: np.ndarray,
+        distance_m: np.ndarray,
+    ) -> list[ProfileEstimate]:
         self._t = np.concatenate([self._t, time_s])
         self._u = np.concatenate([self._u, speed_mps])
         self._a = np.vstack([self._a, body_acc])
@@ -105,11 +122,21 @@ class LearnedStream:
         m = Measurements(self._t, self._u, self._a, ident.use_roll, self._ok)
         prepared = dataset.prepare(m, model.config.rate_hz, None, ident.band_m, distance_m=self._d)
         rows = None
-        if type(model.estimator).row_subset:  # the costly stage only where new points can come from
-            rows = np.flatnonzero(prepared.dec.time_s >= self._emitted_to_t - 2.0 / model.config.rate_hz)
+        if type(
+            model.estimator
+        ).row_subset:  # the costly stage only where new points can come from
+            rows = np.flatnonzero(
+                prepared.dec.time_s >= self._emitted_to_t - 2.0 / model.config.rate_hz
+            )
         est = model.estimator.predict(prepared.dec, rows)
-        grid = samples_to_grid(prepared.distance_m, prepared.dec.time_s, est, ident.name,
-                               separable=ident.tracks_separable, dx_m=self.dx_m)
+        grid = samples_to_grid(
+            prepared.distance_m,
+            prepared.dec.time_s,
+            est,
+            ident.name,
+            separable=ident.tracks_separable,
+            dx_m=self.dx_m,
+        )
         # Final points: estimated from a complete window, and past what was already emitted.
         final_t = self._t[-1] - self.lookahead_s
         keep = (grid.distance_m > self._emitted_to_m + 1e-9) & (grid.time_s <= final_t)
@@ -119,8 +146,9 @@ class LearnedStream:
         out = grid.subset(keep)
         self._emitted_to_m = float(out.distance_m[-1])
         self._emitted_to_t = float(out.time_s[-1])
-        self._out_of_distribution = (float(est.out_of_distribution[est.valid].mean())
-                                     if est.valid.any() else 0.0)
+        self._out_of_distribution = (
+            float(est.out_of_distribution[est.valid].mean()) if est.valid.any() else 0.0
+        )
         return [out]
 
     def _trim(self) -> None:
@@ -128,5 +156,9 @@ class LearnedStream:
         keep_from = int(np.searchsorted(self._t, self._t[-1] - PAST_CONTEXT_S - self.lookahead_s))
         keep_from -= keep_from % self._ratio
         if keep_from > 0:
-            self._t, self._u, self._a = self._t[keep_from:], self._u[keep_from:], self._a[keep_from:]
+            self._t, self._u, self._a = (
+                self._t[keep_from:],
+                self._u[keep_from:],
+                self._a[keep_from:],
+            )
             self._ok, self._d = self._ok[keep_from:], self._d[keep_from:]

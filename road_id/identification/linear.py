@@ -4,6 +4,7 @@ A :class:`RidgeAccumulator` gathers the normal equations drive by drive (memory 
 the amount of training data); :func:`solve_ridge` turns them into filter weights. Inputs are
 standardised per channel before the penalty so that one ridge parameter suits all channels.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -53,8 +54,8 @@ class RidgeAccumulator:
 class RidgeSolution:
     """``y = X @ weights + intercept`` (weights in the raw feature units)."""
 
-    weights: np.ndarray     # (n_features, n_targets)
-    intercept: np.ndarray   # (n_targets,)
+    weights: np.ndarray  # (n_features, n_targets)
+    intercept: np.ndarray  # (n_targets,)
     alpha: float
 
 

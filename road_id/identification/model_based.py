@@ -4,6 +4,7 @@ It needs no training: it knows the car (its YAML) and the speed, estimates the r
 under each tyre and band-limits it on the same distance grid as the learned identifiers. See
 docs/identifiers/kalman.md.
 """
+
 from __future__ import annotations
 
 from dataclasses import fields
@@ -16,8 +17,10 @@ from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
-BAND_MARGIN_M = 90.0   # online: a point is final once this much road lies beyond it (band-pass edge)
-BUFFER_M = 400.0       # online: raw estimate kept for the zero-phase band-pass
+BAND_MARGIN_M = (
+    90.0  # online: a point is final once this much road lies beyond it (band-pass edge)
+)
+BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
 
 
 class KalmanIdentifier:
@@ -25,8 +28,12 @@ class KalmanIdentifier:
 
     name = "kalman"
 
-    def __init__(self, vehicle: Vehicle, use_roll: bool = False,
-                 band_m: tuple[float, float] = DEFAULT_BAND_M) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        use_roll: bool = False,
+        band_m: tuple[float, float] = DEFAULT_BAND_M,
+    ) -> None:
         self.vehicle = vehicle
         self.use_roll = bool(use_roll)
         self.band_m = band_m
@@ -72,8 +79,14 @@ class KalmanStream:
         u = speed_mps if speed_mps > 0 else 80 / 3.6
         return self._kalman.latency_s(u) + BAND_MARGIN_M / u
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             valid: np.ndarray, distance_m: np.ndarray) -> list[ProfileEstimate]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        valid: np.ndarray,
+        distance_m: np.ndarray,
+    ) -> list[ProfileEstimate]:
         a = np.where(valid[:, None], body_acc, np.nan)
         self._raw = RoadEstimate.concatenate([self._raw, self._kalman.push(time_s, speed_mps, a)])
         buf = self._raw
@@ -81,10 +94,13 @@ class KalmanStream:
             return []
         ident = self.identifier
         est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
-        final = ((est.distance_m > self._emitted_to_m + 1e-9)
-                 & (est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M))
+        final = (est.distance_m > self._emitted_to_m + 1e-9) & (
+            est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M
+        )
         cut = int(np.searchsorted(buf.distance_m, buf.distance_m[-1] - BUFFER_M))
-        self._raw = RoadEstimate(**{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)})
+        self._raw = RoadEstimate(
+            **{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)}
+        )
         if not final.any():
             return []
         out = est.subset(final)

@@ -5,6 +5,7 @@ name, band, rates, window, training seeds) and the estimator's arrays. Loading v
 schema, the method, every array the method needs and, when a vehicle is given, that the model
 was trained for it; any failure is a :class:`~road_id.errors.UserError` that says what is wrong.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,12 +36,18 @@ def save_model(model: TrainedModel, path: str | Path) -> Path:
         "vehicle_digest": model.vehicle_digest,
         "vehicle_name": model.vehicle_name,
         "seeds": model.seeds,
-        "features": {"rate_hz": cfg.rate_hz, "window_s": list(cfg.window_s), "tap_step": cfg.tap_step,
-                     "use_roll": cfg.use_roll},
+        "features": {
+            "rate_hz": cfg.rate_hz,
+            "window_s": list(cfg.window_s),
+            "tap_step": cfg.tap_step,
+            "use_roll": cfg.use_roll,
+        },
     }
     arrays = model.estimator.to_arrays()
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, schema=np.array(SCHEMA), meta_json=np.array(json.dumps(meta)), **arrays)
+    np.savez_compressed(
+        path, schema=np.array(SCHEMA), meta_json=np.array(json.dumps(meta)), **arrays
+    )
     return path
 
 
@@ -60,33 +67,48 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
     except FileNotFoundError:
         raise UserError(f"model file {path} does not exist") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise UserError(f"{path} is not a readable road_id model file (corrupt or truncated?): {exc}") from None
+        raise UserError(
+            f"{path} is not a readable road_id model file (corrupt or truncated?): {exc}"
+        ) from None
     if "schema" not in arrays or "meta_json" not in arrays:
         raise UserError(f"{path} is not a road_id model file (no schema/meta_json)")
     schema = int(arrays.pop("schema"))
     if schema != SCHEMA:
-        raise UserError(f"{path}: model schema {schema} is not supported (this road_id reads schema {SCHEMA}); "
-                        "retrain with 'road-id train'")
+        raise UserError(
+            f"{path}: model schema {schema} is not supported (this road_id reads schema {SCHEMA}); "
+            "retrain with 'road-id train'"
+        )
     try:
         meta = json.loads(str(arrays.pop("meta_json")))
         method = meta["method"]
         spec = _spec_from(meta["spec"])
         f = meta["features"]
-        config = FeatureConfig(rate_hz=float(f["rate_hz"]), window_s=tuple(f["window_s"]),
-                               tap_step=int(f["tap_step"]), use_roll=bool(f["use_roll"]))
+        config = FeatureConfig(
+            rate_hz=float(f["rate_hz"]),
+            window_s=tuple(f["window_s"]),
+            tap_step=int(f["tap_step"]),
+            use_roll=bool(f["use_roll"]),
+        )
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
         raise UserError(f"{path}: model metadata is invalid: {exc}") from None
     if method not in learned_names():
         raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(learned_names())})")
     if vehicle is not None and meta["vehicle_digest"] != vehicle.digest():
-        raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
-                        f"'{vehicle.name}' ({vehicle.digest()}); retrain with 'road-id train --vehicle ...'")
+        raise UserError(
+            f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
+            f"'{vehicle.name}' ({vehicle.digest()}); retrain with 'road-id train --vehicle ...'"
+        )
     try:
         estimator = learned_entry(method).estimator.from_arrays(config, arrays)
     except (KeyError, ValueError) as exc:
         raise UserError(f"{path}: model arrays are invalid for method {method}: {exc}") from None
-    return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=meta["vehicle_digest"],
-                        vehicle_name=meta["vehicle_name"], seeds=list(meta.get("seeds", [])))
+    return TrainedModel(
+        spec=spec,
+        estimator=estimator,
+        vehicle_digest=meta["vehicle_digest"],
+        vehicle_name=meta["vehicle_name"],
+        seeds=list(meta.get("seeds", [])),
+    )
 
 
 __all__ = ["SCHEMA", "load_model", "save_model", "PAPER_FEATURES", "PLAIN_WINDOW"]

@@ -4,6 +4,7 @@ A profile lies on a uniform distance grid of the front axle (0 at the first inpu
 odometry distance online). Stretches without a valid estimate (bad input samples, standstill,
 window edges) are left out, never filled with NaN, and listed in ``gaps``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -48,19 +49,33 @@ class ProfileEstimate:
 
     def subset(self, keep: np.ndarray) -> "ProfileEstimate":
         """The points where ``keep`` is True (gaps are not carried over)."""
-        return ProfileEstimate(distance_m=self.distance_m[keep], time_s=self.time_s[keep],
-                               left_m=self.left_m[keep], right_m=self.right_m[keep],
-                               avg_m=self.avg_m[keep], sigma_left_m=self.sigma_left_m[keep],
-                               sigma_right_m=self.sigma_right_m[keep],
-                               sigma_avg_m=self.sigma_avg_m[keep], method=self.method,
-                               tracks_separable=self.tracks_separable,
-                               out_of_distribution_fraction=self.out_of_distribution_fraction)
+        return ProfileEstimate(
+            distance_m=self.distance_m[keep],
+            time_s=self.time_s[keep],
+            left_m=self.left_m[keep],
+            right_m=self.right_m[keep],
+            avg_m=self.avg_m[keep],
+            sigma_left_m=self.sigma_left_m[keep],
+            sigma_right_m=self.sigma_right_m[keep],
+            sigma_avg_m=self.sigma_avg_m[keep],
+            method=self.method,
+            tracks_separable=self.tracks_separable,
+            out_of_distribution_fraction=self.out_of_distribution_fraction,
+        )
 
 
-def samples_to_grid(distance_m: np.ndarray, time_s: np.ndarray, est: EstimateSamples, method: str,
-                    separable: bool, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
+def samples_to_grid(
+    distance_m: np.ndarray,
+    time_s: np.ndarray,
+    est: EstimateSamples,
+    method: str,
+    separable: bool,
+    dx_m: float = DEFAULT_OUTPUT_DX_M,
+) -> ProfileEstimate:
     """Resample per-sample estimates onto a uniform distance grid, dropping invalid stretches."""
-    ok = est.valid & np.all(np.isfinite(est.value), axis=1) & np.all(np.isfinite(est.sigma), axis=1)
+    ok = (
+        est.valid & np.all(np.isfinite(est.value), axis=1) & np.all(np.isfinite(est.sigma), axis=1)
+    )
     moving = np.concatenate([[True], np.diff(distance_m) > 1e-9])
     ok &= moving
     cols: list[list[np.ndarray]] = [[] for _ in range(8)]
@@ -81,12 +96,18 @@ def samples_to_grid(distance_m: np.ndarray, time_s: np.ndarray, est: EstimateSam
         gaps.append((float(distance_m[b0 - 1]), float(distance_m[a1])))
     arrays = [np.concatenate(c) if c else np.empty(0) for c in cols]
     ood = float(np.mean(est.out_of_distribution[ok])) if ok.any() else 0.0
-    return ProfileEstimate(*arrays, method=method, tracks_separable=separable, gaps=gaps,
-                           out_of_distribution_fraction=ood)
+    return ProfileEstimate(
+        *arrays,
+        method=method,
+        tracks_separable=separable,
+        gaps=gaps,
+        out_of_distribution_fraction=ood,
+    )
 
 
-def band_limit_raw(raw, band_m: tuple[float, float], dx_m: float, separable: bool,
-                   method: str = "kalman") -> ProfileEstimate:
+def band_limit_raw(
+    raw, band_m: tuple[float, float], dx_m: float, separable: bool, method: str = "kalman"
+) -> ProfileEstimate:
     """A raw (full-band) estimate on its distance grid -> the band-limited ProfileEstimate on ``dx_m``."""
     d = np.asarray(raw.distance_m)
     keep = np.concatenate([[True], np.diff(d) > 1e-9])
@@ -96,12 +117,28 @@ def band_limit_raw(raw, band_m: tuple[float, float], dx_m: float, separable: boo
     def on_grid(values: np.ndarray) -> np.ndarray:
         return np.interp(grid, d, np.asarray(values, dtype=float)[keep])
 
-    filtered = bandpass_distance(np.column_stack([on_grid(raw.left_m), on_grid(raw.right_m)]), dx_m, band_m)
-    missing = on_grid(np.asarray(getattr(raw, "missing", np.zeros(len(raw.distance_m))), dtype=float)) > 0
+    filtered = bandpass_distance(
+        np.column_stack([on_grid(raw.left_m), on_grid(raw.right_m)]), dx_m, band_m
+    )
+    missing = (
+        on_grid(np.asarray(getattr(raw, "missing", np.zeros(len(raw.distance_m))), dtype=float))
+        > 0
+    )
     ok = ~missing
-    gaps = [(float(grid[max(a - 1, 0)]), float(grid[min(b, grid.size - 1)])) for a, b in runs(missing)]
+    gaps = [
+        (float(grid[max(a - 1, 0)]), float(grid[min(b, grid.size - 1)])) for a, b in runs(missing)
+    ]
     left, right = filtered[ok, 0], filtered[ok, 1]
-    return ProfileEstimate(distance_m=grid[ok], time_s=on_grid(raw.time_s)[ok], left_m=left, right_m=right,
-                           avg_m=0.5 * (left + right), sigma_left_m=on_grid(raw.sigma_left_m)[ok],
-                           sigma_right_m=on_grid(raw.sigma_right_m)[ok], sigma_avg_m=on_grid(raw.sigma_avg_m)[ok],
-                           method=method, tracks_separable=separable, gaps=gaps)
+    return ProfileEstimate(
+        distance_m=grid[ok],
+        time_s=on_grid(raw.time_s)[ok],
+        left_m=left,
+        right_m=right,
+        avg_m=0.5 * (left + right),
+        sigma_left_m=on_grid(raw.sigma_left_m)[ok],
+        sigma_right_m=on_grid(raw.sigma_right_m)[ok],
+        sigma_avg_m=on_grid(raw.sigma_avg_m)[ok],
+        method=method,
+        tracks_separable=separable,
+        gaps=gaps,
+    )

@@ -6,6 +6,7 @@ the IMU's own channels when the source was an IMU) into a band-limited
 Online, a :class:`ProfileStream` takes the same samples in chunks and returns the stretches of
 road that became final; what it emits equals the offline estimate of the whole record.
 """
+
 from __future__ import annotations
 
 from typing import Protocol
@@ -19,8 +20,14 @@ from road_id.signals import Measurements
 class ProfileStream(Protocol):
     """Streaming side of an identifier: chunks of valid-marked samples in, final stretches out."""
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             valid: np.ndarray, distance_m: np.ndarray) -> list[ProfileEstimate]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        valid: np.ndarray,
+        distance_m: np.ndarray,
+    ) -> list[ProfileEstimate]:
         """Append samples (s, m/s, [z5'', z6'', z7''], validity, front-axle distance in m)."""
         ...
 
@@ -45,9 +52,9 @@ class ProfileStream(Protocol):
 class Identifier(Protocol):
     """A road identifier: one registry entry (:mod:`road_id.identification.registry`) builds one."""
 
-    name: str                        # the registry name, e.g. "grnn" or "kalman"
-    band_m: tuple[float, float]      # wavelength band (m) of the published profile
-    use_roll: bool                   # uses roll (and then separates the left and right tracks)
+    name: str  # the registry name, e.g. "grnn" or "kalman"
+    band_m: tuple[float, float]  # wavelength band (m) of the published profile
+    use_roll: bool  # uses roll (and then separates the left and right tracks)
 
     @property
     def tracks_separable(self) -> bool:

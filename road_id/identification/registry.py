@@ -11,6 +11,7 @@ Two kinds of entry:
 
 Adding an identifier is one new module and one :class:`Entry` below (docs/identifiers/README.md).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -31,9 +32,9 @@ class Entry:
 
     name: str
     summary: str
-    estimator: type | None = None                            # learned: the estimator class
+    estimator: type | None = None  # learned: the estimator class
     make: Callable[[Vehicle, bool], Identifier] | None = None  # model-based: the factory
-    raw_target: bool = False      # estimates the raw elevation (scored against it, as the paper)
+    raw_target: bool = False  # estimates the raw elevation (scored against it, as the paper)
 
     @property
     def learned(self) -> bool:
@@ -46,16 +47,32 @@ class Entry:
 
 
 ENTRIES: tuple[Entry, ...] = (
-    Entry("grnn", "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
-          estimator=ProjectedGRNN),
-    Entry("ridge", "linear window filter (+-1.5 s) per training speed, interpolated in speed",
-          estimator=SpeedRidge),
-    Entry("kalman", "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
-          make=KalmanIdentifier),
-    Entry("grnn-window", "plain sliding-window GRNN (+-0.25 s normalised window)",
-          estimator=WindowGRNN),
-    Entry("grnn-paper", "the paper's GRNN: instantaneous z5'', z7'' -> raw elevation (no skill)",
-          estimator=PaperGRNN, raw_target=True),
+    Entry(
+        "grnn",
+        "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
+        estimator=ProjectedGRNN,
+    ),
+    Entry(
+        "ridge",
+        "linear window filter (+-1.5 s) per training speed, interpolated in speed",
+        estimator=SpeedRidge,
+    ),
+    Entry(
+        "kalman",
+        "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
+        make=KalmanIdentifier,
+    ),
+    Entry(
+        "grnn-window",
+        "plain sliding-window GRNN (+-0.25 s normalised window)",
+        estimator=WindowGRNN,
+    ),
+    Entry(
+        "grnn-paper",
+        "the paper's GRNN: instantaneous z5'', z7'' -> raw elevation (no skill)",
+        estimator=PaperGRNN,
+        raw_target=True,
+    ),
 )
 
 
@@ -81,6 +98,7 @@ def learned_entry(name: str) -> Entry:
     """The learned entry called ``name``; a UserError when it is unknown or not trained."""
     e = entry(name)
     if not e.learned:
-        raise UserError(f"identifier {name!r} needs no training; trained ones: "
-                        f"{', '.join(learned_names())}")
+        raise UserError(
+            f"identifier {name!r} needs no training; trained ones: {', '.join(learned_names())}"
+        )
     return e

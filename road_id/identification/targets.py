@@ -4,6 +4,7 @@ Raw elevation is dominated by wavelengths over 30 m that barely move the body (N
 section 3), so estimates and truth are compared, and published, band-limited: a zero-phase
 Butterworth band-pass in distance, 0.5-30 m wavelength by default. IRI lives inside that band.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,17 +21,23 @@ def check_band(band_m: tuple[float, float], dx_m: float) -> tuple[float, float]:
     if not (0 < short < long):
         raise ValueError(f"band must be 0 < shortest < longest wavelength, got {band_m}")
     if short <= 2 * dx_m:
-        raise ValueError(f"shortest wavelength {short} m must exceed twice the grid spacing {dx_m} m")
+        raise ValueError(
+            f"shortest wavelength {short} m must exceed twice the grid spacing {dx_m} m"
+        )
     return short, long
 
 
 def bandpass_sos(dx_m: float, band_m: tuple[float, float] = DEFAULT_BAND_M) -> np.ndarray:
     """Second-order sections of the band-pass (applied forward and backward: zero phase)."""
     short, long = check_band(band_m, dx_m)
-    return signal.butter(_ORDER, [1.0 / long, 1.0 / short], btype="bandpass", fs=1.0 / dx_m, output="sos")
+    return signal.butter(
+        _ORDER, [1.0 / long, 1.0 / short], btype="bandpass", fs=1.0 / dx_m, output="sos"
+    )
 
 
-def bandpass_distance(values: np.ndarray, dx_m: float, band_m: tuple[float, float] = DEFAULT_BAND_M) -> np.ndarray:
+def bandpass_distance(
+    values: np.ndarray, dx_m: float, band_m: tuple[float, float] = DEFAULT_BAND_M
+) -> np.ndarray:
     """Zero-phase band-pass of a profile (or columns of an (n, k) array) sampled every dx_m metres."""
     return signal.sosfiltfilt(bandpass_sos(dx_m, band_m), np.asarray(values, dtype=float), axis=0)
 
@@ -40,8 +47,13 @@ def slope(values: np.ndarray, dx_m: float) -> np.ndarray:
     return np.gradient(np.asarray(values, dtype=float), dx_m, axis=0)
 
 
-def to_distance_grid(distance_m: np.ndarray, values: np.ndarray, dx_m: float = DEFAULT_GRID_DX_M,
-                     start_m: float | None = None, stop_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def to_distance_grid(
+    distance_m: np.ndarray,
+    values: np.ndarray,
+    dx_m: float = DEFAULT_GRID_DX_M,
+    start_m: float | None = None,
+    stop_m: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Resample time-sampled values (n,) or (n, k) at increasing ``distance_m`` onto a uniform grid.
 
     Samples where the vehicle stands still (repeated distance) are averaged out by keeping the

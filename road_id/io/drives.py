@@ -1,4 +1,5 @@
 """A recorded drive as the identifiers and the scoring need it: measurements, and truth if known."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -16,16 +17,20 @@ class DriveInput:
     """Measurements of a drive, with front-track truth at the same samples when the source has it."""
 
     measurements: Measurements
-    truth_front: np.ndarray | None = None   # (n, 2) road heights under the front tyres (m): left, right
+    truth_front: np.ndarray | None = (
+        None  # (n, 2) road heights under the front tyres (m): left, right
+    )
     warnings: list[str] = field(default_factory=list)
-    distance_offset_m: float = 0.0          # odometry distance of the first sample (bags), else 0
+    distance_offset_m: float = 0.0  # odometry distance of the first sample (bags), else 0
 
 
 def drive_from_table(table: CsvTable) -> DriveInput:
     """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see drive_csv)."""
     t = table.get("time_s")
     if not table.has("speed_mps"):
-        raise UserError(f"{table.path}: missing column 'speed_mps' (the identifiers need the vehicle speed)")
+        raise UserError(
+            f"{table.path}: missing column 'speed_mps' (the identifiers need the vehicle speed)"
+        )
     speed = table.get("speed_mps")
     if table.has("pitch_acc_radps2"):
         roll = table.columns.get("roll_acc_radps2")
@@ -34,8 +39,10 @@ def drive_from_table(table: CsvTable) -> DriveInput:
         fz = table.columns.get("imu_accel_z_mps2", table.get("accel_z_mps2"))
         m = from_imu(t, speed, fz, table.get("gyro_y_radps"), table.columns.get("gyro_x_radps"))
     else:
-        raise UserError(f"{table.path}: need either pitch_acc_radps2 (body layout) or gyro_y_radps "
-                        "(IMU layout)")
+        raise UserError(
+            f"{table.path}: need either pitch_acc_radps2 (body layout) or gyro_y_radps "
+            "(IMU layout)"
+        )
     drive = DriveInput(measurements=m)
     if table.has("q_fl_m", "q_fr_m"):
         drive.truth_front = np.column_stack([table.get("q_fl_m"), table.get("q_fr_m")])

@@ -1,4 +1,5 @@
 """The CSV ``road-id identify`` writes: the identified profile, and its truth when known."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,22 +8,41 @@ import numpy as np
 
 from road_id.identification.profile import ProfileEstimate
 
-ESTIMATE_COLUMNS = ("distance_m", "time_s", "left_m", "right_m", "avg_m",
-                    "sigma_left_m", "sigma_right_m", "sigma_avg_m")
+ESTIMATE_COLUMNS = (
+    "distance_m",
+    "time_s",
+    "left_m",
+    "right_m",
+    "avg_m",
+    "sigma_left_m",
+    "sigma_right_m",
+    "sigma_avg_m",
+)
 TRUTH_COLUMNS = ("truth_left_m", "truth_right_m", "truth_avg_m")
 
 
-def write_estimate_csv(path: str | Path, est: ProfileEstimate,
-                       truth: np.ndarray | None = None) -> Path:
+def write_estimate_csv(
+    path: str | Path, est: ProfileEstimate, truth: np.ndarray | None = None
+) -> Path:
     """Columns :data:`ESTIMATE_COLUMNS` (m, s) and, with ``truth`` (len(est), 3), the band-limited
-    truth columns :data:`TRUTH_COLUMNS`."""
+    truth columns :data:`TRUTH_COLUMNS`.
+    """
     names = list(ESTIMATE_COLUMNS)
-    cols = [est.distance_m, est.time_s, est.left_m, est.right_m, est.avg_m, est.sigma_left_m,
-            est.sigma_right_m, est.sigma_avg_m]
+    cols = [
+        est.distance_m,
+        est.time_s,
+        est.left_m,
+        est.right_m,
+        est.avg_m,
+        est.sigma_left_m,
+        est.sigma_right_m,
+        est.sigma_avg_m,
+    ]
     if truth is not None:
         names += TRUTH_COLUMNS
         cols += [truth[:, 0], truth[:, 1], truth[:, 2]]
     p = Path(path)
-    np.savetxt(p, np.column_stack(cols), delimiter=",", header=",".join(names), comments="",
-               fmt="%.9g")
+    np.savetxt(
+        p, np.column_stack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.9g"
+    )
     return p

@@ -1,4 +1,5 @@
 """A measured road profile CSV as a two-track road the simulators can drive."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -25,8 +26,10 @@ def read_road_csv(path: str | Path) -> TrackProfile:
     for name, track in (("left", left), ("right", right)):
         bad = ~np.isfinite(track)
         if bad.any():
-            raise UserError(f"{path}: {int(bad.sum())} non-finite {name} height(s), first at "
-                            f"{table.distance_m[int(np.argmax(bad))]:.3f} m")
+            raise UserError(
+                f"{path}: {int(bad.sum())} non-finite {name} height(s), first at "
+                f"{table.distance_m[int(np.argmax(bad))]:.3f} m"
+            )
     try:
         return profile_from_samples(table.distance_m, left, right)
     except ValueError as exc:

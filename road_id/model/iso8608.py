@@ -4,6 +4,7 @@
 (m^2 per cycle/m). A class name means its geometric-mean level unless the user
 gives Gd(n0) directly.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,7 +34,9 @@ def class_gd_n0(name: str) -> float:
     """Geometric-mean Gd(n0) (m^3) of a class name such as ``"C"`` (case-insensitive)."""
     key = str(name).strip().upper()
     if key not in CLASSES:
-        raise UserError(f"unknown ISO 8608 road class {name!r}; valid classes: {', '.join(CLASSES)}")
+        raise UserError(
+            f"unknown ISO 8608 road class {name!r}; valid classes: {', '.join(CLASSES)}"
+        )
     return CLASSES[key][1]
 
 

@@ -19,6 +19,7 @@ wavelength, the same at every speed. Independent noise through a filter ``N`` wi
 ``|G|^2 + |N|^2 = 1`` completes it, so each track is a true class road and the magnitude-squared
 coherence between tracks is ``|G|^2``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -64,13 +65,17 @@ class TrackProfile:
         """Left and right elevation at positions ``x_m`` (piecewise-linear; error outside the profile)."""
         x = np.asarray(x_m, dtype=float)
         if x.size and (x.min() < self.x0_m - 1e-9 or x.max() > self.end_m + 1e-9):
-            raise ValueError(f"positions {x.min():.2f}..{x.max():.2f} m fall outside the road "
-                             f"profile {self.x0_m:.2f}..{self.end_m:.2f} m")
+            raise ValueError(
+                f"positions {x.min():.2f}..{x.max():.2f} m fall outside the road "
+                f"profile {self.x0_m:.2f}..{self.end_m:.2f} m"
+            )
         grid = self.distance_m
         return np.interp(x, grid, self.left_m), np.interp(x, grid, self.right_m)
 
 
-def wheel_inputs(profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: float) -> np.ndarray:
+def wheel_inputs(
+    profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: float
+) -> np.ndarray:
     """Road heights (N, 4) under the FL, FR, RL, RR tyres for front-axle positions ``front_axle_m``."""
     fl, fr = profile.at(front_axle_m)
     rl, rr = profile.at(np.asarray(front_axle_m) - wheelbase_m)
@@ -78,12 +83,16 @@ def wheel_inputs(profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: f
 
 
 # --------------------------------------------------------------------------- coherence
-def coherence_tf_distance(u_ref_mps: float = COHERENCE_REFERENCE_SPEED_MPS) -> tuple[np.ndarray, np.ndarray]:
+def coherence_tf_distance(
+    u_ref_mps: float = COHERENCE_REFERENCE_SPEED_MPS,
+) -> tuple[np.ndarray, np.ndarray]:
     """G_xy as a transfer function of the distance Laplace variable: (num, den), highest power first."""
     a0, a1, a2 = COHERENCE_NUM
     b0, b1, b2 = COHERENCE_DEN
-    return (np.array([a2 * u_ref_mps**2, a1 * u_ref_mps, a0]),
-            np.array([b2 * u_ref_mps**2, b1 * u_ref_mps, b0]))
+    return (
+        np.array([a2 * u_ref_mps**2, a1 * u_ref_mps, a0]),
+        np.array([b2 * u_ref_mps**2, b1 * u_ref_mps, b0]),
+    )
 
 
 def coherence_magnitude_squared(n_cycles_per_m: np.ndarray) -> np.ndarray:
@@ -93,7 +102,9 @@ def coherence_magnitude_squared(n_cycles_per_m: np.ndarray) -> np.ndarray:
     return np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2
 
 
-def _coherence_filters(dx_m: float) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def _coherence_filters(
+    dx_m: float,
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """Discrete (bilinear) G and its complement N with ``|G|^2 + |N|^2 = 1`` exactly on the unit circle.
 
     N = D / B where D is the minimum-phase spectral factor of ``B B* - A A*``.
@@ -149,7 +160,9 @@ class FilteredNoiseRoad:
         # Stationary start; the tracks' DC coherence G(0)^2 carried into the initial state.
         g0 = float(np.sum(self._bg) / np.sum(self._ag))
         e0 = self._rng.standard_normal(2)
-        self._state = np.sqrt(var) * np.array([e0[0], g0 * e0[0] + np.sqrt(max(0.0, 1 - g0**2)) * e0[1]])
+        self._state = np.sqrt(var) * np.array(
+            [e0[0], g0 * e0[0] + np.sqrt(max(0.0, 1 - g0**2)) * e0[1]]
+        )
 
     def generate(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The next ``n`` samples of the left and right tracks (m)."""
@@ -161,7 +174,9 @@ class FilteredNoiseRoad:
         out = []
         for k, e in enumerate((e_left, e_right)):
             # q[i] = rho q[i-1] + std e[i], with q[-1] the carried state.
-            y, _ = signal.lfilter([self._innovation_std], [1.0, -self._rho], e, zi=[self._rho * self._state[k]])
+            y, _ = signal.lfilter(
+                [self._innovation_std], [1.0, -self._rho], e, zi=[self._rho * self._state[k]]
+            )
             self._state[k] = y[-1]
             out.append(y)
         return out[0], out[1]
@@ -172,8 +187,13 @@ class FilteredNoiseRoad:
             yield self.generate(chunk)
 
 
-def filtered_noise_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_M,
-                           seed: int | None = 0, x0_m: float = 0.0) -> TrackProfile:
+def filtered_noise_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+) -> TrackProfile:
     """A filtered-white-noise road of ``length_m`` starting at ``x0_m``."""
     n = int(np.ceil(length_m / dx_m)) + 1
     left, right = FilteredNoiseRoad(gd_n0_m3, dx_m, seed).generate(n)
@@ -181,8 +201,14 @@ def filtered_noise_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAU
 
 
 # --------------------------------------------------------------------------- harmonic superposition
-def harmonic_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_M, seed: int | None = 0,
-                     x0_m: float = 0.0, n_min_cycles_per_m: float = N00_CYCLES_PER_M) -> TrackProfile:
+def harmonic_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+    n_min_cycles_per_m: float = N00_CYCLES_PER_M,
+) -> TrackProfile:
     """ISO road by harmonic superposition with random phases (the paper's ADAMS road), via FFT.
 
     Harmonics at ``n_i = i / (N dx)`` between ``n_min`` and the Nyquist frequency, each of amplitude
@@ -213,8 +239,15 @@ def harmonic_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_
 
 
 # --------------------------------------------------------------------------- factory
-def make_profile(gd_n0_m3: float, length_m: float, *, method: str = "fwn", dx_m: float = DEFAULT_DX_M,
-                 seed: int | None = 0, x0_m: float = 0.0) -> TrackProfile:
+def make_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    *,
+    method: str = "fwn",
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+) -> TrackProfile:
     """A road of either method ('fwn' filtered white noise, 'harmonic' superposition)."""
     if method == "fwn":
         return filtered_noise_profile(gd_n0_m3, length_m, dx_m, seed, x0_m)
@@ -223,15 +256,22 @@ def make_profile(gd_n0_m3: float, length_m: float, *, method: str = "fwn", dx_m:
     raise ValueError(f"unknown road method {method!r}; use 'fwn' or 'harmonic'")
 
 
-def profile_from_samples(distance_m: np.ndarray, left_m: np.ndarray, right_m: np.ndarray,
-                         dx_m: float = DEFAULT_DX_M) -> TrackProfile:
+def profile_from_samples(
+    distance_m: np.ndarray, left_m: np.ndarray, right_m: np.ndarray, dx_m: float = DEFAULT_DX_M
+) -> TrackProfile:
     """A measured two-track profile (any increasing spacing) resampled onto a uniform grid."""
     d = np.asarray(distance_m, dtype=float)
     if d.size < 2 or np.any(np.diff(d) <= 0):
         raise ValueError("profile distance must increase strictly and hold at least two samples")
     for name, track in (("left", left_m), ("right", right_m)):
         if not np.all(np.isfinite(track)):
-            raise ValueError(f"the {name} track has missing or non-finite elevations; fill or cut them first")
+            raise ValueError(
+                f"the {name} track has missing or non-finite elevations; fill or cut them first"
+            )
     grid = d[0] + dx_m * np.arange(int(np.floor((d[-1] - d[0]) / dx_m)) + 1)
-    return TrackProfile(x0_m=float(d[0]), dx_m=dx_m, left_m=np.interp(grid, d, left_m),
-                        right_m=np.interp(grid, d, right_m))
+    return TrackProfile(
+        x0_m=float(d[0]),
+        dx_m=dx_m,
+        left_m=np.interp(grid, d, left_m),
+        right_m=np.interp(grid, d, right_m),
+    )

@@ -5,9 +5,18 @@
 - ``plots``: every plot (matplotlib on Agg), the evaluation's estimate plot included;
 - ``html``: :func:`write_report`, the plots, segment CSVs and ``index.html`` together.
 """
+
 from road_id.report.html import write_report
 from road_id.report.inputs import INPUT_READERS, ReportInput, load_report_input
 from road_id.report.plots import CLASS_COLOURS, TRACK_LABELS, ZOOM_LENGTH_M, plot_estimate
 
-__all__ = ["CLASS_COLOURS", "INPUT_READERS", "ReportInput", "TRACK_LABELS", "ZOOM_LENGTH_M",
-           "load_report_input", "plot_estimate", "write_report"]
+__all__ = [
+    "CLASS_COLOURS",
+    "INPUT_READERS",
+    "ReportInput",
+    "TRACK_LABELS",
+    "ZOOM_LENGTH_M",
+    "load_report_input",
+    "plot_estimate",
+    "write_report",
+]

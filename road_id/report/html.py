@@ -12,6 +12,7 @@
 - ``index.html``: self-contained (plots embedded as base64 PNG), with the segment
   tables printed from the very strings of the CSVs.
 """
+
 from __future__ import annotations
 
 import base64
@@ -29,26 +30,33 @@ from road_id.roughness import DEFAULT_BAND_WAVELENGTH_M, SegmentRoughness, iri, 
 
 def _table(segments: Sequence[SegmentRoughness], table_id: str) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in SEGMENT_COLUMNS)
-    body = "\n".join("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in format_segment_row(s))
-                     + "</tr>" for s in segments)
-    return (f'<table id="{table_id}"><thead><tr>{head}</tr></thead>'
-            f'<tbody>\n{body}\n</tbody></table>')
+    body = "\n".join(
+        "<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in format_segment_row(s)) + "</tr>"
+        for s in segments
+    )
+    return (
+        f'<table id="{table_id}"><thead><tr>{head}</tr></thead><tbody>\n{body}\n</tbody></table>'
+    )
 
 
 def _img(path: Path | None, alt: str) -> str:
     if path is None:
         return ""
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
-            f'<figcaption>{html.escape(alt)} ({html.escape(path.name)})</figcaption></figure>')
+    return (
+        f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{html.escape(alt)} ({html.escape(path.name)})</figcaption></figure>"
+    )
 
 
-_CSS = ("body{font-family:DejaVu Sans,Arial,sans-serif;margin:24px;color:#222}\n"
-        "h1{font-size:22px}h2{font-size:17px;margin-top:28px}\n"
-        "table{border-collapse:collapse;font-size:13px}"
-        "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}\n"
-        "th{background:#eee}img{max-width:100%;border:1px solid #ddd}figure{margin:12px 0}\n"
-        "figcaption{font-size:12px;color:#555}")
+_CSS = (
+    "body{font-family:DejaVu Sans,Arial,sans-serif;margin:24px;color:#222}\n"
+    "h1{font-size:22px}h2{font-size:17px;margin-top:28px}\n"
+    "table{border-collapse:collapse;font-size:13px}"
+    "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}\n"
+    "th{background:#eee}img{max-width:100%;border:1px solid #ddd}figure{margin:12px 0}\n"
+    "figcaption{font-size:12px;color:#555}"
+)
 
 
 def _whole_iri(x: np.ndarray, tracks: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -66,11 +74,18 @@ def _whole_iri(x: np.ndarray, tracks: Mapping[str, np.ndarray]) -> dict[str, flo
     return out
 
 
-def write_report(out_dir: str | Path, distance_m: np.ndarray, estimate: dict[str, np.ndarray],
-                 truth: dict[str, np.ndarray] | None, segments: Sequence[SegmentRoughness],
-                 title: str, meta: dict, *,
-                 truth_segments: Sequence[SegmentRoughness] | None = None,
-                 band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M) -> Path:
+def write_report(
+    out_dir: str | Path,
+    distance_m: np.ndarray,
+    estimate: dict[str, np.ndarray],
+    truth: dict[str, np.ndarray] | None,
+    segments: Sequence[SegmentRoughness],
+    title: str,
+    meta: dict,
+    *,
+    truth_segments: Sequence[SegmentRoughness] | None = None,
+    band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
+) -> Path:
     """Write the plots, segment CSV(s) and ``index.html`` into ``out_dir``; return the HTML path.
 
     ``estimate`` and ``truth`` map tracks (``left``, ``right``, ``avg`` or ``single``) to
@@ -96,14 +111,22 @@ def write_report(out_dir: str | Path, distance_m: np.ndarray, estimate: dict[str
     if truth_segments:
         truth_csv = write_segments_csv(out / "segments_truth.csv", truth_segments)
     plots = [
-        (plot_profiles(out / "profile.png", x, est, tru), "Profile: estimate against truth"
-         if tru else "Profile"),
-        (plot_error(out / "error.png", x, est, tru) if tru else None,
-         "Error: estimate minus truth"),
-        (plot_psd(out / "psd.png", x, est, tru, band_wavelength_m),
-         "PSD against the ISO 8608 classes"),
-        (plot_iri(out / "iri.png", segments, truth_segments),
-         "IRI per segment, coloured by ISO class"),
+        (
+            plot_profiles(out / "profile.png", x, est, tru),
+            "Profile: estimate against truth" if tru else "Profile",
+        ),
+        (
+            plot_error(out / "error.png", x, est, tru) if tru else None,
+            "Error: estimate minus truth",
+        ),
+        (
+            plot_psd(out / "psd.png", x, est, tru, band_wavelength_m),
+            "PSD against the ISO 8608 classes",
+        ),
+        (
+            plot_iri(out / "iri.png", segments, truth_segments),
+            "IRI per segment, coloured by ISO class",
+        ),
     ]
 
     whole_est = _whole_iri(x, est)
@@ -112,24 +135,34 @@ def write_report(out_dir: str | Path, distance_m: np.ndarray, estimate: dict[str
         f"<tr><td>{html.escape(TRACK_LABELS.get(t, t))}</td><td>{v:.4f}</td>"
         + (f"<td>{whole_true[t]:.4f}</td>" if t in whole_true else ("<td>-</td>" if tru else ""))
         + "</tr>"
-        for t, v in whole_est.items())
-    summary_head = ("<tr><th>track</th><th>IRI estimate (m/km)</th>"
-                    + ("<th>IRI truth (m/km)</th>" if tru else "") + "</tr>")
-    meta_rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
-                        for k, v in meta.items())
+        for t, v in whole_est.items()
+    )
+    summary_head = (
+        "<tr><th>track</th><th>IRI estimate (m/km)</th>"
+        + ("<th>IRI truth (m/km)</th>" if tru else "")
+        + "</tr>"
+    )
+    meta_rows = "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
+        for k, v in meta.items()
+    )
     parts = [
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         f'<table id="meta">{meta_rows}</table>' if meta_rows else "",
-        "<h2>Whole-profile IRI</h2>", f'<table id="whole">{summary_head}{summary_rows}</table>',
+        "<h2>Whole-profile IRI</h2>",
+        f'<table id="whole">{summary_head}{summary_rows}</table>',
         *(_img(p, alt) for p, alt in plots),
         f"<h2>Segments (estimate, {html.escape(csv_path.name)})</h2>",
         _table(segments, "segments"),
     ]
     if truth_segments and truth_csv is not None:
-        parts += [f"<h2>Segments (truth, {html.escape(truth_csv.name)})</h2>",
-                  _table(truth_segments, "segments_truth")]
+        parts += [
+            f"<h2>Segments (truth, {html.escape(truth_csv.name)})</h2>",
+            _table(truth_segments, "segments_truth"),
+        ]
     parts.append("</body></html>")
     index = out / "index.html"
     index.write_text("\n".join(parts) + "\n", encoding="utf-8")

@@ -1,4 +1,5 @@
 """What a report is made from, loaded by file kind (profile CSVs; bag folders)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -23,8 +24,12 @@ class ReportInput:
 
 def _read_csv_input(path: Path) -> ReportInput:
     table = read_profile_csv(path)
-    return ReportInput(source=str(path), distance_m=table.distance_m,
-                       estimate=table.estimate_tracks(), truth=table.truth_tracks())
+    return ReportInput(
+        source=str(path),
+        distance_m=table.distance_m,
+        estimate=table.estimate_tracks(),
+        truth=table.truth_tracks(),
+    )
 
 
 # File suffix -> reader. Bag input (a reader for .mcap / rosbag2 folders) goes here.
@@ -38,6 +43,8 @@ def load_report_input(path: str | Path) -> ReportInput:
         raise UserError(f"input {p} does not exist")
     reader = INPUT_READERS.get(p.suffix.lower())
     if reader is None:
-        raise UserError(f"input {p}: cannot read this kind of file yet "
-                        f"(readable: {', '.join(sorted(INPUT_READERS))})")
+        raise UserError(
+            f"input {p}: cannot read this kind of file yet "
+            f"(readable: {', '.join(sorted(INPUT_READERS))})"
+        )
     return reader(p)

@@ -3,6 +3,7 @@
 Every plot is written to a PNG file and its path returned. ``plot_estimate`` is the
 evaluation's view of one identified profile against its band-limited truth.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,10 +22,23 @@ from road_id.model.iso8608 import CLASSES, displacement_psd  # noqa: E402
 from road_id.roughness import SegmentRoughness  # noqa: E402
 from road_id.roughness.profile import finite_runs  # noqa: E402
 
-CLASS_COLOURS = {"A": "#1a9850", "B": "#66bd63", "C": "#a6d96a", "D": "#fee08b",
-                 "E": "#fdae61", "F": "#f46d43", "G": "#d73027", "H": "#a50026"}
-TRACK_LABELS = {"left": "left track", "right": "right track", "avg": "track average",
-                "single": "profile", "hri": "HRI (track average)"}
+CLASS_COLOURS = {
+    "A": "#1a9850",
+    "B": "#66bd63",
+    "C": "#a6d96a",
+    "D": "#fee08b",
+    "E": "#fdae61",
+    "F": "#f46d43",
+    "G": "#d73027",
+    "H": "#a50026",
+}
+TRACK_LABELS = {
+    "left": "left track",
+    "right": "right track",
+    "avg": "track average",
+    "single": "profile",
+    "hri": "HRI (track average)",
+}
 ZOOM_LENGTH_M = 100.0
 _DPI = 100
 
@@ -36,12 +50,21 @@ def _save(fig: plt.Figure, path: Path, dpi: int = _DPI) -> Path:
     return path
 
 
-def plot_profiles(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
-                  truth: Mapping[str, np.ndarray] | None) -> Path:
+def plot_profiles(
+    path: Path,
+    x: np.ndarray,
+    estimate: Mapping[str, np.ndarray],
+    truth: Mapping[str, np.ndarray] | None,
+) -> Path:
     """Each track's elevation (mm) along x (m) against the truth: all of it and the first 100 m."""
     names = list(estimate)
-    fig, axes = plt.subplots(len(names), 2, figsize=(12, 2.6 * len(names) + 0.6), squeeze=False,
-                             gridspec_kw={"width_ratios": [3, 1]})
+    fig, axes = plt.subplots(
+        len(names),
+        2,
+        figsize=(12, 2.6 * len(names) + 0.6),
+        squeeze=False,
+        gridspec_kw={"width_ratios": [3, 1]},
+    )
     zoom = x <= x[0] + ZOOM_LENGTH_M
     for row, name in enumerate(names):
         for col, sel in enumerate((slice(None), zoom)):
@@ -51,8 +74,9 @@ def plot_profiles(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
             ax.plot(x[sel], 1000 * estimate[name][sel], color="tab:blue", lw=0.8, label="estimate")
             ax.set_ylabel("elevation (mm)")
             ax.grid(alpha=0.3)
-            ax.set_title(f"{TRACK_LABELS.get(name, name)}" + (" (first 100 m)" if col else ""),
-                         fontsize=10)
+            ax.set_title(
+                f"{TRACK_LABELS.get(name, name)}" + (" (first 100 m)" if col else ""), fontsize=10
+            )
         axes[row, 0].legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("distance (m)")
@@ -60,8 +84,9 @@ def plot_profiles(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
     return _save(fig, path)
 
 
-def plot_error(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
-               truth: Mapping[str, np.ndarray]) -> Path | None:
+def plot_error(
+    path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray]
+) -> Path | None:
     """Estimate minus truth (mm) per track with a truth; None when no track has one."""
     names = [n for n in estimate if n in truth]
     if not names:
@@ -73,8 +98,11 @@ def plot_error(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
         rms_err = math.sqrt(np.mean(err[ok] ** 2)) if ok.any() else math.nan
         rms_true = math.sqrt(np.mean(truth[name][ok] ** 2)) if ok.any() else math.nan
         ax.plot(x, 1000 * err, color="tab:red", lw=0.7)
-        ax.set_title(f"{TRACK_LABELS.get(name, name)}: error RMS {1000 * rms_err:.2f} mm "
-                     f"(truth RMS {1000 * rms_true:.2f} mm)", fontsize=10)
+        ax.set_title(
+            f"{TRACK_LABELS.get(name, name)}: error RMS {1000 * rms_err:.2f} mm "
+            f"(truth RMS {1000 * rms_true:.2f} mm)",
+            fontsize=10,
+        )
         ax.set_ylabel("error (mm)")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("distance (m)")
@@ -88,7 +116,7 @@ def profile_psd(y: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray] | Non
     if not stretches:
         return None
     first, last = max(stretches, key=lambda r: r[1] - r[0])  # the longest stretch without gaps
-    y = y[first:last + 1]
+    y = y[first : last + 1]
     if y.size < 16:
         return None
     nperseg = min(y.size, max(16, int(round(200.0 / dx))))
@@ -96,8 +124,13 @@ def profile_psd(y: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray] | Non
     return n[1:], p[1:]
 
 
-def plot_psd(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
-             truth: Mapping[str, np.ndarray] | None, band: tuple[float, float]) -> Path:
+def plot_psd(
+    path: Path,
+    x: np.ndarray,
+    estimate: Mapping[str, np.ndarray],
+    truth: Mapping[str, np.ndarray] | None,
+    band: tuple[float, float],
+) -> Path:
     """Each track's PSD against the ISO 8608 class bands, the fitting band dotted."""
     dx = float((x[-1] - x[0]) / (x.size - 1))
     fig, ax = plt.subplots(figsize=(9, 6))
@@ -109,8 +142,14 @@ def plot_psd(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
         hi = displacement_psd(n_grid, upper if math.isfinite(upper) else 4 * lower)
         ax.fill_between(n_grid, lo, hi, color=CLASS_COLOURS[name], alpha=0.25, lw=0)
         label_n = n_grid[1] / 1.6
-        ax.text(label_n, displacement_psd(np.array([label_n]), CLASSES[name][1])[0], name,
-                fontsize=9, va="center", ha="center")
+        ax.text(
+            label_n,
+            displacement_psd(np.array([label_n]), CLASSES[name][1])[0],
+            name,
+            fontsize=9,
+            va="center",
+            ha="center",
+        )
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (name, y) in enumerate(estimate.items()):
         col = colours[i % len(colours)]
@@ -120,38 +159,56 @@ def plot_psd(path: Path, x: np.ndarray, estimate: Mapping[str, np.ndarray],
         if truth and name in truth:
             tr = profile_psd(truth[name], dx)
             if tr is not None:
-                ax.loglog(*tr, color=col, lw=1.0, ls="--",
-                          label=f"{TRACK_LABELS.get(name, name)} truth")
+                ax.loglog(
+                    *tr, color=col, lw=1.0, ls="--", label=f"{TRACK_LABELS.get(name, name)} truth"
+                )
     for wavelength in band:
         ax.axvline(1.0 / wavelength, color="0.4", ls=":", lw=1)
     ax.set_xlim(n_grid)
     ax.set_ylim(1e-9, 1e1)
     ax.set_xlabel("spatial frequency n (cycles/m)")
     ax.set_ylabel("displacement PSD Gd(n) (m$^3$)")
-    ax.set_title(f"PSD against ISO 8608 classes (dotted: {band[0]:g}-{band[1]:g} m band)",
-                 fontsize=10)
+    ax.set_title(
+        f"PSD against ISO 8608 classes (dotted: {band[0]:g}-{band[1]:g} m band)", fontsize=10
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     return _save(fig, path)
 
 
-def plot_iri(path: Path, segments: Sequence[SegmentRoughness],
-             truth_segments: Sequence[SegmentRoughness] | None) -> Path:
+def plot_iri(
+    path: Path,
+    segments: Sequence[SegmentRoughness],
+    truth_segments: Sequence[SegmentRoughness] | None,
+) -> Path:
     """IRI (HRI) per segment and track, bars coloured by ISO class, the truth as markers."""
     tracks = list(dict.fromkeys(s.track for s in segments))
-    fig, axes = plt.subplots(max(1, len(tracks)), 1, figsize=(12, 2.4 * max(1, len(tracks)) + 0.8),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        max(1, len(tracks)), 1, figsize=(12, 2.4 * max(1, len(tracks)) + 0.8), squeeze=False
+    )
     for ax, track in zip(axes[:, 0], tracks):
         rows = [s for s in segments if s.track == track]
-        ax.bar([s.start_m for s in rows], [s.iri_m_per_km for s in rows],
-               width=[s.end_m - s.start_m for s in rows], align="edge",
-               color=[CLASS_COLOURS[s.iso_class] for s in rows], edgecolor="0.3", lw=0.5)
+        ax.bar(
+            [s.start_m for s in rows],
+            [s.iri_m_per_km for s in rows],
+            width=[s.end_m - s.start_m for s in rows],
+            align="edge",
+            color=[CLASS_COLOURS[s.iso_class] for s in rows],
+            edgecolor="0.3",
+            lw=0.5,
+        )
         if truth_segments:
             tr = [s for s in truth_segments if s.track == track]
             if tr:
-                ax.plot([0.5 * (s.start_m + s.end_m) for s in tr], [s.iri_m_per_km for s in tr],
-                        "k_", ms=14, mew=2, label="truth")
+                ax.plot(
+                    [0.5 * (s.start_m + s.end_m) for s in tr],
+                    [s.iri_m_per_km for s in tr],
+                    "k_",
+                    ms=14,
+                    mew=2,
+                    label="truth",
+                )
                 ax.legend(fontsize=8, loc="upper right")
         ax.set_ylabel("IRI (m/km)")
         ax.set_title(TRACK_LABELS.get(track, track), fontsize=10)
@@ -159,34 +216,51 @@ def plot_iri(path: Path, segments: Sequence[SegmentRoughness],
     present = sorted({s.iso_class for s in segments})
     handles = [plt.Rectangle((0, 0), 1, 1, color=CLASS_COLOURS[c]) for c in present]
     if handles:
-        axes[0, 0].figure.legend(handles, [f"class {c}" for c in present], loc="upper center",
-                                 ncol=len(present), fontsize=8)
+        axes[0, 0].figure.legend(
+            handles,
+            [f"class {c}" for c in present],
+            loc="upper center",
+            ncol=len(present),
+            fontsize=8,
+        )
     axes[-1, 0].set_xlabel("distance (m)")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     return _save(fig, path)
 
 
-def plot_estimate(path: str | Path, est: ProfileEstimate, truth: np.ndarray | None, title: str,
-                  window_m: float = 150.0) -> Path:
+def plot_estimate(
+    path: str | Path,
+    est: ProfileEstimate,
+    truth: np.ndarray | None,
+    title: str,
+    window_m: float = 150.0,
+) -> Path:
     """Estimate against truth (band-limited) over the middle ``window_m`` metres, and the error."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mid = 0.5 * (est.distance_m[0] + est.distance_m[-1])
     sel = np.abs(est.distance_m - mid) <= window_m / 2
     tracks = [("avg", est.avg_m, 2)] + ([("left", est.left_m, 0)] if est.tracks_separable else [])
-    fig, axes = plt.subplots(len(tracks) + 1, 1, figsize=(10, 2.6 * (len(tracks) + 1)),
-                             sharex=True)
+    fig, axes = plt.subplots(
+        len(tracks) + 1, 1, figsize=(10, 2.6 * (len(tracks) + 1)), sharex=True
+    )
     for ax, (name, values, j) in zip(axes, tracks):
         if truth is not None:
             ax.plot(est.distance_m[sel], 1e3 * truth[sel, j], color="k", lw=1.2, label="truth")
-        ax.plot(est.distance_m[sel], 1e3 * values[sel], color="tab:red", lw=1.0,
-                label=f"{est.method} estimate")
+        ax.plot(
+            est.distance_m[sel],
+            1e3 * values[sel],
+            color="tab:red",
+            lw=1.0,
+            label=f"{est.method} estimate",
+        )
         ax.set_ylabel(f"{name} [mm]")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
     if truth is not None:
-        axes[-1].plot(est.distance_m[sel], 1e3 * (est.avg_m[sel] - truth[sel, 2]),
-                      color="tab:blue", lw=0.8)
+        axes[-1].plot(
+            est.distance_m[sel], 1e3 * (est.avg_m[sel] - truth[sel, 2]), color="tab:blue", lw=0.8
+        )
     axes[-1].set_ylabel("avg error [mm]")
     axes[-1].set_xlabel("distance of the front axle [m]")
     axes[-1].grid(alpha=0.3)

@@ -1,4 +1,5 @@
 """Matrix-product size below which OpenBLAS stays on one thread (GRNN and its k-means)."""
+
 from __future__ import annotations
 
 # OpenBLAS runs a matrix product of M*N*K multiply-adds on floor(M*N*K / 2^18) threads. The

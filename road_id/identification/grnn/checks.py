@@ -1,4 +1,5 @@
 """Argument checks shared by the GRNN, its k-means summary and spread selection."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -58,8 +59,9 @@ def as_2d_float(X: np.ndarray, name: str, allow_empty: bool = False) -> np.ndarr
     """X as a float64 (rows, features) array; ValueError naming ``name`` otherwise."""
     arr = np.asarray(X, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[0] < (0 if allow_empty else 1) or arr.shape[1] < 1:
-        raise ValueError(f"{name} must be a non-empty 2-D array (rows, features), "
-                         f"got shape {arr.shape}")
+        raise ValueError(
+            f"{name} must be a non-empty 2-D array (rows, features), got shape {arr.shape}"
+        )
     return arr
 
 

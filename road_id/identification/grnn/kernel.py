@@ -24,6 +24,7 @@
   go to the float64 path. The predictive std in float32 has an absolute precision of about
   3e-4 * rms(y - mean(y)) (it is a difference of moments).
 """
+
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
@@ -48,6 +49,7 @@ _S0_REL = {np.dtype(np.float32): 1.0e7, np.dtype(np.float64): 1.0e12}
 # stay finite (a query 1e100 spreads away is as far as any further one).
 _Z_CLIP = 1.0e100
 
+
 class Accumulator:
     """Per-query results of predict_full, filled batch by batch (targets relative to y0)."""
 
@@ -57,12 +59,13 @@ class Accumulator:
         self.corr = np.zeros((m, k))
         self.log_mass = np.full(m, -np.inf)
 
-    def store(self, rows: np.ndarray, s: np.ndarray, corr: np.ndarray | None,
-              log_mass: np.ndarray) -> None:
+    def store(
+        self, rows: np.ndarray, s: np.ndarray, corr: np.ndarray | None, log_mass: np.ndarray
+    ) -> None:
         k = self.mean.shape[1]
         s0 = s[:, :1]
-        self.mean[rows] = s[:, 1:1 + k] / s0
-        self.second[rows] = s[:, 1 + k:] / s0
+        self.mean[rows] = s[:, 1 : 1 + k] / s0
+        self.second[rows] = s[:, 1 + k :] / s0
         if corr is not None:
             self.corr[rows] = corr / s0
         self.log_mass[rows] = log_mass
@@ -81,10 +84,15 @@ class KernelSums:
     Both paths compute L_c - M, M = max_c beta_c, so that every weight is <= 1.
     """
 
-    def __init__(self, cz: np.ndarray, counts: np.ndarray, dev: np.ndarray,
-                 target_var: np.ndarray,
-                 linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-                 dtype: np.dtype) -> None:
+    def __init__(
+        self,
+        cz: np.ndarray,
+        counts: np.ndarray,
+        dev: np.ndarray,
+        target_var: np.ndarray,
+        linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        dtype: np.dtype,
+    ) -> None:
         self.dtype = dtype
         n_c, d = cz.shape
         self.n_centres, self.n_features, self.n_outputs = n_c, d, dev.shape[1]
@@ -112,12 +120,22 @@ class KernelSums:
             ccov = np.einsum("cd,cdk->ck", cz, cov)
             self._corr64 = np.hstack([cov.reshape(n_c, d * k), ccov])
             self._corr = np.ascontiguousarray(self._corr64, dtype=dtype)
-            self._lin_dt = {dt: tuple(a.astype(dt) for a in (self._beta_rel, self._two_t,
-                                                               self._rho, self._inv_t))
-                            for dt in {np.dtype(np.float64), dtype}}
+            self._lin_dt = {
+                dt: tuple(
+                    a.astype(dt) for a in (self._beta_rel, self._two_t, self._rho, self._inv_t)
+                )
+                for dt in {np.dtype(np.float64), dtype}
+            }
 
-    def accumulate(self, Z: np.ndarray, valid: np.ndarray, *, batch_size: int,
-                   max_batch_bytes: int, n_threads: int) -> Accumulator:
+    def accumulate(
+        self,
+        Z: np.ndarray,
+        valid: np.ndarray,
+        *,
+        batch_size: int,
+        max_batch_bytes: int,
+        n_threads: int,
+    ) -> Accumulator:
         """Kernel-weighted moments (relative to y0) and log mass for the valid rows of Z (m, d).
 
         Z: scaled queries (z = (x - x0) / spread), any finite value in the invalid rows.
@@ -141,9 +159,16 @@ class KernelSums:
         else:  # numpy releases the GIL in these calls: contiguous shares of the batches
             edges = [starts[len(starts) * i // n_workers] for i in range(n_workers)] + [len(zaug)]
             with ThreadPoolExecutor(n_workers) as pool:
-                parts = list(pool.map(lambda i: self._fast_batches(
-                    zaug[edges[i]:edges[i + 1]], zrows[edges[i]:edges[i + 1]], rows_per_batch),
-                    range(n_workers)))
+                parts = list(
+                    pool.map(
+                        lambda i: self._fast_batches(
+                            zaug[edges[i] : edges[i + 1]],
+                            zrows[edges[i] : edges[i + 1]],
+                            rows_per_batch,
+                        ),
+                        range(n_workers),
+                    )
+                )
             sums = [a for part in parts for a in part[0]]
             corrs = [a for part in parts for a in part[1]]
         too_small = np.zeros(0, dtype=np.intp)
@@ -157,16 +182,18 @@ class KernelSums:
         self._exact_max(Z, q, np.concatenate([np.flatnonzero(slow), too_small]), out, step)
         return out
 
-    def _fast_batches(self, zaug: np.ndarray, zrows: np.ndarray,
-                      rows_per_batch: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    def _fast_batches(
+        self, zaug: np.ndarray, zrows: np.ndarray, rows_per_batch: int
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Fast path over consecutive query rows (zaug = [z, 1, -|z|^2/2] in dtype, zrows = z):
-        per batch the moment sums (and the linear model's trend sums), in dtype."""
+        per batch the moment sums (and the linear model's trend sums), in dtype.
+        """
         buf = np.empty((min(rows_per_batch, len(zaug)), self.n_centres), self.dtype)
         buf2 = np.empty_like(buf) if self.linear else None
         sums, corrs = [], []
         for start in range(0, len(zaug), rows_per_batch):
-            zb = zaug[start:start + rows_per_batch]
-            g = buf[:len(zb)]
+            zb = zaug[start : start + rows_per_batch]
+            g = buf[: len(zb)]
             np.matmul(zb, self._caug_t, out=g)
             # Clamp to [floor, 0]: 0 is the exact bound (distance >= 0, beta_c <= M) undone by
             # rounding; the floor keeps the weights and their products normal numbers.
@@ -177,20 +204,27 @@ class KernelSums:
                 continue
             # |z - c|^2 = 2 t_c (beta_c - M - g), for the cap of the trend
             beta_rel, two_t = self._lin_dt[self.dtype][:2]
-            dist2 = np.subtract(beta_rel, g, out=buf2[:len(zb)])
+            dist2 = np.subtract(beta_rel, g, out=buf2[: len(zb)])
             dist2 *= two_t
             np.exp(g, out=g)
-            s_b, corr_b = self._weighted_sums(g, dist2, zrows[start:start + len(zb)],
-                                              self._moments, self._corr)
+            s_b, corr_b = self._weighted_sums(
+                g, dist2, zrows[start : start + len(zb)], self._moments, self._corr
+            )
             sums.append(s_b)
             corrs.append(corr_b)
         return sums, corrs
 
-    def _weighted_sums(self, w: np.ndarray, dist2: np.ndarray, zb: np.ndarray,
-                       moments: np.ndarray,
-                       corr_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _weighted_sums(
+        self,
+        w: np.ndarray,
+        dist2: np.ndarray,
+        zb: np.ndarray,
+        moments: np.ndarray,
+        corr_table: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Linear cluster model: moment sums w @ [1, y - y0, second] and the summed trend
-        correction sum_c w_c f_c (z - c) . cov_c, both float64; dist2 is overwritten."""
+        correction sum_c w_c f_c (z - c) . cov_c, both float64; dist2 is overwritten.
+        """
         s = (w @ moments).astype(np.float64)
         d, k = self.n_features, self.n_outputs
         rho, inv_t = self._lin_dt[dist2.dtype][2:]
@@ -202,17 +236,18 @@ class KernelSums:
         np.fmin(dist2, inv_t, out=dist2)
         dist2 *= w
         t = (dist2 @ corr_table).astype(np.float64)
-        corr = np.einsum("rd,rdk->rk", zb, t[:, :d * k].reshape(len(zb), d, k)) - t[:, d * k:]
+        corr = np.einsum("rd,rdk->rk", zb, t[:, : d * k].reshape(len(zb), d, k)) - t[:, d * k :]
         return s, corr
 
-    def _exact_max(self, Z: np.ndarray, q: np.ndarray, rows: np.ndarray, out: Accumulator,
-                   step: int) -> None:
+    def _exact_max(
+        self, Z: np.ndarray, q: np.ndarray, rows: np.ndarray, out: Accumulator, step: int
+    ) -> None:
         """float64 path with the exact per-query maximum log-weight subtracted (far queries)."""
         rows = rows.astype(np.intp)
         if len(rows) == 0:
             return
         for start in range(0, len(rows), step):
-            rr = rows[start:start + step]
+            rr = rows[start : start + step]
             # L - M + q / t_min: the part of |z|^2 common to all centres is left out, so that
             # it cannot swamp the differences between centres for a query far from the data.
             g = Z[rr] @ self._czt64.T
@@ -231,20 +266,25 @@ class KernelSums:
                 s, corr = g @ self._moments64, None
             else:
                 s, corr = self._weighted_sums(g, dist2, Z[rr], self._moments64, self._corr64)
-            out.store(rr, s, corr,
-                      self.log_w_shift + gmax - q[rr] * self._inv_t_min + np.log(s[:, 0]))
+            out.store(
+                rr, s, corr, self.log_w_shift + gmax - q[rr] * self._inv_t_min + np.log(s[:, 0])
+            )
 
     @property
     def _s0_min(self) -> float:
         floor = float(np.exp(_LOG_W_FLOOR[self.dtype]))
         return max(_S0_FLOOR[self.dtype], self.n_centres * floor * _S0_REL[self.dtype])
 
-    def rows_per_batch(self, batch_size: int, max_batch_bytes: int,
-                       itemsize: int | None = None) -> int:
+    def rows_per_batch(
+        self, batch_size: int, max_batch_bytes: int, itemsize: int | None = None
+    ) -> int:
         """Queries per batch: batch_size, the buffer cap, and the one-thread BLAS cap."""
         n_c, d, k = self.n_centres, self.n_features, self.n_outputs
         width = max(d + 2, 1 + 2 * k, (d + 1) * k if self.linear else 0)
         per_row = n_c * (itemsize or self.dtype.itemsize)
-        return max(1, min(batch_size, max_batch_bytes // per_row,
-                          (BLAS_ONE_THREAD_MNK - 1) // (n_c * width)))
-
+        return max(
+            1,
+            min(
+                batch_size, max_batch_bytes // per_row, (BLAS_ONE_THREAD_MNK - 1) // (n_c * width)
+            ),
+        )

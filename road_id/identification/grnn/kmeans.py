@@ -4,6 +4,7 @@ A centre stands for its members through their count, mean target and target vari
 "linear" cluster model (see ``GRNN``) also through their input variance, radius and the
 cross-covariance of inputs and targets. All inputs here are spread-scaled (z = (x - x0) / spread).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -33,8 +34,9 @@ class CentreSummary:
     linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None
 
 
-def summarise_centres(Z: np.ndarray, Y: np.ndarray, n_centres: int, seed: int, max_iter: int,
-                      linear: bool) -> CentreSummary:
+def summarise_centres(
+    Z: np.ndarray, Y: np.ndarray, n_centres: int, seed: int, max_iter: int, linear: bool
+) -> CentreSummary:
     """k-means of the scaled inputs Z (n, d) into at most n_centres centres, targets Y (n, k).
 
     ``linear`` adds the per-centre input variance, radius and input-target covariance of the
@@ -44,7 +46,7 @@ def summarise_centres(Z: np.ndarray, Y: np.ndarray, n_centres: int, seed: int, m
     counts = np.bincount(labels, minlength=len(centres_z)).astype(np.int64)
     t_mean = member_means(labels, Y, counts)
     y_dev = Y - t_mean[labels]
-    t_var = member_means(labels, y_dev ** 2, counts)
+    t_var = member_means(labels, y_dev**2, counts)
     blob = None
     if linear:
         d = Z.shape[1]
@@ -54,10 +56,11 @@ def summarise_centres(Z: np.ndarray, Y: np.ndarray, n_centres: int, seed: int, m
         np.maximum.at(radius, labels, np.sqrt(dist2))
         cov = np.empty((len(counts), d, Y.shape[1]))
         for j in range(d):  # column by column: no (n, d, k) temporary
-            cov[:, j, :] = member_means(labels, z_dev[:, j:j + 1] * y_dev, counts)
+            cov[:, j, :] = member_means(labels, z_dev[:, j : j + 1] * y_dev, counts)
         blob = (member_means(labels, dist2[:, None], counts)[:, 0] / d, radius, cov)
-    return CentreSummary(centres_z=centres_z, counts=counts, target_mean=t_mean,
-                         target_var=t_var, linear=blob)
+    return CentreSummary(
+        centres_z=centres_z, counts=counts, target_mean=t_mean, target_var=t_var, linear=blob
+    )
 
 
 def member_means(labels: np.ndarray, values: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -113,14 +116,15 @@ def _nearest(Z: np.ndarray, centres: np.ndarray) -> np.ndarray:
     labels = np.empty(len(Z), dtype=np.intp)
     step = max(1, (BLAS_ONE_THREAD_MNK - 1) // (len(centres) * Z.shape[1]))
     for start in range(0, len(Z), step):
-        s = Z[start:start + step] @ centres.T
+        s = Z[start : start + step] @ centres.T
         s -= half_c2
-        labels[start:start + step] = np.argmax(s, axis=1)
+        labels[start : start + step] = np.argmax(s, axis=1)
     return labels
 
 
-def _cluster_means(Z: np.ndarray, labels: np.ndarray,
-                   previous: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _cluster_means(
+    Z: np.ndarray, labels: np.ndarray, previous: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Member means per centre; an empty centre keeps its previous position."""
     k = len(previous)
     counts = np.bincount(labels, minlength=k)
@@ -130,4 +134,3 @@ def _cluster_means(Z: np.ndarray, labels: np.ndarray,
         sums = np.bincount(labels, weights=Z[:, j], minlength=k)
         centres[nonempty, j] = sums[nonempty] / counts[nonempty]
     return centres, counts
-

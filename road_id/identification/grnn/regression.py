@@ -21,6 +21,7 @@ training targets, an infinite std, log_mass = -inf and marks them out_of_distrib
 ``invalid_input`` (``predict`` returns the same mean; use ``predict_full`` to see the mask).
 Outputs are float64 whatever the compute dtype.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -29,9 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from road_id.identification.grnn.arrays import GRNNFields, arrays_to_fields, fields_to_arrays
-from road_id.identification.grnn.checks import (CLUSTER_MODELS, as_2d_float, check_dtype,
-                                                check_finite, check_spread, is_int,
-                                                spread_vector)
+from road_id.identification.grnn.checks import (
+    CLUSTER_MODELS,
+    as_2d_float,
+    check_dtype,
+    check_finite,
+    check_spread,
+    is_int,
+    spread_vector,
+)
 from road_id.identification.grnn.kernel import KernelSums
 from road_id.identification.grnn.kmeans import summarise_centres
 
@@ -100,18 +107,28 @@ class GRNN:
             second thread mostly competes with them.
     """
 
-    def __init__(self, spread: float | np.ndarray = 1.0, *, dtype: type = np.float64,
-                 n_centres: int | None = None, batch_size: int = 2048,
-                 ood_log_mass: float = DEFAULT_OOD_LOG_MASS, seed: int = 0,
-                 max_batch_bytes: int = DEFAULT_MAX_BATCH_BYTES, kmeans_iter: int = 10,
-                 cluster_model: str = "mean", n_threads: int = 1) -> None:
+    def __init__(
+        self,
+        spread: float | np.ndarray = 1.0,
+        *,
+        dtype: type = np.float64,
+        n_centres: int | None = None,
+        batch_size: int = 2048,
+        ood_log_mass: float = DEFAULT_OOD_LOG_MASS,
+        seed: int = 0,
+        max_batch_bytes: int = DEFAULT_MAX_BATCH_BYTES,
+        kmeans_iter: int = 10,
+        cluster_model: str = "mean",
+        n_threads: int = 1,
+    ) -> None:
         self.spread = check_spread(spread)
         if not is_int(n_threads) or n_threads < 1:
             raise ValueError(f"n_threads must be a positive int, got {n_threads!r}")
         self.n_threads = int(n_threads)
         if cluster_model not in CLUSTER_MODELS:
-            raise ValueError(f"cluster_model must be one of {CLUSTER_MODELS}, "
-                             f"got {cluster_model!r}")
+            raise ValueError(
+                f"cluster_model must be one of {CLUSTER_MODELS}, got {cluster_model!r}"
+            )
         self.cluster_model = cluster_model
         self.dtype = check_dtype(dtype)
         if n_centres is not None and (not is_int(n_centres) or n_centres < 1):
@@ -161,19 +178,40 @@ class GRNN:
             centres_z, counts = Z, np.ones(n, dtype=np.int64)
             t_mean, t_var = Y, np.zeros_like(Y)
         else:
-            summary = summarise_centres(Z, Y, self.n_centres, self.seed, self.kmeans_iter,
-                                        linear=self.cluster_model == "linear")
+            summary = summarise_centres(
+                Z,
+                Y,
+                self.n_centres,
+                self.seed,
+                self.kmeans_iter,
+                linear=self.cluster_model == "linear",
+            )
             centres_z, counts = summary.centres_z, summary.counts
             t_mean, t_var, linear = summary.target_mean, summary.target_var, summary.linear
-        self._set_state(spread=spread, x_offset=x_offset, centres=centres_z * spread + x_offset,
-                        counts=counts, target_mean=t_mean, target_var=t_var, y_ndim=y_arr.ndim,
-                        linear=linear)
+        self._set_state(
+            spread=spread,
+            x_offset=x_offset,
+            centres=centres_z * spread + x_offset,
+            counts=counts,
+            target_mean=t_mean,
+            target_var=t_var,
+            y_ndim=y_arr.ndim,
+            linear=linear,
+        )
         return self
 
-    def _set_state(self, *, spread: np.ndarray, x_offset: np.ndarray, centres: np.ndarray,
-                   counts: np.ndarray, target_mean: np.ndarray, target_var: np.ndarray,
-                   y_ndim: int,
-                   linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+    def _set_state(
+        self,
+        *,
+        spread: np.ndarray,
+        x_offset: np.ndarray,
+        centres: np.ndarray,
+        counts: np.ndarray,
+        target_mean: np.ndarray,
+        target_var: np.ndarray,
+        y_ndim: int,
+        linear: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ) -> None:
         """Store the fitted state and derive the compute tables (``grnn.kernel.KernelSums``).
 
         linear: None, or per-centre (input variance per dimension v_c, radius R_c, cross-
@@ -189,8 +227,9 @@ class GRNN:
         self.y_offset_ = (counts @ target_mean) / counts.sum()
         self.input_var_, self.radius_, self.target_cov_ = linear if linear else (None, None, None)
         cz = (self.centres_ - x_offset) / spread
-        self._kernel = KernelSums(cz, counts, target_mean - self.y_offset_, target_var, linear,
-                                  self.dtype)
+        self._kernel = KernelSums(
+            cz, counts, target_mean - self.y_offset_, target_var, linear, self.dtype
+        )
         self._fitted = True
 
     # --------------------------------------------------------------- prediction
@@ -226,9 +265,13 @@ class GRNN:
         valid = np.all(np.isfinite(X), axis=1)
         with np.errstate(over="ignore", invalid="ignore"):
             Z = (np.where(valid[:, None], X, self.x_offset_) - self.x_offset_) / self.spread_
-        out = self._kernel.accumulate(Z, valid, batch_size=self.batch_size,
-                                      max_batch_bytes=self.max_batch_bytes,
-                                      n_threads=self.n_threads)
+        out = self._kernel.accumulate(
+            Z,
+            valid,
+            batch_size=self.batch_size,
+            max_batch_bytes=self.max_batch_bytes,
+            n_threads=self.n_threads,
+        )
         var = np.maximum(out.second - out.mean * out.mean, 0.0)
         mean = out.mean + out.corr + self.y_offset_
         std = np.sqrt(var)
@@ -238,8 +281,9 @@ class GRNN:
         ood = ~valid | (log_mass < self.ood_log_mass)
         if self.y_ndim_ == 1:
             mean, std = mean[:, 0], std[:, 0]
-        return GRNNPrediction(mean=mean, std=std, log_mass=log_mass,
-                              out_of_distribution=ood, invalid_input=~valid)
+        return GRNNPrediction(
+            mean=mean, std=std, log_mass=log_mass, out_of_distribution=ood, invalid_input=~valid
+        )
 
     def _require_fitted(self) -> None:
         if not self._fitted:
@@ -252,15 +296,30 @@ class GRNN:
         linear = None
         if self.target_cov_ is not None:
             linear = (self.input_var_, self.radius_, self.target_cov_)
-        settings = {"dtype": self.dtype.name, "cluster_model": self.cluster_model,
-                    "ood_log_mass": self.ood_log_mass, "batch_size": self.batch_size,
-                    "n_centres": -1 if self.n_centres is None else self.n_centres,
-                    "max_batch_bytes": self.max_batch_bytes, "seed": self.seed,
-                    "kmeans_iter": self.kmeans_iter}
-        return fields_to_arrays(GRNNFields(
-            settings=settings, spread=self.spread_, x_offset=self.x_offset_,
-            centres=self.centres_, counts=self.counts_, target_mean=self.target_mean_,
-            target_var=self.target_var_, y_ndim=self.y_ndim_, linear=linear), prefix)
+        settings = {
+            "dtype": self.dtype.name,
+            "cluster_model": self.cluster_model,
+            "ood_log_mass": self.ood_log_mass,
+            "batch_size": self.batch_size,
+            "n_centres": -1 if self.n_centres is None else self.n_centres,
+            "max_batch_bytes": self.max_batch_bytes,
+            "seed": self.seed,
+            "kmeans_iter": self.kmeans_iter,
+        }
+        return fields_to_arrays(
+            GRNNFields(
+                settings=settings,
+                spread=self.spread_,
+                x_offset=self.x_offset_,
+                centres=self.centres_,
+                counts=self.counts_,
+                target_mean=self.target_mean_,
+                target_var=self.target_var_,
+                y_ndim=self.y_ndim_,
+                linear=linear,
+            ),
+            prefix,
+        )
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str = "") -> GRNN:
@@ -274,7 +333,14 @@ class GRNN:
             model = cls(f.spread if len(f.spread) > 1 else float(f.spread[0]), **settings)
         except ValueError as exc:
             raise ValueError(f"GRNN arrays: {exc}") from None
-        model._set_state(spread=f.spread, x_offset=f.x_offset, centres=f.centres,
-                         counts=f.counts, target_mean=f.target_mean, target_var=f.target_var,
-                         y_ndim=f.y_ndim, linear=f.linear)
+        model._set_state(
+            spread=f.spread,
+            x_offset=f.x_offset,
+            centres=f.centres,
+            counts=f.counts,
+            target_mean=f.target_mean,
+            target_var=f.target_var,
+            y_ndim=f.y_ndim,
+            linear=f.linear,
+        )
         return model

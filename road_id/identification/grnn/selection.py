@@ -1,4 +1,5 @@
 """GRNN spread (model) selection: a held-out validation set or blocked K-fold cross-validation."""
+
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
@@ -7,6 +8,7 @@ import numpy as np
 
 from road_id.identification.grnn.checks import check_candidates, is_int
 from road_id.identification.grnn.regression import GRNN
+
 
 def relative_rms_error(pred: np.ndarray, target: np.ndarray) -> float:
     """rms(pred - target) / rms(target), averaged over output columns (each counts alike)."""
@@ -22,9 +24,14 @@ def relative_rms_error(pred: np.ndarray, target: np.ndarray) -> float:
     return float(np.mean(np.sqrt(np.mean((p - t) ** 2, axis=0)) / rms_t))
 
 
-def select_spread(model_factory: Callable[[float], GRNN], X_train: np.ndarray,
-                  y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray,
-                  candidates: Sequence[float]) -> tuple[float, dict[float, float]]:
+def select_spread(
+    model_factory: Callable[[float], GRNN],
+    X_train: np.ndarray,
+    y_train: np.ndarray,
+    X_val: np.ndarray,
+    y_val: np.ndarray,
+    candidates: Sequence[float],
+) -> tuple[float, dict[float, float]]:
     """Pick the spread with the lowest relative RMS error on a held-out validation set.
 
     ``model_factory(s)`` builds an unfitted model for candidate s (for an anisotropic kernel
@@ -38,8 +45,9 @@ def select_spread(model_factory: Callable[[float], GRNN], X_train: np.ndarray,
     return min(scores, key=scores.__getitem__), scores
 
 
-def contiguous_folds(n_samples: int, n_folds: int,
-                     gap: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+def contiguous_folds(
+    n_samples: int, n_folds: int, gap: int = 0
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """(train_rows, validation_rows) for K folds over contiguous blocks of rows.
 
     Validation block i is rows [b_i, b_{i+1}) of ``np.array_split``; training is every other
@@ -55,17 +63,24 @@ def contiguous_folds(n_samples: int, n_folds: int,
     folds = []
     for block in np.array_split(np.arange(n_samples), n_folds):
         lo, hi = int(block[0]), int(block[-1]) + 1
-        train = np.concatenate([np.arange(0, max(lo - gap, 0)),
-                                np.arange(min(hi + gap, n_samples), n_samples)])
+        train = np.concatenate(
+            [np.arange(0, max(lo - gap, 0)), np.arange(min(hi + gap, n_samples), n_samples)]
+        )
         if len(train) == 0:
             raise ValueError(f"gap {gap} leaves no training rows for the fold [{lo}, {hi})")
         folds.append((train, block))
     return folds
 
 
-def select_spread_blocked_cv(model_factory: Callable[[float], GRNN], X: np.ndarray,
-                             y: np.ndarray, candidates: Sequence[float], n_folds: int = 5,
-                             *, gap: int = 0) -> tuple[float, dict[float, float]]:
+def select_spread_blocked_cv(
+    model_factory: Callable[[float], GRNN],
+    X: np.ndarray,
+    y: np.ndarray,
+    candidates: Sequence[float],
+    n_folds: int = 5,
+    *,
+    gap: int = 0,
+) -> tuple[float, dict[float, float]]:
     """Pick the spread by K-fold cross-validation over contiguous blocks of rows.
 
     Rows are overlapping time windows, so random folds would leak; see ``contiguous_folds``.
