@@ -2,6 +2,7 @@
 
 A unique ROS_DOMAIN_ID per test run (derived from the pid) and localhost-only discovery.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,7 +15,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # test (and subprocess nodes started by tests inherit it). Set ROAD_ID_TEST_CACHE to reuse one.
 import tempfile  # noqa: E402
 
-os.environ["ROAD_ID_CACHE"] = os.environ.get("ROAD_ID_TEST_CACHE") or tempfile.mkdtemp(prefix="road_id_test_cache_")
+os.environ["ROAD_ID_CACHE"] = os.environ.get("ROAD_ID_TEST_CACHE") or tempfile.mkdtemp(
+    prefix="road_id_test_cache_"
+)
 
 import pytest  # noqa: E402
 

@@ -3,6 +3,7 @@
 The ROS graph is isolated by test/conftest.py (unique ROS_DOMAIN_ID, localhost discovery), which
 the node processes inherit.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,25 +16,34 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    from road_id.cli.demo_run import DemoConfig, run_demo
     from road_id.io.bag_drive import PROFILE_TOPIC, read_profile_topic
     from road_id.io.bags import bag_info
-    from road_id.cli.demo_run import DemoConfig, run_demo
 
     speed = 80.0
     length = 60.0 * speed / 3.6  # 60 s of driving
-    figures = run_demo(DemoConfig(length_m=length, speed_kmh=speed, time_scale=1.0, bags_dir=tmp_path, name="run",
-                                  seed=4242), say=lambda *_: None)
+    figures = run_demo(
+        DemoConfig(
+            length_m=length,
+            speed_kmh=speed,
+            time_scale=1.0,
+            bags_dir=tmp_path,
+            name="run",
+            seed=4242,
+        ),
+        say=lambda *_: None,
+    )
     bag = tmp_path / "run"
     counts = {t.name: t.message_count for t in bag_info(bag).topics}
     published = int(round(60.0 * 1000)) + 1
-    assert counts["/imu/data_raw"] == published          # every published IMU message is in the bag
+    assert counts["/imu/data_raw"] == published  # every published IMU message is in the bag
     assert counts["/body/accel"] == published
     live = read_profile_topic(bag, PROFILE_TOPIC)
     steps = np.diff(live.distance_m)
-    assert np.all(steps > 0) and steps.max() < 0.11      # the profile came continuously, no holes
+    assert np.all(steps > 0) and steps.max() < 0.11  # the profile came continuously, no holes
     assert live.distance_m[-1] - live.distance_m[0] > length - 80.0
     assert figures["relative_rms_error"] <= 0.10 and figures["correlation"] >= 0.99
-    assert figures["offline_vs_live"] <= 1e-3            # road-id identify BAG == the live node
+    assert figures["offline_vs_live"] <= 1e-3  # road-id identify BAG == the live node
     assert figures["hri_within_10pct"] >= 0.9
     # The bag opens with the mcap library's ROS 2 decoder too (what Foxglove uses).
     mcap_file = next(bag.glob("*.mcap"))

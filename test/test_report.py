@@ -1,4 +1,5 @@
 """The roughness report: files, HTML numbers equal to the CSVs, and a headless Chromium render."""
+
 from __future__ import annotations
 
 import csv
@@ -23,8 +24,11 @@ CHROMIUM = "/usr/bin/chromium"
 def _drive(n: int = 2400, dx: float = 0.25, seed: int = 0) -> tuple[np.ndarray, dict, dict]:
     rng = np.random.default_rng(seed)
     x = np.arange(n) * dx
-    left = 0.01 * np.sin(2 * np.pi * x / 23.0) + 0.004 * np.sin(2 * np.pi * x / 3.1) \
+    left = (
+        0.01 * np.sin(2 * np.pi * x / 23.0)
+        + 0.004 * np.sin(2 * np.pi * x / 3.1)
         + np.cumsum(rng.normal(0, 4e-4, n))
+    )
     right = 0.8 * left + 0.003 * np.sin(2 * np.pi * x / 1.9)
     truth = {"left": left, "right": right, "avg": 0.5 * (left + right)}
     estimate = {k: v + rng.normal(0, 5e-4, n) for k, v in truth.items()}
@@ -79,17 +83,28 @@ def _csv_rows(path: Path) -> list[list[str]]:
 def test_report_files_and_html_numbers_equal_the_csv(tmp_path: Path) -> None:
     x, estimate, truth = _drive()
     segments = segment_roughness(x, estimate, 100.0)
-    index = write_report(tmp_path / "rep", x, estimate, truth, segments, "Test drive", {"speed": "80 km/h"})
+    index = write_report(
+        tmp_path / "rep", x, estimate, truth, segments, "Test drive", {"speed": "80 km/h"}
+    )
     out = index.parent
-    for name in ("index.html", "profile.png", "error.png", "psd.png", "iri.png", "segments.csv",
-                 "segments_truth.csv"):
-        assert (out / name).stat().st_size > 1000 if name.endswith(".png") else (out / name).exists(), name
+    for name in (
+        "index.html",
+        "profile.png",
+        "error.png",
+        "psd.png",
+        "iri.png",
+        "segments.csv",
+        "segments_truth.csv",
+    ):
+        assert (
+            (out / name).stat().st_size > 1000 if name.endswith(".png") else (out / name).exists()
+        ), name
     tables = _tables(index)
     assert tables["segments"] == _csv_rows(out / "segments.csv")
     assert tables["segments_truth"] == _csv_rows(out / "segments_truth.csv")
     assert len(tables["segments"]) == 1 + len(segments)
     html_text = index.read_text()
-    assert html_text.count("data:image/png;base64,") == 4      # self-contained
+    assert html_text.count("data:image/png;base64,") == 4  # self-contained
     assert "Test drive" in html_text and "80 km/h" in html_text
 
 
@@ -105,15 +120,24 @@ def test_report_without_truth(tmp_path: Path) -> None:
 
 def test_cli_report_from_identify_csv(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     x, estimate, truth = _drive()
-    cols = {f"{k}_m": v for k, v in estimate.items()} | {f"truth_{k}_m": v for k, v in truth.items()}
+    cols = {f"{k}_m": v for k, v in estimate.items()} | {
+        f"truth_{k}_m": v for k, v in truth.items()
+    }
     path = write_profile_csv(tmp_path / "identified.csv", x, cols)
     loaded = load_report_input(path)
-    assert set(loaded.estimate) == {"left", "right", "avg"} and set(loaded.truth or {}) == {"left", "right", "avg"}
+    assert set(loaded.estimate) == {"left", "right", "avg"} and set(loaded.truth or {}) == {
+        "left",
+        "right",
+        "avg",
+    }
     assert main(["report", str(path), "--out", str(tmp_path / "r"), "--segment-m", "200"]) == 0
     assert "report written to" in capsys.readouterr().out
     rows = _csv_rows(tmp_path / "r" / "segments.csv")
-    assert [r[:3] for r in rows[1:4]] == [["0.000", "200.000", "left"], ["0.000", "200.000", "right"],
-                                          ["0.000", "200.000", "hri"]]
+    assert [r[:3] for r in rows[1:4]] == [
+        ["0.000", "200.000", "left"],
+        ["0.000", "200.000", "right"],
+        ["0.000", "200.000", "hri"],
+    ]
     assert _tables(tmp_path / "r" / "index.html")["segments"] == rows
 
 
@@ -143,18 +167,33 @@ def test_report_renders_in_headless_chromium(tmp_path: Path) -> None:
             pytest.fail(message)
         pytest.skip(message)
     x, estimate, truth = _drive()
-    index = write_report(tmp_path / "rep", x, estimate, truth, segment_roughness(x, estimate), "Render", {})
+    index = write_report(
+        tmp_path / "rep", x, estimate, truth, segment_roughness(x, estimate), "Render", {}
+    )
     shot = tmp_path / "shot.png"
-    cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1200,1600",
-           index.resolve().as_uri()]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    cmd = [
+        browser,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        f"--screenshot={shot}",
+        "--window-size=1200,1600",
+        index.resolve().as_uri(),
+    ]
+    result = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL
+    )
     assert shot.exists(), f"no screenshot (exit {result.returncode}): {result.stderr[-2000:]}"
     import matplotlib.image
 
     pixels = matplotlib.image.imread(shot)
     assert pixels.shape[:2] == (1600, 1200)
     grey = pixels[..., :3].mean(axis=2)
-    assert grey.std() > 0.05                       # not blank
-    assert (grey < 0.5).mean() > 0.01              # some dark ink: text and plot lines
+    assert grey.std() > 0.05  # not blank
+    assert (grey < 0.5).mean() > 0.01  # some dark ink: text and plot lines

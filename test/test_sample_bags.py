@@ -3,6 +3,7 @@
 ``bags/sample_c80``: 400 m of class C at 80 km/h, 5 % noise, zstd chunks, recorded by
 ``road-id demo --length-m 400 --seed 808 --time-scale 1 --name sample_c80 --compression zstd``.
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -28,7 +29,9 @@ def test_the_sample_bag_is_small_and_complete():
     assert sum(p.stat().st_size for p in SAMPLE.iterdir()) < 5e6
 
 
-def test_offline_identification_of_the_bag_equals_what_the_live_node_published(micro_car, default_grnn):
+def test_offline_identification_of_the_bag_equals_what_the_live_node_published(
+    micro_car, default_grnn
+):
     from road_id.cli.inputs import identify_file
 
     result = identify_file(SAMPLE, micro_car, method="grnn", use_roll=False)
@@ -56,20 +59,45 @@ def test_playing_the_bag_into_a_live_identifier_reproduces_its_profile(default_g
 
     rclpy.init()
     try:
-        node = RoadIdentifier(parameter_overrides=[Parameter("qos_reliability", value="reliable"),
-                                                   Parameter("qos_depth", value=5000)])
+        node = RoadIdentifier(
+            parameter_overrides=[
+                Parameter("qos_reliability", value="reliable"),
+                Parameter("qos_depth", value=5000),
+            ]
+        )
         listener = Node("listener")
         clouds = []
-        listener.create_subscription(PointCloud2, "road/profile", lambda m: clouds.append(cloud_to_profile(m)), 100)
+        listener.create_subscription(
+            PointCloud2, "road/profile", lambda m: clouds.append(cloud_to_profile(m)), 100
+        )
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.add_node(listener)
         spinner = threading.Thread(target=ex.spin, daemon=True)
         spinner.start()
-        play = subprocess.run([sys.executable, "-m", "road_id.cli", "play", str(SAMPLE), "--rate", "2",
-                               "--topics", "/imu/data_raw", "/odom", "--wait-for-subscribers", "1", "--delay", "0.5",
-                               "--qos-depth", "20000"],
-                              capture_output=True, text=True, timeout=120)
+        play = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "road_id.cli",
+                "play",
+                str(SAMPLE),
+                "--rate",
+                "2",
+                "--topics",
+                "/imu/data_raw",
+                "/odom",
+                "--wait-for-subscribers",
+                "1",
+                "--delay",
+                "0.5",
+                "--qos-depth",
+                "20000",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert play.returncode == 0, play.stderr
         deadline = time.monotonic() + 30
         while node.counts["received"] < 18001 and time.monotonic() < deadline:
@@ -77,13 +105,18 @@ def test_playing_the_bag_into_a_live_identifier_reproduces_its_profile(default_g
         time.sleep(1.0)
         ex.shutdown(timeout_sec=2)
         assert node.counts["received"] == 18001, (play.stdout, node.counts)
-        replay = np.concatenate([c.distance_m for c in clouds]), np.concatenate([(c.left_m + c.right_m) / 2 for c in clouds])
+        replay = (
+            np.concatenate([c.distance_m for c in clouds]),
+            np.concatenate([(c.left_m + c.right_m) / 2 for c in clouds]),
+        )
         live = read_profile_topic(SAMPLE, PROFILE_TOPIC)
         live_avg = 0.5 * (live.left_m + live.right_m)
         both = (live.distance_m > replay[0][0]) & (live.distance_m < replay[0][-1])
         again = np.interp(live.distance_m[both], *replay)
         assert both.sum() > 2500
-        assert np.sqrt(np.mean((again - live_avg[both]) ** 2) / np.mean(live_avg[both] ** 2)) <= 1e-3
+        assert (
+            np.sqrt(np.mean((again - live_avg[both]) ** 2) / np.mean(live_avg[both] ** 2)) <= 1e-3
+        )
     finally:
         rclpy.try_shutdown()
 

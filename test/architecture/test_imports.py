@@ -3,6 +3,7 @@
 The import graph is read statically from every module's source (module-level and function-level
 imports alike), so a cycle hidden inside a function still fails here.
 """
+
 from __future__ import annotations
 
 import ast
@@ -39,7 +40,7 @@ def _imports(name: str, path: Path, known: set[str]) -> set[str]:
             base = node.module or ""
             if node.level:
                 anchor = name.split(".") if is_package else name.split(".")[:-1]
-                anchor = anchor[:len(anchor) - (node.level - 1)]
+                anchor = anchor[: len(anchor) - (node.level - 1)]
                 base = ".".join(anchor + ([base] if base else []))
             targets = [f"{base}.{a.name}" for a in node.names] + [base]
         else:
@@ -67,7 +68,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = visit(nxt)
                 if found:
@@ -105,8 +106,11 @@ def _is_core(module: str) -> bool:
 
 def test_the_core_imports_nothing_outside_the_core() -> None:
     graph = _graph()
-    leaks = {name: sorted(d for d in deps if not _is_core(d))
-             for name, deps in graph.items() if _is_core(name)}
+    leaks = {
+        name: sorted(d for d in deps if not _is_core(d))
+        for name, deps in graph.items()
+        if _is_core(name)
+    }
     assert not {k: v for k, v in leaks.items() if v}
 
 
@@ -129,13 +133,21 @@ print('imported', len(sys.argv) - 1)
 def test_the_core_imports_without_rclpy() -> None:
     core = sorted(name for name in _modules() if _is_core(name))
     assert "road_id.identification.registry" in core and "road_id.model.simulation" in core
-    out = subprocess.run([sys.executable, "-c", BLOCK_ROS, *core], capture_output=True, text=True,
-                         cwd=REPO, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", BLOCK_ROS, *core],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert f"imported {len(core)}" in out.stdout
 
 
 def test_no_module_is_longer_than_500_lines() -> None:
-    long = {name: n for name, path in _modules().items()
-            if (n := len(path.read_text().splitlines())) > 500}
+    long = {
+        name: n
+        for name, path in _modules().items()
+        if (n := len(path.read_text().splitlines())) > 500
+    }
     assert not long

@@ -1,4 +1,5 @@
 """The MuJoCo multibody virtual experiment against physics and the independent linear 7-DOF model."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -8,8 +9,13 @@ import numpy as np
 import pytest
 
 from road_id.model.iso8608 import class_gd_n0
-from road_id.model.multibody import (CENTROID_ABOVE_WHEELS_M, MultibodyCar, MultibodyDrive, build_mjcf,
-                               simulate_multibody_drive)
+from road_id.model.multibody import (
+    CENTROID_ABOVE_WHEELS_M,
+    MultibodyCar,
+    MultibodyDrive,
+    build_mjcf,
+    simulate_multibody_drive,
+)
 from road_id.model.road import TrackProfile, make_profile, wheel_inputs
 from road_id.model.simulation import GRAVITY_MPS2, Drive, simulate_drive
 from road_id.model.vehicle import BOUNCE, PITCH, ROLL, load_vehicle, matrices
@@ -27,13 +33,17 @@ def lopsided():
     """The micro car made asymmetric left/right and front/rear, so index errors show."""
     v = load_vehicle()
     cs = list(v.corners)
-    cs[1] = dataclasses.replace(cs[1], spring_stiffness_n_per_m=19_000.0, tyre_stiffness_n_per_m=160_000.0)
+    cs[1] = dataclasses.replace(
+        cs[1], spring_stiffness_n_per_m=19_000.0, tyre_stiffness_n_per_m=160_000.0
+    )
     cs[2] = dataclasses.replace(cs[2], spring_stiffness_n_per_m=18_000.0, unsprung_mass_kg=30.0)
     return dataclasses.replace(v, corners=tuple(cs), imu_position_m=(0.3, -0.2, 0.1))
 
 
 def _gravity_load(vehicle) -> np.ndarray:
-    return -GRAVITY_MPS2 * np.array([*(c.unsprung_mass_kg for c in vehicle.corners), vehicle.mass_kg, 0.0, 0.0])
+    return -GRAVITY_MPS2 * np.array(
+        [*(c.unsprung_mass_kg for c in vehicle.corners), vehicle.mass_kg, 0.0, 0.0]
+    )
 
 
 def _rel_rms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -60,7 +70,9 @@ def test_model_is_built_from_the_vehicle_parameters(lopsided):
     total = lopsided.mass_kg + sum(c.unsprung_mass_kg for c in lopsided.corners)
     assert m.body_mass.sum() == pytest.approx(total, rel=1e-12)
     body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "body")
-    assert m.body_inertia[body][:2] == pytest.approx([lopsided.roll_inertia_kgm2, lopsided.pitch_inertia_kgm2])
+    assert m.body_inertia[body][:2] == pytest.approx(
+        [lopsided.roll_inertia_kgm2, lopsided.pitch_inertia_kgm2]
+    )
     for i, tag in enumerate(("fl", "fr", "rl", "rr")):
         joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"susp_{tag}")
         assert m.jnt_stiffness[joint] == lopsided.corners[i].spring_stiffness_n_per_m
@@ -82,7 +94,9 @@ def test_static_sag_matches_the_linear_model(lopsided):
     linear = np.linalg.solve(m.K, _gravity_load(lopsided))
     # Spring and tyre deflections, and the centroid's sag, within 1 % of the linear model.
     half = lopsided.track_m / 2
-    geometry = np.column_stack([np.ones(4), [half, -half, half, -half], [-lopsided.a_m] * 2 + [lopsided.b_m] * 2])
+    geometry = np.column_stack(
+        [np.ones(4), [half, -half, half, -half], [-lopsided.a_m] * 2 + [lopsided.b_m] * 2]
+    )
     springs_mb, springs_lin = geometry @ sag[4:] - sag[:4], geometry @ linear[4:] - linear[:4]
     np.testing.assert_allclose(springs_mb, springs_lin, rtol=0.01)
     np.testing.assert_allclose(sag[:4], linear[:4], rtol=0.01)  # tyres (the road is at 0)
@@ -115,7 +129,9 @@ def test_dynamic_settling_reaches_the_same_equilibrium(lopsided):
 def test_at_rest_on_a_flat_road_the_imu_reads_plus_g(lopsided):
     flat = TrackProfile(x0_m=0.0, dx_m=0.05, left_m=np.full(401, 0.02), right_m=np.full(401, 0.02))
     drive = simulate_multibody_drive(lopsided, flat, 5.0, duration_s=1.0, rate_hz=200.0)
-    np.testing.assert_allclose(drive.specific_force, np.tile([0.0, 0.0, GRAVITY_MPS2], (len(drive), 1)), atol=1e-6)
+    np.testing.assert_allclose(
+        drive.specific_force, np.tile([0.0, 0.0, GRAVITY_MPS2], (len(drive), 1)), atol=1e-6
+    )
     np.testing.assert_allclose(drive.gyro, 0.0, atol=1e-9)
     np.testing.assert_allclose(drive.body_acc, 0.0, atol=1e-6)
     # Raised 20 mm by the road: every coordinate up 20 mm, the attitude unchanged.
@@ -139,11 +155,20 @@ def test_output_is_a_drive_on_the_same_road(class_b_drives, car_params):
     n = len(linear)
     for name in ("time_s", "distance_m", "speed_mps", "q"):
         np.testing.assert_allclose(getattr(drive, name), getattr(linear, name), atol=1e-12)
-    assert drive.states.shape == (n, 14) and drive.body_acc.shape == (n, 3) and drive.body_rate.shape == (n, 2)
-    assert drive.specific_force.shape == (n, 3) and drive.gyro.shape == (n, 3) and drive.tyre_force_n.shape == (n, 4)
+    assert (
+        drive.states.shape == (n, 14)
+        and drive.body_acc.shape == (n, 3)
+        and drive.body_rate.shape == (n, 2)
+    )
+    assert (
+        drive.specific_force.shape == (n, 3)
+        and drive.gyro.shape == (n, 3)
+        and drive.tyre_force_n.shape == (n, 4)
+    )
     assert drive.road_offset_m == linear.road_offset_m and drive.rate_hz == 1000.0
-    np.testing.assert_allclose(drive.q, wheel_inputs(road, drive.road_offset_m + drive.distance_m,
-                                                     car_params.wheelbase_m))
+    np.testing.assert_allclose(
+        drive.q, wheel_inputs(road, drive.road_offset_m + drive.distance_m, car_params.wheelbase_m)
+    )
 
 
 def test_measured_rates_and_accelerations_are_consistent(class_b_drives):
@@ -157,7 +182,12 @@ def test_measured_rates_and_accelerations_are_consistent(class_b_drives):
     acc = np.gradient(drive.states[:, 7 + BOUNCE], dt)[inner]
     assert _rel_rms(acc, drive.body_acc_true[inner, 0]) < 0.01
     for k, state in ((1, ROLL), (2, PITCH)):
-        assert _rel_rms(np.gradient(drive.states[:, 7 + state], dt)[inner], drive.body_acc_true[inner, k]) < 0.01
+        assert (
+            _rel_rms(
+                np.gradient(drive.states[:, 7 + state], dt)[inner], drive.body_acc_true[inner, k]
+            )
+            < 0.01
+        )
     np.testing.assert_allclose(drive.body_rate, drive.gyro[:, :2])
 
 
@@ -179,14 +209,21 @@ def test_small_amplitude_agreement_with_the_linear_model(class_b_drives, car_par
     eps_roll, eps_pitch = g_stiff / k[ROLL, ROLL], g_stiff / k[PITCH, PITCH]
     settle = slice(500, None)  # both start at rest at q(0); compare after 0.5 s anyway
     rel = _rel_rms(drive.body_acc_true[settle], linear.body_acc_true[settle])
-    print(f"class B 80 km/h body-acc relative RMS difference [z5'', roll'', pitch''] = {rel}; "
-          f"eps roll {eps_roll:.4f}, pitch {eps_pitch:.4f}")
+    print(
+        f"class B 80 km/h body-acc relative RMS difference [z5'', roll'', pitch''] = {rel}; "
+        f"eps roll {eps_roll:.4f}, pitch {eps_pitch:.4f}"
+    )
     assert rel[0] < 0.01
     assert rel[1] < eps_roll + 0.01
     assert rel[2] < eps_pitch + 0.01
     # The IMU channels too (specific force z carries g; gyro against the linear rates).
-    assert _rel_rms(drive.specific_force[settle, 2] - GRAVITY_MPS2,
-                    linear.specific_force[settle, 2] - GRAVITY_MPS2) < 0.01
+    assert (
+        _rel_rms(
+            drive.specific_force[settle, 2] - GRAVITY_MPS2,
+            linear.specific_force[settle, 2] - GRAVITY_MPS2,
+        )
+        < 0.01
+    )
     assert _rel_rms(drive.gyro[settle, 1], linear.gyro[settle, 1]) < eps_pitch + 0.01
 
 
@@ -196,8 +233,9 @@ def test_agreement_within_one_percent_when_the_gravity_moment_vanishes(class_b_d
     probe = MultibodyCar(car_params)
     probe.static_equilibrium(np.zeros(4))
     h_unloaded = float(np.mean(probe.data.qpos[7:11]))  # the springs' mean static compression
-    drive = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=6.0,
-                                     centroid_above_wheels_m=h_unloaded)
+    drive = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=6.0, centroid_above_wheels_m=h_unloaded
+    )
     rel = _rel_rms(drive.body_acc_true[500:], linear.body_acc_true[500:])
     print(f"h = 0 at rest: body-acc relative RMS difference = {rel}")
     assert np.all(rel < 0.01)
@@ -225,8 +263,12 @@ def test_bump_under_front_left_follows_rep_103(car_params):
 # --------------------------------------------------------------------------- nonlinearity
 def test_lift_off_tyre_is_the_point_tyre_while_in_contact(car_params):
     road = make_profile(class_gd_n0("A"), 200.0, method="harmonic", seed=2)
-    point = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=2.0, tyre_model="point")
-    lift = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=2.0, tyre_model="lift_off")
+    point = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=2.0, tyre_model="point"
+    )
+    lift = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=2.0, tyre_model="lift_off"
+    )
     assert point.tyre_force_n.min() > 0  # never near lifting on a class A road
     np.testing.assert_allclose(lift.body_acc_true, point.body_acc_true, rtol=0, atol=1e-9)
     assert lift.lift_off_events.sum() == 0
@@ -235,13 +277,19 @@ def test_lift_off_tyre_is_the_point_tyre_while_in_contact(car_params):
 def test_lift_off_on_a_very_rough_road_departs_from_the_linear_model(car_params):
     road = make_profile(class_gd_n0("F"), 300.0, method="harmonic", seed=5)
     linear = simulate_drive(car_params, road, SPEED_MPS, duration_s=5.0)
-    point = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=5.0, tyre_model="point")
-    lift = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=5.0, tyre_model="lift_off")
+    point = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=5.0, tyre_model="point"
+    )
+    lift = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=5.0, tyre_model="lift_off"
+    )
     settle = slice(500, None)
     rel_point = _rel_rms(point.body_acc_true[settle], linear.body_acc_true[settle])
     rel_lift = _rel_rms(lift.body_acc_true[settle], linear.body_acc_true[settle])
-    print(f"class F: lift-off fraction {lift.lift_off_fraction}, events {lift.lift_off_events}; "
-          f"body-acc rel. diff. vs linear: point {rel_point}, lift_off {rel_lift}")
+    print(
+        f"class F: lift-off fraction {lift.lift_off_fraction}, events {lift.lift_off_events}; "
+        f"body-acc rel. diff. vs linear: point {rel_point}, lift_off {rel_lift}"
+    )
     assert np.all(lift.tyre_force_n >= 0.0)
     assert np.all(lift.lift_off_events >= 5) and np.all(lift.lift_off_fraction > 0.05)
     # The bilateral tyre would have to pull there: the linear idealisation is broken on this road.
@@ -253,24 +301,31 @@ def test_lift_off_on_a_very_rough_road_departs_from_the_linear_model(car_params)
 # --------------------------------------------------------------------------- inputs
 def test_noise_follows_the_fraction_convention(car_params):
     road = make_profile(class_gd_n0("C"), 200.0, method="harmonic", seed=4)
-    drive = simulate_multibody_drive(car_params, road, SPEED_MPS, duration_s=2.0, noise=0.05, seed=3)
+    drive = simulate_multibody_drive(
+        car_params, road, SPEED_MPS, duration_s=2.0, noise=0.05, seed=3
+    )
     clean = drive.body_acc_true
-    ratio = np.std(drive.body_acc - clean, axis=0) / np.sqrt(np.mean((clean - clean.mean(0)) ** 2, axis=0))
+    ratio = np.std(drive.body_acc - clean, axis=0) / np.sqrt(
+        np.mean((clean - clean.mean(0)) ** 2, axis=0)
+    )
     np.testing.assert_allclose(ratio, 0.05, rtol=0.1)
     assert np.all(np.isfinite(drive.specific_force))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(tyre_model="rubber"), "tyre_model"),
-    (dict(timestep_s=0.3e-3), "divide"),
-    (dict(timestep_s=-1.0), "timestep"),
-    (dict(duration_s=0.0), "duration"),
-    (dict(rate_hz=0.0), "rate"),
-    (dict(noise=-0.1), "noise"),
-    (dict(speed_mps=np.array([20.0, 21.0])), "constant speed"),
-    (dict(speed_mps=-3.0), "speed"),
-    (dict(integrator="Euler"), "integrator"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(tyre_model="rubber"), "tyre_model"),
+        (dict(timestep_s=0.3e-3), "divide"),
+        (dict(timestep_s=-1.0), "timestep"),
+        (dict(duration_s=0.0), "duration"),
+        (dict(rate_hz=0.0), "rate"),
+        (dict(noise=-0.1), "noise"),
+        (dict(speed_mps=np.array([20.0, 21.0])), "constant speed"),
+        (dict(speed_mps=-3.0), "speed"),
+        (dict(integrator="Euler"), "integrator"),
+    ],
+)
 def test_bad_input_is_a_clear_error(car_params, kwargs, match):
     road = make_profile(class_gd_n0("A"), 100.0, method="harmonic", seed=1)
     args = dict(speed_mps=SPEED_MPS, duration_s=0.1)

@@ -1,4 +1,5 @@
 """ISO 8608 roads: PSD level, left/right coherence, rear delay, streaming and reproducibility."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +8,14 @@ from scipy import signal
 
 from road_id.errors import UserError
 from road_id.model.iso8608 import CLASSES, class_gd_n0, classify_gd_n0, displacement_psd
-from road_id.model.road import (FilteredNoiseRoad, coherence_magnitude_squared, fwn_psd, fwn_variance, make_profile,
-                          wheel_inputs)
+from road_id.model.road import (
+    FilteredNoiseRoad,
+    coherence_magnitude_squared,
+    fwn_psd,
+    fwn_variance,
+    make_profile,
+    wheel_inputs,
+)
 
 DX = 0.05
 LENGTH = 24_000.0
@@ -81,8 +88,10 @@ def test_streaming_chunks_equal_one_block_and_seeds_reproduce():
     assert left.shape == whole[0].shape
     again = FilteredNoiseRoad(256e-6, DX, seed=11).generate(10_000)
     np.testing.assert_array_equal(again[0], whole[0])
-    np.testing.assert_array_equal(make_profile(64e-6, 100, method="harmonic", seed=5).left_m,
-                                  make_profile(64e-6, 100, method="harmonic", seed=5).left_m)
+    np.testing.assert_array_equal(
+        make_profile(64e-6, 100, method="harmonic", seed=5).left_m,
+        make_profile(64e-6, 100, method="harmonic", seed=5).left_m,
+    )
     # The step across a chunk boundary is no larger than steps inside chunks.
     steps = np.abs(np.diff(left))
     assert steps[[0, 999, 3999]].max() < 6 * steps.std()

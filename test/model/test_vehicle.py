@@ -1,4 +1,5 @@
 """The 7-DOF model: matrices against the paper's printed ones, modes, validation of vehicle files."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -9,18 +10,23 @@ import pytest
 import yaml
 
 from road_id.errors import ConfigError
-from road_id.resources import default_vehicle_file
 from road_id.model.vehicle import Corner, body_acceleration_frf, load_vehicle, matrices, modes
+from road_id.resources import default_vehicle_file
 
 
 def _unequal_car():
     """Every corner different, so index errors in K and C cannot cancel."""
     v = load_vehicle()
     corners = tuple(
-        Corner(unsprung_mass_kg=25.0 + i, tyre_stiffness_n_per_m=140e3 + 3e3 * i,
-               tyre_damping_ns_per_m=40.0 + 5 * i, spring_stiffness_n_per_m=15e3 + 2.1e3 * i,
-               damper_ns_per_m=2500.0 + 310 * i)
-        for i in range(4))
+        Corner(
+            unsprung_mass_kg=25.0 + i,
+            tyre_stiffness_n_per_m=140e3 + 3e3 * i,
+            tyre_damping_ns_per_m=40.0 + 5 * i,
+            spring_stiffness_n_per_m=15e3 + 2.1e3 * i,
+            damper_ns_per_m=2500.0 + 310 * i,
+        )
+        for i in range(4)
+    )
     return replace(v, corners=corners)
 
 
@@ -36,17 +42,41 @@ def _printed(v, which: str) -> np.ndarray:
     k2, k4, k6, k8 = s
     a, b, L = v.a_m, v.b_m, v.track_m
     h = L / 2
-    return np.array([
-        [k1 + k2, 0, 0, 0, -k2, -h * k2, a * k2],
-        [0, k3 + k4, 0, 0, -k4, h * k4, a * k4],
-        [0, 0, k5 + k6, 0, -k6, -h * k6, -b * k6],
-        [0, 0, 0, k7 + k8, -k8, h * k8, -b * k8],
-        [-k2, -k4, -k6, -k8, k2 + k4 + k6 + k8, h * (k2 - k4 + k6 - k8), -a * k2 - a * k4 + b * k6 + b * k8],
-        [-h * k2, h * k4, -h * k6, h * k8, h * (k2 - k4 + k6 - k8), h**2 * (k2 + k4 + k6 + k8),
-         h * (-a * k2 + a * k4 + b * k6 - b * k8)],
-        [a * k2, a * k4, -b * k6, -b * k8, -a * k2 - a * k4 + b * k6 + b * k8,
-         h * (-a * k2 + a * k4 + b * k6 - b * k8), a**2 * (k2 + k4) + b**2 * (k6 + k8)],
-    ])
+    return np.array(
+        [
+            [k1 + k2, 0, 0, 0, -k2, -h * k2, a * k2],
+            [0, k3 + k4, 0, 0, -k4, h * k4, a * k4],
+            [0, 0, k5 + k6, 0, -k6, -h * k6, -b * k6],
+            [0, 0, 0, k7 + k8, -k8, h * k8, -b * k8],
+            [
+                -k2,
+                -k4,
+                -k6,
+                -k8,
+                k2 + k4 + k6 + k8,
+                h * (k2 - k4 + k6 - k8),
+                -a * k2 - a * k4 + b * k6 + b * k8,
+            ],
+            [
+                -h * k2,
+                h * k4,
+                -h * k6,
+                h * k8,
+                h * (k2 - k4 + k6 - k8),
+                h**2 * (k2 + k4 + k6 + k8),
+                h * (-a * k2 + a * k4 + b * k6 - b * k8),
+            ],
+            [
+                a * k2,
+                a * k4,
+                -b * k6,
+                -b * k8,
+                -a * k2 - a * k4 + b * k6 + b * k8,
+                h * (-a * k2 + a * k4 + b * k6 - b * k8),
+                a**2 * (k2 + k4) + b**2 * (k6 + k8),
+            ],
+        ]
+    )
 
 
 @pytest.mark.parametrize("which", ["K", "C"])
@@ -95,14 +125,20 @@ def _tree() -> dict:
     return yaml.safe_load(default_vehicle_file().read_text())
 
 
-@pytest.mark.parametrize("mutate, message", [
-    (lambda t: t["body"].pop("mass_kg"), "body.mass_kg"),
-    (lambda t: t["corners"]["rear_right"].__setitem__("spring_stiffness_n_per_m", -5.0), "corners.rear_right.spring_stiffness_n_per_m"),
-    (lambda t: t["geometry"].__setitem__("track_width_m", "wide"), "geometry.track_width_m"),
-    (lambda t: t["corners"].pop("front_left"), "corners.front_left"),
-    (lambda t: t["body"].__setitem__("roll_inertia_kgm2", 0), "body.roll_inertia_kgm2"),
-    (lambda t: t["imu"].__setitem__("position_m", [0, 1]), "imu.position_m"),
-])
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda t: t["body"].pop("mass_kg"), "body.mass_kg"),
+        (
+            lambda t: t["corners"]["rear_right"].__setitem__("spring_stiffness_n_per_m", -5.0),
+            "corners.rear_right.spring_stiffness_n_per_m",
+        ),
+        (lambda t: t["geometry"].__setitem__("track_width_m", "wide"), "geometry.track_width_m"),
+        (lambda t: t["corners"].pop("front_left"), "corners.front_left"),
+        (lambda t: t["body"].__setitem__("roll_inertia_kgm2", 0), "body.roll_inertia_kgm2"),
+        (lambda t: t["imu"].__setitem__("position_m", [0, 1]), "imu.position_m"),
+    ],
+)
 def test_bad_vehicle_files_name_the_field(tmp_path, mutate, message):
     tree = _tree()
     mutate(tree)

@@ -1,4 +1,5 @@
 """msg_adapters.accel and .odometry: road_id's conventions and round trips through CDR."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,9 +7,18 @@ import pytest
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
-from msg_adapters import (AccelSample, OdometrySample, accel_batch_from_msgs, accel_from_msg, accel_to_msg,
-                          body_accel_from_msg, body_accel_msg, odometry_from_msg, odometry_to_msg,
-                          speed_from_odometry)
+from msg_adapters import (
+    AccelSample,
+    OdometrySample,
+    accel_batch_from_msgs,
+    accel_from_msg,
+    accel_to_msg,
+    body_accel_from_msg,
+    body_accel_msg,
+    odometry_from_msg,
+    odometry_to_msg,
+    speed_from_odometry,
+)
 
 
 def cdr(msg):
@@ -16,7 +26,9 @@ def cdr(msg):
 
 
 def test_body_accel_convention():
-    msg = cdr(body_accel_msg(2_000_000_000, z5_mps2=0.35, roll_acc_radps2=-1.2, pitch_acc_radps2=0.7))
+    msg = cdr(
+        body_accel_msg(2_000_000_000, z5_mps2=0.35, roll_acc_radps2=-1.2, pitch_acc_radps2=0.7)
+    )
     assert msg.header.frame_id == "base_link"
     assert msg.accel.linear.z == 0.35
     assert msg.accel.angular.x == -1.2 and msg.accel.angular.y == 0.7
@@ -25,7 +37,10 @@ def test_body_accel_convention():
 
 
 def test_accel_round_trip_and_batch():
-    samples = [AccelSample(10 * i, "base_link", [0.1, 0.2, 0.3 * i], [0.4 * i, 0.5, 0.6]) for i in range(4)]
+    samples = [
+        AccelSample(10 * i, "base_link", [0.1, 0.2, 0.3 * i], [0.4 * i, 0.5, 0.6])
+        for i in range(4)
+    ]
     msgs = [cdr(accel_to_msg(s)) for s in samples]
     for s, m in zip(samples, msgs):
         back = accel_from_msg(m)
@@ -47,7 +62,9 @@ def test_accel_refuses_nan_unless_asked():
 
 
 def test_odometry_frames_and_values():
-    msg = cdr(odometry_to_msg(OdometrySample(stamp_ns=3_000_000_001, distance_m=1234.5, speed_mps=22.2)))
+    msg = cdr(
+        odometry_to_msg(OdometrySample(stamp_ns=3_000_000_001, distance_m=1234.5, speed_mps=22.2))
+    )
     assert isinstance(msg, Odometry)
     assert msg.header.frame_id == "odom" and msg.child_frame_id == "base_link"
     assert msg.pose.pose.position.x == 1234.5 and msg.twist.twist.linear.x == 22.2

@@ -1,4 +1,5 @@
 """msg_adapters.diagnostics and .roughness: levels, value formatting, round trips through CDR."""
+
 from __future__ import annotations
 
 import os
@@ -11,8 +12,16 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message, serialize_message
 
-from msg_adapters import (RoughnessSegment, StatusSpec, diagnostic_array, diagnostic_statuses, diagnostic_values,
-                          format_value, roughness_from_msg, roughness_to_msg)
+from msg_adapters import (
+    RoughnessSegment,
+    StatusSpec,
+    diagnostic_array,
+    diagnostic_statuses,
+    diagnostic_values,
+    format_value,
+    roughness_from_msg,
+    roughness_to_msg,
+)
 
 
 def cdr(msg):
@@ -20,11 +29,16 @@ def cdr(msg):
 
 
 def _level_constants() -> dict[str, int]:
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [
+        sys.prefix
+    ]
     for prefix in prefixes:
         path = Path(prefix) / "share" / "diagnostic_msgs" / "msg" / "DiagnosticStatus.msg"
         if path.is_file():
-            return {m[1]: int(m[2]) for m in re.finditer(r"^byte\s+(\w+)\s*=\s*(\d+)", path.read_text(), re.M)}
+            return {
+                m[1]: int(m[2])
+                for m in re.finditer(r"^byte\s+(\w+)\s*=\s*(\d+)", path.read_text(), re.M)
+            }
     pytest.skip("DiagnosticStatus.msg not found under AMENT_PREFIX_PATH or sys.prefix")
 
 
@@ -39,19 +53,42 @@ def test_levels_match_the_definition():
 
 def test_values_round_trip_and_parse_back_exactly():
     rng = np.random.default_rng(0)
-    floats = {f"f{i}": float(v) for i, v in enumerate(rng.normal(0, 1e3, 20) * 10.0 ** rng.integers(-9, 9, 20))}
-    values = {"count": 42, "ok": True, "off": False, "mode": "imu", "np_int": np.int64(-7),
-              "np_float": np.float32(0.1), **floats}
-    spec = StatusSpec(name="road_identifier: input", hardware_id="road_id", level="WARN",
-                      message="2 invalid samples", values=values)
+    floats = {
+        f"f{i}": float(v)
+        for i, v in enumerate(rng.normal(0, 1e3, 20) * 10.0 ** rng.integers(-9, 9, 20))
+    }
+    values = {
+        "count": 42,
+        "ok": True,
+        "off": False,
+        "mode": "imu",
+        "np_int": np.int64(-7),
+        "np_float": np.float32(0.1),
+        **floats,
+    }
+    spec = StatusSpec(
+        name="road_identifier: input",
+        hardware_id="road_id",
+        level="WARN",
+        message="2 invalid samples",
+        values=values,
+    )
     msg = cdr(diagnostic_array(5_000_000_000, [spec]))
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (5, 0)
     status = msg.status[0]
-    assert (status.name, status.hardware_id, status.message) == ("road_identifier: input", "road_id",
-                                                                 "2 invalid samples")
+    assert (status.name, status.hardware_id, status.message) == (
+        "road_identifier: input",
+        "road_id",
+        "2 invalid samples",
+    )
     got = diagnostic_values(msg)["road_identifier: input"]
     assert list(got) == list(values)  # order preserved
-    assert got["count"] == "42" and got["ok"] == "True" and got["off"] == "False" and got["mode"] == "imu"
+    assert (
+        got["count"] == "42"
+        and got["ok"] == "True"
+        and got["off"] == "False"
+        and got["mode"] == "imu"
+    )
     assert got["np_int"] == "-7" and float(got["np_float"]) == float(np.float32(0.1))
     for key, value in floats.items():
         assert float(got[key]) == value
@@ -69,25 +106,51 @@ def test_bad_values_and_levels_are_refused():
 
 
 def test_decode_rejects_repeated_keys():
-    msg = DiagnosticArray(status=[DiagnosticStatus(name="a", values=[KeyValue(key="k", value="1"),
-                                                                     KeyValue(key="k", value="2")])])
+    msg = DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                name="a", values=[KeyValue(key="k", value="1"), KeyValue(key="k", value="2")]
+            )
+        ]
+    )
     with pytest.raises(ValueError, match="repeated"):
         diagnostic_values(msg)
 
 
 def test_roughness_round_trip():
     segments = [
-        RoughnessSegment(100.0, 200.0, "left", iri_m_per_km=2.345678, gd_n0_m3=2.5e-4, iso_class="C"),
-        RoughnessSegment(100.0, 200.0, "right", iri_m_per_km=3.1, gd_n0_m3=6.1e-4, iso_class="D",
-                         level="WARN", note="12.5 m NaN excluded; see log"),
-        RoughnessSegment(100.0, 200.0, "hri", iri_m_per_km=1.9),  # class not computed: keys left out
+        RoughnessSegment(
+            100.0, 200.0, "left", iri_m_per_km=2.345678, gd_n0_m3=2.5e-4, iso_class="C"
+        ),
+        RoughnessSegment(
+            100.0,
+            200.0,
+            "right",
+            iri_m_per_km=3.1,
+            gd_n0_m3=6.1e-4,
+            iso_class="D",
+            level="WARN",
+            note="12.5 m NaN excluded; see log",
+        ),
+        RoughnessSegment(
+            100.0, 200.0, "hri", iri_m_per_km=1.9
+        ),  # class not computed: keys left out
     ]
     msg = cdr(roughness_to_msg(9_000_000_000, segments))
     values = diagnostic_values(msg)
-    assert list(values) == ["road_id/roughness/left", "road_id/roughness/right", "road_id/roughness/hri"]
-    assert values["road_id/roughness/left"] == {"start_m": "100.0", "end_m": "200.0", "track": "left",
-                                                "iri_m_per_km": "2.345678", "gd_n0_m3": "0.00025",
-                                                "iso_class": "C"}
+    assert list(values) == [
+        "road_id/roughness/left",
+        "road_id/roughness/right",
+        "road_id/roughness/hri",
+    ]
+    assert values["road_id/roughness/left"] == {
+        "start_m": "100.0",
+        "end_m": "200.0",
+        "track": "left",
+        "iri_m_per_km": "2.345678",
+        "gd_n0_m3": "0.00025",
+        "iso_class": "C",
+    }
     assert set(values["road_id/roughness/hri"]) == {"start_m", "end_m", "track", "iri_m_per_km"}
     assert msg.status[0].message == "100-200 m: IRI 2.35 m/km, class C"
     assert msg.status[0].hardware_id == "road_id"

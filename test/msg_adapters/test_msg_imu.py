@@ -1,4 +1,5 @@
 """msg_adapters.imu: REP 145 conventions and round trips through CDR."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +7,15 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu
 
-from msg_adapters import (NO_ESTIMATE, ImuSample, diagonal_covariance, imu_batch_from_msgs, imu_from_msg,
-                          imu_to_msg, make_imu_msg)
+from msg_adapters import (
+    NO_ESTIMATE,
+    ImuSample,
+    diagonal_covariance,
+    imu_batch_from_msgs,
+    imu_from_msg,
+    imu_to_msg,
+    make_imu_msg,
+)
 
 G = 9.80665  # standard gravity, m/s^2 (ISO 80000-3), typed independently of the module's constant
 
@@ -17,33 +25,60 @@ def cdr(msg):
 
 
 def test_level_imu_at_rest_reads_plus_g_and_has_no_orientation():
-    sample = ImuSample(stamp_ns=5_000_000, frame_id="imu_link", specific_force_mps2=[0.0, 0.0, G],
-                       angular_velocity_radps=[0.0, 0.0, 0.0])
+    sample = ImuSample(
+        stamp_ns=5_000_000,
+        frame_id="imu_link",
+        specific_force_mps2=[0.0, 0.0, G],
+        angular_velocity_radps=[0.0, 0.0, 0.0],
+    )
     msg = cdr(imu_to_msg(sample))
     assert msg.header.frame_id == "imu_link"
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 5_000_000)
-    assert (msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z) == (0.0, 0.0, G)
+    assert (msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z) == (
+        0.0,
+        0.0,
+        G,
+    )
     assert msg.orientation_covariance[0] == -1.0
-    assert (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w) == (0.0, 0.0, 0.0, 1.0)
+    assert (msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w) == (
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    )
     # unknown covariance is all zeros (Imu.msg), not the -1 "disregard this measurement" marker
-    assert np.all(msg.linear_acceleration_covariance == 0) and np.all(msg.angular_velocity_covariance == 0)
+    assert np.all(msg.linear_acceleration_covariance == 0) and np.all(
+        msg.angular_velocity_covariance == 0
+    )
 
 
 def test_round_trip_with_diagonal_covariances():
     acc_var, gyro_var = np.array([1e-3, 2e-3, 3e-3]), np.array([4e-6, 5e-6, 6e-6])
-    sample = ImuSample(stamp_ns=1_234_567_890_123, frame_id="imu_link",
-                       specific_force_mps2=[0.12, -0.34, 9.9], angular_velocity_radps=[0.01, -0.02, 0.03],
-                       linear_acceleration_covariance=diagonal_covariance(acc_var),
-                       angular_velocity_covariance=diagonal_covariance(gyro_var))
+    sample = ImuSample(
+        stamp_ns=1_234_567_890_123,
+        frame_id="imu_link",
+        specific_force_mps2=[0.12, -0.34, 9.9],
+        angular_velocity_radps=[0.01, -0.02, 0.03],
+        linear_acceleration_covariance=diagonal_covariance(acc_var),
+        angular_velocity_covariance=diagonal_covariance(gyro_var),
+    )
     msg = cdr(imu_to_msg(sample))
-    np.testing.assert_array_equal(np.asarray(msg.linear_acceleration_covariance).reshape(3, 3), np.diag(acc_var))
-    np.testing.assert_array_equal(np.asarray(msg.angular_velocity_covariance).reshape(3, 3), np.diag(gyro_var))
+    np.testing.assert_array_equal(
+        np.asarray(msg.linear_acceleration_covariance).reshape(3, 3), np.diag(acc_var)
+    )
+    np.testing.assert_array_equal(
+        np.asarray(msg.angular_velocity_covariance).reshape(3, 3), np.diag(gyro_var)
+    )
     back = imu_from_msg(msg)
     assert back.stamp_ns == sample.stamp_ns and back.frame_id == "imu_link"
     np.testing.assert_array_equal(back.specific_force_mps2, [0.12, -0.34, 9.9])
     np.testing.assert_array_equal(back.angular_velocity_radps, [0.01, -0.02, 0.03])
-    np.testing.assert_array_equal(back.linear_acceleration_covariance, sample.linear_acceleration_covariance)
-    np.testing.assert_array_equal(back.angular_velocity_covariance, sample.angular_velocity_covariance)
+    np.testing.assert_array_equal(
+        back.linear_acceleration_covariance, sample.linear_acceleration_covariance
+    )
+    np.testing.assert_array_equal(
+        back.angular_velocity_covariance, sample.angular_velocity_covariance
+    )
     assert back.has_valid_data
 
 
@@ -66,9 +101,15 @@ def test_encode_refuses_nan_and_bad_shapes():
 
 def test_batch_keeps_order_and_flags_invalid_samples():
     good = [make_imu_msg(1000 * i, [0.1 * i, 0.0, G], [0.0, 0.01 * i, 0.0]) for i in range(5)]
-    nan = make_imu_msg(7000, [np.nan, 0.0, G], [0.0, 0.0, 0.0], check_finite=False)  # a faulty driver
-    marked = make_imu_msg(8000, [0.0, 0.0, G], [0.0, 0.0, 0.0],
-                          linear_acceleration_covariance=[NO_ESTIMATE] + [0.0] * 8)
+    nan = make_imu_msg(
+        7000, [np.nan, 0.0, G], [0.0, 0.0, 0.0], check_finite=False
+    )  # a faulty driver
+    marked = make_imu_msg(
+        8000,
+        [0.0, 0.0, G],
+        [0.0, 0.0, 0.0],
+        linear_acceleration_covariance=[NO_ESTIMATE] + [0.0] * 8,
+    )
     msgs = [cdr(m) for m in (good[3], good[0], nan, good[4], marked)]  # out of order on purpose
     batch = imu_batch_from_msgs(iter(msgs))
     np.testing.assert_array_equal(batch["stamp_ns"], [3000, 0, 7000, 4000, 8000])

@@ -1,4 +1,5 @@
 """msg_adapters.profile_cloud: PointCloud2 layout against the message definition, round trips, refusals."""
+
 from __future__ import annotations
 
 import os
@@ -21,19 +22,29 @@ def cdr(msg):
 
 def _pointfield_constants() -> dict[str, int]:
     """Datatype constants parsed from the installed PointField.msg (independent of the generated class)."""
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [
+        sys.prefix
+    ]
     for prefix in prefixes:
         path = Path(prefix) / "share" / "sensor_msgs" / "msg" / "PointField.msg"
         if path.is_file():
-            return {m[1]: int(m[2]) for m in re.finditer(r"^uint8\s+(\w+)\s*=\s*(\d+)", path.read_text(), re.M)}
+            return {
+                m[1]: int(m[2])
+                for m in re.finditer(r"^uint8\s+(\w+)\s*=\s*(\d+)", path.read_text(), re.M)
+            }
     pytest.skip("PointField.msg not found under AMENT_PREFIX_PATH or sys.prefix")
 
 
 def _profile(n=50, seed=0):
     rng = np.random.default_rng(seed)
     distance = 100.0 + 0.25 * np.arange(n)
-    return (distance, rng.normal(0, 0.01, n), rng.normal(0, 0.01, n),
-            rng.uniform(0, 0.003, n), rng.uniform(0, 0.003, n))
+    return (
+        distance,
+        rng.normal(0, 0.01, n),
+        rng.normal(0, 0.01, n),
+        rng.uniform(0, 0.003, n),
+        rng.uniform(0, 0.003, n),
+    )
 
 
 def test_layout_matches_the_definition():
@@ -43,8 +54,11 @@ def test_layout_matches_the_definition():
     msg = cdr(profile_to_cloud(1_000, distance, left, right, 0.6, sl, sr))
     assert msg.header.frame_id == "odom"
     assert [(f.name, f.offset, f.datatype, f.count) for f in msg.fields] == [
-        ("x", 0, constants["FLOAT32"], 1), ("y", 4, constants["FLOAT32"], 1),
-        ("z", 8, constants["FLOAT32"], 1), ("sigma", 12, constants["FLOAT32"], 1)]
+        ("x", 0, constants["FLOAT32"], 1),
+        ("y", 4, constants["FLOAT32"], 1),
+        ("z", 8, constants["FLOAT32"], 1),
+        ("sigma", 12, constants["FLOAT32"], 1),
+    ]
     assert msg.height == 1 and msg.width == 100
     assert msg.point_step == 16 and msg.row_step == 16 * 100
     assert len(msg.data) == msg.row_step * msg.height == 1600
@@ -59,8 +73,11 @@ def test_bytes_are_little_endian_float32_in_documented_order():
     points = [struct.unpack_from("<4f", raw, 16 * i) for i in range(4)]
     f32 = lambda v: struct.unpack("<f", struct.pack("<f", v))[0]  # noqa: E731
     assert points == [  # all left points (y = +L/2) then all right points (y = -L/2)
-        (1.0, 0.75, 0.5, f32(0.01)), (2.0, 0.75, -0.25, f32(0.02)),
-        (1.0, -0.75, 0.125, 0.0), (2.0, -0.75, 2.0, 0.0)]
+        (1.0, 0.75, 0.5, f32(0.01)),
+        (2.0, 0.75, -0.25, f32(0.02)),
+        (1.0, -0.75, 0.125, 0.0),
+        (2.0, -0.75, 2.0, 0.0),
+    ]
 
 
 def test_round_trip_is_float32_exact():
@@ -69,12 +86,19 @@ def test_round_trip_is_float32_exact():
     seg = cloud_to_profile(msg)
     assert isinstance(seg, ProfileSegment) and len(seg) == 200
     assert seg.stamp_ns == 7_500_000_000 and seg.frame_id == "map"
-    for got, sent in [(seg.distance_m, distance), (seg.left_m, left), (seg.right_m, right),
-                      (seg.sigma_left, sl), (seg.sigma_right, sr)]:
+    for got, sent in [
+        (seg.distance_m, distance),
+        (seg.left_m, left),
+        (seg.right_m, right),
+        (seg.sigma_left, sl),
+        (seg.sigma_right, sr),
+    ]:
         assert got.dtype == np.float64
         np.testing.assert_array_equal(got, sent.astype(np.float32).astype(np.float64))
     assert seg.half_track_m == float(np.float32(0.55))
-    np.testing.assert_allclose(seg.left_m, left, rtol=0, atol=1e-9)  # float32 elevation error << 1 um
+    np.testing.assert_allclose(
+        seg.left_m, left, rtol=0, atol=1e-9
+    )  # float32 elevation error << 1 um
     again = cloud_to_profile(segment_to_cloud(seg))
     np.testing.assert_array_equal(again.left_m, seg.left_m)
     np.testing.assert_array_equal(again.distance_m, seg.distance_m)
@@ -89,7 +113,9 @@ def test_unknown_sigma_is_zero():
 @pytest.mark.parametrize("field", ["left_m", "right_m", "distance_m", "sigma_left"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, 1e39])  # 1e39 overflows float32 to inf
 def test_encode_refuses_non_finite(field, bad):
-    args = dict(zip(["distance_m", "left_m", "right_m", "sigma_left", "sigma_right"], _profile(n=10)))
+    args = dict(
+        zip(["distance_m", "left_m", "right_m", "sigma_left", "sigma_right"], _profile(n=10))
+    )
     args[field] = args[field].copy()
     args[field][4] = bad
     with pytest.raises(ValueError, match=field):
@@ -108,8 +134,15 @@ def test_encode_refuses_bad_shapes_and_values():
 
 
 def _cloud_with_fields(fields, point_step, data, width):
-    msg = PointCloud2(height=1, width=width, fields=fields, is_bigendian=False, point_step=point_step,
-                      row_step=point_step * width, is_dense=True)
+    msg = PointCloud2(
+        height=1,
+        width=width,
+        fields=fields,
+        is_bigendian=False,
+        point_step=point_step,
+        row_step=point_step * width,
+        is_dense=True,
+    )
     msg.data = data
     return msg
 
@@ -138,16 +171,20 @@ def test_decode_rejects_wrong_datatype_and_sizes():
 
 def test_decode_accepts_reordered_padded_big_endian_cloud():
     """A third-party layout: extra field, other offsets, big-endian, padded points."""
-    fields = [PointField(name="intensity", offset=0, datatype=PointField.FLOAT32, count=1),
-              PointField(name="sigma", offset=4, datatype=PointField.FLOAT32, count=1),
-              PointField(name="z", offset=8, datatype=PointField.FLOAT32, count=1),
-              PointField(name="y", offset=12, datatype=PointField.FLOAT32, count=1),
-              PointField(name="x", offset=16, datatype=PointField.FLOAT32, count=1)]
+    fields = [
+        PointField(name="intensity", offset=0, datatype=PointField.FLOAT32, count=1),
+        PointField(name="sigma", offset=4, datatype=PointField.FLOAT32, count=1),
+        PointField(name="z", offset=8, datatype=PointField.FLOAT32, count=1),
+        PointField(name="y", offset=12, datatype=PointField.FLOAT32, count=1),
+        PointField(name="x", offset=16, datatype=PointField.FLOAT32, count=1),
+    ]
     rows = [(9.0, 0.001, 0.02, 0.7, 5.0), (9.0, 0.002, -0.03, -0.7, 5.0)]
     data = b"".join(struct.pack(">5f", *r) + b"\x00" * 4 for r in rows)  # point_step 24
     msg = _cloud_with_fields(fields, 24, data, 2)
     msg.is_bigendian = True
     seg = cloud_to_profile(msg)
     assert seg.distance_m.tolist() == [5.0]
-    assert seg.left_m.tolist() == [np.float32(0.02)] and seg.right_m.tolist() == [np.float32(-0.03)]
+    assert seg.left_m.tolist() == [np.float32(0.02)] and seg.right_m.tolist() == [
+        np.float32(-0.03)
+    ]
     assert seg.sigma_right.tolist() == [np.float32(0.002)] and seg.half_track_m == np.float32(0.7)

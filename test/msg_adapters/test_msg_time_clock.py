@@ -1,4 +1,5 @@
 """msg_adapters.time and .clock: exact ns <-> builtin_interfaces/Time, through CDR."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,22 +8,35 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
-from msg_adapters import (NS_PER_S, clock_msg, clock_to_ns, duration_from_ns, from_ns, from_sec, header_stamp_ns,
-                          make_header, to_ns, to_sec)
+from msg_adapters import (
+    NS_PER_S,
+    clock_msg,
+    clock_to_ns,
+    duration_from_ns,
+    from_ns,
+    from_sec,
+    header_stamp_ns,
+    make_header,
+    to_ns,
+    to_sec,
+)
 
 
 def cdr(msg):
     return deserialize_message(serialize_message(msg), type(msg))
 
 
-@pytest.mark.parametrize("ns, sec, nanosec", [
-    (0, 0, 0),
-    (1, 0, 1),
-    (1_500_000_000, 1, 500_000_000),
-    (-1, -1, 999_999_999),  # floor split: -1 ns is 1 ns before the epoch
-    (-2_000_000_000, -2, 0),
-    ((2**31 - 1) * NS_PER_S + 999_999_999, 2**31 - 1, 999_999_999),
-])
+@pytest.mark.parametrize(
+    "ns, sec, nanosec",
+    [
+        (0, 0, 0),
+        (1, 0, 1),
+        (1_500_000_000, 1, 500_000_000),
+        (-1, -1, 999_999_999),  # floor split: -1 ns is 1 ns before the epoch
+        (-2_000_000_000, -2, 0),
+        ((2**31 - 1) * NS_PER_S + 999_999_999, 2**31 - 1, 999_999_999),
+    ],
+)
 def test_from_ns_splits_exactly(ns, sec, nanosec):
     stamp = from_ns(ns)
     assert (stamp.sec, stamp.nanosec) == (sec, nanosec)
