@@ -11,6 +11,7 @@ import benchmarks
 
 
 def main(argv: list[str]) -> int:
+    """Run the named benchmarks (all when ``argv`` is empty); return the exit status."""
     names = sorted(
         m.name[len("bench_") :]
         for m in pkgutil.iter_modules(benchmarks.__path__)

@@ -1,4 +1,4 @@
-"""GRNN benchmark against the PyPI peer pyGRNN: same predictions, speed, accuracy of the clustered mode.
+"""GRNN benchmark against the PyPI peer pyGRNN: same predictions, speed, clustered-mode accuracy.
 
 Problem: d = 4 inputs drawn from N(0, I), target sin(x0) + 0.5 cos(x1) x2 + 0.3 x3^2 plus white
 noise (std 0.1), 20 000 training points, 2 000 held-out queries scored against the noise-free
@@ -56,6 +56,7 @@ def interleaved_best_times(
 
 
 def main() -> None:
+    """Fit every model on one problem and print the comparison table."""
     rng = np.random.default_rng(2024)
     X = rng.standard_normal((N_TRAIN, D))
     y = truth(X) + NOISE * rng.standard_normal(N_TRAIN)
@@ -115,7 +116,8 @@ def main() -> None:
     rel64 = np.max(np.abs(p64 - p_peer) / np.abs(p_peer))
     print(
         f"vs pyGRNN: exact float64 max relative difference {rel64:.2e} (elementwise, target "
-        f"<= 1e-9); exact float32 max |difference| / rms {np.max(np.abs(p32 - p_peer)) / rms_peer:.2e}"
+        f"<= 1e-9); exact float32 max |difference| / rms "
+        f"{np.max(np.abs(p32 - p_peer)) / rms_peer:.2e}"
     )
     err_exact = relative_rms_error(p64, yq)
     print(

@@ -34,6 +34,7 @@ def _online(identifier: OnlineIdentifier, chunk) -> tuple[np.ndarray, int]:
 
 
 def main() -> None:
+    """Time both learned identifiers offline and online on one drive and print the figures."""
     car = load_vehicle()
     stream = DriveStream(car, 80 / 3.6, noise=0.05, seed=99, length_m=60 * 80 / 3.6)
     chunk = stream.next_chunk(stream.total_samples)
@@ -50,8 +51,11 @@ def main() -> None:
         base = base or per_push.sum()
         updates = per_push[per_push > 1e-3]
         print(
-            f"   {method:6s} offline {1e6 * cpu / len(est):7.1f} us/sample, real-time factor {duration / cpu:6.0f}x | "
-            f"online update p50 {1e3 * np.percentile(updates, 50):6.2f} ms p99 {1e3 * np.percentile(updates, 99):6.2f} ms,"
-            f" CPU share {per_push.sum() / duration:6.1%}, {1e6 * per_push.sum() / max(n_out, 1):6.1f} us per "
+            f"   {method:6s} offline {1e6 * cpu / len(est):7.1f} us/sample, "
+            f"real-time factor {duration / cpu:6.0f}x | "
+            f"online update p50 {1e3 * np.percentile(updates, 50):6.2f} ms "
+            f"p99 {1e3 * np.percentile(updates, 99):6.2f} ms,"
+            f" CPU share {per_push.sum() / duration:6.1%}, "
+            f"{1e6 * per_push.sum() / max(n_out, 1):6.1f} us per "
             f"output sample, {per_push.sum() / base:5.2f}x ridge"
         )

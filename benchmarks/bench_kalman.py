@@ -1,4 +1,4 @@
-"""Model-based road estimator: cost per input sample, against the exact simulator measured in the same run.
+"""Model-based road estimator: cost per input sample, against the exact simulator (same run).
 
 Prints the estimator's cost per 1 kHz input sample (offline ``estimate`` and streaming ``push`` in
 0.1 s chunks, with and without roll), its real-time factor, the ratio to the simulator's cost for
@@ -33,6 +33,7 @@ def _error(est: RoadEstimate, drive, track: str) -> float:
 
 
 def main() -> None:
+    """Simulate one record, time the estimator on it and print cost, ratios and accuracy."""
     vehicle = load_vehicle()
     u = SPEED_KMH / 3.6
     road = make_profile(class_gd_n0("C"), LENGTH_M + 30.0, seed=SEED)
@@ -42,7 +43,8 @@ def main() -> None:
     n = len(drive)
     duration = drive.time_s[-1]
     print(
-        f"record: {LENGTH_M:.0f} m at {SPEED_KMH:.0f} km/h, class C, 5 % noise, {n} samples at 1 kHz"
+        f"record: {LENGTH_M:.0f} m at {SPEED_KMH:.0f} km/h, class C, 5 % noise, "
+        f"{n} samples at 1 kHz"
     )
     print(f"baseline  exact simulator: {simulator_s / n * 1e6:7.2f} us/sample")
     for use_roll in (False, True):
@@ -70,7 +72,8 @@ def main() -> None:
         for name, seconds in (("estimate", offline_s), ("push 0.1 s", stream_s)):
             print(
                 f"kalman {label} {name:10s}: {seconds / n * 1e6:7.2f} us/sample, "
-                f"{duration / seconds:5.1f}x real time, {seconds / simulator_s:6.1f}x the simulator"
+                f"{duration / seconds:5.1f}x real time, "
+                f"{seconds / simulator_s:6.1f}x the simulator"
             )
         print(f"kalman {label} accuracy (0.5-30 m band, relative RMS error): {accuracy}")
     print(

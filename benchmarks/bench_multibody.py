@@ -35,6 +35,7 @@ def _fmt(values: np.ndarray) -> str:
 
 
 def main() -> None:
+    """Run the multibody and linear drives per class and print agreement, lift-off and speed."""
     vehicle = load_vehicle()
     print(
         f"micro car, 80 km/h, {DURATION_S:.0f} s drives, 1 kHz samples, RK4 at 0.5 ms; "

@@ -1,4 +1,4 @@
-"""Road generation speed and level: ours (filtered noise, harmonic superposition) against `roadprofile`.
+"""Road generation speed and level: ours (filtered noise, harmonics) against `roadprofile`.
 
 5 km at 0.1 m spacing, class C. Prints the time of each, the ratio against roadprofile measured in
 this run, and each road's PSD level at n0 = 0.1 cycles/m (Welch) next to the class's geometric
@@ -23,6 +23,7 @@ def _gd_n0(profile: np.ndarray) -> float:
 
 
 def main() -> None:
+    """Time both generators on one 5 km class C road and print times, ratios and PSD levels."""
     import roadprofile
 
     peer = roadprofile.RoadProfile()
@@ -41,7 +42,8 @@ def main() -> None:
     ours_fwn = make_profile(256e-6, LENGTH_M, method="fwn", dx_m=DX_M, seed=1).left_m
     ours_harm = make_profile(256e-6, LENGTH_M, method="harmonic", dx_m=DX_M, seed=1).left_m
     print(
-        f"   roadprofile (baseline)        {t_peer * 1e3:10.1f} ms   Gd(n0) {_gd_n0(peer_road['p'].profile):.3e} m^3"
+        f"   roadprofile (baseline)        {t_peer * 1e3:10.1f} ms   "
+        f"Gd(n0) {_gd_n0(peer_road['p'].profile):.3e} m^3"
     )
     print(
         f"   road_id filtered white noise  {t_fwn * 1e3:10.1f} ms   {t_peer / t_fwn:10.0f}x   "

@@ -18,6 +18,7 @@ from road_id.model.vehicle import load_vehicle, state_space, static_deflection
 
 
 def main() -> None:
+    """Time batch and streaming simulation against solve_ivp (same run) and print steps/s."""
     car = load_vehicle()
     rate = 1000.0
     u = 80 / 3.6
@@ -54,9 +55,11 @@ def main() -> None:
     ivp_sps = (n_ivp - 1) / t_ivp
     print(f"   solve_ivp LSODA (baseline)   {ivp_sps:12,.0f} steps/s")
     print(
-        f"   streaming Simulator.step     {step_sps:12,.0f} steps/s   {step_sps / ivp_sps:8.1f}x solve_ivp"
+        f"   streaming Simulator.step     {step_sps:12,.0f} steps/s   "
+        f"{step_sps / ivp_sps:8.1f}x solve_ivp"
     )
     print(
-        f"   batch Simulator.advance      {batch_sps:12,.0f} steps/s   {batch_sps / ivp_sps:8.1f}x solve_ivp"
+        f"   batch Simulator.advance      {batch_sps:12,.0f} steps/s   "
+        f"{batch_sps / ivp_sps:8.1f}x solve_ivp"
         f"   (target >= 1,000,000 steps/s and >= 500x)"
     )
