@@ -31,7 +31,10 @@ def vector(value: Any, length: int, name: str, *, finite: bool = True) -> np.nda
 
 
 def scalar(value: Any, name: str, *, finite: bool = True) -> float:
-    """``value`` as a Python float; ValueError naming ``name`` if not numeric or, with ``finite``, not finite."""
+    """Return ``value`` as a Python float.
+
+    ValueError naming ``name`` if it is not numeric or, with ``finite``, not finite.
+    """
     try:
         number = float(value)
     except (TypeError, ValueError):

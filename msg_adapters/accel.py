@@ -61,7 +61,10 @@ class AccelSample:
 
 
 def accel_to_msg(sample: AccelSample, *, check_finite: bool = True) -> AccelStamped:
-    """``geometry_msgs/AccelStamped`` for ``sample``; ValueError on NaN/Inf unless ``check_finite=False``."""
+    """Build the ``geometry_msgs/AccelStamped`` for ``sample``.
+
+    ValueError on NaN/Inf unless ``check_finite=False``.
+    """
     linear = vector(sample.linear_mps2, 3, "linear_mps2", finite=check_finite)
     angular = vector(sample.angular_radps2, 3, "angular_radps2", finite=check_finite)
     msg = AccelStamped(header=make_header(sample.stamp_ns, sample.frame_id))
@@ -101,7 +104,10 @@ def body_accel_msg(
 
 
 def body_accel_from_msg(msg: AccelStamped) -> tuple[int, float, float, float]:
-    """``(stamp_ns, z5'' m/s^2, z6'' rad/s^2, z7'' rad/s^2)`` of a ``body/accel`` message (values verbatim)."""
+    """Return ``(stamp_ns, z5'' m/s^2, z6'' rad/s^2, z7'' rad/s^2)`` of a ``body/accel`` message.
+
+    The values are returned verbatim.
+    """
     return to_ns(msg.header.stamp), msg.accel.linear.z, msg.accel.angular.x, msg.accel.angular.y
 
 

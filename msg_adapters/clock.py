@@ -19,5 +19,5 @@ def clock_msg(ns: int) -> Clock:
 
 
 def clock_to_ns(msg: Clock) -> int:
-    """Simulated time of a ``rosgraph_msgs/Clock`` in nanoseconds (int)."""
+    """Return the simulated time of a ``rosgraph_msgs/Clock`` in nanoseconds (int)."""
     return to_ns(msg.clock)

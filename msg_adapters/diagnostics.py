@@ -51,7 +51,10 @@ __all__ = [
 
 
 def format_value(value: Value, key: str = "value") -> str:
-    """The KeyValue string for ``value`` (rules in the module docstring); ValueError naming ``key`` otherwise."""
+    """Return the KeyValue string for ``value`` (rules in the module docstring).
+
+    ValueError naming ``key`` for a value that has no string form there.
+    """
     if isinstance(value, (bool, np.bool_)):
         return "True" if value else "False"
     if isinstance(value, (int, np.integer)):
@@ -72,7 +75,10 @@ def format_value(value: Value, key: str = "value") -> str:
 
 
 def level_byte(level: str) -> bytes:
-    """The ``DiagnosticStatus`` level byte for ``'OK' | 'WARN' | 'ERROR' | 'STALE'``; ValueError otherwise."""
+    """Return the ``DiagnosticStatus`` level byte for ``'OK' | 'WARN' | 'ERROR' | 'STALE'``.
+
+    ValueError for any other level.
+    """
     try:
         return LEVELS[level]
     except (KeyError, TypeError):
@@ -80,7 +86,10 @@ def level_byte(level: str) -> bytes:
 
 
 def level_name(level: bytes | int) -> str:
-    """``'OK' | 'WARN' | 'ERROR' | 'STALE'`` for a level byte (or its int value); ValueError otherwise."""
+    """Return ``'OK' | 'WARN' | 'ERROR' | 'STALE'`` for a level byte (or its int value).
+
+    ValueError for any other byte.
+    """
     code = bytes([level]) if isinstance(level, int) else level
     try:
         return _LEVEL_NAMES[code]
@@ -119,7 +128,7 @@ class StatusSpec:
 
 
 def status_msg(spec: StatusSpec) -> DiagnosticStatus:
-    """``diagnostic_msgs/DiagnosticStatus`` for ``spec`` (values formatted by :func:`format_value`)."""
+    """Build the ``diagnostic_msgs/DiagnosticStatus`` for ``spec`` (see :func:`format_value`)."""
     values = [
         KeyValue(key=key, value=format_value(value, f"{spec.name}/{key}"))
         for key, value in spec.values.items()
@@ -134,7 +143,9 @@ def status_msg(spec: StatusSpec) -> DiagnosticStatus:
 
 
 def diagnostic_array(stamp_ns: int, statuses: Iterable[StatusSpec]) -> DiagnosticArray:
-    """``diagnostic_msgs/DiagnosticArray`` stamped ``stamp_ns`` (int ns, empty frame_id) holding ``statuses`` in order.
+    """Build a ``diagnostic_msgs/DiagnosticArray`` holding ``statuses`` in order.
+
+    Stamped ``stamp_ns`` (int ns), empty frame_id.
 
     Raises ValueError when two statuses share a name, or for a bad level or value.
     """
@@ -147,7 +158,7 @@ def diagnostic_array(stamp_ns: int, statuses: Iterable[StatusSpec]) -> Diagnosti
 
 
 def diagnostic_statuses(msg: DiagnosticArray) -> list[StatusSpec]:
-    """The statuses of ``msg`` as :class:`StatusSpec` (values stay strings), in message order.
+    """Return the statuses of ``msg`` as :class:`StatusSpec` (values stay strings), in order.
 
     Raises ValueError for an unknown level byte or a key repeated within one status.
     """
@@ -171,7 +182,10 @@ def diagnostic_statuses(msg: DiagnosticArray) -> list[StatusSpec]:
 
 
 def diagnostic_values(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
-    """``{status name: {key: value string}}`` for ``msg``; ValueError when a status name or a key repeats."""
+    """Return ``{status name: {key: value string}}`` for ``msg``.
+
+    ValueError when a status name or a key repeats.
+    """
     result: dict[str, dict[str, str]] = {}
     for spec in diagnostic_statuses(msg):
         if spec.name in result:

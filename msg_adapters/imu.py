@@ -73,7 +73,8 @@ class ImuSample:
     Attributes:
         stamp_ns: acquisition time, int nanoseconds.
         frame_id: the IMU's TF frame (REP 103 axes), default ``imu_link``.
-        specific_force_mps2: (3,) specific force in m/s^2, gravity included (+9.80665 on z level at rest).
+        specific_force_mps2: (3,) specific force in m/s^2, gravity included (+9.80665 on z
+            when level at rest).
         angular_velocity_radps: (3,) angular rate in rad/s.
         linear_acceleration_covariance: (9,) row-major, (m/s^2)^2; zeros = unknown.
         angular_velocity_covariance: (9,) row-major, (rad/s)^2; zeros = unknown.
@@ -116,7 +117,7 @@ class ImuSample:
 
     @property
     def has_valid_data(self) -> bool:
-        """True when both vectors are finite and neither covariance carries the -1 "no estimate" marker."""
+        """True when both vectors are finite and no covariance has the -1 "no estimate" marker."""
         return bool(
             np.all(np.isfinite(self.specific_force_mps2))
             and np.all(np.isfinite(self.angular_velocity_radps))
@@ -142,7 +143,8 @@ def make_imu_msg(
         specific_force_mps2: (3,) m/s^2 in ``frame_id``, gravity included.
         angular_velocity_radps: (3,) rad/s.
         frame_id: TF frame of the IMU.
-        linear_acceleration_covariance, angular_velocity_covariance: (9,) row-major or None (= unknown, zeros).
+        linear_acceleration_covariance, angular_velocity_covariance: (9,) row-major or None
+            (= unknown, zeros).
         check_finite: refuse NaN/Inf vectors (ValueError). Only fault-injection tests turn it off.
     """
     force = vector(specific_force_mps2, 3, "specific_force_mps2", finite=check_finite)
@@ -165,7 +167,10 @@ def make_imu_msg(
 
 
 def imu_to_msg(sample: ImuSample, *, check_finite: bool = True) -> Imu:
-    """``sensor_msgs/Imu`` for ``sample`` (REP 145, no orientation); ValueError on NaN/Inf unless check_finite=False."""
+    """Build the ``sensor_msgs/Imu`` for ``sample`` (REP 145, no orientation).
+
+    ValueError on NaN/Inf unless ``check_finite=False``.
+    """
     return make_imu_msg(
         sample.stamp_ns,
         sample.specific_force_mps2,
@@ -178,7 +183,10 @@ def imu_to_msg(sample: ImuSample, *, check_finite: bool = True) -> Imu:
 
 
 def imu_from_msg(msg: Imu) -> ImuSample:
-    """:class:`ImuSample` holding the message's values verbatim (orientation ignored; NaN passed through)."""
+    """Return an :class:`ImuSample` holding the message's values verbatim.
+
+    The orientation is ignored; NaN is passed through.
+    """
     la, av = msg.linear_acceleration, msg.angular_velocity
     return ImuSample(
         stamp_ns=to_ns(msg.header.stamp),

@@ -77,7 +77,10 @@ def odometry_to_msg(sample: OdometrySample, *, check_finite: bool = True) -> Odo
 
 
 def odometry_from_msg(msg: Odometry) -> OdometrySample:
-    """:class:`OdometrySample` with distance = pose x, speed = twist linear.x, frames as sent (values verbatim)."""
+    """Return the :class:`OdometrySample` of ``msg`` (values verbatim, frames as sent).
+
+    Distance is the pose's x, speed the twist's linear.x.
+    """
     return OdometrySample(
         stamp_ns=to_ns(msg.header.stamp),
         distance_m=msg.pose.pose.position.x,
@@ -88,5 +91,8 @@ def odometry_from_msg(msg: Odometry) -> OdometrySample:
 
 
 def speed_from_odometry(msg: Odometry) -> float:
-    """Forward speed, m/s: ``twist.twist.linear.x`` (child frame, REP 105). Returned verbatim; may be NaN."""
+    """Return the forward speed, m/s: ``twist.twist.linear.x`` (child frame, REP 105).
+
+    Returned verbatim; it may be NaN.
+    """
     return float(msg.twist.twist.linear.x)

@@ -100,7 +100,7 @@ class ProfileSegment:
 
 
 def profile_fields() -> list[PointField]:
-    """The four ``PointField`` descriptors of the layout (x, y, z, sigma; FLOAT32, count 1)."""
+    """Return the layout's four ``PointField`` descriptors (x, y, z, sigma; FLOAT32, count 1)."""
     return [
         PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)
         for i, name in enumerate(FIELD_NAMES)
@@ -136,10 +136,12 @@ def profile_to_cloud(
     """Encode a two-track profile as ``PointCloud2`` (layout in the module docstring).
 
     Args:
-        stamp_ns: header stamp, int ns (the time the stretch was identified, or of its last sample).
+        stamp_ns: header stamp, int ns (the time the stretch was identified, or of its last
+            sample).
         distance_m: (N,) distance along the path, m, N >= 1.
         left_m, right_m: (N,) elevations of the left/right wheel track, m.
-        half_track_m: L/2, m, > 0: y = +half_track_m for left points, -half_track_m for right points.
+        half_track_m: L/2, m, > 0: y = +half_track_m for left points, -half_track_m for right
+            points.
         sigma_left, sigma_right: (N,) 1-sigma of the elevations, m, >= 0; None -> zeros.
         frame_id: header frame (default ``odom``).
 
@@ -218,7 +220,8 @@ def _point_dtype(msg: PointCloud2) -> np.dtype:
         if f.datatype != PointField.FLOAT32 or f.count != 1:
             kind = _DATATYPE_NAMES.get(f.datatype, f"unknown datatype {f.datatype}")
             raise ValueError(
-                f"PointCloud2: field {name!r} must be FLOAT32 with count 1, got {kind} count {f.count}"
+                f"PointCloud2: field {name!r} must be FLOAT32 with count 1, "
+                f"got {kind} count {f.count}"
             )
         if f.offset + 4 > msg.point_step:
             raise ValueError(
@@ -264,7 +267,8 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
     raw = np.frombuffer(msg.data, dtype=np.uint8)
     if raw.size != row_step * height:
         raise ValueError(
-            f"PointCloud2: data holds {raw.size} bytes, expected row_step {row_step} * height {height}"
+            f"PointCloud2: data holds {raw.size} bytes, "
+            f"expected row_step {row_step} * height {height}"
         )
     if width * height == 0:
         raise ValueError("PointCloud2: the cloud has no points")
@@ -275,13 +279,15 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
 
     if not np.all(np.isfinite(y)) or np.any(y == 0):
         raise ValueError(
-            "PointCloud2: every point needs a finite, non-zero y (+L/2 left track, -L/2 right track)"
+            "PointCloud2: every point needs a finite, non-zero y "
+            "(+L/2 left track, -L/2 right track)"
         )
     is_left = y > 0
     n = int(is_left.sum())
     if 2 * n != y.size:
         raise ValueError(
-            f"PointCloud2: {n} left-track points (y > 0) but {y.size - n} right-track points (y < 0)"
+            f"PointCloud2: {n} left-track points (y > 0) "
+            f"but {y.size - n} right-track points (y < 0)"
         )
     if not np.array_equal(x[is_left], x[~is_left]):
         raise ValueError(

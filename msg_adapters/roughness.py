@@ -52,7 +52,8 @@ class RoughnessSegment:
 
     Attributes:
         start_m, end_m: segment bounds, distance along the path, m (start < end).
-        track: ``'left' | 'right' | 'single' | 'hri'`` (hri: the half-car index on the track average).
+        track: ``'left' | 'right' | 'single' | 'hri'`` (hri: the half-car index on the track
+            average).
         iri_m_per_km: IRI, m/km (>= 0), or None if not computed.
         gd_n0_m3: fitted ISO 8608 Gd(n0), m^3 (> 0), or None.
         iso_class: ``'A'``-``'H'``, or None.
@@ -94,7 +95,10 @@ class RoughnessSegment:
         text(self.note, "note")
 
     def summary(self) -> str:
-        """The status message: ``"<start>-<end> m: IRI <x> m/km, class <C>"`` (+ ``"; <note>"``)."""
+        """Return the status message ``"<start>-<end> m: IRI <x> m/km, class <C>"``.
+
+        A note, if any, follows as ``"; <note>"``.
+        """
         details = []
         if self.iri_m_per_km is not None:
             details.append(f"IRI {self.iri_m_per_km:.2f} m/km")
@@ -130,7 +134,9 @@ def _status(segment: RoughnessSegment, hardware_id: str) -> StatusSpec:
 def roughness_to_msg(
     stamp_ns: int, segments: Iterable[RoughnessSegment], hardware_id: str = "road_id"
 ) -> DiagnosticArray:
-    """``DiagnosticArray`` for one completed segment: one status per track (layout in the module docstring).
+    """Build the ``DiagnosticArray`` of one completed segment: one status per track.
+
+    The layout is in the module docstring.
 
     ``stamp_ns`` (int ns) is when the segment completed. Raises ValueError when a track
     appears twice (a message carries one segment; publish one message per segment).
@@ -166,14 +172,16 @@ def roughness_from_msg(msg: DiagnosticArray) -> tuple[int, list[RoughnessSegment
         values = dict(spec.values)
         if not spec.name.startswith(ROUGHNESS_PREFIX):
             raise ValueError(
-                f"status {spec.name!r} is not a roughness status (name must start {ROUGHNESS_PREFIX!r})"
+                f"status {spec.name!r} is not a roughness status "
+                f"(name must start {ROUGHNESS_PREFIX!r})"
             )
         missing = [k for k in ("start_m", "end_m", "track") if k not in values]
         if missing:
             raise ValueError(f"roughness status {spec.name!r}: missing key(s) {missing}")
         if spec.name != ROUGHNESS_PREFIX + values["track"]:
             raise ValueError(
-                f"roughness status {spec.name!r}: track value {values['track']!r} disagrees with the name"
+                f"roughness status {spec.name!r}: track value {values['track']!r} "
+                "disagrees with the name"
             )
         _, _, note = spec.message.partition("; ")
         segments.append(

@@ -32,7 +32,10 @@ __all__ = [
 
 
 def to_ns(stamp: Any) -> int:
-    """Nanoseconds (int) of a ``builtin_interfaces/Time`` or ``Duration`` (anything with ``sec`` and ``nanosec``)."""
+    """Return the nanoseconds (int) of a ``builtin_interfaces/Time`` or ``Duration``.
+
+    Anything with ``sec`` and ``nanosec`` works.
+    """
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
@@ -46,7 +49,9 @@ def _split(ns: int) -> tuple[int, int]:
 
 
 def from_ns(ns: int) -> Time:
-    """``builtin_interfaces/Time`` for ``ns`` nanoseconds (int; negative allowed: sec < 0, 0 <= nanosec < 1e9).
+    """Build the ``builtin_interfaces/Time`` for ``ns`` nanoseconds (int).
+
+    Negative times are allowed: sec < 0, 0 <= nanosec < 1e9.
 
     Raises ValueError for a non-integer or when the seconds do not fit int32.
     """
@@ -55,7 +60,10 @@ def from_ns(ns: int) -> Time:
 
 
 def duration_from_ns(ns: int) -> Duration:
-    """``builtin_interfaces/Duration`` for ``ns`` nanoseconds (int), same rules as :func:`from_ns`."""
+    """Build the ``builtin_interfaces/Duration`` for ``ns`` nanoseconds (int).
+
+    Same rules as :func:`from_ns`.
+    """
     sec, nanosec = _split(integer(ns, "duration_ns"))
     return Duration(sec=sec, nanosec=nanosec)
 
