@@ -2,7 +2,7 @@
 
 
 class UserError(Exception):
-    """Bad input from the user (a file, a parameter, an argument), with a message that says what."""
+    """Bad input from the user (a file, a parameter, an argument); the message says what."""
 
 
 class ConfigError(UserError):

@@ -50,7 +50,7 @@ def share_file(relative: str) -> Path:
 
 
 def default_vehicle_file() -> Path:
-    """The paper's micro car, the default vehicle."""
+    """Return the path of the paper's micro car, the default vehicle."""
     return share_file("config/vehicles/micro_car.yaml")
 
 

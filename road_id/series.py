@@ -1,4 +1,4 @@
-"""Small helpers on sampled series shared by every stage: runs of valid samples, distance, channels."""
+"""Helpers on sampled series shared by every stage: runs of valid samples, distance, channels."""
 
 from __future__ import annotations
 

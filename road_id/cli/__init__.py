@@ -28,6 +28,7 @@ COMMANDS = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the ``road-id`` parser with one subcommand per entry of :data:`COMMANDS`."""
     parser = argparse.ArgumentParser(prog="road-id", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
@@ -36,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``road-id`` on ``argv`` (default: sys.argv); return the exit status.
+
+    A :class:`~road_id.errors.UserError` is printed as one line on stderr (status 2).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

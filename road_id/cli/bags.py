@@ -10,6 +10,7 @@ from road_id.nodes.bag_player import PlayOptions, run_player
 
 
 def add_play(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id play`` on ``sub``."""
     p = sub.add_parser(
         "play",
         help="publish a recorded bag with its original timing",
@@ -69,6 +70,7 @@ def add_play(sub: argparse._SubParsersAction) -> None:
 
 
 def run_play(args: argparse.Namespace) -> int:
+    """Publish the bag given in ``args`` and print what was played; return 0."""
     options = PlayOptions(
         Path(args.bag),
         rate=args.rate,
@@ -92,6 +94,7 @@ def run_play(args: argparse.Namespace) -> int:
 
 
 def add_bag(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id bag info|recover`` on ``sub``."""
     p = sub.add_parser("bag", help="bag utilities: info, recover")
     actions = p.add_subparsers(dest="bag_action", required=True, metavar="ACTION")
     info = actions.add_parser("info", help="topics, types, counts and duration of a bag")
@@ -114,11 +117,13 @@ def add_bag(sub: argparse._SubParsersAction) -> None:
 
 
 def run_bag_info(args: argparse.Namespace) -> int:
+    """Print the topics, types, counts and duration of the bag in ``args``; return 0."""
     print(bag_info(args.dir).format())
     return 0
 
 
 def run_bag_recover(args: argparse.Namespace) -> int:
+    """Rewrite the damaged files of the bag in ``args`` and print what was done; return 0."""
     report = recover_bag(args.dir, keep_backup=not args.no_backup)
     print(report.format())
     return 0

@@ -17,7 +17,7 @@ from road_id.model.vehicle import Vehicle, load_vehicle
 
 
 def progress_bar(total: int, desc: str, unit: str = "it") -> tqdm:
-    """A tqdm bar on stderr (silent when stderr is not a terminal)."""
+    """Return a tqdm bar on stderr (silent when stderr is not a terminal)."""
     return tqdm(
         total=total,
         desc=desc,
@@ -30,11 +30,12 @@ def progress_bar(total: int, desc: str, unit: str = "it") -> tqdm:
 
 
 def vehicle_arg(path: str | None) -> Vehicle:
-    """The vehicle YAML given with --vehicle, or the paper's micro car."""
+    """Load the vehicle YAML given with --vehicle, or the paper's micro car."""
     return load_vehicle(path)
 
 
 def add_vehicle(p: argparse.ArgumentParser) -> None:
+    """Add the ``--vehicle`` option (vehicle YAML) to ``p``."""
     p.add_argument("--vehicle", help="vehicle YAML (default: the paper's micro car)")
 
 
@@ -64,7 +65,7 @@ def classes(text: str) -> tuple[str, ...]:
 
 @contextmanager
 def training_bar(spec: TrainingSpec) -> Iterator[Callable[[str], None]]:
-    """A progress callback for training ``spec``: a bar counting the simulated drives."""
+    """Yield a progress callback for training ``spec``: a bar counting the simulated drives."""
     with progress_bar(planned_drives(spec), f"train {spec.method}", "drives") as bar:
 
         def progress(message: str) -> None:
@@ -88,7 +89,7 @@ def warn(command: str, messages) -> None:
 
 
 def output_path(path: str) -> str:
-    """An output file whose folder exists (created if missing), checked before any work is done."""
+    """Return ``path`` once its folder exists (created if missing), before any work is done."""
     parent = Path(path).expanduser().resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ from road_id.model.iso8608 import class_gd_n0
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id demo`` on ``sub``."""
     p = sub.add_parser(
         "demo",
         help="run the whole pipeline on the default car and road",
@@ -36,6 +37,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Check the options in ``args`` and run :func:`~road_id.cli.demo_run.run_demo`; return 0."""
     class_gd_n0(args.road_class)
     if not (args.length_m > 100 and args.speed_kmh > 0 and args.time_scale > 0):
         raise UserError("--length-m must exceed 100 m; --speed-kmh and --time-scale must be > 0")

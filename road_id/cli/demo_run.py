@@ -40,6 +40,14 @@ NODE_START_TIMEOUT_S = 60.0
 
 @dataclass(frozen=True)
 class DemoConfig:
+    """Settings of one demo run: the drive, the identifier, pacing and output.
+
+    The drive: ``length_m`` (m) at ``speed_kmh`` (km/h) on an ISO 8608 ``road_class`` road from
+    ``seed``; ``noise`` is the sensor noise std as a fraction of each channel's RMS.
+    ``time_scale`` is simulated time per wall time. The bag is written to ``bags_dir / name``
+    (``name`` empty: ``demo_<UTC time>``), its logs and report next to it.
+    """
+
     length_m: float = 2000.0
     speed_kmh: float = 80.0
     road_class: str = "C"
@@ -143,7 +151,10 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
 
 
 def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
-    """Score the live profile against the recorded truth, compare with offline identification, report."""
+    """Score the live profile against the recorded truth and against offline identification.
+
+    Prints the figures through ``say``, writes the report next to the bag and returns the figures.
+    """
     info = bag_info(bag)
     counts = {t.name: t.message_count for t in info.topics}
     say(f"bag {bag}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
@@ -191,16 +202,19 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     imu_count = counts.get("/imu/data_raw", 0)
     lines = [
         "",
-        f"road_id demo: {cfg.method} on the micro car, class {cfg.road_class}, {cfg.speed_kmh:g} km/h, "
-        f"{100 * cfg.noise:g} % noise, {live.distance_m[-1] - live.distance_m[0]:.0f} m identified live",
+        f"road_id demo: {cfg.method} on the micro car, class {cfg.road_class}, "
+        f"{cfg.speed_kmh:g} km/h, {100 * cfg.noise:g} % noise, "
+        f"{live.distance_m[-1] - live.distance_m[0]:.0f} m identified live",
         "| figure | value |",
         "|---|---|",
         f"| IMU messages recorded | {imu_count} |",
         f"| profile messages recorded | {counts.get(PROFILE_TOPIC, 0)} |",
-        f"| live profile vs truth, axle average 0.5-30 m: relative RMS error | {s_live.relative_rms_error:.3f} |",
+        "| live profile vs truth, axle average 0.5-30 m: relative RMS error | "
+        f"{s_live.relative_rms_error:.3f} |",
         f"| live profile vs truth: correlation | {s_live.correlation:.3f} |",
         f"| offline 'road-id identify BAG' vs live: relative RMS difference | {diff:.2e} |",
-        f"| HRI per 100 m within 10 % of the true HRI | {int(np.sum(rel <= 0.10))} of {n} segments |",
+        "| HRI per 100 m within 10 % of the true HRI | "
+        f"{int(np.sum(rel <= 0.10))} of {n} segments |",
         f"| HRI per 100 m: median / max relative error | {np.median(rel):.3f} / {rel.max():.3f} |"
         if n
         else "",

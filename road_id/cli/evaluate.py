@@ -12,6 +12,7 @@ from road_id.identification import registry
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id evaluate`` on ``sub``."""
     p = sub.add_parser(
         "evaluate",
         help="score every identifier on held-out drives",
@@ -32,6 +33,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Evaluate the methods in ``args``; write JSON, Markdown and plots to ``--out``; return 0."""
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if not methods:
         raise UserError("--methods names no identifier")

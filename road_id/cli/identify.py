@@ -13,6 +13,7 @@ from road_id.io.estimate_csv import write_estimate_csv
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id identify`` on ``sub``."""
     p = sub.add_parser(
         "identify",
         help="estimate the road profile from a recorded drive",
@@ -47,6 +48,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Identify the drive in ``args`` and write the estimate CSV to ``--out``; return 0."""
     if not 0 < args.dx_m <= 1.0:
         raise UserError("--dx-m must be > 0 and at most 1 m")
     out = output_path(args.out)

@@ -1,4 +1,4 @@
-"""Choosing what a command reads: a drive CSV or a bag, and identifying it (scored if it can be)."""
+"""Choosing what a command reads: a drive CSV or a bag, and identifying it (scored if possible)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from road_id.model.vehicle import Vehicle
 
 
 def load_drive(path: str | Path) -> DriveInput:
-    """A drive CSV file or a rosbag2 directory."""
+    """Read a drive from a drive CSV file or a rosbag2 directory."""
     p = Path(path)
     return drive_from_bag(p) if p.is_dir() else read_drive_csv(p)
 
@@ -29,9 +29,8 @@ class IdentifyResult:
 
     estimate: ProfileEstimate
     band_m: tuple[float, float]
-    truth: np.ndarray | None = (
-        None  # (len(estimate), 3) band-limited truth at the estimate's points
-    )
+    # (len(estimate), 3) band-limited truth at the estimate's points
+    truth: np.ndarray | None = None
     scores: dict[str, Score] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     distance_offset_m: float = 0.0  # add to estimate.distance_m for the odom frame (bags)

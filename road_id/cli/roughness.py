@@ -30,6 +30,7 @@ def _add_band(p: argparse.ArgumentParser) -> None:
 
 
 def add_iri(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id iri`` on ``sub``."""
     p = sub.add_parser(
         "iri",
         help="IRI and ISO 8608 class per road segment of a profile CSV",
@@ -50,6 +51,7 @@ def add_iri(sub: argparse._SubParsersAction) -> None:
 
 
 def run_iri(args: argparse.Namespace) -> int:
+    """Print (or write with ``--out``) the IRI and ISO 8608 class per segment; return 0."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", roughness.RoughnessWarning)
         table = profile_csv.read_profile_csv(args.profile)
@@ -83,6 +85,7 @@ def run_iri(args: argparse.Namespace) -> int:
 
 
 def add_report(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id report`` on ``sub``."""
     p = sub.add_parser(
         "report",
         help="plots, segment table and an HTML page for a bag or CSV",
@@ -101,6 +104,7 @@ def add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
+    """Write the roughness report of a profile CSV or bag to ``--out``; return 0."""
     band = tuple(args.band_m)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", roughness.RoughnessWarning)
@@ -141,11 +145,15 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def report_input_from_bag(bag_dir: str | Path, dx_m: float = 0.1) -> report.ReportInput:
-    """The live profile a bag recorded (and its band-limited truth) on a uniform grid, for reports."""
+    """Return the live profile a bag recorded, and its band-limited truth, on a uniform grid.
+
+    ``dx_m`` is the grid spacing (m); the result feeds :func:`road_id.report.write_report`.
+    """
     live = read_profile_topic(bag_dir, PROFILE_TOPIC)
     if live is None:
         raise UserError(
-            f"{bag_dir}: no {PROFILE_TOPIC} recorded; run 'road-id identify {bag_dir} --out est.csv' "
+            f"{bag_dir}: no {PROFILE_TOPIC} recorded; "
+            f"run 'road-id identify {bag_dir} --out est.csv' "
             "and report on est.csv"
         )
     grid = np.arange(live.distance_m[0], live.distance_m[-1], dx_m)

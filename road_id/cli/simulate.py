@@ -17,6 +17,7 @@ from road_id.model.simulation import simulate_drive
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id simulate`` on ``sub``."""
     p = sub.add_parser(
         "simulate",
         help="drive the vehicle model over a road and write a CSV",
@@ -59,6 +60,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate the drive described by ``args`` and write its drive CSV to ``--out``; return 0."""
     vehicle = vehicle_arg(args.vehicle)
     if not 0 < args.speed_kmh < float("inf"):
         raise UserError("--speed-kmh must be a finite number > 0")

@@ -20,6 +20,7 @@ from road_id.identification.training import TrainingSpec
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Register ``road-id train`` on ``sub``."""
     p = sub.add_parser(
         "train",
         help="simulate training drives and fit an identifier model",
@@ -65,6 +66,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Train the identifier described by ``args`` and save the model to ``--out``; return 0."""
     out = output_path(args.out)
     vehicle = vehicle_arg(args.vehicle)
     if args.centres is not None and args.centres < 1:

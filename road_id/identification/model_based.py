@@ -17,9 +17,8 @@ from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
-BAND_MARGIN_M = (
-    90.0  # online: a point is final once this much road lies beyond it (band-pass edge)
-)
+# online: a point is final once this much road lies beyond it (band-pass edge)
+BAND_MARGIN_M = 90.0
 BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
 
 

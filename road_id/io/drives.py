@@ -1,4 +1,4 @@
-"""A recorded drive as the identifiers and the scoring need it: measurements, and truth if known."""
+"""A recorded drive as the identifiers and the scoring need it: measurements, truth if known."""
 
 from __future__ import annotations
 
@@ -14,18 +14,17 @@ from road_id.signals import Measurements, from_body, from_imu
 
 @dataclass
 class DriveInput:
-    """Measurements of a drive, with front-track truth at the same samples when the source has it."""
+    """Measurements of a drive, with front-track truth at the same samples if the source has it."""
 
     measurements: Measurements
-    truth_front: np.ndarray | None = (
-        None  # (n, 2) road heights under the front tyres (m): left, right
-    )
+    # (n, 2) road heights under the front tyres (m): left, right
+    truth_front: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
     distance_offset_m: float = 0.0  # odometry distance of the first sample (bags), else 0
 
 
 def drive_from_table(table: CsvTable) -> DriveInput:
-    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see drive_csv)."""
+    """Read a drive table: body layout with ``pitch_acc_radps2``, else IMU layout (drive_csv)."""
     t = table.get("time_s")
     if not table.has("speed_mps"):
         raise UserError(
@@ -50,5 +49,5 @@ def drive_from_table(table: CsvTable) -> DriveInput:
 
 
 def read_drive_csv(path: str | Path) -> DriveInput:
-    """A drive CSV file (body or IMU layout)."""
+    """Read a drive CSV file (body or IMU layout)."""
     return drive_from_table(read_numeric_csv(path))

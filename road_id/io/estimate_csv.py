@@ -24,7 +24,9 @@ TRUTH_COLUMNS = ("truth_left_m", "truth_right_m", "truth_avg_m")
 def write_estimate_csv(
     path: str | Path, est: ProfileEstimate, truth: np.ndarray | None = None
 ) -> Path:
-    """Columns :data:`ESTIMATE_COLUMNS` (m, s) and, with ``truth`` (len(est), 3), the band-limited
+    """Write ``est`` as a CSV at ``path`` and return the path.
+
+    Columns :data:`ESTIMATE_COLUMNS` (m, s) and, with ``truth`` (len(est), 3), the band-limited
     truth columns :data:`TRUTH_COLUMNS`.
     """
     names = list(ESTIMATE_COLUMNS)
