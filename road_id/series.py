@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-BODY_CHANNELS = (
-    "z5''",
-    "z6''",
-    "z7''",
-)  # columns of a body-acceleration array: bounce, roll, pitch
+# Columns of a body-acceleration array: bounce, roll, pitch.
+BODY_CHANNELS = ("z5''", "z6''", "z7''")
 
 
 def body_channels(use_roll: bool) -> list[int]:

@@ -186,8 +186,8 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     est_seg = segment_roughness(
         seg_grid,
         {"single": np.interp(seg_grid, live.distance_m, live_avg)},
-        band_wavelength_m=(1.0, 20.0),
-    )  # inside the estimate's pass band
+        band_wavelength_m=(1.0, 20.0),  # inside the estimate's pass band
+    )
     true_seg = segment_roughness(
         seg_grid,
         {

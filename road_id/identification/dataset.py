@@ -27,7 +27,10 @@ def front_axle_distance(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray
 
 @dataclass
 class PreparedDrive:
-    """One drive at the identifier rate. Targets are (n, 3): [left, right, average] front tracks (m)."""
+    """One drive at the identifier rate.
+
+    Targets are (n, 3): [left, right, average] front tracks (m).
+    """
 
     dec: Decimated
     distance_m: np.ndarray
@@ -58,10 +61,12 @@ class TrainingDrives:
 
     @property
     def all_first(self) -> list[PreparedDrive]:
+        """Every drive of ``first``, all speeds together."""
         return [d for ds in self.first.values() for d in ds]
 
     @property
     def all_validation(self) -> list[PreparedDrive]:
+        """Every drive of ``validation``, all speeds together."""
         return [d for ds in self.validation.values() for d in ds]
 
 
@@ -71,7 +76,10 @@ def band_truth(
     at_m: np.ndarray,
     band_m: tuple[float, float] = DEFAULT_BAND_M,
 ) -> np.ndarray:
-    """Band-limited [left, right, avg] truth (len(at_m), 3) from front-track heights q_front (n, 2)."""
+    """Return band-limited [left, right, avg] truth (len(at_m), 3) at ``at_m`` (m).
+
+    ``q_front`` (n, 2) are the front-track heights (m) at ``distance_m``.
+    """
     grid, tracks = to_distance_grid(distance_m, q_front, TRUTH_GRID_DX_M)
     filtered = bandpass_distance(tracks, TRUTH_GRID_DX_M, band_m)
     left = np.interp(at_m, grid, filtered[:, 0])
@@ -87,7 +95,9 @@ def prepare(
     meta: dict | None = None,
     distance_m: np.ndarray | None = None,
 ) -> PreparedDrive:
-    """Decimate measurements to ``rate_hz``; with ``q_front`` (n, 2) truth at the input samples, add targets.
+    """Decimate measurements to ``rate_hz``; add targets when ``q_front`` is given.
+
+    ``q_front`` (n, 2) is the front-track truth (m) at the input samples.
 
     ``distance_m`` (front-axle distance per input sample) defaults to the integral of speed from 0.
     """

@@ -32,7 +32,7 @@ def build_identifier(
     use_roll: bool | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Identifier:
-    """The identifier to use: ``method`` (default: the model file's, else the registry default).
+    """Build the identifier to use: ``method``, else the model file's, else the registry default.
 
     ``use_roll=None`` means the model's choice (the default model: no roll). A model file must
     match the vehicle and the method when both are given.
@@ -57,7 +57,7 @@ def build_identifier(
 def identify_measurements(
     identifier: Identifier, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M
 ) -> ProfileEstimate:
-    """The identifier's band-limited profile of a whole record."""
+    """Return the identifier's band-limited profile of a whole record."""
     if identifier.use_roll and not m.has_roll:
         raise UserError(
             f"the {identifier.name} identifier uses roll; the input has no "
@@ -75,7 +75,7 @@ def identify_measurements(
 
 
 def gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
-    """What the user should know about an estimate: masked input, holes, out-of-distribution."""
+    """List what the user should know about an estimate: masked input, holes, OOD share."""
     out = []
     bad = int(np.sum(~m.valid))
     if bad:

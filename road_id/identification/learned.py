@@ -33,6 +33,7 @@ class LearnedIdentifier:
 
     @property
     def tracks_separable(self) -> bool:
+        """True when the model uses roll and its estimator separates the tracks."""
         return self.use_roll and type(self.model.estimator).separates_tracks
 
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
@@ -53,15 +54,19 @@ class LearnedIdentifier:
         )
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "LearnedStream":
+        """Return a :class:`LearnedStream` for this model."""
         return LearnedStream(self, input_rate_hz, dx_m, update_s)
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Return the estimator's fitted arrays (for the model file)."""
         return self.model.estimator.to_arrays()
 
 
 class LearnedStream:
-    """Sliding-buffer identification: every ``update_s`` of new data, the buffer is identified and
-    the grid points whose window now lies wholly inside it are emitted.
+    """Sliding-buffer identification of a :class:`LearnedIdentifier`.
+
+    Every ``update_s`` of new data, the buffer is identified and the grid points whose window now
+    lies wholly inside it are emitted.
     """
 
     def __init__(
@@ -78,12 +83,15 @@ class LearnedStream:
 
     @property
     def out_of_distribution(self) -> float:
+        """Share of the latest update's estimate outside the training data."""
         return self._out_of_distribution
 
     def latency_s(self, speed_mps: float) -> float:
+        """Return the model's look-ahead (s); it does not depend on the speed."""
         return self.lookahead_s
 
     def reset(self) -> None:
+        """Forget all buffered samples and what was emitted."""
         self._t = np.empty(0)
         self._u = np.empty(0)
         self._a = np.empty((0, 3))
@@ -101,6 +109,7 @@ class LearnedStream:
         valid: np.ndarray,
         distance_m: np.ndarray,
     ) -> list[ProfileEstimate]:
+        """Buffer the samples; identify once ``update_s`` passed and return new stretches."""
         self._t = np.concatenate([self._t, time_s])
         self._u = np.concatenate([self._u, speed_mps])
         self._a = np.vstack([self._a, body_acc])
@@ -112,6 +121,7 @@ class LearnedStream:
         return self._update()
 
     def flush(self) -> list[ProfileEstimate]:
+        """Identify the buffer now and return what became final."""
         return self._update()
 
     def _update(self) -> list[ProfileEstimate]:
@@ -122,9 +132,8 @@ class LearnedStream:
         m = Measurements(self._t, self._u, self._a, ident.use_roll, self._ok)
         prepared = dataset.prepare(m, model.config.rate_hz, None, ident.band_m, distance_m=self._d)
         rows = None
-        if type(
-            model.estimator
-        ).row_subset:  # the costly stage only where new points can come from
+        # The costly stage only where new points can come from.
+        if type(model.estimator).row_subset:
             rows = np.flatnonzero(
                 prepared.dec.time_s >= self._emitted_to_t - 2.0 / model.config.rate_hz
             )

@@ -33,6 +33,7 @@ class RidgeAccumulator:
         self.y_sq = np.zeros(self.n_targets)
 
     def add(self, X: np.ndarray, y: np.ndarray) -> None:
+        """Accumulate the sums of rows ``X`` (n, n_features) with targets ``y`` (n, n_targets)."""
         X = np.asarray(X, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).reshape(X.shape[0], self.n_targets)
         self.xtx += X.T @ X
@@ -43,6 +44,7 @@ class RidgeAccumulator:
         self.count += X.shape[0]
 
     def merged(self, other: "RidgeAccumulator") -> "RidgeAccumulator":
+        """Return a new accumulator holding the sums of this one and ``other``."""
         out = RidgeAccumulator(self.n_features, self.n_targets)
         for name in ("xtx", "xty", "x_sum", "y_sum", "y_sq"):
             setattr(out, name, getattr(self, name) + getattr(other, name))

@@ -23,7 +23,7 @@ BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
 
 
 class KalmanIdentifier:
-    """Offline and streaming model-based identification of one car (the :class:`Identifier` protocol)."""
+    """Offline and streaming model-based identification of one car (an :class:`Identifier`)."""
 
     name = "kalman"
 
@@ -40,6 +40,7 @@ class KalmanIdentifier:
 
     @property
     def tracks_separable(self) -> bool:
+        """True with roll: the smoother then estimates each track."""
         return self.use_roll
 
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
@@ -50,9 +51,14 @@ class KalmanIdentifier:
         return band_limit_raw(raw, self.band_m, dx_m, self.use_roll, self.name)
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":
+        """Return a :class:`KalmanStream` emitting on a ``dx_m`` (m) grid.
+
+        ``input_rate_hz`` and ``update_s`` are not needed: it emits as soon as a stretch is final.
+        """
         return KalmanStream(self, dx_m)
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Return no arrays: the model is the vehicle file."""
         return {}
 
 
@@ -67,14 +73,20 @@ class KalmanStream:
 
     @property
     def out_of_distribution(self) -> float:
+        """Always 0: a model-based identifier has no training data."""
         return 0.0
 
     def reset(self) -> None:
+        """Forget the smoother's state and the buffered estimate."""
         self._kalman.reset()
         self._raw: RoadEstimate | None = None
         self._emitted_to_m = -np.inf
 
     def latency_s(self, speed_mps: float) -> float:
+        """Return the smoother's lag plus the band-pass margin at ``speed_mps`` (s).
+
+        A non-positive speed is taken as 80 km/h.
+        """
         u = speed_mps if speed_mps > 0 else 80 / 3.6
         return self._kalman.latency_s(u) + BAND_MARGIN_M / u
 
@@ -86,6 +98,7 @@ class KalmanStream:
         valid: np.ndarray,
         distance_m: np.ndarray,
     ) -> list[ProfileEstimate]:
+        """Smooth the samples (invalid ones as gaps); return the newly final stretch, if any."""
         a = np.where(valid[:, None], body_acc, np.nan)
         self._raw = RoadEstimate.concatenate([self._raw, self._kalman.push(time_s, speed_mps, a)])
         buf = self._raw
@@ -107,4 +120,5 @@ class KalmanStream:
         return [out]
 
     def flush(self) -> list[ProfileEstimate]:
+        """Emit nothing more: road within :data:`BAND_MARGIN_M` of the end never becomes final."""
         return []

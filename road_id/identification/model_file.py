@@ -59,7 +59,10 @@ def _spec_from(d: dict) -> TrainingSpec:
 
 
 def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel:
-    """Read and validate a model file; with ``vehicle``, refuse a model trained for another vehicle."""
+    """Read and validate a model file.
+
+    With ``vehicle``, a model trained for another vehicle is refused (UserError).
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -75,7 +78,8 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
     schema = int(arrays.pop("schema"))
     if schema != SCHEMA:
         raise UserError(
-            f"{path}: model schema {schema} is not supported (this road_id reads schema {SCHEMA}); "
+            f"{path}: model schema {schema} is not supported "
+            f"(this road_id reads schema {SCHEMA}); "
             "retrain with 'road-id train'"
         )
     try:
@@ -95,7 +99,8 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
         raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(learned_names())})")
     if vehicle is not None and meta["vehicle_digest"] != vehicle.digest():
         raise UserError(
-            f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
+            f"{path} was trained for vehicle '{meta['vehicle_name']}' "
+            f"({meta['vehicle_digest']}), not for "
             f"'{vehicle.name}' ({vehicle.digest()}); retrain with 'road-id train --vehicle ...'"
         )
     try:

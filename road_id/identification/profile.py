@@ -1,4 +1,4 @@
-"""An identified profile on the road: :class:`ProfileEstimate`, and how estimates get onto its grid.
+"""An identified road profile: :class:`ProfileEstimate`, and how estimates get onto its grid.
 
 A profile lies on a uniform distance grid of the front axle (0 at the first input sample, or the
 odometry distance online). Stretches without a valid estimate (bad input samples, standstill,
@@ -19,7 +19,11 @@ DEFAULT_OUTPUT_DX_M = 0.1
 
 @dataclass
 class EstimateSamples:
-    """Per-identifier-sample estimates (n, 3) [left, right, avg] (m), 1-sigma (m), validity and OOD flags."""
+    """Per-identifier-sample estimates.
+
+    ``value`` (n, 3) [left, right, avg] (m), ``sigma`` their 1-sigma (m), validity and
+    out-of-distribution flags (n,).
+    """
 
     value: np.ndarray
     sigma: np.ndarray
@@ -48,7 +52,7 @@ class ProfileEstimate:
         return self.distance_m.size
 
     def subset(self, keep: np.ndarray) -> "ProfileEstimate":
-        """The points where ``keep`` is True (gaps are not carried over)."""
+        """Return the points where ``keep`` is True (gaps are not carried over)."""
         return ProfileEstimate(
             distance_m=self.distance_m[keep],
             time_s=self.time_s[keep],
@@ -108,7 +112,7 @@ def samples_to_grid(
 def band_limit_raw(
     raw, band_m: tuple[float, float], dx_m: float, separable: bool, method: str = "kalman"
 ) -> ProfileEstimate:
-    """A raw (full-band) estimate on its distance grid -> the band-limited ProfileEstimate on ``dx_m``."""
+    """Band-limit a raw (full-band) estimate on its distance grid onto a ``dx_m`` (m) grid."""
     d = np.asarray(raw.distance_m)
     keep = np.concatenate([[True], np.diff(d) > 1e-9])
     d = d[keep]

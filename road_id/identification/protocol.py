@@ -50,7 +50,7 @@ class ProfileStream(Protocol):
 
 
 class Identifier(Protocol):
-    """A road identifier: one registry entry (:mod:`road_id.identification.registry`) builds one."""
+    """A road identifier; each entry of :mod:`road_id.identification.registry` builds one."""
 
     name: str  # the registry name, e.g. "grnn" or "kalman"
     band_m: tuple[float, float]  # wavelength band (m) of the published profile
@@ -58,17 +58,20 @@ class Identifier(Protocol):
 
     @property
     def tracks_separable(self) -> bool:
-        """True when the left and right estimates are separate tracks, not both the axle average."""
+        """True when left and right estimates are separate tracks, not both the axle average."""
         ...
 
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
-        """The band-limited profile of a whole record on a ``dx_m`` (m) distance grid."""
+        """Return the band-limited profile of a whole record on a ``dx_m`` (m) distance grid."""
         ...
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> ProfileStream:
-        """A streaming identifier for samples arriving at ``input_rate_hz`` (Hz)."""
+        """Return a streaming identifier for samples arriving at ``input_rate_hz`` (Hz).
+
+        It emits on a ``dx_m`` (m) grid, identifying every ``update_s`` (s) of new data.
+        """
         ...
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The fitted model's arrays (empty for a model-based identifier)."""
+        """Return the fitted model's arrays (empty for a model-based identifier)."""
         ...

@@ -1,5 +1,7 @@
-"""The one list of road identifiers. CLI choices, node parameters, training, model files,
-``evaluate`` and the docs all read it; nothing outside this module branches on a method name.
+"""The one list of road identifiers.
+
+CLI choices, node parameters, training, model files, ``evaluate`` and the docs all read it;
+nothing outside this module branches on a method name.
 
 Two kinds of entry:
 
@@ -38,6 +40,7 @@ class Entry:
 
     @property
     def learned(self) -> bool:
+        """True for a trained identifier (one with an ``estimator`` class)."""
         return self.estimator is not None
 
     @property
@@ -82,12 +85,12 @@ def names() -> tuple[str, ...]:
 
 
 def learned_names() -> tuple[str, ...]:
-    """The identifiers that are trained (and saved as model files)."""
+    """Return the names of the identifiers that are trained (and saved as model files)."""
     return tuple(e.name for e in ENTRIES if e.learned)
 
 
 def entry(name: str) -> Entry:
-    """The entry called ``name``; a UserError listing the choices otherwise."""
+    """Return the entry called ``name``; a UserError listing the choices otherwise."""
     for e in ENTRIES:
         if e.name == name:
             return e
@@ -95,7 +98,7 @@ def entry(name: str) -> Entry:
 
 
 def learned_entry(name: str) -> Entry:
-    """The learned entry called ``name``; a UserError when it is unknown or not trained."""
+    """Return the learned entry called ``name``; a UserError if unknown or not trained."""
     e = entry(name)
     if not e.learned:
         raise UserError(

@@ -38,7 +38,7 @@ def bandpass_sos(dx_m: float, band_m: tuple[float, float] = DEFAULT_BAND_M) -> n
 def bandpass_distance(
     values: np.ndarray, dx_m: float, band_m: tuple[float, float] = DEFAULT_BAND_M
 ) -> np.ndarray:
-    """Zero-phase band-pass of a profile (or columns of an (n, k) array) sampled every dx_m metres."""
+    """Band-pass a profile (or columns of an (n, k) array) sampled every ``dx_m`` m, zero-phase."""
     return signal.sosfiltfilt(bandpass_sos(dx_m, band_m), np.asarray(values, dtype=float), axis=0)
 
 
@@ -54,7 +54,7 @@ def to_distance_grid(
     start_m: float | None = None,
     stop_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Resample time-sampled values (n,) or (n, k) at increasing ``distance_m`` onto a uniform grid.
+    """Resample time-sampled values (n,) or (n, k) at increasing ``distance_m`` on a uniform grid.
 
     Samples where the vehicle stands still (repeated distance) are averaged out by keeping the
     first of each run, so the grid is well defined at any speed profile.

@@ -28,9 +28,8 @@ def test_matches_lsoda_over_a_20_s_drive(car):
     slopes = np.diff(q, axis=0) / np.diff(t)[:, None]
 
     def rhs(time, x):
-        k = min(
-            int(time * 1000.0), len(t) - 2
-        )  # the same piecewise-linear road the simulator assumes
+        # The same piecewise-linear road the simulator assumes.
+        k = min(int(time * 1000.0), len(t) - 2)
         qk = q[k] + slopes[k] * (time - t[k])
         return ss.A @ x + ss.Bq @ qk + ss.Bqd @ slopes[k]
 
@@ -109,6 +108,5 @@ def test_time_varying_speed_follows_the_road_in_distance(car):
     assert drive.distance_m[-1] == pytest.approx(10 * 20 + 0.25 * 400, rel=1e-6)
     left, _ = road.at(drive.road_offset_m + drive.distance_m)
     np.testing.assert_allclose(drive.q[:, 0], left)
-    assert drive.specific_force[100:-100, 0].mean() == pytest.approx(
-        0.5, abs=0.05
-    )  # u' shows on the x axis
+    # u' shows on the x axis.
+    assert drive.specific_force[100:-100, 0].mean() == pytest.approx(0.5, abs=0.05)

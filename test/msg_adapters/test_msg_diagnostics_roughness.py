@@ -132,9 +132,8 @@ def test_roughness_round_trip():
             level="WARN",
             note="12.5 m NaN excluded; see log",
         ),
-        RoughnessSegment(
-            100.0, 200.0, "hri", iri_m_per_km=1.9
-        ),  # class not computed: keys left out
+        # Class not computed: keys left out.
+        RoughnessSegment(100.0, 200.0, "hri", iri_m_per_km=1.9),
     ]
     msg = cdr(roughness_to_msg(9_000_000_000, segments))
     values = diagnostic_values(msg)

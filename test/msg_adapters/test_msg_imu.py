@@ -101,9 +101,8 @@ def test_encode_refuses_nan_and_bad_shapes():
 
 def test_batch_keeps_order_and_flags_invalid_samples():
     good = [make_imu_msg(1000 * i, [0.1 * i, 0.0, G], [0.0, 0.01 * i, 0.0]) for i in range(5)]
-    nan = make_imu_msg(
-        7000, [np.nan, 0.0, G], [0.0, 0.0, 0.0], check_finite=False
-    )  # a faulty driver
+    # A faulty driver.
+    nan = make_imu_msg(7000, [np.nan, 0.0, G], [0.0, 0.0, 0.0], check_finite=False)
     marked = make_imu_msg(
         8000,
         [0.0, 0.0, G],

@@ -96,9 +96,8 @@ def test_round_trip_is_float32_exact():
         assert got.dtype == np.float64
         np.testing.assert_array_equal(got, sent.astype(np.float32).astype(np.float64))
     assert seg.half_track_m == float(np.float32(0.55))
-    np.testing.assert_allclose(
-        seg.left_m, left, rtol=0, atol=1e-9
-    )  # float32 elevation error << 1 um
+    # float32 elevation error << 1 um
+    np.testing.assert_allclose(seg.left_m, left, rtol=0, atol=1e-9)
     again = cloud_to_profile(segment_to_cloud(seg))
     np.testing.assert_array_equal(again.left_m, seg.left_m)
     np.testing.assert_array_equal(again.distance_m, seg.distance_m)

@@ -47,7 +47,7 @@ _INT_SETTINGS = ("n_centres", "batch_size", "max_batch_bytes", "seed", "kmeans_i
 
 
 def fields_to_arrays(fields: GRNNFields, prefix: str = "") -> dict[str, np.ndarray]:
-    """The arrays of a model file for ``fields``, each key with ``prefix`` prepended."""
+    """Return the arrays of a model file for ``fields``, each key with ``prefix`` prepended."""
     s = fields.settings
     a = {
         "schema_version": np.array(SCHEMA_VERSION, dtype=np.int64),

@@ -11,12 +11,12 @@ CLUSTER_MODELS = ("mean", "linear")
 
 
 def is_int(v: object) -> bool:
-    """True for a Python or numpy integer (bool excluded)."""
+    """Return True for a Python or numpy integer (bool excluded)."""
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def check_spread(spread: float | np.ndarray) -> float | np.ndarray:
-    """A positive finite scalar (float) or 1-D array (copied) of kernel spreads."""
+    """Check kernel spreads: return a positive finite scalar (float) or 1-D array (copied)."""
     arr = np.asarray(spread, dtype=np.float64)
     if arr.ndim > 1 or arr.size == 0:
         raise ValueError(f"spread must be a positive scalar or a 1-D array, got shape {arr.shape}")
@@ -26,7 +26,7 @@ def check_spread(spread: float | np.ndarray) -> float | np.ndarray:
 
 
 def spread_vector(spread: float | np.ndarray, d: int) -> np.ndarray:
-    """The spread as one value per input dimension (d,)."""
+    """Return the spread as one value per input dimension (d,)."""
     if isinstance(spread, float):
         return np.full(d, spread)
     if spread.shape != (d,):

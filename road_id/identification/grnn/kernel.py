@@ -62,6 +62,11 @@ class Accumulator:
     def store(
         self, rows: np.ndarray, s: np.ndarray, corr: np.ndarray | None, log_mass: np.ndarray
     ) -> None:
+        """Store a batch's results at query ``rows``.
+
+        ``s`` holds the moment sums [1, y, second] and ``corr`` the linear model's trend sums (or
+        None); both are stored divided by the summed weight ``s[:, 0]``, ``log_mass`` as given.
+        """
         k = self.mean.shape[1]
         s0 = s[:, :1]
         self.mean[rows] = s[:, 1 : 1 + k] / s0
@@ -185,8 +190,10 @@ class KernelSums:
     def _fast_batches(
         self, zaug: np.ndarray, zrows: np.ndarray, rows_per_batch: int
     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Fast path over consecutive query rows (zaug = [z, 1, -|z|^2/2] in dtype, zrows = z):
-        per batch the moment sums (and the linear model's trend sums), in dtype.
+        """Run the fast path over consecutive query rows.
+
+        ``zaug = [z, 1, -|z|^2/2]`` in dtype, ``zrows = z``. Returns per batch the moment sums (and
+        the linear model's trend sums), in dtype.
         """
         buf = np.empty((min(rows_per_batch, len(zaug)), self.n_centres), self.dtype)
         buf2 = np.empty_like(buf) if self.linear else None
@@ -222,8 +229,10 @@ class KernelSums:
         moments: np.ndarray,
         corr_table: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Linear cluster model: moment sums w @ [1, y - y0, second] and the summed trend
-        correction sum_c w_c f_c (z - c) . cov_c, both float64; dist2 is overwritten.
+        """Return the linear cluster model's sums, both float64; ``dist2`` is overwritten.
+
+        They are the moment sums ``w @ [1, y - y0, second]`` and the summed trend correction
+        ``sum_c w_c f_c (z - c) . cov_c``.
         """
         s = (w @ moments).astype(np.float64)
         d, k = self.n_features, self.n_outputs
@@ -278,7 +287,7 @@ class KernelSums:
     def rows_per_batch(
         self, batch_size: int, max_batch_bytes: int, itemsize: int | None = None
     ) -> int:
-        """Queries per batch: batch_size, the buffer cap, and the one-thread BLAS cap."""
+        """Return the queries per batch: the least of batch_size, the buffer cap, the BLAS cap."""
         n_c, d, k = self.n_centres, self.n_features, self.n_outputs
         width = max(d + 2, 1 + 2 * k, (d + 1) * k if self.linear else 0)
         per_row = n_c * (itemsize or self.dtype.itemsize)

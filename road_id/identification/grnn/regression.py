@@ -291,7 +291,7 @@ class GRNN:
 
     # ------------------------------------------------------------ serialisation
     def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
-        """The fitted model as plain numpy arrays, keys prefixed (see ``grnn.arrays``)."""
+        """Return the fitted model as plain numpy arrays, keys prefixed (see ``grnn.arrays``)."""
         self._require_fitted()
         linear = None
         if self.target_cov_ is not None:
