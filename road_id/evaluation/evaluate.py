@@ -62,6 +62,13 @@ class Case:
 
 @dataclass
 class CaseResult:
+    """Scores of one evaluation case: per track (and raw, where the method targets it).
+
+    The ``*_within_10pct`` fields are the shares of the ``n_segments`` 100 m segments whose index
+    is within 10 % of the truth (None when the drive is too short or, for the left IRI, without
+    separate tracks).
+    """
+
     case: Case
     scores: dict[str, dict[str, float]]
     hri_within_10pct: float | None = None
@@ -71,6 +78,7 @@ class CaseResult:
     note: str = ""
 
     def as_dict(self) -> dict:
+        """Return the result as plain JSON-ready values."""
         return {
             "case": asdict(self.case),
             "scores": self.scores,
@@ -83,7 +91,10 @@ class CaseResult:
 
 
 def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Case]:
-    """The evaluation grid: a base case and one-factor sweeps of speed, class, noise, roll and engine."""
+    """List the evaluation cases: a base case and one-factor sweeps.
+
+    The sweeps vary speed, class, noise, roll and engine; ``quick`` is a smaller grid.
+    """
     seeds = iter(range(HELDOUT_SEED_BASE + 1, HELDOUT_SEED_BASE + 100_000))
     length = 600.0 if quick else 1000.0
     speeds = (55.0, 105.0) if quick else (40.0, 55.0, 75.0, 105.0, 120.0)
@@ -121,7 +132,7 @@ def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Ca
 
 
 def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
-    """The held-out drive of a case (fresh road and noise seed)."""
+    """Simulate the held-out drive of a case (fresh road and noise seed)."""
     u = case.speed_kmh / 3.6
     margin = vehicle.wheelbase_m + 5.0
     road_method = "harmonic" if case.engine == "multibody" else "fwn"
@@ -158,14 +169,18 @@ def check_held_out(model: TrainedModel, seeds: list[int]) -> None:
     overlap = sorted(set(model.seeds) & set(seeds))
     if overlap:
         raise UserError(
-            f"refusing to evaluate {model.method} on its own training drives (seeds {overlap[:5]}...)"
+            f"refusing to evaluate {model.method} on its own training drives "
+            f"(seeds {overlap[:5]}...)"
         )
 
 
 def _segment_agreement(
     est: ProfileEstimate, truth_distance: np.ndarray, q_front: np.ndarray, separable: bool
 ) -> tuple[float | None, float | None, int]:
-    """Fraction of 100 m segments whose HRI (and left IRI when separable) is within 10 % of the truth."""
+    """Return the shares of 100 m segments whose HRI (and left IRI) is within 10 % of the truth.
+
+    The left IRI share is None unless ``separable``; the count is the number of segments.
+    """
     lo, hi = est.distance_m[0] + 20.0, est.distance_m[-1] - 20.0
     if hi - lo < 100.0:
         return None, None, 0
@@ -199,6 +214,11 @@ def run_case(
     models: dict[tuple[str, bool], TrainedModel],
     drive: Drive | None = None,
 ) -> tuple[CaseResult, ProfileEstimate, np.ndarray]:
+    """Identify one case's held-out drive and score it against the truth.
+
+    Returns the result, the estimate and the band-limited truth (len(est), 3) at its points.
+    ``drive`` defaults to :func:`simulate_case`; learned methods take their model from ``models``.
+    """
     drive = drive or simulate_case(vehicle, case)
     m = from_drive(drive, use_roll=case.use_roll)
     entry = registry.entry(case.method)
@@ -240,10 +260,13 @@ def run_case(
 
 @dataclass
 class Evaluation:
+    """All case results, and the paper-GRNN-on-its-training-road illustration if run."""
+
     results: list[CaseResult] = field(default_factory=list)
     training_road: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_json(self) -> str:
+        """Return the evaluation as indented JSON."""
         return json.dumps(
             {
                 "results": [r.as_dict() for r in self.results],
@@ -272,7 +295,8 @@ def evaluate(
     out = Evaluation()
     for case in cases:
         say(
-            f"{case.method} {case.label} {case.speed_kmh:g} km/h {case.road_class} noise {case.noise:g}"
+            f"{case.method} {case.label} {case.speed_kmh:g} km/h {case.road_class} "
+            f"noise {case.noise:g}"
             f"{' roll' if case.use_roll else ''} {case.engine}"
         )
         result, est, truth = run_case(vehicle, case, models)
@@ -282,8 +306,8 @@ def evaluate(
                 plot_dir / f"estimate_{case.method}.png",
                 est,
                 truth,
-                title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h class {case.road_class}, "
-                f"{100 * case.noise:g} % noise",
+                title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h "
+                f"class {case.road_class}, {100 * case.noise:g} % noise",
             )
     paper = [key for key in models if key[0] == PaperGRNN.method and not key[1]]
     if paper:
@@ -292,11 +316,11 @@ def evaluate(
 
 
 def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float = 0.02) -> dict:
-    """What evaluating the paper's GRNN on its training road would claim (NOT an accuracy figure).
+    """Score the paper's GRNN on its own training road: what it would claim (NOT accuracy).
 
-    A paper-literal GRNN with a small spread (the paper's spread is not reported; MATLAB users pick
-    small ones) is fitted on one training drive, rebuilt exactly as training made it, then scored on
-    that same drive and on a held-out drive of the same speed and class.
+    A paper-literal GRNN with a small spread (the paper's spread is not reported; MATLAB users
+    pick small ones) is fitted on one training drive, rebuilt exactly as training made it, then
+    scored on that same drive and on a held-out drive of the same speed and class.
     """
     spec = model.spec
     seed = model.seeds[0] if model.seeds else TRAIN_SEED_BASE + 1
@@ -334,9 +358,13 @@ def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float
 
 
 def markdown_table(ev: Evaluation) -> str:
-    """One row per case: relative RMS error / correlation on the 0.5-30 m band (and raw for the paper)."""
+    """Tabulate the results in Markdown, one row per case.
+
+    Each row: relative RMS error / correlation on the 0.5-30 m band (and raw for the paper).
+    """
     lines = [
-        "| method | case | speed km/h | class | noise | roll | engine | avg err / corr | left err / corr | "
+        "| method | case | speed km/h | class | noise | roll | engine | avg err / corr | "
+        "left err / corr | "
         "HRI within 10 % | IRI left within 10 % |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -355,10 +383,14 @@ def markdown_table(ev: Evaluation) -> str:
         t, h = ev.training_road["training_road"], ev.training_road["held_out_road"]
         lines.append("")
         lines.append(
-            f"Why the paper looked good: a paper-literal GRNN (spread {ev.training_road['spread']:g}) scored on "
-            f"its own training road reaches raw front-left correlation {t['raw_left']['correlation']:.3f} "
-            f"(error {t['raw_left']['relative_rms_error']:.3f}); the same model on a held-out road of the "
+            "Why the paper looked good: a paper-literal GRNN "
+            f"(spread {ev.training_road['spread']:g}) scored on "
+            "its own training road reaches raw front-left correlation "
+            f"{t['raw_left']['correlation']:.3f} "
+            f"(error {t['raw_left']['relative_rms_error']:.3f}); "
+            "the same model on a held-out road of the "
             f"same class and speed: correlation {h['raw_left']['correlation']:.3f} (error "
-            f"{h['raw_left']['relative_rms_error']:.3f}). Only the held-out figure is an accuracy figure."
+            f"{h['raw_left']['relative_rms_error']:.3f}). "
+            "Only the held-out figure is an accuracy figure."
         )
     return "\n".join(lines) + "\n"

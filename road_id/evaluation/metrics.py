@@ -16,6 +16,7 @@ class Score:
     n: int
 
     def as_dict(self) -> dict[str, float]:
+        """Return the score as a JSON-ready dict."""
         return {
             "relative_rms_error": self.relative_rms_error,
             "correlation": self.correlation,

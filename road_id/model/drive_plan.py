@@ -24,6 +24,7 @@ class DrivePlan:
 
     @property
     def duration_s(self) -> float:
+        """Drive duration (s) at the constant ``speed_mps``."""
         return self.length_m / self.speed_mps
 
 

@@ -41,7 +41,7 @@ def class_gd_n0(name: str) -> float:
 
 
 def classify_gd_n0(gd_n0_m3: float) -> str:
-    """The ISO 8608 class whose band holds ``gd_n0_m3``; bounds belong to the smoother class."""
+    """Return the ISO 8608 class whose band holds ``gd_n0_m3``; bounds go to the smoother class."""
     if not np.isfinite(gd_n0_m3) or gd_n0_m3 < 0:
         raise ValueError(f"Gd(n0) must be a finite, non-negative number, got {gd_n0_m3!r}")
     for name, (_, _, upper) in CLASSES.items():
@@ -51,6 +51,6 @@ def classify_gd_n0(gd_n0_m3: float) -> str:
 
 
 def displacement_psd(n_cycles_per_m: np.ndarray, gd_n0_m3: float) -> np.ndarray:
-    """One-sided displacement PSD Gd(n) (m^3) of an ISO road at spatial frequencies n (cycles/m)."""
+    """One-sided displacement PSD Gd(n) (m^3) of an ISO road at spatial frequency n (cycles/m)."""
     n = np.asarray(n_cycles_per_m, dtype=float)
     return gd_n0_m3 * (n / N0_CYCLES_PER_M) ** (-WAVINESS)

@@ -43,6 +43,9 @@ def body_acceleration_rms(
     max_freq_hz: float = 200.0,
     n_freq: int = 20_000,
 ) -> np.ndarray:
-    """RMS of [z5'', z6'', z7''] on a filtered-white-noise road: the spectral integral up to max_freq_hz."""
+    """RMS of [z5'', z6'', z7''] on a filtered-white-noise road.
+
+    It is the spectral integral up to ``max_freq_hz`` (Hz) on ``n_freq`` points.
+    """
     f = np.linspace(1e-3, max_freq_hz, n_freq)
     return np.sqrt(np.trapezoid(body_acceleration_psd(vehicle, gd_n0_m3, speed_mps, f), f, axis=0))

@@ -8,14 +8,15 @@ tracks one wheelbase behind (the exact rear delay ``(a + b) / u`` at any speed).
 Two generators (NOTES.md section 2):
 
 * filtered white noise (paper eq. 10, completed), an exact AR(1) in distance with one-sided PSD
-  ``Gq(n0) n0^2 / (n00^2 + n^2)``, ``n00 = 0.011`` 1/m; streaming in chunks (:class:`FilteredNoiseRoad`);
+  ``Gq(n0) n0^2 / (n00^2 + n^2)``, ``n00 = 0.011`` 1/m; streaming in chunks
+  (:class:`FilteredNoiseRoad`);
 * harmonic superposition ``h(x) = sum sqrt(2 Gd(n_i) dn) cos(2 pi n_i x + phi_i)`` with random
   phases, evaluated by FFT (O(N log N)); one whole road at a time.
 
-Left/right coherence: the paper's ``G_xy(s) = (a0 + a1 s + a2 s^2)/(b0 + b1 s + b2 s^2)`` filters the
-left track's white noise. ``s`` is read as the Laplace variable of time at the paper's reference
-speed 80 km/h, so in distance ``s_t = u_ref s_x``; this fixes the coherence as a function of
-wavelength, the same at every speed. Independent noise through a filter ``N`` with
+Left/right coherence: the paper's ``G_xy(s) = (a0 + a1 s + a2 s^2)/(b0 + b1 s + b2 s^2)``
+filters the left track's white noise. ``s`` is read as the Laplace variable of time at the
+paper's reference speed 80 km/h, so in distance ``s_t = u_ref s_x``; this fixes the coherence as
+a function of wavelength, the same at every speed. Independent noise through a filter ``N`` with
 ``|G|^2 + |N|^2 = 1`` completes it, so each track is a true class road and the magnitude-squared
 coherence between tracks is ``|G|^2``.
 """
@@ -55,14 +56,19 @@ class TrackProfile:
 
     @property
     def distance_m(self) -> np.ndarray:
+        """Distance (m) of every sample along the path."""
         return self.x0_m + self.dx_m * np.arange(self.left_m.size)
 
     @property
     def end_m(self) -> float:
+        """Distance (m) of the last sample."""
         return self.x0_m + self.dx_m * (self.left_m.size - 1)
 
     def at(self, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Left and right elevation at positions ``x_m`` (piecewise-linear; error outside the profile)."""
+        """Return left and right elevation (m) at positions ``x_m`` (m), piecewise-linear.
+
+        ValueError for positions outside the profile.
+        """
         x = np.asarray(x_m, dtype=float)
         if x.size and (x.min() < self.x0_m - 1e-9 or x.max() > self.end_m + 1e-9):
             raise ValueError(
@@ -76,7 +82,7 @@ class TrackProfile:
 def wheel_inputs(
     profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: float
 ) -> np.ndarray:
-    """Road heights (N, 4) under the FL, FR, RL, RR tyres for front-axle positions ``front_axle_m``."""
+    """Return road heights (N, 4) under the FL, FR, RL, RR tyres at front-axle positions (m)."""
     fl, fr = profile.at(front_axle_m)
     rl, rr = profile.at(np.asarray(front_axle_m) - wheelbase_m)
     return np.column_stack([fl, fr, rl, rr])
@@ -86,7 +92,7 @@ def wheel_inputs(
 def coherence_tf_distance(
     u_ref_mps: float = COHERENCE_REFERENCE_SPEED_MPS,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """G_xy as a transfer function of the distance Laplace variable: (num, den), highest power first."""
+    """Return G_xy in the distance Laplace variable: (num, den), highest power first."""
     a0, a1, a2 = COHERENCE_NUM
     b0, b1, b2 = COHERENCE_DEN
     return (
@@ -96,7 +102,7 @@ def coherence_tf_distance(
 
 
 def coherence_magnitude_squared(n_cycles_per_m: np.ndarray) -> np.ndarray:
-    """Target magnitude-squared coherence ``|G_xy|^2`` between the tracks at spatial frequency n."""
+    """Target magnitude-squared coherence ``|G_xy|^2`` of the tracks at spatial frequency n."""
     num, den = coherence_tf_distance()
     s = 2j * np.pi * np.asarray(n_cycles_per_m, dtype=float)
     return np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2
@@ -105,7 +111,7 @@ def coherence_magnitude_squared(n_cycles_per_m: np.ndarray) -> np.ndarray:
 def _coherence_filters(
     dx_m: float,
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """Discrete (bilinear) G and its complement N with ``|G|^2 + |N|^2 = 1`` exactly on the unit circle.
+    """Return discrete (bilinear) G and its complement N, ``|G|^2 + |N|^2 = 1`` on the unit circle.
 
     N = D / B where D is the minimum-phase spectral factor of ``B B* - A A*``.
     """
@@ -165,7 +171,7 @@ class FilteredNoiseRoad:
         )
 
     def generate(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``n`` samples of the left and right tracks (m)."""
+        """Return the next ``n`` samples of the left and right tracks (m)."""
         e_left = self._rng.standard_normal(n)
         e_other = self._rng.standard_normal(n)
         from_left, self._zg = signal.lfilter(self._bg, self._ag, e_left, zi=self._zg)
@@ -194,13 +200,13 @@ def filtered_noise_profile(
     seed: int | None = 0,
     x0_m: float = 0.0,
 ) -> TrackProfile:
-    """A filtered-white-noise road of ``length_m`` starting at ``x0_m``."""
+    """Generate a filtered-white-noise road of ``length_m`` starting at ``x0_m``."""
     n = int(np.ceil(length_m / dx_m)) + 1
     left, right = FilteredNoiseRoad(gd_n0_m3, dx_m, seed).generate(n)
     return TrackProfile(x0_m=x0_m, dx_m=dx_m, left_m=left, right_m=right)
 
 
-# --------------------------------------------------------------------------- harmonic superposition
+# ------------------------------------------------------------------------ harmonic superposition
 def harmonic_profile(
     gd_n0_m3: float,
     length_m: float,
@@ -211,9 +217,10 @@ def harmonic_profile(
 ) -> TrackProfile:
     """ISO road by harmonic superposition with random phases (the paper's ADAMS road), via FFT.
 
-    Harmonics at ``n_i = i / (N dx)`` between ``n_min`` and the Nyquist frequency, each of amplitude
-    ``sqrt(2 Gd(n_i) dn)``; the right track's harmonics are ``G(n) c_left + N(n) c_independent`` with
-    ``|G|^2 + |N|^2 = 1`` so its expected PSD is the class's and its coherence ``|G_xy|^2``.
+    Harmonics at ``n_i = i / (N dx)`` between ``n_min`` and the Nyquist frequency, each of
+    amplitude ``sqrt(2 Gd(n_i) dn)``; the right track's harmonics are
+    ``G(n) c_left + N(n) c_independent`` with ``|G|^2 + |N|^2 = 1`` so its expected PSD is the
+    class's and its coherence ``|G_xy|^2``.
     The profile is periodic over its length (the FFT's period).
     """
     if not gd_n0_m3 > 0:
@@ -248,7 +255,7 @@ def make_profile(
     seed: int | None = 0,
     x0_m: float = 0.0,
 ) -> TrackProfile:
-    """A road of either method ('fwn' filtered white noise, 'harmonic' superposition)."""
+    """Generate a road by either method ('fwn' filtered white noise, 'harmonic' superposition)."""
     if method == "fwn":
         return filtered_noise_profile(gd_n0_m3, length_m, dx_m, seed, x0_m)
     if method == "harmonic":
@@ -259,7 +266,7 @@ def make_profile(
 def profile_from_samples(
     distance_m: np.ndarray, left_m: np.ndarray, right_m: np.ndarray, dx_m: float = DEFAULT_DX_M
 ) -> TrackProfile:
-    """A measured two-track profile (any increasing spacing) resampled onto a uniform grid."""
+    """Resample a measured two-track profile (any increasing spacing) onto a uniform grid."""
     d = np.asarray(distance_m, dtype=float)
     if d.size < 2 or np.any(np.diff(d) <= 0):
         raise ValueError("profile distance must increase strictly and hold at least two samples")
