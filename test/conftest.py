@@ -31,7 +31,7 @@ def micro_car():
 
 @pytest.fixture(scope="session")
 def default_grnn(micro_car):
-    """The packaged default identifier (grnn, no roll), trained once per test run."""
+    """Provide the packaged default identifier (grnn, no roll), trained once per test run."""
     from road_id.identification.defaults import default_model
 
     return default_model(micro_car, "grnn", False)

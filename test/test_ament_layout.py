@@ -1,4 +1,4 @@
-"""The package is laid out the way ``ros2 run``/``ros2 launch`` resolve it, in the venv and via colcon.
+"""The package is laid out as ``ros2 run``/``ros2 launch`` resolve it, in the venv and via colcon.
 
 ``ros2 run road_id X`` looks X up as ``<prefix>/lib/road_id/X`` where ``<prefix>`` is the package's
 prefix in the ament index (``ament_index_python.get_package_prefix``); this test does the same.

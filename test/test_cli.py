@@ -1,4 +1,4 @@
-"""The road-id command line: outputs, progress-free runs and clear errors (exit 2, no traceback)."""
+"""The road-id command line: outputs, progress-free runs, clear errors (exit 2, no traceback)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The MuJoCo multibody virtual experiment against physics and the independent linear 7-DOF model."""
+"""The MuJoCo multibody virtual experiment against physics and the independent linear 7-DOF car."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def car_params():
 
 @pytest.fixture(scope="module")
 def lopsided():
-    """The micro car made asymmetric left/right and front/rear, so index errors show."""
+    """Return the micro car made asymmetric left/right and front/rear, so index errors show."""
     v = load_vehicle()
     cs = list(v.corners)
     cs[1] = dataclasses.replace(
@@ -51,7 +51,9 @@ def _rel_rms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _gravity_stiffness(car: MultibodyCar, vehicle) -> float:
-    """``sum_i F_i z_i`` (N m/rad, < 0): gravity's roll/pitch stiffness when the wheels swing under the body.
+    """Return ``sum_i F_i z_i`` (N m/rad, < 0): gravity's roll/pitch stiffness.
+
+    It acts when the wheels swing under the body.
 
     ``F_i`` is corner i's static spring force on the body and ``z_i`` the wheel centre's height in
     the body frame at rest, for a car at its static equilibrium.
@@ -140,7 +142,7 @@ def test_at_rest_on_a_flat_road_the_imu_reads_plus_g(lopsided):
     assert np.all(drive.tyre_force_n > 2000.0)
 
 
-# --------------------------------------------------------------------------- against the linear model
+# ------------------------------------------------------------------------ against the linear model
 @pytest.fixture(scope="module")
 def class_b_drives(car_params):
     road = make_profile(class_gd_n0("B"), 300.0, method="harmonic", seed=11)

@@ -38,8 +38,9 @@ def _band_ratio(x: np.ndarray, target) -> np.ndarray:
 def test_psd_within_15_percent_of_target(method, road_class):
     gd = class_gd_n0(road_class)
     road = make_profile(gd, LENGTH, method=method, dx_m=DX, seed=100 + ord(road_class))
-    # Each method's own target: the filtered-noise road has the paper's PSD Gq n0^2/(n00^2+n^2), which
-    # leaves the ISO n^-2 line below ~0.03 cycles/m by design; harmonic superposition follows ISO exactly.
+    # Each method's own target: the filtered-noise road has the paper's PSD Gq n0^2/(n00^2+n^2),
+    # which leaves the ISO n^-2 line below ~0.03 cycles/m by design; harmonic superposition follows
+    # ISO exactly.
     target = (lambda f: fwn_psd(f, gd)) if method == "fwn" else (lambda f: displacement_psd(f, gd))
     for track in (road.left_m, road.right_m):
         ratios = _band_ratio(track, target)
@@ -82,8 +83,9 @@ def test_streaming_chunks_equal_one_block_and_seeds_reproduce():
     whole = FilteredNoiseRoad(256e-6, DX, seed=11).generate(10_000)
     gen = FilteredNoiseRoad(256e-6, DX, seed=11)
     parts = [gen.generate(n) for n in (1, 999, 3000, 6000)]
-    # Same generator state and random stream, different chunking: only the order of draws per chunk differs,
-    # so compare the distribution-free property that matters: continuity of the AR(1) state across chunks.
+    # Same generator state and random stream, different chunking: only the order of draws per
+    # chunk differs, so compare the distribution-free property that matters: continuity of the
+    # AR(1) state across chunks.
     left = np.concatenate([p[0] for p in parts])
     assert left.shape == whole[0].shape
     again = FilteredNoiseRoad(256e-6, DX, seed=11).generate(10_000)

@@ -1,4 +1,7 @@
-"""The exact simulator: against an independent ODE solver, the spectral integral, streaming and the IMU model."""
+"""The exact simulator against an independent ODE solver and the spectral integral.
+
+Also its streaming form and the IMU model.
+"""
 
 from __future__ import annotations
 
@@ -52,7 +55,8 @@ def test_rms_matches_the_spectral_integral_within_5_percent(car, road_class, gd)
     sim_rms = np.sqrt(np.mean(drive.body_acc[2500:] ** 2, axis=0))
     spectral = body_acceleration_rms(car, gd, U)
     np.testing.assert_allclose(sim_rms, spectral, rtol=0.05)
-    # The figures of NOTES.md (independent implementation): 1.21 m/s^2, 1.96 rad/s^2 roll, 1.44 rad/s^2 pitch.
+    # The figures of NOTES.md (independent implementation): 1.21 m/s^2, 1.96 rad/s^2 roll,
+    # 1.44 rad/s^2 pitch.
     np.testing.assert_allclose(spectral, [1.21, 1.96, 1.44], rtol=0.05)
 
 

@@ -1,4 +1,4 @@
-"""The 7-DOF model: matrices against the paper's printed ones, modes, validation of vehicle files."""
+"""The 7-DOF model: matrices against the paper's printed ones, modes, vehicle file validation."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def _unequal_car():
 
 
 def _printed(v, which: str) -> np.ndarray:
-    """The paper's eq. (16)/(17), typed from the appendix with the bracket typos corrected."""
+    """Return the paper's eq. (16)/(17), typed from its appendix with the bracket typos fixed."""
     if which == "K":
         t = [c.tyre_stiffness_n_per_m for c in v.corners]
         s = [c.spring_stiffness_n_per_m for c in v.corners]
@@ -109,8 +109,9 @@ def test_frf_is_static_gain_free_and_signs_follow_rep103():
     v = load_vehicle()
     H = body_acceleration_frf(v, np.array([1e-3, 1.3]))
     assert np.abs(H[0]).max() < 1e-3  # accelerations vanish at DC
-    # Quasi-static: a slow rise under the front-left tyre lifts the left (roll > 0) and the nose (pitch < 0);
-    # acceleration ~ -w^2 * displacement, so the sign of Re(H) at low frequency is opposite to the displacement.
+    # Quasi-static: a slow rise under the front-left tyre lifts the left (roll > 0) and the nose
+    # (pitch < 0); acceleration ~ -w^2 * displacement, so the sign of Re(H) at low frequency is
+    # opposite to the displacement.
     low = body_acceleration_frf(v, np.array([0.05]))[0]
     assert low[1, 0].real < 0 and low[2, 0].real > 0 and low[0, 0].real < 0
 

@@ -1,4 +1,7 @@
-"""msg_adapters.profile_cloud: PointCloud2 layout against the message definition, round trips, refusals."""
+"""msg_adapters.profile_cloud: PointCloud2 layout against the message definition, round trips.
+
+And the refusals of bad input.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ def cdr(msg):
 
 
 def _pointfield_constants() -> dict[str, int]:
-    """Datatype constants parsed from the installed PointField.msg (independent of the generated class)."""
+    """Parse the datatype constants from the installed PointField.msg (not the generated class)."""
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [
         sys.prefix
     ]
