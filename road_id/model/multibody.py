@@ -1,8 +1,8 @@
 """An independent multibody "virtual experiment" of the car on a four-poster rig, in MuJoCo.
 
 The paper (section 6) checks its identifier on data from an ADAMS model; this module plays that
-part. It builds a MuJoCo model from the :class:`~road_id.model.vehicle.Vehicle`'s physical parameters
-only (never the 7-DOF matrices) and drives it over a road:
+part. It builds a MuJoCo model from the :class:`~road_id.model.vehicle.Vehicle`'s physical
+parameters only (never the 7-DOF matrices) and drives it over a road:
 
 * the sprung body is one rigid body on a free joint (full nonlinear 6-DOF rigid-body dynamics,
   gravity on) with the vehicle's mass and roll/pitch inertias about its centroid; yaw inertia
@@ -40,9 +40,10 @@ Outputs (REP 103 body frame: x forward, y left, z up), as a :class:`MultibodyDri
 * ``tyre_force_n`` (extra field): the vertical tyre forces (N), positive pushing; a tyre is on the
   road where its force is > 0 (a 'point' tyre with force < 0 is pulling, which no tyre can).
 
-Geometry the 7-DOF model does not need is set here: the tyre free radius and the centroid's
-height above the wheel centres (``centroid_above_wheels_m``, 0.25 m unloaded, about 0.12 m at
-rest for the micro car). The latter is the one real physical difference at small amplitude:
+Geometry the 7-DOF model does not need is set in the MJCF builder
+(:mod:`road_id.model.multibody_mjcf`): the tyre free radius and the centroid's height above the
+wheel centres (``centroid_above_wheels_m``, 0.25 m unloaded, about 0.12 m at rest for the micro
+car). The latter is the one real physical difference at small amplitude:
 when the body rolls or pitches about its centroid, the wheels (on slides fixed to the body) and
 their road contacts swing sideways under it, so gravity adds a destabilising moment
 ``m g h theta`` that the 7-DOF model lacks. It softens the micro car's roll stiffness by about
@@ -50,6 +51,7 @@ their road contacts swing sideways under it, so gravity adds a destabilising mom
 tenths of a percent. The unsprung masses are point-like (negligible rotational inertia), as in
 the 7-DOF model. Constant speed only; the road under each tyre is taken at its nominal position.
 """
+
 from __future__ import annotations
 
 import math
@@ -60,130 +62,22 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from road_id.model.multibody_mjcf import (
+    CENTROID_ABOVE_WHEELS_M,
+    CORNER_TAGS,
+    DEFAULT_MAX_TIMESTEP_S,
+    build_mjcf,
+)
 from road_id.model.road import TrackProfile, wheel_inputs
-from road_id.model.simulation import GRAVITY_MPS2, Drive, noise_from_fraction
+from road_id.model.simulation import Drive, noise_from_fraction
 from road_id.model.vehicle import N_DOF, Vehicle
-
-TYRE_MODELS = ("point", "lift_off")
-INTEGRATORS = ("RK4", "implicitfast")
-CORNER_TAGS = ("fl", "fr", "rl", "rr")
-
-TYRE_FREE_RADIUS_M = 0.30          # wheel-centre height above the road with the tyre unloaded
-CENTROID_ABOVE_WHEELS_M = 0.25     # body centroid above the wheel centres with the springs unloaded
-UNSPRUNG_INERTIA_KGM2 = 1e-6       # point-like unsprung masses, as in the 7-DOF model
-RESTRAINT_HZ = 1.0                 # soft x / y / yaw hold of the body
-RESTRAINT_ARM_M = 1000.0           # anchor distance: the hold tendons stay horizontal to ~1e-4 rad
-POST_DEPTH_M = 10.0                # tyre tendons end this far below the road, so their length never nears 0
-DEFAULT_MAX_TIMESTEP_S = 5e-4
-
-
-# --------------------------------------------------------------------------- model
-def _corner_positions(vehicle: Vehicle) -> np.ndarray:
-    """Wheel-centre (x, y) in the body frame (m), FL FR RL RR: front at +a, left at +L/2."""
-    half = vehicle.track_m / 2.0
-    return np.array([[vehicle.a_m, half], [vehicle.a_m, -half],
-                     [-vehicle.b_m, half], [-vehicle.b_m, -half]])
-
-
-def build_mjcf(vehicle: Vehicle, *, tyre_model: str = "point", timestep_s: float = DEFAULT_MAX_TIMESTEP_S,
-               integrator: str = "RK4", centroid_above_wheels_m: float = CENTROID_ABOVE_WHEELS_M) -> str:
-    """The MJCF text of the car on its four-poster rig, generated from the vehicle's parameters.
-
-    The reference pose (qpos0) is the unloaded one: posts at height 0, tyres just touching
-    (wheel centres at ``TYRE_FREE_RADIUS_M``), suspension springs at their free length, the body
-    centroid ``centroid_above_wheels_m`` above the wheel centres (it sinks by the spring sag at rest).
-    """
-    if tyre_model not in TYRE_MODELS:
-        raise ValueError(f"unknown tyre_model {tyre_model!r}; use one of {', '.join(TYRE_MODELS)}")
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"unknown integrator {integrator!r}; use one of {', '.join(INTEGRATORS)}")
-    if not timestep_s > 0:
-        raise ValueError(f"timestep must be > 0 s, got {timestep_s}")
-    if not math.isfinite(centroid_above_wheels_m):
-        raise ValueError(f"centroid_above_wheels_m must be finite, got {centroid_above_wheels_m}")
-    g = GRAVITY_MPS2
-    r0 = TYRE_FREE_RADIUS_M
-    h = centroid_above_wheels_m
-    z_body = r0 + h
-    corners = _corner_positions(vehicle)
-    total_mass = vehicle.mass_kg + sum(c.unsprung_mass_kg for c in vehicle.corners)
-    omega = 2.0 * math.pi * RESTRAINT_HZ
-    k_hold = total_mass * omega**2
-    c_hold = 2.0 * total_mass * omega
-    yaw_inertia = vehicle.roll_inertia_kgm2 + vehicle.pitch_inertia_kgm2
-    half = vehicle.track_m / 2.0
-    D = RESTRAINT_ARM_M
-    P = POST_DEPTH_M
-
-    def f(x: float) -> str:
-        return repr(float(x))
-
-    wheels, posts, tyres, actuators, wheel_sensors = [], [], [], [], []
-    for tag, (x, y), corner in zip(CORNER_TAGS, corners, vehicle.corners):
-        k, c = corner.tyre_stiffness_n_per_m, corner.tyre_damping_ns_per_m
-        wheels.append(
-            f'      <body name="wheel_{tag}" pos="{f(x)} {f(y)} {f(-h)}">\n'
-            f'        <joint name="susp_{tag}" type="slide" axis="0 0 1" springref="0"'
-            f' stiffness="{f(corner.spring_stiffness_n_per_m)}" damping="{f(corner.damper_ns_per_m)}"/>\n'
-            f'        <inertial pos="0 0 0" mass="{f(corner.unsprung_mass_kg)}"'
-            f' diaginertia="{f(UNSPRUNG_INERTIA_KGM2)} {f(UNSPRUNG_INERTIA_KGM2)} {f(UNSPRUNG_INERTIA_KGM2)}"/>\n'
-            f'        <site name="wheel_{tag}"/>\n'
-            f'      </body>')
-        posts.append(f'    <body name="post_{tag}" mocap="true" pos="{f(x)} {f(y)} 0">'
-                     f'<site name="post_{tag}" pos="0 0 {f(-P)}"/></body>')
-        tyres.append(f'    <spatial name="tyre_{tag}"><site site="post_{tag}"/><site site="wheel_{tag}"/></spatial>')
-        # Tyre deflection r0 - (L - P) with L the tendon length from the post's deep end:
-        # F = ctrl + k (r0 + P) - k L - c L'; ctrl carries c q' (the post's own rate).
-        limit = ' forcelimited="true" forcerange="0 1e12"' if tyre_model == "lift_off" else ""
-        actuators.append(f'    <general name="tyre_{tag}" tendon="tyre_{tag}" gainprm="1" biastype="affine"'
-                         f' biasprm="{f(k * (r0 + P))} {f(-k)} {f(-c)}"{limit}/>')
-        wheel_sensors.append(f'    <framepos name="wheel_pos_{tag}" objtype="site" objname="wheel_{tag}"/>\n'
-                             f'    <framelinvel name="wheel_vel_{tag}" objtype="site" objname="wheel_{tag}"/>')
-    imu = " ".join(f(v) for v in vehicle.imu_position_m)
-    return f"""<mujoco model="road_id_{vehicle.name}_four_poster">
-  <compiler angle="radian" autolimits="true"/>
-  <option timestep="{f(timestep_s)}" integrator="{integrator}" gravity="0 0 {f(-g)}">
-    <flag contact="disable"/>
-  </option>
-  <worldbody>
-    <site name="anchor_x_left" pos="{f(-D)} {f(half)} {f(z_body)}"/>
-    <site name="anchor_x_right" pos="{f(-D)} {f(-half)} {f(z_body)}"/>
-    <site name="anchor_y" pos="0 {f(-D)} {f(z_body)}"/>
-{chr(10).join(posts)}
-    <body name="body" pos="0 0 {f(z_body)}">
-      <freejoint name="body"/>
-      <inertial pos="0 0 0" mass="{f(vehicle.mass_kg)}"
-                diaginertia="{f(vehicle.roll_inertia_kgm2)} {f(vehicle.pitch_inertia_kgm2)} {f(yaw_inertia)}"/>
-      <site name="centroid"/>
-      <site name="imu" pos="{imu}"/>
-      <site name="hold_left" pos="0 {f(half)} 0"/>
-      <site name="hold_right" pos="0 {f(-half)} 0"/>
-{chr(10).join(wheels)}
-    </body>
-  </worldbody>
-  <tendon>
-{chr(10).join(tyres)}
-    <spatial name="hold_x_left" stiffness="{f(k_hold / 2)}" damping="{f(c_hold / 2)}">
-      <site site="anchor_x_left"/><site site="hold_left"/></spatial>
-    <spatial name="hold_x_right" stiffness="{f(k_hold / 2)}" damping="{f(c_hold / 2)}">
-      <site site="anchor_x_right"/><site site="hold_right"/></spatial>
-    <spatial name="hold_y" stiffness="{f(k_hold)}" damping="{f(c_hold)}">
-      <site site="anchor_y"/><site site="centroid"/></spatial>
-  </tendon>
-  <actuator>
-{chr(10).join(actuators)}
-  </actuator>
-  <sensor>
-    <accelerometer name="imu_accel" site="imu"/>
-    <gyro name="imu_gyro" site="imu"/>
-{chr(10).join(wheel_sensors)}
-  </sensor>
-</mujoco>
-"""
 
 
 def _euler_zyx(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(roll, pitch, yaw) of unit quaternions (..., 4) as (w, x, y, z), ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    """Return (roll, pitch, yaw) of unit quaternions (..., 4) as (w, x, y, z).
+
+    The convention is ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+    """
     w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
     roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
@@ -199,21 +93,36 @@ class MultibodyCar:
     (Euler-angle rates from the body-axis angular velocity).
     """
 
-    def __init__(self, vehicle: Vehicle, *, tyre_model: str = "point", timestep_s: float = DEFAULT_MAX_TIMESTEP_S,
-                 integrator: str = "RK4", centroid_above_wheels_m: float = CENTROID_ABOVE_WHEELS_M) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        *,
+        tyre_model: str = "point",
+        timestep_s: float = DEFAULT_MAX_TIMESTEP_S,
+        integrator: str = "RK4",
+        centroid_above_wheels_m: float = CENTROID_ABOVE_WHEELS_M,
+    ) -> None:
         self.vehicle = vehicle
         self.tyre_model = tyre_model
-        self.mjcf = build_mjcf(vehicle, tyre_model=tyre_model, timestep_s=timestep_s, integrator=integrator,
-                               centroid_above_wheels_m=centroid_above_wheels_m)
+        self.mjcf = build_mjcf(
+            vehicle,
+            tyre_model=tyre_model,
+            timestep_s=timestep_s,
+            integrator=integrator,
+            centroid_above_wheels_m=centroid_above_wheels_m,
+        )
         self.model = mujoco.MjModel.from_xml_string(self.mjcf)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._wheel_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"wheel_{t}")
-                                      for t in CORNER_TAGS])
+        self._wheel_sites = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"wheel_{t}") for t in CORNER_TAGS]
+        )
         self._tyre_damping = np.array([c.tyre_damping_ns_per_m for c in vehicle.corners])
-        self._sensor = {name: slice(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i])
-                        for i in range(m.nsensor)
-                        for name in [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i)]}
+        self._sensor = {
+            name: slice(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i])
+            for i in range(m.nsensor)
+            for name in [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i)]
+        }
         self._wheel_z = [self._sensor[f"wheel_pos_{t}"].start + 2 for t in CORNER_TAGS]
         self._wheel_vz = [self._sensor[f"wheel_vel_{t}"].start + 2 for t in CORNER_TAGS]
         self._accel = self._sensor["imu_accel"]
@@ -225,7 +134,9 @@ class MultibodyCar:
 
     # ------------------------------------------------------------------ road
     def set_road(self, q: np.ndarray, q_rate: np.ndarray) -> None:
-        """Posts to road heights ``q`` (4,) m with rates ``q_rate`` (4,) m/s, each under its wheel centre.
+        """Move the posts to road heights ``q`` (4,) m with rates ``q_rate`` (4,) m/s.
+
+        Each post is under its wheel centre.
 
         The posts' x, y follow the wheel centres as last computed, so a tyre force stays vertical.
         """
@@ -235,7 +146,9 @@ class MultibodyCar:
         d.ctrl[:] = self._tyre_damping * q_rate
 
     # ------------------------------------------------------------------ equilibrium
-    def static_equilibrium(self, q: np.ndarray, *, tol_mps2: float = 1e-10, max_iter: int = 50) -> float:
+    def static_equilibrium(
+        self, q: np.ndarray, *, tol_mps2: float = 1e-10, max_iter: int = 50
+    ) -> float:
         """Put the car at rest in static equilibrium on constant road heights ``q`` (4,) m.
 
         Newton iteration on the accelerations MuJoCo computes at zero velocity, with a
@@ -289,12 +202,16 @@ class MultibodyCar:
         d.time = 0.0
         worst = float(np.max(np.abs(residual)))
         if not worst < 1e-6 or np.any(d.actuator_force <= 0.0):
-            raise ValueError(f"no static equilibrium with every tyre on the road at road heights {q} m "
-                             f"(residual {worst:.3g}); start the drive elsewhere (start_m)")
+            raise ValueError(
+                f"no static equilibrium with every tyre on the road at road heights {q} m "
+                f"(residual {worst:.3g}); start the drive elsewhere (start_m)"
+            )
         return worst
 
     def level_imu(self) -> None:
-        """Mount the IMU level at the current attitude (as installed on the car at rest on a flat road).
+        """Mount the IMU level at the current attitude.
+
+        That is, as installed on the car at rest on a flat road.
 
         Rotates the IMU site so that its axes are the world axes now (yaw kept); the body-axis
         angular accelerations of :meth:`body_acceleration` are given in the same axes.
@@ -302,12 +219,17 @@ class MultibodyCar:
         m, d = self.model, self.data
         roll, pitch = (float(v) for v in _euler_zyx(d.qpos[3:7])[:2])
         tilt = np.empty(4)  # Ry(pitch) Rx(roll): the body's attitude without yaw
-        mujoco.mju_mulQuat(tilt, np.array([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]),
-                           np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]))
+        mujoco.mju_mulQuat(
+            tilt,
+            np.array([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]),
+            np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]),
+        )
         quat = np.empty(4)
         mujoco.mju_negQuat(quat, tilt)
         m.site_quat[self._imu_site] = quat
-        m.site_sameframe[self._imu_site] = 0  # the compiler marked it as coinciding with the body frame
+        m.site_sameframe[self._imu_site] = (
+            0  # the compiler marked it as coinciding with the body frame
+        )
         mat = np.empty(9)
         mujoco.mju_quat2Mat(mat, quat)
         self._imu_rot = mat.reshape(3, 3)
@@ -315,21 +237,44 @@ class MultibodyCar:
 
     # ------------------------------------------------------------------ measurements
     def coordinates(self) -> np.ndarray:
-        """Absolute generalised coordinates and rates (14,) of the last computed state (see class doc)."""
+        """Absolute generalised coordinates and rates (14,) of the last state (see the class)."""
         d = self.data
         return self._coordinates(d.qpos[None], d.qvel[None], d.sensordata[None])[0]
 
-    def _coordinates(self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
-        """:meth:`coordinates` for recorded rows of qpos (n, nq), qvel (n, nv), sensordata (n, nsensordata)."""
+    def _coordinates(
+        self, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray
+    ) -> np.ndarray:
+        """Apply :meth:`coordinates` to recorded rows.
+
+        The rows are qpos (n, nq), qvel (n, nv) and sensordata (n, nsensordata).
+        """
         roll, pitch, _ = _euler_zyx(qpos[:, 3:7])
-        p, qr, r = qvel[:, 3], qvel[:, 4], qvel[:, 5]  # body-axis angular velocity of the free joint
+        p, qr, r = (
+            qvel[:, 3],
+            qvel[:, 4],
+            qvel[:, 5],
+        )  # body-axis angular velocity of the free joint
         roll_rate = p + (qr * np.sin(roll) + r * np.cos(roll)) * np.tan(pitch)
         pitch_rate = qr * np.cos(roll) - r * np.sin(roll)
-        return np.column_stack([sensordata[:, self._wheel_z], qpos[:, 2], roll, pitch,
-                                sensordata[:, self._wheel_vz], qvel[:, 2], roll_rate, pitch_rate])
+        return np.column_stack(
+            [
+                sensordata[:, self._wheel_z],
+                qpos[:, 2],
+                roll,
+                pitch,
+                sensordata[:, self._wheel_vz],
+                qvel[:, 2],
+                roll_rate,
+                pitch_rate,
+            ]
+        )
 
     def body_acceleration(self) -> np.ndarray:
-        """[centroid vertical acceleration (world z, gravity removed), roll and pitch accelerations about the IMU axes]."""
+        """Body accelerations [z5'', z6'', z7''] of the last state.
+
+        The centroid's vertical acceleration (world z, gravity removed, m/s^2), then the roll and
+        pitch angular accelerations about the IMU axes (rad/s^2).
+        """
         return self._body_acceleration(self.data.qacc[None])[0]
 
     def _body_acceleration(self, qacc: np.ndarray) -> np.ndarray:
@@ -342,7 +287,10 @@ class MultibodyCar:
         return s[self._accel].copy(), s[self._gyro].copy()
 
     def tyre_forces(self) -> np.ndarray:
-        """Vertical tyre forces (4,) N, positive pushing the wheel up (negative: a 'point' tyre pulling)."""
+        """Vertical tyre forces (4,) N, positive pushing the wheel up.
+
+        Negative is a 'point' tyre pulling.
+        """
         return self.data.actuator_force.copy()
 
 
@@ -363,12 +311,12 @@ class MultibodyDrive(Drive):
 
     @property
     def lift_off_fraction(self) -> np.ndarray:
-        """Fraction of samples (4,) each tyre spends off the road (or pulling, for a 'point' tyre)."""
+        """Fraction of samples (4,) each tyre spends off the road (or pulling: a 'point' tyre)."""
         return np.mean(~self.in_contact, axis=0)
 
     @property
     def lift_off_events(self) -> np.ndarray:
-        """Number of times (4,) each tyre leaves the road (contact -> no contact between samples)."""
+        """Number of times (4,) each tyre leaves the road (contact, then none the next sample)."""
         c = self.in_contact
         return np.sum(c[:-1] & ~c[1:], axis=0)
 
@@ -387,21 +335,34 @@ def _substeps(rate_hz: float, timestep_s: float | None) -> tuple[int, float]:
         raise ValueError(f"timestep_s must be > 0 s, got {timestep_s}")
     n = round(period / timestep_s)
     if n < 1 or abs(n * timestep_s - period) > 1e-9 * period:
-        raise ValueError(f"timestep_s {timestep_s} s must divide the sample period 1/rate_hz = {period} s")
+        raise ValueError(
+            f"timestep_s {timestep_s} s must divide the sample period 1/rate_hz = {period} s"
+        )
     return n, period / n
 
 
-def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: float, *, duration_s: float,
-                             rate_hz: float = 1000.0, noise: float = 0.0, seed: int | None = 0,
-                             start_m: float | None = None, timestep_s: float | None = None,
-                             tyre_model: str = "point", integrator: str = "RK4",
-                             centroid_above_wheels_m: float = CENTROID_ABOVE_WHEELS_M,
-                             progress: Callable[[int], None] | None = None) -> MultibodyDrive:
-    """Drive the MuJoCo car over ``road`` at constant ``speed_mps`` for ``duration_s``, sampled at ``rate_hz``.
+def simulate_multibody_drive(
+    vehicle: Vehicle,
+    road: TrackProfile,
+    speed_mps: float,
+    *,
+    duration_s: float,
+    rate_hz: float = 1000.0,
+    noise: float = 0.0,
+    seed: int | None = 0,
+    start_m: float | None = None,
+    timestep_s: float | None = None,
+    tyre_model: str = "point",
+    integrator: str = "RK4",
+    centroid_above_wheels_m: float = CENTROID_ABOVE_WHEELS_M,
+    progress: Callable[[int], None] | None = None,
+) -> MultibodyDrive:
+    """Drive the MuJoCo car over ``road`` at constant ``speed_mps`` for ``duration_s``.
 
-    Same conventions as :func:`road_id.model.simulation.simulate_drive`: ``start_m`` is the road
-    coordinate of the front axle at t = 0 (default one wheelbase in), ``noise`` is white noise as a
-    fraction of each measured channel's RMS, ``progress(n)`` gets the number of samples done.
+    Sampled at ``rate_hz``, with the conventions of
+    :func:`road_id.model.simulation.simulate_drive`: ``start_m`` is the road coordinate of the
+    front axle at t = 0 (default one wheelbase in), ``noise`` is white noise as a fraction of each
+    measured channel's RMS, ``progress(n)`` gets the number of samples done.
     ``timestep_s`` (default: the largest step <= 0.5 ms dividing the sample period) must divide
     ``1 / rate_hz``; ``integrator`` is 'RK4' (default; converged at 0.5 ms) or 'implicitfast'
     (needs about 0.1 ms for the same accuracy). ``tyre_model`` 'point' is a bilateral linear tyre
@@ -414,7 +375,9 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
     """
     speed = np.asarray(speed_mps, dtype=float)
     if speed.ndim != 0:
-        raise ValueError("the multibody drive runs at constant speed: speed_mps must be one number")
+        raise ValueError(
+            "the multibody drive runs at constant speed: speed_mps must be one number"
+        )
     speed = float(speed)
     if not math.isfinite(speed) or speed < 0:
         raise ValueError(f"speed must be finite and >= 0 m/s, got {speed_mps}")
@@ -446,8 +409,13 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
         q_rate = np.zeros((1, 4))
 
     started = time.perf_counter()
-    car = MultibodyCar(vehicle, tyre_model=tyre_model, timestep_s=h, integrator=integrator,
-                       centroid_above_wheels_m=centroid_above_wheels_m)
+    car = MultibodyCar(
+        vehicle,
+        tyre_model=tyre_model,
+        timestep_s=h,
+        integrator=integrator,
+        centroid_above_wheels_m=centroid_above_wheels_m,
+    )
     car.static_equilibrium(np.zeros(4))
     car.level_imu()
     reference = car.coordinates()
@@ -464,7 +432,13 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
     def record(k: int) -> None:
         car.set_road(q[k], q_rate[k])
         mujoco.mj_forward(m, d)
-        qpos[k], qvel[k], qacc[k], sensordata[k], tyre[k] = d.qpos, d.qvel, d.qacc, d.sensordata, d.actuator_force
+        qpos[k], qvel[k], qacc[k], sensordata[k], tyre[k] = (
+            d.qpos,
+            d.qvel,
+            d.qacc,
+            d.sensordata,
+            d.actuator_force,
+        )
 
     record(0)
     report_every = max(1, int(rate_hz))
@@ -478,7 +452,9 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
             progress(k + 1)
     wall = time.perf_counter() - started
     if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qacc))):
-        raise RuntimeError("the multibody simulation diverged (non-finite state); use a smaller timestep_s")
+        raise RuntimeError(
+            "the multibody simulation diverged (non-finite state); use a smaller timestep_s"
+        )
     states = car._coordinates(qpos, qvel, sensordata) - reference
     body_acc = car._body_acceleration(qacc)
     force = sensordata[:, car._accel]
@@ -487,11 +463,30 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
     body_rate = gyro[:, :2].copy()
     rng = np.random.default_rng(None if seed is None else seed + 7_919)
     measured = {}
-    for name, clean in (("body_acc", body_acc), ("body_rate", body_rate), ("force", force), ("gyro", gyro)):
+    for name, clean in (
+        ("body_acc", body_acc),
+        ("body_rate", body_rate),
+        ("force", force),
+        ("gyro", gyro),
+    ):
         std = noise_from_fraction(noise, clean) if noise > 0 else np.zeros(clean.shape[1])
         measured[name] = clean + rng.standard_normal(clean.shape) * std
-    return MultibodyDrive(time_s=time_s, distance_m=distance, speed_mps=np.full(n, speed), q=q, states=states,
-                          body_acc=measured["body_acc"], body_rate=measured["body_rate"],
-                          specific_force=measured["force"], gyro=measured["gyro"], body_acc_true=body_acc,
-                          rate_hz=rate_hz, road=road, road_offset_m=offset, tyre_force_n=tyre,
-                          tyre_model=tyre_model, timestep_s=h, wall_time_s=wall)
+    return MultibodyDrive(
+        time_s=time_s,
+        distance_m=distance,
+        speed_mps=np.full(n, speed),
+        q=q,
+        states=states,
+        body_acc=measured["body_acc"],
+        body_rate=measured["body_rate"],
+        specific_force=measured["force"],
+        gyro=measured["gyro"],
+        body_acc_true=body_acc,
+        rate_hz=rate_hz,
+        road=road,
+        road_offset_m=offset,
+        tyre_force_n=tyre,
+        tyre_model=tyre_model,
+        timestep_s=h,
+        wall_time_s=wall,
+    )
