@@ -3,6 +3,7 @@
 A node driving ``use_sim_time`` publishes one Clock message per step on ``/clock``;
 the stamp is the simulated time in nanoseconds since the simulation's epoch.
 """
+
 from __future__ import annotations
 
 from rosgraph_msgs.msg import Clock
@@ -18,5 +19,5 @@ def clock_msg(ns: int) -> Clock:
 
 
 def clock_to_ns(msg: Clock) -> int:
-    """Simulated time of a ``rosgraph_msgs/Clock`` in nanoseconds (int)."""
+    """Return the simulated time of a ``rosgraph_msgs/Clock`` in nanoseconds (int)."""
     return to_ns(msg.clock)

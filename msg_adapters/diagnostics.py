@@ -12,6 +12,7 @@ Each :class:`StatusSpec` becomes one ``DiagnosticStatus``; its values become
 numpy scalars count as their Python equivalents. Units belong in the key name
 (``latency_p99_ms``, ``input_rate_hz``).
 """
+
 from __future__ import annotations
 
 import math
@@ -27,16 +28,33 @@ from msg_adapters.time import make_header
 
 Value = Union[bool, int, float, str]
 
-LEVELS: dict[str, bytes] = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-                            "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+LEVELS: dict[str, bytes] = {
+    "OK": DiagnosticStatus.OK,
+    "WARN": DiagnosticStatus.WARN,
+    "ERROR": DiagnosticStatus.ERROR,
+    "STALE": DiagnosticStatus.STALE,
+}
 _LEVEL_NAMES = {code: name for name, code in LEVELS.items()}
 
-__all__ = ["Value", "LEVELS", "StatusSpec", "format_value", "level_byte", "level_name", "status_msg",
-           "diagnostic_array", "diagnostic_values", "diagnostic_statuses"]
+__all__ = [
+    "Value",
+    "LEVELS",
+    "StatusSpec",
+    "format_value",
+    "level_byte",
+    "level_name",
+    "status_msg",
+    "diagnostic_array",
+    "diagnostic_values",
+    "diagnostic_statuses",
+]
 
 
 def format_value(value: Value, key: str = "value") -> str:
-    """The KeyValue string for ``value`` (rules in the module docstring); ValueError naming ``key`` otherwise."""
+    """Return the KeyValue string for ``value`` (rules in the module docstring).
+
+    ValueError naming ``key`` for a value that has no string form there.
+    """
     if isinstance(value, (bool, np.bool_)):
         return "True" if value else "False"
     if isinstance(value, (int, np.integer)):
@@ -44,16 +62,23 @@ def format_value(value: Value, key: str = "value") -> str:
     if isinstance(value, (float, np.floating)):
         number = float(value)
         if not math.isfinite(number):
-            raise ValueError(f"diagnostic value {key!r}: non-finite {number}; publish a string such as 'n/a'")
+            raise ValueError(
+                f"diagnostic value {key!r}: non-finite {number}; publish a string such as 'n/a'"
+            )
         return repr(number)
     if isinstance(value, str):
         return value
-    raise ValueError(f"diagnostic value {key!r}: unsupported type {type(value).__name__} "
-                     "(use bool, int, float or str)")
+    raise ValueError(
+        f"diagnostic value {key!r}: unsupported type {type(value).__name__} "
+        "(use bool, int, float or str)"
+    )
 
 
 def level_byte(level: str) -> bytes:
-    """The ``DiagnosticStatus`` level byte for ``'OK' | 'WARN' | 'ERROR' | 'STALE'``; ValueError otherwise."""
+    """Return the ``DiagnosticStatus`` level byte for ``'OK' | 'WARN' | 'ERROR' | 'STALE'``.
+
+    ValueError for any other level.
+    """
     try:
         return LEVELS[level]
     except (KeyError, TypeError):
@@ -61,12 +86,17 @@ def level_byte(level: str) -> bytes:
 
 
 def level_name(level: bytes | int) -> str:
-    """``'OK' | 'WARN' | 'ERROR' | 'STALE'`` for a level byte (or its int value); ValueError otherwise."""
+    """Return ``'OK' | 'WARN' | 'ERROR' | 'STALE'`` for a level byte (or its int value).
+
+    ValueError for any other byte.
+    """
     code = bytes([level]) if isinstance(level, int) else level
     try:
         return _LEVEL_NAMES[code]
     except KeyError:
-        raise ValueError(f"diagnostic level {level!r}: not one of the DiagnosticStatus constants") from None
+        raise ValueError(
+            f"diagnostic level {level!r}: not one of the DiagnosticStatus constants"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -98,14 +128,24 @@ class StatusSpec:
 
 
 def status_msg(spec: StatusSpec) -> DiagnosticStatus:
-    """``diagnostic_msgs/DiagnosticStatus`` for ``spec`` (values formatted by :func:`format_value`)."""
-    values = [KeyValue(key=key, value=format_value(value, f"{spec.name}/{key}")) for key, value in spec.values.items()]
-    return DiagnosticStatus(level=level_byte(spec.level), name=spec.name, message=spec.message,
-                            hardware_id=spec.hardware_id, values=values)
+    """Build the ``diagnostic_msgs/DiagnosticStatus`` for ``spec`` (see :func:`format_value`)."""
+    values = [
+        KeyValue(key=key, value=format_value(value, f"{spec.name}/{key}"))
+        for key, value in spec.values.items()
+    ]
+    return DiagnosticStatus(
+        level=level_byte(spec.level),
+        name=spec.name,
+        message=spec.message,
+        hardware_id=spec.hardware_id,
+        values=values,
+    )
 
 
 def diagnostic_array(stamp_ns: int, statuses: Iterable[StatusSpec]) -> DiagnosticArray:
-    """``diagnostic_msgs/DiagnosticArray`` stamped ``stamp_ns`` (int ns, empty frame_id) holding ``statuses`` in order.
+    """Build a ``diagnostic_msgs/DiagnosticArray`` holding ``statuses`` in order.
+
+    Stamped ``stamp_ns`` (int ns), empty frame_id.
 
     Raises ValueError when two statuses share a name, or for a bad level or value.
     """
@@ -118,7 +158,7 @@ def diagnostic_array(stamp_ns: int, statuses: Iterable[StatusSpec]) -> Diagnosti
 
 
 def diagnostic_statuses(msg: DiagnosticArray) -> list[StatusSpec]:
-    """The statuses of ``msg`` as :class:`StatusSpec` (values stay strings), in message order.
+    """Return the statuses of ``msg`` as :class:`StatusSpec` (values stay strings), in order.
 
     Raises ValueError for an unknown level byte or a key repeated within one status.
     """
@@ -129,13 +169,23 @@ def diagnostic_statuses(msg: DiagnosticArray) -> list[StatusSpec]:
             if kv.key in values:
                 raise ValueError(f"diagnostic status {status.name!r}: key {kv.key!r} repeated")
             values[kv.key] = kv.value
-        specs.append(StatusSpec(name=status.name, hardware_id=status.hardware_id, level=level_name(status.level),
-                                message=status.message, values=values))
+        specs.append(
+            StatusSpec(
+                name=status.name,
+                hardware_id=status.hardware_id,
+                level=level_name(status.level),
+                message=status.message,
+                values=values,
+            )
+        )
     return specs
 
 
 def diagnostic_values(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
-    """``{status name: {key: value string}}`` for ``msg``; ValueError when a status name or a key repeats."""
+    """Return ``{status name: {key: value string}}`` for ``msg``.
+
+    ValueError when a status name or a key repeats.
+    """
     result: dict[str, dict[str, str]] = {}
     for spec in diagnostic_statuses(msg):
         if spec.name in result:

@@ -13,6 +13,7 @@ Convention on road_id's ``odom`` topic (REP 105 frames):
   which would also count side slip).
 * covariances all zero = unknown.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,8 +26,14 @@ from msg_adapters.time import make_header, to_ns
 DEFAULT_ODOM_FRAME = "odom"
 DEFAULT_CHILD_FRAME = "base_link"
 
-__all__ = ["DEFAULT_ODOM_FRAME", "DEFAULT_CHILD_FRAME", "OdometrySample", "odometry_to_msg",
-           "odometry_from_msg", "speed_from_odometry"]
+__all__ = [
+    "DEFAULT_ODOM_FRAME",
+    "DEFAULT_CHILD_FRAME",
+    "OdometrySample",
+    "odometry_to_msg",
+    "odometry_from_msg",
+    "speed_from_odometry",
+]
 
 
 @dataclass(frozen=True)
@@ -61,14 +68,19 @@ def odometry_to_msg(sample: OdometrySample, *, check_finite: bool = True) -> Odo
 
     ValueError on a NaN/Inf distance or speed unless ``check_finite=False``.
     """
-    msg = Odometry(header=make_header(sample.stamp_ns, sample.frame_id), child_frame_id=sample.child_frame_id)
+    msg = Odometry(
+        header=make_header(sample.stamp_ns, sample.frame_id), child_frame_id=sample.child_frame_id
+    )
     msg.pose.pose.position.x = scalar(sample.distance_m, "distance_m", finite=check_finite)
     msg.twist.twist.linear.x = scalar(sample.speed_mps, "speed_mps", finite=check_finite)
     return msg
 
 
 def odometry_from_msg(msg: Odometry) -> OdometrySample:
-    """:class:`OdometrySample` with distance = pose x, speed = twist linear.x, frames as sent (values verbatim)."""
+    """Return the :class:`OdometrySample` of ``msg`` (values verbatim, frames as sent).
+
+    Distance is the pose's x, speed the twist's linear.x.
+    """
     return OdometrySample(
         stamp_ns=to_ns(msg.header.stamp),
         distance_m=msg.pose.pose.position.x,
@@ -79,5 +91,8 @@ def odometry_from_msg(msg: Odometry) -> OdometrySample:
 
 
 def speed_from_odometry(msg: Odometry) -> float:
-    """Forward speed, m/s: ``twist.twist.linear.x`` (child frame, REP 105). Returned verbatim; may be NaN."""
+    """Return the forward speed, m/s: ``twist.twist.linear.x`` (child frame, REP 105).
+
+    Returned verbatim; it may be NaN.
+    """
     return float(msg.twist.twist.linear.x)

@@ -2,6 +2,7 @@
 
 A unique ROS_DOMAIN_ID per test run (derived from the pid) and localhost-only discovery.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,7 +15,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # test (and subprocess nodes started by tests inherit it). Set ROAD_ID_TEST_CACHE to reuse one.
 import tempfile  # noqa: E402
 
-os.environ["ROAD_ID_CACHE"] = os.environ.get("ROAD_ID_TEST_CACHE") or tempfile.mkdtemp(prefix="road_id_test_cache_")
+os.environ["ROAD_ID_CACHE"] = os.environ.get("ROAD_ID_TEST_CACHE") or tempfile.mkdtemp(
+    prefix="road_id_test_cache_"
+)
 
 import pytest  # noqa: E402
 
@@ -28,7 +31,7 @@ def micro_car():
 
 @pytest.fixture(scope="session")
 def default_grnn(micro_car):
-    """The packaged default identifier (grnn, no roll), trained once per test run."""
+    """Provide the packaged default identifier (grnn, no roll), trained once per test run."""
     from road_id.identification.defaults import default_model
 
     return default_model(micro_car, "grnn", False)

@@ -1,4 +1,5 @@
-"""Choosing what a command reads: a drive CSV or a bag, and identifying it (scored if it can be)."""
+"""Choosing what a command reads: a drive CSV or a bag, and identifying it (scored if possible)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -17,7 +18,7 @@ from road_id.model.vehicle import Vehicle
 
 
 def load_drive(path: str | Path) -> DriveInput:
-    """A drive CSV file or a rosbag2 directory."""
+    """Read a drive from a drive CSV file or a rosbag2 directory."""
     p = Path(path)
     return drive_from_bag(p) if p.is_dir() else read_drive_csv(p)
 
@@ -28,26 +29,38 @@ class IdentifyResult:
 
     estimate: ProfileEstimate
     band_m: tuple[float, float]
-    truth: np.ndarray | None = None    # (len(estimate), 3) band-limited truth at the estimate's points
+    # (len(estimate), 3) band-limited truth at the estimate's points
+    truth: np.ndarray | None = None
     scores: dict[str, Score] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
-    distance_offset_m: float = 0.0     # add to estimate.distance_m for the odom frame (bags)
+    distance_offset_m: float = 0.0  # add to estimate.distance_m for the odom frame (bags)
 
 
-def identify_file(path: str | Path, vehicle: Vehicle, *, model_path: str | Path | None = None,
-                  method: str | None = None, use_roll: bool | None = None,
-                  dx_m: float = DEFAULT_OUTPUT_DX_M,
-                  progress: Callable[[str], None] | None = None) -> IdentifyResult:
+def identify_file(
+    path: str | Path,
+    vehicle: Vehicle,
+    *,
+    model_path: str | Path | None = None,
+    method: str | None = None,
+    use_roll: bool | None = None,
+    dx_m: float = DEFAULT_OUTPUT_DX_M,
+    progress: Callable[[str], None] | None = None,
+) -> IdentifyResult:
     """Load a drive, identify it, and score it when it carries its true road."""
     drive = load_drive(path)
-    identifier = build_identifier(vehicle, method=method, model_path=model_path,
-                                  use_roll=use_roll, progress=progress)
+    identifier = build_identifier(
+        vehicle, method=method, model_path=model_path, use_roll=use_roll, progress=progress
+    )
     m = drive.measurements
     est = identify_measurements(identifier, m, dx_m)
-    result = IdentifyResult(estimate=est, band_m=identifier.band_m,
-                            warnings=drive.warnings + gap_warnings(m, est),
-                            distance_offset_m=drive.distance_offset_m)
+    result = IdentifyResult(
+        estimate=est,
+        band_m=identifier.band_m,
+        warnings=drive.warnings + gap_warnings(m, est),
+        distance_offset_m=drive.distance_offset_m,
+    )
     if drive.truth_front is not None:
-        result.truth, result.scores = score_against_truth(est, m, drive.truth_front,
-                                                          identifier.band_m)
+        result.truth, result.scores = score_against_truth(
+            est, m, drive.truth_front, identifier.band_m
+        )
     return result

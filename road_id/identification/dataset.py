@@ -5,6 +5,7 @@ Ground truth, when known, is the road under the front tyres. The fair target is 
 uniform distance grid, band-passed there (zero phase) and read back at each identifier sample's
 front-axle position.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -27,7 +28,10 @@ def front_axle_distance(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray
 
 @dataclass
 class PreparedDrive:
-    """One drive at the identifier rate. Targets are (n, 3): [left, right, average] front tracks (m)."""
+    """One drive at the identifier rate.
+
+    Targets are (n, 3): [left, right, average] front tracks (m).
+    """
 
     dec: Decimated
     distance_m: np.ndarray
@@ -58,16 +62,25 @@ class TrainingDrives:
 
     @property
     def all_first(self) -> list[PreparedDrive]:
+        """Every drive of ``first``, all speeds together."""
         return [d for ds in self.first.values() for d in ds]
 
     @property
     def all_validation(self) -> list[PreparedDrive]:
+        """Every drive of ``validation``, all speeds together."""
         return [d for ds in self.validation.values() for d in ds]
 
 
-def band_truth(distance_m: np.ndarray, q_front: np.ndarray, at_m: np.ndarray,
-               band_m: tuple[float, float] = DEFAULT_BAND_M) -> np.ndarray:
-    """Band-limited [left, right, avg] truth (len(at_m), 3) from front-track heights q_front (n, 2)."""
+def band_truth(
+    distance_m: np.ndarray,
+    q_front: np.ndarray,
+    at_m: np.ndarray,
+    band_m: tuple[float, float] = DEFAULT_BAND_M,
+) -> np.ndarray:
+    """Return band-limited [left, right, avg] truth (len(at_m), 3) at ``at_m`` (m).
+
+    ``q_front`` (n, 2) are the front-track heights (m) at ``distance_m``.
+    """
     grid, tracks = to_distance_grid(distance_m, q_front, TRUTH_GRID_DX_M)
     filtered = bandpass_distance(tracks, TRUTH_GRID_DX_M, band_m)
     left = np.interp(at_m, grid, filtered[:, 0])
@@ -75,14 +88,25 @@ def band_truth(distance_m: np.ndarray, q_front: np.ndarray, at_m: np.ndarray,
     return np.column_stack([left, right, 0.5 * (left + right)])
 
 
-def prepare(m: Measurements, rate_hz: float, q_front: np.ndarray | None = None,
-            band_m: tuple[float, float] = DEFAULT_BAND_M, meta: dict | None = None,
-            distance_m: np.ndarray | None = None) -> PreparedDrive:
-    """Decimate measurements to ``rate_hz``; with ``q_front`` (n, 2) truth at the input samples, add targets.
+def prepare(
+    m: Measurements,
+    rate_hz: float,
+    q_front: np.ndarray | None = None,
+    band_m: tuple[float, float] = DEFAULT_BAND_M,
+    meta: dict | None = None,
+    distance_m: np.ndarray | None = None,
+) -> PreparedDrive:
+    """Decimate measurements to ``rate_hz``; add targets when ``q_front`` is given.
+
+    ``q_front`` (n, 2) is the front-track truth (m) at the input samples.
 
     ``distance_m`` (front-axle distance per input sample) defaults to the integral of speed from 0.
     """
-    dist_full = front_axle_distance(m.time_s, m.speed_mps) if distance_m is None else np.asarray(distance_m)
+    dist_full = (
+        front_axle_distance(m.time_s, m.speed_mps)
+        if distance_m is None
+        else np.asarray(distance_m)
+    )
     dec = decimate(m, rate_hz)
     r = max(1, int(round(m.rate_hz / rate_hz)))
     dist = dist_full[::r]
@@ -92,5 +116,11 @@ def prepare(m: Measurements, rate_hz: float, q_front: np.ndarray | None = None,
         target_band = band_truth(dist_full, q_front, dist, band_m)
         raw = q_front[::r]
         target_raw = np.column_stack([raw, raw.mean(axis=1)])
-    return PreparedDrive(dec=dec, distance_m=dist, band_m=band_m, target_band=target_band,
-                         target_raw=target_raw, meta=dict(meta or {}))
+    return PreparedDrive(
+        dec=dec,
+        distance_m=dist,
+        band_m=band_m,
+        target_band=target_band,
+        target_raw=target_raw,
+        meta=dict(meta or {}),
+    )

@@ -4,6 +4,7 @@ A :class:`RidgeAccumulator` gathers the normal equations drive by drive (memory 
 the amount of training data); :func:`solve_ridge` turns them into filter weights. Inputs are
 standardised per channel before the penalty so that one ridge parameter suits all channels.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ class RidgeAccumulator:
         self.y_sq = np.zeros(self.n_targets)
 
     def add(self, X: np.ndarray, y: np.ndarray) -> None:
+        """Accumulate the sums of rows ``X`` (n, n_features) with targets ``y`` (n, n_targets)."""
         X = np.asarray(X, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).reshape(X.shape[0], self.n_targets)
         self.xtx += X.T @ X
@@ -42,6 +44,7 @@ class RidgeAccumulator:
         self.count += X.shape[0]
 
     def merged(self, other: "RidgeAccumulator") -> "RidgeAccumulator":
+        """Return a new accumulator holding the sums of this one and ``other``."""
         out = RidgeAccumulator(self.n_features, self.n_targets)
         for name in ("xtx", "xty", "x_sum", "y_sum", "y_sq"):
             setattr(out, name, getattr(self, name) + getattr(other, name))
@@ -53,8 +56,8 @@ class RidgeAccumulator:
 class RidgeSolution:
     """``y = X @ weights + intercept`` (weights in the raw feature units)."""
 
-    weights: np.ndarray     # (n_features, n_targets)
-    intercept: np.ndarray   # (n_targets,)
+    weights: np.ndarray  # (n_features, n_targets)
+    intercept: np.ndarray  # (n_targets,)
     alpha: float
 
 

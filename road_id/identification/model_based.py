@@ -4,6 +4,7 @@ It needs no training: it knows the car (its YAML) and the speed, estimates the r
 under each tyre and band-limits it on the same distance grid as the learned identifiers. See
 docs/identifiers/kalman.md.
 """
+
 from __future__ import annotations
 
 from dataclasses import fields
@@ -16,17 +17,22 @@ from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
-BAND_MARGIN_M = 90.0   # online: a point is final once this much road lies beyond it (band-pass edge)
-BUFFER_M = 400.0       # online: raw estimate kept for the zero-phase band-pass
+# online: a point is final once this much road lies beyond it (band-pass edge)
+BAND_MARGIN_M = 90.0
+BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
 
 
 class KalmanIdentifier:
-    """Offline and streaming model-based identification of one car (the :class:`Identifier` protocol)."""
+    """Offline and streaming model-based identification of one car (an :class:`Identifier`)."""
 
     name = "kalman"
 
-    def __init__(self, vehicle: Vehicle, use_roll: bool = False,
-                 band_m: tuple[float, float] = DEFAULT_BAND_M) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        use_roll: bool = False,
+        band_m: tuple[float, float] = DEFAULT_BAND_M,
+    ) -> None:
         self.vehicle = vehicle
         self.use_roll = bool(use_roll)
         self.band_m = band_m
@@ -34,6 +40,7 @@ class KalmanIdentifier:
 
     @property
     def tracks_separable(self) -> bool:
+        """True with roll: the smoother then estimates each track."""
         return self.use_roll
 
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
@@ -44,9 +51,14 @@ class KalmanIdentifier:
         return band_limit_raw(raw, self.band_m, dx_m, self.use_roll, self.name)
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":
+        """Return a :class:`KalmanStream` emitting on a ``dx_m`` (m) grid.
+
+        ``input_rate_hz`` and ``update_s`` are not needed: it emits as soon as a stretch is final.
+        """
         return KalmanStream(self, dx_m)
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Return no arrays: the model is the vehicle file."""
         return {}
 
 
@@ -61,19 +73,32 @@ class KalmanStream:
 
     @property
     def out_of_distribution(self) -> float:
+        """Always 0: a model-based identifier has no training data."""
         return 0.0
 
     def reset(self) -> None:
+        """Forget the smoother's state and the buffered estimate."""
         self._kalman.reset()
         self._raw: RoadEstimate | None = None
         self._emitted_to_m = -np.inf
 
     def latency_s(self, speed_mps: float) -> float:
+        """Return the smoother's lag plus the band-pass margin at ``speed_mps`` (s).
+
+        A non-positive speed is taken as 80 km/h.
+        """
         u = speed_mps if speed_mps > 0 else 80 / 3.6
         return self._kalman.latency_s(u) + BAND_MARGIN_M / u
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             valid: np.ndarray, distance_m: np.ndarray) -> list[ProfileEstimate]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        valid: np.ndarray,
+        distance_m: np.ndarray,
+    ) -> list[ProfileEstimate]:
+        """Smooth the samples (invalid ones as gaps); return the newly final stretch, if any."""
         a = np.where(valid[:, None], body_acc, np.nan)
         self._raw = RoadEstimate.concatenate([self._raw, self._kalman.push(time_s, speed_mps, a)])
         buf = self._raw
@@ -81,10 +106,13 @@ class KalmanStream:
             return []
         ident = self.identifier
         est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
-        final = ((est.distance_m > self._emitted_to_m + 1e-9)
-                 & (est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M))
+        final = (est.distance_m > self._emitted_to_m + 1e-9) & (
+            est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M
+        )
         cut = int(np.searchsorted(buf.distance_m, buf.distance_m[-1] - BUFFER_M))
-        self._raw = RoadEstimate(**{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)})
+        self._raw = RoadEstimate(
+            **{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)}
+        )
         if not final.any():
             return []
         out = est.subset(final)
@@ -92,4 +120,5 @@ class KalmanStream:
         return [out]
 
     def flush(self) -> list[ProfileEstimate]:
+        """Emit nothing more: road within :data:`BAND_MARGIN_M` of the end never becomes final."""
         return []

@@ -1,5 +1,7 @@
-"""The one list of road identifiers. CLI choices, node parameters, training, model files,
-``evaluate`` and the docs all read it; nothing outside this module branches on a method name.
+"""The one list of road identifiers.
+
+CLI choices, node parameters, training, model files, ``evaluate`` and the docs all read it;
+nothing outside this module branches on a method name.
 
 Two kinds of entry:
 
@@ -11,6 +13,7 @@ Two kinds of entry:
 
 Adding an identifier is one new module and one :class:`Entry` below (docs/identifiers/README.md).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -31,12 +34,13 @@ class Entry:
 
     name: str
     summary: str
-    estimator: type | None = None                            # learned: the estimator class
+    estimator: type | None = None  # learned: the estimator class
     make: Callable[[Vehicle, bool], Identifier] | None = None  # model-based: the factory
-    raw_target: bool = False      # estimates the raw elevation (scored against it, as the paper)
+    raw_target: bool = False  # estimates the raw elevation (scored against it, as the paper)
 
     @property
     def learned(self) -> bool:
+        """True for a trained identifier (one with an ``estimator`` class)."""
         return self.estimator is not None
 
     @property
@@ -46,16 +50,32 @@ class Entry:
 
 
 ENTRIES: tuple[Entry, ...] = (
-    Entry("grnn", "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
-          estimator=ProjectedGRNN),
-    Entry("ridge", "linear window filter (+-1.5 s) per training speed, interpolated in speed",
-          estimator=SpeedRidge),
-    Entry("kalman", "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
-          make=KalmanIdentifier),
-    Entry("grnn-window", "plain sliding-window GRNN (+-0.25 s normalised window)",
-          estimator=WindowGRNN),
-    Entry("grnn-paper", "the paper's GRNN: instantaneous z5'', z7'' -> raw elevation (no skill)",
-          estimator=PaperGRNN, raw_target=True),
+    Entry(
+        "grnn",
+        "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
+        estimator=ProjectedGRNN,
+    ),
+    Entry(
+        "ridge",
+        "linear window filter (+-1.5 s) per training speed, interpolated in speed",
+        estimator=SpeedRidge,
+    ),
+    Entry(
+        "kalman",
+        "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
+        make=KalmanIdentifier,
+    ),
+    Entry(
+        "grnn-window",
+        "plain sliding-window GRNN (+-0.25 s normalised window)",
+        estimator=WindowGRNN,
+    ),
+    Entry(
+        "grnn-paper",
+        "the paper's GRNN: instantaneous z5'', z7'' -> raw elevation (no skill)",
+        estimator=PaperGRNN,
+        raw_target=True,
+    ),
 )
 
 
@@ -65,12 +85,12 @@ def names() -> tuple[str, ...]:
 
 
 def learned_names() -> tuple[str, ...]:
-    """The identifiers that are trained (and saved as model files)."""
+    """Return the names of the identifiers that are trained (and saved as model files)."""
     return tuple(e.name for e in ENTRIES if e.learned)
 
 
 def entry(name: str) -> Entry:
-    """The entry called ``name``; a UserError listing the choices otherwise."""
+    """Return the entry called ``name``; a UserError listing the choices otherwise."""
     for e in ENTRIES:
         if e.name == name:
             return e
@@ -78,9 +98,10 @@ def entry(name: str) -> Entry:
 
 
 def learned_entry(name: str) -> Entry:
-    """The learned entry called ``name``; a UserError when it is unknown or not trained."""
+    """Return the learned entry called ``name``; a UserError if unknown or not trained."""
     e = entry(name)
     if not e.learned:
-        raise UserError(f"identifier {name!r} needs no training; trained ones: "
-                        f"{', '.join(learned_names())}")
+        raise UserError(
+            f"identifier {name!r} needs no training; trained ones: {', '.join(learned_names())}"
+        )
     return e

@@ -8,17 +8,19 @@ tracks one wheelbase behind (the exact rear delay ``(a + b) / u`` at any speed).
 Two generators (docs/road.md sections 2 and 3):
 
 * filtered white noise (paper eq. 10, completed), an exact AR(1) in distance with one-sided PSD
-  ``Gq(n0) n0^2 / (n00^2 + n^2)``, ``n00 = 0.011`` 1/m; streaming in chunks (:class:`FilteredNoiseRoad`);
+  ``Gq(n0) n0^2 / (n00^2 + n^2)``, ``n00 = 0.011`` 1/m; streaming in chunks
+  (:class:`FilteredNoiseRoad`);
 * harmonic superposition ``h(x) = sum sqrt(2 Gd(n_i) dn) cos(2 pi n_i x + phi_i)`` with random
   phases, evaluated by FFT (O(N log N)); one whole road at a time.
 
-Left/right coherence: the paper's ``G_xy(s) = (a0 + a1 s + a2 s^2)/(b0 + b1 s + b2 s^2)`` filters the
-left track's white noise. ``s`` is read as the Laplace variable of time at the paper's reference
-speed 80 km/h, so in distance ``s_t = u_ref s_x``; this fixes the coherence as a function of
-wavelength, the same at every speed. Independent noise through a filter ``N`` with
+Left/right coherence: the paper's ``G_xy(s) = (a0 + a1 s + a2 s^2)/(b0 + b1 s + b2 s^2)``
+filters the left track's white noise. ``s`` is read as the Laplace variable of time at the
+paper's reference speed 80 km/h, so in distance ``s_t = u_ref s_x``; this fixes the coherence as
+a function of wavelength, the same at every speed. Independent noise through a filter ``N`` with
 ``|G|^2 + |N|^2 = 1`` completes it, so each track is a true class road and the magnitude-squared
 coherence between tracks is ``|G|^2``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -54,47 +56,62 @@ class TrackProfile:
 
     @property
     def distance_m(self) -> np.ndarray:
+        """Distance (m) of every sample along the path."""
         return self.x0_m + self.dx_m * np.arange(self.left_m.size)
 
     @property
     def end_m(self) -> float:
+        """Distance (m) of the last sample."""
         return self.x0_m + self.dx_m * (self.left_m.size - 1)
 
     def at(self, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Left and right elevation at positions ``x_m`` (piecewise-linear; error outside the profile)."""
+        """Return left and right elevation (m) at positions ``x_m`` (m), piecewise-linear.
+
+        ValueError for positions outside the profile.
+        """
         x = np.asarray(x_m, dtype=float)
         if x.size and (x.min() < self.x0_m - 1e-9 or x.max() > self.end_m + 1e-9):
-            raise ValueError(f"positions {x.min():.2f}..{x.max():.2f} m fall outside the road "
-                             f"profile {self.x0_m:.2f}..{self.end_m:.2f} m")
+            raise ValueError(
+                f"positions {x.min():.2f}..{x.max():.2f} m fall outside the road "
+                f"profile {self.x0_m:.2f}..{self.end_m:.2f} m"
+            )
         grid = self.distance_m
         return np.interp(x, grid, self.left_m), np.interp(x, grid, self.right_m)
 
 
-def wheel_inputs(profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: float) -> np.ndarray:
-    """Road heights (N, 4) under the FL, FR, RL, RR tyres for front-axle positions ``front_axle_m``."""
+def wheel_inputs(
+    profile: TrackProfile, front_axle_m: np.ndarray, wheelbase_m: float
+) -> np.ndarray:
+    """Return road heights (N, 4) under the FL, FR, RL, RR tyres at front-axle positions (m)."""
     fl, fr = profile.at(front_axle_m)
     rl, rr = profile.at(np.asarray(front_axle_m) - wheelbase_m)
     return np.column_stack([fl, fr, rl, rr])
 
 
 # --------------------------------------------------------------------------- coherence
-def coherence_tf_distance(u_ref_mps: float = COHERENCE_REFERENCE_SPEED_MPS) -> tuple[np.ndarray, np.ndarray]:
-    """G_xy as a transfer function of the distance Laplace variable: (num, den), highest power first."""
+def coherence_tf_distance(
+    u_ref_mps: float = COHERENCE_REFERENCE_SPEED_MPS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return G_xy in the distance Laplace variable: (num, den), highest power first."""
     a0, a1, a2 = COHERENCE_NUM
     b0, b1, b2 = COHERENCE_DEN
-    return (np.array([a2 * u_ref_mps**2, a1 * u_ref_mps, a0]),
-            np.array([b2 * u_ref_mps**2, b1 * u_ref_mps, b0]))
+    return (
+        np.array([a2 * u_ref_mps**2, a1 * u_ref_mps, a0]),
+        np.array([b2 * u_ref_mps**2, b1 * u_ref_mps, b0]),
+    )
 
 
 def coherence_magnitude_squared(n_cycles_per_m: np.ndarray) -> np.ndarray:
-    """Target magnitude-squared coherence ``|G_xy|^2`` between the tracks at spatial frequency n."""
+    """Target magnitude-squared coherence ``|G_xy|^2`` of the tracks at spatial frequency n."""
     num, den = coherence_tf_distance()
     s = 2j * np.pi * np.asarray(n_cycles_per_m, dtype=float)
     return np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2
 
 
-def _coherence_filters(dx_m: float) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """Discrete (bilinear) G and its complement N with ``|G|^2 + |N|^2 = 1`` exactly on the unit circle.
+def _coherence_filters(
+    dx_m: float,
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Return discrete (bilinear) G and its complement N, ``|G|^2 + |N|^2 = 1`` on the unit circle.
 
     N = D / B where D is the minimum-phase spectral factor of ``B B* - A A*``.
     """
@@ -149,10 +166,12 @@ class FilteredNoiseRoad:
         # Stationary start; the tracks' DC coherence G(0)^2 carried into the initial state.
         g0 = float(np.sum(self._bg) / np.sum(self._ag))
         e0 = self._rng.standard_normal(2)
-        self._state = np.sqrt(var) * np.array([e0[0], g0 * e0[0] + np.sqrt(max(0.0, 1 - g0**2)) * e0[1]])
+        self._state = np.sqrt(var) * np.array(
+            [e0[0], g0 * e0[0] + np.sqrt(max(0.0, 1 - g0**2)) * e0[1]]
+        )
 
     def generate(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``n`` samples of the left and right tracks (m)."""
+        """Return the next ``n`` samples of the left and right tracks (m)."""
         e_left = self._rng.standard_normal(n)
         e_other = self._rng.standard_normal(n)
         from_left, self._zg = signal.lfilter(self._bg, self._ag, e_left, zi=self._zg)
@@ -161,7 +180,9 @@ class FilteredNoiseRoad:
         out = []
         for k, e in enumerate((e_left, e_right)):
             # q[i] = rho q[i-1] + std e[i], with q[-1] the carried state.
-            y, _ = signal.lfilter([self._innovation_std], [1.0, -self._rho], e, zi=[self._rho * self._state[k]])
+            y, _ = signal.lfilter(
+                [self._innovation_std], [1.0, -self._rho], e, zi=[self._rho * self._state[k]]
+            )
             self._state[k] = y[-1]
             out.append(y)
         return out[0], out[1]
@@ -172,22 +193,34 @@ class FilteredNoiseRoad:
             yield self.generate(chunk)
 
 
-def filtered_noise_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_M,
-                           seed: int | None = 0, x0_m: float = 0.0) -> TrackProfile:
-    """A filtered-white-noise road of ``length_m`` starting at ``x0_m``."""
+def filtered_noise_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+) -> TrackProfile:
+    """Generate a filtered-white-noise road of ``length_m`` starting at ``x0_m``."""
     n = int(np.ceil(length_m / dx_m)) + 1
     left, right = FilteredNoiseRoad(gd_n0_m3, dx_m, seed).generate(n)
     return TrackProfile(x0_m=x0_m, dx_m=dx_m, left_m=left, right_m=right)
 
 
-# --------------------------------------------------------------------------- harmonic superposition
-def harmonic_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_M, seed: int | None = 0,
-                     x0_m: float = 0.0, n_min_cycles_per_m: float = N00_CYCLES_PER_M) -> TrackProfile:
+# ------------------------------------------------------------------------ harmonic superposition
+def harmonic_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+    n_min_cycles_per_m: float = N00_CYCLES_PER_M,
+) -> TrackProfile:
     """ISO road by harmonic superposition with random phases (the paper's ADAMS road), via FFT.
 
-    Harmonics at ``n_i = i / (N dx)`` between ``n_min`` and the Nyquist frequency, each of amplitude
-    ``sqrt(2 Gd(n_i) dn)``; the right track's harmonics are ``G(n) c_left + N(n) c_independent`` with
-    ``|G|^2 + |N|^2 = 1`` so its expected PSD is the class's and its coherence ``|G_xy|^2``.
+    Harmonics at ``n_i = i / (N dx)`` between ``n_min`` and the Nyquist frequency, each of
+    amplitude ``sqrt(2 Gd(n_i) dn)``; the right track's harmonics are
+    ``G(n) c_left + N(n) c_independent`` with ``|G|^2 + |N|^2 = 1`` so its expected PSD is the
+    class's and its coherence ``|G_xy|^2``.
     The profile is periodic over its length (the FFT's period).
     """
     if not gd_n0_m3 > 0:
@@ -213,9 +246,16 @@ def harmonic_profile(gd_n0_m3: float, length_m: float, dx_m: float = DEFAULT_DX_
 
 
 # --------------------------------------------------------------------------- factory
-def make_profile(gd_n0_m3: float, length_m: float, *, method: str = "fwn", dx_m: float = DEFAULT_DX_M,
-                 seed: int | None = 0, x0_m: float = 0.0) -> TrackProfile:
-    """A road of either method ('fwn' filtered white noise, 'harmonic' superposition)."""
+def make_profile(
+    gd_n0_m3: float,
+    length_m: float,
+    *,
+    method: str = "fwn",
+    dx_m: float = DEFAULT_DX_M,
+    seed: int | None = 0,
+    x0_m: float = 0.0,
+) -> TrackProfile:
+    """Generate a road by either method ('fwn' filtered white noise, 'harmonic' superposition)."""
     if method == "fwn":
         return filtered_noise_profile(gd_n0_m3, length_m, dx_m, seed, x0_m)
     if method == "harmonic":
@@ -223,15 +263,22 @@ def make_profile(gd_n0_m3: float, length_m: float, *, method: str = "fwn", dx_m:
     raise ValueError(f"unknown road method {method!r}; use 'fwn' or 'harmonic'")
 
 
-def profile_from_samples(distance_m: np.ndarray, left_m: np.ndarray, right_m: np.ndarray,
-                         dx_m: float = DEFAULT_DX_M) -> TrackProfile:
-    """A measured two-track profile (any increasing spacing) resampled onto a uniform grid."""
+def profile_from_samples(
+    distance_m: np.ndarray, left_m: np.ndarray, right_m: np.ndarray, dx_m: float = DEFAULT_DX_M
+) -> TrackProfile:
+    """Resample a measured two-track profile (any increasing spacing) onto a uniform grid."""
     d = np.asarray(distance_m, dtype=float)
     if d.size < 2 or np.any(np.diff(d) <= 0):
         raise ValueError("profile distance must increase strictly and hold at least two samples")
     for name, track in (("left", left_m), ("right", right_m)):
         if not np.all(np.isfinite(track)):
-            raise ValueError(f"the {name} track has missing or non-finite elevations; fill or cut them first")
+            raise ValueError(
+                f"the {name} track has missing or non-finite elevations; fill or cut them first"
+            )
     grid = d[0] + dx_m * np.arange(int(np.floor((d[-1] - d[0]) / dx_m)) + 1)
-    return TrackProfile(x0_m=float(d[0]), dx_m=dx_m, left_m=np.interp(grid, d, left_m),
-                        right_m=np.interp(grid, d, right_m))
+    return TrackProfile(
+        x0_m=float(d[0]),
+        dx_m=dx_m,
+        left_m=np.interp(grid, d, left_m),
+        right_m=np.interp(grid, d, right_m),
+    )

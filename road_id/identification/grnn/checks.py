@@ -1,4 +1,5 @@
 """Argument checks shared by the GRNN, its k-means summary and spread selection."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -10,12 +11,12 @@ CLUSTER_MODELS = ("mean", "linear")
 
 
 def is_int(v: object) -> bool:
-    """True for a Python or numpy integer (bool excluded)."""
+    """Return True for a Python or numpy integer (bool excluded)."""
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def check_spread(spread: float | np.ndarray) -> float | np.ndarray:
-    """A positive finite scalar (float) or 1-D array (copied) of kernel spreads."""
+    """Check kernel spreads: return a positive finite scalar (float) or 1-D array (copied)."""
     arr = np.asarray(spread, dtype=np.float64)
     if arr.ndim > 1 or arr.size == 0:
         raise ValueError(f"spread must be a positive scalar or a 1-D array, got shape {arr.shape}")
@@ -25,7 +26,7 @@ def check_spread(spread: float | np.ndarray) -> float | np.ndarray:
 
 
 def spread_vector(spread: float | np.ndarray, d: int) -> np.ndarray:
-    """The spread as one value per input dimension (d,)."""
+    """Return the spread as one value per input dimension (d,)."""
     if isinstance(spread, float):
         return np.full(d, spread)
     if spread.shape != (d,):
@@ -58,8 +59,9 @@ def as_2d_float(X: np.ndarray, name: str, allow_empty: bool = False) -> np.ndarr
     """X as a float64 (rows, features) array; ValueError naming ``name`` otherwise."""
     arr = np.asarray(X, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[0] < (0 if allow_empty else 1) or arr.shape[1] < 1:
-        raise ValueError(f"{name} must be a non-empty 2-D array (rows, features), "
-                         f"got shape {arr.shape}")
+        raise ValueError(
+            f"{name} must be a non-empty 2-D array (rows, features), got shape {arr.shape}"
+        )
     return arr
 
 
