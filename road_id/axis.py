@@ -3,6 +3,7 @@
 Shared by the profile CSV reader and the roughness indices, so that both refuse the same axes
 with the same words; the caller names the offending sample (a file line, a sample index).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -24,5 +25,6 @@ def check_increasing_axis(x: np.ndarray, name: str, where: Callable[[int], str])
     bad = np.flatnonzero(np.diff(x) <= 0.0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise UserError(f"{where(i)}: {name} {x[i]:.6g} does not increase "
-                        f"(previous sample {x[i - 1]:.6g})")
+        raise UserError(
+            f"{where(i)}: {name} {x[i]:.6g} does not increase (previous sample {x[i - 1]:.6g})"
+        )

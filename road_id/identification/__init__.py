@@ -1,0 +1,1 @@
+"""Road identifiers: the registry, the learned ones, the model-based smoother, streaming."""

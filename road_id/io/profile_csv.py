@@ -22,6 +22,7 @@ This is the layout ``road-id identify`` writes and ``road-id iri`` / ``road-id r
 Segment CSV: ``start_m, end_m, track, iri_m_per_km, gd_n0_m3, iso_class, valid_fraction``,
 numbers formatted by :func:`format_segment_row` (the HTML report shows the same strings).
 """
+
 from __future__ import annotations
 
 import csv
@@ -43,9 +44,22 @@ TRACK_COLUMNS = {"left_m": "left", "right_m": "right", "avg_m": "avg", "elevatio
 TRUTH_PREFIX = "truth_"
 SEPARABLE_COLUMN = "tracks_separable"
 
-SEGMENT_COLUMNS = ("start_m", "end_m", "track", "iri_m_per_km", "gd_n0_m3", "iso_class", "valid_fraction")
-_SEGMENT_FORMATS = {"start_m": "{:.3f}", "end_m": "{:.3f}", "iri_m_per_km": "{:.4f}",
-                    "gd_n0_m3": "{:.4e}", "valid_fraction": "{:.3f}"}
+SEGMENT_COLUMNS = (
+    "start_m",
+    "end_m",
+    "track",
+    "iri_m_per_km",
+    "gd_n0_m3",
+    "iso_class",
+    "valid_fraction",
+)
+_SEGMENT_FORMATS = {
+    "start_m": "{:.3f}",
+    "end_m": "{:.3f}",
+    "iri_m_per_km": "{:.4f}",
+    "gd_n0_m3": "{:.4e}",
+    "valid_fraction": "{:.3f}",
+}
 
 
 @dataclass(frozen=True)
@@ -57,23 +71,30 @@ class ProfileTable:
     columns: dict[str, np.ndarray] = field(default_factory=dict)
 
     def _tracks(self, prefix: str) -> dict[str, np.ndarray]:
-        found = {track: self.columns[prefix + col] for col, track in TRACK_COLUMNS.items()
-                 if prefix + col in self.columns}
+        found = {
+            track: self.columns[prefix + col]
+            for col, track in TRACK_COLUMNS.items()
+            if prefix + col in self.columns
+        }
         what = "truth columns" if prefix else "columns"
         if "single" in found and len(found) > 1:
-            raise UserError(f"{self.path}: {what} have both {prefix}elevation_m and "
-                            f"{prefix}left_m/{prefix}right_m/{prefix}avg_m; give one profile layout")
+            raise UserError(
+                f"{self.path}: {what} have both {prefix}elevation_m and "
+                f"{prefix}left_m/{prefix}right_m/{prefix}avg_m; give one profile layout"
+            )
         if ("left" in found) != ("right" in found):
             have, miss = ("left_m", "right_m") if "left" in found else ("right_m", "left_m")
             raise UserError(f"{self.path}: column {prefix}{have} needs {prefix}{miss} as well")
         return found
 
     def estimate_tracks(self) -> dict[str, np.ndarray]:
-        """Profile tracks (``left``/``right``/``avg`` or ``single``) from the un-prefixed columns."""
+        """Profile tracks (``left``/``right``/``avg`` or ``single``) from un-prefixed columns."""
         found = self._tracks("")
         if not found:
-            raise UserError(f"{self.path}: no profile columns; need 'elevation_m' or 'left_m,right_m' "
-                            f"(optionally 'avg_m'); found {', '.join(self.columns) or 'none'}")
+            raise UserError(
+                f"{self.path}: no profile columns; need 'elevation_m' or 'left_m,right_m' "
+                f"(optionally 'avg_m'); found {', '.join(self.columns) or 'none'}"
+            )
         return found
 
     @property
@@ -86,8 +107,10 @@ class ProfileTable:
         if flag is not None:
             values = set(np.unique(flag).tolist())
             if values not in ({0.0}, {1.0}):
-                raise UserError(f"{self.path}: column {SEPARABLE_COLUMN} must be 1 or 0, the "
-                                f"same on every row; found {sorted(values)}")
+                raise UserError(
+                    f"{self.path}: column {SEPARABLE_COLUMN} must be 1 or 0, the "
+                    f"same on every row; found {sorted(values)}"
+                )
             return values == {1.0}
         left, right = self.columns.get("left_m"), self.columns.get("right_m")
         if left is None or right is None:
@@ -95,9 +118,11 @@ class ProfileTable:
         return not np.array_equal(left, right, equal_nan=True)
 
     def index_tracks(self) -> dict[str, np.ndarray]:
-        """Tracks for roughness indices: :meth:`estimate_tracks`, but only the axle average
-        (``avg``, from ``avg_m`` or ``(left_m + right_m) / 2``) when the tracks were not
-        separated."""
+        """Tracks for roughness indices: :meth:`estimate_tracks`, or the axle average alone.
+
+        Only the axle average (``avg``, from ``avg_m`` or ``(left_m + right_m) / 2``) when the
+        tracks were not separated.
+        """
         found = self.estimate_tracks()
         if "left" not in found or self.tracks_separable:
             return found
@@ -129,7 +154,11 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
         rows: list[tuple[int, list[str]]] = []
         try:
             for fields in reader:
-                if not fields or all(not f.strip() for f in fields) or fields[0].lstrip().startswith("#"):
+                if (
+                    not fields
+                    or all(not f.strip() for f in fields)
+                    or fields[0].lstrip().startswith("#")
+                ):
                     continue
                 if header is None:
                     header = [f.strip() for f in fields]
@@ -137,19 +166,26 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
                     continue
                 rows.append((reader.line_num, fields))
         except (csv.Error, UnicodeDecodeError) as exc:
-            raise UserError(f"{p} line {reader.line_num}: not a readable CSV line ({exc})") from None
+            raise UserError(
+                f"{p} line {reader.line_num}: not a readable CSV line ({exc})"
+            ) from None
     if header is None:
         raise UserError(f"{p}: empty file, expected a header line with '{DISTANCE_COLUMN}'")
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
         raise UserError(f"{p} line {header_line}: duplicate column name(s) {', '.join(dup)}")
     if DISTANCE_COLUMN not in header:
-        raise UserError(f"{p} line {header_line}: no '{DISTANCE_COLUMN}' column (header: {', '.join(header)})")
+        raise UserError(
+            f"{p} line {header_line}: no '{DISTANCE_COLUMN}' column (header: {', '.join(header)})"
+        )
     if len(rows) < 2:
         raise UserError(f"{p}: needs at least 2 data rows, found {len(rows)}")
 
-    known = ({DISTANCE_COLUMN, SEPARABLE_COLUMN} | set(TRACK_COLUMNS)
-             | {TRUTH_PREFIX + c for c in TRACK_COLUMNS})
+    known = (
+        {DISTANCE_COLUMN, SEPARABLE_COLUMN}
+        | set(TRACK_COLUMNS)
+        | {TRUTH_PREFIX + c for c in TRACK_COLUMNS}
+    )
     values = np.full((len(rows), len(header)), math.nan)
     non_numeric: set[int] = set()
     for r, (line, fields) in enumerate(rows):
@@ -160,23 +196,32 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
                 values[r, c] = _parse_float(text)
             except ValueError:
                 if header[c] in known:
-                    raise UserError(f"{p} line {line}: column {header[c]} is not a number: {text.strip()!r}") from None
+                    raise UserError(
+                        f"{p} line {line}: column {header[c]} is not a number: {text.strip()!r}"
+                    ) from None
                 non_numeric.add(c)
     dist = values[:, header.index(DISTANCE_COLUMN)]
     check_increasing_axis(dist, DISTANCE_COLUMN, lambda i: f"{p} line {rows[i][0]}")
-    columns = {name: values[:, c].copy() for c, name in enumerate(header)
-               if name != DISTANCE_COLUMN and c not in non_numeric}
+    columns = {
+        name: values[:, c].copy()
+        for c, name in enumerate(header)
+        if name != DISTANCE_COLUMN and c not in non_numeric
+    }
     return ProfileTable(path=str(p), distance_m=dist.copy(), columns=columns)
 
 
-def write_profile_csv(path: str | Path, distance_m: np.ndarray, columns: Mapping[str, np.ndarray]) -> Path:
-    """Write ``distance_m`` and the named columns (m) with 6 decimals (micrometres); NaN as ``nan``."""
+def write_profile_csv(
+    path: str | Path, distance_m: np.ndarray, columns: Mapping[str, np.ndarray]
+) -> Path:
+    """Write ``distance_m`` and the named columns (m) with 6 decimals (um); NaN as ``nan``."""
     p = Path(path)
     dist = np.asarray(distance_m, dtype=float)
     cols = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
     for k, v in cols.items():
         if v.shape != dist.shape:
-            raise UserError(f"column {k} has {v.size} values but {DISTANCE_COLUMN} has {dist.size}")
+            raise UserError(
+                f"column {k} has {v.size} values but {DISTANCE_COLUMN} has {dist.size}"
+            )
     p.parent.mkdir(parents=True, exist_ok=True)
     data = np.column_stack([dist, *cols.values()]) if cols else dist[:, None]
     with p.open("w", newline="", encoding="utf-8") as handle:
@@ -186,7 +231,7 @@ def write_profile_csv(path: str | Path, distance_m: np.ndarray, columns: Mapping
 
 
 def format_segment_row(seg: SegmentRoughness) -> list[str]:
-    """The strings of one segment row, in :data:`SEGMENT_COLUMNS` order (CSV and HTML use these)."""
+    """Format one segment row as strings in :data:`SEGMENT_COLUMNS` order (CSV and HTML)."""
     out = []
     for col in SEGMENT_COLUMNS:
         value = getattr(seg, col)
@@ -208,7 +253,7 @@ def write_segments_csv(path: str | Path, segments: Iterable[SegmentRoughness]) -
 
 
 def read_segments_csv(path: str | Path) -> list[SegmentRoughness]:
-    """Read a segment CSV written by :func:`write_segments_csv` (``valid_fraction`` may be absent)."""
+    """Read a segment CSV of :func:`write_segments_csv` (``valid_fraction`` may be absent)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -217,7 +262,7 @@ def read_segments_csv(path: str | Path) -> list[SegmentRoughness]:
     reader = csv.reader(text.splitlines())
     header = next(reader, None)
     required = SEGMENT_COLUMNS[:-1]
-    if header is None or [h.strip() for h in header[:len(required)]] != list(required):
+    if header is None or [h.strip() for h in header[: len(required)]] != list(required):
         raise UserError(f"{p} line 1: expected the columns {', '.join(SEGMENT_COLUMNS)}")
     header = [h.strip() for h in header]
     out = []
@@ -237,5 +282,9 @@ def read_segments_csv(path: str | Path) -> list[SegmentRoughness]:
             raise UserError(f"{p} line {line}: unknown track {row['track']!r}")
         if row["iso_class"] not in CLASSES:
             raise UserError(f"{p} line {line}: unknown ISO class {row['iso_class']!r}")
-        out.append(SegmentRoughness(track=row["track"], iso_class=row["iso_class"], valid_fraction=valid, **nums))
+        out.append(
+            SegmentRoughness(
+                track=row["track"], iso_class=row["iso_class"], valid_fraction=valid, **nums
+            )
+        )
     return out

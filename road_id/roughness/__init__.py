@@ -18,22 +18,69 @@ how much), with a warning that names the stretches. Nothing is interpolated acro
 Note: ``road_id.roughness.iri`` is the function (re-exported here); import names from the
 module with ``from road_id.roughness.iri import ...``.
 """
-from road_id.roughness.iri import (GOLDEN_C, GOLDEN_K1, GOLDEN_K2, GOLDEN_MU, IRI_SPEED_M_PER_S,
-                                   MAX_SPACING_M, MAX_WARN_SPACING_M, SMOOTHING_BASE_M,
-                                   STARTUP_LENGTH_M, IriSteps, check_iri_spacing, iri,
-                                   iri_cumulative, iri_steps, quarter_car_matrices,
-                                   quarter_car_transition)
-from road_id.roughness.iso_class import (DEFAULT_BAND_WAVELENGTH_M, MIN_CYCLES_PER_RECORD,
-                                         MIN_PSD_BINS, NYQUIST_MARGIN, fit_gd_n0)
+
+from road_id.roughness.iri import (
+    GOLDEN_C,
+    GOLDEN_K1,
+    GOLDEN_K2,
+    GOLDEN_MU,
+    IRI_SPEED_M_PER_S,
+    MAX_SPACING_M,
+    MAX_WARN_SPACING_M,
+    SMOOTHING_BASE_M,
+    STARTUP_LENGTH_M,
+    IriSteps,
+    check_iri_spacing,
+    iri,
+    iri_cumulative,
+    iri_steps,
+    quarter_car_matrices,
+    quarter_car_transition,
+)
+from road_id.roughness.iso_class import (
+    DEFAULT_BAND_WAVELENGTH_M,
+    MIN_CYCLES_PER_RECORD,
+    MIN_PSD_BINS,
+    NYQUIST_MARGIN,
+    fit_gd_n0,
+)
 from road_id.roughness.profile import RoughnessWarning
-from road_id.roughness.segments import (MIN_VALID_FRACTION, TRACK_NAMES, SegmentRoughness,
-                                        segment_roughness, whole_profile_iri)
+from road_id.roughness.segments import (
+    MIN_VALID_FRACTION,
+    TRACK_NAMES,
+    SegmentRoughness,
+    segment_roughness,
+    whole_profile_iri,
+)
 from road_id.roughness.streaming import StreamingRoughness
 
-__all__ = ["DEFAULT_BAND_WAVELENGTH_M", "GOLDEN_C", "GOLDEN_K1", "GOLDEN_K2", "GOLDEN_MU",
-           "IRI_SPEED_M_PER_S", "IriSteps", "MAX_SPACING_M", "MAX_WARN_SPACING_M",
-           "MIN_CYCLES_PER_RECORD", "MIN_PSD_BINS", "MIN_VALID_FRACTION", "NYQUIST_MARGIN",
-           "RoughnessWarning", "SMOOTHING_BASE_M", "STARTUP_LENGTH_M", "SegmentRoughness",
-           "StreamingRoughness", "TRACK_NAMES", "check_iri_spacing", "fit_gd_n0", "iri",
-           "iri_cumulative", "iri_steps", "quarter_car_matrices", "quarter_car_transition",
-           "segment_roughness", "whole_profile_iri"]
+__all__ = [
+    "DEFAULT_BAND_WAVELENGTH_M",
+    "GOLDEN_C",
+    "GOLDEN_K1",
+    "GOLDEN_K2",
+    "GOLDEN_MU",
+    "IRI_SPEED_M_PER_S",
+    "IriSteps",
+    "MAX_SPACING_M",
+    "MAX_WARN_SPACING_M",
+    "MIN_CYCLES_PER_RECORD",
+    "MIN_PSD_BINS",
+    "MIN_VALID_FRACTION",
+    "NYQUIST_MARGIN",
+    "RoughnessWarning",
+    "SMOOTHING_BASE_M",
+    "STARTUP_LENGTH_M",
+    "SegmentRoughness",
+    "StreamingRoughness",
+    "TRACK_NAMES",
+    "check_iri_spacing",
+    "fit_gd_n0",
+    "iri",
+    "iri_cumulative",
+    "iri_steps",
+    "quarter_car_matrices",
+    "quarter_car_transition",
+    "segment_roughness",
+    "whole_profile_iri",
+]

@@ -22,6 +22,7 @@ wavelengths the golden car responds to (wheel hop near 10 Hz is a 2.2 m waveleng
 bias) up to ``MAX_WARN_SPACING_M`` (1.0 m), and refuses coarser profiles with a
 :class:`~road_id.errors.UserError`.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,14 +34,19 @@ import scipy.linalg
 import scipy.signal
 
 from road_id.errors import UserError
-from road_id.roughness.profile import (RoughnessWarning, describe_ranges, finite_runs,
-                                       uniform_profile, warn_missing)
+from road_id.roughness.profile import (
+    RoughnessWarning,
+    describe_ranges,
+    finite_runs,
+    uniform_profile,
+    warn_missing,
+)
 
 # Golden quarter car of ASTM E1926, parameters per unit sprung mass.
-GOLDEN_K1 = 653.0       # tyre stiffness, 1/s^2
-GOLDEN_K2 = 63.3        # suspension stiffness, 1/s^2
-GOLDEN_C = 6.0          # suspension damping, 1/s
-GOLDEN_MU = 0.15        # unsprung / sprung mass
+GOLDEN_K1 = 653.0  # tyre stiffness, 1/s^2
+GOLDEN_K2 = 63.3  # suspension stiffness, 1/s^2
+GOLDEN_C = 6.0  # suspension damping, 1/s
+GOLDEN_MU = 0.15  # unsprung / sprung mass
 IRI_SPEED_M_PER_S = 80.0 / 3.6
 STARTUP_LENGTH_M = 11.0
 SMOOTHING_BASE_M = 0.25
@@ -76,12 +82,14 @@ def quarter_car_matrices() -> tuple[np.ndarray, np.ndarray]:
     system is linear), which is how ASTM E1926 runs it.
     """
     k1, k2, c, mu = GOLDEN_K1, GOLDEN_K2, GOLDEN_C, GOLDEN_MU
-    a = np.array([
-        [0.0, 1.0, 0.0, 0.0],
-        [-k2, -c, k2, c],
-        [0.0, 0.0, 0.0, 1.0],
-        [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu],
-    ])
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-k2, -c, k2, c],
+            [0.0, 0.0, 0.0, 1.0],
+            [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu],
+        ]
+    )
     b = np.array([0.0, 0.0, 0.0, k1 / mu])
     return a, b
 
@@ -101,8 +109,9 @@ def quarter_car_transition(dx_m: float) -> tuple[np.ndarray, np.ndarray]:
     return st, pr
 
 
-def run_quarter_car(st: np.ndarray, pr: np.ndarray, slopes: np.ndarray,
-                     z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def run_quarter_car(
+    st: np.ndarray, pr: np.ndarray, slopes: np.ndarray, z0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Slope difference ``z_s' - z_u'`` after each step, and the state after the last step.
 
     Runs ``z[i+1] = ST z[i] + PR u[i]`` by modal decomposition of ST: four decoupled
@@ -129,14 +138,19 @@ def run_quarter_car(st: np.ndarray, pr: np.ndarray, slopes: np.ndarray,
 def check_iri_spacing(dx: float) -> None:
     """Refuse (UserError) or warn on a sample spacing ``dx`` (m) too coarse for E1926 IRI."""
     if dx > MAX_WARN_SPACING_M * (1.0 + 1e-6):
-        raise UserError(f"the profile is sampled every {dx:.4g} m: too coarse for ASTM E1926 "
-                        f"IRI (needs {MAX_SPACING_M:g} m or finer; at 2 m it comes out about "
-                        f"70 % low); resample it finer (road-id identify --dx-m 0.1)")
+        raise UserError(
+            f"the profile is sampled every {dx:.4g} m: too coarse for ASTM E1926 "
+            f"IRI (needs {MAX_SPACING_M:g} m or finer; at 2 m it comes out about "
+            f"70 % low); resample it finer (road-id identify --dx-m 0.1)"
+        )
     if dx > MAX_SPACING_M * (1.0 + 1e-6):
-        warnings.warn(f"the profile is sampled every {dx:.4g} m, coarser than the "
-                      f"{MAX_SPACING_M:g} m ASTM E1926 expects: IRI comes out low (on ISO "
-                      f"8608 roads -4 % at 0.4 m, -6 % at 0.5 m, about -10 % at 0.6-1 m)",
-                      RoughnessWarning, stacklevel=3)
+        warnings.warn(
+            f"the profile is sampled every {dx:.4g} m, coarser than the "
+            f"{MAX_SPACING_M:g} m ASTM E1926 expects: IRI comes out low (on ISO "
+            f"8608 roads -4 % at 0.4 m, -6 % at 0.5 m, about -10 % at 0.6-1 m)",
+            RoughnessWarning,
+            stacklevel=3,
+        )
 
 
 def smoothing_samples(dx: float) -> int:
@@ -145,7 +159,7 @@ def smoothing_samples(dx: float) -> int:
 
 
 def iri_steps_uniform(x: np.ndarray, y: np.ndarray, dx: float, label: str) -> IriSteps:
-    """The golden car's steps on a uniform profile (x, y at spacing dx m), restarted per run.
+    """Step the golden car on a uniform profile (x, y at spacing dx m), restarted per run.
 
     Runs of finite elevations shorter than the 11 m start-up are excluded with a warning
     that names them (``label`` names the track).
@@ -164,18 +178,28 @@ def iri_steps_uniform(x: np.ndarray, y: np.ndarray, dx: float, label: str) -> Ir
         if b - a < i11:
             short.append((a, b))
             continue
-        seg = y[a:b + 1]
+        seg = y[a : b + 1]
         slopes = (seg[k:] - seg[:-k]) / (k * dx)
         s0 = (seg[i11] - seg[0]) / (i11 * dx)
         diff, _ = run_quarter_car(st, pr, slopes, np.array([s0, 0.0, s0, 0.0]))
-        rect[a:a + slopes.size] = 1000.0 * np.abs(diff)
-        valid[a:a + slopes.size] = True
+        rect[a : a + slopes.size] = 1000.0 * np.abs(diff)
+        valid[a : a + slopes.size] = True
     if short:
-        warnings.warn(f"{label}: stretches between missing data shorter than the "
-                      f"{STARTUP_LENGTH_M:g} m IRI start-up are excluded: "
-                      f"{describe_ranges(x, short)}", RoughnessWarning, stacklevel=3)
-    return IriSteps(centre_m=centre, end_m=end, rectified_m_per_km=rect, valid=valid, dx_m=dx,
-                    smoothing_samples=k)
+        warnings.warn(
+            f"{label}: stretches between missing data shorter than the "
+            f"{STARTUP_LENGTH_M:g} m IRI start-up are excluded: "
+            f"{describe_ranges(x, short)}",
+            RoughnessWarning,
+            stacklevel=3,
+        )
+    return IriSteps(
+        centre_m=centre,
+        end_m=end,
+        rectified_m_per_km=rect,
+        valid=valid,
+        dx_m=dx,
+        smoothing_samples=k,
+    )
 
 
 def iri_steps(distance_m: np.ndarray, elevation_m: np.ndarray) -> IriSteps:
@@ -193,8 +217,10 @@ def iri_steps(distance_m: np.ndarray, elevation_m: np.ndarray) -> IriSteps:
 def require_valid(steps: IriSteps) -> None:
     """UserError when no step is valid (no stretch as long as the start-up)."""
     if not steps.valid.any():
-        raise UserError("no stretch of the profile without missing data is as long as the "
-                        f"{STARTUP_LENGTH_M:g} m IRI start-up; IRI cannot be computed")
+        raise UserError(
+            "no stretch of the profile without missing data is as long as the "
+            f"{STARTUP_LENGTH_M:g} m IRI start-up; IRI cannot be computed"
+        )
 
 
 def iri_cumulative(distance_m: np.ndarray, elevation_m: np.ndarray) -> np.ndarray:

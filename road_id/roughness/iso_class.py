@@ -3,6 +3,7 @@
 The class comes from a fit of ``Gd(n) = Gd(n0) (n / n0)^-2`` to the profile's PSD over a
 wavelength band (default 0.5-30 m), see :func:`fit_gd_n0`.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,11 +30,13 @@ def check_band(band_wavelength_m: tuple[float, float]) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in band_wavelength_m)
     except (TypeError, ValueError):
-        raise UserError(f"band_wavelength_m must be two wavelengths in metres, "
-                        f"got {band_wavelength_m!r}") from None
+        raise UserError(
+            f"band_wavelength_m must be two wavelengths in metres, got {band_wavelength_m!r}"
+        ) from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-        raise UserError(f"band_wavelength_m must satisfy 0 < shortest < longest, "
-                        f"got {band_wavelength_m!r}")
+        raise UserError(
+            f"band_wavelength_m must satisfy 0 < shortest < longest, got {band_wavelength_m!r}"
+        )
     return lo, hi
 
 
@@ -52,7 +55,7 @@ def gd_bins(y: np.ndarray, dx: float, band: tuple[float, float]) -> tuple[np.nda
         return empty
     slope = slope - slope.mean()
     win = scipy.signal.get_window("hann", m, fftbins=True)
-    psd = 2.0 * dx * np.abs(np.fft.rfft(slope * win)) ** 2 / np.sum(win ** 2)
+    psd = 2.0 * dx * np.abs(np.fft.rfft(slope * win)) ** 2 / np.sum(win**2)
     n = np.fft.rfftfreq(m, dx)
     record = m * dx
     n_lo = max(1.0 / band[1], MIN_CYCLES_PER_RECORD / record)
@@ -71,7 +74,7 @@ def gd_uniform(y: np.ndarray, dx: float, band: tuple[float, float]) -> float | N
     """Gd(n0) (m^3) pooled over the finite stretches of y (spacing dx m); None if unresolved."""
     vals, weights = [], []
     for a, b in finite_runs(y):
-        v, w = gd_bins(y[a:b + 1], dx, band)
+        v, w = gd_bins(y[a : b + 1], dx, band)
         vals.append(v)
         weights.append(w)
     if not vals or sum(w.size for w in weights) == 0:
@@ -82,8 +85,11 @@ def gd_uniform(y: np.ndarray, dx: float, band: tuple[float, float]) -> float | N
     return float(np.sum(v * w) / np.sum(w))
 
 
-def fit_gd_n0(distance_m: np.ndarray, elevation_m: np.ndarray,
-              band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M) -> float:
+def fit_gd_n0(
+    distance_m: np.ndarray,
+    elevation_m: np.ndarray,
+    band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
+) -> float:
     """ISO 8608 level Gd(n0) (m^3, n0 = 0.1 cycles/m) of a profile, fitted with waviness 2.
 
     Fits ``Gd(n) = Gd(n0) (n / n0)^-2`` to a Hann-windowed periodogram of the profile slope
@@ -100,7 +106,9 @@ def fit_gd_n0(distance_m: np.ndarray, elevation_m: np.ndarray,
     warn_missing(prof.x, y, "profile", prof.hole)
     gd = gd_uniform(y, prof.dx, band)
     if gd is None:
-        raise UserError(f"the profile ({prof.x[-1] - prof.x[0]:.3f} m at {prof.dx:.4g} m "
-                        f"spacing) is too short or too gappy to resolve the "
-                        f"{band[0]:g}-{band[1]:g} m band")
+        raise UserError(
+            f"the profile ({prof.x[-1] - prof.x[0]:.3f} m at {prof.dx:.4g} m "
+            f"spacing) is too short or too gappy to resolve the "
+            f"{band[0]:g}-{band[1]:g} m band"
+        )
     return gd

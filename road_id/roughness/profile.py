@@ -5,6 +5,7 @@ x (m, forward). Irregular spacing is resampled to a uniform grid (linear interpo
 :class:`RoughnessWarning`; missing elevations (NaN or inf) stay missing, and so does a hole in
 the distance axis (a step of more than two spacings): a gap is a gap.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,8 +58,9 @@ def as_1d(values: object, name: str) -> np.ndarray:
     return arr
 
 
-def uniform_profile(distance_m: object, tracks: Mapping[str, object],
-                    min_length_m: float) -> UniformProfile:
+def uniform_profile(
+    distance_m: object, tracks: Mapping[str, object], min_length_m: float
+) -> UniformProfile:
     """Check the distance axis and put all tracks on one uniform grid.
 
     The spacing is the median step. A hole (a step longer than ``MAX_BRIDGED_STEPS`` times
@@ -70,17 +72,20 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
     ys = {name: as_1d(y, f"elevation of track {name!r}") for name, y in tracks.items()}
     for name, y in ys.items():
         if y.size != x.size:
-            raise UserError(f"track {name!r} has {y.size} elevations but distance_m has "
-                            f"{x.size} samples")
+            raise UserError(
+                f"track {name!r} has {y.size} elevations but distance_m has {x.size} samples"
+            )
     if x.size < 2:
         raise UserError(f"a profile needs at least 2 samples, got {x.size}")
     check_increasing_axis(x, "distance_m", lambda i: f"sample {i}")
     steps = np.diff(x)
     length = x[-1] - x[0]
     if length < min_length_m - 1e-9:
-        raise UserError(f"the profile is {length:.3f} m long; IRI needs at least "
-                        f"{min_length_m:g} m (the ASTM E1926 start-up uses the slope over "
-                        f"the first 11 m)")
+        raise UserError(
+            f"the profile is {length:.3f} m long; IRI needs at least "
+            f"{min_length_m:g} m (the ASTM E1926 start-up uses the slope over "
+            f"the first 11 m)"
+        )
     dx = float(np.median(steps))
     hole = steps > MAX_BRIDGED_STEPS * dx * (1.0 + _REGULAR_SPACING_RTOL)
     regular = bool(np.all(np.abs(steps[~hole] - dx) <= _REGULAR_SPACING_RTOL * dx))
@@ -89,13 +94,15 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
     n = int(math.floor(length / dx + 1e-9)) + 1
     if n > max(_MAX_GRID_GROWTH * x.size, _MAX_GRID_SAMPLES):
         i = int(np.argmax(steps))
-        raise UserError(f"distance_m jumps from {x[i]:.6g} to {x[i + 1]:.6g} m: the profile "
-                        f"spans {length:.6g} m at {dx:.6g} m spacing ({n} grid samples for "
-                        f"{x.size} measured); split it at the hole")
+        raise UserError(
+            f"distance_m jumps from {x[i]:.6g} to {x[i + 1]:.6g} m: the profile "
+            f"spans {length:.6g} m at {dx:.6g} m spacing ({n} grid samples for "
+            f"{x.size} measured); split it at the hole"
+        )
     grid = x[0] + dx * np.arange(n)
     placed = _grid_index(x, dx) if regular else None
     index = None
-    if placed is not None:      # samples on one grid with holes between: placed, not resampled
+    if placed is not None:  # samples on one grid with holes between: placed, not resampled
         index, dx = placed
         grid = x[0] + dx * np.arange(int(index[-1]) + 1)
         out = {k: np.full(grid.size, np.nan) for k in ys}
@@ -107,7 +114,10 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
         warnings.warn(
             f"irregular sample spacing (from {steps[~hole].min():.6g} to "
             f"{steps[~hole].max():.6g} m): resampled by linear interpolation to a uniform "
-            f"spacing of {dx:.6g} m ({n} samples)", RoughnessWarning, stacklevel=3)
+            f"spacing of {dx:.6g} m ({n} samples)",
+            RoughnessWarning,
+            stacklevel=3,
+        )
         # np.interp turns an interval next to a missing sample into a missing sample.
         out = {k: np.interp(grid, x, y) for k, y in ys.items()}
         tol = _REGULAR_SPACING_RTOL * dx
@@ -118,8 +128,9 @@ def uniform_profile(distance_m: object, tracks: Mapping[str, object],
             y[inside] = np.nan
     if hole.any():
         _warn_holes(x, np.flatnonzero(hole))
-    return UniformProfile(x=grid, dx=dx, tracks=out, resampled=index is None,
-                          hole=inside if hole.any() else None)
+    return UniformProfile(
+        x=grid, dx=dx, tracks=out, resampled=index is None, hole=inside if hole.any() else None
+    )
 
 
 def _grid_index(x: np.ndarray, dx: float) -> tuple[np.ndarray, float] | None:
@@ -143,10 +154,14 @@ def _warn_holes(x: np.ndarray, starts: np.ndarray) -> None:
     if starts.size > 8:
         parts.append(f"and {starts.size - 8} more")
     total = float(np.sum(x[starts + 1] - x[starts]))
-    warnings.warn(f"distance_m jumps over {starts.size} hole(s) ({total:.2f} m): "
-                  f"{', '.join(parts)}; no profile there (nothing is interpolated across): "
-                  f"segments across a hole count it as missing and the quarter car restarts "
-                  f"after it", RoughnessWarning, stacklevel=4)
+    warnings.warn(
+        f"distance_m jumps over {starts.size} hole(s) ({total:.2f} m): "
+        f"{', '.join(parts)}; no profile there (nothing is interpolated across): "
+        f"segments across a hole count it as missing and the quarter car restarts "
+        f"after it",
+        RoughnessWarning,
+        stacklevel=4,
+    )
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -164,21 +179,24 @@ def finite_runs(y: np.ndarray) -> list[tuple[int, int]]:
 
 
 def describe_ranges(x: np.ndarray, ranges: list[tuple[int, int]], limit: int = 8) -> str:
-    """The index ranges as distance ranges ``"a-b m, ..."``, at most ``limit`` of them."""
+    """Format index ranges as distance ranges ``"a-b m, ..."``, at most ``limit`` of them."""
     parts = [f"{x[a]:.2f}-{x[b]:.2f} m" for a, b in ranges[:limit]]
     if len(ranges) > limit:
         parts.append(f"and {len(ranges) - limit} more")
     return ", ".join(parts)
 
 
-def warn_missing(x: np.ndarray, y: np.ndarray, label: str,
-                 hole: np.ndarray | None = None) -> None:
-    """A RoughnessWarning naming the stretches where ``y`` is NaN or inf (holes not counted)."""
+def warn_missing(x: np.ndarray, y: np.ndarray, label: str, hole: np.ndarray | None = None) -> None:
+    """Build a RoughnessWarning for the stretches where ``y`` is NaN or inf (holes not counted)."""
     bad = ~np.isfinite(y)
     if hole is not None:
         bad &= ~hole
     missing = runs(bad)
     if missing:
-        warnings.warn(f"{label}: elevation missing (NaN/inf) at "
-                      f"{describe_ranges(x, missing)}; these stretches are excluded from "
-                      f"the segments they fall in", RoughnessWarning, stacklevel=3)
+        warnings.warn(
+            f"{label}: elevation missing (NaN/inf) at "
+            f"{describe_ranges(x, missing)}; these stretches are excluded from "
+            f"the segments they fall in",
+            RoughnessWarning,
+            stacklevel=3,
+        )

@@ -1,4 +1,5 @@
 """Roughness per segment of a whole profile: IRI (HRI), Gd(n0) and ISO 8608 class per track."""
+
 from __future__ import annotations
 
 import math
@@ -44,8 +45,10 @@ def named_tracks(tracks: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     allowed = {"left", "right", "avg", "single"}
     unknown = keys - allowed
     if unknown:
-        raise UserError(f"unknown track name(s) {sorted(unknown)}; use 'left' and 'right' "
-                        f"(optionally 'avg'), or 'single'")
+        raise UserError(
+            f"unknown track name(s) {sorted(unknown)}; use 'left' and 'right' "
+            f"(optionally 'avg'), or 'single'"
+        )
     if "single" in keys:
         if keys != {"single"}:
             raise UserError("track 'single' cannot be combined with other tracks")
@@ -61,13 +64,15 @@ def named_tracks(tracks: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     if "avg" in keys:
         out["hri"] = tracks["avg"]
     else:
-        out["hri"] = 0.5 * (np.asarray(tracks["left"], dtype=float)
-                            + np.asarray(tracks["right"], dtype=float))
+        out["hri"] = 0.5 * (
+            np.asarray(tracks["left"], dtype=float) + np.asarray(tracks["right"], dtype=float)
+        )
     return out
 
 
-def whole_profile_iri(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
-                      skip_unresolved: bool = False) -> dict[str, float]:
+def whole_profile_iri(
+    distance_m: np.ndarray, tracks: Mapping[str, np.ndarray], skip_unresolved: bool = False
+) -> dict[str, float]:
     """IRI (m/km) of each output track over the whole profile, named as segment rows are.
 
     ``tracks`` as for :func:`segment_roughness`: ``hri`` is the quarter car on ``avg`` (or on
@@ -93,16 +98,21 @@ def segment_edges(x0: float, x1: float, segment_m: float) -> list[tuple[float, f
     if tail >= 0.5 * segment_m:
         edges.append((tail_start, x1))
     elif tail > 1e-6 * segment_m:
-        warnings.warn(f"the last {tail:.2f} m ({tail_start:.2f}-{x1:.2f} m) are shorter than "
-                      f"half a {segment_m:g} m segment and are not reported", RoughnessWarning,
-                      stacklevel=3)
+        warnings.warn(
+            f"the last {tail:.2f} m ({tail_start:.2f}-{x1:.2f} m) are shorter than "
+            f"half a {segment_m:g} m segment and are not reported",
+            RoughnessWarning,
+            stacklevel=3,
+        )
     return edges
 
 
-def segment_roughness(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
-                      segment_m: float = 100.0,
-                      band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M
-                      ) -> list[SegmentRoughness]:
+def segment_roughness(
+    distance_m: np.ndarray,
+    tracks: Mapping[str, np.ndarray],
+    segment_m: float = 100.0,
+    band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
+) -> list[SegmentRoughness]:
     """IRI, Gd(n0) and ISO class of each track over consecutive segments of ``segment_m`` metres.
 
     ``tracks`` maps ``left`` and ``right`` (optionally ``avg``, the estimator's own
@@ -142,11 +152,18 @@ def segment_roughness(distance_m: np.ndarray, tracks: Mapping[str, np.ndarray],
     return rows
 
 
-def segment_rows(start: float, end: float, last: bool, x: np.ndarray, dx: float,
-                 centre: np.ndarray, ys: Mapping[str, np.ndarray],
-                 steps: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                 band: tuple[float, float],
-                 nominal: bool = False) -> tuple[list[SegmentRoughness], list[str]]:
+def segment_rows(
+    start: float,
+    end: float,
+    last: bool,
+    x: np.ndarray,
+    dx: float,
+    centre: np.ndarray,
+    ys: Mapping[str, np.ndarray],
+    steps: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    band: tuple[float, float],
+    nominal: bool = False,
+) -> tuple[list[SegmentRoughness], list[str]]:
     """Rows of one segment ``[start, end)`` (``last``: end included) and labels of dropped tracks.
 
     ``x`` and ``ys`` are the samples, ``centre`` the step centres with each track's
@@ -158,8 +175,11 @@ def segment_rows(start: float, end: float, last: bool, x: np.ndarray, dx: float,
     lo = int(np.searchsorted(centre, start, side="left"))
     hi = int(np.searchsorted(centre, end, side="right" if last else "left"))
     s_lo = int(np.searchsorted(x, start - 1e-9 * dx, side="left"))
-    s_hi = int(np.searchsorted(x, end + 1e-9 * dx, side="right") if last
-               else np.searchsorted(x, end - 1e-9 * dx, side="left"))
+    s_hi = int(
+        np.searchsorted(x, end + 1e-9 * dx, side="right")
+        if last
+        else np.searchsorted(x, end - 1e-9 * dx, side="left")
+    )
     coverage = min(1.0, (s_hi - s_lo) * dx / (end - start)) if nominal else 1.0
     rows, dropped = [], []
     for name, (rect, valid) in steps.items():
@@ -170,10 +190,17 @@ def segment_rows(start: float, end: float, last: bool, x: np.ndarray, dx: float,
         if frac < MIN_VALID_FRACTION or gd is None:
             dropped.append(f"{name} {start:.2f}-{end:.2f} m")
             continue
-        rows.append(SegmentRoughness(
-            start_m=float(start), end_m=float(end), track=name,
-            iri_m_per_km=float(rect[lo:hi][ok].mean()),
-            gd_n0_m3=gd, iso_class=classify_gd_n0(gd), valid_fraction=float(frac)))
+        rows.append(
+            SegmentRoughness(
+                start_m=float(start),
+                end_m=float(end),
+                track=name,
+                iri_m_per_km=float(rect[lo:hi][ok].mean()),
+                gd_n0_m3=gd,
+                iso_class=classify_gd_n0(gd),
+                valid_fraction=float(frac),
+            )
+        )
     return rows, dropped
 
 
@@ -182,6 +209,9 @@ def warn_dropped(dropped: list[str]) -> None:
     if dropped:
         more = f" and {len(dropped) - 8} more" if len(dropped) > 8 else ""
         shown = ", ".join(dropped[:8]) + more
-        warnings.warn(f"segments with less than {MIN_VALID_FRACTION:.0%} valid data (or too "
-                      f"gappy for a PSD) are not reported: {shown}", RoughnessWarning,
-                      stacklevel=3)
+        warnings.warn(
+            f"segments with less than {MIN_VALID_FRACTION:.0%} valid data (or too "
+            f"gappy for a PSD) are not reported: {shown}",
+            RoughnessWarning,
+            stacklevel=3,
+        )

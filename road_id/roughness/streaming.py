@@ -11,6 +11,7 @@ their true valid fraction. A longer hole, a backward jump (a reset of the distan
 last one as partial (its valid fraction counts the part not driven as missing), and the
 next samples start a new run. Nothing is spliced across.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,8 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.roughness.iri import (STARTUP_LENGTH_M, check_iri_spacing, quarter_car_transition,
-                                   run_quarter_car, smoothing_samples)
+from road_id.roughness.iri import (
+    STARTUP_LENGTH_M,
+    check_iri_spacing,
+    quarter_car_transition,
+    run_quarter_car,
+    smoothing_samples,
+)
 from road_id.roughness.iso_class import DEFAULT_BAND_WAVELENGTH_M, check_band
 from road_id.roughness.profile import RoughnessWarning, as_1d
 from road_id.roughness.segments import SegmentRoughness, named_tracks, segment_rows, warn_dropped
@@ -33,11 +39,11 @@ _ON_GRID_TOL = 1e-2
 
 @dataclass
 class _StreamTrack:
-    z: np.ndarray | None = None      # quarter-car state while a run is going on
-    run_start: int | None = None     # first sample of the run waiting for its 11 m start-up
-    scan: int = 0                    # first sample not yet looked at for a run start
-    next_step: int = 0               # first step not yet computed in the current run
-    frontier: int = 0                # steps before this index are final
+    z: np.ndarray | None = None  # quarter-car state while a run is going on
+    run_start: int | None = None  # first sample of the run waiting for its 11 m start-up
+    scan: int = 0  # first sample not yet looked at for a run start
+    next_step: int = 0  # first step not yet computed in the current run
+    frontier: int = 0  # steps before this index are final
 
 
 @dataclass(frozen=True)
@@ -61,8 +67,8 @@ class _Run:
         self.cfg = cfg
         seg = cfg.segment_m
         self._b0 = cfg.origin_m + math.floor((self.x0 - cfg.origin_m) / seg + 1e-9) * seg
-        self.n = 0             # samples received
-        self._off = 0          # run index of the first buffered sample (and step)
+        self.n = 0  # samples received
+        self._off = 0  # run index of the first buffered sample (and step)
         self._y = {name: np.empty(0) for name in cfg.outputs}
         self._rect = {name: np.empty(0) for name in cfg.outputs}
         self._valid = {name: np.empty(0, dtype=bool) for name in cfg.outputs}
@@ -98,16 +104,16 @@ class _Run:
         while True:
             if ts.z is None:
                 if ts.run_start is None:
-                    finite = np.flatnonzero(np.isfinite(y[ts.scan - off:]))
+                    finite = np.flatnonzero(np.isfinite(y[ts.scan - off :]))
                     if finite.size == 0:
                         ts.scan = n
                         ts.frontier = max(n - k, 0)
                         return
                     ts.run_start = ts.scan + int(finite[0])
                 a = ts.run_start
-                head = y[a - off:min(a + i11, n - 1) + 1 - off]
+                head = y[a - off : min(a + i11, n - 1) + 1 - off]
                 bad = np.flatnonzero(~np.isfinite(head))
-                if bad.size:                         # the run is shorter than the start-up
+                if bad.size:  # the run is shorter than the start-up
                     ts.run_start, ts.scan = None, a + int(bad[0]) + 1
                     continue
                 if a + i11 > n - 1:
@@ -116,14 +122,14 @@ class _Run:
                 s0 = (y[a + i11 - off] - y[a - off]) / (i11 * dx)
                 ts.z, ts.next_step = np.array([s0, 0.0, s0, 0.0]), a
             j0 = ts.next_step
-            bad = np.flatnonzero(~np.isfinite(y[j0 - off:]))
-            b = j0 + int(bad[0]) - 1 if bad.size else n - 1      # last sample of the run so far
+            bad = np.flatnonzero(~np.isfinite(y[j0 - off :]))
+            b = j0 + int(bad[0]) - 1 if bad.size else n - 1  # last sample of the run so far
             if b - k >= j0:
-                seg = y[j0 - off:b + 1 - off]
+                seg = y[j0 - off : b + 1 - off]
                 slopes = (seg[k:] - seg[:-k]) / (k * dx)
                 diff, ts.z = run_quarter_car(self.cfg.st, self.cfg.pr, slopes, ts.z)
-                self._rect[name][j0 - off:b - k + 1 - off] = 1000.0 * np.abs(diff)
-                self._valid[name][j0 - off:b - k + 1 - off] = True
+                self._rect[name][j0 - off : b - k + 1 - off] = 1000.0 * np.abs(diff)
+                self._valid[name][j0 - off : b - k + 1 - off] = True
                 ts.next_step = b - k + 1
             if bad.size:
                 ts.z, ts.run_start, ts.scan = None, None, b + 1
@@ -155,8 +161,9 @@ class _Run:
             n_steps = self._rect[cfg.outputs[0]].size
             centre = x0 + (self._off + np.arange(n_steps) + 0.5 * cfg.k) * dx
             steps = {n: (self._rect[n], self._valid[n]) for n in cfg.outputs}
-            got, lost = segment_rows(start, end, last, x, dx, centre, self._y, steps, cfg.band,
-                                     nominal=True)
+            got, lost = segment_rows(
+                start, end, last, x, dx, centre, self._y, steps, cfg.band, nominal=True
+            )
             rows += got
             dropped += lost
             self._next_segment += 1
@@ -203,24 +210,37 @@ class StreamingRoughness:
     ``restarts`` the backward ones.
     """
 
-    def __init__(self, dx_m: float, tracks: tuple[str, ...] = ("left", "right"),
-                 segment_m: float = 100.0,
-                 band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
-                 origin_m: float = 0.0) -> None:
+    def __init__(
+        self,
+        dx_m: float,
+        tracks: tuple[str, ...] = ("left", "right"),
+        segment_m: float = 100.0,
+        band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
+        origin_m: float = 0.0,
+    ) -> None:
         st, pr = quarter_car_transition(dx_m)
         dx = float(dx_m)
         check_iri_spacing(dx)
         seg = float(segment_m)
         if not math.isfinite(seg) or seg <= 0.0:
-            raise UserError(f"segment length must be a positive number of metres, "
-                            f"got {segment_m!r}")
+            raise UserError(
+                f"segment length must be a positive number of metres, got {segment_m!r}"
+            )
         if not math.isfinite(float(origin_m)):
             raise UserError(f"origin_m must be a finite distance in metres, got {origin_m!r}")
         self._inputs = tuple(tracks)
         outputs = tuple(named_tracks({t: np.zeros(0) for t in self._inputs}))
-        self._cfg = _Settings(dx=dx, segment_m=seg, origin_m=float(origin_m),
-                              band=check_band(band_wavelength_m), outputs=outputs, st=st, pr=pr,
-                              k=smoothing_samples(dx), i11=int(round(STARTUP_LENGTH_M / dx)))
+        self._cfg = _Settings(
+            dx=dx,
+            segment_m=seg,
+            origin_m=float(origin_m),
+            band=check_band(band_wavelength_m),
+            outputs=outputs,
+            st=st,
+            pr=pr,
+            k=smoothing_samples(dx),
+            i11=int(round(STARTUP_LENGTH_M / dx)),
+        )
         self._run: _Run | None = None
         self._finished = False
         self.holes = 0
@@ -231,8 +251,9 @@ class StreamingRoughness:
         """Output track names, in row order (``left, right, hri``, ``hri`` or ``single``)."""
         return self._cfg.outputs
 
-    def push(self, samples: Mapping[str, np.ndarray],
-             distance_m: np.ndarray) -> list[SegmentRoughness]:
+    def push(
+        self, samples: Mapping[str, np.ndarray], distance_m: np.ndarray
+    ) -> list[SegmentRoughness]:
         """Append samples (m) of every input track at ``distance_m`` (m, absolute).
 
         Returns the rows of the segments now complete. The distances step by ``dx_m``
@@ -247,8 +268,10 @@ class StreamingRoughness:
         d = as_1d(distance_m, "distance_m")
         sizes = {a.size for a in arrays.values()} | {d.size}
         if len(sizes) != 1:
-            raise UserError(f"all tracks and distance_m must have the same number of new "
-                            f"samples, got {sorted(sizes)}")
+            raise UserError(
+                f"all tracks and distance_m must have the same number of new "
+                f"samples, got {sorted(sizes)}"
+            )
         bad = np.flatnonzero(~np.isfinite(d))
         if bad.size:
             raise UserError(f"distance_m is not finite at new sample {bad[0]}")
@@ -279,8 +302,9 @@ class StreamingRoughness:
         self._finished = True
         return rows
 
-    def _place(self, d: np.ndarray,
-               named: Mapping[str, np.ndarray]) -> tuple[int, list[SegmentRoughness]]:
+    def _place(
+        self, d: np.ndarray, named: Mapping[str, np.ndarray]
+    ) -> tuple[int, list[SegmentRoughness]]:
         """Add the leading samples that continue the current run: (how many taken, rows).
 
         Takes no sample when the first one does not continue the run; the run is then
@@ -296,13 +320,19 @@ class StreamingRoughness:
             return count, run.append({k: v[:count] for k, v in named.items()})
         gap = int(idx[0]) - run.n
         if gap >= 0 and abs(pos[0] - idx[0]) > _ON_GRID_TOL:
-            raise UserError(f"distance_m {d[0]:.6g} m is not on the {dx:g} m grid of this "
-                            f"roughness stream (its run started at {run.x0:.6g} m)")
+            raise UserError(
+                f"distance_m {d[0]:.6g} m is not on the {dx:g} m grid of this "
+                f"roughness stream (its run started at {run.x0:.6g} m)"
+            )
         if 0 < gap and gap * dx < self._cfg.segment_m:
             self.holes += 1
-            warnings.warn(f"roughness stream: distance jumps from {run.x_last:.2f} to "
-                          f"{d[0]:.2f} m; the {gap} samples between count as missing in "
-                          f"their segments", RoughnessWarning, stacklevel=4)
+            warnings.warn(
+                f"roughness stream: distance jumps from {run.x_last:.2f} to "
+                f"{d[0]:.2f} m; the {gap} samples between count as missing in "
+                f"their segments",
+                RoughnessWarning,
+                stacklevel=4,
+            )
             return 0, run.append({k: np.full(gap, np.nan) for k in named})
         if gap > 0:
             self.holes += 1
@@ -310,7 +340,11 @@ class StreamingRoughness:
         else:
             self.restarts += 1
             what = f"goes back from {run.x_last:.2f} to {d[0]:.2f} m (a reset)"
-        warnings.warn(f"roughness stream: distance {what}: the open segments are closed "
-                      f"as partial and a new run starts", RoughnessWarning, stacklevel=4)
+        warnings.warn(
+            f"roughness stream: distance {what}: the open segments are closed "
+            f"as partial and a new run starts",
+            RoughnessWarning,
+            stacklevel=4,
+        )
         rows = self.reset()
         return 0, rows

@@ -1,4 +1,5 @@
-"""GRNN (Nadaraya-Watson) core against independent references: a naive loop, pyGRNN, ground truth."""
+"""GRNN (Nadaraya-Watson) core against independent references: naive loop, pyGRNN, truth."""
+
 from __future__ import annotations
 
 import io
@@ -7,8 +8,13 @@ import warnings
 import numpy as np
 import pytest
 
-from road_id.identification.grnn import (GRNN, contiguous_folds, relative_rms_error, select_spread,
-                                         select_spread_blocked_cv)
+from road_id.identification.grnn import (
+    GRNN,
+    contiguous_folds,
+    relative_rms_error,
+    select_spread,
+    select_spread_blocked_cv,
+)
 
 
 def naive_grnn(X, Y, Q, spread):
@@ -58,8 +64,9 @@ def test_matches_naive_float64(spread, k):
     assert not pred.out_of_distribution.any()
 
 
-@pytest.mark.parametrize("kwargs", [dict(), dict(dtype=np.float32),
-                                    dict(n_centres=40, cluster_model="linear")])
+@pytest.mark.parametrize(
+    "kwargs", [dict(), dict(dtype=np.float32), dict(n_centres=40, cluster_model="linear")]
+)
 def test_threads_give_identical_results(kwargs):
     rng = np.random.default_rng(23)
     X, y, Q = random_problem(rng, n=400, m=301, k=2)
@@ -82,6 +89,7 @@ def test_multi_output_equals_per_column_fits():
 @pytest.mark.parametrize("sigma", [0.3, [0.2, 0.5, 1.0]], ids=["iso", "aniso"])
 def test_matches_pygrnn(sigma):
     from pyGRNN import GRNN as PyGRNN
+
     rng = np.random.default_rng(3)
     X, y, Q = random_problem(rng, n=500, m=100)
     # pyGRNN's fit calls np.seterr globally; errstate restores the error handling afterwards
@@ -124,7 +132,7 @@ def test_far_query_is_finite_nearest_target_and_ood(dtype, distance):
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_underflowing_query_matches_log_sum_exp_reference(dtype):
-    """12 spreads out every float32 weight underflows: the float64 fallback must match the naive LSE."""
+    """Twelve spreads out every float32 weight underflows: the float64 fallback matches LSE."""
     rng = np.random.default_rng(6)
     X = rng.uniform(0.0, 1.0, size=(300, 2))
     y = rng.standard_normal((300, 2))
@@ -154,7 +162,9 @@ def test_non_finite_query_rows_are_masked(dtype):
     assert not np.isnan(pred.mean).any() and not np.isnan(pred.std).any()
     np.testing.assert_array_equal(pred.invalid_input, mask)
     assert pred.out_of_distribution[mask].all()
-    np.testing.assert_allclose(pred.mean[mask], np.broadcast_to(y.mean(axis=0), (3, 2)), rtol=1e-12)
+    np.testing.assert_allclose(
+        pred.mean[mask], np.broadcast_to(y.mean(axis=0), (3, 2)), rtol=1e-12
+    )
     assert np.all(np.isinf(pred.std[mask])) and np.all(pred.log_mass[mask] == -np.inf)
     np.testing.assert_array_equal(pred.mean[~mask], clean.mean[~mask])
     np.testing.assert_array_equal(model.predict(bad), pred.mean)
@@ -185,10 +195,21 @@ def test_fit_rejects_non_finite_and_bad_shapes():
         GRNN().predict(X)
 
 
-@pytest.mark.parametrize("kwargs", [dict(spread=0.0), dict(spread=-1.0), dict(spread=np.nan),
-                                    dict(dtype=np.int32), dict(n_centres=0), dict(batch_size=0),
-                                    dict(ood_log_mass=np.nan), dict(seed=1.5),
-                                    dict(cluster_model="quadratic"), dict(n_threads=0)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(spread=0.0),
+        dict(spread=-1.0),
+        dict(spread=np.nan),
+        dict(dtype=np.int32),
+        dict(n_centres=0),
+        dict(batch_size=0),
+        dict(ood_log_mass=np.nan),
+        dict(seed=1.5),
+        dict(cluster_model="quadratic"),
+        dict(n_threads=0),
+    ],
+)
 def test_constructor_rejects_bad_parameters(kwargs):
     with pytest.raises(ValueError):
         GRNN(**kwargs)
@@ -204,7 +225,7 @@ CANDIDATES = list(np.geomspace(0.002, 0.5, 17))
 
 
 def true_best_spread(X, y):
-    """The spread whose predictions are closest to the noise-free sine on a dense grid."""
+    """Return the spread whose predictions are closest to the noise-free sine on a dense grid."""
     grid = np.linspace(0.0, 1.0, 1001)[:, None]
     truth = np.sin(2 * np.pi * grid[:, 0])
     errors = [relative_rms_error(GRNN(s).fit(X, y).predict(grid), truth) for s in CANDIDATES]
@@ -289,7 +310,9 @@ def test_clustered_approximates_exact_on_smooth_function():
     diff = relative_rms_error(clustered.predict(Q), exact.predict(Q))
     assert diff < 0.05
     # each centre's stored target mean is its members' mean: the weighted total is preserved
-    np.testing.assert_allclose(clustered.counts_ @ clustered.target_mean_, y.sum(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(
+        clustered.counts_ @ clustered.target_mean_, y.sum(axis=0), rtol=1e-12
+    )
 
 
 def test_clustered_prediction_is_count_weighted_kernel_mean_over_its_centres():
@@ -305,9 +328,9 @@ def test_clustered_prediction_is_count_weighted_kernel_mean_over_its_centres():
     for i, q in enumerate(Q):
         w = n * np.exp(-0.5 * np.sum(((c - q) / spread) ** 2, axis=1))
         mean = w @ mu / w.sum()
-        second = w @ (var + mu ** 2) / w.sum()
+        second = w @ (var + mu**2) / w.sum()
         np.testing.assert_allclose(pred.mean[i], mean, rtol=1e-11)
-        np.testing.assert_allclose(pred.std[i], np.sqrt(second - mean ** 2), rtol=1e-7)
+        np.testing.assert_allclose(pred.std[i], np.sqrt(second - mean**2), rtol=1e-7)
         assert pred.log_mass[i] == pytest.approx(np.log(w.sum()), abs=1e-11)
 
 
@@ -328,14 +351,20 @@ def naive_linear_clustered(model, Q):
         shifted = np.empty_like(mu)
         for c in range(len(cz)):
             dist = np.sqrt(np.sum((z - cz[c]) ** 2))
-            logw[c] = np.log(n[c]) - 0.5 * d * np.log(t[c]) - dist ** 2 / (2 * t[c])
-            f = 0.0 if v[c] == 0 else min(1 / t[c], radius[c] / (v[c] * dist)) if dist > 0 else 1 / t[c]
+            logw[c] = np.log(n[c]) - 0.5 * d * np.log(t[c]) - dist**2 / (2 * t[c])
+            f = (
+                0.0
+                if v[c] == 0
+                else min(1 / t[c], radius[c] / (v[c] * dist))
+                if dist > 0
+                else 1 / t[c]
+            )
             shifted[c] = mu[c] + f * (z - cz[c]) @ cov[c]
         top = logw.max()
         w = np.exp(logw - top)
         mean[i] = w @ shifted / w.sum()
         plain = w @ mu / w.sum()
-        std[i] = np.sqrt(w @ (var + mu ** 2) / w.sum() - plain ** 2)
+        std[i] = np.sqrt(w @ (var + mu**2) / w.sum() - plain**2)
         log_mass[i] = top + np.log(w.sum())
     return mean, std, log_mass
 
@@ -352,21 +381,30 @@ def member_statistics(model, X, y):
 def test_centre_statistics_are_those_of_their_members(cluster_model):
     rng = np.random.default_rng(17)
     X, y = smooth_problem(rng, 1500)
-    model = GRNN(np.array([0.3, 0.5]), n_centres=25, kmeans_iter=200,
-                 cluster_model=cluster_model).fit(X, y)
+    model = GRNN(
+        np.array([0.3, 0.5]), n_centres=25, kmeans_iter=200, cluster_model=cluster_model
+    ).fit(X, y)
     labels, z, cz = member_statistics(model, X, y)
     for c in range(model.n_centres_):
         members = labels == c
         assert model.counts_[c] == members.sum()
         np.testing.assert_allclose(cz[c], z[members].mean(axis=0), atol=1e-12)
         np.testing.assert_allclose(model.target_mean_[c], y[members].mean(axis=0), rtol=1e-12)
-        np.testing.assert_allclose(model.target_var_[c], y[members].var(axis=0), rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(
+            model.target_var_[c], y[members].var(axis=0), rtol=1e-9, atol=1e-15
+        )
         if cluster_model == "linear":
             dz = z[members] - cz[c]
             dy = y[members] - y[members].mean(axis=0)
-            np.testing.assert_allclose(model.input_var_[c], np.mean(np.sum(dz ** 2, axis=1)) / 2, rtol=1e-12)
-            np.testing.assert_allclose(model.radius_[c], np.max(np.linalg.norm(dz, axis=1)), rtol=1e-12)
-            np.testing.assert_allclose(model.target_cov_[c], dz.T @ dy / members.sum(), rtol=1e-9, atol=1e-15)
+            np.testing.assert_allclose(
+                model.input_var_[c], np.mean(np.sum(dz**2, axis=1)) / 2, rtol=1e-12
+            )
+            np.testing.assert_allclose(
+                model.radius_[c], np.max(np.linalg.norm(dz, axis=1)), rtol=1e-12
+            )
+            np.testing.assert_allclose(
+                model.target_cov_[c], dz.T @ dy / members.sum(), rtol=1e-9, atol=1e-15
+            )
     if cluster_model == "mean":
         assert model.target_cov_ is None
 
@@ -385,8 +423,12 @@ def test_linear_cluster_model_matches_direct_formula(dtype):
     tol = 1e-10 if dtype == np.float64 else 1e-4
     np.testing.assert_allclose(pred.mean, ref_mean, rtol=tol, atol=tol)
     # std from moments: absolute precision about sqrt(eps) * rms(y - mean y)
-    np.testing.assert_allclose(pred.std, ref_std, rtol=1e-6 if dtype == np.float64 else 1e-3,
-                               atol=1e-7 if dtype == np.float64 else 1e-3)
+    np.testing.assert_allclose(
+        pred.std,
+        ref_std,
+        rtol=1e-6 if dtype == np.float64 else 1e-3,
+        atol=1e-7 if dtype == np.float64 else 1e-3,
+    )
     np.testing.assert_allclose(pred.log_mass, ref_log_mass, rtol=tol, atol=tol)
     assert pred.out_of_distribution[-1] and pred.out_of_distribution[-2]
 
@@ -396,8 +438,12 @@ def test_linear_cluster_model_is_closer_to_exact_than_mean_model():
     X, y = smooth_problem(rng, 6000)
     Q, _ = smooth_problem(rng, 500)
     exact = GRNN(0.3).fit(X, y).predict(Q)
-    diffs = {cm: relative_rms_error(GRNN(0.3, n_centres=150, cluster_model=cm).fit(X, y).predict(Q), exact)
-             for cm in ("mean", "linear")}
+    diffs = {
+        cm: relative_rms_error(
+            GRNN(0.3, n_centres=150, cluster_model=cm).fit(X, y).predict(Q), exact
+        )
+        for cm in ("mean", "linear")
+    }
     assert diffs["linear"] < 0.05
     assert diffs["linear"] < diffs["mean"] / 2
 
@@ -413,8 +459,10 @@ def test_linear_cluster_model_far_query_is_finite_and_bounded():
     # the trend is capped at a centre's radius: never beyond its members' range by more than
     # the trend across that radius
     bound = np.max(np.abs(model.target_mean_)) + np.max(
-        model.radius_ / np.where(model.input_var_ > 0, model.input_var_, 1.0)
-        * np.linalg.norm(model.target_cov_, axis=1).max(axis=1))
+        model.radius_
+        / np.where(model.input_var_ > 0, model.input_var_, 1.0)
+        * np.linalg.norm(model.target_cov_, axis=1).max(axis=1)
+    )
     assert np.all(np.abs(pred.mean) <= bound)
 
 
@@ -435,8 +483,9 @@ def test_clustered_with_fewer_distinct_points_than_centres():
     model = GRNN(0.3, n_centres=10).fit(X, y)
     assert model.n_centres_ == 3
     np.testing.assert_array_equal(np.sort(model.counts_), [20, 20, 20])
-    np.testing.assert_allclose(model.predict(X[[0, 20, 40]]), GRNN(0.3).fit(X, y).predict(X[[0, 20, 40]]),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        model.predict(X[[0, 20, 40]]), GRNN(0.3).fit(X, y).predict(X[[0, 20, 40]]), rtol=1e-12
+    )
 
 
 def test_clustered_std_includes_within_centre_spread():
@@ -457,10 +506,16 @@ def npz_round_trip(arrays):
         return {key: data[key] for key in data.files}
 
 
-@pytest.mark.parametrize("kwargs", [dict(spread=0.5), dict(spread=np.array([0.3, 0.6, 0.9])),
-                                    dict(spread=0.5, n_centres=50, dtype=np.float32),
-                                    dict(spread=0.5, n_centres=50, cluster_model="linear")],
-                         ids=["exact", "aniso", "clustered32", "linear"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(spread=0.5),
+        dict(spread=np.array([0.3, 0.6, 0.9])),
+        dict(spread=0.5, n_centres=50, dtype=np.float32),
+        dict(spread=0.5, n_centres=50, cluster_model="linear"),
+    ],
+    ids=["exact", "aniso", "clustered32", "linear"],
+)
 def test_to_from_arrays_round_trip(kwargs):
     rng = np.random.default_rng(12)
     X, y, Q = random_problem(rng, k=2)
@@ -490,20 +545,23 @@ def corrupt(arrays, key, value):
     return out
 
 
-@pytest.mark.parametrize("key,make,match", [
-    ("centres", lambda a: a["centres"][:, :2], "columns"),
-    ("spread", lambda a: -a["spread"], "positive"),
-    ("counts", lambda a: a["counts"][:-1], "counts"),
-    ("counts", lambda a: a["counts"].astype(float), "counts"),
-    ("target_mean", lambda a: a["target_mean"][:-1], "target_mean"),
-    ("target_var", lambda a: a["target_var"][:, :1], "target_var"),
-    ("target_var", lambda a: -1.0 - a["target_var"], "non-negative"),
-    ("x_offset", lambda a: np.full(3, np.nan), "NaN"),
-    ("dtype", lambda a: np.array("float16"), "dtype"),
-    ("schema_version", lambda a: np.array(99), "schema_version 99"),
-    ("y_ndim", lambda a: np.array(1), "y_ndim"),
-    ("batch_size", lambda a: np.array(0), "batch_size"),
-])
+@pytest.mark.parametrize(
+    "key,make,match",
+    [
+        ("centres", lambda a: a["centres"][:, :2], "columns"),
+        ("spread", lambda a: -a["spread"], "positive"),
+        ("counts", lambda a: a["counts"][:-1], "counts"),
+        ("counts", lambda a: a["counts"].astype(float), "counts"),
+        ("target_mean", lambda a: a["target_mean"][:-1], "target_mean"),
+        ("target_var", lambda a: a["target_var"][:, :1], "target_var"),
+        ("target_var", lambda a: -1.0 - a["target_var"], "non-negative"),
+        ("x_offset", lambda a: np.full(3, np.nan), "NaN"),
+        ("dtype", lambda a: np.array("float16"), "dtype"),
+        ("schema_version", lambda a: np.array(99), "schema_version 99"),
+        ("y_ndim", lambda a: np.array(1), "y_ndim"),
+        ("batch_size", lambda a: np.array(0), "batch_size"),
+    ],
+)
 def test_from_arrays_rejects_corrupt_fields(key, make, match):
     rng = np.random.default_rng(14)
     X, y, _ = random_problem(rng, k=2)

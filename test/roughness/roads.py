@@ -1,4 +1,5 @@
 """Test roads and references shared by the roughness tests."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +9,9 @@ from road_id.model.iso8608 import displacement_psd
 V_IRI = 80.0 / 3.6
 
 
-def iso_road(gd_n0: float, length_m: float, dx: float, seed: int,
-             n_max: float | None = None) -> tuple:
+def iso_road(
+    gd_n0: float, length_m: float, dx: float, seed: int, n_max: float | None = None
+) -> tuple:
     """Harmonics h(x) = sum sqrt(2 Gd(n_i) dn) cos(2 pi n_i x + phi_i), by inverse FFT.
 
     Harmonics at n_i = i / length up to Nyquist (or n_max); random phases from ``seed``.
@@ -35,4 +37,4 @@ def golden_slope_response(omega_rad_s: np.ndarray) -> np.ndarray:
     k1, k2, c, mu = 653.0, 63.3, 6.0, 0.15
     s = 1j * omega_rad_s
     p = c * s + k2
-    return -k1 * s ** 2 / ((mu * s ** 2 + p + k1) * (s ** 2 + p) - p ** 2)
+    return -k1 * s**2 / ((mu * s**2 + p + k1) * (s**2 + p) - p**2)

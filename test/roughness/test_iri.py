@@ -1,4 +1,5 @@
 """IRI (ASTM E1926 golden quarter car): published vectors and an independent frequency response."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,13 +14,15 @@ from .roads import V_IRI, golden_slope_response, iso_road
 # --------------------------------------------------------------------------- published figures
 def test_transition_matrix_matches_astm_e1926_at_quarter_metre() -> None:
     st, pr = quarter_car_transition(0.25)
-    np.testing.assert_allclose(st[0], [0.9966071, 0.01091514, -0.002083274, 0.0003190145],
-                               rtol=2e-6)
+    np.testing.assert_allclose(
+        st[0], [0.9966071, 0.01091514, -0.002083274, 0.0003190145], rtol=2e-6
+    )
     # The published PR[0] is 1e-7 off: a constant slope must be a fixed point, which needs
     # PR[0] = 1 - ST[0,0] - ST[0,2] = 0.00547617 from the published row itself (single
     # precision).
-    np.testing.assert_allclose(pr, [0.005476107, 1.388776, 0.2275968, 35.79262], rtol=2e-6,
-                               atol=1.1e-7)
+    np.testing.assert_allclose(
+        pr, [0.005476107, 1.388776, 0.2275968, 35.79262], rtol=2e-6, atol=1.1e-7
+    )
     assert pr[0] == pytest.approx(1 - st[0, 0] - st[0, 2], abs=1e-12)
 
 
@@ -49,7 +52,7 @@ def test_cumulative_ends_at_whole_profile_iri() -> None:
 # --------------------------------------------------------------------------- independent check
 @pytest.mark.parametrize("dx", [0.025, 0.05])
 def test_sinusoid_steady_state_matches_frequency_response(dx: float) -> None:
-    """mean |z_s' - z_u'| = (2/pi) |H| * slope amplitude of the 250 mm moving average (a sinc)."""
+    """Mean |z_s' - z_u'| = (2/pi) |H| * slope amplitude of the 250 mm moving average (a sinc)."""
     amplitude = 0.005
     worst = 0.0
     for wavelength in (1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0):
@@ -60,8 +63,14 @@ def test_sinusoid_steady_state_matches_frequency_response(dx: float) -> None:
         base = steps.smoothing_samples * dx
         assert base == pytest.approx(0.25)
         omega_x = 2 * np.pi / wavelength
-        expected = 1000 * (2 / np.pi) * amplitude * omega_x * abs(np.sinc(base / wavelength)) \
+        expected = (
+            1000
+            * (2 / np.pi)
+            * amplitude
+            * omega_x
+            * abs(np.sinc(base / wavelength))
             * abs(golden_slope_response(np.array(omega_x * V_IRI)))
+        )
         worst = max(worst, abs(steady / expected - 1))
         assert steady == pytest.approx(expected, rel=0.01), wavelength
     print(f"sinusoid dx={dx}: worst relative IRI error {worst:.2e}")

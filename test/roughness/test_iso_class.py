@@ -1,4 +1,5 @@
 """ISO 8608 class fit (Gd(n0), waviness 2) on generated roads of known class."""
+
 from __future__ import annotations
 
 import numpy as np

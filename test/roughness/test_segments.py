@@ -1,4 +1,5 @@
 """Per-segment roughness rows: tracks, HRI, tails, and bad input."""
+
 from __future__ import annotations
 
 import warnings
@@ -73,14 +74,14 @@ def test_nan_stretch_is_excluded_from_its_segment_and_named() -> None:
     clean = segment_roughness(x, {"single": y})
     holed = y.copy()
     holed[(x >= 230.0) & (x <= 240.0)] = np.nan
-    holed[(x >= 400.0) & (x < 470.0)] = np.nan          # 70 % of the fifth segment
+    holed[(x >= 400.0) & (x < 470.0)] = np.nan  # 70 % of the fifth segment
     with pytest.warns(RoughnessWarning) as record:
         rows = segment_roughness(x, {"single": holed})
     text = " ".join(str(w.message) for w in record)
     assert "230.00-240.00 m" in text and "400.00-469.75 m" in text
-    assert "400.00-499.75 m" in text                     # the dropped (tail) segment is named
+    assert "400.00-499.75 m" in text  # the dropped (tail) segment is named
     assert [r.start_m for r in rows] == [0.0, 100.0, 200.0, 300.0]
-    assert rows[0] == clean[0] and rows[1] == clean[1]   # before the gap: untouched
+    assert rows[0] == clean[0] and rows[1] == clean[1]  # before the gap: untouched
     assert 0.85 < rows[2].valid_fraction < 0.95
     assert rows[2].iri_m_per_km == pytest.approx(clean[2].iri_m_per_km, rel=0.25)
     for r in rows:
