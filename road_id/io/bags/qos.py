@@ -9,9 +9,9 @@ list dumped to a YAML string. The enum values are rmw's, so a node converts an r
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from io import StringIO
 from typing import Any
 
+import yaml
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -22,7 +22,6 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
-from ruamel.yaml import YAML
 
 from road_id.errors import UserError
 
@@ -80,11 +79,9 @@ def dump_offered_qos(profiles: Sequence[Qos]) -> str:
     """The YAML string rosbag2 (version 9) puts in an MCAP channel's metadata."""
     if not profiles:
         return ""
-    stream = StringIO()
-    yaml = YAML(typ="safe")
-    yaml.default_flow_style = False
-    yaml.dump(dump_qos_v9(list(profiles)), stream)
-    return stream.getvalue().strip()
+    # rosbag2 keeps the field order (history, depth, reliability, ...): no sorting
+    return yaml.safe_dump(metadata_qos(profiles), sort_keys=False,
+                          default_flow_style=False).strip()
 
 
 def metadata_qos(profiles: Sequence[Qos]) -> list[dict[str, Any]]:

@@ -293,3 +293,32 @@ def test_a_full_disk_ends_the_bag_with_every_earlier_file_intact(
     # every message up to the last complete chunk of the incomplete file
     assert got == [T0_NS + i * 1_000_000 for i in range(len(got))]
     assert summary.message_count < len(got) < written
+
+
+def test_records_are_what_rosbag2_writes_and_every_chunk_has_a_crc(bag_path: Path) -> None:
+    import zlib
+
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
+    _write_imu(bag_path, 3000, compression="zstd", chunk_size_bytes=64 * 1024)
+    file = bag_path / "drive_0.mcap"
+    with file.open("rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        (channel,) = summary.channels.values()
+        assert channel.message_encoding == "cdr"
+        assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}
+        assert channel.metadata["topic_type_hash"] == official_hash(IMU)
+        assert channel.metadata["offered_qos_profiles"].startswith("- history: unknown")
+        assert summary.schemas[channel.schema_id].encoding == "ros2msg"
+        (meta,) = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+        assert meta.metadata["ROS_DISTRO"] == "jazzy"
+        assert yaml.safe_load(meta.metadata["serialized_metadata"])["message_count"] == 3000
+    chunks = [r for r in StreamReader(str(file), emit_chunks=True).records
+              if type(r).__name__ == "Chunk"]
+    assert len(chunks) == len(summary.chunk_indexes) > 5
+    for chunk in chunks:  # the CRC of the uncompressed records, as the MCAP spec defines it
+        stream, length = get_chunk_data_stream(chunk)
+        assert chunk.uncompressed_crc != 0
+        assert zlib.crc32(stream.read(length)) == chunk.uncompressed_crc
