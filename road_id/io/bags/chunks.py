@@ -192,7 +192,9 @@ class McapFile:
                                                       ci.message_end_time))
                 continue
             block = self._chunk_block(start, end)
-            if block.damage is not None and not block.damage.start_ns:
+            # the index's times are covered by the summary CRC, the record's are not
+            block.start_ns = ci.message_start_time
+            if block.damage is not None:
                 block.damage = ChunkDamage(self.name, start, ci.chunk_length,
                                            block.damage.reason, ci.message_start_time,
                                            ci.message_end_time)
