@@ -102,6 +102,11 @@ def open_layout(bag_dir: str | Path, *, check_closed: bool = True) -> BagLayout:
             with McapFile(file) as mfile:
                 if mfile.status == "unclosed":
                     layout.unclosed.append(file)
+                elif mfile.summary is not None:  # topics metadata.yaml may not declare
+                    for channel in mfile.summary.channels.values():
+                        schema = mfile.summary.schemas.get(channel.schema_id)
+                        layout.topic_types.setdefault(channel.topic,
+                                                      schema.name if schema else "")
         if check_closed and (layout.unlisted or layout.unclosed):
             raise unclosed_error(layout)
     return layout
