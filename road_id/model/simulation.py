@@ -342,6 +342,15 @@ class DriveStream:
                 for name in ("body_acc", "body_rate", "specific_force", "gyro")}
 
     @property
+    def noise_std(self) -> dict[str, np.ndarray]:
+        """White-noise std per channel of each output (``body_acc``, ``body_rate``, ``specific_force``,
+        ``gyro``), in that output's units; zeros when noise-free. Copies: the stream's levels stay."""
+        widths = {"body_acc": 3, "body_rate": 2, "specific_force": 3, "gyro": 3}
+        if self._noise_std is None:
+            return {name: np.zeros(n) for name, n in widths.items()}
+        return {name: np.array(self._noise_std[name], dtype=float) for name in widths}
+
+    @property
     def total_samples(self) -> int | None:
         """Samples of a bounded drive (as :func:`simulate_drive` counts them), None when endless."""
         if self.length_m is None:

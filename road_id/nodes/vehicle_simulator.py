@@ -26,46 +26,61 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, PointCloud2
 
-from msg_adapters import (OdometrySample, body_accel_msg, clock_msg, diagonal_covariance, make_imu_msg,
-                          odometry_to_msg, profile_to_cloud)
+from msg_adapters import (OdometrySample, StatusSpec, body_accel_msg, clock_msg, diagnostic_array,
+                          diagonal_covariance, make_imu_msg, odometry_to_msg, profile_to_cloud)
 from road_id.errors import UserError
-from road_id.nodes.startup import start_node
+from road_id.nodes.common.health import simulator_status
+from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
+from road_id.nodes.startup import StopRequest, run_node
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.simulation import DriveStream
 from road_id.model.vehicle import load_vehicle
 
 CHUNK_S = 0.02
-PARAMETERS: dict[str, object] = {
-    "vehicle_file": "",       # '' = the paper's micro car
-    "road_class": "C",
-    "gd_n0_m3": 0.0,          # > 0 overrides road_class
-    "road_csv": "",           # a measured profile (distance_m,left_m,right_m) instead of a generated road
-    "seed": 0,
-    "speed_kmh": 80.0,
-    "length_m": 0.0,          # 0 = drive until stopped
-    "imu_rate_hz": 1000.0,
-    "noise": 0.05,            # white noise, fraction of each channel's RMS
-    "time_scale": 1.0,        # 1 = real time; > 1 faster than real time
-    "publish_clock": False,
-    "odom_rate_hz": 50.0,
-    "truth_period_s": 0.5,
-    "qos_depth": 1000,
-    "qos_reliability": "best_effort",  # sensor-data QoS; 'reliable' when every sample must reach a recorder
-    "wait_for_subscribers": 0,   # wait (up to wait_timeout_s) until imu/data_raw has this many subscribers
-    "wait_timeout_s": 30.0,
-    "imu_frame": "imu_link",
-    "base_frame": "base_link",
-    "odom_frame": "odom",
+#: Variance published for what the simulation knows exactly (0 would mean "unknown" to consumers).
+EXACT_VARIANCE = 1e-12
+#: Variance of what the messages do not carry (pose z, roll, pitch; twist z, roll and pitch rates).
+UNMODELLED_VARIANCE = 1e6
+
+SPECS: dict[str, ParamSpec] = {
+    "vehicle_file": ParamSpec("", "vehicle YAML; '' = the paper's micro car"),
+    "road_class": ParamSpec("C", "ISO 8608 road class A-H (geometric-mean Gd(n0))"),
+    "gd_n0_m3": ParamSpec(0.0, "road roughness Gd(n0), m^3; > 0 overrides road_class", low=0.0),
+    "road_csv": ParamSpec("", "a measured profile CSV (distance_m and elevation_m, left_m/right_m or "
+                              "avg_m) instead of a generated road"),
+    "seed": ParamSpec(0, "random seed of the road and the sensor noise", low=0),
+    "speed_kmh": ParamSpec(80.0, "constant forward speed, km/h", low=0.0, low_open=True, high=500.0),
+    "length_m": ParamSpec(0.0, "drive length, m; 0 = drive until stopped", low=0.0, high=1e7),
+    "imu_rate_hz": ParamSpec(1000.0, "IMU sample rate, Hz", low=1.0, high=10_000.0),
+    "noise": ParamSpec(0.05, "white sensor noise, fraction of each channel's RMS", low=0.0, high=1.0,
+                       high_open=True),
+    "time_scale": ParamSpec(1.0, "simulated seconds per wall second (1 = real time)", low=0.0,
+                            low_open=True, high=1000.0, live=True),
+    "publish_clock": ParamSpec(False, "publish /clock for use_sim_time consumers"),
+    "odom_rate_hz": ParamSpec(50.0, "odometry rate, Hz", low=0.0, low_open=True, high=10_000.0),
+    "truth_period_s": ParamSpec(0.5, "period of road/truth clouds, s", low=0.0, low_open=True),
+    "qos_depth": ParamSpec(1000, "history depth of the sensor topics", low=1, high=1_000_000),
+    "qos_reliability": ParamSpec("best_effort", "sensor topics' QoS; 'reliable' when every sample must "
+                                                "reach a recorder", choices=("best_effort", "reliable")),
+    "wait_for_subscribers": ParamSpec(0, "wait (up to wait_timeout_s) until imu/data_raw has this many "
+                                         "subscribers", low=0, high=1000),
+    "wait_timeout_s": ParamSpec(30.0, "longest wait for subscribers, s", low=0.0),
+    "diagnostics_period_s": ParamSpec(1.0, "period of /diagnostics, s", low=0.0, low_open=True,
+                                      high=3600.0, live=True),
+    "lag_warn_s": ParamSpec(0.25, "WARN when publishing falls this far behind schedule, s", low=0.0,
+                            low_open=True, live=True),
+    "imu_frame": ParamSpec("imu_link", "frame_id of imu/data_raw"),
+    "base_frame": ParamSpec("base_link", "frame_id of body/accel, child frame of odom"),
+    "odom_frame": ParamSpec("odom", "frame_id of odom and road/truth"),
 }
 
 
@@ -80,25 +95,7 @@ def sensor_qos(depth: int, reliability: str = "best_effort") -> QoSProfile:
 
 
 def validate_parameters(p: dict[str, object]) -> str | None:
-    """A reason the parameters are unusable, or None."""
-    if not float(p["speed_kmh"]) > 0:
-        return "speed_kmh must be > 0"
-    if not 1.0 <= float(p["imu_rate_hz"]) <= 10_000.0:
-        return "imu_rate_hz must be within 1..10000 Hz"
-    if not 0.0 <= float(p["noise"]) < 1.0:
-        return "noise is a fraction of each channel's RMS, in [0, 1)"
-    if not float(p["time_scale"]) > 0:
-        return "time_scale must be > 0 (1 = real time)"
-    if float(p["length_m"]) < 0 or float(p["gd_n0_m3"]) < 0:
-        return "length_m and gd_n0_m3 must be >= 0"
-    if not float(p["odom_rate_hz"]) > 0 or not float(p["truth_period_s"]) > 0:
-        return "odom_rate_hz and truth_period_s must be > 0"
-    if int(p["qos_depth"]) < 1:
-        return "qos_depth must be >= 1"
-    if p["qos_reliability"] not in ("best_effort", "reliable"):
-        return "qos_reliability must be 'best_effort' or 'reliable'"
-    if int(p["wait_for_subscribers"]) < 0 or float(p["wait_timeout_s"]) < 0:
-        return "wait_for_subscribers and wait_timeout_s must be >= 0"
+    """A reason the combination of (individually valid) parameters is unusable, or None."""
     if not p["road_csv"] and not float(p["gd_n0_m3"]):
         try:
             class_gd_n0(str(p["road_class"]))
@@ -112,45 +109,62 @@ class VehicleSimulator(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("vehicle_simulator", **kwargs)
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p = declare_all(self, SPECS)
         reason = validate_parameters(self.p)
         if reason:
             raise UserError(f"vehicle_simulator: {reason}")
-        self.add_on_set_parameters_callback(self._refuse_changes)
+        live_parameters(self, SPECS, self.p, self._apply)
         self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
         self.stream = self._make_stream()
+        self._covariances = self._sensor_covariances()
         qos = sensor_qos(int(self.p["qos_depth"]), str(self.p["qos_reliability"]))
         self.pub_imu = self.create_publisher(Imu, "imu/data_raw", qos)
         self.pub_accel = self.create_publisher(AccelStamped, "body/accel", qos)
         self.pub_odom = self.create_publisher(Odometry, "odom", qos)
         self.pub_truth = self.create_publisher(PointCloud2, "road/truth", qos)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.p["publish_clock"] else None
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.published = 0
+        self.status: tuple[str, str] = ("OK", "starting")
         self._stop = threading.Event()
+        self._rescale = threading.Event()  # time_scale changed: re-anchor the schedule
 
-    def _refuse_changes(self, params) -> SetParametersResult:
-        return SetParametersResult(successful=False, reason="vehicle_simulator parameters are read at start-up; "
-                                                            "restart the node to change them")
+    def _apply(self, names) -> None:
+        if "time_scale" in names:
+            self._rescale.set()
 
     def _make_stream(self) -> DriveStream:
         p = self.p
         road = None
         gd = float(p["gd_n0_m3"]) or None
         if p["road_csv"]:
-            from road_id.io.profile_csv import read_profile_csv
-            from road_id.model.road import profile_from_samples
+            from road_id.io.road_csv import read_track_profile
 
-            table = read_profile_csv(str(p["road_csv"]))
-            tracks = table.estimate_tracks()
-            left = tracks.get("left", tracks.get("single"))
-            road = profile_from_samples(table.distance_m, left, tracks.get("right", left))
-        elif gd is None:
-            gd = class_gd_n0(str(p["road_class"]))
-        length = float(p["length_m"]) or None
+            road = read_track_profile(str(p["road_csv"]))
+            available = road.end_m - road.x0_m - self.vehicle.wheelbase_m
+            if float(p["length_m"]) > available + 1e-9 or available <= 0:
+                raise UserError(f"vehicle_simulator: {p['road_csv']} holds {available:.1f} m after the "
+                                f"first wheelbase; length_m asks for {float(p['length_m']):.1f} m")
+            length = float(p["length_m"]) or available
+        else:
+            if gd is None:
+                gd = class_gd_n0(str(p["road_class"]))
+            length = float(p["length_m"]) or None
         return DriveStream(self.vehicle, float(p["speed_kmh"]) / 3.6, rate_hz=float(p["imu_rate_hz"]),
                            noise=float(p["noise"]), seed=int(p["seed"]), gd_n0_m3=gd, road=road, length_m=length)
+
+    def _sensor_covariances(self) -> dict[str, np.ndarray]:
+        """Row-major covariances of the published channels, from the simulator's own noise levels."""
+        std = self.stream.noise_std
+
+        def var3(name: str, cols: slice) -> np.ndarray:
+            return np.maximum(std[name][cols] ** 2, EXACT_VARIANCE)
+
+        pose = np.array([EXACT_VARIANCE, EXACT_VARIANCE, UNMODELLED_VARIANCE, UNMODELLED_VARIANCE,
+                         UNMODELLED_VARIANCE, EXACT_VARIANCE])  # x, y, z, roll, pitch, yaw
+        return {"accel": diagonal_covariance(var3("specific_force", slice(0, 3))),
+                "gyro": diagonal_covariance(var3("gyro", slice(0, 3))),
+                "pose": np.diag(pose).reshape(36), "twist": np.diag(pose).reshape(36)}
 
     def stop(self) -> None:
         self._stop.set()
@@ -160,6 +174,8 @@ class VehicleSimulator(Node):
         want = int(self.p["wait_for_subscribers"])
         deadline = time.monotonic() + float(self.p["wait_timeout_s"])
         while want > 0 and self.pub_imu.get_subscription_count() < want:
+            if self._stop.is_set():
+                return False
             if time.monotonic() > deadline or self._stop.wait(0.05):
                 self.get_logger().warning(f"only {self.pub_imu.get_subscription_count()} of {want} subscribers "
                                           "after waiting; driving anyway")
@@ -172,47 +188,64 @@ class VehicleSimulator(Node):
         """Publish until the drive ends or :meth:`stop`; returns the number of IMU samples published."""
         self.wait_for_subscribers()
         rate = float(self.p["imu_rate_hz"])
-        scale = float(self.p["time_scale"])
         odom_every = max(1, int(round(rate / float(self.p["odom_rate_hz"]))))
         truth_every = max(1, int(round(rate * float(self.p["truth_period_s"]))))
         chunk_n = max(1, int(round(CHUNK_S * rate)))
         epoch_ns = self.get_clock().now().nanoseconds
-        wall0 = time.monotonic()
+        pace = _Pace(float(self.p["time_scale"]))
         truth_buf: list = []
         k = 0
+        t = 0.0
         half_track = self.vehicle.track_m / 2
-        while not self._stop.is_set() and rclpy.ok(context=self.context) and not self.stream.finished:
+        next_diag = time.monotonic() + float(self.p["diagnostics_period_s"])
+        while not self._stop.is_set() and not self.stream.finished:
             chunk = self.stream.next_chunk(chunk_n)
             if len(chunk) == 0:
                 break
             for i in range(len(chunk)):
                 t = float(chunk.time_s[i])
-                delay = wall0 + t / scale - time.monotonic()
-                if delay > 0:
-                    if self._stop.wait(delay):
-                        break
+                if self._rescale.is_set():
+                    self._rescale.clear()
+                    pace.rescale(float(self.p["time_scale"]), t)
+                delay = pace.due(t) - time.monotonic()
+                if delay > 0 and self._stop.wait(delay):
+                    break
                 stamp = epoch_ns + int(round(t * 1e9))
                 self._publish_sample(chunk, i, stamp, k, odom_every)
                 k += 1
+            if self._stop.is_set():
+                break
             truth_buf.append(chunk)
             if sum(len(c) for c in truth_buf) >= truth_every:
                 self._publish_truth(truth_buf, epoch_ns, half_track)
                 truth_buf = []
+            now = time.monotonic()
+            if now >= next_diag:
+                self._publish_diagnostics(pace, t, k, now)
+                next_diag = now + float(self.p["diagnostics_period_s"])
         if truth_buf and not self._stop.is_set():
             self._publish_truth(truth_buf, epoch_ns, half_track)
         self.published = k
+        if not self._stop.is_set():
+            self._publish_diagnostics(pace, t, k, time.monotonic(), finished=True)
         return k
 
     def _publish_sample(self, c, i: int, stamp: int, k: int, odom_every: int) -> None:
+        cov = self._covariances
         if self.pub_clock is not None:
             self.pub_clock.publish(clock_msg(stamp))
-        self.pub_imu.publish(make_imu_msg(stamp, c.specific_force[i], c.gyro[i], frame_id=self.p["imu_frame"]))
+        self.pub_imu.publish(make_imu_msg(stamp, c.specific_force[i], c.gyro[i], frame_id=self.p["imu_frame"],
+                                          linear_acceleration_covariance=cov["accel"],
+                                          angular_velocity_covariance=cov["gyro"]))
         self.pub_accel.publish(body_accel_msg(stamp, c.body_acc[i, 0], c.body_acc[i, 1], c.body_acc[i, 2],
                                               frame_id=self.p["base_frame"]))
         if k % odom_every == 0:
-            self.pub_odom.publish(odometry_to_msg(OdometrySample(
+            msg = odometry_to_msg(OdometrySample(
                 stamp_ns=stamp, distance_m=float(c.distance_m[i]), speed_mps=float(c.speed_mps[i]),
-                frame_id=self.p["odom_frame"], child_frame_id=self.p["base_frame"])))
+                frame_id=self.p["odom_frame"], child_frame_id=self.p["base_frame"]))
+            msg.pose.covariance = cov["pose"]
+            msg.twist.covariance = cov["twist"]
+            self.pub_odom.publish(msg)
 
     def _publish_truth(self, chunks: list, epoch_ns: int, half_track: float) -> None:
         d = np.concatenate([c.distance_m for c in chunks])
@@ -221,35 +254,69 @@ class VehicleSimulator(Node):
         self.pub_truth.publish(profile_to_cloud(stamp, d, q[:, 0], q[:, 1], half_track,
                                                 frame_id=self.p["odom_frame"]))
 
+    def _publish_diagnostics(self, pace: "_Pace", t: float, k: int, now: float, finished: bool = False) -> None:
+        factor, lag = pace.report(t, now)
+        level, message = simulator_status(factor, pace.scale, lag, float(self.p["lag_warn_s"]), finished)
+        if level != "OK" and self.status[0] == "OK":
+            self.get_logger().warning(message)
+        self.status = (level, message)
+        values = {"published": k, "simulated_s": t, "real_time_factor": factor, "time_scale": pace.scale,
+                  "lag_s": lag, "imu_rate_hz": float(self.p["imu_rate_hz"]),
+                  "subscribers": self.pub_imu.get_subscription_count()}
+        self.pub_diag.publish(diagnostic_array(self.get_clock().now().nanoseconds, [StatusSpec(
+            name="road_id: vehicle_simulator", hardware_id="road_id", level=level, message=message,
+            values=values)]))
 
-def _spin_until_shutdown(executor: SingleThreadedExecutor) -> None:
-    """Serve parameter services while the deadline loop publishes; ends when the context shuts down."""
-    try:
-        executor.spin()
-    except ExternalShutdownException:
-        pass
+
+class _Pace:
+    """The deadline schedule: simulated time ``t`` is due at wall ``anchor + (t - t0) / scale``."""
+
+    def __init__(self, scale: float) -> None:
+        self.scale = scale
+        self._anchor, self._t0 = time.monotonic(), 0.0
+        self._last = (self._anchor, 0.0)  # (wall, simulated) at the previous report
+
+    def rescale(self, scale: float, t: float) -> None:
+        """Keep the current lag, continue at the new scale from simulated time ``t``."""
+        self._anchor, self._t0 = self.due(t), t
+        self.scale = scale
+
+    def due(self, t: float) -> float:
+        return self._anchor + (t - self._t0) / self.scale
+
+    def report(self, t: float, now: float) -> tuple[float, float]:
+        """(achieved simulated s per wall s since the previous report, seconds behind schedule)."""
+        wall0, t_prev = self._last
+        self._last = (now, t)
+        return (t - t_prev) / max(now - wall0, 1e-9), max(0.0, now - self.due(t))
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    node = start_node(VehicleSimulator, args)
-    if node is None:
-        return 2
+def _spin(node: VehicleSimulator, stop: StopRequest) -> None:
+    """Serve parameter services in a thread while the deadline loop publishes in this one."""
+    stop.on_stop(node.stop)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=_spin_until_shutdown, args=(executor,), daemon=True)
+    done = threading.Event()
+
+    def serve() -> None:
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.1)
+
+    spinner = threading.Thread(target=serve, name="vehicle_simulator-executor", daemon=True)
     spinner.start()
     try:
         n = node.run()
-        node.get_logger().info(f"published {n} IMU samples ({node.stream.length_m or 'endless'} m drive)")
-    except (KeyboardInterrupt, ExternalShutdownException):
-        node.stop()
+        how = f"stopped by {stop.signal_name}" if stop.is_set() else "drive finished"
+        node.get_logger().info(f"published {n} IMU samples ({node.stream.length_m or 'endless'} m drive, "
+                               f"{how})")
     finally:
-        node.stop()
-        rclpy.try_shutdown()  # wakes the executor's wait; then the spin thread ends on its own
+        done.set()
         spinner.join(timeout=5.0)
         executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-    return 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(VehicleSimulator, args, _spin)
 
 
 if __name__ == "__main__":

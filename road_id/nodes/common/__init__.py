@@ -1,0 +1,1 @@
+"""Helpers shared by the road_id nodes (parameters, health, start-up); rclpy-side only."""
