@@ -12,10 +12,14 @@ DiagnosticArray, one status per track for each completed segment: IRI, Gd(n0), I
 ``/diagnostics`` (input rate, invalid/out-of-order/dropped counts, resets, processing time,
 latency, out-of-distribution share).
 
-Input handling: NaN/Inf samples are masked (the gap is reported, nothing NaN is published);
+Input handling: NaN/Inf samples are masked and counted (nothing NaN is published); finite values
+beyond the sensor's full scale (:mod:`road_id.plausibility`) are masked and counted the same way;
 out-of-order stamps are dropped and counted; a stamp gap up to ``max_gap_s`` is bridged with
 masked samples, a longer gap or a backward time jump resets the identifier; standstill holds
-(no new road); IMU samples wait (up to ``odom_timeout_s``) for the first odometry.
+(no new road); IMU samples wait (up to ``odom_timeout_s``) for the first odometry, and for fresh
+odometry when it goes stale (older than ``odom_stale_s``): no road is produced on an old speed.
+``/diagnostics`` is WARN or ERROR with the reason whenever any of this happens
+(:func:`road_id.nodes.common.health.identifier_status`).
 """
 from __future__ import annotations
 
@@ -30,74 +34,81 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
 from msg_adapters import (RoughnessSegment, StatusSpec, diagnostic_array, header_stamp_ns, profile_to_cloud,
                           roughness_to_msg, speed_from_odometry)
 from road_id.errors import UserError
-from road_id.nodes.startup import start_node
-from road_id.nodes.vehicle_simulator import sensor_qos
-from road_id.signals import StreamingImuConverter
 from road_id.model.vehicle import load_vehicle
+from road_id.nodes.common.health import CounterWindow, IdentifierHealth, IdentifierLimits, identifier_status
+from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
+from road_id.nodes.startup import StopRequest, run_node
+from road_id.nodes.vehicle_simulator import sensor_qos
+from road_id.plausibility import DEFAULT_RANGE, beyond_range
+from road_id.signals import StreamingImuConverter
 
 METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge", "kalman")
-PARAMETERS: dict[str, object] = {
-    "input": "imu",              # 'imu' (imu/data_raw) or 'accel' (body/accel)
-    "method": "grnn",
-    "model_file": "",            # '' = the packaged default model for the vehicle
-    "vehicle_file": "",
-    "use_roll": False,           # needs roll: gyro x (imu) or angular.x (accel)
-    "speed_kmh": 0.0,            # > 0: fixed speed instead of odometry
-    "input_rate_hz": 1000.0,
-    "update_period_s": 0.25,
-    "segment_m": 100.0,
+SPECS: dict[str, ParamSpec] = {
+    "input": ParamSpec("imu", "'imu' (imu/data_raw) or 'accel' (body/accel)", choices=("imu", "accel")),
+    "method": ParamSpec("grnn", "identification method", choices=METHODS),
+    "model_file": ParamSpec("", "trained model (.npz); '' = the packaged default model for the vehicle"),
+    "vehicle_file": ParamSpec("", "vehicle YAML; '' = the paper's micro car"),
+    "use_roll": ParamSpec(False, "identify both tracks (needs gyro x or angular.x)"),
+    "speed_kmh": ParamSpec(0.0, "> 0: fixed forward speed in km/h instead of odometry (changes live "
+                                "between fixed speeds; switching to odometry needs a restart)",
+                           low=0.0, high=500.0, live=True),
+    "input_rate_hz": ParamSpec(1000.0, "nominal input sample rate, Hz", low=1.0, high=100_000.0),
+    "update_period_s": ParamSpec(0.25, "sliding-window update period, s", low=0.0, low_open=True,
+                                 high=60.0, live=True),
+    "segment_m": ParamSpec(100.0, "roughness segment length, m", low=0.0, low_open=True),
     # Gd(n0) is fitted inside the estimate's pass band: its 0.5 m and 30 m edges are attenuated.
-    "iso_fit_band_m": [1.0, 20.0],
-    "max_gap_s": 0.5,
-    "odom_timeout_s": 5.0,
-    "diagnostics_period_s": 1.0,
-    "qos_depth": 1000,
-    "qos_reliability": "best_effort",  # input QoS: best_effort matches any publisher; reliable needs reliable ones
-    "frame_id": "odom",
+    "iso_fit_band_m": ParamSpec([1.0, 20.0], "[shortest, longest] wavelength of the Gd(n0) fit, m",
+                                low=0.0, low_open=True),
+    "max_gap_s": ParamSpec(0.5, "longest stamp gap bridged with masked samples; longer resets, s",
+                           low=0.0, low_open=True, live=True),
+    "odom_timeout_s": ParamSpec(5.0, "how long IMU samples wait for odometry before they are dropped, s",
+                                low=0.0, low_open=True, live=True),
+    "odom_stale_s": ParamSpec(0.5, "odometry older than this (vs the IMU stamp) is stale: no road on it, s",
+                              low=0.0, low_open=True, live=True),
+    "output_margin_s": ParamSpec(2.0, "ERROR when no road comes for latency + update period + this, s",
+                                 low=0.0, live=True),
+    "accel_range_mps2": ParamSpec(DEFAULT_RANGE.accel_mps2, "accelerometer full scale: beyond it a "
+                                  "sample is implausible and masked, m/s^2", low=0.0, low_open=True, live=True),
+    "gyro_range_radps": ParamSpec(DEFAULT_RANGE.gyro_radps, "gyro full scale (input 'imu'), rad/s",
+                                  low=0.0, low_open=True, live=True),
+    "angular_accel_range_radps2": ParamSpec(DEFAULT_RANGE.angular_accel_radps2, "angular acceleration "
+                                            "bound (input 'accel'), rad/s^2", low=0.0, low_open=True,
+                                            live=True),
+    "rejected_share_warn": ParamSpec(0.01, "WARN when rejected samples exceed this share of those "
+                                           "received in a diagnostics period", low=0.0, high=1.0, live=True),
+    "diagnostics_period_s": ParamSpec(1.0, "period of /diagnostics, s", low=0.0, low_open=True, high=3600.0,
+                                      live=True),
+    "qos_depth": ParamSpec(1000, "input history depth", low=1, high=1_000_000),
+    "qos_reliability": ParamSpec("best_effort", "input QoS: best_effort matches any publisher; reliable "
+                                                "needs reliable ones", choices=("best_effort", "reliable")),
+    "frame_id": ParamSpec("odom", "frame_id of road/profile", live=True),
 }
-READ_ONLY = {"input", "method", "model_file", "vehicle_file", "use_roll", "input_rate_hz", "qos_depth",
-             "qos_reliability", "segment_m", "iso_fit_band_m"}
 
 
-def check_parameter(name: str, value: object) -> str | None:
-    """A reason ``value`` is not acceptable for ``name``, or None."""
-    if name == "input" and value not in ("imu", "accel"):
-        return "input must be 'imu' or 'accel'"
-    if name == "method" and value not in METHODS:
-        return f"method must be one of {', '.join(METHODS)}"
-    if name in ("input_rate_hz", "update_period_s", "segment_m", "max_gap_s", "odom_timeout_s",
-                "diagnostics_period_s") and not float(value) > 0:
-        return f"{name} must be > 0"
-    if name == "speed_kmh" and float(value) < 0:
-        return "speed_kmh must be >= 0 (0 = use odometry)"
-    if name == "iso_fit_band_m" and (len(value) != 2 or not 0 < float(value[0]) < float(value[1])):
+def check_combination(p: dict[str, object]) -> str | None:
+    """A reason the (individually valid) parameters do not fit together, or None."""
+    band = p["iso_fit_band_m"]
+    if len(band) != 2 or not band[0] < band[1]:
         return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
-    if name == "qos_depth" and int(value) < 1:
-        return "qos_depth must be >= 1"
-    if name == "qos_reliability" and value not in ("best_effort", "reliable"):
-        return "qos_reliability must be 'best_effort' or 'reliable'"
     return None
 
 
 class RoadIdentifier(Node):
+    """Vibration in, road out; :meth:`start_worker` moves identification off the callbacks."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__("road_identifier", **kwargs)
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
-        for name, value in self.p.items():
-            reason = check_parameter(name, value)
-            if reason:
-                raise UserError(f"road_identifier: {reason}")
-        self.add_on_set_parameters_callback(self._on_set)
+        self.p = declare_all(self, SPECS)
+        reason = check_combination(self.p)
+        if reason:
+            raise UserError(f"road_identifier: {reason}")
+        live_parameters(self, SPECS, self.p, self._apply, self._refuse_live)
         self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
         self.identifier = self._make_identifier()
         self.imu_converter = StreamingImuConverter(float(self.p["input_rate_hz"]))
@@ -107,27 +118,35 @@ class RoadIdentifier(Node):
             self.create_subscription(Imu, "imu/data_raw", self._on_imu, qos)
         else:
             self.create_subscription(AccelStamped, "body/accel", self._on_accel, qos)
-        if float(self.p["speed_kmh"]) <= 0:
+        self.uses_odometry = float(self.p["speed_kmh"]) <= 0
+        if self.uses_odometry:
             self.create_subscription(Odometry, "odom", self._on_odom, qos)
         self.pub_profile = self.create_publisher(PointCloud2, "road/profile", 100)
         self.pub_roughness = self.create_publisher(DiagnosticArray, "road/roughness", 100)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
-        self.speed: float | None = float(self.p["speed_kmh"]) / 3.6 if float(self.p["speed_kmh"]) > 0 else None
+        self.diag_timer = self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
+        self.speed: float | None = None if self.uses_odometry else float(self.p["speed_kmh"]) / 3.6
         self.odom: tuple[float, float] | None = None  # (stamp s, distance m) of the latest odometry
         self.pending: deque = deque()
         self.last_t: float | None = None
-        self.counts = {"received": 0, "invalid": 0, "out_of_order": 0, "dropped": 0, "resets": 0, "published": 0,
-                       "errors": 0}
+        self.counts = {"received": 0, "invalid": 0, "implausible": 0, "bridged": 0, "out_of_order": 0,
+                       "dropped": 0, "resets": 0, "published": 0, "errors": 0}
+        self.last_error = ""
+        self.last_reset = ""
         self.callback_s: deque = deque(maxlen=20_000)
         self.update_s: deque = deque(maxlen=2_000)
         self.latency_s: deque = deque(maxlen=2_000)
-        self._rate_window: deque = deque(maxlen=2_000)
         self.published_points = 0
+        self.newest_input_t: float | None = None    # stamp of the newest sample received (s)
+        self.identified_t: float | None = None      # stamp of the newest sample identified (s)
+        self.last_output_wall: float | None = None  # monotonic time of the newest published profile
+        self.feeding_since_wall: float | None = None  # road output expected since (monotonic), or None
         self._batch: list = []
         self._work: queue.SimpleQueue | None = None  # set by start_worker(); None = identify in the callback
         self._cpu0 = (time.process_time(), time.monotonic())
+        self._window = CounterWindow(self.counts, time.monotonic())
         self._batch_n = max(1, int(0.02 * float(self.p["input_rate_hz"])))
+        self.status: tuple[str, str] = ("OK", "starting")
         self.get_logger().info(f"identifying with {self.identifier.method} "
                                f"({'roll' if self.identifier.use_roll else 'no roll'}), latency "
                                f"{self.identifier.latency_s:.2f} s, input {self.p['input']}")
@@ -158,19 +177,21 @@ class RoadIdentifier(Node):
         return StreamingRoughness(self.identifier.dx_m, tracks=tracks, segment_m=float(self.p["segment_m"]),
                                   band_wavelength_m=band)
 
-    def _on_set(self, params) -> SetParametersResult:
-        for param in params:
-            if param.name in READ_ONLY:
-                return SetParametersResult(successful=False,
-                                           reason=f"{param.name} is read at start-up; restart the node to change it")
-            reason = check_parameter(param.name, param.value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-        for param in params:
-            self.p[param.name] = param.value
-            if param.name == "update_period_s":
-                self.identifier.update_s = float(param.value)
-        return SetParametersResult(successful=True)
+    def _refuse_live(self, name: str, value: object) -> str | None:
+        if name == "speed_kmh" and self.uses_odometry != (float(value) <= 0):
+            return ("speed_kmh switches between odometry (0) and a fixed speed (> 0) only at start-up; "
+                    "restart the node to switch")
+        return None
+
+    def _apply(self, names) -> None:
+        """Put accepted live changes into effect (after rclpy stored them)."""
+        if "update_period_s" in names:
+            self.identifier.update_s = float(self.p["update_period_s"])
+        if "speed_kmh" in names and not self.uses_odometry:
+            self.speed = float(self.p["speed_kmh"]) / 3.6
+        if "diagnostics_period_s" in names:
+            self.diag_timer.timer_period_ns = int(round(float(self.p["diagnostics_period_s"]) * 1e9))
+            self.diag_timer.reset()
 
     # ------------------------------------------------------------------ callbacks
     def _on_odom(self, msg: Odometry) -> None:
@@ -184,20 +205,28 @@ class RoadIdentifier(Node):
         start = time.perf_counter()
         t = header_stamp_ns(msg.header) * 1e-9
         a, w = msg.linear_acceleration, msg.angular_velocity
-        self._accept(t, ("imu", a.z, w.x, w.y))
+        self._accept(t, (a.z, w.x, w.y))
         self.callback_s.append(time.perf_counter() - start)
 
     def _on_accel(self, msg: AccelStamped) -> None:
         start = time.perf_counter()
         t = header_stamp_ns(msg.header) * 1e-9
         acc = msg.accel
-        self._accept(t, ("accel", acc.linear.z, acc.angular.x, acc.angular.y))
+        self._accept(t, (acc.linear.z, acc.angular.x, acc.angular.y))
         self.callback_s.append(time.perf_counter() - start)
+
+    def odometry_age_s(self) -> float | None:
+        """How much older the newest odometry is than the newest input sample (s); None without odometry."""
+        if not self.uses_odometry or self.odom is None or self.newest_input_t is None:
+            return None
+        return self.newest_input_t - self.odom[0]
 
     def _accept(self, t: float, sample: tuple) -> None:
         self.counts["received"] += 1
-        self._rate_window.append(time.monotonic())
-        if self.speed is None:
+        self.newest_input_t = t
+        if self.speed is None or (self.uses_odometry and t - self.odom[0] > float(self.p["odom_stale_s"])):
+            # No odometry yet, or it stopped: hold the sample until fresh odometry gives its speed.
+            self.feeding_since_wall = None
             self.pending.append((t, sample))
             while self.pending and self.pending[-1][0] - self.pending[0][0] > float(self.p["odom_timeout_s"]):
                 self.pending.popleft()
@@ -206,8 +235,13 @@ class RoadIdentifier(Node):
         self._process(t, sample, self.speed)
 
     def _drain_pending(self) -> None:
+        """Process held samples with the fresh speed; those older than ``odom_stale_s`` have none: drop."""
+        oldest = self.odom[0] - float(self.p["odom_stale_s"])
         while self.pending:
             t, sample = self.pending.popleft()
+            if t < oldest:
+                self.counts["dropped"] += 1
+                continue
             self._process(t, sample, self.speed)
 
     def _process(self, t: float, sample: tuple, speed: float) -> None:
@@ -223,13 +257,19 @@ class RoadIdentifier(Node):
                 self._reset(f"{dt:.2f} s gap in the input")
             elif dt > 1.5 * dt_nominal:
                 # Bridge a short gap with masked samples so the sample grid stays uniform.
-                for k in range(1, int(round(dt / dt_nominal))):
-                    self._feed(self.last_t + k * dt_nominal, (None, np.nan, np.nan, np.nan), speed)
+                n_missing = int(round(dt / dt_nominal)) - 1
+                self.counts["bridged"] += n_missing
+                for k in range(1, n_missing + 1):
+                    self._feed(self.last_t + k * dt_nominal, (np.nan, np.nan, np.nan), speed, received=False)
         self.last_t = t
+        if speed > 0 and self.feeding_since_wall is None:
+            self.feeding_since_wall = time.monotonic()
+        elif speed <= 0:
+            self.feeding_since_wall = None  # standing still: no road is due
         self._feed(t, sample, speed)
 
-    def _feed(self, t: float, sample: tuple, speed: float) -> None:
-        self._batch.append((t, speed, *sample[1:]))
+    def _feed(self, t: float, sample: tuple, speed: float, received: bool = True) -> None:
+        self._batch.append((t, speed, *sample, 1.0 if received else 0.0))
         if len(self._batch) >= self._batch_n:
             self._flush_batch()
 
@@ -245,17 +285,39 @@ class RoadIdentifier(Node):
         else:
             self._identify(arr, odom)
 
+    def _reject(self, raw: np.ndarray, received: np.ndarray) -> np.ndarray:
+        """Mask (NaN) rows with a used channel non-finite or beyond the sensor range; count both kinds."""
+        cols = [0, 1, 2] if self.identifier.use_roll else [0, 2]
+        if self.p["input"] == "imu":
+            limits = np.array([self.p["accel_range_mps2"], self.p["gyro_range_radps"],
+                               self.p["gyro_range_radps"]], dtype=float)
+        else:
+            limits = np.array([self.p["accel_range_mps2"], self.p["angular_accel_range_radps2"],
+                               self.p["angular_accel_range_radps2"]], dtype=float)
+        used = raw[:, cols]
+        invalid = received & ~np.all(np.isfinite(used), axis=1)
+        implausible = beyond_range(used, limits[cols])
+        self.counts["invalid"] += int(invalid.sum())
+        n_out = int(implausible.sum())
+        if n_out:
+            self.counts["implausible"] += n_out
+            worst = float(np.max(np.abs(used[implausible])))
+            self.get_logger().warning(f"{n_out} sample(s) beyond the sensor range masked (|value| up to "
+                                      f"{worst:.3g})", throttle_duration_sec=5.0)
+            raw = raw.copy()
+            raw[implausible] = np.nan
+        return raw
+
     def _identify(self, arr: np.ndarray, odom: tuple[float, float] | None) -> None:
         """Convert and identify a block of samples (per-sample numpy calls cost more than the maths)."""
         times, speeds = arr[:, 0], arr[:, 1]
+        raw = self._reject(arr[:, 2:5], arr[:, 5] > 0)
         if self.p["input"] == "accel":
-            body = arr[:, 2:5]
+            body = raw
         else:
-            times, speeds, body = self.imu_converter.push(times, speeds, arr[:, 2], arr[:, 3], arr[:, 4])
+            times, speeds, body = self.imu_converter.push(times, speeds, raw[:, 0], raw[:, 1], raw[:, 2])
             if times.size == 0:
                 return
-        cols = [0, 1, 2] if self.identifier.use_roll else [0, 2]
-        self.counts["invalid"] += int((~np.all(np.isfinite(body[:, cols]), axis=1)).sum())
         start_d = None
         if odom is not None:  # distances in the odom frame: odometry's x extrapolated with the speed
             start_d = odom[1] + float(speeds[0]) * (float(times[0]) - odom[0])
@@ -263,14 +325,17 @@ class RoadIdentifier(Node):
         stretches = self.identifier.push(times, speeds, body, distance_start_m=start_d)
         if stretches:
             self.update_s.append(time.perf_counter() - start)
+        self.identified_t = float(arr[-1, 0])
         for est in stretches:
             self._publish(est, times[-1])
 
     def _reset(self, why: str) -> None:
         self.get_logger().warning(f"resetting the identifier: {why}")
         self.counts["resets"] += 1
+        self.last_reset = why
         self._flush_batch()
         self.last_t = None
+        self.feeding_since_wall = None
         if self._work is not None:
             self._work.put(("reset", None, None))
         else:
@@ -290,6 +355,7 @@ class RoadIdentifier(Node):
         self._worker.start()
 
     def stop_worker(self, timeout_s: float = 5.0) -> None:
+        """Identify what is queued (up to ``timeout_s``), then end the worker; call before teardown."""
         if self._work is not None:
             self._flush_batch()
             self._work.put(("stop", None, None))
@@ -306,8 +372,9 @@ class RoadIdentifier(Node):
                     self._reset_state()
                 else:
                     self._identify(arr, odom)
-            except Exception as exc:  # keep identifying; the failure is logged, never silent
+            except Exception as exc:  # keep identifying; the failure is logged and diagnosed, never silent
                 self.counts["errors"] += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
                 self.get_logger().error(f"identification failed on a block of {len(arr)} samples: {exc!r}")
 
     # ------------------------------------------------------------------ output
@@ -320,6 +387,7 @@ class RoadIdentifier(Node):
                                                   np.maximum(est.sigma_left_m, 0), np.maximum(est.sigma_right_m, 0),
                                                   frame_id=self.p["frame_id"]))
         self.counts["published"] += 1
+        self.last_output_wall = time.monotonic()
         self.published_points += len(est)
         self.latency_s.append(latest_t - float(est.time_s[-1]))
         samples = ({"left": est.left_m, "right": est.right_m} if self.identifier.use_roll
@@ -330,27 +398,47 @@ class RoadIdentifier(Node):
                                      gd_n0_m3=r.gd_n0_m3, iso_class=r.iso_class) for r in rows]
             self.pub_roughness.publish(roughness_to_msg(stamp, segs))
 
+    def health(self, now: float | None = None) -> tuple[IdentifierHealth, dict[str, int]]:
+        """What the last period looked like, for :func:`identifier_status` (advances the window)."""
+        now = time.monotonic() if now is None else now
+        delta, dt = self._window.advance(self.counts, now)
+        since_output = None
+        if self.feeding_since_wall is not None:
+            since_output = now - max(self.feeding_since_wall, self.last_output_wall or -np.inf)
+        backlog = 0.0
+        if self.newest_input_t is not None and self.identified_t is not None and self.feeding_since_wall:
+            backlog = max(0.0, self.newest_input_t - self.identified_t)
+        h = IdentifierHealth(
+            window_s=dt, counts=delta, waiting_for_odometry=self.uses_odometry and self.odom is None,
+            odometry_age_s=self.odometry_age_s(), odometry_stale_s=float(self.p["odom_stale_s"]),
+            since_output_s=since_output,
+            output_limit_s=(self.identifier.latency_s + float(self.p["update_period_s"])
+                            + float(self.p["output_margin_s"])),
+            backlog_s=backlog, out_of_distribution=float(self.identifier.stats.out_of_distribution),
+            last_error=self.last_error, last_reset=self.last_reset)
+        return h, delta
+
     def _publish_diagnostics(self) -> None:
-        now = time.monotonic()
-        recent = [x for x in self._rate_window if now - x <= 1.0]
+        h, delta = self.health()
+        level, message = identifier_status(h, IdentifierLimits(rejected_share_warn=float(
+            self.p["rejected_share_warn"])))
+        # One call site per severity: rclpy's throttled logging refuses a severity change at a site.
+        if level == "ERROR":
+            self.get_logger().error(message, throttle_duration_sec=5.0)
+        elif level == "WARN":
+            self.get_logger().warning(message, throttle_duration_sec=5.0)
+        self.status = (level, message)
         cb = np.array(self.callback_s) if self.callback_s else np.zeros(1)
         up = np.array(self.update_s) if self.update_s else np.zeros(1)
-        stats = self.identifier.stats
-        level = "OK"
-        message = "identifying"
-        if self.speed is None:
-            level, message = "WARN", "waiting for odometry"
-        elif self.counts["received"] == 0:
-            level, message = "WARN", "no input"
-        elif stats.out_of_distribution > 0.05:
-            level, message = "WARN", "input outside the training data"
-        values = {**self.counts, "input_rate_hz": float(len(recent)), "method": self.identifier.method,
+        values = {**self.counts, "input_rate_hz": delta["received"] / h.window_s, "method": self.identifier.method,
                   "callback_p50_ms": 1e3 * float(np.percentile(cb, 50)),
                   "callback_p99_ms": 1e3 * float(np.percentile(cb, 99)),
                   "update_p50_ms": 1e3 * float(np.percentile(up, 50)),
                   "update_p99_ms": 1e3 * float(np.percentile(up, 99)),
                   "estimate_latency_s": float(np.median(self.latency_s)) if self.latency_s else 0.0,
-                  "out_of_distribution_share": float(stats.out_of_distribution),
+                  "backlog_s": h.backlog_s,
+                  "odometry_age_s": h.odometry_age_s if h.odometry_age_s is not None else "n/a",
+                  "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
                   "profile_points": self.published_points,
                   "cpu_share": (time.process_time() - self._cpu0[0]) / max(1e-9, time.monotonic() - self._cpu0[1])}
         self.pub_diag.publish(diagnostic_array(self.get_clock().now().nanoseconds,
@@ -358,10 +446,7 @@ class RoadIdentifier(Node):
                                                            level=level, message=message, values=values)]))
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    node = start_node(RoadIdentifier, args)
-    if node is None:
-        return 2
+def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
     from rclpy.experimental import EventsExecutor
 
     # Several times less CPU per message than the SingleThreadedExecutor, which cannot keep up with a
@@ -370,15 +455,15 @@ def main(args: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     node.start_worker()
     try:
-        while rclpy.ok():
+        while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
-        node.stop_worker()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        node.stop_worker()  # before the context goes: the worker still publishes what it finishes
+        executor.shutdown(timeout_sec=1.0)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(RoadIdentifier, args, _spin)
 
 
 if __name__ == "__main__":

@@ -59,6 +59,11 @@ def _feed_imu(node: RoadIdentifier, c, rows, t0_ns: int = 1_000_000_000_000) -> 
         node._on_imu(make_imu_msg(stamp, c.specific_force[i], c.gyro[i], check_finite=False))
 
 
+def _odom(node: RoadIdentifier, t0_ns: int, t_s: float, distance_m: float, speed_mps: float = U) -> None:
+    node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=t0_ns + int(round(t_s * 1e9)), distance_m=distance_m,
+                                                 speed_mps=speed_mps)))
+
+
 def _collect(node: RoadIdentifier) -> list:
     published = []
     node._publish = lambda est, t: published.append(est)  # capture the stretches instead of DDS
@@ -66,13 +71,16 @@ def _collect(node: RoadIdentifier) -> list:
 
 
 def test_bad_parameters_are_refused_with_a_reason(ros):
-    with pytest.raises(UserError, match="input must be 'imu' or 'accel'"):
+    with pytest.raises(UserError, match="input must be one of imu, accel, got 'gps'"):
         _node(input="gps")
     node = _node("kalman")
     result = node.set_parameters([Parameter("update_period_s", value=-1.0)])[0]
+    assert not result.successful and "out of range" in result.reason
+    result = node.set_parameters([Parameter("update_period_s", value=0.0)])[0]
     assert not result.successful and "update_period_s must be > 0" in result.reason
     result = node.set_parameters([Parameter("method", value="grnn")])[0]
-    assert not result.successful and "restart the node" in result.reason
+    assert not result.successful and "read-only" in result.reason
+    assert node.identifier.update_s == 0.25  # nothing refused took effect
     node.destroy_node()
 
 
@@ -128,7 +136,9 @@ def test_imu_waits_for_odometry_then_uses_its_distance(ros, micro_car, ridge_mod
     assert node.speed is None and len(node.pending) == 500 and node.counts["dropped"] == 0
     node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=t0, distance_m=500.0, speed_mps=U)))
     assert not node.pending
-    _feed_imu(node, c, range(500, len(c)))
+    for start in range(500, len(c), 20):  # odometry at 50 Hz beside the 1 kHz IMU
+        _odom(node, t0, c.time_s[start], 500.0 + c.distance_m[start])
+        _feed_imu(node, c, range(start, min(start + 20, len(c))))
     node._flush_batch()
     d = np.concatenate([e.distance_m for e in out])
     assert d[0] > 500.0 and d[-1] < 500.0 + c.distance_m[-1]  # distances in the odom frame

@@ -64,11 +64,11 @@ def test_publishes_at_the_set_rate_with_exact_stamps_and_clock(ros):
 
 
 def test_refuses_bad_parameters_with_a_reason(ros):
-    with pytest.raises(UserError, match="noise is a fraction"):
+    with pytest.raises(UserError, match="noise must be >= 0; < 1"):
         VehicleSimulator(parameter_overrides=[Parameter("noise", value=2.0)])
     with pytest.raises(UserError, match="unknown ISO 8608 road class 'Z'"):
         VehicleSimulator(parameter_overrides=[Parameter("road_class", value="Z")])
     sim = VehicleSimulator()
     result = sim.set_parameters([Parameter("speed_kmh", value=50.0)])[0]
-    assert not result.successful and "restart the node" in result.reason
+    assert not result.successful and "read-only" in result.reason
     sim.destroy_node()
