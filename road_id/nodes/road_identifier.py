@@ -418,8 +418,8 @@ class RoadIdentifier(Node):
             last_error=self.last_error, last_reset=self.last_reset)
         return h, delta
 
-    def _publish_diagnostics(self) -> None:
-        h, delta = self.health()
+    def _publish_diagnostics(self, now: float | None = None) -> None:
+        h, delta = self.health(now)
         level, message = identifier_status(h, IdentifierLimits(rejected_share_warn=float(
             self.p["rejected_share_warn"])))
         # One call site per severity: rclpy's throttled logging refuses a severity change at a site.

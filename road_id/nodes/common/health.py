@@ -32,7 +32,8 @@ class IdentifierLimits:
     """Thresholds of :func:`identifier_status`.
 
     Attributes:
-        rejected_share_warn: WARN when invalid + implausible samples exceed this share of those received.
+        rejected_share_warn: WARN when NaN/Inf samples exceed this share of those received (any sample
+            beyond the sensor's full scale is a WARN: no working sensor reports one).
         gap_share_warn: WARN when bridged (missing) samples exceed this share of the sample grid.
         errors_for_error: identification errors within one period that make it ERROR (fewer: WARN).
         behind_warn_s: WARN when identification lags the newest accepted sample by more (s).
@@ -93,10 +94,11 @@ def identifier_status(h: IdentifierHealth, limits: IdentifierLimits = Identifier
     if received == 0:
         reasons.append(("WARN", f"no input in the last {h.window_s:.1f} s"))
     else:
-        rejected = c.get("invalid", 0) + c.get("implausible", 0)
-        if rejected > limits.rejected_share_warn * received:
-            reasons.append(("WARN", f"{rejected} of {received} samples rejected ({c.get('invalid', 0)} "
-                                    f"NaN/Inf, {c.get('implausible', 0)} beyond the sensor range)"))
+        invalid, implausible = c.get("invalid", 0), c.get("implausible", 0)
+        # Beyond full scale no sensor can read: a fault whatever its share. NaN/Inf: above a share.
+        if implausible or invalid > limits.rejected_share_warn * received:
+            reasons.append(("WARN", f"{invalid + implausible} of {received} samples rejected ({invalid} "
+                                    f"NaN/Inf, {implausible} beyond the sensor range)"))
         bridged = c.get("bridged", 0)
         if bridged > limits.gap_share_warn * (received + bridged):
             reasons.append(("WARN", f"{bridged} samples missing from the input (gaps bridged as masked)"))
