@@ -14,6 +14,7 @@ vehicle_simulator:
     publish_clock: false      # true: publish /clock for use_sim_time consumers
     wait_for_subscribers: 2   # identifier + recorder
     qos_reliability: "reliable"  # 'best_effort' is plain sensor-data QoS; reliable lets the recorder keep every sample
+    diagnostics_period_s: 1.0 # /diagnostics: WARN when publishing falls behind the schedule
 road_identifier:
   ros__parameters:
     input: "imu"              # 'imu' (imu/data_raw) or 'accel' (body/accel)
@@ -23,6 +24,8 @@ road_identifier:
     speed_kmh: 0.0            # > 0: fixed speed instead of odom
     input_rate_hz: 1000.0
     segment_m: 100.0
+    odom_stale_s: 0.5         # odometry older than this (vs the IMU) is stale: no road on an old speed
+    diagnostics_period_s: 1.0
     qos_reliability: "reliable"  # matches the simulator above; use best_effort for a sensor-data IMU driver
 bag_recorder:
   ros__parameters:
