@@ -256,6 +256,8 @@ class VehicleSimulator(Node):
 
     def _publish_diagnostics(self, pace: "_Pace", t: float, k: int, now: float, finished: bool = False) -> None:
         factor, lag = pace.report(t, now)
+        if finished:
+            factor = t / max(now - pace.start, 1e-9)
         level, message = simulator_status(factor, pace.scale, lag, float(self.p["lag_warn_s"]), finished)
         if level != "OK" and self.status[0] == "OK":
             self.get_logger().warning(message)
@@ -274,6 +276,7 @@ class _Pace:
     def __init__(self, scale: float) -> None:
         self.scale = scale
         self._anchor, self._t0 = time.monotonic(), 0.0
+        self.start = self._anchor
         self._last = (self._anchor, 0.0)  # (wall, simulated) at the previous report
 
     def rescale(self, scale: float, t: float) -> None:

@@ -32,4 +32,6 @@ def test_simulator_lag():
     assert simulator_status(0.65, 1.0, 3.5)[0] == "WARN"
     assert "0.65x" in simulator_status(0.65, 1.0, 3.5)[1]
     assert simulator_status(1.0, 1.0, 0.01) == ("OK", "publishing at 1.00x real time")
-    assert simulator_status(0.5, 1.0, 9.0, finished=True) == ("OK", "drive finished")
+    assert simulator_status(0.5, 1.0, 9.0, finished=True) == (
+        "WARN", "drive finished at 0.50x real time overall (requested 1x), 9.00 s behind schedule at the end")
+    assert simulator_status(1.0, 1.0, 0.01, finished=True)[0] == "OK"

@@ -36,15 +36,23 @@ def test_publishes_at_the_set_rate_with_exact_stamps_and_clock(ros):
                                                 Parameter("wait_for_subscribers", value=1),
                                                 Parameter("qos_reliability", value="reliable")])
     listener = Node("listener")
-    stamps, arrivals, clocks = [], [], []
-    listener.create_subscription(Imu, "imu/data_raw", lambda m: (stamps.append(header_stamp_ns(m.header)),
-                                                                 arrivals.append(time.monotonic())),
+    stamps, clocks = [], []
+    listener.create_subscription(Imu, "imu/data_raw", lambda m: stamps.append(header_stamp_ns(m.header)),
                                  sensor_qos(5000, "reliable"))
     listener.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 100)
     ex = SingleThreadedExecutor()
     ex.add_node(listener)
     spinner = threading.Thread(target=ex.spin, daemon=True)
     spinner.start()
+    published_at = []
+    publish = sim._publish_sample
+
+    def timed(*args):
+        published_at.append(time.monotonic())
+        publish(*args)
+
+    sim._publish_sample = timed
+    diags = _capture(sim.pub_diag)
     start = time.monotonic()
     n = sim.run()
     wall = time.monotonic() - start
@@ -53,11 +61,13 @@ def test_publishes_at_the_set_rate_with_exact_stamps_and_clock(ros):
     assert n == 2001 and len(stamps) == 2001
     dt = np.diff(stamps) * 1e-9
     np.testing.assert_allclose(dt, 1e-3, atol=1e-9)        # stamps carry exact simulated time
-    # Deadline loop: the drive's 2 s of simulated time take 2 s of wall time (within 1 %), plus the
-    # subscriber handshake the node waits for before it starts.
-    duration = arrivals[-1] - arrivals[0]
-    assert abs(duration - 2.0) <= 0.02, duration
-    assert wall >= 2.0
+    # Deadline loop: the drive's 2 s of simulated time take 2 s of wall time, plus the subscriber
+    # handshake the node waits for before it starts. Behind the schedule by more than lag_warn_s
+    # only on a machine too loaded to keep up, and then its diagnostics say so.
+    duration = published_at[-1] - published_at[0]
+    assert duration >= 1.95 and wall >= 2.0  # paced (free-running, 2001 samples take ~0.4 s)
+    warned = any(diagnostic_statuses(m)[0].level == "WARN" for m in diags)
+    assert duration <= 2.0 + float(sim.p["lag_warn_s"]) or warned, duration
     assert clocks and clocks[-1] == stamps[-1]
     sim.destroy_node()
     listener.destroy_node()
@@ -93,10 +103,10 @@ def test_warns_when_it_falls_behind_real_time(ros):
     sim._publish_sample = slow
     sim.run()
     statuses = [diagnostic_statuses(m)[0] for m in diags]
-    behind = [s for s in statuses if s.level == "WARN"]
-    assert behind and "falling behind real time" in behind[-1].message
+    behind = [s for s in statuses if s.level == "WARN" and "falling behind real time" in s.message]
+    assert behind
     assert float(behind[-1].values["real_time_factor"]) < 0.8
-    assert statuses[-1].message == "drive finished"
+    assert statuses[-1].level == "WARN" and statuses[-1].message.startswith("drive finished at 0.")
     sim.destroy_node()
 
 

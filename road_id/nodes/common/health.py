@@ -117,8 +117,11 @@ def identifier_status(h: IdentifierHealth, limits: IdentifierLimits = Identifier
 def simulator_status(real_time_factor: float, time_scale: float, lag_s: float, lag_warn_s: float = 0.25,
                      finished: bool = False) -> tuple[str, str]:
     """(level, message) for the vehicle_simulator: WARN when it falls behind its requested pace."""
-    if finished:
-        return "OK", "drive finished"
+    if finished:  # real_time_factor: over the whole drive
+        text = f"drive finished at {real_time_factor:.2f}x real time overall (requested {time_scale:g}x)"
+        if lag_s > lag_warn_s:
+            return "WARN", f"{text}, {lag_s:.2f} s behind schedule at the end"
+        return "OK", text
     if lag_s > lag_warn_s:
         return "WARN", (f"falling behind real time: {real_time_factor:.2f}x over the last period for "
                         f"the requested {time_scale:g}x, {lag_s:.2f} s behind schedule")
