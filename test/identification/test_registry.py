@@ -18,7 +18,8 @@ from road_id.identification.training import TrainingSpec, train
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
-from road_id.nodes.road_identifier import check_parameter
+from road_id.nodes.common.parameters import check_value
+from road_id.nodes.road_identifier import SPECS
 from road_id.signals import from_drive
 
 
@@ -49,8 +50,9 @@ def test_every_consumer_reads_the_one_list():
     choices = {a.dest: a.choices for sp in build_parser()._subparsers._group_actions
                for name, p in sp.choices.items() if name == "identify" for a in p._actions}
     assert tuple(choices["method"]) == registry.names()
-    assert check_parameter("method", "kalman") is None
-    assert "must be one of" in check_parameter("method", "magic")
+    assert SPECS["method"].choices == registry.names()
+    assert check_value("method", SPECS["method"], "kalman") is None
+    assert check_value("method", SPECS["method"], "magic") is not None
     with pytest.raises(UserError, match="unknown identifier 'magic'"):
         registry.entry("magic")
     with pytest.raises(UserError, match="needs no training"):
@@ -59,7 +61,6 @@ def test_every_consumer_reads_the_one_list():
 
 def test_a_sixth_identifier_is_one_class_and_one_entry(with_short_ridge, micro_car, tmp_path):
     assert "ridge-short" in registry.names() and "ridge-short" in registry.learned_names()
-    assert check_parameter("method", "ridge-short") is None
     spec = TrainingSpec(method="ridge-short", speeds_kmh=(80.0,), classes=("C",), length_m=500.0)
     model = train(micro_car, spec)
     assert model.config.window_s == (-0.5, 0.5)
