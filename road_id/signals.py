@@ -1,23 +1,33 @@
 """Measured signals the identifiers work from, whatever their source (simulation, CSV, IMU, bag).
 
-:class:`Measurements` holds, per sample, the time (s), the speed (m/s) and the body accelerations
-``[z5'', z6'', z7'']`` (m/s^2, rad/s^2; REP 103 body axes). From an IMU (REP 145) the vertical
-acceleration is the specific force minus g and the angular accelerations are the derivative of
-the gyro rates (a Savitzky-Golay derivative over ``SG_WINDOW_S``, which also low-passes the noise).
-Non-finite samples are kept but marked invalid, so gaps are reported and never turn into NaN output.
+:class:`Measurements` holds, on a uniform time grid, the time (s), the speed (m/s) and the
+body-centroid accelerations ``[z5'', z6'', z7'']`` (m/s^2, rad/s^2; REP 103 body axes). Every
+input goes through the one resampler of :mod:`road_id.resampling` (any rate from 50 Hz, jittered
+stamps, dropped samples), so the grid rate is an integer multiple of 200 Hz near the input rate.
+
+From an IMU (REP 145) the sensor's specific force and gyro rates are first turned into the body
+frame by the mounting rotation, then resampled; the angular accelerations are the derivative of
+the gyro rates (a Savitzky-Golay derivative over ``SG_WINDOW_S``, which also low-passes the
+noise) and the vertical acceleration is moved from the IMU point to the centroid by rigid-body
+kinematics. The sensor's own (rotated, resampled) channels stay beside them in
+:class:`ImuChannels` for identifiers that use the gyro rates directly. Samples that cannot be
+trusted are kept but marked invalid, so gaps are reported and never turn into NaN output.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import signal
 
 from road_id.errors import UserError
 from road_id.model.simulation import GRAVITY_MPS2, Drive
+from road_id.model.vehicle import ImuPose
+from road_id.resampling import GapReport, Resampled, StreamingResampler, resample
 
 SG_WINDOW_S = 0.021
 SG_ORDER = 2
+_NEGLIGIBLE = 1e-9  # a rotation weight below this does not need the sensor axis
 
 
 @dataclass
@@ -40,7 +50,8 @@ class Measurements:
     """Time-sampled inputs of an identifier. ``body_acc[:, 1]`` is NaN when roll is not measured.
 
     ``body_acc`` holds the body-centroid accelerations ``[z5'', z6'', z7'']``; ``imu`` the sensor's
-    own channels on the same samples when the source was an IMU, else None.
+    own channels on the same samples when the source was an IMU, else None. ``gaps`` says what
+    the resampler bridged or masked; ``input_rate_hz`` is the nominal rate of the raw stream.
     """
 
     time_s: np.ndarray
@@ -49,6 +60,8 @@ class Measurements:
     has_roll: bool
     valid: np.ndarray
     imu: ImuChannels | None = None
+    gaps: GapReport = field(default_factory=GapReport)
+    input_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         n = self.time_s.size
@@ -67,25 +80,35 @@ class Measurements:
         return float(1.0 / np.median(np.diff(self.time_s)))
 
 
-def _validity(time_s: np.ndarray, speed: np.ndarray, acc: np.ndarray, use_roll: bool) -> np.ndarray:
-    cols = [0, 1, 2] if use_roll else [0, 2]
-    return np.isfinite(time_s) & np.isfinite(speed) & np.all(np.isfinite(acc[:, cols]), axis=1)
+def _speed(speed_mps: np.ndarray | float, t: np.ndarray) -> np.ndarray:
+    u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape).copy()
+    if np.any(u[np.isfinite(u)] < 0):
+        raise UserError("speed must be >= 0 m/s")
+    return u
 
 
-def from_body(time_s: np.ndarray, speed_mps: np.ndarray, accel_z: np.ndarray, pitch_acc: np.ndarray,
-              roll_acc: np.ndarray | None = None) -> Measurements:
-    """From body-centroid accelerations (z5'' without gravity, z7'' and optionally z6'')."""
+def from_body(time_s: np.ndarray, speed_mps: np.ndarray | float, accel_z: np.ndarray, pitch_acc: np.ndarray,
+              roll_acc: np.ndarray | None = None, *, input_rate_hz: float | None = None) -> Measurements:
+    """From body-centroid accelerations (z5'' without gravity, z7'' and optionally z6''), any timing."""
     t = np.asarray(time_s, dtype=float)
-    roll = np.full(t.shape, np.nan) if roll_acc is None else np.asarray(roll_acc, dtype=float)
-    acc = np.column_stack([accel_z, roll, pitch_acc]).astype(float)
-    speed = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape).copy()
-    return _checked(Measurements(t, speed, acc, roll_acc is not None, _validity(t, speed, acc, roll_acc is not None)))
+    u = _speed(speed_mps, t)
+    cols = [accel_z, pitch_acc] + ([] if roll_acc is None else [roll_acc])
+    r = resample(t, np.column_stack(cols).astype(float), held=u[:, None], valid=np.isfinite(u),
+                 input_rate_hz=input_rate_hz, what="body accelerations")
+    roll = r.values[:, 2] if roll_acc is not None else np.full(r.time_s.size, np.nan)
+    acc = np.column_stack([r.values[:, 0], roll, r.values[:, 1]])
+    return Measurements(r.time_s, r.held[:, 0], acc, roll_acc is not None, r.valid, gaps=r.gaps,
+                        input_rate_hz=r.input_rate_hz)
+
+
+def _sg_window(rate_hz: float) -> int:
+    return max(5, int(round(SG_WINDOW_S * rate_hz)) | 1)
 
 
 def rate_derivative(time_s: np.ndarray, rate: np.ndarray) -> np.ndarray:
-    """Angular acceleration from a gyro rate: Savitzky-Golay derivative (zero phase, NaN-tolerant)."""
+    """Angular acceleration from a gyro rate on a uniform grid: Savitzky-Golay derivative (zero phase)."""
     dt = float(np.median(np.diff(time_s)))
-    window = max(5, int(round(SG_WINDOW_S / dt)) | 1)
+    window = _sg_window(1.0 / dt)
     rate = np.asarray(rate, dtype=float)
     ok = np.isfinite(rate)
     filled = np.interp(np.arange(rate.size), np.flatnonzero(ok), rate[ok]) if ok.any() else np.zeros_like(rate)
@@ -94,79 +117,254 @@ def rate_derivative(time_s: np.ndarray, rate: np.ndarray) -> np.ndarray:
     return signal.savgol_filter(filled, window, SG_ORDER, deriv=1, delta=dt)
 
 
-def from_imu(time_s: np.ndarray, speed_mps: np.ndarray, specific_force_z: np.ndarray, gyro_y: np.ndarray,
-             gyro_x: np.ndarray | None = None, gravity_mps2: float = GRAVITY_MPS2) -> Measurements:
-    """From an IMU at the centroid: specific force z (with +g) and gyro rates about x (roll) and y (pitch)."""
-    t = np.asarray(time_s, dtype=float)
-    fz = np.asarray(specific_force_z, dtype=float)
-    finite = fz[np.isfinite(fz)]
+def _dilate_invalid(valid: np.ndarray, half: int) -> np.ndarray:
+    """False wherever a bad sample lies within ``half`` samples (the derivative window)."""
+    bad = np.concatenate([[0], np.cumsum(~valid)])
+    i = np.arange(valid.size)
+    return (bad[np.minimum(i + half + 1, valid.size)] - bad[np.maximum(i - half, 0)]) == 0
+
+
+# --------------------------------------------------------------------------- IMU
+@dataclass(frozen=True)
+class _ImuLayout:
+    """Which body-frame channels a sensor's measured axes give, through the mounting rotation."""
+
+    rotation: np.ndarray          # body_from_sensor (3, 3)
+    force_body: np.ndarray        # (3,) bool: body force axis computable
+    gyro_body: np.ndarray         # (3,) bool
+    sensor_force: np.ndarray      # (3,) bool: measured sensor axes
+    sensor_gyro: np.ndarray
+
+    @classmethod
+    def of(cls, pose: ImuPose, force_measured: np.ndarray, gyro_measured: np.ndarray) -> "_ImuLayout":
+        rot = pose.rotation
+        needs = np.abs(rot) > _NEGLIGIBLE
+        force_body = np.array([np.all(force_measured[needs[i]]) for i in range(3)])
+        gyro_body = np.array([np.all(gyro_measured[needs[i]]) for i in range(3)])
+        return cls(rot, force_body, gyro_body, np.asarray(force_measured), np.asarray(gyro_measured))
+
+    def to_body(self, sensor: np.ndarray, measured: np.ndarray, available: np.ndarray) -> np.ndarray:
+        """Rotate (n, 3) sensor samples (unmeasured axes ignored) to (n, 3) body samples, NaN where unknown."""
+        body = np.where(measured[None, :], sensor, 0.0) @ self.rotation.T
+        body[:, ~available] = np.nan
+        return body
+
+
+_FORCE_COLUMNS = ("imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
+_GYRO_COLUMNS = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
+
+
+def _imu_layout(pose: ImuPose, force: np.ndarray, gyro: np.ndarray, use_roll: bool) -> _ImuLayout:
+    """Check that the measured axes give what the conversion needs; say which are missing if not."""
+    layout = _ImuLayout.of(pose, ~np.all(np.isnan(force), axis=0), ~np.all(np.isnan(gyro), axis=0))
+    rot = pose.rotation
+
+    def missing(axis: int, measured: np.ndarray, names: tuple[str, ...]) -> str:
+        return ", ".join(n for j, n in enumerate(names) if abs(rot[axis, j]) > _NEGLIGIBLE and not measured[j])
+
+    if not layout.force_body[2]:
+        raise UserError(f"the IMU's body-vertical specific force needs {missing(2, layout.sensor_force, _FORCE_COLUMNS)}"
+                        " (imu.orientation_rpy_rad turns the sensor)")
+    if not layout.gyro_body[1]:
+        raise UserError(f"the pitch rate needs {missing(1, layout.sensor_gyro, _GYRO_COLUMNS)}")
+    if (use_roll or abs(pose.position_m[1]) > 1e-3) and not layout.gyro_body[0]:
+        why = "roll" if use_roll else f"moving the IMU's acceleration {pose.position_m[1]:+.3f} m (y) to the centroid"
+        raise UserError(f"{why} needs the roll rate: {missing(0, layout.sensor_gyro, _GYRO_COLUMNS)}")
+    return layout
+
+
+def _check_gravity(force_z_body: np.ndarray, gravity_mps2: float) -> None:
+    finite = force_z_body[np.isfinite(force_z_body)]
     if finite.size and abs(np.median(finite) - gravity_mps2) > 2.0:
-        raise UserError(f"IMU vertical specific force has median {np.median(finite):.2f} m/s^2; expected about "
-                        f"+{gravity_mps2:.2f} (REP 145: a level IMU at rest reads +g). Is the IMU mounted z-up?")
-    accel_z = fz - gravity_mps2
-    pitch = rate_derivative(t, gyro_y)
-    roll = None if gyro_x is None else rate_derivative(t, gyro_x)
-    m = from_body(t, speed_mps, accel_z, pitch, roll)
-    # A derivative smears a bad rate sample over its window: mark the original bad samples invalid.
-    m.valid &= np.isfinite(np.asarray(gyro_y, dtype=float))
-    if gyro_x is not None:
-        m.valid &= np.isfinite(np.asarray(gyro_x, dtype=float))
-    return m
+        raise UserError(f"IMU vertical specific force (body frame) has median {np.median(finite):.2f} m/s^2; "
+                        f"expected about +{gravity_mps2:.2f} (REP 145: a level IMU at rest reads +g). Is the IMU "
+                        "mounted z-up, or is imu.orientation_rpy_rad wrong?")
+
+
+def centroid_vertical_acc(force_z: np.ndarray, gyro: np.ndarray, alpha: np.ndarray, position_m: np.ndarray,
+                          gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:
+    """z5'' (m/s^2) from the body-vertical specific force at the IMU point (rigid body, small angles).
+
+    ``a_point = a_c + alpha x r + omega x (omega x r)``; its z component with ``alpha = (z6'', z7'', 0)``
+    gives ``z5'' = a_point_z - y z6'' + x z7'' - [(omega . r) omega_z - |omega|^2 r_z]``. ``gyro``
+    (n, 3) with NaN where not measured (taken as 0 there).
+    """
+    x, y, z = (float(v) for v in position_m)
+    w = np.where(np.isfinite(gyro), gyro, 0.0)
+    centripetal = (w @ np.array([x, y, z])) * w[:, 2] - np.sum(w * w, axis=1) * z
+    roll_dd = np.where(np.isfinite(alpha[:, 0]), alpha[:, 0], 0.0)
+    return force_z - gravity_mps2 - y * roll_dd + x * alpha[:, 1] - centripetal
+
+
+def _imu_measurements(t: np.ndarray, u: np.ndarray, force_b: np.ndarray, gyro_b: np.ndarray, valid: np.ndarray,
+                      layout: _ImuLayout, pose: ImuPose, use_roll: bool, gravity_mps2: float,
+                      gaps: GapReport, input_rate_hz: float) -> Measurements:
+    """Centroid accelerations from resampled body-frame IMU channels on a uniform grid."""
+    half = _sg_window(1.0 / float(np.median(np.diff(t)))) // 2 if t.size > 1 else 0
+    pitch = rate_derivative(t, gyro_b[:, 1])
+    roll = rate_derivative(t, gyro_b[:, 0]) if layout.gyro_body[0] else np.full(t.size, np.nan)
+    alpha = np.column_stack([roll, pitch])
+    az = centroid_vertical_acc(force_b[:, 2], gyro_b, alpha, np.asarray(pose.position_m), gravity_mps2)
+    acc = np.column_stack([az, roll if use_roll else np.full(t.size, np.nan), pitch])
+    imu = ImuChannels(force_b, gyro_b, np.asarray(pose.position_m, dtype=float))
+    return Measurements(t, u, acc, use_roll, _dilate_invalid(valid, half), imu=imu, gaps=gaps,
+                        input_rate_hz=input_rate_hz)
+
+
+def from_imu(time_s: np.ndarray, speed_mps: np.ndarray | float, specific_force_mps2: np.ndarray,
+             gyro_radps: np.ndarray, *, pose: ImuPose = ImuPose(), use_roll: bool | None = None,
+             gravity_mps2: float = GRAVITY_MPS2, input_rate_hz: float | None = None) -> Measurements:
+    """From an IMU anywhere on the body: specific force (n, 3) with +g and gyro rates (n, 3), sensor frame.
+
+    A column that is all NaN is an axis not measured (the IMU CSV layout's x/y accelerometer and z
+    gyro are optional); it is an error only when the mounting rotation or the lever arm needs it.
+    ``use_roll=None`` uses roll when the roll rate is available.
+    """
+    t = np.asarray(time_s, dtype=float)
+    u = _speed(speed_mps, t)
+    force = np.asarray(specific_force_mps2, dtype=float).reshape(t.size, 3)
+    gyro = np.asarray(gyro_radps, dtype=float).reshape(t.size, 3)
+    layout = _imu_layout(pose, force, gyro, bool(use_roll))
+    roll = layout.gyro_body[0] if use_roll is None else bool(use_roll)
+    force_b = layout.to_body(force, layout.sensor_force, layout.force_body)
+    gyro_b = layout.to_body(gyro, layout.sensor_gyro, layout.gyro_body)
+    _check_gravity(force_b[:, 2], gravity_mps2)
+    ok = np.isfinite(u) & np.all(np.isfinite(force[:, layout.sensor_force]), axis=1) \
+        & np.all(np.isfinite(gyro[:, layout.sensor_gyro]), axis=1)
+    chans = np.column_stack([np.nan_to_num(force_b), np.nan_to_num(gyro_b)])
+    r = resample(t, chans, held=u[:, None], valid=ok, input_rate_hz=input_rate_hz, what="IMU")
+    force_g = np.where(layout.force_body[None, :], r.values[:, :3], np.nan)
+    gyro_g = np.where(layout.gyro_body[None, :], r.values[:, 3:], np.nan)
+    return _imu_measurements(r.time_s, r.held[:, 0], force_g, gyro_g, r.valid, layout, pose, roll, gravity_mps2,
+                             r.gaps, r.input_rate_hz)
 
 
 def from_drive(drive: Drive, *, source: str = "body", use_roll: bool = True) -> Measurements:
     """Measurements of a simulated drive: 'body' accelerations, or the 'imu' specific force and gyro."""
     if source == "body":
         return from_body(drive.time_s, drive.speed_mps, drive.body_acc[:, 0], drive.body_acc[:, 2],
-                         drive.body_acc[:, 1] if use_roll else None)
+                         drive.body_acc[:, 1] if use_roll else None, input_rate_hz=drive.rate_hz)
     if source == "imu":
-        return from_imu(drive.time_s, drive.speed_mps, drive.specific_force[:, 2], drive.gyro[:, 1],
-                        drive.gyro[:, 0] if use_roll else None)
+        gyro = drive.gyro.copy()
+        return from_imu(drive.time_s, drive.speed_mps, drive.specific_force, gyro, pose=drive.imu_pose,
+                        use_roll=use_roll, input_rate_hz=drive.rate_hz)
     raise ValueError(f"unknown source {source!r}; use 'body' or 'imu'")
 
 
-def _checked(m: Measurements) -> Measurements:
-    if m.time_s.size < 2:
-        raise UserError("need at least two samples")
-    dt = np.diff(m.time_s[np.isfinite(m.time_s)])
-    if np.any(dt <= 0):
-        raise UserError(f"time must increase strictly; it does not at {int(np.sum(dt <= 0))} sample(s)")
-    if np.any(m.speed_mps[np.isfinite(m.speed_mps)] < 0):
-        raise UserError("speed must be >= 0 m/s")
-    return m
+# --------------------------------------------------------------------------- streaming
+@dataclass
+class MeasurementChunk:
+    """Newly final grid samples of a stream: the fields of :class:`Measurements` for them."""
+
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    body_acc: np.ndarray
+    valid: np.ndarray
+    imu: ImuChannels | None
+    gaps: GapReport
+
+    def __len__(self) -> int:
+        return self.time_s.size
+
+
+class ImuStreamConverter:
+    """:func:`from_imu` sample by sample: IMU samples in (any timing), grid samples out.
+
+    The same rotation, resampler, Savitzky-Golay derivative and lever-arm terms as offline, so
+    every emitted sample equals the whole-record conversion (same nominal rate). Latency: the
+    resampler's kernel half-width plus half the derivative window.
+    """
+
+    def __init__(self, input_rate_hz: float, *, pose: ImuPose = ImuPose(), use_roll: bool = False,
+                 gravity_mps2: float = GRAVITY_MPS2, force_measured: tuple[bool, bool, bool] = (True, True, True),
+                 gyro_measured: tuple[bool, bool, bool] = (True, True, True)) -> None:
+        nan = np.full((1, 3), np.nan)
+        force = np.where(np.array(force_measured)[None, :], 0.0, nan)
+        gyro = np.where(np.array(gyro_measured)[None, :], 0.0, nan)
+        self.layout = _imu_layout(pose, force, gyro, use_roll)
+        self.pose, self.use_roll, self.gravity = pose, use_roll, gravity_mps2
+        self.resampler = StreamingResampler(input_rate_hz, 6, 1, what="IMU")
+        self.rate_hz = self.resampler.rate_hz
+        self.window = _sg_window(self.rate_hz)
+        self.half = self.window // 2
+        self._coeffs = signal.savgol_coeffs(self.window, SG_ORDER, deriv=1, delta=1.0 / self.rate_hz, use="dot")
+        self.reset()
+
+    @property
+    def gaps(self) -> GapReport:
+        return self.resampler.gaps
+
+    @property
+    def latency_s(self) -> float:
+        return self.resampler.latency_s + self.half / self.rate_hz
+
+    def reset(self) -> None:
+        self.resampler.reset()
+        self._grid = np.empty((0, 9))  # time, speed, force (3), gyro (3), valid
+
+    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float, specific_force_mps2: np.ndarray,
+             gyro_radps: np.ndarray) -> MeasurementChunk:
+        """Sensor-frame samples (n, 3) each; returns the grid samples now complete."""
+        t = np.asarray(time_s, dtype=float).ravel()
+        u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
+        force = np.asarray(specific_force_mps2, dtype=float).reshape(t.size, 3)
+        gyro = np.asarray(gyro_radps, dtype=float).reshape(t.size, 3)
+        lay = self.layout
+        ok = np.isfinite(u) & np.all(np.isfinite(force[:, lay.sensor_force]), axis=1) \
+            & np.all(np.isfinite(gyro[:, lay.sensor_gyro]), axis=1)
+        chans = np.column_stack([np.nan_to_num(lay.to_body(force, lay.sensor_force, lay.force_body)),
+                                 np.nan_to_num(lay.to_body(gyro, lay.sensor_gyro, lay.gyro_body))])
+        r = self.resampler.push(t, chans, u[:, None], ok)
+        return self._derive(r)
+
+    def _derive(self, r: Resampled) -> MeasurementChunk:
+        new = np.column_stack([r.time_s, r.held[:, 0], r.values, r.valid.astype(float)])
+        buf = np.vstack([self._grid, new])
+        n_out = buf.shape[0] - self.window + 1
+        if n_out <= 0:
+            self._grid = buf
+            return self._chunk(np.empty((0, 9)), np.empty((0, 2)), np.empty(0, dtype=bool), r.gaps)
+        windows = np.lib.stride_tricks.sliding_window_view(buf[:, 5:7], self.window, axis=0)  # (n_out, 2, W)
+        alpha = windows @ self._coeffs
+        valid_win = np.lib.stride_tricks.sliding_window_view(buf[:, 8] > 0.5, self.window).all(axis=1)
+        centre = buf[self.half:self.half + n_out]
+        self._grid = buf[n_out:]
+        return self._chunk(centre, alpha, valid_win, r.gaps)
+
+    def _chunk(self, centre: np.ndarray, alpha: np.ndarray, valid: np.ndarray, gaps: GapReport) -> MeasurementChunk:
+        lay = self.layout
+        force = np.where(lay.force_body[None, :], centre[:, 2:5], np.nan)
+        gyro = np.where(lay.gyro_body[None, :], centre[:, 5:8], np.nan)
+        if not lay.gyro_body[0]:
+            alpha = alpha.copy()
+            alpha[:, 0] = np.nan
+        az = centroid_vertical_acc(force[:, 2], gyro, alpha, np.asarray(self.pose.position_m), self.gravity)
+        roll = alpha[:, 0] if self.use_roll else np.full(az.size, np.nan)
+        acc = np.column_stack([az, roll, alpha[:, 1]])
+        imu = ImuChannels(force, gyro, np.asarray(self.pose.position_m, dtype=float)) if az.size else None
+        return MeasurementChunk(centre[:, 0], centre[:, 1], acc, valid, imu, gaps)
 
 
 class StreamingImuConverter:
-    """IMU samples in, body accelerations out, with the same Savitzky-Golay derivative as :func:`from_imu`.
+    """The node's former interface over :class:`ImuStreamConverter` (IMU at the centroid, level).
 
-    Each output sample lags the input by half the derivative window; its value equals the
-    whole-record conversion away from the record's ends.
+    ``push(t, speed, fz, gyro_x, gyro_y) -> (t, speed, body_acc)`` on the grid, invalid rows NaN.
     """
 
-    def __init__(self, rate_hz: float, gravity_mps2: float = GRAVITY_MPS2) -> None:
-        self.window = max(5, int(round(SG_WINDOW_S * rate_hz)) | 1)
-        self.half = self.window // 2
-        self.gravity = gravity_mps2
-        dt = 1.0 / rate_hz
-        # savgol_coeffs(..., use='conv') convolves: reverse to correlate with the window in time order.
-        self._coeffs = signal.savgol_coeffs(self.window, SG_ORDER, deriv=1, delta=dt, use="dot")
-        self._buf = np.empty((0, 5))  # time, fz, gx, gy, speed
+    def __init__(self, rate_hz: float, gravity_mps2: float = GRAVITY_MPS2, pose: ImuPose = ImuPose()) -> None:
+        self._conv = ImuStreamConverter(rate_hz, pose=pose, use_roll=True, gravity_mps2=gravity_mps2,
+                                        force_measured=(False, False, True), gyro_measured=(True, True, False))
+        self.rate_hz = self._conv.rate_hz
 
     def reset(self) -> None:
-        self._buf = np.empty((0, 5))
+        self._conv.reset()
 
     def push(self, time_s: np.ndarray, speed_mps: np.ndarray, fz: np.ndarray, gyro_x: np.ndarray,
              gyro_y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Returns (time_s, speed_mps, body_acc (n, 3)) for the samples now complete."""
-        new = np.column_stack([time_s, speed_mps, fz, gyro_x, gyro_y]).astype(float)
-        buf = np.vstack([self._buf, new])
-        n_out = buf.shape[0] - self.window + 1
-        if n_out <= 0:
-            self._buf = buf
-            return np.empty(0), np.empty(0), np.empty((0, 3))
-        windows = np.lib.stride_tricks.sliding_window_view(buf[:, 3:5], self.window, axis=0)  # (n_out, 2, W)
-        rates = windows @ self._coeffs
-        centre = buf[self.half:self.half + n_out]
-        body = np.column_stack([centre[:, 2] - self.gravity, rates[:, 0], rates[:, 1]])
-        self._buf = buf[n_out:]
-        return centre[:, 0], centre[:, 1], body
+        t = np.asarray(time_s, dtype=float).ravel()
+        nan = np.full(t.size, np.nan)
+        force = np.column_stack([nan, nan, fz])
+        gyro = np.column_stack([gyro_x, gyro_y, nan])
+        chunk = self._conv.push(t, speed_mps, force, gyro)
+        body = np.where(chunk.valid[:, None], chunk.body_acc, np.nan)
+        return chunk.time_s, chunk.speed_mps, body

@@ -40,3 +40,6 @@ corners:
 imu:
   # Accelerometer/gyro mounting point relative to the body centroid, body frame (m).
   position_m: [0.0, 0.0, 0.0]
+  # Mounting rotation of the sensor frame relative to the body (roll, pitch, yaw about the
+  # body's fixed x, y, z axes, rad; REP 103): v_body = Rz(yaw) Ry(pitch) Rx(roll) v_sensor.
+  orientation_rpy_rad: [0.0, 0.0, 0.0]

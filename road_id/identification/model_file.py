@@ -79,9 +79,14 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
         raise UserError(f"{path}: model metadata is invalid: {exc}") from None
     if method not in METHODS:
         raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(METHODS)})")
-    if vehicle is not None and meta["vehicle_digest"] != vehicle.digest():
+    # IMU models are tied to the IMU pose too; body models to the dynamics (or, as written before
+    # the pose was split off, to both).
+    accepted = {vehicle.digest(include_imu=True)} if vehicle is not None else set()
+    if vehicle is not None and spec.source != "imu":
+        accepted.add(vehicle.digest(include_imu=False))
+    if vehicle is not None and meta["vehicle_digest"] not in accepted:
         raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
-                        f"'{vehicle.name}' ({vehicle.digest()}); retrain with 'road-id train --vehicle ...'")
+                        f"'{vehicle.name}' ({vehicle.digest(include_imu=spec.source == 'imu')}); retrain with 'road-id train --vehicle ...'")
     try:
         estimator = _estimator(method, config, arrays)
     except (KeyError, ValueError) as exc:

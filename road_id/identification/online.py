@@ -18,6 +18,7 @@ import numpy as np
 
 from road_id.identification import dataset
 from road_id.identification.features import decimation_ratio
+from road_id.resampling import grid_rate_hz
 from road_id.identification.identify import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw, samples_to_grid
 from road_id.identification.estimators import SCALE_WINDOW_S
 from road_id.identification.targets import DEFAULT_BAND_M
@@ -56,7 +57,8 @@ class OnlineIdentifier:
         self.method = model.method if model is not None else "kalman"
         self.band_m = model.spec.band_m if model is not None else DEFAULT_BAND_M
         if model is not None:
-            self._ratio = decimation_ratio(input_rate_hz, model.config.rate_hz)
+            # Samples arrive on the resampler's grid (signals.ImuStreamConverter), a multiple of 200 Hz.
+            self._ratio = decimation_ratio(grid_rate_hz(input_rate_hz), model.config.rate_hz)
             self.lookahead_s = model.config.lookahead_s(input_rate_hz) + 1.0 / model.config.rate_hz
         else:
             from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator

@@ -7,19 +7,19 @@ estimates the raw elevation, which is band-limited here on the same distance gri
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from road_id.io.drive_csv import CsvTable, read_numeric_csv
+from road_id.io.drive_csv import CsvTable, imu_columns, read_numeric_csv
 from road_id.errors import UserError
 from road_id.identification.identify import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw, identify
 from road_id.evaluation.metrics import Score
 from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.signals import Measurements, from_body, from_imu
-from road_id.model.vehicle import Vehicle
+from road_id.model.vehicle import ImuPose, Vehicle
 
 
 @dataclass
@@ -42,40 +42,48 @@ class IdentifyResult:
     distance_offset_m: float = 0.0   # add to estimate.distance_m for the odom frame (bags)
 
 
-def measurements_from_table(table: CsvTable) -> DriveInput:
-    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see road_id.io.drive_csv)."""
+def measurements_from_table(table: CsvTable, pose: ImuPose = ImuPose()) -> DriveInput:
+    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see road_id.io.drive_csv).
+
+    ``pose`` is the IMU's lever arm and mounting rotation (the vehicle's ``imu`` section).
+    """
     t = table.get("time_s")
     if table.has("speed_mps"):
         speed = table.get("speed_mps")
     else:
         raise UserError(f"{table.path}: missing column 'speed_mps' (the identifiers need the vehicle speed)")
-    if table.has("pitch_acc_radps2"):
-        roll = table.columns.get("roll_acc_radps2")
-        m = from_body(t, speed, table.get("accel_z_mps2"), table.get("pitch_acc_radps2"), roll)
-    elif table.has("gyro_y_radps"):
-        fz = table.columns.get("imu_accel_z_mps2", table.get("accel_z_mps2"))
-        m = from_imu(t, speed, fz, table.get("gyro_y_radps"), table.columns.get("gyro_x_radps"))
-    else:
-        raise UserError(f"{table.path}: need either pitch_acc_radps2 (body layout) or gyro_y_radps (IMU layout)")
-    drive = DriveInput(measurements=m)
+    try:
+        if table.has("pitch_acc_radps2"):
+            roll = table.columns.get("roll_acc_radps2")
+            m = from_body(t, speed, table.get("accel_z_mps2"), table.get("pitch_acc_radps2"), roll)
+        elif table.has("gyro_y_radps"):
+            force, gyro = imu_columns(table)
+            m = from_imu(t, speed, force, gyro, pose=pose)
+        else:
+            raise UserError(f"{table.path}: need either pitch_acc_radps2 (body layout) or gyro_y_radps (IMU layout)")
+    except UserError as exc:
+        raise UserError(f"{table.path}: {exc}") from None
+    drive = DriveInput(measurements=m, warnings=m.gaps.warnings())
     if table.has("q_fl_m", "q_fr_m"):
-        drive.truth_front = np.column_stack([table.get("q_fl_m"), table.get("q_fr_m")])
+        stamped = np.isfinite(t)
+        drive.truth_front = np.column_stack([np.interp(m.time_s, t[stamped], table.get(c)[stamped])
+                                             for c in ("q_fl_m", "q_fr_m")])
     return drive
 
 
-def load_drive(path: str | Path) -> DriveInput:
-    """A drive CSV file or a rosbag2 directory."""
+def load_drive(path: str | Path, pose: ImuPose = ImuPose()) -> DriveInput:
+    """A drive CSV file or a rosbag2 directory; ``pose`` places and turns its IMU."""
     p = Path(path)
     if p.is_dir():
         from road_id.io.bag_drive import drive_from_bag
 
-        return drive_from_bag(p)
-    return measurements_from_table(read_numeric_csv(p))
+        return drive_from_bag(p, pose)
+    return measurements_from_table(read_numeric_csv(p), pose)
 
 
 def _gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
     out = []
-    bad = int(np.sum(~m.valid))
+    bad = m.gaps.invalid_samples
     if bad:
         out.append(f"{bad} input sample(s) were NaN/Inf or otherwise invalid and were masked")
     for a, b in est.gaps:
@@ -122,9 +130,10 @@ def identify_measurements(vehicle: Vehicle, m: Measurements, *, model_path: str 
         if method is not None and method != model.method:
             raise UserError(f"--method {method} does not match the model's method {model.method}")
     else:
-        model = default_model(vehicle, method or "grnn", roll, progress=progress)
+        source = "imu" if m.imu is not None else "body"  # trained on what it will see
+        model = default_model(vehicle, method or "grnn", roll, progress=progress, source=source)
     if not model.config.use_roll and m.has_roll:
-        m = Measurements(m.time_s, m.speed_mps, m.body_acc, False, m.valid)
+        m = replace(m, has_roll=False)
     return identify(model, m, dx_m), model.spec.band_m
 
 
@@ -132,7 +141,7 @@ def identify_input(path: str | Path, vehicle: Vehicle, *, model_path: str | Path
                    method: str | None = None, use_roll: bool | None = None, dx_m: float = DEFAULT_OUTPUT_DX_M,
                    progress_bar: Callable | None = None) -> IdentifyResult:
     """Identify a drive file; scores it when the file carries ground truth."""
-    drive = load_drive(path)
+    drive = load_drive(path, vehicle.imu_pose)
     progress = None
     bar = None
     if progress_bar is not None:

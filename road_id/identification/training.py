@@ -44,7 +44,7 @@ class TrainingSpec:
     window_s: tuple[float, float] = (-1.5, 1.5)
     band_m: tuple[float, float] = DEFAULT_BAND_M
     n_centres: int | None = 2000  # clustered GRNN (k-means centres); None = every training pair a neuron
-    source: str = "body"          # train on 'body' accelerations or on 'imu' signals (gyro-derived)
+    source: str = "body"          # train on 'body' accelerations or on 'imu' signals at the vehicle's IMU pose
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -55,6 +55,8 @@ class TrainingSpec:
             class_gd_n0(c)
         if not 0 <= self.noise < 1:
             raise ValueError(f"noise must be a fraction in [0, 1), got {self.noise}")
+        if self.source not in ("body", "imu"):
+            raise ValueError(f"unknown source {self.source!r}; use 'body' or 'imu'")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -141,5 +143,6 @@ def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] 
             second = [make(u, c) for u in spec.speeds_kmh for c in spec.classes]
             say("fitting the GRNN correction")
             estimator = train_projected_grnn(ridge, second, all_val, spec.n_centres)
-    return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=vehicle.digest(),
+    digest = vehicle.digest(include_imu=spec.source == "imu")
+    return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=digest,
                         vehicle_name=vehicle.name, seeds=seeds.used)

@@ -16,6 +16,7 @@ from msg_adapters import (accel_batch_from_msgs, cloud_to_profile, header_stamp_
 from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.errors import UserError
 from road_id.identification.pipeline import DriveInput
+from road_id.model.vehicle import ImuPose
 from road_id.signals import from_body, from_imu
 
 IMU_TOPIC, ACCEL_TOPIC, ODOM_TOPIC = "/imu/data_raw", "/body/accel", "/odom"
@@ -62,8 +63,8 @@ def _odometry(bag_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t, np.array([o.speed_mps for o in msgs]), np.array([o.distance_m for o in msgs])
 
 
-def drive_from_bag(bag_dir: str | Path) -> DriveInput:
-    """Measurements (and truth when recorded) of a bagged drive."""
+def drive_from_bag(bag_dir: str | Path, pose: ImuPose = ImuPose()) -> DriveInput:
+    """Measurements (and truth when recorded) of a bagged drive; ``pose`` places and turns its IMU."""
     bag_dir = Path(bag_dir)
     topics = {t.name for t in bag_info(bag_dir).topics}
     warnings: list[str] = []
@@ -95,14 +96,15 @@ def drive_from_bag(bag_dir: str | Path) -> DriveInput:
     speed = np.interp(t, odo_t, odo_u)
     if source == "imu":
         force, gyro = force[order][keep], gyro[order][keep]
-        m = from_imu(t, speed, force[:, 2], gyro[:, 1], gyro[:, 0])
+        m = from_imu(t, speed, force, gyro, pose=pose)
     else:
         lin, ang = lin[order][keep], ang[order][keep]
         m = from_body(t, speed, lin[:, 2], ang[:, 1], ang[:, 0])
+    warnings += m.gaps.warnings(source)
     drive = DriveInput(measurements=m, warnings=warnings, distance_offset_m=float(np.interp(t[0], odo_t, odo_d)))
     truth = read_profile_topic(bag_dir, TRUTH_TOPIC)
     if truth is not None:
-        at = np.interp(t, odo_t, odo_d)  # the simulator's distance of each sample
+        at = np.interp(m.time_s, odo_t, odo_d)  # the simulator's distance of each grid sample
         inside = (at >= truth.distance_m[0]) & (at <= truth.distance_m[-1])
         if inside.mean() > 0.9:
             drive.truth_front = np.column_stack([np.interp(at, truth.distance_m, truth.left_m),

@@ -8,11 +8,17 @@ Columns written by :func:`write_drive_csv` (SI units, REP 103 body axes):
 ``roll_acc_radps2, pitch_acc_radps2`` (z6'', z7''), ``gyro_x_radps, gyro_y_radps, gyro_z_radps``,
 ``imu_accel_x_mps2, imu_accel_y_mps2, imu_accel_z_mps2`` (IMU specific force, +g on z when level).
 
-Two input layouts are accepted for identification (:func:`read_drive_csv`):
+Two input layouts are accepted for identification (any rate from 50 Hz, irregular stamps and
+dropped rows are resampled, see :mod:`road_id.resampling`):
 
 * body layout: ``time_s, speed_mps, accel_z_mps2, pitch_acc_radps2`` [, ``roll_acc_radps2``];
-* IMU layout (no ``pitch_acc_radps2``): ``time_s, speed_mps, accel_z_mps2`` as specific force with g,
-  ``gyro_y_radps`` [, ``gyro_x_radps``]; angular accelerations are derived from the rates.
+* IMU layout (no ``pitch_acc_radps2``), sensor frame (REP 145): ``time_s, speed_mps``,
+  ``imu_accel_z_mps2`` (or ``accel_z_mps2``) as specific force with g, ``gyro_y_radps``
+  [, ``gyro_x_radps``] and optionally ``imu_accel_x_mps2, imu_accel_y_mps2, gyro_z_radps``, which
+  a sensor turned by the vehicle's ``imu.orientation_rpy_rad`` needs to be rotated into the body
+  frame (:func:`imu_columns`); angular accelerations are derived from the rates.
+
+``road-id simulate --layout imu`` writes only the IMU layout (with the truth columns).
 """
 from __future__ import annotations
 
@@ -25,17 +31,30 @@ import numpy as np
 from road_id.errors import UserError
 from road_id.model.simulation import Drive
 
+IMU_FORCE_COLUMNS = ("imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
+IMU_GYRO_COLUMNS = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
+LAYOUTS = {"full": None,
+           "imu": ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
+                   *IMU_GYRO_COLUMNS, *IMU_FORCE_COLUMNS),
+           "body": ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
+                    "accel_z_mps2", "roll_acc_radps2", "pitch_acc_radps2")}
 DRIVE_COLUMNS = ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
                  "accel_z_mps2", "roll_acc_radps2", "pitch_acc_radps2", "gyro_x_radps", "gyro_y_radps",
                  "gyro_z_radps", "imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
 
 
-def write_drive_csv(path: str | Path, drive: Drive) -> None:
-    """Write a simulated drive (see module docstring for the columns)."""
+def write_drive_csv(path: str | Path, drive: Drive, layout: str = "full") -> None:
+    """Write a simulated drive: every column ('full'), or only the 'imu' or 'body' layout's."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
     data = np.column_stack([drive.time_s, drive.distance_m, drive.speed_mps, drive.q,
                             drive.body_acc[:, 0], drive.body_acc[:, 1], drive.body_acc[:, 2],
                             drive.gyro, drive.specific_force])
-    np.savetxt(path, data, delimiter=",", header=",".join(DRIVE_COLUMNS), comments="", fmt="%.9g")
+    names = LAYOUTS[layout] or DRIVE_COLUMNS
+    data = data[:, [DRIVE_COLUMNS.index(n) for n in names]]
+    # Stamps of an irregular stream need more digits than the signals (ns over hours).
+    fmt = ["%.12g" if n == "time_s" else "%.9g" for n in names]
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
 
 
 @dataclass
@@ -87,6 +106,25 @@ def read_numeric_csv(path: str | Path) -> CsvTable:
         raise UserError(f"{file}: no data rows")
     data = np.array(rows, dtype=float)
     return CsvTable(columns={name: data[:, j] for j, name in enumerate(header)}, path=file)
+
+
+def imu_columns(table: CsvTable) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor-frame specific force and gyro (n, 3) each of an IMU-layout table; absent axes all NaN.
+
+    ``imu_accel_z_mps2`` falls back to ``accel_z_mps2`` (specific force with g) and
+    ``gyro_y_radps`` is required; the other axes are optional.
+    """
+    if not table.has("gyro_y_radps"):
+        table.get("gyro_y_radps")  # raises, naming the columns present
+    n = table.get("time_s").size
+    nan = np.full(n, np.nan)
+    fz = table.columns.get("imu_accel_z_mps2", table.columns.get("accel_z_mps2"))
+    if fz is None:
+        table.get("imu_accel_z_mps2")
+    force = np.column_stack([table.columns.get("imu_accel_x_mps2", nan), table.columns.get("imu_accel_y_mps2", nan),
+                             fz])
+    gyro = np.column_stack([table.columns.get(c, nan) for c in IMU_GYRO_COLUMNS])
+    return force, gyro
 
 
 def _not_number(cell: str) -> bool:

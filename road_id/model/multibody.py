@@ -62,7 +62,7 @@ import numpy as np
 
 from road_id.model.road import TrackProfile, wheel_inputs
 from road_id.model.simulation import GRAVITY_MPS2, Drive, noise_from_fraction
-from road_id.model.vehicle import N_DOF, Vehicle
+from road_id.model.vehicle import N_DOF, ImuPose, Vehicle
 
 TYRE_MODELS = ("point", "lift_off")
 INTEGRATORS = ("RK4", "implicitfast")
@@ -494,4 +494,5 @@ def simulate_multibody_drive(vehicle: Vehicle, road: TrackProfile, speed_mps: fl
                           body_acc=measured["body_acc"], body_rate=measured["body_rate"],
                           specific_force=measured["force"], gyro=measured["gyro"], body_acc_true=body_acc,
                           rate_hz=rate_hz, road=road, road_offset_m=offset, tyre_force_n=tyre,
+                          imu_pose=ImuPose(vehicle.imu_position_m),
                           tyre_model=tyre_model, timestep_s=h, wall_time_s=wall)

@@ -12,8 +12,9 @@ Outputs (body frame, REP 103: x forward, y left, z up):
 * ``body_acc``: ``[z5'', z6'', z7'']`` body-centroid vertical acceleration (m/s^2, gravity removed),
   roll and pitch angular accelerations (rad/s^2);
 * ``body_rate``: ``[z6', z7']`` roll and pitch rates (rad/s);
-* IMU (REP 145): specific force (m/s^2) at the mounting point, including +g on z when level, and
-  gyro rates (rad/s), with optional white noise and constant bias.
+* IMU (REP 145, :mod:`road_id.model.imu`): specific force (m/s^2) at the mounting point, including
+  +g on z when level, and gyro rates (rad/s), in the sensor frame of its mounting rotation, with
+  optional white noise and constant bias; at any rate, with jittered and dropped samples.
 """
 from __future__ import annotations
 
@@ -23,10 +24,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, signal
 
-from road_id.model.road import TrackProfile, wheel_inputs
-from road_id.model.vehicle import BOUNCE, N_DOF, N_STATES, PITCH, ROLL, Vehicle, state_space, static_deflection
+from road_id.model.imu import GRAVITY_MPS2, ImuModel, StreamTiming, imu_signals, sample_at
 
-GRAVITY_MPS2 = 9.80665
+MIN_SIM_RATE_HZ = 1000.0  # slower outputs are read off a simulation at least this fine
+from road_id.model.road import TrackProfile, wheel_inputs
+from road_id.model.vehicle import (BOUNCE, N_DOF, N_STATES, PITCH, ROLL, ImuPose, Vehicle, state_space,
+                                   static_deflection)
+
+__all__ = ["GRAVITY_MPS2", "ImuModel", "StreamTiming", "imu_signals", "Drive", "DriveStream", "Simulator",
+           "simulate_drive", "noise_from_fraction", "speed_profile", "discretise"]
 
 
 @dataclass(frozen=True)
@@ -127,46 +133,6 @@ class Simulator:
         return np.atleast_2d(states) @ self.model.C_body_acc.T
 
 
-# --------------------------------------------------------------------------- IMU model
-@dataclass(frozen=True)
-class ImuModel:
-    """Accelerometer + gyro at ``position_m`` (body frame, from the centroid), white noise, constant bias.
-
-    Noise standard deviations are absolute (m/s^2 per axis, rad/s per axis); see
-    :func:`noise_from_fraction` for the ``--noise`` convention.
-    """
-
-    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    accel_noise_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gyro_noise_radps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    accel_bias_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gyro_bias_radps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-def imu_signals(states: np.ndarray, body_acc: np.ndarray, position_m: tuple[float, float, float],
-                longitudinal_acc_mps2: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free specific force (n, 3) and gyro rates (n, 3) at a body-fixed point.
-
-    Small-angle rigid-body kinematics of the sprung mass: the vertical acceleration at
-    ``(x, y, z)`` is ``z5'' + y z6'' - x z7''``; gravity is rotated into the tilted body frame
-    (roll phi, pitch theta), so a level IMU at rest reads ``[0, 0, +g]`` (REP 145).
-    """
-    x, y, z = position_m
-    phi, theta = states[:, ROLL], states[:, PITCH]
-    phi_dd, theta_dd = body_acc[:, 1], body_acc[:, 2]
-    acc_z = body_acc[:, 0] + y * phi_dd - x * theta_dd
-    # alpha x r for alpha = (phi'', theta'', 0); centripetal terms (omega^2 r) are negligible here.
-    acc_x = np.asarray(longitudinal_acc_mps2) + z * theta_dd
-    acc_y = -z * phi_dd
-    force = np.column_stack([
-        acc_x - GRAVITY_MPS2 * np.sin(theta),
-        acc_y + GRAVITY_MPS2 * np.sin(phi) * np.cos(theta),
-        acc_z + GRAVITY_MPS2 * np.cos(phi) * np.cos(theta),
-    ])
-    gyro = np.column_stack([states[:, N_DOF + ROLL], states[:, N_DOF + PITCH], np.zeros(len(states))])
-    return force, gyro
-
-
 # --------------------------------------------------------------------------- drives
 @dataclass
 class Drive:
@@ -182,9 +148,10 @@ class Drive:
     specific_force: np.ndarray  # (n, 3) IMU accelerometer (m/s^2, with g)
     gyro: np.ndarray         # (n, 3) IMU gyro (rad/s)
     body_acc_true: np.ndarray   # (n, 3) noise-free
-    rate_hz: float
+    rate_hz: float             # nominal rate (the stamps are irregular with jitter or drops)
     road: TrackProfile | None = None
     road_offset_m: float = 0.0  # road-profile coordinate of distance 0
+    imu_pose: ImuPose = ImuPose()  # where the simulated IMU sat and how it was turned
 
     def __len__(self) -> int:
         return self.time_s.size
@@ -214,22 +181,27 @@ def noise_from_fraction(fraction: float, clean: np.ndarray) -> np.ndarray:
 
 def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, duration_s: float,
                    rate_hz: float = 1000.0, noise: float = 0.0, seed: int | None = 0,
-                   start_m: float | None = None, imu: ImuModel | None = None,
-                   progress: Callable[[int], None] | None = None, chunk: int = 200_000) -> Drive:
-    """Drive over ``road`` for ``duration_s`` at ``rate_hz``.
+                   start_m: float | None = None, imu: ImuModel | None = None, jitter_s: float = 0.0,
+                   drop_fraction: float = 0.0, progress: Callable[[int], None] | None = None,
+                   chunk: int = 200_000) -> Drive:
+    """Drive over ``road`` for ``duration_s`` at ``rate_hz`` (any rate, also non-integer).
 
     ``start_m`` is the road coordinate of the front axle at t = 0 (default: one wheelbase in, so
     the rear wheels start on the road). ``noise`` is white noise as a fraction of each measured
     channel's RMS (body accelerations, rates, specific force about its mean, gyro); ``imu`` sets
-    the mounting point, absolute noise and bias instead (its noise adds to the fraction's).
-    ``progress(n)`` is called with the number of samples done after each chunk.
+    the mounting pose, absolute noise and bias instead (its noise adds to the fraction's; default:
+    the vehicle's ``imu`` pose). ``jitter_s`` (std of the sample times) and ``drop_fraction`` make
+    the stream irregular: every channel is then read at the irregular stamps off a simulation at
+    least ``FINE_RATE_HZ`` fine. ``progress(n)`` is called with the samples done after each chunk.
     """
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
-    if not rate_hz > 0:
-        raise ValueError(f"rate must be > 0 Hz, got {rate_hz}")
-    n = int(round(duration_s * rate_hz)) + 1
-    dt = 1.0 / rate_hz
+    timing = StreamTiming(rate_hz, jitter_s, drop_fraction)
+    # Below 1 kHz the road input (first-order hold) would be too coarse: simulate finer, then sample.
+    every = 1 if rate_hz >= MIN_SIM_RATE_HZ else int(np.ceil(MIN_SIM_RATE_HZ / rate_hz))
+    sim_rate = timing.fine_rate_hz() if timing.irregular else rate_hz * every
+    n = int(round(duration_s * sim_rate)) + 1
+    dt = 1.0 / sim_rate
     time = np.arange(n) * dt
     u = speed_profile(speed, time)
     distance = np.concatenate([[0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * dt)])
@@ -242,13 +214,22 @@ def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, du
         stop = min(n, start + chunk)
         states[start:stop] = sim.advance(q[start:stop])
         if progress is not None:
-            progress(stop)
+            progress(int(round(stop * rate_hz / sim_rate)))
     body_acc = sim.body_acceleration(states)
-    imu = imu or ImuModel(position_m=vehicle.imu_position_m)
     long_acc = np.gradient(u, dt) if n > 1 else np.zeros(n)
-    force, gyro = imu_signals(states, body_acc, imu.position_m, long_acc)
-    body_rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
     rng = np.random.default_rng(None if seed is None else seed + 7_919)
+    if timing.irregular:
+        stamps = timing.stamps(time[-1], np.random.default_rng(None if seed is None else seed + 104_729))
+        states, body_acc, long_acc = (sample_at(time, v, stamps) for v in (states, body_acc, long_acc))
+        distance, u = sample_at(time, distance, stamps), sample_at(time, u, stamps)
+        q = wheel_inputs(road, offset + distance, vehicle.wheelbase_m)
+        time = stamps
+    elif every > 1:
+        states, body_acc, long_acc, distance, u, q, time = (v[::every] for v in (states, body_acc, long_acc, distance,
+                                                                                   u, q, time))
+    imu = imu or ImuModel(position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
+    force, gyro = imu_signals(states, body_acc, imu.position_m, long_acc, imu.orientation_rpy_rad)
+    body_rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
     measured = {}
     for name, clean, extra, bias in (
             ("body_acc", body_acc, None, None), ("body_rate", body_rate, None, None),
@@ -262,7 +243,7 @@ def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, du
     return Drive(time_s=time, distance_m=distance, speed_mps=u, q=q, states=states,
                  body_acc=measured["body_acc"], body_rate=measured["body_rate"],
                  specific_force=measured["force"], gyro=measured["gyro"], body_acc_true=body_acc,
-                 rate_hz=rate_hz, road=road, road_offset_m=offset)
+                 rate_hz=rate_hz, road=road, road_offset_m=offset, imu_pose=imu.pose)
 
 
 # --------------------------------------------------------------------------- streaming drives
@@ -306,7 +287,7 @@ class DriveStream:
         self._gd = gd_n0_m3
         self._fixed_road = road
         self._rng = np.random.default_rng(seed + 7_919)
-        self._imu = ImuModel(position_m=vehicle.imu_position_m)
+        self._imu = ImuModel(position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
         self._noise_std = None
         if noise > 0:
             self._noise_std = self._calibrate(noise, calibration_s)
@@ -387,7 +368,8 @@ class DriveStream:
             states = self._sim.advance(q)
         self._k += n
         body_acc = self._sim.body_acceleration(states)
-        force, gyro = imu_signals(states, body_acc, self._imu.position_m)
+        force, gyro = imu_signals(states, body_acc, self._imu.position_m,
+                                  orientation_rpy_rad=self._imu.orientation_rpy_rad)
         rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
         values = {"body_acc": body_acc, "body_rate": rate, "specific_force": force, "gyro": gyro}
         if self._noise_std is not None:

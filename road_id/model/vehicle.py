@@ -46,6 +46,58 @@ class Corner:
     damper_ns_per_m: float
 
 
+# The IMU may sit anywhere on the body; a lever arm beyond this is surely a unit or sign mistake.
+MAX_IMU_LEVER_ARM_M = 5.0
+
+
+def rotation_from_rpy(rpy_rad: tuple[float, float, float]) -> np.ndarray:
+    """``R = Rz(yaw) Ry(pitch) Rx(roll)`` (REP 103 fixed axes): ``v_body = R @ v_sensor``.
+
+    For an IMU mounted with orientation ``rpy`` relative to the body (its axes are the body axes
+    turned by roll about x, then pitch about y, then yaw about z).
+    """
+    r, p, y = (float(v) for v in rpy_rad)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+@dataclass(frozen=True)
+class ImuPose:
+    """Where the IMU is and how it is turned: lever arm from the body centroid (m, body axes) and
+    the mounting rotation of the sensor frame relative to the body (roll, pitch, yaw in rad)."""
+
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        check_imu_pose(self.position_m, self.orientation_rpy_rad)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """``v_body = rotation @ v_sensor`` (3, 3)."""
+        return rotation_from_rpy(self.orientation_rpy_rad)
+
+    @property
+    def is_identity(self) -> bool:
+        return not any(self.position_m) and not any(self.orientation_rpy_rad)
+
+
+def check_imu_pose(position_m: object, orientation_rpy_rad: object, where: str = "imu") -> None:
+    """A ConfigError unless both are three finite numbers and the lever arm is plausible."""
+    for name, value in (("position_m", position_m), ("orientation_rpy_rad", orientation_rpy_rad)):
+        if (not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3
+                or not all(isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
+                           and np.isfinite(v) for v in value)):
+            raise ConfigError(f"field '{where}.{name}' must be three finite numbers, got {value!r}")
+    arm = float(np.linalg.norm(np.asarray(position_m, dtype=float)))
+    if arm > MAX_IMU_LEVER_ARM_M:
+        raise ConfigError(f"field '{where}.position_m' puts the IMU {arm:.2f} m from the body centroid (more "
+                          f"than {MAX_IMU_LEVER_ARM_M:g} m); it is in metres, body frame (x forward, y left, z up)")
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """Full-car parameters. Corners are ordered FL, FR, RL, RR."""
@@ -59,15 +111,29 @@ class Vehicle:
     track_m: float
     corners: tuple[Corner, Corner, Corner, Corner]
     imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    imu_orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def wheelbase_m(self) -> float:
         return self.a_m + self.b_m
 
-    def digest(self) -> str:
-        """A short hash of every physical parameter, used to tie a trained model to its vehicle."""
+    @property
+    def imu_pose(self) -> ImuPose:
+        return ImuPose(self.imu_position_m, self.imu_orientation_rpy_rad)
+
+    def digest(self, include_imu: bool = True) -> str:
+        """A short hash of every physical parameter, used to tie a trained model to its vehicle.
+
+        ``include_imu=False`` leaves out the IMU pose (for models of body accelerations, which do
+        not depend on where the IMU is).
+        """
         data = asdict(self)
         data.pop("name")
+        if not include_imu:
+            data.pop("imu_position_m")
+            data.pop("imu_orientation_rpy_rad")
+        elif not any(self.imu_orientation_rpy_rad):
+            data.pop("imu_orientation_rpy_rad")  # digests from before the field existed stay valid
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -109,11 +175,11 @@ def vehicle_from_dict(tree: dict) -> Vehicle:
             f: _number(corners[name], f, f"corners.{name}", allow_zero=f in _MAY_BE_ZERO)
             for f in CORNER_FIELDS}))
     imu = tree.get("imu", {}) or {}
-    position = imu.get("position_m", [0.0, 0.0, 0.0]) if isinstance(imu, dict) else None
-    if (not isinstance(position, (list, tuple)) or len(position) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-                       for v in position)):
-        raise ConfigError(f"field 'imu.position_m' must be three finite numbers [x, y, z], got {position!r}")
+    if not isinstance(imu, dict):
+        raise ConfigError("section 'imu' must be a mapping with position_m and orientation_rpy_rad")
+    position = imu.get("position_m", [0.0, 0.0, 0.0])
+    orientation = imu.get("orientation_rpy_rad", [0.0, 0.0, 0.0])
+    check_imu_pose(position, orientation)
     return Vehicle(
         name=str(tree.get("name", "vehicle")),
         mass_kg=_number(body, "mass_kg", "body"),
@@ -124,6 +190,7 @@ def vehicle_from_dict(tree: dict) -> Vehicle:
         track_m=_number(geometry, "track_width_m", "geometry"),
         corners=tuple(corner_objs),  # type: ignore[arg-type]
         imu_position_m=tuple(float(v) for v in position),  # type: ignore[arg-type]
+        imu_orientation_rpy_rad=tuple(float(v) for v in orientation),  # type: ignore[arg-type]
     )
 
 

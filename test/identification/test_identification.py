@@ -122,9 +122,10 @@ def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_r
     offline = identify(small_ridge, m)
     online = OnlineIdentifier(micro_car, small_ridge, m.rate_hz)
     parts = []
+    body = np.where(m.valid[:, None], m.body_acc, np.nan)  # the stream marks what the resampler masked
     for start in range(0, len(m), 37):
         parts += online.push(m.time_s[start:start + 37], m.speed_mps[start:start + 37],
-                             m.body_acc[start:start + 37])
+                             body[start:start + 37])
     d = np.concatenate([p.distance_m for p in parts])
     v = np.concatenate([p.avg_m for p in parts])
     assert np.all(np.diff(d) > 0)  # every point once, in order

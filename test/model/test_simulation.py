@@ -72,7 +72,8 @@ def test_imu_at_rest_reads_plus_g_and_offset_point_kinematics(car):
     pos = (0.5, 0.3, 0.2)
     offset = simulate_drive(car, road, U, duration_s=5.0, rate_hz=500.0, imu=ImuModel(position_m=pos))
     a = offset.body_acc_true
-    expected_z = a[:, 0] + pos[1] * a[:, 1] - pos[0] * a[:, 2]
+    w = offset.states[:, [12, 13]]  # roll and pitch rates: centripetal omega x (omega x r), z part
+    expected_z = a[:, 0] + pos[1] * a[:, 1] - pos[0] * a[:, 2] - pos[2] * np.sum(w**2, axis=1)
     tilt = GRAVITY_MPS2 * np.cos(offset.states[:, 5]) * np.cos(offset.states[:, 6])
     np.testing.assert_allclose(offset.specific_force[:, 2] - tilt, expected_z, rtol=0, atol=1e-9)
     np.testing.assert_allclose(offset.gyro[:, :2], offset.states[:, [12, 13]])
