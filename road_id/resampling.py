@@ -2,26 +2,26 @@
 
 A real IMU delivers samples at whatever rate its driver chose, with jittered stamps and dropped
 samples. :func:`resample` puts such a stream on the uniform grid ``t0 + k / rate_hz`` (``t0`` the
-first stamp) by a normalised windowed-sinc convolution evaluated at each grid time ``T``::
+first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz`) in two steps:
 
-    y(T) = sum_i w_i x_i / sum_i w_i,    w_i = h(T - t_i) dt_i
-
-``h`` is a Kaiser-windowed sinc low-pass (the anti-alias filter: cutoff ``ANTI_ALIAS_FRACTION``
-of the lower of the input and grid Nyquist frequencies, ``KERNEL_ZEROS`` zero crossings each
-side, so the passband is flat to 1e-3 up to 0.32 of the lower rate) and ``dt_i`` the trapezoidal
-weight of stamp i (half the distance between its neighbours). That is the convolution integral of
-the filter done by quadrature on the true sample times: jitter is taken as it comes, a dropped
-sample is bridged by the trapezoid over its neighbours, and the normalisation keeps a constant
-(gravity in the specific force) exact.
+1. a local cubic (Lagrange through the two stamps each side) reads the stream at the points of a
+   uniform lattice ``LATTICE`` times finer than the grid and at least as fine as the input. The
+   stamps are taken as the true sample times, so jitter costs nothing, and a short gap is bridged
+   by the same cubic over its neighbours;
+2. a zero-phase windowed-sinc FIR on the lattice (the anti-alias filter: cutoff
+   ``ANTI_ALIAS_FRACTION`` of the lower of the input and grid Nyquist frequencies, Kaiser window,
+   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; flat to 1e-3 up
+   to 0.32 of the lower rate) is evaluated at the grid points.
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
-grid point whose kernel support reaches into it (no road is invented there), as do an invalid
-(non-finite) sample in the support and a support that leaves the record. Stamps that go
-backwards, and inputs slower than ``MIN_INPUT_RATE_HZ``, are a :class:`~road_id.errors.UserError`.
+grid point whose filter support reaches into it (no road is invented there), as do an invalid
+(non-finite) sample and a support that leaves the record. Stamps that go backwards, and inputs
+slower than ``MIN_INPUT_RATE_HZ``, are a :class:`~road_id.errors.UserError`.
 
-:class:`StreamingResampler` computes the same numbers chunk by chunk: a grid point is emitted
-once a stamp beyond its support has arrived (latency: the kernel half-width).
+Every value depends only on the stamps near it, so :class:`StreamingResampler` computes the same
+numbers chunk by chunk: a grid point is emitted once two stamps beyond its filter support have
+arrived (latency: the filter half-width plus about two samples).
 """
 from __future__ import annotations
 
@@ -44,26 +44,41 @@ _BLOCK = 4096                 # grid points per vectorised block (bounds memory)
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
     """The uniform grid for an input rate: the nearest integer multiple of ``base_hz`` (>= base)."""
-    return base_hz * max(1, int(round(input_rate_hz / base_hz)))
+    # Halfway rates (500 Hz) go down: the grid never claims more than the input holds.
+    return base_hz * max(1, int(np.floor(input_rate_hz / base_hz + 0.5 - 1e-3)))
 
 
 @dataclass(frozen=True)
 class Kernel:
-    """Kaiser-windowed sinc low-pass with unit area; ``half_width_s`` is its support (s)."""
+    """The anti-alias FIR on the lattice: taps at offsets ``-half_taps..half_taps`` lattice steps."""
 
     cutoff_hz: float
-    half_width_s: float
+    grid_hz: float
+    lattice_hz: float
+    taps: np.ndarray
 
     @classmethod
     def for_rates(cls, input_rate_hz: float, grid_rate_hz: float) -> "Kernel":
         cutoff = ANTI_ALIAS_FRACTION * 0.5 * min(input_rate_hz, grid_rate_hz)
-        return cls(cutoff_hz=cutoff, half_width_s=KERNEL_ZEROS / (2.0 * cutoff))
+        lattice = grid_rate_hz * max(1, int(np.ceil(0.98 * input_rate_hz / grid_rate_hz)))
+        half = int(np.ceil(KERNEL_ZEROS / (2.0 * cutoff) * lattice))
+        j = np.arange(-half, half + 1)
+        x = j / (half + 1.0)
+        taps = np.sinc(2.0 * cutoff * j / lattice) * special.i0(KAISER_BETA * np.sqrt(1.0 - x * x))
+        return cls(cutoff_hz=cutoff, grid_hz=float(grid_rate_hz), lattice_hz=float(lattice), taps=taps / taps.sum())
 
-    def __call__(self, tau_s: np.ndarray) -> np.ndarray:
-        x = np.clip(np.abs(tau_s) / self.half_width_s, 0.0, 1.0)
-        window = special.i0(KAISER_BETA * np.sqrt(1.0 - x * x)) / special.i0(KAISER_BETA)
-        window[np.abs(tau_s) > self.half_width_s] = 0.0
-        return 2.0 * self.cutoff_hz * np.sinc(2.0 * self.cutoff_hz * tau_s) * window
+    @property
+    def half_taps(self) -> int:
+        return (self.taps.size - 1) // 2
+
+    @property
+    def step(self) -> int:
+        """Lattice points per grid point."""
+        return int(round(self.lattice_hz / self.grid_hz))
+
+    @property
+    def half_width_s(self) -> float:
+        return self.half_taps / self.lattice_hz
 
 
 @dataclass
@@ -135,7 +150,7 @@ def nominal_period_s(time_s: np.ndarray, input_rate_hz: float | None = None, wha
     Raises a UserError below ``MIN_INPUT_RATE_HZ``.
     """
     period = 1.0 / input_rate_hz if input_rate_hz else float(np.median(np.diff(time_s)))
-    if not np.isfinite(period) or 1.0 / period < MIN_INPUT_RATE_HZ:
+    if not np.isfinite(period) or 1.0 / period < MIN_INPUT_RATE_HZ * (1.0 - 1e-6):
         raise UserError(f"{what}: sample rate {1.0 / period:.1f} Hz is below the {MIN_INPUT_RATE_HZ:g} Hz the "
                         "identifiers need")
     return period
@@ -154,87 +169,50 @@ def _gap_intervals(time_s: np.ndarray, period: float) -> tuple[np.ndarray, GapRe
     return idx, report
 
 
-def _bridge(t: np.ndarray, x: np.ndarray, ok: np.ndarray, hv: np.ndarray, period: float
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Insert the missing samples of short gaps on the nominal lattice of their interval.
+def _read_lattice(t: np.ndarray, x: np.ndarray, ok: np.ndarray, hv: np.ndarray, long_idx: np.ndarray,
+                  times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stream at ``times``: cubic through stamps i-1..i+2 around each time (t_i <= T < t_i+1).
 
-    Values: the cubic through the two stamps each side (linear where a side has only one), valid
-    when both edge samples are; held channels linear. A pure function of the samples, so a
-    streaming buffer that holds the neighbours bridges exactly as the whole record does.
+    Valid where all four stamps exist and are valid and no long gap lies between them; held
+    channels are linear between stamps i and i+1.
     """
-    dt = np.diff(t)
-    missing = np.where(dt > GAP_FACTOR * period, np.rint(dt / period).astype(int) - 1, 0)
-    gaps = np.flatnonzero((missing > 0) & (missing <= MAX_BRIDGED_SAMPLES))
-    if gaps.size == 0:
-        return t, x, ok, hv
-    m = missing[gaps]
-    gap_of = np.repeat(gaps, m)
-    k = np.concatenate([np.arange(1, mi + 1) for mi in m])
-    frac = k / np.repeat(m + 1, m)
-    tn = t[gap_of] + frac * dt[gap_of]
     n = t.size
-    nodes = np.clip(gap_of[:, None] + np.array([-1, 0, 1, 2])[None, :], 0, n - 1)
-    cubic = (gap_of >= 1) & (gap_of + 2 < n) & np.all(ok[nodes], axis=1)
-    xn = x[gap_of] + (x[gap_of + 1] - x[gap_of]) * frac[:, None]
-    if cubic.any():
-        tc, nd = tn[cubic], nodes[cubic]
-        tt = t[nd]
-        lag = np.ones((tc.size, 4))
+    i = np.searchsorted(t, times, side="right") - 1
+    inside = (i >= 1) & (i + 2 <= n - 1)
+    nodes = np.clip(i[:, None] + np.arange(-1, 3)[None, :], 0, n - 1)
+    tt = t[nodes]
+    lag = np.ones((times.size, 4))
+    with np.errstate(invalid="ignore", divide="ignore"):
         for a in range(4):
             for b in range(4):
                 if a != b:
-                    lag[:, a] *= (tc - tt[:, b]) / (tt[:, a] - tt[:, b])
-        xn[cubic] = np.einsum("ma,mac->mc", lag, x[nd])
-    hn = hv[gap_of] + (hv[gap_of + 1] - hv[gap_of]) * frac[:, None]
-    okn = ok[gap_of] & ok[gap_of + 1]
-    at = np.repeat(gaps + 1, m)  # insert before the stamp after each gap
-    return (np.insert(t, at, tn), np.insert(x, at, xn, axis=0), np.insert(ok, at, okn),
-            np.insert(hv, at, hn, axis=0))
-
-
-def _weights(time_s: np.ndarray, period: float, long_idx: np.ndarray) -> np.ndarray:
-    """Trapezoidal weight of each stamp; a long gap (or the record's ends) counts as one period."""
-    h = np.diff(time_s)
-    h[long_idx] = period
-    h = np.concatenate([[period], h, [period]])
-    return 0.5 * (h[:-1] + h[1:])
-
-
-def _evaluate(t: np.ndarray, x: np.ndarray, ok: np.ndarray, dt_w: np.ndarray, held: np.ndarray,
-              grid: np.ndarray, kernel: Kernel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Kernel channels, linearly interpolated channels and the count of bad samples in each support."""
-    w_half = kernel.half_width_s
-    values = np.zeros((grid.size, x.shape[1]))
-    bad_before = np.concatenate([[0], np.cumsum(~ok)])
-    lo_all = np.searchsorted(t, grid - w_half, side="left")
-    hi_all = np.searchsorted(t, grid + w_half, side="right")
+                    lag[:, a] *= (times - tt[:, b]) / (tt[:, a] - tt[:, b])
+    lag[~inside] = 0.0
     xs = np.where(ok[:, None], x, 0.0)
-    for start in range(0, grid.size, _BLOCK):
-        sl = slice(start, start + _BLOCK)
-        lo, hi, g = lo_all[sl], hi_all[sl], grid[sl]
-        if g.size == 0:
-            continue
-        k = max(1, int(np.max(hi - lo)))
-        idx = lo[:, None] + np.arange(k)[None, :]
-        inside = idx < hi[:, None]
-        idx = np.minimum(idx, t.size - 1)
-        w = kernel(g[:, None] - t[idx]) * dt_w[idx] * (inside & ok[idx])
-        total = w.sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            values[sl] = np.einsum("mk,mkc->mc", w, xs[idx]) / total[:, None]
-        values[sl][~(np.abs(total) > 0)] = 0.0
-    bad = bad_before[hi_all] - bad_before[lo_all]
-    held_out = np.column_stack([np.interp(grid, t, held[:, j]) for j in range(held.shape[1])]) \
-        if held.shape[1] else np.empty((grid.size, 0))
-    return values, held_out, bad
+    values = np.einsum("ma,mac->mc", lag, xs[nodes])
+    long_before = np.concatenate([[0], np.cumsum(np.isin(np.arange(n - 1), long_idx))])
+    spans_long = long_before[np.clip(i + 2, 0, n - 1)] - long_before[np.clip(i - 1, 0, n - 1)] > 0
+    valid = inside & np.all(ok[nodes], axis=1) & ~spans_long
+    values[~valid] = 0.0
+    lo, hi = np.clip(i, 0, n - 1), np.clip(i + 1, 0, n - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(hi > lo, (times - t[lo]) / (t[hi] - t[lo]), 0.0)
+    held = hv[lo] + (hv[hi] - hv[lo]) * np.clip(frac, 0.0, 1.0)[:, None]
+    return values, valid, held
 
 
-def _long_gap_mask(grid: np.ndarray, gaps: list[tuple[float, float]], w_half: float) -> np.ndarray:
-    """Grid points whose support reaches into a long gap."""
-    hit = np.zeros(grid.size, dtype=bool)
-    for a, b in gaps:
-        hit |= (grid + w_half > a) & (grid - w_half < b)
-    return hit
+def _filter(lattice: np.ndarray, lat_valid: np.ndarray, kernel: Kernel, first: int, count: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """FIR outputs at lattice indices ``first + step * m`` (m < count) of a lattice array."""
+    centre = first + kernel.step * np.arange(count)
+    offsets = np.arange(-kernel.half_taps, kernel.half_taps + 1)
+    values = np.zeros((count, lattice.shape[1]))
+    bad = np.concatenate([[0], np.cumsum(~lat_valid)])
+    for start in range(0, count, _BLOCK):
+        c = centre[start:start + _BLOCK]
+        values[start:start + c.size] = np.einsum("j,mjc->mc", kernel.taps, lattice[c[:, None] + offsets[None, :]])
+    valid = bad[centre + kernel.half_taps + 1] - bad[centre - kernel.half_taps] == 0
+    return values, valid
 
 
 def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None = None,
@@ -242,7 +220,7 @@ def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None 
              input_rate_hz: float | None = None, what: str = "input") -> Resampled:
     """Resample a whole record onto ``t0 + k / rate_hz`` (default :func:`grid_rate_hz` of the input).
 
-    ``values`` (n, k) go through the anti-alias kernel; ``held`` (n, j) channels (speed) are
+    ``values`` (n, k) go through the anti-alias filter; ``held`` (n, j) channels (speed) are
     interpolated linearly. ``valid`` marks good input samples (non-finite values are bad anyway);
     ``input_rate_hz`` is the nominal rate (default: from the median stamp interval).
     """
@@ -253,23 +231,22 @@ def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None 
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
     stamped = np.isfinite(t)
-    dropped = int((~stamped).sum())
     t, x, hv, ok = t[stamped], x[stamped], hv[stamped], ok[stamped]
     check_stamps(t, what)
     period = nominal_period_s(t, input_rate_hz, what)
     f_out = float(rate_hz) if rate_hz else grid_rate_hz(1.0 / period)
     kernel = Kernel.for_rates(1.0 / period, f_out)
-    _, report = _gap_intervals(t, period)
-    report.dropped_stamps = dropped
+    long_idx, report = _gap_intervals(t, period)
+    report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())
-    hv = np.where(np.isfinite(hv), hv, 0.0)
-    t_end = t[-2]  # a stamp beyond the support, and one more for the bridging cubic (as when streaming)
-    grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1) / f_out
-    t, x, ok, hv = _bridge(t, np.where(np.isfinite(x), x, 0.0), ok, hv, period)
-    long_idx, _ = _gap_intervals(t, period)
-    y, h, bad = _evaluate(t, x, ok, _weights(t, period, long_idx), hv, grid, kernel)
-    w = kernel.half_width_s
-    good = (bad == 0) & (grid - w > t[0]) & (grid + w < t_end) & ~_long_gap_mask(grid, report.long_gaps, w)
+    n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
+    pad = kernel.half_taps
+    lat_index = np.arange(-pad, kernel.step * (n_out - 1) + pad + 1)
+    lat, lat_ok, lat_held = _read_lattice(t, x, ok, np.where(np.isfinite(hv), hv, 0.0), long_idx,
+                                          t[0] + lat_index / kernel.lattice_hz)
+    y, good = _filter(lat, lat_ok, kernel, pad, n_out)
+    grid = t[0] + np.arange(n_out) / f_out
+    h = lat_held[pad + kernel.step * np.arange(n_out)]
     return Resampled(time_s=grid, values=y, held=h, valid=good, rate_hz=f_out, input_rate_hz=1.0 / period,
                      gaps=report)
 
@@ -278,7 +255,7 @@ class StreamingResampler:
     """:func:`resample` chunk by chunk: the same grid and the same numbers, for a live stream.
 
     The nominal input rate must be known (the node's ``input_rate_hz``) so that the grid, the
-    kernel and the gap classification do not depend on how much of the stream has been seen.
+    filter and the gap classification do not depend on how much of the stream has been seen.
     """
 
     def __init__(self, input_rate_hz: float, n_values: int, n_held: int = 0, rate_hz: float | None = None,
@@ -299,20 +276,19 @@ class StreamingResampler:
         self._h = np.empty((0, self._j))
         self._ok = np.empty(0, dtype=bool)
         self._t0: float | None = None
-        self._next_k = 0
-        self._long: list[tuple[float, float]] = []
+        self._next = 0
 
     @property
     def latency_s(self) -> float:
-        """How long after a grid time its value is emitted, at least (the kernel half-width)."""
-        return self.kernel.half_width_s
+        """How long after a grid time its value can be emitted, at least (the filter half-width)."""
+        return self.kernel.half_width_s + 2.0 * self.period
 
     def push(self, time_s: np.ndarray, values: np.ndarray, held: np.ndarray | None = None,
              valid: np.ndarray | None = None) -> Resampled:
         """Add samples; returns the grid points that became final (possibly none)."""
         t = np.asarray(time_s, dtype=float).ravel()
         x = np.asarray(values, dtype=float).reshape(t.size, self._k)
-        hv = np.empty((t.size, 0)) if held is None else np.asarray(held, dtype=float).reshape(t.size, self._j)
+        hv = np.zeros((t.size, self._j)) if held is None else np.asarray(held, dtype=float).reshape(t.size, self._j)
         ok = np.all(np.isfinite(x), axis=1)
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool)
@@ -320,49 +296,44 @@ class StreamingResampler:
         self.gaps.dropped_stamps += int((~stamped).sum())
         t, x, hv, ok = t[stamped], x[stamped], np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0), ok[stamped]
         _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
-        t_all = np.concatenate([self._t, t])
-        # Gap bookkeeping on the new intervals only (the last old stamp joins the new ones).
-        new_from = max(0, self._t.size - 1)
-        long_idx, report = _gap_intervals(t_all[new_from:], self.period)
-        self.gaps.bridged_gaps += report.bridged_gaps
-        self.gaps.bridged_samples += report.bridged_samples
-        self.gaps.long_gaps += report.long_gaps
-        self.gaps.invalid_samples += int((~ok).sum())
-        self._long += report.long_gaps
-        self._t, self._x = t_all, np.vstack([self._x, x])
+        _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
+        report.invalid_samples = int((~ok).sum())
+        self.gaps.merge(report)
+        self._t, self._x = np.concatenate([self._t, t]), np.vstack([self._x, x])
         self._h, self._ok = np.vstack([self._h, hv]), np.concatenate([self._ok, ok])
-        if self._t.size == 0:
-            return self._empty()
+        if self._t.size < 4:
+            return self._empty(report)
         if self._t0 is None:
             self._t0 = float(self._t[0])
-        w = self.kernel.half_width_s
-        if self._t.size < 2:
-            return self._empty()
-        # Final grid points: two stamps beyond the support have arrived (the bridging cubic's too).
-        t_end = self._t[-2]
-        last_k = int(np.ceil((t_end - w - self._t0) * self.rate_hz - 1e-9)) - 1
-        if last_k < self._next_k:
-            return self._empty()
-        grid = self._t0 + np.arange(self._next_k, last_k + 1) / self.rate_hz
-        t, x, ok, hv = _bridge(self._t, np.where(np.isfinite(self._x), self._x, 0.0), self._ok, self._h,
-                               self.period)
-        long_all, _ = _gap_intervals(t, self.period)
-        y, h, bad = _evaluate(t, x, ok, _weights(t, self.period, long_all), hv, grid, self.kernel)
-        good = (bad == 0) & (grid - w > self._t0) & (grid + w < t_end) & ~_long_gap_mask(grid, self._long, w)
-        self._next_k = last_k + 1
+        kern = self.kernel
+        # Final grid points: the cubic's two stamps beyond the filter support have arrived.
+        limit = (self._t[-2] - self._t0) * kern.lattice_hz - kern.half_taps  # lattice index of the last centre
+        last = int(np.ceil(limit / kern.step - 1e-9)) - 1
+        if last < self._next:
+            return self._empty(report)
+        count = last - self._next + 1
+        first_lat = kern.step * self._next - kern.half_taps
+        lat_index = np.arange(first_lat, kern.step * last + kern.half_taps + 1)
+        long_idx, _ = _gap_intervals(self._t, self.period)
+        lat, lat_ok, lat_held = _read_lattice(self._t, self._x, self._ok, self._h, long_idx,
+                                              self._t0 + lat_index / kern.lattice_hz)
+        y, good = _filter(lat, lat_ok, kern, kern.half_taps, count)
+        grid = self._t0 + np.arange(self._next, last + 1) / self.rate_hz
+        h = lat_held[kern.half_taps + kern.step * np.arange(count)]
+        self._next = last + 1
         self._trim()
         return Resampled(time_s=grid, values=y, held=h, valid=good, rate_hz=self.rate_hz,
                          input_rate_hz=self.input_rate_hz, gaps=report)
 
     def _trim(self) -> None:
-        """Keep the samples the next grid point's support (and their neighbours) needs."""
-        next_t = self._t0 + self._next_k / self.rate_hz
-        cut = max(0, int(np.searchsorted(self._t, next_t - self.kernel.half_width_s)) - 2)
+        """Keep the stamps the next grid point's filter support (and its cubics) needs."""
+        kern = self.kernel
+        first_t = self._t0 + (kern.step * self._next - kern.half_taps) / kern.lattice_hz
+        cut = max(0, int(np.searchsorted(self._t, first_t, side="right")) - 3)
         if cut:
             self._t, self._x, self._h, self._ok = self._t[cut:], self._x[cut:], self._h[cut:], self._ok[cut:]
-        self._long = [(a, b) for a, b in self._long if b >= next_t - self.kernel.half_width_s]
 
-    def _empty(self) -> Resampled:
+    def _empty(self, report: GapReport) -> Resampled:
         return Resampled(time_s=np.empty(0), values=np.empty((0, self._k)), held=np.empty((0, self._j)),
                          valid=np.empty(0, dtype=bool), rate_hz=self.rate_hz, input_rate_hz=self.input_rate_hz,
-                         gaps=GapReport())
+                         gaps=report)

@@ -84,16 +84,22 @@ class TrainedModel:
 def simulate_prepared(vehicle: Vehicle, speed_kmh: float, road_class: str, seed: int, *, length_m: float,
                       noise: float, input_rate_hz: float, rate_hz: float, band_m: tuple[float, float],
                       use_roll: bool, source: str = "body", road_method: str = "fwn",
-                      gd_n0_m3: float | None = None) -> PreparedDrive:
-    """One simulated drive at constant speed, prepared with band-limited front-track truth."""
+                      gd_n0_m3: float | None = None, jitter_s: float = 0.0,
+                      drop_fraction: float = 0.0) -> PreparedDrive:
+    """One simulated drive at constant speed, prepared with band-limited front-track truth.
+
+    ``source`` 'imu' simulates the vehicle's IMU (at its pose) and converts it as a real one is.
+    """
     u = speed_kmh / 3.6
     gd = class_gd_n0(road_class) if gd_n0_m3 is None else gd_n0_m3
     margin = vehicle.wheelbase_m + 5.0
     road = make_profile(gd, length_m + 2 * margin, method=road_method, seed=seed, x0_m=-margin)
     drive = simulate_drive(vehicle, road, u, duration_s=length_m / u, rate_hz=input_rate_hz, noise=noise,
-                           seed=seed, start_m=0.0)
+                           seed=seed, start_m=0.0, jitter_s=jitter_s, drop_fraction=drop_fraction)
     m = from_drive(drive, source=source, use_roll=use_roll)
-    return dataset.prepare(m, rate_hz, drive.q[:, :2], band_m,
+    # Truth at the measurement grid's samples (the stream's own stamps may differ from the grid).
+    q_front = np.column_stack([np.interp(m.time_s, drive.time_s, drive.q[:, j]) for j in range(2)])
+    return dataset.prepare(m, rate_hz, q_front, band_m,
                            meta={"speed_kmh": speed_kmh, "road_class": road_class, "seed": seed,
                                  "noise": noise, "road_method": road_method})
 
