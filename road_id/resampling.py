@@ -133,7 +133,7 @@ def check_stamps(time_s: np.ndarray, what: str = "input") -> None:
     if back.size:
         i = int(back[0]) + 1
         raise UserError(f"{what}: time stamps go backwards or repeat at {back.size} sample(s), first at sample "
-                        f"{i} (t = {time_s[i]:.6f} s after {time_s[i - 1]:.6f} s); sort or fix the stamps")
+                        f"{i + 1} counting from 1 (t = {time_s[i]:.6f} s after {time_s[i - 1]:.6f} s); sort or fix the stamps")
 
 
 def _check_increasing(time_s: np.ndarray, what: str) -> None:

@@ -61,7 +61,7 @@ def decimation_ratio(input_rate_hz: float, output_rate_hz: float) -> int:
     r = int(round(ratio))
     if r < 1 or abs(ratio - r) > 1e-3 * ratio:
         raise ValueError(f"input rate {input_rate_hz:g} Hz is not an integer multiple of the identifier rate "
-                         f"{output_rate_hz:g} Hz")
+                         f"{output_rate_hz:g} Hz; build Measurements with road_id.signals (it resamples)")
     return r
 
 

@@ -59,13 +59,16 @@ class OnlineIdentifier:
         if model is not None:
             # Samples arrive on the resampler's grid (signals.ImuStreamConverter), a multiple of 200 Hz.
             self._ratio = decimation_ratio(grid_rate_hz(input_rate_hz), model.config.rate_hz)
-            self.lookahead_s = model.config.lookahead_s(input_rate_hz) + 1.0 / model.config.rate_hz
+            self.lookahead_s = model.config.lookahead_s(grid_rate_hz(input_rate_hz)) + 1.0 / model.config.rate_hz
+            # The trailing scale of the projected GRNN looks back over its window's own past too.
+            self.past_context_s = PAST_CONTEXT_S + max(0.0, -model.config.window_s[0] - 1.5)
         else:
             from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator
 
             self._kalman = KalmanRoadEstimator(vehicle, KalmanConfig(use_roll=use_roll))
             self._ratio = 1
             self.lookahead_s = 0.0  # speed dependent: see latency_s
+            self.past_context_s = PAST_CONTEXT_S
         self.stats = OnlineStats()
         self.reset()
 
@@ -163,7 +166,7 @@ class OnlineIdentifier:
 
     def _trim(self) -> None:
         """Drop samples older than the past context, at a multiple of the decimation ratio."""
-        keep_from = np.searchsorted(self._t, self._t[-1] - PAST_CONTEXT_S - self.lookahead_s)
+        keep_from = np.searchsorted(self._t, self._t[-1] - self.past_context_s - self.lookahead_s)
         keep_from -= keep_from % self._ratio
         if keep_from > 0:
             self._t, self._u, self._a = self._t[keep_from:], self._u[keep_from:], self._a[keep_from:]

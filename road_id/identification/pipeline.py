@@ -131,7 +131,8 @@ def identify_measurements(vehicle: Vehicle, m: Measurements, *, model_path: str 
             raise UserError(f"--method {method} does not match the model's method {model.method}")
     else:
         source = "imu" if m.imu is not None else "body"  # trained on what it will see
-        model = default_model(vehicle, method or "grnn", roll, progress=progress, source=source)
+        model = default_model(vehicle, method or "grnn", roll, progress=progress, source=source,
+                              input_rate_hz=m.input_rate_hz)
     if not model.config.use_roll and m.has_roll:
         m = replace(m, has_roll=False)
     return identify(model, m, dx_m), model.spec.band_m

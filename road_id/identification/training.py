@@ -41,7 +41,7 @@ class TrainingSpec:
     length_m: float = 1500.0
     input_rate_hz: float = 1000.0
     rate_hz: float = 200.0
-    window_s: tuple[float, float] = (-1.5, 1.5)
+    window_s: tuple[float, float] = (-3.0, 3.0)  # long waves at low speed need the long window
     band_m: tuple[float, float] = DEFAULT_BAND_M
     n_centres: int | None = 2000  # clustered GRNN (k-means centres); None = every training pair a neuron
     source: str = "body"          # train on 'body' accelerations or on 'imu' signals at the vehicle's IMU pose
