@@ -69,15 +69,17 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     span.add_argument("--duration-s", type=float, help="drive duration")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="sample rate (default 1000)")
     p.add_argument("--imu-rate-hz", type=float, default=None, metavar="R",
-                   help="an IMU stream at R Hz (any rate, e.g. 397.3) instead of --rate-hz; the IMU sits at "
-                        "the vehicle YAML's imu.position_m, turned by imu.orientation_rpy_rad")
+                   help="an IMU stream at R Hz (any rate, e.g. 397.3) instead of --rate-hz; the "
+                        "IMU sits at the vehicle YAML's imu.position_m, turned by "
+                        "imu.orientation_rpy_rad")
     p.add_argument("--jitter-s", type=float, default=0.0, metavar="S",
                    help="Gaussian jitter (std, s) of the sample times, e.g. 0.0002")
     p.add_argument("--drop-fraction", type=float, default=0.0, metavar="F",
                    help="fraction of samples dropped at random, e.g. 0.01")
     p.add_argument("--layout", choices=("full", "imu", "body"), default=None,
-                   help="CSV columns: every one (default), the IMU layout (default with --imu-rate-hz, "
-                        "--jitter-s or --drop-fraction) or the body layout; truth columns always")
+                   help="CSV columns: every one (default), the IMU layout (default with "
+                        "--imu-rate-hz, --jitter-s or --drop-fraction) or the body layout; "
+                        "truth columns always")
     p.add_argument("--seed", type=int, default=0, help="road and noise seed (default 0)")
     p.add_argument("--noise", type=float, default=0.0, help="white noise as a fraction of each channel's RMS")
     p.add_argument("--engine", choices=("linear", "multibody"), default="linear",
@@ -103,7 +105,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not (args.rate_hz > 0 and np.isfinite(args.rate_hz)):
         raise UserError("--rate-hz (or --imu-rate-hz) must be > 0")
     if not 0 <= args.jitter_s < 0.25 / args.rate_hz:
-        raise UserError(f"--jitter-s must be in [0, a quarter sample period = {0.25 / args.rate_hz:g} s)")
+        raise UserError("--jitter-s must be in [0, a quarter sample period = "
+                        f"{0.25 / args.rate_hz:g} s)")
     if not 0 <= args.drop_fraction < 0.5:
         raise UserError("--drop-fraction must be in [0, 0.5)")
     if stream and args.engine == "multibody":
@@ -152,8 +155,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                                              noise=args.noise, seed=args.seed, start_m=start, progress=progress)
         else:
             drive = simulate_drive(vehicle, road, u, duration_s=duration, rate_hz=args.rate_hz, noise=args.noise,
-                                   seed=args.seed, start_m=start, progress=progress, jitter_s=args.jitter_s,
-                                   drop_fraction=args.drop_fraction)
+                                   seed=args.seed, start_m=start, progress=progress,
+                                   jitter_s=args.jitter_s, drop_fraction=args.drop_fraction)
     write_drive_csv(args.out, drive, layout)
     rms = np.sqrt(np.mean(drive.body_acc_true**2, axis=0))
     print(f"{vehicle.name}: {len(drive)} samples, {drive.distance_m[-1]:.1f} m at {args.speed_kmh:g} km/h "

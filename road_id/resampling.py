@@ -23,6 +23,7 @@ Every value depends only on the stamps near it, so :class:`StreamingResampler` c
 numbers chunk by chunk: a grid point is emitted once two stamps beyond its filter support have
 arrived (latency: the filter half-width plus about two samples).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -33,24 +34,24 @@ from scipy import special
 from road_id.errors import UserError
 
 MIN_INPUT_RATE_HZ = 50.0
-GRID_BASE_HZ = 200.0          # the learned identifiers run at 200 Hz: grids are multiples of it
-ANTI_ALIAS_FRACTION = 0.8     # cutoff as a fraction of the lower Nyquist frequency
-KERNEL_ZEROS = 12             # zero crossings of the sinc on each side
+GRID_BASE_HZ = 200.0  # the learned identifiers run at 200 Hz: grids are multiples of it
+ANTI_ALIAS_FRACTION = 0.8  # cutoff as a fraction of the lower Nyquist frequency
+KERNEL_ZEROS = 12  # zero crossings of the sinc on each side
 KAISER_BETA = 8.0
-GAP_FACTOR = 1.5              # an interval longer than this many periods has missing samples
-MAX_BRIDGED_SAMPLES = 4       # missing samples bridged per gap; more mask and reset
-_BLOCK = 4096                 # grid points per vectorised block (bounds memory)
+GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
+MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
+_BLOCK = 4096  # grid points per vectorised block (bounds memory)
 
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
-    """The uniform grid for an input rate: the nearest integer multiple of ``base_hz`` (>= base)."""
+    """Grid rate for an input rate: the nearest integer multiple of ``base_hz`` (>= base)."""
     # Halfway rates (500 Hz) go down: the grid never claims more than the input holds.
     return base_hz * max(1, int(np.floor(input_rate_hz / base_hz + 0.5 - 1e-3)))
 
 
 @dataclass(frozen=True)
 class Kernel:
-    """The anti-alias FIR on the lattice: taps at offsets ``-half_taps..half_taps`` lattice steps."""
+    """Anti-alias FIR on the lattice: taps at offsets ``-half_taps..half_taps`` lattice steps."""
 
     cutoff_hz: float
     grid_hz: float
@@ -65,7 +66,12 @@ class Kernel:
         j = np.arange(-half, half + 1)
         x = j / (half + 1.0)
         taps = np.sinc(2.0 * cutoff * j / lattice) * special.i0(KAISER_BETA * np.sqrt(1.0 - x * x))
-        return cls(cutoff_hz=cutoff, grid_hz=float(grid_rate_hz), lattice_hz=float(lattice), taps=taps / taps.sum())
+        return cls(
+            cutoff_hz=cutoff,
+            grid_hz=float(grid_rate_hz),
+            lattice_hz=float(lattice),
+            taps=taps / taps.sum(),
+        )
 
     @property
     def half_taps(self) -> int:
@@ -86,10 +92,12 @@ class GapReport:
     """What the resampler did about missing samples. Times are stamps (s)."""
 
     bridged_gaps: int = 0
-    bridged_samples: int = 0        # missing samples bridged inside short gaps
-    long_gaps: list[tuple[float, float]] = field(default_factory=list)  # (last stamp before, first after)
-    dropped_stamps: int = 0         # samples without a finite stamp (left out)
-    invalid_samples: int = 0        # stamped samples with a non-finite or invalid value (masked)
+    bridged_samples: int = 0  # missing samples bridged inside short gaps
+    long_gaps: list[tuple[float, float]] = field(
+        default_factory=list
+    )  # (last stamp before, first after)
+    dropped_stamps: int = 0  # samples without a finite stamp (left out)
+    invalid_samples: int = 0  # stamped samples with a non-finite or invalid value (masked)
 
     def merge(self, other: "GapReport") -> None:
         self.bridged_gaps += other.bridged_gaps
@@ -102,10 +110,15 @@ class GapReport:
         """Human-readable lines for the CLI and diagnostics (empty when nothing happened)."""
         out = []
         if self.dropped_stamps:
-            out.append(f"{self.dropped_stamps} {what} sample(s) without a finite time stamp were left out")
+            out.append(
+                f"{self.dropped_stamps} {what} sample(s) without a finite time stamp were left out"
+            )
         if self.bridged_gaps:
-            out.append(f"{self.bridged_samples} missing {what} sample(s) in {self.bridged_gaps} short gap(s) "
-                       f"were bridged")
+            out.append(
+                f"{self.bridged_samples} missing {what} sample(s) in {self.bridged_gaps} "
+                f"short gap(s) "
+                f"were bridged"
+            )
         for a, b in self.long_gaps:
             out.append(f"{what} gap of {b - a:.3f} s from t = {a:.3f} s: no estimate across it")
         return out
@@ -116,8 +129,8 @@ class Resampled:
     """Samples on the uniform grid; ``valid`` is False where no trustworthy value exists."""
 
     time_s: np.ndarray
-    values: np.ndarray        # (m, k) kernel-resampled channels
-    held: np.ndarray          # (m, j) linearly interpolated channels (e.g. speed)
+    values: np.ndarray  # (m, k) kernel-resampled channels
+    held: np.ndarray  # (m, j) linearly interpolated channels (e.g. speed)
     valid: np.ndarray
     rate_hz: float
     input_rate_hz: float
@@ -132,27 +145,36 @@ def check_stamps(time_s: np.ndarray, what: str = "input") -> None:
     back = np.flatnonzero(dt <= 0)
     if back.size:
         i = int(back[0]) + 1
-        raise UserError(f"{what}: time stamps go backwards or repeat at {back.size} sample(s), first at sample "
-                        f"{i + 1} counting from 1 (t = {time_s[i]:.6f} s after {time_s[i - 1]:.6f} s); sort or fix the stamps")
+        raise UserError(
+            f"{what}: time stamps go backwards or repeat at {back.size} sample(s), first at "
+            f"sample {i + 1} counting from 1 (t = {time_s[i]:.6f} s after "
+            f"{time_s[i - 1]:.6f} s); sort or fix the stamps"
+        )
 
 
 def _check_increasing(time_s: np.ndarray, what: str) -> None:
     back = np.flatnonzero(np.diff(time_s) <= 0)
     if back.size:
         i = int(back[0]) + 1
-        raise UserError(f"{what}: time stamps go backwards or repeat (t = {time_s[i]:.6f} s after "
-                        f"{time_s[i - 1]:.6f} s); sort or fix the stamps")
+        raise UserError(
+            f"{what}: time stamps go backwards or repeat (t = {time_s[i]:.6f} s after "
+            f"{time_s[i - 1]:.6f} s); sort or fix the stamps"
+        )
 
 
-def nominal_period_s(time_s: np.ndarray, input_rate_hz: float | None = None, what: str = "input") -> float:
+def nominal_period_s(
+    time_s: np.ndarray, input_rate_hz: float | None = None, what: str = "input"
+) -> float:
     """The nominal sample period: ``1 / input_rate_hz`` when given, else the median stamp interval.
 
     Raises a UserError below ``MIN_INPUT_RATE_HZ``.
     """
     period = 1.0 / input_rate_hz if input_rate_hz else float(np.median(np.diff(time_s)))
     if not np.isfinite(period) or 1.0 / period < MIN_INPUT_RATE_HZ * (1.0 - 1e-6):
-        raise UserError(f"{what}: sample rate {1.0 / period:.1f} Hz is below the {MIN_INPUT_RATE_HZ:g} Hz the "
-                        "identifiers need")
+        raise UserError(
+            f"{what}: sample rate {1.0 / period:.1f} Hz is below the {MIN_INPUT_RATE_HZ:g} Hz the "
+            "identifiers need"
+        )
     return period
 
 
@@ -164,13 +186,22 @@ def _gap_intervals(time_s: np.ndarray, period: float) -> tuple[np.ndarray, GapRe
     long = missing > MAX_BRIDGED_SAMPLES
     short = (missing > 0) & ~long
     idx = np.flatnonzero(long)
-    report = GapReport(bridged_gaps=int(short.sum()), bridged_samples=int(missing[short].sum()),
-                       long_gaps=[(float(time_s[i]), float(time_s[i + 1])) for i in idx])
+    report = GapReport(
+        bridged_gaps=int(short.sum()),
+        bridged_samples=int(missing[short].sum()),
+        long_gaps=[(float(time_s[i]), float(time_s[i + 1])) for i in idx],
+    )
     return idx, report
 
 
-def _read_lattice(t: np.ndarray, x: np.ndarray, ok: np.ndarray, hv: np.ndarray, long_idx: np.ndarray,
-                  times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _read_lattice(
+    t: np.ndarray,
+    x: np.ndarray,
+    ok: np.ndarray,
+    hv: np.ndarray,
+    long_idx: np.ndarray,
+    times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stream at ``times``: cubic through stamps i-1..i+2 around each time (t_i <= T < t_i+1).
 
     Valid where all four stamps exist and are valid and no long gap lies between them; held
@@ -201,24 +232,34 @@ def _read_lattice(t: np.ndarray, x: np.ndarray, ok: np.ndarray, hv: np.ndarray, 
     return values, valid, held
 
 
-def _filter(lattice: np.ndarray, lat_valid: np.ndarray, kernel: Kernel, first: int, count: int
-            ) -> tuple[np.ndarray, np.ndarray]:
+def _filter(
+    lattice: np.ndarray, lat_valid: np.ndarray, kernel: Kernel, first: int, count: int
+) -> tuple[np.ndarray, np.ndarray]:
     """FIR outputs at lattice indices ``first + step * m`` (m < count) of a lattice array."""
     centre = first + kernel.step * np.arange(count)
     offsets = np.arange(-kernel.half_taps, kernel.half_taps + 1)
     values = np.zeros((count, lattice.shape[1]))
     bad = np.concatenate([[0], np.cumsum(~lat_valid)])
     for start in range(0, count, _BLOCK):
-        c = centre[start:start + _BLOCK]
-        values[start:start + c.size] = np.einsum("j,mjc->mc", kernel.taps, lattice[c[:, None] + offsets[None, :]])
+        c = centre[start : start + _BLOCK]
+        values[start : start + c.size] = np.einsum(
+            "j,mjc->mc", kernel.taps, lattice[c[:, None] + offsets[None, :]]
+        )
     valid = bad[centre + kernel.half_taps + 1] - bad[centre - kernel.half_taps] == 0
     return values, valid
 
 
-def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None = None,
-             valid: np.ndarray | None = None, rate_hz: float | None = None,
-             input_rate_hz: float | None = None, what: str = "input") -> Resampled:
-    """Resample a whole record onto ``t0 + k / rate_hz`` (default :func:`grid_rate_hz` of the input).
+def resample(
+    time_s: np.ndarray,
+    values: np.ndarray,
+    *,
+    held: np.ndarray | None = None,
+    valid: np.ndarray | None = None,
+    rate_hz: float | None = None,
+    input_rate_hz: float | None = None,
+    what: str = "input",
+) -> Resampled:
+    """Resample a whole record onto ``t0 + k / rate_hz`` (default: :func:`grid_rate_hz`).
 
     ``values`` (n, k) go through the anti-alias filter; ``held`` (n, j) channels (speed) are
     interpolated linearly. ``valid`` marks good input samples (non-finite values are bad anyway);
@@ -226,7 +267,11 @@ def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None 
     """
     t = np.asarray(time_s, dtype=float).ravel()
     x = np.asarray(values, dtype=float).reshape(t.size, -1)
-    hv = np.empty((t.size, 0)) if held is None else np.asarray(held, dtype=float).reshape(t.size, -1)
+    hv = (
+        np.empty((t.size, 0))
+        if held is None
+        else np.asarray(held, dtype=float).reshape(t.size, -1)
+    )
     ok = np.all(np.isfinite(x), axis=1)
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
@@ -242,13 +287,26 @@ def resample(time_s: np.ndarray, values: np.ndarray, *, held: np.ndarray | None 
     n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
     pad = kernel.half_taps
     lat_index = np.arange(-pad, kernel.step * (n_out - 1) + pad + 1)
-    lat, lat_ok, lat_held = _read_lattice(t, x, ok, np.where(np.isfinite(hv), hv, 0.0), long_idx,
-                                          t[0] + lat_index / kernel.lattice_hz)
+    lat, lat_ok, lat_held = _read_lattice(
+        t,
+        x,
+        ok,
+        np.where(np.isfinite(hv), hv, 0.0),
+        long_idx,
+        t[0] + lat_index / kernel.lattice_hz,
+    )
     y, good = _filter(lat, lat_ok, kernel, pad, n_out)
     grid = t[0] + np.arange(n_out) / f_out
     h = lat_held[pad + kernel.step * np.arange(n_out)]
-    return Resampled(time_s=grid, values=y, held=h, valid=good, rate_hz=f_out, input_rate_hz=1.0 / period,
-                     gaps=report)
+    return Resampled(
+        time_s=grid,
+        values=y,
+        held=h,
+        valid=good,
+        rate_hz=f_out,
+        input_rate_hz=1.0 / period,
+        gaps=report,
+    )
 
 
 class StreamingResampler:
@@ -258,8 +316,14 @@ class StreamingResampler:
     filter and the gap classification do not depend on how much of the stream has been seen.
     """
 
-    def __init__(self, input_rate_hz: float, n_values: int, n_held: int = 0, rate_hz: float | None = None,
-                 what: str = "input") -> None:
+    def __init__(
+        self,
+        input_rate_hz: float,
+        n_values: int,
+        n_held: int = 0,
+        rate_hz: float | None = None,
+        what: str = "input",
+    ) -> None:
         self.period = nominal_period_s(np.array([0.0, 1.0 / input_rate_hz]), input_rate_hz, what)
         self.input_rate_hz = float(input_rate_hz)
         self.rate_hz = float(rate_hz) if rate_hz else grid_rate_hz(self.input_rate_hz)
@@ -280,21 +344,35 @@ class StreamingResampler:
 
     @property
     def latency_s(self) -> float:
-        """How long after a grid time its value can be emitted, at least (the filter half-width)."""
+        """Least delay (s) from a grid time to its emission: filter half-width plus 2 samples."""
         return self.kernel.half_width_s + 2.0 * self.period
 
-    def push(self, time_s: np.ndarray, values: np.ndarray, held: np.ndarray | None = None,
-             valid: np.ndarray | None = None) -> Resampled:
+    def push(
+        self,
+        time_s: np.ndarray,
+        values: np.ndarray,
+        held: np.ndarray | None = None,
+        valid: np.ndarray | None = None,
+    ) -> Resampled:
         """Add samples; returns the grid points that became final (possibly none)."""
         t = np.asarray(time_s, dtype=float).ravel()
         x = np.asarray(values, dtype=float).reshape(t.size, self._k)
-        hv = np.zeros((t.size, self._j)) if held is None else np.asarray(held, dtype=float).reshape(t.size, self._j)
+        hv = (
+            np.zeros((t.size, self._j))
+            if held is None
+            else np.asarray(held, dtype=float).reshape(t.size, self._j)
+        )
         ok = np.all(np.isfinite(x), axis=1)
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool)
         stamped = np.isfinite(t)
         self.gaps.dropped_stamps += int((~stamped).sum())
-        t, x, hv, ok = t[stamped], x[stamped], np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0), ok[stamped]
+        t, x, hv, ok = (
+            t[stamped],
+            x[stamped],
+            np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0),
+            ok[stamped],
+        )
         _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
         _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
         report.invalid_samples = int((~ok).sum())
@@ -307,7 +385,9 @@ class StreamingResampler:
             self._t0 = float(self._t[0])
         kern = self.kernel
         # Final grid points: the cubic's two stamps beyond the filter support have arrived.
-        limit = (self._t[-2] - self._t0) * kern.lattice_hz - kern.half_taps  # lattice index of the last centre
+        limit = (
+            self._t[-2] - self._t0
+        ) * kern.lattice_hz - kern.half_taps  # lattice index of the last centre
         last = int(np.ceil(limit / kern.step - 1e-9)) - 1
         if last < self._next:
             return self._empty(report)
@@ -315,15 +395,23 @@ class StreamingResampler:
         first_lat = kern.step * self._next - kern.half_taps
         lat_index = np.arange(first_lat, kern.step * last + kern.half_taps + 1)
         long_idx, _ = _gap_intervals(self._t, self.period)
-        lat, lat_ok, lat_held = _read_lattice(self._t, self._x, self._ok, self._h, long_idx,
-                                              self._t0 + lat_index / kern.lattice_hz)
+        lat, lat_ok, lat_held = _read_lattice(
+            self._t, self._x, self._ok, self._h, long_idx, self._t0 + lat_index / kern.lattice_hz
+        )
         y, good = _filter(lat, lat_ok, kern, kern.half_taps, count)
         grid = self._t0 + np.arange(self._next, last + 1) / self.rate_hz
         h = lat_held[kern.half_taps + kern.step * np.arange(count)]
         self._next = last + 1
         self._trim()
-        return Resampled(time_s=grid, values=y, held=h, valid=good, rate_hz=self.rate_hz,
-                         input_rate_hz=self.input_rate_hz, gaps=report)
+        return Resampled(
+            time_s=grid,
+            values=y,
+            held=h,
+            valid=good,
+            rate_hz=self.rate_hz,
+            input_rate_hz=self.input_rate_hz,
+            gaps=report,
+        )
 
     def _trim(self) -> None:
         """Keep the stamps the next grid point's filter support (and its cubics) needs."""
@@ -331,9 +419,20 @@ class StreamingResampler:
         first_t = self._t0 + (kern.step * self._next - kern.half_taps) / kern.lattice_hz
         cut = max(0, int(np.searchsorted(self._t, first_t, side="right")) - 3)
         if cut:
-            self._t, self._x, self._h, self._ok = self._t[cut:], self._x[cut:], self._h[cut:], self._ok[cut:]
+            self._t, self._x, self._h, self._ok = (
+                self._t[cut:],
+                self._x[cut:],
+                self._h[cut:],
+                self._ok[cut:],
+            )
 
     def _empty(self, report: GapReport) -> Resampled:
-        return Resampled(time_s=np.empty(0), values=np.empty((0, self._k)), held=np.empty((0, self._j)),
-                         valid=np.empty(0, dtype=bool), rate_hz=self.rate_hz, input_rate_hz=self.input_rate_hz,
-                         gaps=report)
+        return Resampled(
+            time_s=np.empty(0),
+            values=np.empty((0, self._k)),
+            held=np.empty((0, self._j)),
+            valid=np.empty(0, dtype=bool),
+            rate_hz=self.rate_hz,
+            input_rate_hz=self.input_rate_hz,
+            gaps=report,
+        )

@@ -13,6 +13,7 @@ kinematics. The sensor's own (rotated, resampled) channels stay beside them in
 :class:`ImuChannels` for identifiers that use the gyro rates directly. Samples that cannot be
 trusted are kept but marked invalid, so gaps are reported and never turn into NaN output.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -40,9 +41,11 @@ class ImuChannels:
     already been applied, the lever arm has not.
     """
 
-    specific_force_mps2: np.ndarray   # (n, 3) at the IMU point, body axes; +g on z when level at rest
-    gyro_radps: np.ndarray            # (n, 3) body angular rate; NaN columns where not measured
-    position_m: np.ndarray            # (3,) IMU point relative to the body centroid, body axes (m)
+    specific_force_mps2: (
+        np.ndarray
+    )  # (n, 3) at the IMU point, body axes; +g on z when level at rest
+    gyro_radps: np.ndarray  # (n, 3) body angular rate; NaN columns where not measured
+    position_m: np.ndarray  # (3,) IMU point relative to the body centroid, body axes (m)
 
 
 @dataclass
@@ -65,12 +68,20 @@ class Measurements:
 
     def __post_init__(self) -> None:
         n = self.time_s.size
-        if self.speed_mps.shape != (n,) or self.body_acc.shape != (n, 3) or self.valid.shape != (n,):
+        if (
+            self.speed_mps.shape != (n,)
+            or self.body_acc.shape != (n, 3)
+            or self.valid.shape != (n,)
+        ):
             raise ValueError("time, speed, body_acc and valid must have matching lengths")
-        if self.imu is not None and (self.imu.specific_force_mps2.shape != (n, 3)
-                                     or self.imu.gyro_radps.shape != (n, 3)
-                                     or self.imu.position_m.shape != (3,)):
-            raise ValueError("IMU channels must be (n, 3) on the measurement samples, position (3,)")
+        if self.imu is not None and (
+            self.imu.specific_force_mps2.shape != (n, 3)
+            or self.imu.gyro_radps.shape != (n, 3)
+            or self.imu.position_m.shape != (3,)
+        ):
+            raise ValueError(
+                "IMU channels must be (n, 3) on the measurement samples, position (3,)"
+            )
 
     def __len__(self) -> int:
         return self.time_s.size
@@ -87,18 +98,38 @@ def _speed(speed_mps: np.ndarray | float, t: np.ndarray) -> np.ndarray:
     return u
 
 
-def from_body(time_s: np.ndarray, speed_mps: np.ndarray | float, accel_z: np.ndarray, pitch_acc: np.ndarray,
-              roll_acc: np.ndarray | None = None, *, input_rate_hz: float | None = None) -> Measurements:
-    """From body-centroid accelerations (z5'' without gravity, z7'' and optionally z6''), any timing."""
+def from_body(
+    time_s: np.ndarray,
+    speed_mps: np.ndarray | float,
+    accel_z: np.ndarray,
+    pitch_acc: np.ndarray,
+    roll_acc: np.ndarray | None = None,
+    *,
+    input_rate_hz: float | None = None,
+) -> Measurements:
+    """From body-centroid accelerations (z5'' without g, z7'', optionally z6''), any timing."""
     t = np.asarray(time_s, dtype=float)
     u = _speed(speed_mps, t)
     cols = [accel_z, pitch_acc] + ([] if roll_acc is None else [roll_acc])
-    r = resample(t, np.column_stack(cols).astype(float), held=u[:, None], valid=np.isfinite(u),
-                 input_rate_hz=input_rate_hz, what="body accelerations")
+    r = resample(
+        t,
+        np.column_stack(cols).astype(float),
+        held=u[:, None],
+        valid=np.isfinite(u),
+        input_rate_hz=input_rate_hz,
+        what="body accelerations",
+    )
     roll = r.values[:, 2] if roll_acc is not None else np.full(r.time_s.size, np.nan)
     acc = np.column_stack([r.values[:, 0], roll, r.values[:, 1]])
-    return Measurements(r.time_s, r.held[:, 0], acc, roll_acc is not None, r.valid, gaps=r.gaps,
-                        input_rate_hz=r.input_rate_hz)
+    return Measurements(
+        r.time_s,
+        r.held[:, 0],
+        acc,
+        roll_acc is not None,
+        r.valid,
+        gaps=r.gaps,
+        input_rate_hz=r.input_rate_hz,
+    )
 
 
 def _sg_window(rate_hz: float) -> int:
@@ -106,12 +137,16 @@ def _sg_window(rate_hz: float) -> int:
 
 
 def rate_derivative(time_s: np.ndarray, rate: np.ndarray) -> np.ndarray:
-    """Angular acceleration from a gyro rate on a uniform grid: Savitzky-Golay derivative (zero phase)."""
+    """Angular acceleration from a gyro rate on a uniform grid (Savitzky-Golay, zero phase)."""
     dt = float(np.median(np.diff(time_s)))
     window = _sg_window(1.0 / dt)
     rate = np.asarray(rate, dtype=float)
     ok = np.isfinite(rate)
-    filled = np.interp(np.arange(rate.size), np.flatnonzero(ok), rate[ok]) if ok.any() else np.zeros_like(rate)
+    filled = (
+        np.interp(np.arange(rate.size), np.flatnonzero(ok), rate[ok])
+        if ok.any()
+        else np.zeros_like(rate)
+    )
     if rate.size < window:
         return np.gradient(filled, dt)
     return signal.savgol_filter(filled, window, SG_ORDER, deriv=1, delta=dt)
@@ -129,22 +164,28 @@ def _dilate_invalid(valid: np.ndarray, half: int) -> np.ndarray:
 class _ImuLayout:
     """Which body-frame channels a sensor's measured axes give, through the mounting rotation."""
 
-    rotation: np.ndarray          # body_from_sensor (3, 3)
-    force_body: np.ndarray        # (3,) bool: body force axis computable
-    gyro_body: np.ndarray         # (3,) bool
-    sensor_force: np.ndarray      # (3,) bool: measured sensor axes
+    rotation: np.ndarray  # body_from_sensor (3, 3)
+    force_body: np.ndarray  # (3,) bool: body force axis computable
+    gyro_body: np.ndarray  # (3,) bool
+    sensor_force: np.ndarray  # (3,) bool: measured sensor axes
     sensor_gyro: np.ndarray
 
     @classmethod
-    def of(cls, pose: ImuPose, force_measured: np.ndarray, gyro_measured: np.ndarray) -> "_ImuLayout":
+    def of(
+        cls, pose: ImuPose, force_measured: np.ndarray, gyro_measured: np.ndarray
+    ) -> "_ImuLayout":
         rot = pose.rotation
         needs = np.abs(rot) > _NEGLIGIBLE
         force_body = np.array([np.all(force_measured[needs[i]]) for i in range(3)])
         gyro_body = np.array([np.all(gyro_measured[needs[i]]) for i in range(3)])
-        return cls(rot, force_body, gyro_body, np.asarray(force_measured), np.asarray(gyro_measured))
+        return cls(
+            rot, force_body, gyro_body, np.asarray(force_measured), np.asarray(gyro_measured)
+        )
 
-    def to_body(self, sensor: np.ndarray, measured: np.ndarray, available: np.ndarray) -> np.ndarray:
-        """Rotate (n, 3) sensor samples (unmeasured axes ignored) to (n, 3) body samples, NaN where unknown."""
+    def to_body(
+        self, sensor: np.ndarray, measured: np.ndarray, available: np.ndarray
+    ) -> np.ndarray:
+        """Rotate (n, 3) sensor samples (unmeasured axes ignored) to body axes; NaN if unknown."""
         body = np.where(measured[None, :], sensor, 0.0) @ self.rotation.T
         body[:, ~available] = np.nan
         return body
@@ -155,37 +196,57 @@ _GYRO_COLUMNS = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
 
 
 def _imu_layout(pose: ImuPose, force: np.ndarray, gyro: np.ndarray, use_roll: bool) -> _ImuLayout:
-    """Check that the measured axes give what the conversion needs; say which are missing if not."""
+    """Check that the measured axes give what the conversion needs; name the missing ones."""
     layout = _ImuLayout.of(pose, ~np.all(np.isnan(force), axis=0), ~np.all(np.isnan(gyro), axis=0))
     rot = pose.rotation
 
     def missing(axis: int, measured: np.ndarray, names: tuple[str, ...]) -> str:
-        return ", ".join(n for j, n in enumerate(names) if abs(rot[axis, j]) > _NEGLIGIBLE and not measured[j])
+        return ", ".join(
+            n for j, n in enumerate(names) if abs(rot[axis, j]) > _NEGLIGIBLE and not measured[j]
+        )
 
     if not layout.force_body[2]:
-        raise UserError(f"the IMU's body-vertical specific force needs {missing(2, layout.sensor_force, _FORCE_COLUMNS)}"
-                        " (imu.orientation_rpy_rad turns the sensor)")
+        raise UserError(
+            "the IMU's body-vertical specific force needs "
+            f"{missing(2, layout.sensor_force, _FORCE_COLUMNS)}"
+            " (imu.orientation_rpy_rad turns the sensor)"
+        )
     if not layout.gyro_body[1]:
         raise UserError(f"the pitch rate needs {missing(1, layout.sensor_gyro, _GYRO_COLUMNS)}")
     if (use_roll or abs(pose.position_m[1]) > 1e-3) and not layout.gyro_body[0]:
-        why = "roll" if use_roll else f"moving the IMU's acceleration {pose.position_m[1]:+.3f} m (y) to the centroid"
-        raise UserError(f"{why} needs the roll rate: {missing(0, layout.sensor_gyro, _GYRO_COLUMNS)}")
+        why = (
+            "roll"
+            if use_roll
+            else f"moving the IMU's acceleration {pose.position_m[1]:+.3f} m (y) to the centroid"
+        )
+        raise UserError(
+            f"{why} needs the roll rate: {missing(0, layout.sensor_gyro, _GYRO_COLUMNS)}"
+        )
     return layout
 
 
 def _check_gravity(force_z_body: np.ndarray, gravity_mps2: float) -> None:
     finite = force_z_body[np.isfinite(force_z_body)]
     if finite.size and abs(np.median(finite) - gravity_mps2) > 2.0:
-        raise UserError(f"IMU vertical specific force (body frame) has median {np.median(finite):.2f} m/s^2; "
-                        f"expected about +{gravity_mps2:.2f} (REP 145: a level IMU at rest reads +g). Is the IMU "
-                        "mounted z-up, or is imu.orientation_rpy_rad wrong?")
+        raise UserError(
+            f"IMU vertical specific force (body frame) has median {np.median(finite):.2f} m/s^2; "
+            f"expected about +{gravity_mps2:.2f} (REP 145: a level IMU at rest reads +g). "
+            "Is the IMU "
+            "mounted z-up, or is imu.orientation_rpy_rad wrong?"
+        )
 
 
-def centroid_vertical_acc(force_z: np.ndarray, gyro: np.ndarray, alpha: np.ndarray, position_m: np.ndarray,
-                          gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:
-    """z5'' (m/s^2) from the body-vertical specific force at the IMU point (rigid body, small angles).
+def centroid_vertical_acc(
+    force_z: np.ndarray,
+    gyro: np.ndarray,
+    alpha: np.ndarray,
+    position_m: np.ndarray,
+    gravity_mps2: float = GRAVITY_MPS2,
+) -> np.ndarray:
+    """z5'' (m/s^2) from the body-vertical specific force at the IMU point (rigid body).
 
-    ``a_point = a_c + alpha x r + omega x (omega x r)``; its z component with ``alpha = (z6'', z7'', 0)``
+    ``a_point = a_c + alpha x r + omega x (omega x r)``; its z component, with
+    ``alpha = (z6'', z7'', 0)`` and small angles,
     gives ``z5'' = a_point_z - y z6'' + x z7'' - [(omega . r) omega_z - |omega|^2 r_z]``. ``gyro``
     (n, 3) with NaN where not measured (taken as 0 there).
     """
@@ -196,25 +257,53 @@ def centroid_vertical_acc(force_z: np.ndarray, gyro: np.ndarray, alpha: np.ndarr
     return force_z - gravity_mps2 - y * roll_dd + x * alpha[:, 1] - centripetal
 
 
-def _imu_measurements(t: np.ndarray, u: np.ndarray, force_b: np.ndarray, gyro_b: np.ndarray, valid: np.ndarray,
-                      layout: _ImuLayout, pose: ImuPose, use_roll: bool, gravity_mps2: float,
-                      gaps: GapReport, input_rate_hz: float) -> Measurements:
+def _imu_measurements(
+    t: np.ndarray,
+    u: np.ndarray,
+    force_b: np.ndarray,
+    gyro_b: np.ndarray,
+    valid: np.ndarray,
+    layout: _ImuLayout,
+    pose: ImuPose,
+    use_roll: bool,
+    gravity_mps2: float,
+    gaps: GapReport,
+    input_rate_hz: float,
+) -> Measurements:
     """Centroid accelerations from resampled body-frame IMU channels on a uniform grid."""
     half = _sg_window(1.0 / float(np.median(np.diff(t)))) // 2 if t.size > 1 else 0
     pitch = rate_derivative(t, gyro_b[:, 1])
     roll = rate_derivative(t, gyro_b[:, 0]) if layout.gyro_body[0] else np.full(t.size, np.nan)
     alpha = np.column_stack([roll, pitch])
-    az = centroid_vertical_acc(force_b[:, 2], gyro_b, alpha, np.asarray(pose.position_m), gravity_mps2)
+    az = centroid_vertical_acc(
+        force_b[:, 2], gyro_b, alpha, np.asarray(pose.position_m), gravity_mps2
+    )
     acc = np.column_stack([az, roll if use_roll else np.full(t.size, np.nan), pitch])
     imu = ImuChannels(force_b, gyro_b, np.asarray(pose.position_m, dtype=float))
-    return Measurements(t, u, acc, use_roll, _dilate_invalid(valid, half), imu=imu, gaps=gaps,
-                        input_rate_hz=input_rate_hz)
+    return Measurements(
+        t,
+        u,
+        acc,
+        use_roll,
+        _dilate_invalid(valid, half),
+        imu=imu,
+        gaps=gaps,
+        input_rate_hz=input_rate_hz,
+    )
 
 
-def from_imu(time_s: np.ndarray, speed_mps: np.ndarray | float, specific_force_mps2: np.ndarray,
-             gyro_radps: np.ndarray, *, pose: ImuPose = ImuPose(), use_roll: bool | None = None,
-             gravity_mps2: float = GRAVITY_MPS2, input_rate_hz: float | None = None) -> Measurements:
-    """From an IMU anywhere on the body: specific force (n, 3) with +g and gyro rates (n, 3), sensor frame.
+def from_imu(
+    time_s: np.ndarray,
+    speed_mps: np.ndarray | float,
+    specific_force_mps2: np.ndarray,
+    gyro_radps: np.ndarray,
+    *,
+    pose: ImuPose = ImuPose(),
+    use_roll: bool | None = None,
+    gravity_mps2: float = GRAVITY_MPS2,
+    input_rate_hz: float | None = None,
+) -> Measurements:
+    """From an IMU anywhere on the body: specific force with +g and gyro rates, sensor frame.
 
     A column that is all NaN is an axis not measured (the IMU CSV layout's x/y accelerometer and z
     gyro are optional); it is an error only when the mounting rotation or the lever arm needs it.
@@ -229,25 +318,52 @@ def from_imu(time_s: np.ndarray, speed_mps: np.ndarray | float, specific_force_m
     force_b = layout.to_body(force, layout.sensor_force, layout.force_body)
     gyro_b = layout.to_body(gyro, layout.sensor_gyro, layout.gyro_body)
     _check_gravity(force_b[:, 2], gravity_mps2)
-    ok = np.isfinite(u) & np.all(np.isfinite(force[:, layout.sensor_force]), axis=1) \
+    ok = (
+        np.isfinite(u)
+        & np.all(np.isfinite(force[:, layout.sensor_force]), axis=1)
         & np.all(np.isfinite(gyro[:, layout.sensor_gyro]), axis=1)
+    )
     chans = np.column_stack([np.nan_to_num(force_b), np.nan_to_num(gyro_b)])
     r = resample(t, chans, held=u[:, None], valid=ok, input_rate_hz=input_rate_hz, what="IMU")
     force_g = np.where(layout.force_body[None, :], r.values[:, :3], np.nan)
     gyro_g = np.where(layout.gyro_body[None, :], r.values[:, 3:], np.nan)
-    return _imu_measurements(r.time_s, r.held[:, 0], force_g, gyro_g, r.valid, layout, pose, roll, gravity_mps2,
-                             r.gaps, r.input_rate_hz)
+    return _imu_measurements(
+        r.time_s,
+        r.held[:, 0],
+        force_g,
+        gyro_g,
+        r.valid,
+        layout,
+        pose,
+        roll,
+        gravity_mps2,
+        r.gaps,
+        r.input_rate_hz,
+    )
 
 
 def from_drive(drive: Drive, *, source: str = "body", use_roll: bool = True) -> Measurements:
-    """Measurements of a simulated drive: 'body' accelerations, or the 'imu' specific force and gyro."""
+    """Measurements of a simulated drive: 'body' accelerations, or its 'imu' force and gyro."""
     if source == "body":
-        return from_body(drive.time_s, drive.speed_mps, drive.body_acc[:, 0], drive.body_acc[:, 2],
-                         drive.body_acc[:, 1] if use_roll else None, input_rate_hz=drive.rate_hz)
+        return from_body(
+            drive.time_s,
+            drive.speed_mps,
+            drive.body_acc[:, 0],
+            drive.body_acc[:, 2],
+            drive.body_acc[:, 1] if use_roll else None,
+            input_rate_hz=drive.rate_hz,
+        )
     if source == "imu":
         gyro = drive.gyro.copy()
-        return from_imu(drive.time_s, drive.speed_mps, drive.specific_force, gyro, pose=drive.imu_pose,
-                        use_roll=use_roll, input_rate_hz=drive.rate_hz)
+        return from_imu(
+            drive.time_s,
+            drive.speed_mps,
+            drive.specific_force,
+            gyro,
+            pose=drive.imu_pose,
+            use_roll=use_roll,
+            input_rate_hz=drive.rate_hz,
+        )
     raise ValueError(f"unknown source {source!r}; use 'body' or 'imu'")
 
 
@@ -275,9 +391,16 @@ class ImuStreamConverter:
     resampler's kernel half-width plus half the derivative window.
     """
 
-    def __init__(self, input_rate_hz: float, *, pose: ImuPose = ImuPose(), use_roll: bool = False,
-                 gravity_mps2: float = GRAVITY_MPS2, force_measured: tuple[bool, bool, bool] = (True, True, True),
-                 gyro_measured: tuple[bool, bool, bool] = (True, True, True)) -> None:
+    def __init__(
+        self,
+        input_rate_hz: float,
+        *,
+        pose: ImuPose = ImuPose(),
+        use_roll: bool = False,
+        gravity_mps2: float = GRAVITY_MPS2,
+        force_measured: tuple[bool, bool, bool] = (True, True, True),
+        gyro_measured: tuple[bool, bool, bool] = (True, True, True),
+    ) -> None:
         nan = np.full((1, 3), np.nan)
         force = np.where(np.array(force_measured)[None, :], 0.0, nan)
         gyro = np.where(np.array(gyro_measured)[None, :], 0.0, nan)
@@ -287,7 +410,9 @@ class ImuStreamConverter:
         self.rate_hz = self.resampler.rate_hz
         self.window = _sg_window(self.rate_hz)
         self.half = self.window // 2
-        self._coeffs = signal.savgol_coeffs(self.window, SG_ORDER, deriv=1, delta=1.0 / self.rate_hz, use="dot")
+        self._coeffs = signal.savgol_coeffs(
+            self.window, SG_ORDER, deriv=1, delta=1.0 / self.rate_hz, use="dot"
+        )
         self.reset()
 
     @property
@@ -302,18 +427,30 @@ class ImuStreamConverter:
         self.resampler.reset()
         self._grid = np.empty((0, 9))  # time, speed, force (3), gyro (3), valid
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float, specific_force_mps2: np.ndarray,
-             gyro_radps: np.ndarray) -> MeasurementChunk:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray | float,
+        specific_force_mps2: np.ndarray,
+        gyro_radps: np.ndarray,
+    ) -> MeasurementChunk:
         """Sensor-frame samples (n, 3) each; returns the grid samples now complete."""
         t = np.asarray(time_s, dtype=float).ravel()
         u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
         force = np.asarray(specific_force_mps2, dtype=float).reshape(t.size, 3)
         gyro = np.asarray(gyro_radps, dtype=float).reshape(t.size, 3)
         lay = self.layout
-        ok = np.isfinite(u) & np.all(np.isfinite(force[:, lay.sensor_force]), axis=1) \
+        ok = (
+            np.isfinite(u)
+            & np.all(np.isfinite(force[:, lay.sensor_force]), axis=1)
             & np.all(np.isfinite(gyro[:, lay.sensor_gyro]), axis=1)
-        chans = np.column_stack([np.nan_to_num(lay.to_body(force, lay.sensor_force, lay.force_body)),
-                                 np.nan_to_num(lay.to_body(gyro, lay.sensor_gyro, lay.gyro_body))])
+        )
+        chans = np.column_stack(
+            [
+                np.nan_to_num(lay.to_body(force, lay.sensor_force, lay.force_body)),
+                np.nan_to_num(lay.to_body(gyro, lay.sensor_gyro, lay.gyro_body)),
+            ]
+        )
         r = self.resampler.push(t, chans, u[:, None], ok)
         return self._derive(r)
 
@@ -324,25 +461,70 @@ class ImuStreamConverter:
         if n_out <= 0:
             self._grid = buf
             return self._chunk(np.empty((0, 9)), np.empty((0, 2)), np.empty(0, dtype=bool), r.gaps)
-        windows = np.lib.stride_tricks.sliding_window_view(buf[:, 5:7], self.window, axis=0)  # (n_out, 2, W)
+        windows = np.lib.stride_tricks.sliding_window_view(
+            buf[:, 5:7], self.window, axis=0
+        )  # (n_out, 2, W)
         alpha = windows @ self._coeffs
-        valid_win = np.lib.stride_tricks.sliding_window_view(buf[:, 8] > 0.5, self.window).all(axis=1)
-        centre = buf[self.half:self.half + n_out]
+        valid_win = np.lib.stride_tricks.sliding_window_view(buf[:, 8] > 0.5, self.window).all(
+            axis=1
+        )
+        centre = buf[self.half : self.half + n_out]
         self._grid = buf[n_out:]
         return self._chunk(centre, alpha, valid_win, r.gaps)
 
-    def _chunk(self, centre: np.ndarray, alpha: np.ndarray, valid: np.ndarray, gaps: GapReport) -> MeasurementChunk:
+    def _chunk(
+        self, centre: np.ndarray, alpha: np.ndarray, valid: np.ndarray, gaps: GapReport
+    ) -> MeasurementChunk:
         lay = self.layout
         force = np.where(lay.force_body[None, :], centre[:, 2:5], np.nan)
         gyro = np.where(lay.gyro_body[None, :], centre[:, 5:8], np.nan)
         if not lay.gyro_body[0]:
             alpha = alpha.copy()
             alpha[:, 0] = np.nan
-        az = centroid_vertical_acc(force[:, 2], gyro, alpha, np.asarray(self.pose.position_m), self.gravity)
+        az = centroid_vertical_acc(
+            force[:, 2], gyro, alpha, np.asarray(self.pose.position_m), self.gravity
+        )
         roll = alpha[:, 0] if self.use_roll else np.full(az.size, np.nan)
         acc = np.column_stack([az, roll, alpha[:, 1]])
-        imu = ImuChannels(force, gyro, np.asarray(self.pose.position_m, dtype=float)) if az.size else None
+        imu = (
+            ImuChannels(force, gyro, np.asarray(self.pose.position_m, dtype=float))
+            if az.size
+            else None
+        )
         return MeasurementChunk(centre[:, 0], centre[:, 1], acc, valid, imu, gaps)
+
+
+class BodyStreamConverter:
+    """:func:`from_body` sample by sample (the node's ``accel`` input): any timing in, grid out."""
+
+    def __init__(self, input_rate_hz: float, *, use_roll: bool = False) -> None:
+        self.use_roll = use_roll
+        self.resampler = StreamingResampler(input_rate_hz, 3 if use_roll else 2, 1,
+                                            what="body accelerations")
+        self.rate_hz = self.resampler.rate_hz
+
+    @property
+    def gaps(self) -> GapReport:
+        return self.resampler.gaps
+
+    @property
+    def latency_s(self) -> float:
+        return self.resampler.latency_s
+
+    def reset(self) -> None:
+        self.resampler.reset()
+
+    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
+             body_acc: np.ndarray) -> MeasurementChunk:
+        """Samples of ``[z5'', z6'', z7'']`` (n, 3); returns the grid samples now complete."""
+        t = np.asarray(time_s, dtype=float).ravel()
+        u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
+        acc = np.asarray(body_acc, dtype=float).reshape(t.size, 3)
+        cols = acc[:, [0, 2, 1]] if self.use_roll else acc[:, [0, 2]]
+        r = self.resampler.push(t, cols, u[:, None], np.isfinite(u))
+        roll = r.values[:, 2] if self.use_roll else np.full(r.time_s.size, np.nan)
+        out = np.column_stack([r.values[:, 0], roll, r.values[:, 1]])
+        return MeasurementChunk(r.time_s, r.held[:, 0], out, r.valid, None, r.gaps)
 
 
 class StreamingImuConverter:
@@ -351,16 +533,30 @@ class StreamingImuConverter:
     ``push(t, speed, fz, gyro_x, gyro_y) -> (t, speed, body_acc)`` on the grid, invalid rows NaN.
     """
 
-    def __init__(self, rate_hz: float, gravity_mps2: float = GRAVITY_MPS2, pose: ImuPose = ImuPose()) -> None:
-        self._conv = ImuStreamConverter(rate_hz, pose=pose, use_roll=True, gravity_mps2=gravity_mps2,
-                                        force_measured=(False, False, True), gyro_measured=(True, True, False))
+    def __init__(
+        self, rate_hz: float, gravity_mps2: float = GRAVITY_MPS2, pose: ImuPose = ImuPose()
+    ) -> None:
+        self._conv = ImuStreamConverter(
+            rate_hz,
+            pose=pose,
+            use_roll=True,
+            gravity_mps2=gravity_mps2,
+            force_measured=(False, False, True),
+            gyro_measured=(True, True, False),
+        )
         self.rate_hz = self._conv.rate_hz
 
     def reset(self) -> None:
         self._conv.reset()
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, fz: np.ndarray, gyro_x: np.ndarray,
-             gyro_y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        fz: np.ndarray,
+        gyro_x: np.ndarray,
+        gyro_y: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(time_s, dtype=float).ravel()
         nan = np.full(t.size, np.nan)
         force = np.column_stack([nan, nan, fz])

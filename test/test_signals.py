@@ -1,4 +1,5 @@
-"""The resampler under every input (rates, jitter, drops, gaps, bad stamps) and the IMU conversion."""
+"""The resampler under every input (rates, jitter, drops, gaps, bad stamps); the IMU conversion."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -12,17 +13,27 @@ from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
 from road_id.model.vehicle import ImuPose, vehicle_from_dict
-from road_id.resampling import GRID_BASE_HZ, MAX_BRIDGED_SAMPLES, StreamingResampler, grid_rate_hz, resample
-from road_id.signals import ImuStreamConverter, StreamingImuConverter, from_drive, from_imu
+from road_id.resampling import (
+    GRID_BASE_HZ,
+    MAX_BRIDGED_SAMPLES,
+    StreamingResampler,
+    grid_rate_hz,
+    resample,
+)
+from road_id.signals import (BodyStreamConverter, ImuStreamConverter, StreamingImuConverter, from_body,
+                             from_drive, from_imu)
 
 
 def _signal(t: np.ndarray, f2: float = 17.0) -> np.ndarray:
-    """Two tones inside the passband (17 Hz: the shortest road wave, 0.5 m, at 30 km/h), and a constant."""
-    return np.column_stack([np.sin(2 * np.pi * 3.0 * t) + 0.3 * np.sin(2 * np.pi * f2 * t + 1.0),
-                            9.80665 + 0.0 * t])
+    """Two tones in the passband (17 Hz: a 0.5 m road wave at 30 km/h), and a constant."""
+    return np.column_stack(
+        [np.sin(2 * np.pi * 3.0 * t) + 0.3 * np.sin(2 * np.pi * f2 * t + 1.0), 9.80665 + 0.0 * t]
+    )
 
 
-def _stamps(rate: float, seconds: float, jitter: float = 0.0, drop: float = 0.0, seed: int = 0) -> np.ndarray:
+def _stamps(
+    rate: float, seconds: float, jitter: float = 0.0, drop: float = 0.0, seed: int = 0
+) -> np.ndarray:
     rng = np.random.default_rng(seed)
     t = np.arange(int(seconds * rate)) / rate + 0.123
     t = t + np.clip(rng.standard_normal(t.size) * jitter, -0.4 / rate, 0.4 / rate)
@@ -41,13 +52,15 @@ def test_any_rate_lands_on_a_grid_the_identifiers_accept(rate):
     assert r.valid.mean() > 0.9 and np.all(np.isfinite(r.values))
     truth = _signal(r.time_s, f2)
     err = np.abs(r.values[r.valid] - truth[r.valid]).max(axis=0)
-    # The tones pass unchanged (within the cubic's error where a tone nears a slow stream's band edge).
+    # The tones pass unchanged (within the cubic's error near a slow stream's band edge).
     assert err[0] < (2e-3 if rate >= 200 else 1e-2), err
-    assert err[1] < 1e-9, err   # a constant is exact (normalised kernel)
+    assert err[1] < 1e-9, err  # a constant is exact (normalised kernel)
 
 
-@pytest.mark.parametrize("rate, jitter, drop", [(400.0, 2e-4, 0.0), (400.0, 2e-4, 0.01), (1000.0, 1e-4, 0.05),
-                                                (100.0, 1e-3, 0.01)])
+@pytest.mark.parametrize(
+    "rate, jitter, drop",
+    [(400.0, 2e-4, 0.0), (400.0, 2e-4, 0.01), (1000.0, 1e-4, 0.05), (100.0, 1e-3, 0.01)],
+)
 def test_jitter_and_dropped_samples_are_taken_as_they_come(rate, jitter, drop):
     t = _stamps(rate, 6.0, jitter, drop, seed=3)
     r = resample(t, _signal(t), input_rate_hz=rate)
@@ -56,7 +69,9 @@ def test_jitter_and_dropped_samples_are_taken_as_they_come(rate, jitter, drop):
     assert abs(r.gaps.bridged_samples - missing) <= 0.02 * missing and not r.gaps.long_gaps
     assert r.valid.mean() > 0.9
     err = np.abs(r.values[r.valid, 0] - _signal(r.time_s)[r.valid, 0]).max()
-    assert err < (0.05 if rate < 200 else 3e-3), err  # 17 Hz across a dropped 100 Hz sample: the cubic's limit
+    assert err < (0.05 if rate < 200 else 3e-3), (
+        err
+    )  # 17 Hz across a dropped 100 Hz sample: the cubic's limit
 
 
 def test_a_long_gap_is_masked_never_filled():
@@ -86,17 +101,22 @@ def test_a_bad_value_masks_only_the_kernel_around_it():
     assert r.gaps.invalid_samples == 1
 
 
-@pytest.mark.parametrize("times, message", [
-    (np.arange(300) / 30.0, "30.0 Hz is below the 50 Hz"),
-    (np.concatenate([np.arange(100), np.arange(99, 200)]) / 400.0, "go backwards or repeat"),
-    (np.concatenate([np.arange(100), np.arange(90, 200)]) / 400.0, "go backwards or repeat"),
-])
+@pytest.mark.parametrize(
+    "times, message",
+    [
+        (np.arange(300) / 30.0, "30.0 Hz is below the 50 Hz"),
+        (np.concatenate([np.arange(100), np.arange(99, 200)]) / 400.0, "go backwards or repeat"),
+        (np.concatenate([np.arange(100), np.arange(90, 200)]) / 400.0, "go backwards or repeat"),
+    ],
+)
 def test_bad_stamps_are_a_clear_error(times, message):
     with pytest.raises(UserError, match=message):
         resample(times, np.zeros((times.size, 1)))
 
 
-@pytest.mark.parametrize("rate, jitter, drop", [(400.0, 2e-4, 0.01), (994.7, 0.0, 0.02), (100.0, 0.0, 0.0)])
+@pytest.mark.parametrize(
+    "rate, jitter, drop", [(400.0, 2e-4, 0.01), (994.7, 0.0, 0.02), (100.0, 0.0, 0.0)]
+)
 def test_streaming_resampler_equals_the_whole_record(rate, jitter, drop):
     t = _stamps(rate, 5.0, jitter, drop, seed=5)
     x = _signal(t)
@@ -108,7 +128,7 @@ def test_streaming_resampler_equals_the_whole_record(rate, jitter, drop):
     parts, i = [], 0
     while i < t.size:
         n = int(rng.integers(1, 60))
-        parts.append(stream.push(t[i:i + n], x[i:i + n], speed[i:i + n, None]))
+        parts.append(stream.push(t[i : i + n], x[i : i + n], speed[i : i + n, None]))
         i += n
     times = np.concatenate([p.time_s for p in parts])
     k = np.rint((times - offline.time_s[0]) * offline.rate_hz).astype(int)
@@ -118,15 +138,21 @@ def test_streaming_resampler_equals_the_whole_record(rate, jitter, drop):
     np.testing.assert_array_equal(valid, offline.valid[k])
     values = np.vstack([p.values for p in parts])
     np.testing.assert_allclose(values[valid], offline.values[k][valid], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.concatenate([p.held[:, 0] for p in parts]), offline.held[k, 0], atol=1e-12)
-    assert offline.valid[k[-1] + 1:].sum() == 0  # what was not emitted yet is not final offline either
+    np.testing.assert_allclose(
+        np.concatenate([p.held[:, 0] for p in parts]), offline.held[k, 0], atol=1e-12
+    )
+    assert (
+        offline.valid[k[-1] + 1 :].sum() == 0
+    )  # what was not emitted yet is not final offline either
     assert stream.gaps.bridged_samples == offline.gaps.bridged_samples
 
 
 # --------------------------------------------------------------------------- IMU pose
 def _drive(vehicle, rate=1000.0, **kw):
     road = make_profile(class_gd_n0("C"), 500.0, seed=11, x0_m=-10.0)
-    return simulate_drive(vehicle, road, 20.0, duration_s=15.0, rate_hz=rate, start_m=0.0, seed=11, **kw)
+    return simulate_drive(
+        vehicle, road, 20.0, duration_s=15.0, rate_hz=rate, start_m=0.0, seed=11, **kw
+    )
 
 
 def _rms_rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -135,24 +161,33 @@ def _rms_rel(a: np.ndarray, b: np.ndarray) -> float:
 
 def test_a_moved_and_turned_imu_gives_the_centroid_accelerations(micro_car):
     centred = from_drive(_drive(micro_car), source="imu")
-    moved = dataclasses.replace(micro_car, imu_position_m=(0.6, 0.3, 0.25), imu_orientation_rpy_rad=(0.05, -0.1, 0.4))
+    moved = dataclasses.replace(
+        micro_car, imu_position_m=(0.6, 0.3, 0.25), imu_orientation_rpy_rad=(0.05, -0.1, 0.4)
+    )
     drive = _drive(moved)
     assert abs(drive.specific_force[:, 0].mean()) > 0.5  # the tilted sensor sees gravity on x
     m = from_drive(drive, source="imu")
     ok = m.valid & centred.valid
-    # Exact where the rate derivative is (the Savitzky-Golay low-pass: -4 % at 10 Hz), so compare there.
+    # Exact where the rate derivative is (Savitzky-Golay: -4 % at 10 Hz): compare there.
     sos = signal.butter(4, 5.0, fs=m.rate_hz, output="sos")
     for j in (0, 1, 2):
         a, b = (signal.sosfiltfilt(sos, x.body_acc[:, j]) for x in (m, centred))
         assert _rms_rel(a[ok], b[ok]) < 0.01, j
     # The contract: sensor channels turned into the body frame, at the IMU point.
     assert m.imu is not None and np.allclose(m.imu.position_m, (0.6, 0.3, 0.25))
-    np.testing.assert_allclose(m.imu.gyro_radps[ok][:, :2], centred.imu.gyro_radps[ok][:, :2], atol=1e-6)
+    np.testing.assert_allclose(
+        m.imu.gyro_radps[ok][:, :2], centred.imu.gyro_radps[ok][:, :2], atol=1e-6
+    )
     # Ignoring the pose (what every identifier did before) is far off.
-    naive = from_imu(drive.time_s, drive.speed_mps, np.column_stack([np.full(len(drive), np.nan),
-                                                                      np.full(len(drive), np.nan),
-                                                                      drive.specific_force[:, 2]]),
-                     drive.gyro, input_rate_hz=1000.0)
+    naive = from_imu(
+        drive.time_s,
+        drive.speed_mps,
+        np.column_stack(
+            [np.full(len(drive), np.nan), np.full(len(drive), np.nan), drive.specific_force[:, 2]]
+        ),
+        drive.gyro,
+        input_rate_hz=1000.0,
+    )
     assert _rms_rel(naive.body_acc[ok, 0], centred.body_acc[ok, 0]) > 0.2
 
 
@@ -165,14 +200,26 @@ def test_a_tilted_imu_needs_its_x_and_y_axes():
     with pytest.raises(UserError, match="imu_accel_x_mps2"):
         from_imu(t, 20.0, force, gyro, pose=ImuPose(orientation_rpy_rad=(0.0, 0.2, 0.0)))
     with pytest.raises(UserError, match="roll rate"):
-        from_imu(t, 20.0, force, np.column_stack([nan, np.zeros(t.size), nan]), pose=ImuPose((0.0, 0.4, 0.0)))
+        from_imu(
+            t,
+            20.0,
+            force,
+            np.column_stack([nan, np.zeros(t.size), nan]),
+            pose=ImuPose((0.0, 0.4, 0.0)),
+        )
 
 
-@pytest.mark.parametrize("imu, message", [
-    ({"position_m": [10.0, 0.0, 0.0]}, "10.00 m from the body centroid"),
-    ({"orientation_rpy_rad": [0.0, float("nan"), 0.0]}, "orientation_rpy_rad' must be three finite"),
-    ({"orientation_rpy_rad": [0.0, 0.1]}, "orientation_rpy_rad' must be three finite"),
-])
+@pytest.mark.parametrize(
+    "imu, message",
+    [
+        ({"position_m": [10.0, 0.0, 0.0]}, "10.00 m from the body centroid"),
+        (
+            {"orientation_rpy_rad": [0.0, float("nan"), 0.0]},
+            "orientation_rpy_rad' must be three finite",
+        ),
+        ({"orientation_rpy_rad": [0.0, 0.1]}, "orientation_rpy_rad' must be three finite"),
+    ],
+)
 def test_implausible_imu_pose_is_a_config_error(micro_car_tree, imu, message):
     tree = dict(micro_car_tree, imu=imu)
     with pytest.raises(ConfigError, match=message):
@@ -192,26 +239,43 @@ def test_the_imu_pose_is_part_of_the_digest_of_imu_models(micro_car):
     moved = dataclasses.replace(micro_car, imu_position_m=(0.6, 0.3, 0.25))
     turned = dataclasses.replace(micro_car, imu_orientation_rpy_rad=(0.0, 0.0, 0.1))
     assert len({micro_car.digest(), moved.digest(), turned.digest()}) == 3
-    assert micro_car.digest(include_imu=False) == moved.digest(include_imu=False) == turned.digest(include_imu=False)
+    assert (
+        micro_car.digest(include_imu=False)
+        == moved.digest(include_imu=False)
+        == turned.digest(include_imu=False)
+    )
 
 
 @pytest.mark.parametrize("rate, jitter, drop", [(400.0, 2e-4, 0.01), (1000.0, 0.0, 0.0)])
 def test_streaming_imu_conversion_equals_offline(micro_car, rate, jitter, drop):
-    moved = dataclasses.replace(micro_car, imu_position_m=(0.6, 0.3, 0.25), imu_orientation_rpy_rad=(0.0, 0.05, 0.1))
+    moved = dataclasses.replace(
+        micro_car, imu_position_m=(0.6, 0.3, 0.25), imu_orientation_rpy_rad=(0.0, 0.05, 0.1)
+    )
     drive = _drive(moved, rate, jitter_s=jitter, drop_fraction=drop, noise=0.03)
     offline = from_drive(drive, source="imu", use_roll=True)
     conv = ImuStreamConverter(rate, pose=moved.imu_pose, use_roll=True)
-    chunks = [conv.push(drive.time_s[i:i + 50], drive.speed_mps[i:i + 50], drive.specific_force[i:i + 50],
-                        drive.gyro[i:i + 50]) for i in range(0, len(drive), 50)]
+    chunks = [
+        conv.push(
+            drive.time_s[i : i + 50],
+            drive.speed_mps[i : i + 50],
+            drive.specific_force[i : i + 50],
+            drive.gyro[i : i + 50],
+        )
+        for i in range(0, len(drive), 50)
+    ]
     t = np.concatenate([c.time_s for c in chunks])
     k = np.rint((t - offline.time_s[0]) * conv.rate_hz).astype(int)
-    assert k[0] == conv.half and np.all(np.diff(k) == 1)  # from the first complete derivative window on
+    assert k[0] == conv.half and np.all(
+        np.diff(k) == 1
+    )  # from the first complete derivative window on
     valid = np.concatenate([c.valid for c in chunks])
     np.testing.assert_array_equal(valid, offline.valid[k])
     acc = np.vstack([c.body_acc for c in chunks])
     np.testing.assert_allclose(acc[valid], offline.body_acc[k][valid], rtol=0, atol=1e-9)
     force = np.vstack([c.imu.specific_force_mps2 for c in chunks if len(c)])
-    np.testing.assert_allclose(force[valid], offline.imu.specific_force_mps2[k][valid], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        force[valid], offline.imu.specific_force_mps2[k][valid], rtol=0, atol=1e-9
+    )
     assert conv.gaps.bridged_samples == offline.gaps.bridged_samples
 
 
@@ -219,11 +283,32 @@ def test_the_nodes_converter_interface_still_works_at_odd_rates():
     rate = 397.0
     t = _stamps(rate, 3.0, 2e-4, 0.01)
     conv = StreamingImuConverter(rate)
-    out_t, out_u, body = conv.push(t, np.full(t.size, 20.0), np.full(t.size, 9.80665), np.zeros(t.size),
-                                   0.01 * np.sin(2 * np.pi * 2.0 * t))
+    out_t, out_u, body = conv.push(
+        t,
+        np.full(t.size, 20.0),
+        np.full(t.size, 9.80665),
+        np.zeros(t.size),
+        0.01 * np.sin(2 * np.pi * 2.0 * t),
+    )
     assert conv.rate_hz == 400.0 and out_t.size > 0.9 * 3.0 * 400.0
     good = np.all(np.isfinite(body[:, [0, 2]]), axis=1)
     assert good.mean() > 0.95
-    np.testing.assert_allclose(body[good, 2], 0.01 * 2 * np.pi * 2.0 * np.cos(2 * np.pi * 2.0 * out_t[good]),
-                               atol=1e-3)  # 0.126 rad/s^2 amplitude
+    np.testing.assert_allclose(
+        body[good, 2], 0.01 * 2 * np.pi * 2.0 * np.cos(2 * np.pi * 2.0 * out_t[good]), atol=1e-3
+    )  # 0.126 rad/s^2 amplitude
     np.testing.assert_allclose(body[good, 0], 0.0, atol=1e-9)
+
+
+def test_streaming_body_conversion_equals_offline():
+    rate = 832.0
+    t = _stamps(rate, 4.0, 1e-4, 0.02, seed=9)
+    acc = np.column_stack([_signal(t)[:, 0], 0.5 * _signal(t)[:, 0], -_signal(t)[:, 0]])
+    offline = from_body(t, 20.0, acc[:, 0], acc[:, 2], acc[:, 1], input_rate_hz=rate)
+    conv = BodyStreamConverter(rate, use_roll=True)
+    chunks = [conv.push(t[i:i + 33], 20.0, acc[i:i + 33]) for i in range(0, t.size, 33)]
+    k = np.rint((np.concatenate([c.time_s for c in chunks]) - t[0]) * conv.rate_hz).astype(int)
+    valid = np.concatenate([c.valid for c in chunks])
+    np.testing.assert_array_equal(valid, offline.valid[k])
+    out = np.vstack([c.body_acc for c in chunks])
+    np.testing.assert_allclose(out[valid], offline.body_acc[k][valid], rtol=0, atol=1e-12)
+    assert offline.rate_hz == pytest.approx(800.0)

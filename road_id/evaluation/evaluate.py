@@ -157,7 +157,7 @@ def run_case(vehicle: Vehicle, case: Case, models: dict[tuple[str, bool], Traine
         check_held_out(model, [case.seed])
         est = identify(model, m)
         band = model.spec.band_m
-    dist = dataset.front_axle_distance(drive.time_s, drive.speed_mps)  # truth at the drive's own stamps
+    dist = dataset.front_axle_distance(drive.time_s, drive.speed_mps)  # truth at the drive's stamps
     raw = case.method == "grnn-paper"
     scores = score_estimate(est, dist, drive.q[:, :2], band)
     result = {k: v.as_dict() for k, v in scores.items()}

@@ -60,8 +60,9 @@ def decimation_ratio(input_rate_hz: float, output_rate_hz: float) -> int:
     ratio = input_rate_hz / output_rate_hz
     r = int(round(ratio))
     if r < 1 or abs(ratio - r) > 1e-3 * ratio:
-        raise ValueError(f"input rate {input_rate_hz:g} Hz is not an integer multiple of the identifier rate "
-                         f"{output_rate_hz:g} Hz; build Measurements with road_id.signals (it resamples)")
+        raise ValueError(f"input rate {input_rate_hz:g} Hz is not an integer multiple of the "
+                         f"identifier rate {output_rate_hz:g} Hz; build Measurements with "
+                         "road_id.signals (it resamples)")
     return r
 
 

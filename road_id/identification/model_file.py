@@ -85,8 +85,10 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
     if vehicle is not None and spec.source != "imu":
         accepted.add(vehicle.digest(include_imu=False))
     if vehicle is not None and meta["vehicle_digest"] not in accepted:
-        raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' ({meta['vehicle_digest']}), not for "
-                        f"'{vehicle.name}' ({vehicle.digest(include_imu=spec.source == 'imu')}); retrain with 'road-id train --vehicle ...'")
+        ours = vehicle.digest(include_imu=spec.source == "imu")
+        raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' "
+                        f"({meta['vehicle_digest']}), not for '{vehicle.name}' ({ours}); retrain "
+                        "with 'road-id train --vehicle ...'")
     try:
         estimator = _estimator(method, config, arrays)
     except (KeyError, ValueError) as exc:

@@ -57,9 +57,10 @@ class OnlineIdentifier:
         self.method = model.method if model is not None else "kalman"
         self.band_m = model.spec.band_m if model is not None else DEFAULT_BAND_M
         if model is not None:
-            # Samples arrive on the resampler's grid (signals.ImuStreamConverter), a multiple of 200 Hz.
-            self._ratio = decimation_ratio(grid_rate_hz(input_rate_hz), model.config.rate_hz)
-            self.lookahead_s = model.config.lookahead_s(grid_rate_hz(input_rate_hz)) + 1.0 / model.config.rate_hz
+            # Samples arrive on the resampler's grid (signals.ImuStreamConverter): 200 Hz multiples.
+            grid = grid_rate_hz(input_rate_hz)
+            self._ratio = decimation_ratio(grid, model.config.rate_hz)
+            self.lookahead_s = model.config.lookahead_s(grid) + 1.0 / model.config.rate_hz
             # The trailing scale of the projected GRNN looks back over its window's own past too.
             self.past_context_s = PAST_CONTEXT_S + max(0.0, -model.config.window_s[0] - 1.5)
         else:

@@ -43,7 +43,7 @@ class IdentifyResult:
 
 
 def measurements_from_table(table: CsvTable, pose: ImuPose = ImuPose()) -> DriveInput:
-    """Body layout when ``pitch_acc_radps2`` is present, otherwise the IMU layout (see road_id.io.drive_csv).
+    """Body layout with ``pitch_acc_radps2``, otherwise the IMU layout (see road_id.io.drive_csv).
 
     ``pose`` is the IMU's lever arm and mounting rotation (the vehicle's ``imu`` section).
     """
@@ -60,7 +60,8 @@ def measurements_from_table(table: CsvTable, pose: ImuPose = ImuPose()) -> Drive
             force, gyro = imu_columns(table)
             m = from_imu(t, speed, force, gyro, pose=pose)
         else:
-            raise UserError(f"{table.path}: need either pitch_acc_radps2 (body layout) or gyro_y_radps (IMU layout)")
+            raise UserError(f"{table.path}: need either pitch_acc_radps2 (body layout) or "
+                            "gyro_y_radps (IMU layout)")
     except UserError as exc:
         raise UserError(f"{table.path}: {exc}") from None
     drive = DriveInput(measurements=m, warnings=m.gaps.warnings())

@@ -44,7 +44,7 @@ class TrainingSpec:
     window_s: tuple[float, float] = (-3.0, 3.0)  # long waves at low speed need the long window
     band_m: tuple[float, float] = DEFAULT_BAND_M
     n_centres: int | None = 2000  # clustered GRNN (k-means centres); None = every training pair a neuron
-    source: str = "body"          # train on 'body' accelerations or on 'imu' signals at the vehicle's IMU pose
+    source: str = "body"          # 'body' accelerations, or 'imu' signals at the vehicle's IMU pose
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:

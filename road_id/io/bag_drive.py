@@ -64,7 +64,7 @@ def _odometry(bag_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def drive_from_bag(bag_dir: str | Path, pose: ImuPose = ImuPose()) -> DriveInput:
-    """Measurements (and truth when recorded) of a bagged drive; ``pose`` places and turns its IMU."""
+    """Measurements (and truth when recorded) of a bagged drive; ``pose``: where its IMU sits."""
     bag_dir = Path(bag_dir)
     topics = {t.name for t in bag_info(bag_dir).topics}
     warnings: list[str] = []

@@ -109,7 +109,7 @@ def read_numeric_csv(path: str | Path) -> CsvTable:
 
 
 def imu_columns(table: CsvTable) -> tuple[np.ndarray, np.ndarray]:
-    """Sensor-frame specific force and gyro (n, 3) each of an IMU-layout table; absent axes all NaN.
+    """Sensor-frame specific force and gyro (n, 3 each) of an IMU-layout table; absent axes NaN.
 
     ``imu_accel_z_mps2`` falls back to ``accel_z_mps2`` (specific force with g) and
     ``gyro_y_radps`` is required; the other axes are optional.
@@ -121,8 +121,8 @@ def imu_columns(table: CsvTable) -> tuple[np.ndarray, np.ndarray]:
     fz = table.columns.get("imu_accel_z_mps2", table.columns.get("accel_z_mps2"))
     if fz is None:
         table.get("imu_accel_z_mps2")
-    force = np.column_stack([table.columns.get("imu_accel_x_mps2", nan), table.columns.get("imu_accel_y_mps2", nan),
-                             fz])
+    force = np.column_stack([table.columns.get("imu_accel_x_mps2", nan),
+                             table.columns.get("imu_accel_y_mps2", nan), fz])
     gyro = np.column_stack([table.columns.get(c, nan) for c in IMU_GYRO_COLUMNS])
     return force, gyro
 

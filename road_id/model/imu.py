@@ -4,6 +4,7 @@ Readings (REP 145, sensor frame): specific force (m/s^2, +g on z when level at r
 rate (rad/s). Timing: a nominal rate (any, non-integer too), Gaussian jitter of the sample times
 and independently dropped samples, as a real IMU on USB or CAN delivers them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -13,13 +14,16 @@ import numpy as np
 from road_id.model.vehicle import N_DOF, PITCH, ROLL, ImuPose
 
 GRAVITY_MPS2 = 9.80665
-FINE_RATE_HZ = 4000.0  # irregular stamps are read off a simulation at least this fine (linear interpolation)
+FINE_RATE_HZ = (
+    4000.0  # irregular stamps are read off a simulation at least this fine (linear interpolation)
+)
 
 
 @dataclass(frozen=True)
 class ImuModel:
     """Accelerometer + gyro at ``position_m`` (body frame, from the centroid), mounted with
-    ``orientation_rpy_rad`` (sensor frame relative to the body, REP 103), white noise, constant bias.
+    ``orientation_rpy_rad`` (sensor frame relative to the body, REP 103), with white noise and a
+    constant bias.
 
     Noise standard deviations are absolute (m/s^2 per axis, rad/s per axis, sensor axes); see
     :func:`road_id.model.simulation.noise_from_fraction` for the ``--noise`` convention.
@@ -37,26 +41,38 @@ class ImuModel:
         return ImuPose(self.position_m, self.orientation_rpy_rad)
 
 
-def imu_signals(states: np.ndarray, body_acc: np.ndarray, position_m: tuple[float, float, float],
-                longitudinal_acc_mps2: np.ndarray | float = 0.0,
-                orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+def imu_signals(
+    states: np.ndarray,
+    body_acc: np.ndarray,
+    position_m: tuple[float, float, float],
+    longitudinal_acc_mps2: np.ndarray | float = 0.0,
+    orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray]:
     """Noise-free specific force (n, 3) and gyro rates (n, 3) at a body-fixed point, sensor frame.
 
-    Small-angle rigid-body kinematics of the sprung mass: ``a = a_c + alpha x r + omega x (omega x r)``
-    with ``alpha = (z6'', z7'', 0)`` and ``omega = (z6', z7', 0)``, so the vertical acceleration at
-    ``(x, y, z)`` is ``z5'' + y z6'' - x z7''`` plus the (small) centripetal term; gravity is rotated
-    into the tilted body frame (roll phi, pitch theta), so a level IMU at rest reads ``[0, 0, +g]``.
+    Small-angle rigid-body kinematics of the sprung mass:
+    ``a = a_c + alpha x r + omega x (omega x r)`` with ``alpha = (z6'', z7'', 0)`` and
+    ``omega = (z6', z7', 0)``, so the vertical acceleration at ``(x, y, z)`` is
+    ``z5'' + y z6'' - x z7''`` plus the (small) centripetal term; gravity is rotated into the
+    tilted body frame (roll phi, pitch theta), so a level IMU at rest reads ``[0, 0, +g]``.
     Body-frame vectors are then turned into the sensor frame: ``v_sensor = R^T v_body``.
     """
     r = np.asarray(position_m, dtype=float)
     phi, theta = states[:, ROLL], states[:, PITCH]
-    omega = np.column_stack([states[:, N_DOF + ROLL], states[:, N_DOF + PITCH], np.zeros(len(states))])
+    omega = np.column_stack(
+        [states[:, N_DOF + ROLL], states[:, N_DOF + PITCH], np.zeros(len(states))]
+    )
     alpha = np.column_stack([body_acc[:, 1], body_acc[:, 2], np.zeros(len(states))])
-    acc = np.cross(alpha, r) + omega * (omega @ r)[:, None] - r[None, :] * np.sum(omega**2, axis=1)[:, None]
+    acc = (
+        np.cross(alpha, r)
+        + omega * (omega @ r)[:, None]
+        - r[None, :] * np.sum(omega**2, axis=1)[:, None]
+    )
     acc[:, 0] += np.asarray(longitudinal_acc_mps2)
     acc[:, 2] += body_acc[:, 0]
-    force = acc + GRAVITY_MPS2 * np.column_stack([-np.sin(theta), np.sin(phi) * np.cos(theta),
-                                                  np.cos(phi) * np.cos(theta)])
+    force = acc + GRAVITY_MPS2 * np.column_stack(
+        [-np.sin(theta), np.sin(phi) * np.cos(theta), np.cos(phi) * np.cos(theta)]
+    )
     rot = ImuPose(tuple(r), orientation_rpy_rad).rotation  # v_body = rot @ v_sensor
     return force @ rot, omega @ rot
 
@@ -74,7 +90,10 @@ class StreamTiming:
         if not self.rate_hz > 0:
             raise ValueError(f"rate must be > 0 Hz, got {self.rate_hz}")
         if not 0 <= self.jitter_s < 0.25 / self.rate_hz:
-            raise ValueError(f"jitter must be in [0, a quarter period = {0.25 / self.rate_hz:g} s), got {self.jitter_s}")
+            raise ValueError(
+                f"jitter must be in [0, a quarter period = {0.25 / self.rate_hz:g} s), "
+                f"got {self.jitter_s}"
+            )
         if not 0 <= self.drop_fraction < 0.5:
             raise ValueError(f"drop fraction must be in [0, 0.5), got {self.drop_fraction}")
 
@@ -83,18 +102,20 @@ class StreamTiming:
         return self.jitter_s > 0 or self.drop_fraction > 0
 
     def stamps(self, duration_s: float, rng: np.random.Generator) -> np.ndarray:
-        """Sample times (s) over ``[0, duration_s]``: jittered (clipped to +-0.45 period), some dropped."""
+        """Sample times (s) over ``[0, duration_s]``: jittered (<= 0.45 period), some dropped."""
         n = int(round(duration_s * self.rate_hz)) + 1
         t = np.arange(n) / self.rate_hz
         if self.jitter_s > 0:
-            t = t + np.clip(rng.standard_normal(n) * self.jitter_s, -0.45 / self.rate_hz, 0.45 / self.rate_hz)
+            t = t + np.clip(
+                rng.standard_normal(n) * self.jitter_s, -0.45 / self.rate_hz, 0.45 / self.rate_hz
+            )
             t[0], t[-1] = 0.0, min(t[-1], duration_s)
         keep = rng.random(n) >= self.drop_fraction
         keep[[0, -1]] = True
         return t[keep]
 
     def fine_rate_hz(self) -> float:
-        """The uniform simulation rate the stamps are read from: an integer multiple of the nominal rate."""
+        """Uniform simulation rate the stamps are read from: a multiple of the nominal rate."""
         return self.rate_hz * max(1, int(np.ceil(FINE_RATE_HZ / self.rate_hz)))
 
 
@@ -103,4 +124,6 @@ def sample_at(time_fine: np.ndarray, values: np.ndarray, stamps: np.ndarray) -> 
     values = np.asarray(values, dtype=float)
     if values.ndim == 1:
         return np.interp(stamps, time_fine, values)
-    return np.column_stack([np.interp(stamps, time_fine, values[:, j]) for j in range(values.shape[1])])
+    return np.column_stack(
+        [np.interp(stamps, time_fine, values[:, j]) for j in range(values.shape[1])]
+    )

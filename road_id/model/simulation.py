@@ -28,11 +28,11 @@ from road_id.model.imu import GRAVITY_MPS2, ImuModel, StreamTiming, imu_signals,
 
 MIN_SIM_RATE_HZ = 1000.0  # slower outputs are read off a simulation at least this fine
 from road_id.model.road import TrackProfile, wheel_inputs
-from road_id.model.vehicle import (BOUNCE, N_DOF, N_STATES, PITCH, ROLL, ImuPose, Vehicle, state_space,
-                                   static_deflection)
+from road_id.model.vehicle import (BOUNCE, N_DOF, N_STATES, PITCH, ROLL, ImuPose, Vehicle,
+                                   state_space, static_deflection)
 
-__all__ = ["GRAVITY_MPS2", "ImuModel", "StreamTiming", "imu_signals", "Drive", "DriveStream", "Simulator",
-           "simulate_drive", "noise_from_fraction", "speed_profile", "discretise"]
+__all__ = ["GRAVITY_MPS2", "ImuModel", "StreamTiming", "imu_signals", "Drive", "DriveStream",
+           "Simulator", "simulate_drive", "noise_from_fraction", "speed_profile", "discretise"]
 
 
 @dataclass(frozen=True)
@@ -181,8 +181,8 @@ def noise_from_fraction(fraction: float, clean: np.ndarray) -> np.ndarray:
 
 def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, duration_s: float,
                    rate_hz: float = 1000.0, noise: float = 0.0, seed: int | None = 0,
-                   start_m: float | None = None, imu: ImuModel | None = None, jitter_s: float = 0.0,
-                   drop_fraction: float = 0.0, progress: Callable[[int], None] | None = None,
+                   start_m: float | None = None, imu: ImuModel | None = None,
+                   jitter_s: float = 0.0, drop_fraction: float = 0.0, progress: Callable[[int], None] | None = None,
                    chunk: int = 200_000) -> Drive:
     """Drive over ``road`` for ``duration_s`` at ``rate_hz`` (any rate, also non-integer).
 
@@ -197,7 +197,7 @@ def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, du
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
     timing = StreamTiming(rate_hz, jitter_s, drop_fraction)
-    # Below 1 kHz the road input (first-order hold) would be too coarse: simulate finer, then sample.
+    # Below 1 kHz the road input (first-order hold) would be too coarse: simulate finer, sample.
     every = 1 if rate_hz >= MIN_SIM_RATE_HZ else int(np.ceil(MIN_SIM_RATE_HZ / rate_hz))
     sim_rate = timing.fine_rate_hz() if timing.irregular else rate_hz * every
     n = int(round(duration_s * sim_rate)) + 1
@@ -219,15 +219,18 @@ def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, du
     long_acc = np.gradient(u, dt) if n > 1 else np.zeros(n)
     rng = np.random.default_rng(None if seed is None else seed + 7_919)
     if timing.irregular:
-        stamps = timing.stamps(time[-1], np.random.default_rng(None if seed is None else seed + 104_729))
-        states, body_acc, long_acc = (sample_at(time, v, stamps) for v in (states, body_acc, long_acc))
+        stamp_rng = np.random.default_rng(None if seed is None else seed + 104_729)
+        stamps = timing.stamps(time[-1], stamp_rng)
+        states, body_acc, long_acc = (sample_at(time, v, stamps)
+                                      for v in (states, body_acc, long_acc))
         distance, u = sample_at(time, distance, stamps), sample_at(time, u, stamps)
         q = wheel_inputs(road, offset + distance, vehicle.wheelbase_m)
         time = stamps
     elif every > 1:
-        states, body_acc, long_acc, distance, u, q, time = (v[::every] for v in (states, body_acc, long_acc, distance,
-                                                                                   u, q, time))
-    imu = imu or ImuModel(position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
+        states, body_acc, long_acc, distance, u, q, time = (
+            v[::every] for v in (states, body_acc, long_acc, distance, u, q, time))
+    imu = imu or ImuModel(position_m=vehicle.imu_position_m,
+                          orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
     force, gyro = imu_signals(states, body_acc, imu.position_m, long_acc, imu.orientation_rpy_rad)
     body_rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
     measured = {}
@@ -287,7 +290,8 @@ class DriveStream:
         self._gd = gd_n0_m3
         self._fixed_road = road
         self._rng = np.random.default_rng(seed + 7_919)
-        self._imu = ImuModel(position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
+        self._imu = ImuModel(position_m=vehicle.imu_position_m,
+                             orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
         self._noise_std = None
         if noise > 0:
             self._noise_std = self._calibrate(noise, calibration_s)

@@ -91,11 +91,13 @@ def check_imu_pose(position_m: object, orientation_rpy_rad: object, where: str =
         if (not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3
                 or not all(isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
                            and np.isfinite(v) for v in value)):
-            raise ConfigError(f"field '{where}.{name}' must be three finite numbers, got {value!r}")
+            raise ConfigError(f"field '{where}.{name}' must be three finite numbers, "
+                              f"got {value!r}")
     arm = float(np.linalg.norm(np.asarray(position_m, dtype=float)))
     if arm > MAX_IMU_LEVER_ARM_M:
-        raise ConfigError(f"field '{where}.position_m' puts the IMU {arm:.2f} m from the body centroid (more "
-                          f"than {MAX_IMU_LEVER_ARM_M:g} m); it is in metres, body frame (x forward, y left, z up)")
+        raise ConfigError(f"field '{where}.position_m' puts the IMU {arm:.2f} m from the body "
+                          f"centroid (more than {MAX_IMU_LEVER_ARM_M:g} m); it is in metres, body "
+                          "frame (x forward, y left, z up)")
 
 
 @dataclass(frozen=True)
@@ -176,7 +178,8 @@ def vehicle_from_dict(tree: dict) -> Vehicle:
             for f in CORNER_FIELDS}))
     imu = tree.get("imu", {}) or {}
     if not isinstance(imu, dict):
-        raise ConfigError("section 'imu' must be a mapping with position_m and orientation_rpy_rad")
+        raise ConfigError("section 'imu' must be a mapping with position_m and "
+                          "orientation_rpy_rad")
     position = imu.get("position_m", [0.0, 0.0, 0.0])
     orientation = imu.get("orientation_rpy_rad", [0.0, 0.0, 0.0])
     check_imu_pose(position, orientation)

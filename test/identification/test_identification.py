@@ -122,7 +122,7 @@ def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_r
     offline = identify(small_ridge, m)
     online = OnlineIdentifier(micro_car, small_ridge, m.rate_hz)
     parts = []
-    body = np.where(m.valid[:, None], m.body_acc, np.nan)  # the stream marks what the resampler masked
+    body = np.where(m.valid[:, None], m.body_acc, np.nan)  # what the resampler masked, marked
     for start in range(0, len(m), 37):
         parts += online.push(m.time_s[start:start + 37], m.speed_mps[start:start + 37],
                              body[start:start + 37])

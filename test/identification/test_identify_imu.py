@@ -5,11 +5,11 @@ and gyro rates at the IMU's pose, 3-5 % noise), the default method scored on the
 the 0.5-30 m band against band-limited truth. The default models are the ones a user gets on first
 use: trained for the vehicle and its IMU pose on simulated IMU signals at the input's rate class.
 """
+
 from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from road_id.cli import main
@@ -45,13 +45,32 @@ def imu_model_400hz_offset(offset_car):
     return default_model(offset_car, "grnn", False, source="imu", input_rate_hz=397.3)
 
 
-def _drive(vehicle, seed: int, kmh: float, cls: str, rate: float, noise: float, jitter: float = 0.0,
-           drop: float = 0.0, length: float = 1000.0):
+def _drive(
+    vehicle,
+    seed: int,
+    kmh: float,
+    cls: str,
+    rate: float,
+    noise: float,
+    jitter: float = 0.0,
+    drop: float = 0.0,
+    length: float = 1000.0,
+):
     u = kmh / 3.6
     margin = vehicle.wheelbase_m + 5.0
     road = make_profile(class_gd_n0(cls), length + 2 * margin, seed=seed, x0_m=-margin)
-    return simulate_drive(vehicle, road, u, duration_s=length / u, rate_hz=rate, noise=noise, seed=seed,
-                          start_m=0.0, jitter_s=jitter, drop_fraction=drop)
+    return simulate_drive(
+        vehicle,
+        road,
+        u,
+        duration_s=length / u,
+        rate_hz=rate,
+        noise=noise,
+        seed=seed,
+        start_m=0.0,
+        jitter_s=jitter,
+        drop_fraction=drop,
+    )
 
 
 def _score(model, drive, seed: int) -> tuple[float, float]:
@@ -78,24 +97,30 @@ def test_default_grnn_on_a_100_hz_imu_at_50_kmh_class_d(micro_car, imu_model_100
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize("k, noise", [(0, 0.03), (1, 0.05)])
-def test_default_grnn_on_a_jittered_lossy_400_hz_imu_off_the_centroid(offset_car, imu_model_400hz_offset, k,
-                                                                      noise):
+def test_default_grnn_on_a_jittered_lossy_400_hz_imu_off_the_centroid(
+    offset_car, imu_model_400hz_offset, k, noise
+):
     seed = HELDOUT_SEED_BASE + 82_000 + k
     drive = _drive(offset_car, seed, 70.0, "C", 397.3, noise, jitter=2e-4, drop=0.01)
-    assert 0.005 < 1.0 - len(drive) / (drive.time_s[-1] * 397.3) < 0.02  # about 1 % of the samples missing
+    assert (
+        0.005 < 1.0 - len(drive) / (drive.time_s[-1] * 397.3) < 0.02
+    )  # about 1 % of the samples missing
     err, hri = _score(imu_model_400hz_offset, drive, seed)
     assert err <= 0.06, err
     assert hri >= 0.9, hri
 
 
 @pytest.mark.slow
-def test_the_imu_pose_is_what_makes_the_offset_imu_work(micro_car, offset_car, imu_model_400hz_offset):
+def test_the_imu_pose_is_what_makes_the_offset_imu_work(
+    micro_car, offset_car, imu_model_400hz_offset
+):
     """The same stream through a model for an IMU at the centroid: the pose is not a detail."""
     seed = HELDOUT_SEED_BASE + 83_000
     drive = _drive(offset_car, seed, 70.0, "C", 397.3, 0.04, jitter=2e-4, drop=0.01, length=600.0)
     err, _ = _score(imu_model_400hz_offset, drive, seed)
-    m_ignoring_pose = from_drive(dataclasses.replace(drive, imu_pose=micro_car.imu_pose), source="imu",
-                                 use_roll=False)
+    m_ignoring_pose = from_drive(
+        dataclasses.replace(drive, imu_pose=micro_car.imu_pose), source="imu", use_roll=False
+    )
     est = identify(imu_model_400hz_offset, m_ignoring_pose)
     dist = front_axle_distance(drive.time_s, drive.speed_mps)
     wrong = score_estimate(est, dist, drive.q[:, :2], (0.5, 30.0))["avg"].relative_rms_error
@@ -103,36 +128,74 @@ def test_the_imu_pose_is_what_makes_the_offset_imu_work(micro_car, offset_car, i
 
 
 @pytest.mark.slow
-def test_first_use_trains_and_caches_a_model_for_the_moved_imu(micro_car, offset_car, imu_model_400hz_offset):
+def test_first_use_trains_and_caches_a_model_for_the_moved_imu(
+    micro_car, offset_car, imu_model_400hz_offset
+):
     path = default_model_path(offset_car, "grnn", False, source="imu", input_rate_hz=397.3)
     assert path.is_file()
     assert path != default_model_path(micro_car, "grnn", False, source="imu", input_rate_hz=397.3)
     assert imu_model_400hz_offset.vehicle_digest == offset_car.digest() != micro_car.digest()
-    assert imu_model_400hz_offset.spec.source == "imu" and imu_model_400hz_offset.spec.input_rate_hz == 400.0
+    assert (
+        imu_model_400hz_offset.spec.source == "imu"
+        and imu_model_400hz_offset.spec.input_rate_hz == 400.0
+    )
     # The lookup finds it again (no training: a progress callback would hear of it).
     heard: list[str] = []
-    again = default_model(offset_car, "grnn", False, progress=heard.append, source="imu", input_rate_hz=400.0)
+    again = default_model(
+        offset_car, "grnn", False, progress=heard.append, source="imu", input_rate_hz=400.0
+    )
     assert not heard and again.seeds == imu_model_400hz_offset.seeds
 
 
 @pytest.fixture(scope="module")
 def small_imu_ridge(micro_car):
-    return train(micro_car, TrainingSpec(method="ridge", speeds_kmh=(70.0, 80.0, 90.0), classes=("C",),
-                                         length_m=600.0, source="imu"))
+    return train(
+        micro_car,
+        TrainingSpec(
+            method="ridge",
+            speeds_kmh=(70.0, 80.0, 90.0),
+            classes=("C",),
+            length_m=600.0,
+            source="imu",
+        ),
+    )
 
 
 @pytest.mark.parametrize("rate", [994.7, 1001.7, 832.0, 397.0])
-def test_odd_rates_simply_work_from_the_command_line(tmp_path, micro_car, small_imu_ridge, rate, capsys):
+def test_odd_rates_simply_work_from_the_command_line(
+    tmp_path, micro_car, small_imu_ridge, rate, capsys
+):
     from road_id.identification.model_file import save_model
 
     model = save_model(small_imu_ridge, tmp_path / "ridge.npz")
     drive = tmp_path / "drive.csv"
-    assert main(["simulate", "--imu-rate-hz", str(rate), "--length-m", "400", "--speed-kmh", "80",
-                 "--noise", "0.04", "--seed", str(HELDOUT_SEED_BASE + 84_000 + int(rate)), "--out", str(drive)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--imu-rate-hz",
+                str(rate),
+                "--length-m",
+                "400",
+                "--speed-kmh",
+                "80",
+                "--noise",
+                "0.04",
+                "--seed",
+                str(HELDOUT_SEED_BASE + 84_000 + int(rate)),
+                "--out",
+                str(drive),
+            ]
+        )
+        == 0
+    )
     header = drive.read_text().splitlines()[0].split(",")
     assert "pitch_acc_radps2" not in header and {"imu_accel_x_mps2", "gyro_z_radps"} <= set(header)
     capsys.readouterr()
-    assert main(["identify", str(drive), "--model", str(model), "--out", str(tmp_path / "est.csv")]) == 0
+    assert (
+        main(["identify", str(drive), "--model", str(model), "--out", str(tmp_path / "est.csv")])
+        == 0
+    )
     out = capsys.readouterr().out
     err = float(out.split("relative RMS error ")[1].split(",")[0])
     assert err < 0.15, out  # a three-speed, one-class ridge: it works, the default model is better
@@ -142,8 +205,11 @@ def test_model_argument_wins_over_first_use_training(micro_car, small_imu_ridge,
     from road_id.identification.model_file import save_model
 
     path = save_model(small_imu_ridge, tmp_path / "m.npz")
-    m = from_drive(_drive(micro_car, HELDOUT_SEED_BASE + 85_000, 80.0, "C", 397.0, 0.03, length=300.0),
-                   source="imu", use_roll=False)
+    m = from_drive(
+        _drive(micro_car, HELDOUT_SEED_BASE + 85_000, 80.0, "C", 397.0, 0.03, length=300.0),
+        source="imu",
+        use_roll=False,
+    )
     heard: list[str] = []
     est, _ = identify_measurements(micro_car, m, model_path=path, progress=heard.append)
     assert len(est) > 0 and est.method == "ridge" and not heard
