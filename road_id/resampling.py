@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import special
+from scipy import ndimage, special
 
 from road_id.errors import UserError
 
@@ -40,7 +40,6 @@ KERNEL_ZEROS = 12  # zero crossings of the sinc on each side
 KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
-_BLOCK = 4096  # grid points per vectorised block (bounds memory)
 
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
@@ -237,16 +236,11 @@ def _filter(
 ) -> tuple[np.ndarray, np.ndarray]:
     """FIR outputs at lattice indices ``first + step * m`` (m < count) of a lattice array."""
     centre = first + kernel.step * np.arange(count)
-    offsets = np.arange(-kernel.half_taps, kernel.half_taps + 1)
-    values = np.zeros((count, lattice.shape[1]))
+    # A direct correlation (fixed summation order: chunked and whole-record runs agree exactly).
+    full = ndimage.correlate1d(lattice, kernel.taps, axis=0, mode="constant")
     bad = np.concatenate([[0], np.cumsum(~lat_valid)])
-    for start in range(0, count, _BLOCK):
-        c = centre[start : start + _BLOCK]
-        values[start : start + c.size] = np.einsum(
-            "j,mjc->mc", kernel.taps, lattice[c[:, None] + offsets[None, :]]
-        )
     valid = bad[centre + kernel.half_taps + 1] - bad[centre - kernel.half_taps] == 0
-    return values, valid
+    return full[centre], valid
 
 
 def resample(
