@@ -14,13 +14,13 @@ from road_id.identification.identify import build_identifier, gap_warnings, iden
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
 from road_id.io.bag_drive import drive_from_bag
 from road_id.io.drives import DriveInput, read_drive_csv
-from road_id.model.vehicle import Vehicle
+from road_id.model.vehicle import ImuPose, Vehicle
 
 
-def load_drive(path: str | Path) -> DriveInput:
-    """Read a drive from a drive CSV file or a rosbag2 directory."""
+def load_drive(path: str | Path, pose: ImuPose = ImuPose()) -> DriveInput:
+    """Read a drive from a drive CSV file or a rosbag2 directory; ``pose`` places its IMU."""
     p = Path(path)
-    return drive_from_bag(p) if p.is_dir() else read_drive_csv(p)
+    return drive_from_bag(p, pose) if p.is_dir() else read_drive_csv(p, pose)
 
 
 @dataclass
@@ -47,11 +47,17 @@ def identify_file(
     progress: Callable[[str], None] | None = None,
 ) -> IdentifyResult:
     """Load a drive, identify it, and score it when it carries its true road."""
-    drive = load_drive(path)
-    identifier = build_identifier(
-        vehicle, method=method, model_path=model_path, use_roll=use_roll, progress=progress
-    )
+    drive = load_drive(path, vehicle.imu_pose)
     m = drive.measurements
+    identifier = build_identifier(
+        vehicle,
+        method=method,
+        model_path=model_path,
+        use_roll=use_roll,
+        progress=progress,
+        source="imu" if m.imu is not None else "body",
+        input_rate_hz=m.input_rate_hz,
+    )
     est = identify_measurements(identifier, m, dx_m)
     result = IdentifyResult(
         estimate=est,

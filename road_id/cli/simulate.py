@@ -45,6 +45,35 @@ def add(sub: argparse._SubParsersAction) -> None:
     span.add_argument("--length-m", type=float, help="drive length (default 1000 m)")
     span.add_argument("--duration-s", type=float, help="drive duration")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="sample rate (default 1000)")
+    p.add_argument(
+        "--imu-rate-hz",
+        type=float,
+        default=None,
+        metavar="R",
+        help="an IMU stream at R Hz (any rate, e.g. 397.3) instead of --rate-hz; the IMU sits at "
+        "the vehicle YAML's imu.position_m, turned by imu.orientation_rpy_rad",
+    )
+    p.add_argument(
+        "--jitter-s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="Gaussian jitter (std, s) of the sample times, e.g. 0.0002",
+    )
+    p.add_argument(
+        "--drop-fraction",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="fraction of samples dropped at random, e.g. 0.01",
+    )
+    p.add_argument(
+        "--layout",
+        choices=("full", "imu", "body"),
+        default=None,
+        help="CSV columns: every one (default), the IMU layout (default with --imu-rate-hz, "
+        "--jitter-s or --drop-fraction) or the body layout; truth columns always",
+    )
     p.add_argument("--seed", type=int, default=0, help="road and noise seed (default 0)")
     p.add_argument(
         "--noise", type=float, default=0.0, help="white noise as a fraction of each channel's RMS"
@@ -67,8 +96,19 @@ def run(args: argparse.Namespace) -> int:
     for flag, value in (("--length-m", args.length_m), ("--duration-s", args.duration_s)):
         if value is not None and not 0 < value < float("inf"):
             raise UserError(f"{flag} must be a finite number > 0")
-    if not 0 < args.rate_hz < float("inf"):
-        raise UserError("--rate-hz must be a finite number > 0")
+    stream = args.imu_rate_hz is not None or args.jitter_s or args.drop_fraction
+    rate_hz = args.imu_rate_hz if args.imu_rate_hz is not None else args.rate_hz
+    if not 0 < rate_hz < float("inf"):
+        raise UserError("--rate-hz (or --imu-rate-hz) must be a finite number > 0")
+    if not 0 <= args.jitter_s < 0.25 / rate_hz:
+        raise UserError(
+            f"--jitter-s must be in [0, a quarter sample period = {0.25 / rate_hz:g} s)"
+        )
+    if not 0 <= args.drop_fraction < 0.5:
+        raise UserError("--drop-fraction must be in [0, 0.5)")
+    if stream and args.engine == "multibody":
+        raise UserError("--imu-rate-hz, --jitter-s and --drop-fraction need --engine linear")
+    layout = args.layout or ("imu" if stream else "full")
     if not 0 <= args.noise < 1:
         raise UserError("--noise is a fraction of each channel's RMS, in [0, 1)")
     out = output_path(args.out)
@@ -88,7 +128,13 @@ def run(args: argparse.Namespace) -> int:
         road_method=args.road_method,
         seed=args.seed,
     )
-    n = int(round(plan.duration_s * args.rate_hz)) + 1
+    n = int(round(plan.duration_s * rate_hz)) + 1
+    # Timing faults are a property of the IMU stream, which only the linear engine simulates.
+    timing = (
+        {}
+        if args.engine == "multibody"
+        else {"jitter_s": args.jitter_s, "drop_fraction": args.drop_fraction}
+    )
     simulate = simulate_multibody_drive if args.engine == "multibody" else simulate_drive
     with progress_bar(n, "simulate", "samples") as bar:
 
@@ -100,13 +146,14 @@ def run(args: argparse.Namespace) -> int:
             plan.road,
             plan.speed_mps,
             duration_s=plan.duration_s,
-            rate_hz=args.rate_hz,
+            rate_hz=rate_hz,
             noise=args.noise,
             seed=args.seed,
             start_m=plan.start_m,
             progress=progress,
+            **timing,
         )
-    write_drive_csv(out, drive)
+    write_drive_csv(out, drive, layout)
     rms = np.sqrt(np.mean(drive.body_acc_true**2, axis=0))
     print(
         f"{vehicle.name}: {len(drive)} samples, {drive.distance_m[-1]:.1f} m at "

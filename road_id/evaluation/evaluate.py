@@ -231,7 +231,7 @@ def run_case(
         identifier = entry.make(vehicle, case.use_roll)
     est = identify_measurements(identifier, m)
     band = identifier.band_m
-    dist = dataset.front_axle_distance(m.time_s, m.speed_mps)
+    dist = dataset.front_axle_distance(drive.time_s, drive.speed_mps)  # truth at the drive's stamps
     raw = entry.raw_target
     scores = score_estimate(est, dist, drive.q[:, :2], band)
     result = {k: v.as_dict() for k, v in scores.items()}

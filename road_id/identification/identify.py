@@ -9,9 +9,8 @@ the caller (CLI, demo, node) loads the drive and decides what to do with the est
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 from road_id.errors import UserError
 from road_id.identification import registry
@@ -31,11 +30,15 @@ def build_identifier(
     model_path: str | Path | None = None,
     use_roll: bool | None = None,
     progress: Callable[[str], None] | None = None,
+    source: str = "body",
+    input_rate_hz: float | None = None,
 ) -> Identifier:
     """Build the identifier to use: ``method``, else the model file's, else the registry default.
 
     ``use_roll=None`` means the model's choice (the default model: no roll). A model file must
-    match the vehicle and the method when both are given.
+    match the vehicle and the method when both are given. Without one, a learned method uses the
+    default model trained on what it will see: ``source`` 'body' or 'imu' (at the vehicle's IMU
+    pose), at the training rate picked for the stream's nominal ``input_rate_hz``.
     """
     if model_path is not None:
         model = load_model(model_path, vehicle)
@@ -50,7 +53,15 @@ def build_identifier(
     entry = registry.entry(method or registry.DEFAULT)
     roll = bool(use_roll)
     if entry.learned:
-        return LearnedIdentifier(default_model(vehicle, entry.name, roll, progress=progress))
+        model = default_model(
+            vehicle,
+            entry.name,
+            roll,
+            progress=progress,
+            source=source,
+            input_rate_hz=input_rate_hz,
+        )
+        return LearnedIdentifier(model)
     return entry.make(vehicle, roll)
 
 
@@ -64,7 +75,7 @@ def identify_measurements(
             "roll_acc_radps2 or gyro_x_radps"
         )
     if not identifier.use_roll and m.has_roll:
-        m = Measurements(m.time_s, m.speed_mps, m.body_acc, False, m.valid, m.imu)
+        m = replace(m, has_roll=False)
     est = identifier.estimate(m, dx_m)
     if len(est) == 0:
         raise UserError(
@@ -77,7 +88,7 @@ def identify_measurements(
 def gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
     """List what the user should know about an estimate: masked input, holes, OOD share."""
     out = []
-    bad = int(np.sum(~m.valid))
+    bad = m.gaps.invalid_samples
     if bad:
         out.append(f"{bad} input sample(s) were NaN/Inf or otherwise invalid and were masked")
     for a, b in est.gaps:

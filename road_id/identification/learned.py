@@ -17,6 +17,7 @@ from road_id.identification.estimators import SCALE_WINDOW_S
 from road_id.identification.features import decimation_ratio
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, samples_to_grid
 from road_id.identification.training import TrainedModel
+from road_id.resampling import grid_rate_hz
 from road_id.signals import Measurements
 
 PAST_CONTEXT_S = SCALE_WINDOW_S + 2.5
@@ -76,8 +77,12 @@ class LearnedStream:
         config = identifier.model.config
         self.dx_m = dx_m
         self.update_s = update_s
-        self._ratio = decimation_ratio(input_rate_hz, config.rate_hz)
-        self.lookahead_s = config.lookahead_s(input_rate_hz) + 1.0 / config.rate_hz
+        # Samples arrive on the resampler's grid (signals' streaming converters): 200 Hz multiples.
+        grid = grid_rate_hz(input_rate_hz)
+        self._ratio = decimation_ratio(grid, config.rate_hz)
+        self.lookahead_s = config.lookahead_s(grid) + 1.0 / config.rate_hz
+        # The trailing scale of the projected GRNN looks back over its window's own past too.
+        self.past_context_s = PAST_CONTEXT_S + max(0.0, -config.window_s[0] - 1.5)
         self._out_of_distribution = 0.0
         self.reset()
 
@@ -162,7 +167,7 @@ class LearnedStream:
 
     def _trim(self) -> None:
         """Drop samples older than the past context, at a multiple of the decimation ratio."""
-        keep_from = int(np.searchsorted(self._t, self._t[-1] - PAST_CONTEXT_S - self.lookahead_s))
+        keep_from = int(np.searchsorted(self._t, self._t[-1] - self.past_context_s - self.lookahead_s))
         keep_from -= keep_from % self._ratio
         if keep_from > 0:
             self._t, self._u, self._a = (

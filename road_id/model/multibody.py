@@ -70,7 +70,7 @@ from road_id.model.multibody_mjcf import (
 )
 from road_id.model.road import TrackProfile, wheel_inputs
 from road_id.model.simulation import Drive, noise_from_fraction
-from road_id.model.vehicle import N_DOF, Vehicle
+from road_id.model.vehicle import N_DOF, ImuPose, Vehicle
 
 
 def _euler_zyx(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -486,6 +486,7 @@ def simulate_multibody_drive(
         road=road,
         road_offset_m=offset,
         tyre_force_n=tyre,
+        imu_pose=ImuPose(vehicle.imu_position_m),
         tyre_model=tyre_model,
         timestep_s=h,
         wall_time_s=wall,
