@@ -64,11 +64,14 @@ class OnlineIdentifier:
         return self._stream.latency_s(u)
 
     def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             distance_start_m: float | None = None) -> list[ProfileEstimate]:
+             distance_start_m: float | None = None,
+             valid: np.ndarray | None = None) -> list[ProfileEstimate]:
         """Append samples (time s, speed m/s, [z5'', z6'', z7'']); returns new final stretches.
 
         ``distance_start_m`` places the first sample after a reset on the road (e.g. odometry's
         distance, so published profiles share the odom frame); later distances integrate speed.
+        ``valid`` marks samples the source already distrusts (e.g. a resampler's masked gaps);
+        non-finite values are invalid in any case.
         """
         t = np.asarray(time_s, dtype=float).ravel()
         if t.size == 0:
@@ -77,6 +80,8 @@ class OnlineIdentifier:
         a = np.asarray(body_acc, dtype=float).reshape(t.size, 3).copy()
         ok = (np.isfinite(t) & np.isfinite(u)
               & np.all(np.isfinite(a[:, body_channels(self.use_roll)]), axis=1))
+        if valid is not None:
+            ok &= np.asarray(valid, dtype=bool).ravel()
         self.stats.samples += t.size
         self.stats.invalid += int((~ok).sum())
         if not self.use_roll:

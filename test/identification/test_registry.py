@@ -77,7 +77,7 @@ def test_a_sixth_identifier_is_one_class_and_one_entry(with_short_ridge, micro_c
     online = OnlineIdentifier(identifier, m.rate_hz)
     parts = [p for s in range(0, len(m), 500)
              for p in online.push(m.time_s[s:s + 500], m.speed_mps[s:s + 500],
-                                  m.body_acc[s:s + 500])]
+                                  m.body_acc[s:s + 500], valid=m.valid[s:s + 500])]
     d = np.concatenate([p.distance_m for p in parts])
     avg = np.concatenate([p.avg_m for p in parts])
     ref = np.interp(d, est.distance_m, est.avg_m)
