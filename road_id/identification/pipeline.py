@@ -90,13 +90,20 @@ def kalman_profile(vehicle: Vehicle, m: Measurements, use_roll: bool, band_m: tu
                    dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
     """The model-based smoother's raw estimate, band-limited on a uniform distance grid.
 
-    Points the smoother flags ``missing`` (no measurement while the axle passed) are left out.
+    With the IMU's own channels (``m.imu``) the smoother measures them at the IMU's lever arm
+    (gyro rates as measured); otherwise the body-centroid accelerations. Points the smoother
+    flags ``missing`` (no measurement while the axle passed) are left out.
     """
-    from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator
+    from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, imu_input
 
-    body = m.body_acc.copy()
-    body[~m.valid] = np.nan
-    raw = KalmanRoadEstimator(vehicle, KalmanConfig(use_roll=use_roll)).estimate(m.time_s, m.speed_mps, body)
+    if m.imu is not None:
+        channels = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
+        config = KalmanConfig(use_roll=use_roll, imu_position_m=tuple(float(v) for v in m.imu.position_m))
+    else:
+        channels = m.body_acc.copy()
+        config = KalmanConfig(use_roll=use_roll)
+    channels[~m.valid] = np.nan
+    raw = KalmanRoadEstimator(vehicle, config).estimate(m.time_s, m.speed_mps, channels)
     return band_limit_raw(raw, band_m, dx_m, use_roll)
 
 

@@ -12,6 +12,7 @@ Modules, by responsibility:
 
 * :mod:`.config`: :class:`KalmanConfig`, :class:`RoadEstimate` and the fixed constants;
 * :mod:`.priors`: the sensor noise and road level (Gd(n0)) read from the data;
+* :mod:`.measurement`: the input layouts (body, or an IMU at its lever arm);
 * :mod:`.antialias`: the anti-alias Butterworth, its exact discretisation and the decimator;
 * :mod:`.model`: the car-plus-road state-space model and its road grid;
 * :mod:`.smoother`: the Kalman filter and the block fixed-lag smoother;
@@ -26,6 +27,7 @@ from road_id.identification.kalman.config import (
     RoadEstimate,
 )
 from road_id.identification.kalman.estimator import KalmanRoadEstimator
+from road_id.identification.kalman.measurement import imu_input, vertical_specific_force
 from road_id.identification.kalman.model import CarRoadModel
 from road_id.identification.kalman.priors import (
     estimate_gd_n0,
@@ -52,5 +54,7 @@ __all__ = [
     "estimate_gd_n0",
     "estimate_noise_std",
     "foh",
+    "imu_input",
     "predicted_body_acc_variance",
+    "vertical_specific_force",
 ]

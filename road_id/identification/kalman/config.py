@@ -13,6 +13,11 @@ AA_CUTOFF_FRACTION = 0.3     # its cut-off as a fraction of the estimator's rate
 INIT_SAMPLES = 16            # samples buffered before the sampling interval is fixed
 MAX_SUBSTEPS = 64            # cap on the sub-steps of one step (a speed glitch must not stall it)
 R_FRACTION = 1e-4            # direct measurement noise, as a fraction of the filtered noise
+# IMU layout: each used channel has a bias state, a random walk from an initial spread (std of
+# [f_z, p, q]: a MEMS offset plus local gravity; about 1 deg/s) at a slow drift (per sqrt(s)).
+IMU_BIAS_STD = (0.3, 0.02, 0.02)
+IMU_BIAS_WALK = (1e-3, 1e-4, 1e-4)
+MAX_LEVER_ARM_M = 5.0        # largest |component| of imu_position_m (a point on the car)
 
 
 @dataclass(frozen=True)
@@ -31,9 +36,9 @@ class KalmanConfig:
         streaming latency is at most lag + 2 blocks (:meth:`KalmanRoadEstimator.latency_s`). The
         smoother costs about (lag + 2 block) / block backward steps per step for the estimate and
         (lag + block) / block for its variance.
-    use_roll: measure ``z6''`` too (separates the left and right tracks).
-    noise_std: white-noise std of the [z5'', z6'', z7''] input samples at the input rate
-        (m/s^2, rad/s^2, rad/s^2); None estimates it from the high-frequency floor of the input
+    use_roll: measure roll too (``z6''`` or the roll rate; separates the left and right tracks).
+    noise_std: white-noise std of the three input channels' samples at the input rate (their
+        units); None estimates it from the high-frequency floor of the input
         (the whole record offline; the first ``init_window_s`` seconds when streaming).
     gd_n0_m3: road prior level Gd(n0) (m^3); the default is ISO class C's geometric mean.
     estimate_gd: estimate the prior level from the data instead (:func:`estimate_gd_n0`: the
@@ -43,6 +48,10 @@ class KalmanConfig:
     init_window_s: seconds buffered at the start of a stream to estimate the noise (when
         ``noise_std`` is None) and the road level (when ``estimate_gd``).
     max_gap_s: the largest time-stamp gap filled with missing samples; a larger one is an error.
+    imu_position_m: None: the input is the body layout ``[z5'', z6'', z7'']``. A lever arm
+        (x, y, z) (m, body axes, from the centroid): the input is the IMU layout
+        ``[f_z, p, q]`` (specific force along body z at that point, m/s^2 with +g; gyro roll
+        and pitch rates, rad/s), used as measured (see :mod:`.measurement`).
     """
 
     rate_hz: float = 200.0
@@ -57,6 +66,7 @@ class KalmanConfig:
     estimate_gd: bool = True
     init_window_s: float = 10.0
     max_gap_s: float = 1.0
+    imu_position_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "gd_n0_m3", "grid_dx_m", "block_m", "block_s", "init_window_s",
@@ -76,7 +86,14 @@ class KalmanConfig:
             std = np.asarray(self.noise_std, dtype=float)
             if std.shape != (3,) or not np.all(np.isfinite(std)) or np.any(std < 0):
                 raise ConfigError("KalmanConfig.noise_std must be None or three finite numbers "
-                                  f">= 0 for [z5'', z6'', z7''], got {self.noise_std!r}")
+                                  f">= 0 (one per input channel), got {self.noise_std!r}")
+        if self.imu_position_m is not None:
+            arm = np.asarray(self.imu_position_m, dtype=float)
+            if (arm.shape != (3,) or not np.all(np.isfinite(arm))
+                    or np.any(np.abs(arm) > MAX_LEVER_ARM_M)):
+                raise ConfigError("KalmanConfig.imu_position_m must be None or three finite "
+                                  f"numbers within +-{MAX_LEVER_ARM_M} m (x, y, z from the "
+                                  f"body centroid), got {self.imu_position_m!r}")
 
 
 def _is_number(value: object) -> bool:

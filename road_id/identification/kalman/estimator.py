@@ -16,18 +16,22 @@ from road_id.errors import ConfigError, UserError
 from road_id.identification.kalman.antialias import Decimator
 from road_id.identification.kalman.config import (
     AA_CUTOFF_FRACTION,
-    CHANNELS,
     INIT_SAMPLES,
     KalmanConfig,
     RoadEstimate,
 )
+from road_id.identification.kalman.measurement import channel_names
 from road_id.identification.kalman.priors import estimate_gd_n0, estimate_noise_std
 from road_id.identification.kalman.smoother import RoadKalman
+from road_id.model.simulation import GRAVITY_MPS2
 from road_id.model.vehicle import Vehicle
 
 
 class KalmanRoadEstimator:
-    """Road elevation under the front axle from body accelerations and speed.
+    """Road elevation under the front axle from the body's motion and the speed.
+
+    The three input channels are the body layout ``[z5'', z6'', z7'']`` or, with
+    ``config.imu_position_m``, the IMU layout ``[f_z, p, q]`` (:mod:`.measurement`).
 
     Offline: :meth:`estimate` on a whole record. Streaming: :meth:`push` chunks (any size) as they
     come, :meth:`finish` at the end of the record, :meth:`reset` before a new one.
@@ -80,9 +84,10 @@ class KalmanRoadEstimator:
         return None if self._filter is None else 1.0 / self._filter.dt
 
     def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
-             body_acc: np.ndarray) -> RoadEstimate | None:
-        """Feed input samples; returns the newly final (lag-delayed) estimates, or None."""
-        t, u, acc = self._validate(time_s, speed_mps, body_acc)
+             channels: np.ndarray) -> RoadEstimate | None:
+        """Feed input samples (n, 3) of the layout; returns the newly final estimates, or None."""
+        t, u, acc = self._validate(time_s, speed_mps, channels)
+        acc = self._working(acc)
         if not t.size:
             return None
         if self._filter is None:
@@ -117,19 +122,19 @@ class KalmanRoadEstimator:
 
     # ---- offline
     def estimate(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
-                 body_acc: np.ndarray) -> RoadEstimate:
+                 channels: np.ndarray) -> RoadEstimate:
         """Whole-record estimate (fixed-lag smoother; the end is smoothed with the data there is).
 
         Uses a fresh internal state, so it does not disturb a stream in progress. With
         ``noise_std=None`` the noise, and with ``estimate_gd`` the road level, are estimated from
         the whole record (``self.noise_std`` and ``self.gd_n0_m3`` then report them).
         """
-        t, u, acc = self._validate(time_s, speed_mps, body_acc, fresh=True)
+        t, u, acc = self._validate(time_s, speed_mps, channels, fresh=True)
         if t.size < 2:
             raise UserError("too few samples to estimate the road (need at least 2)")
         config = self.config
         given = None if config.noise_std is None else np.asarray(config.noise_std)
-        std, gd = self._priors(t, u, acc, given)
+        std, gd = self._priors(t, u, self._working(acc), given)
         config = replace(config, noise_std=tuple(float(v) for v in std), gd_n0_m3=gd,
                          estimate_gd=False)
         self.last_noise_std, self.last_gd_n0_m3 = std, gd
@@ -140,15 +145,17 @@ class KalmanRoadEstimator:
         return result
 
     # ---- internals
-    def _validate(self, time_s, speed_mps, body_acc, fresh: bool = False):
+    def _validate(self, time_s, speed_mps, channels, fresh: bool = False):
         t = np.atleast_1d(np.asarray(time_s, dtype=float))
         if t.ndim != 1:
             raise UserError(f"time_s must be 1-D, got shape {t.shape}")
-        acc = np.asarray(body_acc, dtype=float)
+        acc = np.asarray(channels, dtype=float)
         if acc.ndim == 1 and acc.size == 3 and t.size == 1:
             acc = acc[None, :]
         if acc.ndim != 2 or acc.shape != (t.size, 3):
-            raise UserError(f"body_acc must have shape ({t.size}, 3) for [z5'', z6'', z7''], "
+            what = ("body_acc", "[z5'', z6'', z7'']") if self.config.imu_position_m is None \
+                else ("the IMU channels", "[f_z, gyro_x, gyro_y]")
+            raise UserError(f"{what[0]} must have shape ({t.size}, 3) for {what[1]}, "
                             f"got {acc.shape}")
         if np.ndim(speed_mps) == 0:
             u = np.full(t.shape, float(speed_mps))
@@ -169,6 +176,14 @@ class KalmanRoadEstimator:
                             f"got {u[ok].min()}")
         return t, u, acc
 
+    def _working(self, channels: np.ndarray) -> np.ndarray:
+        """The channels the model measures: in the IMU layout, the vertical one without g."""
+        if self.config.imu_position_m is None:
+            return channels
+        out = channels.copy()
+        out[:, 0] -= GRAVITY_MPS2
+        return out
+
     def _priors(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray,
                 noise_std: np.ndarray | None) -> tuple[np.ndarray, float]:
         """The noise std (3,) and the road level to use: given, or estimated from these samples."""
@@ -178,14 +193,16 @@ class KalmanRoadEstimator:
             noise_std = estimate_noise_std(acc, 1.0 / dt)
             for j in used:
                 if not np.isfinite(noise_std[j]):
-                    raise UserError(f"cannot estimate the noise of {CHANNELS[j]}: too few "
+                    name = channel_names(self.config.imu_position_m)[j]
+                    raise UserError(f"cannot estimate the noise of {name}: too few "
                                     "finite samples (give KalmanConfig.noise_std)")
         noise_std = np.where(np.isfinite(noise_std), noise_std, 0.0)
         gd = self.config.gd_n0_m3
         if self.config.estimate_gd:
             factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
             cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
-            gd = estimate_gd_n0(self.vehicle, u, acc, 1.0 / dt, noise_std, used, cutoff) or gd
+            gd = estimate_gd_n0(self.vehicle, u, acc, 1.0 / dt, noise_std, used, cutoff,
+                                self.config.imu_position_m) or gd
         return noise_std, gd
 
     def _start_pending(self) -> RoadEstimate | None:

@@ -13,9 +13,17 @@ import numpy as np
 from scipy import linalg
 
 from road_id.identification.kalman.antialias import antialias_analog
-from road_id.identification.kalman.config import MAX_SUBSTEPS, R_FRACTION, KalmanConfig
+from road_id.identification.kalman.config import (
+    AA_ORDER,
+    IMU_BIAS_STD,
+    IMU_BIAS_WALK,
+    MAX_SUBSTEPS,
+    R_FRACTION,
+    KalmanConfig,
+)
+from road_id.identification.kalman.measurement import measured_rows
 from road_id.model.road import N00_CYCLES_PER_M, fwn_variance
-from road_id.model.vehicle import BOUNCE, N_DOF, N_STATES, Vehicle, matrices, state_space
+from road_id.model.vehicle import N_STATES, Vehicle, matrices, state_space
 
 
 class Shift:
@@ -71,6 +79,8 @@ class CarRoadModel:
         self.wheelbase = vehicle.wheelbase_m
         self.use_roll = config.use_roll
         self.rows_all = np.array([0, 1, 2] if config.use_roll else [0, 2])
+        self.imu_position = (None if config.imu_position_m is None
+                             else tuple(float(v) for v in config.imu_position_m))
         self._build_car(cutoff_hz, np.asarray(noise_std_in, dtype=float), dt_in_s,
                         config.gd_n0_m3)
         self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -91,42 +101,60 @@ class CarRoadModel:
                    config_gd_n0_m3: float) -> None:
         """Continuous car model with, per measured channel, its anti-alias filter and noise.
 
-        Sets nv, A_car (nv, nv), Bq_car and Bqd_car (nv, 4), the measurement rows Hv (3, nv), the
-        measurement noise variances R (3,) and Qn (nv, nv), the filter states' noise per step.
+        State ``[car (14) | anti-alias states | bias states]`` (the bias states only in the IMU
+        layout, one per used channel, entering where the sensor's signal does). Sets nv,
+        A_car (nv, nv), Bq_car and Bqd_car (nv, 4), the measurement rows Hv (3, nv), the
+        direct measurement noise variances R (3,) and Qn (nv, nv), the process noise per step
+        of the filter and bias states (None when there is none).
         """
         ss = state_space(self.vehicle)
-        C_acc = ss.A[N_DOF + BOUNCE:, :]  # [z5'', z6'', z7''] = C_acc x (no direct road term)
+        C_meas = measured_rows(ss.A, self.imu_position)  # measured = C_meas x
+        used = self.rows_all
+        n_bias = 0 if self.imu_position is None else used.size
+        order = 0 if cutoff_hz is None else AA_ORDER
+        self.nv = N_STATES + order * used.size + n_bias
+        self.bias_states = np.arange(self.nv - n_bias, self.nv)
+        walk = np.zeros(self.nv)  # random-walk intensity of each state (units^2 / s)
+        if n_bias:
+            walk[self.bias_states] = np.asarray(IMU_BIAS_WALK)[used] ** 2
         self.Qn = None
         if cutoff_hz is None:  # no decimation: the samples themselves, white noise on each
-            self.nv = N_STATES
-            self.A_car, self.Bq_car, self.Bqd_car = ss.A, ss.Bq, ss.Bqd
+            self.A_car = np.zeros((self.nv, self.nv))
+            self.A_car[:N_STATES, :N_STATES] = ss.A
+            self.Bq_car, self.Bqd_car = self._padded(ss.Bq), self._padded(ss.Bqd)
             self._scale_car(config_gd_n0_m3)
-            self.Hv = C_acc * self.scale[None, :]
+            Hv = np.zeros((3, self.nv))
+            Hv[:, :N_STATES] = C_meas
+            Hv[used, self.bias_states] = 1.0
+            self.Hv = Hv * self.scale[None, :]
             self.R = np.maximum(noise_std_in, 1e-12) ** 2
             self.meas_state = None
             self.meas_scale = np.ones(3)
+            if n_bias:  # an exact random walk: its variance grows by intensity * dt per step
+                self.Qn = np.diag(walk * self.dt / self.scale**2)
             return
         Af, Bf, Cf = antialias_analog(cutoff_hz)
-        order = Af.shape[0]
-        self.nv = N_STATES + order * self.rows_all.size
         A = np.zeros((self.nv, self.nv))
         A[:N_STATES, :N_STATES] = ss.A
         self.Hv = np.zeros((3, self.nv))
         Bn = np.zeros((self.nv, 3))  # where each channel's sensor noise enters
-        for i, ch in enumerate(self.rows_all):
+        for i, ch in enumerate(used):
             sl = slice(N_STATES + order * i, N_STATES + order * (i + 1))
             A[sl, sl] = Af
-            A[sl, :N_STATES] = np.outer(Bf, C_acc[ch])
+            A[sl, :N_STATES] = np.outer(Bf, C_meas[ch])
+            if n_bias:
+                A[sl, self.bias_states[i]] = Bf
             self.Hv[ch, sl] = Cf
             Bn[sl, ch] = Bf
         self.A_car = A
-        self.Bq_car = np.vstack([ss.Bq, np.zeros((self.nv - N_STATES, 4))])
-        self.Bqd_car = np.vstack([ss.Bqd, np.zeros((self.nv - N_STATES, 4))])
+        self.Bq_car, self.Bqd_car = self._padded(ss.Bq), self._padded(ss.Bqd)
         # Sensor noise: white samples of variance s^2 every dt_in act like continuous white noise
         # of PSD s^2 dt_in at the filter's input.
         self._scale_car(config_gd_n0_m3)
         Bn = Bn / self.scale[:, None]
         Qc = Bn @ np.diag(noise_std_in**2 * dt_in_s) @ Bn.T
+        if n_bias:
+            Qc = Qc + np.diag(walk / self.scale**2)
         n = self.nv
         van = np.zeros((2 * n, 2 * n))  # Van Loan: the noise's share over one step
         van[:n, :n] = -self.A_car
@@ -138,35 +166,42 @@ class CarRoadModel:
         # Each measured channel is one (scaled) filter state: y / scale is measured directly.
         self.meas_state = np.full(3, -1)
         self.meas_scale = np.ones(3)
-        for ch in self.rows_all:
+        for ch in used:
             i = int(np.flatnonzero(self.Hv[ch])[0])
             self.meas_state[ch], self.meas_scale[ch] = i, self.scale[i]
         self.Hv = np.zeros((3, self.nv))
-        self.Hv[self.rows_all, self.meas_state[self.rows_all]] = 1.0
+        self.Hv[used, self.meas_state[used]] = 1.0
         out_var = np.diag(self.Hv @ self.Qn @ self.Hv.T)  # about the filtered noise's variance
         # A tiny direct noise keeps S well conditioned.
         self.R = np.maximum(R_FRACTION * out_var, 1e-24)
 
-    def _scale_car(self, gd_n0_m3: float) -> None:
-        """Express the car (and filter) states in units of their typical size, for conditioning.
+    def _padded(self, B: np.ndarray) -> np.ndarray:
+        """The car's road-input matrix (14, 4) with zero rows for the other states."""
+        return np.vstack([B, np.zeros((self.nv - N_STATES, B.shape[1]))])
 
-        The scales are the stationary standard deviations of the car driven by the road prior at
-        20 m/s (each tyre an independent OU road in time); the states become ``x / scale``.
-        Without it the states span eight orders of magnitude and the smoother's backward
-        recursion loses itself in rounding.
+    def _scale_car(self, gd_n0_m3: float) -> None:
+        """Express the states in units of their typical size, for conditioning.
+
+        The scales of the car and filter states are their stationary standard deviations with
+        the car driven by the road prior at 20 m/s (each tyre an independent OU road in time);
+        a bias state's is its initial spread. The states become ``x / scale``. Without it the
+        states span eight orders of magnitude and the smoother's backward recursion loses
+        itself in rounding.
         """
         u_ref = 20.0
         a = 2.0 * np.pi * N00_CYCLES_PER_M * u_ref
         b = np.sqrt(2.0 * a * fwn_variance(gd_n0_m3))
-        n = self.nv
+        n = self.nv - self.bias_states.size  # the bias states are no stationary process
         A_aug = np.zeros((n + 4, n + 4))
-        A_aug[:n, :n] = self.A_car
-        A_aug[:n, n:] = self.Bq_car - a * self.Bqd_car
+        A_aug[:n, :n] = self.A_car[:n, :n]
+        A_aug[:n, n:] = self.Bq_car[:n] - a * self.Bqd_car[:n]
         A_aug[n:, n:] = -a * np.eye(4)
-        B_w = np.vstack([self.Bqd_car * b, b * np.eye(4)])
+        B_w = np.vstack([self.Bqd_car[:n] * b, b * np.eye(4)])
         cov = linalg.solve_continuous_lyapunov(A_aug, -B_w @ B_w.T)
         scale = np.sqrt(np.clip(np.diag(cov)[:n], 0.0, None))
         scale = np.where(scale > 0, scale, 1.0)
+        if self.bias_states.size:
+            scale = np.concatenate([scale, np.asarray(IMU_BIAS_STD)[self.rows_all]])
         self.scale = scale
         self.A_car = self.A_car * scale[None, :] / scale[:, None]
         self.Bq_car = self.Bq_car / scale[:, None]

@@ -5,6 +5,7 @@ import numpy as np
 from scipy import signal
 
 from road_id.identification.kalman.config import AA_ORDER
+from road_id.identification.kalman.measurement import measured_frf
 from road_id.model.road import coherence_tf_distance, fwn_psd
 from road_id.model.vehicle import Vehicle, body_acceleration_frf
 
@@ -38,17 +39,18 @@ def estimate_noise_std(body_acc: np.ndarray, rate_hz: float) -> np.ndarray:
     return out
 
 
-def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float,
-                                cutoff_hz: float | None, max_hz: float) -> np.ndarray:
-    """Variance (3,) of [z5'', z6'', z7''] on a filtered-white-noise road, low-passed as used.
+def predicted_psd(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float, freq_hz: np.ndarray,
+                  imu_position_m: tuple[float, float, float] | None = None) -> np.ndarray:
+    """One-sided PSD (F, 3) of the measured channels on a filtered-white-noise road (no noise).
 
-    Both tracks have the prior's PSD and the coherence of
+    The channels are [z5'', z6'', z7''], or with ``imu_position_m`` the IMU layout of
+    :mod:`.measurement` (vertical acceleration at the lever arm, roll and pitch rates). Both
+    tracks have the prior's PSD and the coherence of
     :func:`road_id.model.road.coherence_tf_distance` (the paper's model of real roads); the rear
-    tyres see the front tracks one wheelbase later. ``cutoff_hz``: the anti-alias Butterworth's
-    cut-off (None: no filter); integrated to ``max_hz``.
+    tyres see the front tracks one wheelbase later.
     """
-    f = np.geomspace(1e-3 * speed_mps, max_hz, 1500)
-    H = body_acceleration_frf(vehicle, f)                      # (F, 3, 4)
+    f = np.asarray(freq_hz, dtype=float)
+    H = measured_frf(body_acceleration_frf(vehicle, f), f, imu_position_m)  # (F, 3, 4)
     n = f / speed_mps
     S = fwn_psd(n, gd_n0_m3) / speed_mps                       # one-sided PSD in time, per track
     num, den = coherence_tf_distance()
@@ -59,16 +61,32 @@ def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: fl
                     H[:, :, 1] + H[:, :, 3] * e[:, None]], axis=2)
     cross = np.stack([np.stack([np.ones_like(G), np.conj(G)], -1),
                       np.stack([G, np.ones_like(G)], -1)], -2)
-    Sacc = np.real(np.einsum("fcl,flm,fcm->fc", Hlr, cross, np.conj(Hlr))) * S[:, None]
+    return np.real(np.einsum("fcl,flm,fcm->fc", Hlr, cross, np.conj(Hlr))) * S[:, None]
+
+
+def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float,
+                                cutoff_hz: float | None, max_hz: float,
+                                imu_position_m: tuple[float, float, float] | None = None
+                                ) -> np.ndarray:
+    """Variance (3,) of the measured channels (:func:`predicted_psd`), low-passed as used.
+
+    ``cutoff_hz``: the anti-alias Butterworth's cut-off (None: no filter); integrated to
+    ``max_hz``.
+    """
+    f = np.geomspace(1e-3 * speed_mps, max_hz, 1500)
+    Sacc = predicted_psd(vehicle, speed_mps, gd_n0_m3, f, imu_position_m)
     if cutoff_hz is not None:
         Sacc *= (1.0 / (1.0 + (f / cutoff_hz) ** (2 * AA_ORDER)))[:, None]
     return np.trapezoid(Sacc, f, axis=0)
 
 
 def estimate_gd_n0(vehicle: Vehicle, speed_mps: np.ndarray, body_acc: np.ndarray, rate_hz: float,
-                   noise_std: np.ndarray, channels: np.ndarray,
-                   cutoff_hz: float | None) -> float | None:
+                   noise_std: np.ndarray, channels: np.ndarray, cutoff_hz: float | None,
+                   imu_position_m: tuple[float, float, float] | None = None) -> float | None:
     """Road level Gd(n0) (m^3): the body's measured acceleration variance matched to the model's.
+
+    ``body_acc`` holds the input channels of the layout ``imu_position_m`` (see
+    :mod:`.measurement`; the IMU's vertical channel without g).
 
     The measured channels are low-passed (``cutoff_hz``, the estimator's anti-alias filter) and
     their white noise (``noise_std`` at ``rate_hz``) is subtracted; the model's variance is that
@@ -95,7 +113,7 @@ def estimate_gd_n0(vehicle: Vehicle, speed_mps: np.ndarray, body_acc: np.ndarray
     measured = np.var(acc, axis=0) - noise_std[channels] ** 2 * gain2
     reference = 256e-6
     model = predicted_body_acc_variance(vehicle, float(np.median(u[moving])), reference, cutoff_hz,
-                                        rate_hz / 2.0)[channels]
+                                        rate_hz / 2.0, imu_position_m)[channels]
     ratio = measured / model
     if not np.all(np.isfinite(ratio)) or np.mean(ratio) <= 0:
         return None
