@@ -144,20 +144,30 @@ def test_streaming_with_estimated_priors_is_nearly_offline():
 def test_nan_and_inf_samples_are_masked():
     drive = _drive(80, "C", seed=20006, length_m=300)
     acc = drive.body_acc.copy()
-    bursts = [slice(3000, 3040), slice(7000, 7001), slice(9000, 9200)]
+    bursts = [slice(3000, 3040), slice(9000, 9200)]  # longer than a few samples: skipped
     for sl in bursts:
         acc[sl, 0] = np.nan
+    acc[7000, 0] = np.nan  # single bad samples: bridged before the anti-alias filter
     acc[5000, 2] = np.inf
     acc[:, 1] = np.nan  # the roll channel is not used without roll: it must not matter
-    est = KalmanRoadEstimator(VEHICLE, KalmanConfig(noise_std=_true_noise(drive))).estimate(
-        drive.time_s, drive.speed_mps, acc)
+    config = KalmanConfig(noise_std=_true_noise(drive))
+    est = KalmanRoadEstimator(VEHICLE, config).estimate(drive.time_s, drive.speed_mps, acc)
     for field in dataclasses.fields(RoadEstimate):
         assert np.all(np.isfinite(getattr(est, field.name).astype(float)))
     for sl in bursts:  # the outputs where the front axle was during a gap are flagged
         start, stop = drive.distance_m[sl.start], drive.distance_m[sl.stop - 1]
         assert est.missing[(est.distance_m >= start) & (est.distance_m <= stop)].all()
+    for i in (5000, 7000):
+        near = np.abs(est.distance_m - drive.distance_m[i]) < 1.0
+        assert near.any() and not est.missing[near].any()
     assert est.missing.mean() < 0.05
     assert _error(est, drive) <= 0.04
+    stream = KalmanRoadEstimator(VEHICLE, config)
+    for sl in _chunks(len(drive), np.random.default_rng(5)):
+        stream.push(drive.time_s[sl], drive.speed_mps[sl], acc[sl])
+    stream.finish()
+    assert stream.n_bridged_samples == 2
+    assert stream.n_missing_samples == 40 + 200 + 2
 
 
 def test_dropped_samples_are_filled_as_missing():
@@ -221,7 +231,7 @@ def test_model_reproduces_the_simulator():
     for kmh in (40.0, 120.0):
         drive = simulate_drive(car, road, kmh / 3.6, duration_s=2.5, start_m=road.x0_m + 2.2)
         decimator = _Decimator(5, 1e-3, 60.0, 3)
-        _, measured, _ = decimator.push(drive.body_acc_true)
+        _, measured, *_ = decimator.push(drive.body_acc_true)
         kf = _RoadKalman(car, KalmanConfig(use_roll=True), 5e-3, np.ones(3), 1e-3, 60.0)
         kf._initialise(0.0)
         x = np.zeros(kf.nv)

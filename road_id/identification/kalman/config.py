@@ -1,7 +1,7 @@
 """Settings and output type of the model-based road estimator, and its fixed constants."""
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -17,6 +17,9 @@ R_FRACTION = 1e-4            # direct measurement noise, as a fraction of the fi
 # [f_z, p, q]: a MEMS offset plus local gravity; about 1 deg/s) at a slow drift (per sqrt(s)).
 IMU_BIAS_STD = (0.3, 0.02, 0.02)
 IMU_BIAS_WALK = (1e-3, 1e-4, 1e-4)
+BRIDGE_MIN_SAMPLES = 4       # missing input samples always bridged before the anti-alias filter
+BRIDGE_MAX_S = 0.005         # ... or up to this long a run, if that is more samples
+BRIDGE_STAT_S = 2.0          # first seconds of a record from which a fill's error is read
 MAX_LEVER_ARM_M = 5.0        # largest |component| of imu_position_m (a point on the car)
 
 
@@ -126,6 +129,12 @@ class RoadEstimate:
 
     def __len__(self) -> int:
         return int(self.time_s.size)
+
+    def average_only(self) -> RoadEstimate:
+        """The same estimate with the tracks not told apart: left and right repeat the average
+        and its sigma."""
+        return replace(self, left_m=self.avg_m.copy(), right_m=self.avg_m.copy(),
+                       sigma_left_m=self.sigma_avg_m.copy(), sigma_right_m=self.sigma_avg_m.copy())
 
     @staticmethod
     def concatenate(parts: list[RoadEstimate | None]) -> RoadEstimate | None:

@@ -13,9 +13,12 @@ from dataclasses import replace
 import numpy as np
 
 from road_id.errors import ConfigError, UserError
-from road_id.identification.kalman.antialias import Decimator
+from road_id.identification.kalman.antialias import Decimator, GapBridge
 from road_id.identification.kalman.config import (
     AA_CUTOFF_FRACTION,
+    BRIDGE_MAX_S,
+    BRIDGE_MIN_SAMPLES,
+    BRIDGE_STAT_S,
     INIT_SAMPLES,
     KalmanConfig,
     RoadEstimate,
@@ -51,6 +54,7 @@ class KalmanRoadEstimator:
         """Forget everything: the next push starts a new record (distance 0 at its first one)."""
         self._filter: RoadKalman | None = None
         self._decimator: Decimator | None = None
+        self._bridge: GapBridge | None = None
         self._noise_std: np.ndarray | None = (None if self.config.noise_std is None
                                               else np.asarray(self.config.noise_std, dtype=float))
         # Samples buffered before initialisation.
@@ -64,6 +68,11 @@ class KalmanRoadEstimator:
         self._queue: deque[tuple[int, float, float, bool]] = deque()
         self.n_missing_samples = 0          # non-finite or filled input samples so far
         self.gd_n0_m3: float | None = None  # the road prior level in use, once known
+
+    @property
+    def n_bridged_samples(self) -> int:
+        """Missing input samples bridged by interpolation so far (also in n_missing_samples)."""
+        return 0 if self._bridge is None else self._bridge.n_bridged
 
     @property
     def noise_std(self) -> np.ndarray | None:
@@ -118,7 +127,8 @@ class KalmanRoadEstimator:
             if sum(p[0].size for p in self._pending) < 2:
                 raise UserError("too few samples to estimate the road (need at least 2)")
             first = self._start_pending()
-        return RoadEstimate.concatenate([first, self._filter.finish()])
+        tail = None if self._bridge is None else self._drain(*self._bridge.flush())
+        return RoadEstimate.concatenate([first, tail, self._filter.finish()])
 
     # ---- offline
     def estimate(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
@@ -215,6 +225,13 @@ class KalmanRoadEstimator:
         factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
         cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
         self._decimator = Decimator(factor, dt, cutoff or 1.0, 3)
+        # Short runs of missing samples are bridged before the anti-alias filter (a missing
+        # sample would otherwise void the outputs for the filter's whole memory); without
+        # decimation a missing sample is simply a skipped measurement.
+        self._bridge = None
+        if factor > 1:
+            max_run = max(BRIDGE_MIN_SAMPLES, int(round(BRIDGE_MAX_S / dt)))
+            self._bridge = GapBridge(max_run, 3, int(round(BRIDGE_STAT_S / dt)))
         self._noise_std, self.gd_n0_m3 = self._priors(t, u, acc, self._noise_std)
         config = replace(self.config, gd_n0_m3=self.gd_n0_m3)
         self._filter = RoadKalman(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
@@ -275,11 +292,20 @@ class KalmanRoadEstimator:
         self._distance = float(dist[-1])
         self._last_time = float(t[-1])
         self._last_speed = float(u[-1])
-        steps, values, valid = self._decimator.push(acc)
+        if self._bridge is None:
+            return self._drain(acc, None)
+        return self._drain(*self._bridge.push(acc))
+
+    def _drain(self, rows: np.ndarray, fill_var: np.ndarray | None) -> RoadEstimate | None:
+        """Decimate input rows and run the filter over the steps that completes."""
+        if not rows.shape[0]:
+            return None
+        steps, values, valid, extra = self._decimator.push(rows, fill_var)
         parts = []
-        for step, y, ok in zip(steps, values, valid):
+        for i, (step, y, ok) in enumerate(zip(steps, values, valid)):
             number, time_s, distance, speed_good = self._queue.popleft()
             assert number == step
             valid = ok if speed_good else np.zeros(3, bool)
-            parts.append(self._filter.step(time_s, distance, y, valid))
+            parts.append(self._filter.step(time_s, distance, y, valid,
+                                           None if extra is None else extra[i]))
         return RoadEstimate.concatenate(parts)

@@ -102,10 +102,11 @@ class RoadKalman(CarRoadModel):
         self.P = P
 
 
-    def step(self, time_s: float, distance_m: float, y: np.ndarray,
-             valid: np.ndarray) -> RoadEstimate | None:
+    def step(self, time_s: float, distance_m: float, y: np.ndarray, valid: np.ndarray,
+             extra_var: np.ndarray | None = None) -> RoadEstimate | None:
         """Predict to the next step (front axle at ``distance_m``), update with y (3,) where valid;
-        returns the estimates that became final, if any."""
+        returns the estimates that became final, if any. ``extra_var`` (3,): variance (input
+        units) the measurements carry on top of the model's noise (from bridged samples)."""
         Phi = T = shift = None
         if self.k < 0:
             self._initialise(distance_m)
@@ -142,15 +143,18 @@ class RoadKalman(CarRoadModel):
                    out_time=t_prev + frac * (time_s - t_prev), out_pred=x_pred[cols],
                    out_gain=P_pred[:, cols], out_cov=P_pred[cols][:, cols])
         if rows.size:
+            R = self.R[rows]
+            if extra_var is not None:
+                R = R + extra_var[rows] / self.meas_scale[rows] ** 2
             if self.meas_state is not None:  # H selects filter states
                 idx = self.meas_state[rows]
                 PHt = P_pred[:, idx]
-                S = PHt[idx] + np.diag(self.R[rows])
+                S = PHt[idx] + np.diag(R)
                 nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
             else:
                 Hr = self.Hv[rows]
                 PHt = P_pred[:, :self.nv] @ Hr.T
-                S = Hr @ PHt[:self.nv] + np.diag(self.R[rows])
+                S = Hr @ PHt[:self.nv] + np.diag(R)
                 nu = y[rows] - Hr @ x_pred[:self.nv]
             S_inv = _inverse(S)
             K = PHt @ S_inv
