@@ -125,7 +125,8 @@ class CarRoadModel:
             self._scale_car(config_gd_n0_m3)
             Hv = np.zeros((3, self.nv))
             Hv[:, :N_STATES] = C_meas
-            Hv[used, self.bias_states] = 1.0
+            if n_bias:
+                Hv[used, self.bias_states] = 1.0
             self.Hv = Hv * self.scale[None, :]
             self.R = np.maximum(noise_std_in, 1e-12) ** 2
             self.meas_state = None

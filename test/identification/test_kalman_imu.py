@@ -1,0 +1,227 @@
+"""The model-based smoother on an IMU's own channels: gyro rates as measured, any lever arm, rate
+and timing.
+
+Every drive here is held out (seeds 500000 and up, never used while the estimator was built).
+The IMU streams are made the way a real one arrives: the exact simulation at 4 kHz, sampled at
+the IMU's (jittered) time stamps with white noise of a fraction of each channel's RMS, some
+samples dropped, then resampled onto a uniform grid by linear interpolation with a validity
+mask (a grid point is invalid where the stamps around it are more than 1.5 periods apart).
+Accuracy: axle average, 0.5-30 m band, relative RMS error against the band-limited truth
+(``road_id.evaluation.scoring``), 30 m trimmed at each end.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from road_id.errors import ConfigError, UserError
+from road_id.evaluation.scoring import score_estimate
+from road_id.identification.kalman import (
+    KalmanConfig,
+    KalmanRoadEstimator,
+    RoadEstimate,
+    imu_input,
+    vertical_specific_force,
+)
+from road_id.identification.kalman.antialias import GapBridge
+from road_id.identification.kalman.measurement import measured_rows
+from road_id.identification.pipeline import kalman_profile
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import GRAVITY_MPS2, ImuModel, simulate_drive
+from road_id.model.vehicle import N_DOF, PITCH, ROLL, load_vehicle, state_space
+from road_id.signals import ImuChannels, Measurements, from_imu
+
+VEHICLE = load_vehicle()
+BAND = (0.5, 30.0)
+SIM_RATE_HZ = 4000.0
+
+
+@dataclasses.dataclass
+class ImuStream:
+    measurements: Measurements   # uniform grid, with the IMU channels and the validity mask
+    distance_m: np.ndarray       # truth: front-axle distance and front-track heights (4 kHz)
+    q_front: np.ndarray
+
+
+def _stream(kmh: float, iso_class: str, seed: int, *, length_m: float = 700.0,
+            rate_hz: float = 1000.0, noise: float = 0.05, position=(0.0, 0.0, 0.0),
+            jitter_s: float = 0.0, drop: float = 0.0, gyro: bool = True) -> ImuStream:
+    u = kmh / 3.6
+    margin = VEHICLE.wheelbase_m + 5.0
+    road = make_profile(class_gd_n0(iso_class), length_m + 2 * margin, seed=seed, x0_m=-margin)
+    drive = simulate_drive(VEHICLE, road, u, duration_s=length_m / u, rate_hz=SIM_RATE_HZ,
+                           seed=seed, start_m=0.0, imu=ImuModel(position_m=tuple(position)))
+    rng = np.random.default_rng(seed + 1)
+    n = int(np.floor(drive.time_s[-1] * rate_hz)) + 1
+    grid = np.arange(n) / rate_hz
+    stamps = np.clip(grid + jitter_s * rng.standard_normal(n), 0.0, drive.time_s[-1])
+    stamps[0] = 0.0
+    kept = rng.random(n) >= drop
+    kept[[0, -1]] = True
+    clean = np.column_stack([drive.specific_force, drive.gyro])
+    sampled = np.column_stack([np.interp(stamps, drive.time_s, c) for c in clean.T])
+    rms = np.sqrt(np.mean((sampled - sampled.mean(axis=0)) ** 2, axis=0))
+    sampled += rng.standard_normal(sampled.shape) * noise * rms
+    s_t, s_v = stamps[kept], sampled[kept]
+    values = np.column_stack([np.interp(grid, s_t, c) for c in s_v.T])
+    after = np.clip(np.searchsorted(s_t, grid), 1, s_t.size - 1)
+    valid = s_t[after] - s_t[after - 1] <= 1.5 / rate_hz
+    force, rates = values[:, :3], values[:, 3:]
+    rates[:, 2] = np.nan  # no yaw rate from the simulator
+    speed = np.full(n, u)
+    m = from_imu(grid, speed, force[:, 2], rates[:, 1], rates[:, 0])
+    m.valid &= valid
+    if gyro:
+        m.imu = ImuChannels(force, rates, np.asarray(position, dtype=float))
+    return ImuStream(m, drive.distance_m, drive.q[:, :2])
+
+
+def _error(s: ImuStream, use_roll: bool = False) -> float:
+    est = kalman_profile(VEHICLE, s.measurements, use_roll, BAND)
+    return score_estimate(est, s.distance_m, s.q_front, BAND)["avg"].relative_rms_error
+
+
+# --------------------------------------------------------------------------- acceptance
+@pytest.mark.parametrize("kmh, iso_class, seed", [(65.0, "B", 500011), (80.0, "C", 500012),
+                                                  (105.0, "D", 500013)])
+def test_1khz_imu_at_the_centroid(kmh, iso_class, seed):
+    assert _error(_stream(kmh, iso_class, seed)) <= 0.03
+
+
+def test_100hz_imu():
+    assert _error(_stream(50.0, "D", 500021, rate_hz=100.0)) <= 0.04
+
+
+def test_400hz_jittered_dropped_and_off_the_centroid():
+    s = _stream(70.0, "C", 500031, rate_hz=401.3, jitter_s=2e-4, drop=0.01,
+                position=(0.6, 0.3, 0.25))
+    assert 0.003 < np.mean(~s.measurements.valid) < 0.03  # the drops are there, and masked
+    assert _error(s) <= 0.04
+
+
+def test_gyro_rates_beat_their_derivative():
+    """Same drive, same identifier: the IMU's channels used as measured against the body
+    accelerations signals.py derives from them (differentiated gyro)."""
+    gyro = _stream(90.0, "C", 500041)
+    derived = dataclasses.replace(gyro, measurements=dataclasses.replace(gyro.measurements,
+                                                                         imu=None))
+    e_gyro, e_derived = _error(gyro), _error(derived)
+    assert e_gyro < 0.75 * e_derived
+
+
+# --------------------------------------------------------------------------- measurement model
+def test_measurement_rows_follow_rep103():
+    """Vertical acceleration at (x, y): z5'' + y z6'' - x z7''; rates are the velocity states."""
+    ss = state_space(VEHICLE)
+    body = measured_rows(ss.A, None)
+    rows = measured_rows(ss.A, (0.6, 0.3, 0.25))
+    np.testing.assert_allclose(rows[0], body[0] + 0.3 * body[1] - 0.6 * body[2])
+    assert rows[1, N_DOF + ROLL] == 1.0 and rows[2, N_DOF + PITCH] == 1.0
+    assert np.count_nonzero(rows[1:]) == 2
+
+
+def test_model_matches_the_simulated_imu_at_a_lever_arm():
+    """The simulator's specific force at the lever arm and its gyro rates, predicted from its
+    states by the estimator's measurement rows (independent code paths)."""
+    arm = (0.6, 0.3, 0.25)
+    road = make_profile(class_gd_n0("C"), 200.0, seed=500051)
+    drive = simulate_drive(VEHICLE, road, 20.0, duration_s=5.0, imu=ImuModel(position_m=arm))
+    predicted = drive.states @ measured_rows(state_space(VEHICLE).A, arm).T
+    measured = imu_input(drive.specific_force, drive.gyro, np.array(arm))
+    measured[:, 0] -= GRAVITY_MPS2
+    # The simulator leaves out the quadratic terms the estimator takes off, and the estimator
+    # the second-order tilt of gravity: both far below a sensor's noise.
+    error = np.abs(predicted - measured).max(axis=0) / np.sqrt(np.mean(measured**2, axis=0))
+    assert np.all(error < 0.01)
+
+
+def test_quadratic_lever_arm_terms():
+    f = np.array([[0.0, 0.0, 9.8]])
+    w = np.array([[0.2, 0.1, 0.5]])
+    x, y, z = 1.0, 0.5, 0.25
+    expected = 9.8 - (0.5 * (0.2 * x + 0.1 * y) - z * (0.2**2 + 0.1**2))
+    assert vertical_specific_force(f, w, np.array([x, y, z]))[0] == pytest.approx(expected)
+    no_yaw = np.array([[0.2, 0.1, np.nan]])  # an unmeasured rate counts as zero
+    assert vertical_specific_force(f, no_yaw, np.array([x, y, z]))[0] == pytest.approx(
+        9.8 + z * (0.2**2 + 0.1**2))
+
+
+# --------------------------------------------------------------------------- timing and gaps
+def test_masked_samples_are_skipped_and_long_gaps_flagged():
+    s = _stream(60.0, "C", 500061, length_m=400.0, rate_hz=500.0)
+    m = s.measurements
+    ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
+    config = KalmanConfig(use_roll=True, imu_position_m=(0.0, 0.0, 0.0))
+    clean = KalmanRoadEstimator(VEHICLE, config).estimate(m.time_s, m.speed_mps, ch)
+    gap = slice(8000, 8100)  # 0.2 s masked: skipped as measurements (time update only)
+    short = [4000, 4001, 11000]  # a few samples: bridged
+    masked = ch.copy()
+    masked[gap] = np.nan
+    masked[short] = np.nan
+    stream = KalmanRoadEstimator(VEHICLE, config)
+    parts = [stream.push(m.time_s[i:i + 333], m.speed_mps[i:i + 333], masked[i:i + 333])
+             for i in range(0, m.time_s.size, 333)]
+    est = RoadEstimate.concatenate(parts + [stream.finish()])
+    assert stream.n_bridged_samples == 3 and stream.n_missing_samples == 103
+    for field in dataclasses.fields(RoadEstimate):
+        assert np.all(np.isfinite(getattr(est, field.name).astype(float)))
+    d = m.speed_mps[0] * m.time_s[[gap.start, gap.stop - 1]]  # constant speed
+    inside = (est.distance_m >= d[0]) & (est.distance_m <= d[1])
+    assert inside.any() and est.missing[inside].all()
+    assert est.missing.mean() < 0.05
+    ok = ~est.missing & (est.distance_m > 30.0) & (est.distance_m < est.distance_m[-1] - 30.0)
+    # Away from the long gap the estimate is the clean one's within a fraction of its error.
+    far = ok & (np.abs(est.distance_m - 0.5 * (d[0] + d[1])) > 40.0)
+    assert np.std(est.avg_m[far] - clean.avg_m[far]) < 0.05 * np.std(clean.avg_m[far])
+
+
+def test_gap_bridge_is_chunk_invariant():
+    rng = np.random.default_rng(500071)
+    x = np.cumsum(rng.standard_normal((3000, 3)), axis=0)
+    x[[10, 11, 700, 1500, 1501, 1502]] = np.nan
+    x[2000:2010, 1] = np.nan
+    x[2995:, 0] = np.nan
+    whole = GapBridge(4, 3, 500)
+    a = [whole.push(x), whole.flush()]
+    chunked = GapBridge(4, 3, 500)
+    b = [chunked.push(x[i:i + 37]) for i in range(0, 3000, 37)] + [chunked.flush()]
+    for k in (0, 1):
+        ra, rb = np.vstack([p[k] for p in a]), np.vstack([p[k] for p in b])
+        np.testing.assert_array_equal(ra, rb)
+    rows = np.vstack([p[0] for p in a])
+    assert whole.n_bridged == 6
+    assert np.all(np.isnan(rows[2000:2010, 1])) and np.all(np.isnan(rows[2995:, 0]))
+    assert np.isfinite(rows[1500:1503]).all()
+
+
+def test_rates_from_100hz_to_4khz_run():
+    for rate in (100.0, 250.0, 4000.0):
+        s = _stream(70.0, "C", 500081 + int(rate), length_m=250.0, rate_hz=rate)
+        body = dataclasses.replace(s.measurements, imu=None)  # and the body layout too
+        for m in (s.measurements, body):
+            est = kalman_profile(VEHICLE, m, False, BAND)
+            assert len(est) > 1000 and np.all(np.isfinite(est.avg_m))
+        expected = rate / max(1, round(rate / 200.0))
+        m = s.measurements
+        config = KalmanConfig(imu_position_m=(0.0, 0.0, 0.0), noise_std=(0.1, 0.01, 0.01),
+                              estimate_gd=False)
+        estimator = KalmanRoadEstimator(VEHICLE, config)
+        ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
+        estimator.push(m.time_s[:100], m.speed_mps[:100], ch[:100])
+        assert estimator.internal_rate_hz == pytest.approx(expected, rel=1e-6)
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("arm", [(10.0, 0.0, 0.0), (0.0, np.nan, 0.0), (0.1, 0.2)])
+def test_bad_lever_arm_is_a_config_error(arm):
+    with pytest.raises(ConfigError, match="imu_position_m"):
+        KalmanConfig(imu_position_m=arm)
+
+
+def test_wrong_imu_shape_is_a_user_error():
+    est = KalmanRoadEstimator(VEHICLE, KalmanConfig(imu_position_m=(0.0, 0.0, 0.0)))
+    with pytest.raises(UserError, match="IMU channels"):
+        est.estimate(np.arange(100) * 1e-3, 10.0, np.zeros((100, 2)))
