@@ -2,7 +2,9 @@
 
 Prints the estimator's cost per 1 kHz input sample (offline ``estimate`` and streaming ``push`` in
 0.1 s chunks, with and without roll), its real-time factor, the ratio to the simulator's cost for
-the same record (the baseline) and its accuracy on that held-out road (0.5-30 m band).
+the same record (the baseline) and its accuracy on that held-out road (0.5-30 m band). Then the
+IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz: cost per
+input sample and per second of data, as ratios to the same baseline.
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import time
 
 import numpy as np
 
-from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
+from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate, imu_input
 from road_id.evaluation.metrics import score
 from road_id.identification.targets import bandpass_distance, to_distance_grid
 from road_id.model.iso8608 import class_gd_n0
@@ -64,6 +66,32 @@ def main() -> None:
         print(f"kalman {label} accuracy (0.5-30 m band, relative RMS error): {accuracy}")
     print(f"({len(est)} estimates, one per {config.grid_dx_m} m; latency at {SPEED_KMH:.0f} km/h: "
           f"{KalmanRoadEstimator(vehicle).latency_s(u):.1f} s)")
+    baseline_us = simulator_s / n * 1e6
+    imu_rates(vehicle, road, baseline_us)
+
+
+def imu_rates(vehicle, road, baseline_us: float) -> None:
+    """The IMU layout's cost per input sample at 100, 400 and 1000 Hz (same road and length)."""
+    u = SPEED_KMH / 3.6
+    config = KalmanConfig(use_roll=True, imu_position_m=(0.0, 0.0, 0.0))
+    print("IMU layout (roll rate measured), offline estimate:")
+    for rate in (100.0, 400.0, 1000.0):
+        drive = simulate_drive(vehicle, road, u, duration_s=LENGTH_M / u, rate_hz=rate, noise=0.05,
+                               seed=SEED)
+        channels = imu_input(drive.specific_force, drive.gyro, np.zeros(3))
+        estimator = KalmanRoadEstimator(vehicle, config)
+        start = time.perf_counter()
+        estimator.estimate(drive.time_s, drive.speed_mps, channels)
+        seconds = time.perf_counter() - start
+        per_sample = seconds / len(drive) * 1e6
+        print(f"kalman imu {rate:6.0f} Hz (internal {estimator_rate(rate, config):5.1f} Hz): "
+              f"{per_sample:7.2f} us/sample = {per_sample / baseline_us:6.1f}x the simulator's "
+              f"1 kHz sample, {drive.time_s[-1] / seconds:5.1f}x real time")
+
+
+def estimator_rate(rate_hz: float, config: KalmanConfig) -> float:
+    """The internal rate the estimator picks for an input rate."""
+    return rate_hz / max(1, int(round(rate_hz / config.rate_hz)))
 
 
 if __name__ == "__main__":
