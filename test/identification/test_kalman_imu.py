@@ -225,3 +225,26 @@ def test_wrong_imu_shape_is_a_user_error():
     est = KalmanRoadEstimator(VEHICLE, KalmanConfig(imu_position_m=(0.0, 0.0, 0.0)))
     with pytest.raises(UserError, match="IMU channels"):
         est.estimate(np.arange(100) * 1e-3, 10.0, np.zeros((100, 2)))
+
+
+def main() -> None:
+    """Print the figures behind the bounds above (docs/identifiers/kalman.md)."""
+    cases = [("1 kHz, centroid, 65 km/h, class B", dict(kmh=65.0, iso_class="B", seed=500011)),
+             ("1 kHz, centroid, 80 km/h, class C", dict(kmh=80.0, iso_class="C", seed=500012)),
+             ("1 kHz, centroid, 105 km/h, class D", dict(kmh=105.0, iso_class="D", seed=500013)),
+             ("100 Hz, centroid, 50 km/h, class D", dict(kmh=50.0, iso_class="D", seed=500021,
+                                                       rate_hz=100.0)),
+             ("401.3 Hz, 0.2 ms jitter, 1 % dropped, IMU at (0.6, 0.3, 0.25) m, 70 km/h, "
+              "class C", dict(kmh=70.0, iso_class="C", seed=500031, rate_hz=401.3,
+                              jitter_s=2e-4, drop=0.01, position=(0.6, 0.3, 0.25))),
+             ("1 kHz, centroid, 90 km/h, class C", dict(kmh=90.0, iso_class="C", seed=500041))]
+    for label, kwargs in cases:
+        s = _stream(**kwargs)
+        derived = dataclasses.replace(s, measurements=dataclasses.replace(s.measurements,
+                                                                          imu=None))
+        print(f"{label}: gyro as measured {_error(s):.4f}, "
+              f"differentiated gyro {_error(derived):.4f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
