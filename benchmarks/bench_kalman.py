@@ -1,4 +1,4 @@
-"""Model-based road estimator: cost per input sample, against the exact simulator measured in the same run.
+"""Model-based road estimator: cost per input sample, against the exact simulator in the same run.
 
 Prints the estimator's cost per 1 kHz input sample (offline ``estimate`` and streaming ``push`` in
 0.1 s chunks, with and without roll), its real-time factor, the ratio to the simulator's cost for
@@ -12,7 +12,12 @@ import time
 
 import numpy as np
 
-from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate, imu_input
+from road_id.identification.kalman import (
+    KalmanConfig,
+    KalmanRoadEstimator,
+    RoadEstimate,
+    imu_input,
+)
 from road_id.evaluation.metrics import score
 from road_id.identification.targets import bandpass_distance, to_distance_grid
 from road_id.model.iso8608 import class_gd_n0
@@ -30,7 +35,8 @@ def _error(est: RoadEstimate, drive, track: str) -> float:
     left, right = drive.road.at(drive.road_offset_m + grid)
     truth = {"avg": 0.5 * (left + right), "left": left}[track]
     keep = slice(600, -600)
-    return score(bandpass_distance(values, 0.05)[keep], bandpass_distance(truth, 0.05)[keep]).relative_rms_error
+    result = score(bandpass_distance(values, 0.05)[keep], bandpass_distance(truth, 0.05)[keep])
+    return result.relative_rms_error
 
 
 def main() -> None:
@@ -42,19 +48,22 @@ def main() -> None:
     simulator_s = time.perf_counter() - start
     n = len(drive)
     duration = drive.time_s[-1]
-    print(f"record: {LENGTH_M:.0f} m at {SPEED_KMH:.0f} km/h, class C, 5 % noise, {n} samples at 1 kHz")
+    print(f"record: {LENGTH_M:.0f} m at {SPEED_KMH:.0f} km/h, class C, 5 % noise, {n} samples "
+          "at 1 kHz")
     print(f"baseline  exact simulator: {simulator_s / n * 1e6:7.2f} us/sample")
     for use_roll in (False, True):
         config = KalmanConfig(use_roll=use_roll)
         label = "roll   " if use_roll else "no roll"
         start = time.perf_counter()
-        est = KalmanRoadEstimator(vehicle, config).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
+        est = KalmanRoadEstimator(vehicle, config).estimate(drive.time_s, drive.speed_mps,
+                                                            drive.body_acc)
         offline_s = time.perf_counter() - start
         stream = KalmanRoadEstimator(vehicle, config)
         chunk = 100
         start = time.perf_counter()
         for i in range(0, n, chunk):
-            stream.push(drive.time_s[i:i + chunk], drive.speed_mps[i:i + chunk], drive.body_acc[i:i + chunk])
+            sl = slice(i, i + chunk)
+            stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
         stream.finish()
         stream_s = time.perf_counter() - start
         accuracy = f"axle average {_error(est, drive, 'avg'):.4f}"
@@ -62,7 +71,8 @@ def main() -> None:
             accuracy += f", front-left {_error(est, drive, 'left'):.4f}"
         for name, seconds in (("estimate", offline_s), ("push 0.1 s", stream_s)):
             print(f"kalman {label} {name:10s}: {seconds / n * 1e6:7.2f} us/sample, "
-                  f"{duration / seconds:5.1f}x real time, {seconds / simulator_s:6.1f}x the simulator")
+                  f"{duration / seconds:5.1f}x real time, "
+                  f"{seconds / simulator_s:6.1f}x the simulator")
         print(f"kalman {label} accuracy (0.5-30 m band, relative RMS error): {accuracy}")
     print(f"({len(est)} estimates, one per {config.grid_dx_m} m; latency at {SPEED_KMH:.0f} km/h: "
           f"{KalmanRoadEstimator(vehicle).latency_s(u):.1f} s)")

@@ -113,8 +113,9 @@ class RoadEstimate:
     ``grid_dx_m``; time_s: when the front axle passed that point (s, the input's clock).
     sigma_*: the smoother's standard deviation (m): that of the fixed-lag smoother with the
     configured horizon, an upper bound for the published (cross-faded) estimate. missing: True
-    where a measurement was missing (non-finite input, a filled time gap, an unknown speed, or the
-    first ~50 ms while the anti-alias filter settles) while the front axle passed.
+    where a measurement was skipped while the front axle passed: non-finite input or a filled
+    time gap longer than a few samples (shorter runs are bridged), the anti-alias filter's
+    memory after one, an unknown speed, or the first ~50 ms while that filter settles.
     """
 
     time_s: np.ndarray

@@ -64,8 +64,9 @@ class Shift:
 class CarRoadModel:
     """The estimator's time-varying linear model at a fixed step ``dt_s`` (s).
 
-    State ``[car (14) | anti-alias states | left track grid (M) | right track grid (M)]``, the
-    car and filter states scaled by their typical size and the road's by the prior's std; the
+    State ``[car (14) | anti-alias states | bias states | left track grid (M) | right track
+    grid (M)]`` (bias states in the IMU layout only), the car, filter and bias states scaled by
+    their typical size and the road's by the prior's std; the
     oldest grid state has grid index ``j0`` (front-axle distance ``j0 * h``). ``noise_std_in``
     is the sensor's white-noise std (3,) at the input step ``dt_in_s``; ``cutoff_hz`` the
     anti-alias cut-off (None: the input is not decimated).
