@@ -96,21 +96,9 @@ def kalman_profile(vehicle: Vehicle, m: Measurements, use_roll: bool, band_m: tu
     ``use_roll`` only the axle average is published. Points the smoother flags ``missing``
     (no measurement while the axle passed) are left out.
     """
-    from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, imu_input
+    from road_id.identification.kalman import estimate_road
 
-    measure_roll = use_roll
-    if m.imu is not None:
-        channels = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
-        measure_roll = use_roll or bool(np.mean(np.isfinite(channels[:, 1])) > 0.5)
-        arm = tuple(float(v) for v in m.imu.position_m)
-        config = KalmanConfig(use_roll=measure_roll, imu_position_m=arm)
-    else:
-        channels = m.body_acc.copy()
-        config = KalmanConfig(use_roll=use_roll)
-    channels[~m.valid] = np.nan
-    raw = KalmanRoadEstimator(vehicle, config).estimate(m.time_s, m.speed_mps, channels)
-    if measure_roll and not use_roll:
-        raw = raw.average_only()
+    raw = estimate_road(vehicle, m, use_roll)
     return band_limit_raw(raw, band_m, dx_m, use_roll)
 
 

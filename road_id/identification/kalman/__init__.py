@@ -26,8 +26,12 @@ from road_id.identification.kalman.config import (
     KalmanConfig,
     RoadEstimate,
 )
-from road_id.identification.kalman.estimator import KalmanRoadEstimator
-from road_id.identification.kalman.measurement import imu_input, vertical_specific_force
+from road_id.identification.kalman.estimator import KalmanRoadEstimator, estimate_road
+from road_id.identification.kalman.measurement import (
+    estimator_input,
+    imu_input,
+    vertical_specific_force,
+)
 from road_id.identification.kalman.model import CarRoadModel
 from road_id.identification.kalman.priors import (
     estimate_gd_n0,
@@ -52,6 +56,8 @@ __all__ = [
     "RoadKalman",
     "antialias_analog",
     "estimate_gd_n0",
+    "estimate_road",
+    "estimator_input",
     "estimate_noise_std",
     "foh",
     "imu_input",

@@ -23,11 +23,12 @@ from road_id.identification.kalman.config import (
     KalmanConfig,
     RoadEstimate,
 )
-from road_id.identification.kalman.measurement import channel_names
+from road_id.identification.kalman.measurement import channel_names, estimator_input
 from road_id.identification.kalman.priors import estimate_gd_n0, estimate_noise_std
 from road_id.identification.kalman.smoother import RoadKalman
 from road_id.model.simulation import GRAVITY_MPS2
 from road_id.model.vehicle import Vehicle
+from road_id.signals import Measurements
 
 
 class KalmanRoadEstimator:
@@ -309,3 +310,12 @@ class KalmanRoadEstimator:
             parts.append(self._filter.step(time_s, distance, y, valid,
                                            None if extra is None else extra[i]))
         return RoadEstimate.concatenate(parts)
+
+
+def estimate_road(vehicle: Vehicle, m: Measurements, use_roll: bool,
+                  config: KalmanConfig = KalmanConfig()) -> RoadEstimate:
+    """Whole-record estimate from :class:`Measurements`: the IMU's own channels when it has
+    them (:func:`.measurement.estimator_input`), else the body accelerations."""
+    channels, config, average_only = estimator_input(m, use_roll, config)
+    raw = KalmanRoadEstimator(vehicle, config).estimate(m.time_s, m.speed_mps, channels)
+    return raw.average_only() if average_only else raw

@@ -15,9 +15,13 @@ Two input layouts, both (n, 3), body axes per REP 103 (x forward, y left, z up):
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from road_id.identification.kalman.config import KalmanConfig
 from road_id.model.vehicle import BOUNCE, N_DOF, N_STATES, PITCH, ROLL
+from road_id.signals import Measurements
 
 BODY_CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")
 IMU_CHANNELS = ("specific_force_z_mps2", "gyro_x_radps", "gyro_y_radps")
@@ -86,3 +90,25 @@ def imu_input(specific_force_mps2: np.ndarray, gyro_radps: np.ndarray,
     gyro = np.asarray(gyro_radps, dtype=float)
     return np.column_stack([vertical_specific_force(specific_force_mps2, gyro, position_m),
                             gyro[:, 0], gyro[:, 1]])
+
+
+def estimator_input(m: Measurements, use_roll: bool, config: KalmanConfig = KalmanConfig()
+                    ) -> tuple[np.ndarray, KalmanConfig, bool]:
+    """What the estimator is given for a record: (channels (n, 3), its config, average only).
+
+    With the IMU's own channels (``m.imu``) the IMU layout at its lever arm, measuring the roll
+    rate whenever the IMU has one (off the centre line the vertical channel holds roll too),
+    and then, unless ``use_roll``, publishing the average only (``average only`` True: apply
+    :meth:`RoadEstimate.average_only`). Otherwise the body layout. Invalid samples are NaN.
+    """
+    if m.imu is not None:
+        channels = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
+        measure_roll = use_roll or bool(np.mean(np.isfinite(channels[:, 1])) > 0.5)
+        arm = tuple(float(v) for v in m.imu.position_m)
+        config = replace(config, use_roll=measure_roll, imu_position_m=arm)
+    else:
+        channels = m.body_acc.copy()
+        measure_roll = use_roll
+        config = replace(config, use_roll=use_roll, imu_position_m=None)
+    channels[~m.valid] = np.nan
+    return channels, config, measure_roll and not use_roll
