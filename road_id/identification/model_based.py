@@ -11,7 +11,12 @@ from dataclasses import fields
 
 import numpy as np
 
-from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
+from road_id.identification.kalman import (
+    KalmanConfig,
+    KalmanRoadEstimator,
+    RoadEstimate,
+    estimate_road,
+)
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
@@ -44,10 +49,13 @@ class KalmanIdentifier:
         return self.use_roll
 
     def estimate(self, m: Measurements, dx_m: float = DEFAULT_OUTPUT_DX_M) -> ProfileEstimate:
-        """Smooth the whole record; points the smoother flags ``missing`` are left out."""
-        body = m.body_acc.copy()
-        body[~m.valid] = np.nan
-        raw = KalmanRoadEstimator(self.vehicle, self.config).estimate(m.time_s, m.speed_mps, body)
+        """Smooth the whole record; points the smoother flags ``missing`` are left out.
+
+        With the IMU's own channels (``m.imu``) the smoother measures them at the IMU's lever
+        arm (gyro rates as measured); otherwise the body-centroid accelerations. Without
+        ``use_roll`` only the axle average is published.
+        """
+        raw = estimate_road(self.vehicle, m, self.use_roll, self.config)
         return band_limit_raw(raw, self.band_m, dx_m, self.use_roll, self.name)
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":

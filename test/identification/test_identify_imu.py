@@ -17,8 +17,8 @@ from road_id.evaluation.evaluate import _segment_agreement, check_held_out
 from road_id.evaluation.scoring import score_estimate
 from road_id.identification.dataset import front_axle_distance
 from road_id.identification.defaults import default_model, default_model_path
-from road_id.identification.identify import identify
-from road_id.identification.pipeline import identify_measurements
+from road_id.identification.identify import build_identifier, identify_measurements
+from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.training import HELDOUT_SEED_BASE, TrainingSpec, train
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -76,7 +76,7 @@ def _drive(
 def _score(model, drive, seed: int) -> tuple[float, float]:
     check_held_out(model, [seed])
     m = from_drive(drive, source="imu", use_roll=False)
-    est = identify(model, m)
+    est = LearnedIdentifier(model).estimate(m)
     dist = front_axle_distance(drive.time_s, drive.speed_mps)
     avg = score_estimate(est, dist, drive.q[:, :2], model.spec.band_m)["avg"]
     hri, _, n = _segment_agreement(est, dist, drive.q[:, :2], False)
@@ -121,7 +121,7 @@ def test_the_imu_pose_is_what_makes_the_offset_imu_work(
     m_ignoring_pose = from_drive(
         dataclasses.replace(drive, imu_pose=micro_car.imu_pose), source="imu", use_roll=False
     )
-    est = identify(imu_model_400hz_offset, m_ignoring_pose)
+    est = LearnedIdentifier(imu_model_400hz_offset).estimate(m_ignoring_pose)
     dist = front_axle_distance(drive.time_s, drive.speed_mps)
     wrong = score_estimate(est, dist, drive.q[:, :2], (0.5, 30.0))["avg"].relative_rms_error
     assert err <= 0.06 and wrong > 2 * err, (err, wrong)
@@ -211,5 +211,6 @@ def test_model_argument_wins_over_first_use_training(micro_car, small_imu_ridge,
         use_roll=False,
     )
     heard: list[str] = []
-    est, _ = identify_measurements(micro_car, m, model_path=path, progress=heard.append)
+    identifier = build_identifier(micro_car, model_path=path, progress=heard.append)
+    est = identify_measurements(identifier, m)
     assert len(est) > 0 and est.method == "ridge" and not heard
