@@ -7,7 +7,7 @@ docs/identifiers/kalman.md.
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 
@@ -20,11 +20,40 @@ from road_id.identification.kalman import (
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
-from road_id.signals import Measurements
+from road_id.signals import ImuChannels, Measurements
 
 # online: a point is final once this much road lies beyond it (band-pass edge)
 BAND_MARGIN_M = 90.0
 BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
+
+
+def native_rate(m: Measurements) -> Measurements:
+    """The measurements at the stream's own rate when the resampler's grid upsampled them.
+
+    A 100 Hz IMU arrives on a 200 Hz grid (the learned identifiers' base rate); the smoother
+    models its anti-alias filter at its own rate, so it takes every k-th grid sample instead.
+    """
+    if m.input_rate_hz is None or len(m) < 2:
+        return m
+    k = int(round(m.rate_hz / m.input_rate_hz))
+    if k < 2:
+        return m
+    every = slice(None, None, k)
+    imu = (
+        None
+        if m.imu is None
+        else ImuChannels(
+            m.imu.specific_force_mps2[every], m.imu.gyro_radps[every], m.imu.position_m
+        )
+    )
+    return replace(
+        m,
+        time_s=m.time_s[every],
+        speed_mps=m.speed_mps[every],
+        body_acc=m.body_acc[every],
+        valid=m.valid[every],
+        imu=imu,
+    )
 
 
 class KalmanIdentifier:
@@ -55,7 +84,7 @@ class KalmanIdentifier:
         arm (gyro rates as measured); otherwise the body-centroid accelerations. Without
         ``use_roll`` only the axle average is published.
         """
-        raw = estimate_road(self.vehicle, m, self.use_roll, self.config)
+        raw = estimate_road(self.vehicle, native_rate(m), self.use_roll, self.config)
         return band_limit_raw(raw, self.band_m, dx_m, self.use_roll, self.name)
 
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":

@@ -2,10 +2,9 @@
 and timing.
 
 Every drive here is held out (seeds 500000 and up, never used while the estimator was built).
-The IMU streams are made the way a real one arrives: the exact simulation at 4 kHz, sampled at
-the IMU's (jittered) time stamps with white noise of a fraction of each channel's RMS, some
-samples dropped, then resampled onto a uniform grid by linear interpolation with a validity
-mask (a grid point is invalid where the stamps around it are more than 1.5 periods apart).
+The IMU streams are made the way a real one arrives: the simulator samples the IMU at its
+(jittered) time stamps with white noise of a fraction of each channel's RMS and some samples
+dropped; ``signals.from_imu`` resamples them onto a uniform grid with a validity mask.
 Accuracy: axle average, 0.5-30 m band, relative RMS error against the band-limited truth
 (``road_id.evaluation.scoring``), 30 m trimmed at each end.
 """
@@ -32,11 +31,10 @@ from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.model.simulation import GRAVITY_MPS2, ImuModel, simulate_drive
 from road_id.model.vehicle import N_DOF, PITCH, ROLL, load_vehicle, state_space
-from road_id.signals import ImuChannels, Measurements, from_imu
+from road_id.signals import Measurements, from_drive
 
 VEHICLE = load_vehicle()
 BAND = (0.5, 30.0)
-SIM_RATE_HZ = 4000.0
 
 
 @dataclasses.dataclass
@@ -48,34 +46,18 @@ class ImuStream:
 
 def _stream(kmh: float, iso_class: str, seed: int, *, length_m: float = 700.0,
             rate_hz: float = 1000.0, noise: float = 0.05, position=(0.0, 0.0, 0.0),
-            jitter_s: float = 0.0, drop: float = 0.0, gyro: bool = True) -> ImuStream:
+            jitter_s: float = 0.0, drop: float = 0.0) -> ImuStream:
+    """An IMU stream the way a real one arrives, through the project's own path: the simulator
+    samples the IMU at its (jittered) stamps with noise and drops, and signals.from_imu resamples
+    it onto the uniform grid with its validity mask."""
     u = kmh / 3.6
     margin = VEHICLE.wheelbase_m + 5.0
     road = make_profile(class_gd_n0(iso_class), length_m + 2 * margin, seed=seed, x0_m=-margin)
-    drive = simulate_drive(VEHICLE, road, u, duration_s=length_m / u, rate_hz=SIM_RATE_HZ,
-                           seed=seed, start_m=0.0, imu=ImuModel(position_m=tuple(position)))
-    rng = np.random.default_rng(seed + 1)
-    n = int(np.floor(drive.time_s[-1] * rate_hz)) + 1
-    grid = np.arange(n) / rate_hz
-    stamps = np.clip(grid + jitter_s * rng.standard_normal(n), 0.0, drive.time_s[-1])
-    stamps[0] = 0.0
-    kept = rng.random(n) >= drop
-    kept[[0, -1]] = True
-    clean = np.column_stack([drive.specific_force, drive.gyro])
-    sampled = np.column_stack([np.interp(stamps, drive.time_s, c) for c in clean.T])
-    rms = np.sqrt(np.mean((sampled - sampled.mean(axis=0)) ** 2, axis=0))
-    sampled += rng.standard_normal(sampled.shape) * noise * rms
-    s_t, s_v = stamps[kept], sampled[kept]
-    values = np.column_stack([np.interp(grid, s_t, c) for c in s_v.T])
-    after = np.clip(np.searchsorted(s_t, grid), 1, s_t.size - 1)
-    valid = s_t[after] - s_t[after - 1] <= 1.5 / rate_hz
-    force, rates = values[:, :3], values[:, 3:]
-    rates[:, 2] = np.nan  # no yaw rate from the simulator
-    speed = np.full(n, u)
-    m = from_imu(grid, speed, force[:, 2], rates[:, 1], rates[:, 0])
-    m.valid &= valid
-    if gyro:
-        m.imu = ImuChannels(force, rates, np.asarray(position, dtype=float))
+    drive = simulate_drive(VEHICLE, road, u, duration_s=length_m / u, rate_hz=rate_hz,
+                           noise=noise, seed=seed, start_m=0.0,
+                           imu=ImuModel(position_m=tuple(position)), jitter_s=jitter_s,
+                           drop_fraction=drop)
+    m = from_drive(drive, source="imu", use_roll=True)
     return ImuStream(m, drive.distance_m, drive.q[:, :2])
 
 
@@ -98,7 +80,8 @@ def test_100hz_imu():
 def test_400hz_jittered_dropped_and_off_the_centroid():
     s = _stream(70.0, "C", 500031, rate_hz=401.3, jitter_s=2e-4, drop=0.01,
                 position=(0.6, 0.3, 0.25))
-    assert 0.003 < np.mean(~s.measurements.valid) < 0.03  # the drops are there, and masked
+    gaps = s.measurements.gaps  # the drops are there: single ones bridged and counted
+    assert gaps.bridged_gaps > 50 and np.mean(~s.measurements.valid) < 0.03
     assert _error(s) <= 0.04
 
 
@@ -156,8 +139,10 @@ def test_masked_samples_are_skipped_and_long_gaps_flagged():
     ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
     config = KalmanConfig(use_roll=True, imu_position_m=(0.0, 0.0, 0.0))
     clean = KalmanRoadEstimator(VEHICLE, config).estimate(m.time_s, m.speed_mps, ch)
-    gap = slice(8000, 8100)  # 0.2 s masked: skipped as measurements (time update only)
-    short = [4000, 4001, 11000]  # a few samples: bridged
+    n, rate = m.time_s.size, m.rate_hz
+    g0 = int(0.6 * n)
+    gap = slice(g0, g0 + int(round(0.2 * rate)))  # 0.2 s masked: time update only
+    short = [int(0.3 * n), int(0.3 * n) + 1, int(0.85 * n)]  # a few samples: bridged
     masked = ch.copy()
     masked[gap] = np.nan
     masked[short] = np.nan
@@ -165,7 +150,7 @@ def test_masked_samples_are_skipped_and_long_gaps_flagged():
     parts = [stream.push(m.time_s[i:i + 333], m.speed_mps[i:i + 333], masked[i:i + 333])
              for i in range(0, m.time_s.size, 333)]
     est = RoadEstimate.concatenate(parts + [stream.finish()])
-    assert stream.n_bridged_samples == 3 and stream.n_missing_samples == 103
+    assert stream.n_bridged_samples == 3 and stream.n_missing_samples == gap.stop - gap.start + 3
     for field in dataclasses.fields(RoadEstimate):
         assert np.all(np.isfinite(getattr(est, field.name).astype(float)))
     d = m.speed_mps[0] * m.time_s[[gap.start, gap.stop - 1]]  # constant speed
@@ -204,8 +189,8 @@ def test_rates_from_100hz_to_4khz_run():
         for m in (s.measurements, body):
             est = KalmanIdentifier(VEHICLE, False, BAND).estimate(m)
             assert len(est) > 1000 and np.all(np.isfinite(est.avg_m))
-        expected = rate / max(1, round(rate / 200.0))
         m = s.measurements
+        expected = m.rate_hz / max(1, round(m.rate_hz / 200.0))  # the resampler's grid, decimated
         config = KalmanConfig(imu_position_m=(0.0, 0.0, 0.0), noise_std=(0.1, 0.01, 0.01),
                               estimate_gd=False)
         estimator = KalmanRoadEstimator(VEHICLE, config)
