@@ -48,12 +48,15 @@ class ImuStream:
 
 def _stream(kmh: float, iso_class: str, seed: int, *, length_m: float = 700.0,
             rate_hz: float = 1000.0, noise: float = 0.05, position=(0.0, 0.0, 0.0),
-            jitter_s: float = 0.0, drop: float = 0.0, gyro: bool = True) -> ImuStream:
+            jitter_s: float = 0.0, drop: float = 0.0, gyro: bool = True,
+            accel_bias=(0.0, 0.0, 0.0), gyro_bias=(0.0, 0.0, 0.0)) -> ImuStream:
     u = kmh / 3.6
     margin = VEHICLE.wheelbase_m + 5.0
     road = make_profile(class_gd_n0(iso_class), length_m + 2 * margin, seed=seed, x0_m=-margin)
     drive = simulate_drive(VEHICLE, road, u, duration_s=length_m / u, rate_hz=SIM_RATE_HZ,
-                           seed=seed, start_m=0.0, imu=ImuModel(position_m=tuple(position)))
+                           seed=seed, start_m=0.0,
+                           imu=ImuModel(position_m=tuple(position), accel_bias_mps2=accel_bias,
+                                        gyro_bias_radps=gyro_bias))
     rng = np.random.default_rng(seed + 1)
     n = int(np.floor(drive.time_s[-1] * rate_hz)) + 1
     grid = np.arange(n) / rate_hz
@@ -100,6 +103,12 @@ def test_400hz_jittered_dropped_and_off_the_centroid():
                 position=(0.6, 0.3, 0.25))
     assert 0.003 < np.mean(~s.measurements.valid) < 0.03  # the drops are there, and masked
     assert _error(s) <= 0.04
+
+
+def test_sensor_bias_is_estimated():
+    """A constant accelerometer and gyro offset (a cheap MEMS part) is told from the road."""
+    s = _stream(80.0, "C", 500042, accel_bias=(0.0, 0.0, 0.15), gyro_bias=(0.01, -0.01, 0.0))
+    assert _error(s) <= 0.03
 
 
 def test_gyro_rates_beat_their_derivative():
@@ -176,6 +185,30 @@ def test_masked_samples_are_skipped_and_long_gaps_flagged():
     # Away from the long gap the estimate is the clean one's within a fraction of its error.
     far = ok & (np.abs(est.distance_m - 0.5 * (d[0] + d[1])) > 40.0)
     assert np.std(est.avg_m[far] - clean.avg_m[far]) < 0.05 * np.std(clean.avg_m[far])
+
+
+def test_imu_streaming_equals_offline():
+    """Given priors, chunks of any size give the whole-record numbers, bridged samples, skipped
+    ones and the bias states included."""
+    s = _stream(80.0, "C", 500091, length_m=250.0, drop=0.01, jitter_s=1e-4,
+                position=(-1.2, 0.4, 0.3))
+    m = s.measurements
+    ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
+    ch[~m.valid] = np.nan
+    ch[5000:5050] = np.nan
+    config = KalmanConfig(use_roll=True, imu_position_m=(-1.2, 0.4, 0.3), estimate_gd=False,
+                          noise_std=(0.05, 0.004, 0.002))
+    offline = KalmanRoadEstimator(VEHICLE, config).estimate(m.time_s, m.speed_mps, ch)
+    stream = KalmanRoadEstimator(VEHICLE, config)
+    edges = np.unique(np.r_[0, np.sort(np.random.default_rng(7).integers(1, ch.shape[0], 40)),
+                            ch.shape[0]])
+    parts = [stream.push(m.time_s[a:b], m.speed_mps[a:b], ch[a:b])
+             for a, b in zip(edges[:-1], edges[1:])]
+    online = RoadEstimate.concatenate(parts + [stream.finish()])
+    assert stream.n_bridged_samples > 50
+    for field in ("distance_m", "left_m", "right_m", "avg_m", "sigma_avg_m", "missing"):
+        np.testing.assert_allclose(getattr(online, field).astype(float),
+                                   getattr(offline, field).astype(float), rtol=0, atol=1e-9)
 
 
 def test_gap_bridge_is_chunk_invariant():

@@ -98,6 +98,8 @@ class RoadKalman(CarRoadModel):
         P[:N_STATES, :N_STATES] += np.diag(spread / self.scale[:N_STATES] ** 2)
         if self.Qn is not None:
             P[:self.nv, :self.nv] += self.Qn
+        b = self.bias_states
+        P[b, b] += 1.0  # the sensor's offsets: their initial spread is their scale
         self.x = np.zeros(self.n)
         self.P = P
 
