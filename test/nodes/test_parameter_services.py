@@ -70,6 +70,8 @@ def test_identifier_live_change_takes_effect_or_is_refused_with_a_reason(served)
     assert results[1].successful and node.diag_timer.timer_period_ns == 5_000_000_000  # took effect
     results = _call(client.set_parameters([Parameter("speed_kmh", value=50)])).results  # integer literal
     assert results[0].successful and node.speed == pytest.approx(50 / 3.6)
+    stored = _call(client.get_parameters(["speed_kmh"])).values[0]
+    assert stored.type == ParameterType.PARAMETER_DOUBLE and stored.double_value == 50.0
     results = _call(client.set_parameters([Parameter("max_gap_s", value="long")])).results
     assert not results[0].successful and "max_gap_s must be a number" in results[0].reason
     results = _call(client.set_parameters([Parameter("use_roll", value=True)])).results

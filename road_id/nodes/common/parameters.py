@@ -19,6 +19,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from road_id.errors import UserError
 
@@ -194,5 +195,12 @@ def live_parameters(node: Node, specs: Mapping[str, ParamSpec], values: dict[str
         if changed:
             apply(changed)
 
+    def pre_set(params: list[Parameter]) -> list[Parameter]:
+        """Store an integer literal given for a double as that double (``ros2 param get`` shows double)."""
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.name in specs and specs[p.name].kind == "double" and p.type_ == Parameter.Type.INTEGER
+                else p for p in params]
+
+    node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
     node.add_post_set_parameters_callback(post_set)
