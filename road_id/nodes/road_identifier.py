@@ -26,6 +26,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
+import warnings
 from collections import deque
 from collections.abc import Sequence
 
@@ -46,6 +47,7 @@ from road_id.nodes.common.parameters import ParamSpec, declare_all, live_paramet
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import DEFAULT_RANGE, beyond_range
+from road_id.roughness import RoughnessWarning, StreamingRoughness
 from road_id.signals import StreamingImuConverter
 
 METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge", "kalman")
@@ -112,7 +114,8 @@ class RoadIdentifier(Node):
         self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
         self.identifier = self._make_identifier()
         self.imu_converter = StreamingImuConverter(float(self.p["input_rate_hz"]))
-        self.roughness = self._make_roughness()
+        self.roughness = None  # a StreamingRoughness from the first published distance on
+        self._rough_x0, self._rough_n = 0.0, 0  # its grid: start (m) and samples pushed
         qos = sensor_qos(int(self.p["qos_depth"]), str(self.p["qos_reliability"]))
         if self.p["input"] == "imu":
             self.create_subscription(Imu, "imu/data_raw", self._on_imu, qos)
@@ -130,7 +133,7 @@ class RoadIdentifier(Node):
         self.pending: deque = deque()
         self.last_t: float | None = None
         self.counts = {"received": 0, "invalid": 0, "implausible": 0, "bridged": 0, "out_of_order": 0,
-                       "dropped": 0, "resets": 0, "published": 0, "errors": 0}
+                       "dropped": 0, "resets": 0, "published": 0, "errors": 0, "segments_dropped": 0}
         self.last_error = ""
         self.last_reset = ""
         self.callback_s: deque = deque(maxlen=20_000)
@@ -169,13 +172,11 @@ class RoadIdentifier(Node):
             model = default_model(self.vehicle, method, roll)
         return OnlineIdentifier(self.vehicle, model, float(self.p["input_rate_hz"]))
 
-    def _make_roughness(self):
-        from road_id.roughness import StreamingRoughness
-
+    def _make_roughness(self, start_m: float = 0.0):
         tracks = ("left", "right") if self.identifier.use_roll else ("single",)
         band = tuple(float(v) for v in self.p["iso_fit_band_m"])
         return StreamingRoughness(self.identifier.dx_m, tracks=tracks, segment_m=float(self.p["segment_m"]),
-                                  band_wavelength_m=band)
+                                  band_wavelength_m=band, start_m=start_m)
 
     def _refuse_live(self, name: str, value: object) -> str | None:
         if name == "speed_kmh" and self.uses_odometry != (float(value) <= 0):
@@ -344,7 +345,7 @@ class RoadIdentifier(Node):
     def _reset_state(self) -> None:
         self.identifier.reset()
         self.imu_converter.reset()
-        self.roughness = self._make_roughness()
+        self.roughness = None  # the next stretch starts a new segment grid where it lies
 
     # ------------------------------------------------------------------ worker
     def start_worker(self) -> None:
@@ -390,13 +391,49 @@ class RoadIdentifier(Node):
         self.last_output_wall = time.monotonic()
         self.published_points += len(est)
         self.latency_s.append(latest_t - float(est.time_s[-1]))
-        samples = ({"left": est.left_m, "right": est.right_m} if self.identifier.use_roll
-                   else {"single": est.avg_m})
-        rows = self.roughness.push(samples)
+        rows = self._push_roughness(est)
         if rows:
             segs = [RoughnessSegment(start_m=r.start_m, end_m=r.end_m, track=r.track, iri_m_per_km=r.iri_m_per_km,
-                                     gd_n0_m3=r.gd_n0_m3, iso_class=r.iso_class) for r in rows]
+                                     gd_n0_m3=r.gd_n0_m3, iso_class=r.iso_class,
+                                     level="OK" if r.valid_fraction >= 0.999 else "WARN",
+                                     note="" if r.valid_fraction >= 0.999 else
+                                     f"{100 * (1 - r.valid_fraction):.0f} % of the segment missing")
+                    for r in rows]
             self.pub_roughness.publish(roughness_to_msg(stamp, segs))
+
+    def _push_roughness(self, est) -> list:
+        """Segment rows on the odom-frame distance grid: holes stay holes, a restart starts a new grid.
+
+        The stream starts at the first published distance (after start-up or a reset), so segment
+        bounds are odom x; points missing between or inside stretches are pushed as NaN (never
+        spliced together); distance going backwards (a reset) starts a new stream there.
+        """
+        dx = self.identifier.dx_m
+        d = np.asarray(est.distance_m, dtype=float)
+        tracks = ({"left": est.left_m, "right": est.right_m} if self.identifier.use_roll
+                  else {"single": est.avg_m})
+        if self.roughness is None or d[0] < self._rough_x0 + self._rough_n * dx - 1.0:
+            self.roughness = self._make_roughness(start_m=float(d[0]))
+            self._rough_x0, self._rough_n = float(d[0]), 0
+        k = np.rint((d - self._rough_x0) / dx).astype(np.int64)
+        new = k >= self._rough_n  # overlap with what was pushed already: keep the first
+        if not new.any():
+            return []
+        n = int(k[new].max()) + 1 - self._rough_n
+        block = {}
+        for name, values in tracks.items():
+            col = np.full(n, np.nan)
+            col[k[new] - self._rough_n] = np.asarray(values, dtype=float)[new]
+            block[name] = col
+        self._rough_n += n
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RoughnessWarning)
+            rows = self.roughness.push(block)
+        for w in caught:
+            if issubclass(w.category, RoughnessWarning):
+                self.counts["segments_dropped"] += 1
+                self.get_logger().warning(f"road/roughness: {w.message}", throttle_duration_sec=5.0)
+        return rows
 
     def health(self, now: float | None = None) -> tuple[IdentifierHealth, dict[str, int]]:
         """What the last period looked like, for :func:`identifier_status` (advances the window)."""

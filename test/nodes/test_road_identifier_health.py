@@ -229,3 +229,43 @@ def test_diagnostics_period_changes_live(ros, ridge_model_file):
     assert result.successful
     assert node.diag_timer.timer_period_ns == 5_000_000_000 and node.p["diagnostics_period_s"] == 5.0
     node.destroy_node()
+
+
+def _segments(node: RoadIdentifier) -> list:
+    from msg_adapters import roughness_from_msg
+
+    sent = []
+    node.pub_roughness.publish = sent.append
+    return sent, lambda: [s for m in sent for s in roughness_from_msg(m)[1]]
+
+
+def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(ros, micro_car, ridge_model_file):
+    s = DriveStream(micro_car, U, noise=0.05, seed=13, length_m=700.0)
+    drive = s.next_chunk(s.total_samples)
+    node = _node(ridge_model_file)
+    out = _collect(node)
+    _, segments = _segments(node)
+    offset = 500.0  # odometry's x at the start of the drive
+    force = drive.specific_force.copy()
+    force[12_000:12_300, 2] = np.nan  # a 0.3 s hole (6.7 m of road): masked, left out of the profile
+    for start in range(0, len(drive) - 20, 20):
+        node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=T0_NS + int(round(drive.time_s[start] * 1e9)),
+                                                     distance_m=offset + float(drive.distance_m[start]),
+                                                     speed_mps=U)))
+        _feed(node, drive, range(start, start + 20), force)
+    node._flush_batch()
+    rows = segments()
+    first = min(e.distance_m[0] for e in out)
+    assert rows and first > offset
+    for r in rows:  # every segment is 100 m of odom x, on the grid that starts at the first estimate
+        assert r.end_m - r.start_m == pytest.approx(100.0, abs=0.2)
+        assert (r.start_m - first) / 100.0 == pytest.approx(round((r.start_m - first) / 100.0), abs=1e-3)
+    # The hole lies in the profile: a segment over it is flagged (or dropped), never spliced whole.
+    hole = offset + drive.distance_m[12_000]
+    over = [r for r in rows if r.start_m <= hole <= r.end_m]
+    d = np.concatenate([e.distance_m for e in out])
+    assert not np.any(np.abs(d - hole) < 3.0)  # the identifier left the hole out
+    assert all(r.level == "WARN" and "missing" in r.note for r in over)
+    assert over or node.counts["segments_dropped"] > 0
+    assert any(r.level == "OK" for r in rows if r.end_m < hole)
+    node.destroy_node()
