@@ -1,4 +1,4 @@
-"""Physical plausibility of vibration samples: values no real sensor can report are faults, not data.
+"""Physical plausibility of vibration samples: values no sensor can report are faults, not data.
 
 A MEMS accelerometer or gyro saturates at its full-scale range, so a finite reading beyond that
 range (a bit flip, a driver fault, 1e30 from a bad cast) cannot be a measurement. Such samples
@@ -7,6 +7,7 @@ are to be masked like NaN (never integrated into a road estimate), counted and r
 Both the offline signal path and the ``road_identifier`` node use :func:`beyond_range`; the
 limits are the sensor's, not tuned to any drive. Units SI: m/s^2, rad/s, rad/s^2.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -63,11 +64,13 @@ def beyond_range(values: np.ndarray, limits: np.ndarray | float) -> np.ndarray:
         return np.any(np.isfinite(v) & (np.abs(v) > lim), axis=1)
 
 
-def imu_beyond_range(specific_force_mps2: np.ndarray, gyro_radps: np.ndarray,
-                     sensor: SensorRange = DEFAULT_RANGE) -> np.ndarray:
-    """(n,) rows where an IMU channel (specific force (n, ka), gyro (n, kg)) is beyond full scale."""
-    return (beyond_range(specific_force_mps2, sensor.accel_mps2)
-            | beyond_range(gyro_radps, sensor.gyro_radps))
+def imu_beyond_range(
+    specific_force_mps2: np.ndarray, gyro_radps: np.ndarray, sensor: SensorRange = DEFAULT_RANGE
+) -> np.ndarray:
+    """(n,) rows where an IMU channel (specific force (n, ka), gyro (n, kg)) is beyond range."""
+    return beyond_range(specific_force_mps2, sensor.accel_mps2) | beyond_range(
+        gyro_radps, sensor.gyro_radps
+    )
 
 
 def body_beyond_range(body_acc: np.ndarray, sensor: SensorRange = DEFAULT_RANGE) -> np.ndarray:
@@ -75,5 +78,7 @@ def body_beyond_range(body_acc: np.ndarray, sensor: SensorRange = DEFAULT_RANGE)
     acc = np.asarray(body_acc, dtype=float)
     if acc.ndim != 2 or acc.shape[1] != 3:
         raise ValueError(f"body_acc must be (n, 3) [z'', phi'', theta''], got shape {acc.shape}")
-    limits = np.array([sensor.accel_mps2, sensor.angular_accel_radps2, sensor.angular_accel_radps2])
+    limits = np.array(
+        [sensor.accel_mps2, sensor.angular_accel_radps2, sensor.angular_accel_radps2]
+    )
     return beyond_range(acc, limits)

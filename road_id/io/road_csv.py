@@ -4,6 +4,7 @@ One loader for every simulator front end (``road-id simulate --road-csv`` does t
 ``distance_m`` plus ``elevation_m`` (one track for both wheels), ``left_m``/``right_m``, or
 ``avg_m`` alone (used for both tracks). Every problem is a one-line :class:`UserError`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path

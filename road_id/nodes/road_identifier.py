@@ -21,6 +21,7 @@ odometry when it goes stale (older than ``odom_stale_s``): no road is produced o
 ``/diagnostics`` is WARN or ERROR with the reason whenever any of this happens
 (:func:`road_id.nodes.common.health.identifier_status`).
 """
+
 from __future__ import annotations
 
 import queue
@@ -31,18 +32,30 @@ from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
-from msg_adapters import (RoughnessSegment, StatusSpec, diagnostic_array, header_stamp_ns, profile_to_cloud,
-                          roughness_to_msg, speed_from_odometry)
+from msg_adapters import (
+    RoughnessSegment,
+    StatusSpec,
+    diagnostic_array,
+    header_stamp_ns,
+    profile_to_cloud,
+    roughness_to_msg,
+    speed_from_odometry,
+)
 from road_id.errors import UserError
 from road_id.model.vehicle import load_vehicle
-from road_id.nodes.common.health import CounterWindow, IdentifierHealth, IdentifierLimits, identifier_status
+from road_id.nodes.common.health import (
+    CounterWindow,
+    IdentifierHealth,
+    IdentifierLimits,
+    identifier_status,
+)
 from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
@@ -52,43 +65,93 @@ from road_id.signals import StreamingImuConverter
 
 METHODS = ("grnn", "grnn-window", "grnn-paper", "ridge", "kalman")
 SPECS: dict[str, ParamSpec] = {
-    "input": ParamSpec("imu", "'imu' (imu/data_raw) or 'accel' (body/accel)", choices=("imu", "accel")),
+    "input": ParamSpec(
+        "imu", "'imu' (imu/data_raw) or 'accel' (body/accel)", choices=("imu", "accel")
+    ),
     "method": ParamSpec("grnn", "identification method", choices=METHODS),
-    "model_file": ParamSpec("", "trained model (.npz); '' = the packaged default model for the vehicle"),
+    "model_file": ParamSpec(
+        "", "trained model (.npz); '' = the packaged default model for the vehicle"
+    ),
     "vehicle_file": ParamSpec("", "vehicle YAML; '' = the paper's micro car"),
     "use_roll": ParamSpec(False, "identify both tracks (needs gyro x or angular.x)"),
-    "speed_kmh": ParamSpec(0.0, "> 0: fixed forward speed in km/h instead of odometry (changes live "
-                                "between fixed speeds; switching to odometry needs a restart)",
-                           low=0.0, high=500.0, live=True),
+    "speed_kmh": ParamSpec(
+        0.0,
+        "> 0: fixed forward speed in km/h instead of odometry (changes live "
+        "between fixed speeds; switching to odometry needs a restart)",
+        low=0.0,
+        high=500.0,
+        live=True,
+    ),
     "input_rate_hz": ParamSpec(1000.0, "nominal input sample rate, Hz", low=1.0, high=100_000.0),
-    "update_period_s": ParamSpec(0.25, "sliding-window update period, s", low=0.0, low_open=True,
-                                 high=60.0, live=True),
+    "update_period_s": ParamSpec(
+        0.25, "sliding-window update period, s", low=0.0, low_open=True, high=60.0, live=True
+    ),
     "segment_m": ParamSpec(100.0, "roughness segment length, m", low=0.0, low_open=True),
     # Gd(n0) is fitted inside the estimate's pass band: its 0.5 m and 30 m edges are attenuated.
-    "iso_fit_band_m": ParamSpec([1.0, 20.0], "[shortest, longest] wavelength of the Gd(n0) fit, m",
-                                low=0.0, low_open=True),
-    "max_gap_s": ParamSpec(0.5, "longest stamp gap bridged with masked samples; longer resets, s",
-                           low=0.0, low_open=True, live=True),
-    "odom_timeout_s": ParamSpec(5.0, "how long IMU samples wait for odometry before they are dropped, s",
-                                low=0.0, low_open=True, live=True),
-    "odom_stale_s": ParamSpec(0.5, "odometry older than this (vs the IMU stamp) is stale: no road on it, s",
-                              low=0.0, low_open=True, live=True),
-    "output_margin_s": ParamSpec(2.0, "ERROR when no road comes for latency + update period + this, s",
-                                 low=0.0, live=True),
-    "accel_range_mps2": ParamSpec(DEFAULT_RANGE.accel_mps2, "accelerometer full scale: beyond it a "
-                                  "sample is implausible and masked, m/s^2", low=0.0, low_open=True, live=True),
-    "gyro_range_radps": ParamSpec(DEFAULT_RANGE.gyro_radps, "gyro full scale (input 'imu'), rad/s",
-                                  low=0.0, low_open=True, live=True),
-    "angular_accel_range_radps2": ParamSpec(DEFAULT_RANGE.angular_accel_radps2, "angular acceleration "
-                                            "bound (input 'accel'), rad/s^2", low=0.0, low_open=True,
-                                            live=True),
-    "rejected_share_warn": ParamSpec(0.01, "WARN when rejected samples exceed this share of those "
-                                           "received in a diagnostics period", low=0.0, high=1.0, live=True),
-    "diagnostics_period_s": ParamSpec(1.0, "period of /diagnostics, s", low=0.0, low_open=True, high=3600.0,
-                                      live=True),
+    "iso_fit_band_m": ParamSpec(
+        [1.0, 20.0], "[shortest, longest] wavelength of the Gd(n0) fit, m", low=0.0, low_open=True
+    ),
+    "max_gap_s": ParamSpec(
+        0.5,
+        "longest stamp gap bridged with masked samples; longer resets, s",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "odom_timeout_s": ParamSpec(
+        5.0,
+        "how long IMU samples wait for odometry before they are dropped, s",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "odom_stale_s": ParamSpec(
+        0.5,
+        "odometry older than this (vs the IMU stamp) is stale: no road on it, s",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "output_margin_s": ParamSpec(
+        2.0, "ERROR when no road comes for latency + update period + this, s", low=0.0, live=True
+    ),
+    "accel_range_mps2": ParamSpec(
+        DEFAULT_RANGE.accel_mps2,
+        "accelerometer full scale: beyond it a sample is implausible and masked, m/s^2",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "gyro_range_radps": ParamSpec(
+        DEFAULT_RANGE.gyro_radps,
+        "gyro full scale (input 'imu'), rad/s",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "angular_accel_range_radps2": ParamSpec(
+        DEFAULT_RANGE.angular_accel_radps2,
+        "angular acceleration bound (input 'accel'), rad/s^2",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
+    "rejected_share_warn": ParamSpec(
+        0.01,
+        "WARN when rejected samples exceed this share of those received in a diagnostics period",
+        low=0.0,
+        high=1.0,
+        live=True,
+    ),
+    "diagnostics_period_s": ParamSpec(
+        1.0, "period of /diagnostics, s", low=0.0, low_open=True, high=3600.0, live=True
+    ),
     "qos_depth": ParamSpec(1000, "input history depth", low=1, high=1_000_000),
-    "qos_reliability": ParamSpec("best_effort", "input QoS: best_effort matches any publisher; reliable "
-                                                "needs reliable ones", choices=("best_effort", "reliable")),
+    "qos_reliability": ParamSpec(
+        "best_effort",
+        "input QoS: best_effort matches any publisher; reliable needs reliable ones",
+        choices=("best_effort", "reliable"),
+    ),
     "frame_id": ParamSpec("odom", "frame_id of road/profile", live=True),
 }
 
@@ -127,32 +190,54 @@ class RoadIdentifier(Node):
         self.pub_profile = self.create_publisher(PointCloud2, "road/profile", 100)
         self.pub_roughness = self.create_publisher(DiagnosticArray, "road/roughness", 100)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.diag_timer = self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
+        self.diag_timer = self.create_timer(
+            float(self.p["diagnostics_period_s"]), self._publish_diagnostics
+        )
         self.speed: float | None = None if self.uses_odometry else float(self.p["speed_kmh"]) / 3.6
-        self.odom: tuple[float, float] | None = None  # (stamp s, distance m) of the latest odometry
+        self.odom: tuple[float, float] | None = (
+            None  # (stamp s, distance m) of the latest odometry
+        )
         self.pending: deque = deque()
         self.last_t: float | None = None
-        self.counts = {"received": 0, "invalid": 0, "implausible": 0, "bridged": 0, "out_of_order": 0,
-                       "dropped": 0, "resets": 0, "published": 0, "errors": 0, "segments_dropped": 0}
+        self.counts = {
+            "received": 0,
+            "invalid": 0,
+            "implausible": 0,
+            "bridged": 0,
+            "out_of_order": 0,
+            "dropped": 0,
+            "resets": 0,
+            "published": 0,
+            "errors": 0,
+            "segments_dropped": 0,
+        }
         self.last_error = ""
         self.last_reset = ""
         self.callback_s: deque = deque(maxlen=20_000)
         self.update_s: deque = deque(maxlen=2_000)
         self.latency_s: deque = deque(maxlen=2_000)
         self.published_points = 0
-        self.newest_input_t: float | None = None    # stamp of the newest sample received (s)
-        self.identified_t: float | None = None      # stamp of the newest sample identified (s)
-        self.last_output_wall: float | None = None  # monotonic time of the newest published profile
-        self.feeding_since_wall: float | None = None  # road output expected since (monotonic), or None
+        self.newest_input_t: float | None = None  # stamp of the newest sample received (s)
+        self.identified_t: float | None = None  # stamp of the newest sample identified (s)
+        self.last_output_wall: float | None = (
+            None  # monotonic time of the newest published profile
+        )
+        self.feeding_since_wall: float | None = (
+            None  # road output expected since (monotonic), or None
+        )
         self._batch: list = []
-        self._work: queue.SimpleQueue | None = None  # set by start_worker(); None = identify in the callback
+        self._work: queue.SimpleQueue | None = (
+            None  # set by start_worker(); None = identify in the callback
+        )
         self._cpu0 = (time.process_time(), time.monotonic())
         self._window = CounterWindow(self.counts, time.monotonic())
         self._batch_n = max(1, int(0.02 * float(self.p["input_rate_hz"])))
         self.status: tuple[str, str] = ("OK", "starting")
-        self.get_logger().info(f"identifying with {self.identifier.method} "
-                               f"({'roll' if self.identifier.use_roll else 'no roll'}), latency "
-                               f"{self.identifier.latency_s:.2f} s, input {self.p['input']}")
+        self.get_logger().info(
+            f"identifying with {self.identifier.method} "
+            f"({'roll' if self.identifier.use_roll else 'no roll'}), latency "
+            f"{self.identifier.latency_s:.2f} s, input {self.p['input']}"
+        )
 
     # ------------------------------------------------------------------ setup
     def _make_identifier(self):
@@ -175,13 +260,21 @@ class RoadIdentifier(Node):
     def _make_roughness(self, start_m: float = 0.0):
         tracks = ("left", "right") if self.identifier.use_roll else ("single",)
         band = tuple(float(v) for v in self.p["iso_fit_band_m"])
-        return StreamingRoughness(self.identifier.dx_m, tracks=tracks, segment_m=float(self.p["segment_m"]),
-                                  band_wavelength_m=band, start_m=start_m)
+        return StreamingRoughness(
+            self.identifier.dx_m,
+            tracks=tracks,
+            segment_m=float(self.p["segment_m"]),
+            band_wavelength_m=band,
+            start_m=start_m,
+        )
 
     def _refuse_live(self, name: str, value: object) -> str | None:
         if name == "speed_kmh" and self.uses_odometry != (float(value) <= 0):
-            return ("speed_kmh switches between odometry (0) and a fixed speed (> 0) only at start-up; "
-                    "restart the node to switch")
+            return (
+                "speed_kmh switches between odometry (0) and a fixed speed (> 0) only at "
+                "start-up; "
+                "restart the node to switch"
+            )
         return None
 
     def _apply(self, names) -> None:
@@ -191,7 +284,9 @@ class RoadIdentifier(Node):
         if "speed_kmh" in names and not self.uses_odometry:
             self.speed = float(self.p["speed_kmh"]) / 3.6
         if "diagnostics_period_s" in names:
-            self.diag_timer.timer_period_ns = int(round(float(self.p["diagnostics_period_s"]) * 1e9))
+            self.diag_timer.timer_period_ns = int(
+                round(float(self.p["diagnostics_period_s"]) * 1e9)
+            )
             self.diag_timer.reset()
 
     # ------------------------------------------------------------------ callbacks
@@ -217,7 +312,7 @@ class RoadIdentifier(Node):
         self.callback_s.append(time.perf_counter() - start)
 
     def odometry_age_s(self) -> float | None:
-        """How much older the newest odometry is than the newest input sample (s); None without odometry."""
+        """How much older the newest odometry is than the newest input sample (s), or None."""
         if not self.uses_odometry or self.odom is None or self.newest_input_t is None:
             return None
         return self.newest_input_t - self.odom[0]
@@ -225,18 +320,22 @@ class RoadIdentifier(Node):
     def _accept(self, t: float, sample: tuple) -> None:
         self.counts["received"] += 1
         self.newest_input_t = t
-        if self.speed is None or (self.uses_odometry and t - self.odom[0] > float(self.p["odom_stale_s"])):
+        if self.speed is None or (
+            self.uses_odometry and t - self.odom[0] > float(self.p["odom_stale_s"])
+        ):
             # No odometry yet, or it stopped: hold the sample until fresh odometry gives its speed.
             self.feeding_since_wall = None
             self.pending.append((t, sample))
-            while self.pending and self.pending[-1][0] - self.pending[0][0] > float(self.p["odom_timeout_s"]):
+            while self.pending and self.pending[-1][0] - self.pending[0][0] > float(
+                self.p["odom_timeout_s"]
+            ):
                 self.pending.popleft()
                 self.counts["dropped"] += 1
             return
         self._process(t, sample, self.speed)
 
     def _drain_pending(self) -> None:
-        """Process held samples with the fresh speed; those older than ``odom_stale_s`` have none: drop."""
+        """Process held samples with the fresh speed; drop those older than ``odom_stale_s``."""
         oldest = self.odom[0] - float(self.p["odom_stale_s"])
         while self.pending:
             t, sample = self.pending.popleft()
@@ -261,7 +360,12 @@ class RoadIdentifier(Node):
                 n_missing = int(round(dt / dt_nominal)) - 1
                 self.counts["bridged"] += n_missing
                 for k in range(1, n_missing + 1):
-                    self._feed(self.last_t + k * dt_nominal, (np.nan, np.nan, np.nan), speed, received=False)
+                    self._feed(
+                        self.last_t + k * dt_nominal,
+                        (np.nan, np.nan, np.nan),
+                        speed,
+                        received=False,
+                    )
         self.last_t = t
         if speed > 0 and self.feeding_since_wall is None:
             self.feeding_since_wall = time.monotonic()
@@ -275,7 +379,7 @@ class RoadIdentifier(Node):
             self._flush_batch()
 
     def _flush_batch(self) -> None:
-        """Hand the queued samples on as one block: to the worker thread when running, else identify now."""
+        """Hand the queued samples on as one block: to the worker if running, else identify now."""
         if not self._batch:
             return
         arr = np.array(self._batch, dtype=float)
@@ -287,14 +391,26 @@ class RoadIdentifier(Node):
             self._identify(arr, odom)
 
     def _reject(self, raw: np.ndarray, received: np.ndarray) -> np.ndarray:
-        """Mask (NaN) rows with a used channel non-finite or beyond the sensor range; count both kinds."""
+        """Mask (NaN) rows with a used channel non-finite or beyond the sensor range; count."""
         cols = [0, 1, 2] if self.identifier.use_roll else [0, 2]
         if self.p["input"] == "imu":
-            limits = np.array([self.p["accel_range_mps2"], self.p["gyro_range_radps"],
-                               self.p["gyro_range_radps"]], dtype=float)
+            limits = np.array(
+                [
+                    self.p["accel_range_mps2"],
+                    self.p["gyro_range_radps"],
+                    self.p["gyro_range_radps"],
+                ],
+                dtype=float,
+            )
         else:
-            limits = np.array([self.p["accel_range_mps2"], self.p["angular_accel_range_radps2"],
-                               self.p["angular_accel_range_radps2"]], dtype=float)
+            limits = np.array(
+                [
+                    self.p["accel_range_mps2"],
+                    self.p["angular_accel_range_radps2"],
+                    self.p["angular_accel_range_radps2"],
+                ],
+                dtype=float,
+            )
         used = raw[:, cols]
         invalid = received & ~np.all(np.isfinite(used), axis=1)
         implausible = beyond_range(used, limits[cols])
@@ -303,24 +419,30 @@ class RoadIdentifier(Node):
         if n_out:
             self.counts["implausible"] += n_out
             worst = float(np.max(np.abs(used[implausible])))
-            self.get_logger().warning(f"{n_out} sample(s) beyond the sensor range masked (|value| up to "
-                                      f"{worst:.3g})", throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                f"{n_out} sample(s) beyond the sensor range masked (|value| up to {worst:.3g})",
+                throttle_duration_sec=5.0,
+            )
             raw = raw.copy()
             raw[implausible] = np.nan
         return raw
 
     def _identify(self, arr: np.ndarray, odom: tuple[float, float] | None) -> None:
-        """Convert and identify a block of samples (per-sample numpy calls cost more than the maths)."""
+        """Convert and identify a block of samples; per-sample numpy calls cost more."""
         times, speeds = arr[:, 0], arr[:, 1]
         raw = self._reject(arr[:, 2:5], arr[:, 5] > 0)
         if self.p["input"] == "accel":
             body = raw
         else:
-            times, speeds, body = self.imu_converter.push(times, speeds, raw[:, 0], raw[:, 1], raw[:, 2])
+            times, speeds, body = self.imu_converter.push(
+                times, speeds, raw[:, 0], raw[:, 1], raw[:, 2]
+            )
             if times.size == 0:
                 return
         start_d = None
-        if odom is not None:  # distances in the odom frame: odometry's x extrapolated with the speed
+        if (
+            odom is not None
+        ):  # distances in the odom frame: odometry's x extrapolated with the speed
             start_d = odom[1] + float(speeds[0]) * (float(times[0]) - odom[0])
         start = time.perf_counter()
         stretches = self.identifier.push(times, speeds, body, distance_start_m=start_d)
@@ -349,14 +471,18 @@ class RoadIdentifier(Node):
 
     # ------------------------------------------------------------------ worker
     def start_worker(self) -> None:
-        """Identify in a worker thread, so message callbacks only queue samples (a few microseconds)
-        and never wait for a sliding-window update (10-20 ms every 0.25 s)."""
+        """Identify in a worker thread: message callbacks only queue samples (a few microseconds).
+
+        They never wait for a sliding-window update (10-20 ms every 0.25 s).
+        """
         self._work = queue.SimpleQueue()
-        self._worker = threading.Thread(target=self._run_worker, name="road_identifier-worker", daemon=True)
+        self._worker = threading.Thread(
+            target=self._run_worker, name="road_identifier-worker", daemon=True
+        )
         self._worker.start()
 
     def stop_worker(self, timeout_s: float = 5.0) -> None:
-        """Identify what is queued (up to ``timeout_s``), then end the worker; call before teardown."""
+        """Identify what is queued (up to ``timeout_s``), then end the worker: before teardown."""
         if self._work is not None:
             self._flush_batch()
             self._work.put(("stop", None, None))
@@ -373,10 +499,14 @@ class RoadIdentifier(Node):
                     self._reset_state()
                 else:
                     self._identify(arr, odom)
-            except Exception as exc:  # keep identifying; the failure is logged and diagnosed, never silent
+            except (
+                Exception
+            ) as exc:  # keep identifying; the failure is logged and diagnosed, never silent
                 self.counts["errors"] += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
-                self.get_logger().error(f"identification failed on a block of {len(arr)} samples: {exc!r}")
+                self.get_logger().error(
+                    f"identification failed on a block of {len(arr)} samples: {exc!r}"
+                )
 
     # ------------------------------------------------------------------ output
     def _publish(self, est, latest_t: float) -> None:
@@ -384,25 +514,43 @@ class RoadIdentifier(Node):
             return
         stamp = int(round(latest_t * 1e9))
         half = self.vehicle.track_m / 2
-        self.pub_profile.publish(profile_to_cloud(stamp, est.distance_m, est.left_m, est.right_m, half,
-                                                  np.maximum(est.sigma_left_m, 0), np.maximum(est.sigma_right_m, 0),
-                                                  frame_id=self.p["frame_id"]))
+        self.pub_profile.publish(
+            profile_to_cloud(
+                stamp,
+                est.distance_m,
+                est.left_m,
+                est.right_m,
+                half,
+                np.maximum(est.sigma_left_m, 0),
+                np.maximum(est.sigma_right_m, 0),
+                frame_id=self.p["frame_id"],
+            )
+        )
         self.counts["published"] += 1
         self.last_output_wall = time.monotonic()
         self.published_points += len(est)
         self.latency_s.append(latest_t - float(est.time_s[-1]))
         rows = self._push_roughness(est)
         if rows:
-            segs = [RoughnessSegment(start_m=r.start_m, end_m=r.end_m, track=r.track, iri_m_per_km=r.iri_m_per_km,
-                                     gd_n0_m3=r.gd_n0_m3, iso_class=r.iso_class,
-                                     level="OK" if r.valid_fraction >= 0.999 else "WARN",
-                                     note="" if r.valid_fraction >= 0.999 else
-                                     f"{100 * (1 - r.valid_fraction):.0f} % of the segment missing")
-                    for r in rows]
+            segs = [
+                RoughnessSegment(
+                    start_m=r.start_m,
+                    end_m=r.end_m,
+                    track=r.track,
+                    iri_m_per_km=r.iri_m_per_km,
+                    gd_n0_m3=r.gd_n0_m3,
+                    iso_class=r.iso_class,
+                    level="OK" if r.valid_fraction >= 0.999 else "WARN",
+                    note=""
+                    if r.valid_fraction >= 0.999
+                    else f"{100 * (1 - r.valid_fraction):.0f} % of the segment missing",
+                )
+                for r in rows
+            ]
             self.pub_roughness.publish(roughness_to_msg(stamp, segs))
 
     def _push_roughness(self, est) -> list:
-        """Segment rows on the odom-frame distance grid: holes stay holes, a restart starts a new grid.
+        """Segment rows on the odom-frame distance grid: holes stay holes; a reset, a new grid.
 
         The stream starts at the first published distance (after start-up or a reset), so segment
         bounds are odom x; points missing between or inside stretches are pushed as NaN (never
@@ -410,8 +558,11 @@ class RoadIdentifier(Node):
         """
         dx = self.identifier.dx_m
         d = np.asarray(est.distance_m, dtype=float)
-        tracks = ({"left": est.left_m, "right": est.right_m} if self.identifier.use_roll
-                  else {"single": est.avg_m})
+        tracks = (
+            {"left": est.left_m, "right": est.right_m}
+            if self.identifier.use_roll
+            else {"single": est.avg_m}
+        )
         if self.roughness is None or d[0] < self._rough_x0 + self._rough_n * dx - 1.0:
             self.roughness = self._make_roughness(start_m=float(d[0]))
             self._rough_x0, self._rough_n = float(d[0]), 0
@@ -432,34 +583,50 @@ class RoadIdentifier(Node):
         for w in caught:
             if issubclass(w.category, RoughnessWarning):
                 self.counts["segments_dropped"] += 1
-                self.get_logger().warning(f"road/roughness: {w.message}", throttle_duration_sec=5.0)
+                self.get_logger().warning(
+                    f"road/roughness: {w.message}", throttle_duration_sec=5.0
+                )
         return rows
 
     def health(self, now: float | None = None) -> tuple[IdentifierHealth, dict[str, int]]:
-        """What the last period looked like, for :func:`identifier_status` (advances the window)."""
+        """What the last period looked like, for :func:`identifier_status`; advances the window."""
         now = time.monotonic() if now is None else now
         delta, dt = self._window.advance(self.counts, now)
         since_output = None
         if self.feeding_since_wall is not None:
             since_output = now - max(self.feeding_since_wall, self.last_output_wall or -np.inf)
         backlog = 0.0
-        if self.newest_input_t is not None and self.identified_t is not None and self.feeding_since_wall:
+        if (
+            self.newest_input_t is not None
+            and self.identified_t is not None
+            and self.feeding_since_wall
+        ):
             backlog = max(0.0, self.newest_input_t - self.identified_t)
         h = IdentifierHealth(
-            window_s=dt, counts=delta, waiting_for_odometry=self.uses_odometry and self.odom is None,
-            odometry_age_s=self.odometry_age_s(), odometry_stale_s=float(self.p["odom_stale_s"]),
+            window_s=dt,
+            counts=delta,
+            waiting_for_odometry=self.uses_odometry and self.odom is None,
+            odometry_age_s=self.odometry_age_s(),
+            odometry_stale_s=float(self.p["odom_stale_s"]),
             since_output_s=since_output,
-            output_limit_s=(self.identifier.latency_s + float(self.p["update_period_s"])
-                            + float(self.p["output_margin_s"])),
-            backlog_s=backlog, out_of_distribution=float(self.identifier.stats.out_of_distribution),
-            last_error=self.last_error, last_reset=self.last_reset)
+            output_limit_s=(
+                self.identifier.latency_s
+                + float(self.p["update_period_s"])
+                + float(self.p["output_margin_s"])
+            ),
+            backlog_s=backlog,
+            out_of_distribution=float(self.identifier.stats.out_of_distribution),
+            last_error=self.last_error,
+            last_reset=self.last_reset,
+        )
         return h, delta
 
     def _publish_diagnostics(self, now: float | None = None) -> None:
         h, delta = self.health(now)
-        level, message = identifier_status(h, IdentifierLimits(rejected_share_warn=float(
-            self.p["rejected_share_warn"])))
-        # One call site per severity: rclpy's throttled logging refuses a severity change at a site.
+        level, message = identifier_status(
+            h, IdentifierLimits(rejected_share_warn=float(self.p["rejected_share_warn"]))
+        )
+        # One call site per severity: rclpy's throttled logging refuses a changed severity.
         if level == "ERROR":
             self.get_logger().error(message, throttle_duration_sec=5.0)
         elif level == "WARN":
@@ -467,27 +634,44 @@ class RoadIdentifier(Node):
         self.status = (level, message)
         cb = np.array(self.callback_s) if self.callback_s else np.zeros(1)
         up = np.array(self.update_s) if self.update_s else np.zeros(1)
-        values = {**self.counts, "input_rate_hz": delta["received"] / h.window_s, "method": self.identifier.method,
-                  "callback_p50_ms": 1e3 * float(np.percentile(cb, 50)),
-                  "callback_p99_ms": 1e3 * float(np.percentile(cb, 99)),
-                  "update_p50_ms": 1e3 * float(np.percentile(up, 50)),
-                  "update_p99_ms": 1e3 * float(np.percentile(up, 99)),
-                  "estimate_latency_s": float(np.median(self.latency_s)) if self.latency_s else 0.0,
-                  "backlog_s": h.backlog_s,
-                  "odometry_age_s": h.odometry_age_s if h.odometry_age_s is not None else "n/a",
-                  "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
-                  "profile_points": self.published_points,
-                  "cpu_share": (time.process_time() - self._cpu0[0]) / max(1e-9, time.monotonic() - self._cpu0[1])}
-        self.pub_diag.publish(diagnostic_array(self.get_clock().now().nanoseconds,
-                                               [StatusSpec(name="road_id: road_identifier", hardware_id="road_id",
-                                                           level=level, message=message, values=values)]))
+        values = {
+            **self.counts,
+            "input_rate_hz": delta["received"] / h.window_s,
+            "method": self.identifier.method,
+            "callback_p50_ms": 1e3 * float(np.percentile(cb, 50)),
+            "callback_p99_ms": 1e3 * float(np.percentile(cb, 99)),
+            "update_p50_ms": 1e3 * float(np.percentile(up, 50)),
+            "update_p99_ms": 1e3 * float(np.percentile(up, 99)),
+            "estimate_latency_s": float(np.median(self.latency_s)) if self.latency_s else 0.0,
+            "backlog_s": h.backlog_s,
+            "odometry_age_s": h.odometry_age_s if h.odometry_age_s is not None else "n/a",
+            "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
+            "profile_points": self.published_points,
+            "cpu_share": (time.process_time() - self._cpu0[0])
+            / max(1e-9, time.monotonic() - self._cpu0[1]),
+        }
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().nanoseconds,
+                [
+                    StatusSpec(
+                        name="road_id: road_identifier",
+                        hardware_id="road_id",
+                        level=level,
+                        message=message,
+                        values=values,
+                    )
+                ],
+            )
+        )
 
 
 def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
     from rclpy.experimental import EventsExecutor
 
-    # Several times less CPU per message than the SingleThreadedExecutor, which cannot keep up with a
-    # 1 kHz IMU on a loaded machine. Its spin() dispatched nothing in this rclpy build; spin_once does.
+    # Several times less CPU per message than the SingleThreadedExecutor, which cannot keep up
+    # with a 1 kHz IMU on a loaded machine. Its spin() dispatched nothing in this rclpy build;
+    # spin_once does.
     executor = EventsExecutor()
     executor.add_node(node)
     node.start_worker()

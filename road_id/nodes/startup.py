@@ -12,6 +12,7 @@ so a second signal is harmless.
 A signal while the node is still being built (a default model may be trained on first use)
 ends start-up at once with exit 0.
 """
+
 from __future__ import annotations
 
 import signal
@@ -31,7 +32,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class _StartupInterrupted(BaseException):
     """A stop signal arrived while the node was still being built.
 
-    A BaseException, like KeyboardInterrupt, so no ``except Exception`` in start-up code swallows it.
+    A BaseException, like KeyboardInterrupt: no ``except Exception`` in start-up code swallows it.
     """
 
 
@@ -54,13 +55,13 @@ class StopRequest:
         self._previous = {}
 
     def arm(self) -> None:
-        """From now on a signal sets the event (and runs the callbacks) instead of aborting start-up."""
+        """From now on a signal sets the event and runs the callbacks, not ending start-up."""
         self._armed = True
         if self.event.is_set():
             raise _StartupInterrupted
 
     def on_stop(self, callback: Callable[[], None]) -> None:
-        """Call ``callback`` (in the main thread, from the signal handler) when a stop is requested."""
+        """Call ``callback`` (main thread, from the signal handler) when a stop is requested."""
         self._callbacks.append(callback)
 
     def is_set(self) -> bool:
@@ -81,8 +82,9 @@ class StopRequest:
             raise _StartupInterrupted
 
 
-def run_node(factory: Callable[[], N], args: Sequence[str] | None,
-             spin: Callable[[N, StopRequest], None]) -> int:
+def run_node(
+    factory: Callable[[], N], args: Sequence[str] | None, spin: Callable[[N, StopRequest], None]
+) -> int:
     """Init rclpy, build the node, ``spin(node, stop)`` until it returns, then tear down in order.
 
     Returns the process exit code: 0 after a normal end or a stop signal, 2 with the reason
@@ -91,8 +93,10 @@ def run_node(factory: Callable[[], N], args: Sequence[str] | None,
     stop = StopRequest()
     stop.install()
     try:
-        rclpy.init(args=list(args) if args is not None else None,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=list(args) if args is not None else None,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         try:
             node = factory()
         except UserError as exc:

@@ -1,24 +1,26 @@
-"""``vehicle_simulator`` node: the 7-DOF car driving an ISO 8608 road, published like a real vehicle.
+"""``vehicle_simulator`` node: the 7-DOF car driving an ISO 8608 road, published like a vehicle.
 
 Thin wrapper over :class:`road_id.model.simulation.DriveStream`: parameters in, messages out.
 
 Publishes (sensor-data QoS: best effort, keep-last ``qos_depth``):
 
-================ =============================== =========== =======================================
-topic            type                            frame       content
-================ =============================== =========== =======================================
-``imu/data_raw`` sensor_msgs/Imu                 imu_link    specific force with +g, gyro (REP 145)
-``body/accel``   geometry_msgs/AccelStamped      base_link   linear.z = z5'', angular.x/y = z6''/z7''
-``odom``         nav_msgs/Odometry               odom        pose x = distance, twist x = speed
-``road/truth``   sensor_msgs/PointCloud2         odom        true front-track profile just driven
-``/clock``       rosgraph_msgs/Clock                         simulated time (``publish_clock``)
-================ =============================== =========== =======================================
+================ ============================= ========= ======================================
+topic            type                          frame     content
+================ ============================= ========= ======================================
+``imu/data_raw`` sensor_msgs/Imu               imu_link  specific force with +g, gyro (REP 145)
+``body/accel``   geometry_msgs/AccelStamped    base_link linear.z = z5'', angular.x/y = z6''/z7''
+``odom``         nav_msgs/Odometry             odom      pose x = distance, twist x = speed
+``road/truth``   sensor_msgs/PointCloud2       odom      true front-track profile just driven
+``/clock``       rosgraph_msgs/Clock                     simulated time (``publish_clock``)
+``/diagnostics`` diagnostic_msgs/DiagnosticArray         real-time pace; WARN when behind
+================ ============================= ========= ======================================
 
 Timing: a deadline loop publishes each sample when its simulated time is due
 (``time_scale`` = 1 is real time, 10 is ten times faster; stamps always carry simulated time
 from the start epoch, so downstream nodes see a consistent 1/rate spacing). A plain rclpy timer
 falls short at 500 Hz and above; the loop sleeps to absolute deadlines and catches up in bursts.
 """
+
 from __future__ import annotations
 
 import threading
@@ -35,8 +37,17 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, PointCloud2
 
-from msg_adapters import (OdometrySample, StatusSpec, body_accel_msg, clock_msg, diagnostic_array,
-                          diagonal_covariance, make_imu_msg, odometry_to_msg, profile_to_cloud)
+from msg_adapters import (
+    OdometrySample,
+    StatusSpec,
+    body_accel_msg,
+    clock_msg,
+    diagnostic_array,
+    diagonal_covariance,
+    make_imu_msg,
+    odometry_to_msg,
+    profile_to_cloud,
+)
 from road_id.errors import UserError
 from road_id.nodes.common.health import simulator_status
 from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
@@ -55,29 +66,58 @@ SPECS: dict[str, ParamSpec] = {
     "vehicle_file": ParamSpec("", "vehicle YAML; '' = the paper's micro car"),
     "road_class": ParamSpec("C", "ISO 8608 road class A-H (geometric-mean Gd(n0))"),
     "gd_n0_m3": ParamSpec(0.0, "road roughness Gd(n0), m^3; > 0 overrides road_class", low=0.0),
-    "road_csv": ParamSpec("", "a measured profile CSV (distance_m and elevation_m, left_m/right_m or "
-                              "avg_m) instead of a generated road"),
+    "road_csv": ParamSpec(
+        "",
+        "a measured profile CSV (distance_m and elevation_m, left_m/right_m or "
+        "avg_m) instead of a generated road",
+    ),
     "seed": ParamSpec(0, "random seed of the road and the sensor noise", low=0),
-    "speed_kmh": ParamSpec(80.0, "constant forward speed, km/h", low=0.0, low_open=True, high=500.0),
+    "speed_kmh": ParamSpec(
+        80.0, "constant forward speed, km/h", low=0.0, low_open=True, high=500.0
+    ),
     "length_m": ParamSpec(0.0, "drive length, m; 0 = drive until stopped", low=0.0, high=1e7),
     "imu_rate_hz": ParamSpec(1000.0, "IMU sample rate, Hz", low=1.0, high=10_000.0),
-    "noise": ParamSpec(0.05, "white sensor noise, fraction of each channel's RMS", low=0.0, high=1.0,
-                       high_open=True),
-    "time_scale": ParamSpec(1.0, "simulated seconds per wall second (1 = real time)", low=0.0,
-                            low_open=True, high=1000.0, live=True),
+    "noise": ParamSpec(
+        0.05,
+        "white sensor noise, fraction of each channel's RMS",
+        low=0.0,
+        high=1.0,
+        high_open=True,
+    ),
+    "time_scale": ParamSpec(
+        1.0,
+        "simulated seconds per wall second (1 = real time)",
+        low=0.0,
+        low_open=True,
+        high=1000.0,
+        live=True,
+    ),
     "publish_clock": ParamSpec(False, "publish /clock for use_sim_time consumers"),
     "odom_rate_hz": ParamSpec(50.0, "odometry rate, Hz", low=0.0, low_open=True, high=10_000.0),
     "truth_period_s": ParamSpec(0.5, "period of road/truth clouds, s", low=0.0, low_open=True),
     "qos_depth": ParamSpec(1000, "history depth of the sensor topics", low=1, high=1_000_000),
-    "qos_reliability": ParamSpec("best_effort", "sensor topics' QoS; 'reliable' when every sample must "
-                                                "reach a recorder", choices=("best_effort", "reliable")),
-    "wait_for_subscribers": ParamSpec(0, "wait (up to wait_timeout_s) until imu/data_raw has this many "
-                                         "subscribers", low=0, high=1000),
+    "qos_reliability": ParamSpec(
+        "best_effort",
+        "sensor topics' QoS; 'reliable' when every sample must reach a recorder",
+        choices=("best_effort", "reliable"),
+    ),
+    "wait_for_subscribers": ParamSpec(
+        0,
+        "wait (up to wait_timeout_s) until imu/data_raw has this many subscribers",
+        low=0,
+        high=1000,
+    ),
     "wait_timeout_s": ParamSpec(30.0, "longest wait for subscribers, s", low=0.0),
-    "diagnostics_period_s": ParamSpec(1.0, "period of /diagnostics, s", low=0.0, low_open=True,
-                                      high=3600.0, live=True),
-    "lag_warn_s": ParamSpec(0.25, "WARN when publishing falls this far behind schedule, s", low=0.0,
-                            low_open=True, live=True),
+    "diagnostics_period_s": ParamSpec(
+        1.0, "period of /diagnostics, s", low=0.0, low_open=True, high=3600.0, live=True
+    ),
+    "lag_warn_s": ParamSpec(
+        0.25,
+        "WARN when publishing falls this far behind schedule, s",
+        low=0.0,
+        low_open=True,
+        live=True,
+    ),
     "imu_frame": ParamSpec("imu_link", "frame_id of imu/data_raw"),
     "base_frame": ParamSpec("base_link", "frame_id of body/accel, child frame of odom"),
     "odom_frame": ParamSpec("odom", "frame_id of odom and road/truth"),
@@ -90,7 +130,9 @@ def sensor_qos(depth: int, reliability: str = "best_effort") -> QoSProfile:
     A reliable publisher also serves best-effort subscribers (RViz, Foxglove), so 'reliable' costs
     compatibility nothing; it makes the middleware resend samples a busy subscriber missed.
     """
-    policy = ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
+    policy = (
+        ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
+    )
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=policy)
 
 
@@ -105,7 +147,7 @@ def validate_parameters(p: dict[str, object]) -> str | None:
 
 
 class VehicleSimulator(Node):
-    """Publishes the simulated drive; :meth:`run` is the deadline loop (call it outside the executor)."""
+    """Publishes the simulated drive; :meth:`run` is the deadline loop (outside the executor)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("vehicle_simulator", **kwargs)
@@ -122,7 +164,9 @@ class VehicleSimulator(Node):
         self.pub_accel = self.create_publisher(AccelStamped, "body/accel", qos)
         self.pub_odom = self.create_publisher(Odometry, "odom", qos)
         self.pub_truth = self.create_publisher(PointCloud2, "road/truth", qos)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.p["publish_clock"] else None
+        self.pub_clock = (
+            self.create_publisher(Clock, "/clock", 10) if self.p["publish_clock"] else None
+        )
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.published = 0
         self.status: tuple[str, str] = ("OK", "starting")
@@ -143,49 +187,72 @@ class VehicleSimulator(Node):
             road = read_track_profile(str(p["road_csv"]))
             available = road.end_m - road.x0_m - self.vehicle.wheelbase_m
             if float(p["length_m"]) > available + 1e-9 or available <= 0:
-                raise UserError(f"vehicle_simulator: {p['road_csv']} holds {available:.1f} m after the "
-                                f"first wheelbase; length_m asks for {float(p['length_m']):.1f} m")
+                raise UserError(
+                    f"vehicle_simulator: {p['road_csv']} holds {available:.1f} m after the "
+                    f"first wheelbase; length_m asks for {float(p['length_m']):.1f} m"
+                )
             length = float(p["length_m"]) or available
         else:
             if gd is None:
                 gd = class_gd_n0(str(p["road_class"]))
             length = float(p["length_m"]) or None
-        return DriveStream(self.vehicle, float(p["speed_kmh"]) / 3.6, rate_hz=float(p["imu_rate_hz"]),
-                           noise=float(p["noise"]), seed=int(p["seed"]), gd_n0_m3=gd, road=road, length_m=length)
+        return DriveStream(
+            self.vehicle,
+            float(p["speed_kmh"]) / 3.6,
+            rate_hz=float(p["imu_rate_hz"]),
+            noise=float(p["noise"]),
+            seed=int(p["seed"]),
+            gd_n0_m3=gd,
+            road=road,
+            length_m=length,
+        )
 
     def _sensor_covariances(self) -> dict[str, np.ndarray]:
-        """Row-major covariances of the published channels, from the simulator's own noise levels."""
+        """Row-major covariances of the published channels, from the simulator's noise levels."""
         std = self.stream.noise_std
 
         def var3(name: str, cols: slice) -> np.ndarray:
             return np.maximum(std[name][cols] ** 2, EXACT_VARIANCE)
 
-        pose = np.array([EXACT_VARIANCE, EXACT_VARIANCE, UNMODELLED_VARIANCE, UNMODELLED_VARIANCE,
-                         UNMODELLED_VARIANCE, EXACT_VARIANCE])  # x, y, z, roll, pitch, yaw
-        return {"accel": diagonal_covariance(var3("specific_force", slice(0, 3))),
-                "gyro": diagonal_covariance(var3("gyro", slice(0, 3))),
-                "pose": np.diag(pose).reshape(36), "twist": np.diag(pose).reshape(36)}
+        pose = np.array(
+            [
+                EXACT_VARIANCE,
+                EXACT_VARIANCE,
+                UNMODELLED_VARIANCE,
+                UNMODELLED_VARIANCE,
+                UNMODELLED_VARIANCE,
+                EXACT_VARIANCE,
+            ]
+        )  # x, y, z, roll, pitch, yaw
+        return {
+            "accel": diagonal_covariance(var3("specific_force", slice(0, 3))),
+            "gyro": diagonal_covariance(var3("gyro", slice(0, 3))),
+            "pose": np.diag(pose).reshape(36),
+            "twist": np.diag(pose).reshape(36),
+        }
 
     def stop(self) -> None:
         self._stop.set()
 
     def wait_for_subscribers(self) -> bool:
-        """Block until ``imu/data_raw`` has ``wait_for_subscribers`` subscribers (False on timeout)."""
+        """Wait until ``imu/data_raw`` has ``wait_for_subscribers`` subscribers; False: timeout."""
         want = int(self.p["wait_for_subscribers"])
         deadline = time.monotonic() + float(self.p["wait_timeout_s"])
         while want > 0 and self.pub_imu.get_subscription_count() < want:
             if self._stop.is_set():
                 return False
             if time.monotonic() > deadline or self._stop.wait(0.05):
-                self.get_logger().warning(f"only {self.pub_imu.get_subscription_count()} of {want} subscribers "
-                                          "after waiting; driving anyway")
+                self.get_logger().warning(
+                    f"only {self.pub_imu.get_subscription_count()} of {want} subscribers "
+                    "after waiting; driving anyway"
+                )
                 return False
         if want > 0:
             self._stop.wait(0.5)  # let the matched readers finish their handshake on every topic
         return True
 
     def run(self) -> int:
-        """Publish until the drive ends or :meth:`stop`; returns the number of IMU samples published."""
+        """Publish until the drive ends or :meth:`stop`; returns the IMU samples published."""
         self.wait_for_subscribers()
         rate = float(self.p["imu_rate_hz"])
         odom_every = max(1, int(round(rate / float(self.p["odom_rate_hz"]))))
@@ -234,15 +301,35 @@ class VehicleSimulator(Node):
         cov = self._covariances
         if self.pub_clock is not None:
             self.pub_clock.publish(clock_msg(stamp))
-        self.pub_imu.publish(make_imu_msg(stamp, c.specific_force[i], c.gyro[i], frame_id=self.p["imu_frame"],
-                                          linear_acceleration_covariance=cov["accel"],
-                                          angular_velocity_covariance=cov["gyro"]))
-        self.pub_accel.publish(body_accel_msg(stamp, c.body_acc[i, 0], c.body_acc[i, 1], c.body_acc[i, 2],
-                                              frame_id=self.p["base_frame"]))
+        self.pub_imu.publish(
+            make_imu_msg(
+                stamp,
+                c.specific_force[i],
+                c.gyro[i],
+                frame_id=self.p["imu_frame"],
+                linear_acceleration_covariance=cov["accel"],
+                angular_velocity_covariance=cov["gyro"],
+            )
+        )
+        self.pub_accel.publish(
+            body_accel_msg(
+                stamp,
+                c.body_acc[i, 0],
+                c.body_acc[i, 1],
+                c.body_acc[i, 2],
+                frame_id=self.p["base_frame"],
+            )
+        )
         if k % odom_every == 0:
-            msg = odometry_to_msg(OdometrySample(
-                stamp_ns=stamp, distance_m=float(c.distance_m[i]), speed_mps=float(c.speed_mps[i]),
-                frame_id=self.p["odom_frame"], child_frame_id=self.p["base_frame"]))
+            msg = odometry_to_msg(
+                OdometrySample(
+                    stamp_ns=stamp,
+                    distance_m=float(c.distance_m[i]),
+                    speed_mps=float(c.speed_mps[i]),
+                    frame_id=self.p["odom_frame"],
+                    child_frame_id=self.p["base_frame"],
+                )
+            )
             msg.pose.covariance = cov["pose"]
             msg.twist.covariance = cov["twist"]
             self.pub_odom.publish(msg)
@@ -251,23 +338,45 @@ class VehicleSimulator(Node):
         d = np.concatenate([c.distance_m for c in chunks])
         q = np.vstack([c.q for c in chunks])
         stamp = epoch_ns + int(round(chunks[-1].time_s[-1] * 1e9))
-        self.pub_truth.publish(profile_to_cloud(stamp, d, q[:, 0], q[:, 1], half_track,
-                                                frame_id=self.p["odom_frame"]))
+        self.pub_truth.publish(
+            profile_to_cloud(stamp, d, q[:, 0], q[:, 1], half_track, frame_id=self.p["odom_frame"])
+        )
 
-    def _publish_diagnostics(self, pace: "_Pace", t: float, k: int, now: float, finished: bool = False) -> None:
+    def _publish_diagnostics(
+        self, pace: "_Pace", t: float, k: int, now: float, finished: bool = False
+    ) -> None:
         factor, lag = pace.report(t, now)
         if finished:
             factor = t / max(now - pace.start, 1e-9)
-        level, message = simulator_status(factor, pace.scale, lag, float(self.p["lag_warn_s"]), finished)
+        level, message = simulator_status(
+            factor, pace.scale, lag, float(self.p["lag_warn_s"]), finished
+        )
         if level != "OK" and self.status[0] == "OK":
             self.get_logger().warning(message)
         self.status = (level, message)
-        values = {"published": k, "simulated_s": t, "real_time_factor": factor, "time_scale": pace.scale,
-                  "lag_s": lag, "imu_rate_hz": float(self.p["imu_rate_hz"]),
-                  "subscribers": self.pub_imu.get_subscription_count()}
-        self.pub_diag.publish(diagnostic_array(self.get_clock().now().nanoseconds, [StatusSpec(
-            name="road_id: vehicle_simulator", hardware_id="road_id", level=level, message=message,
-            values=values)]))
+        values = {
+            "published": k,
+            "simulated_s": t,
+            "real_time_factor": factor,
+            "time_scale": pace.scale,
+            "lag_s": lag,
+            "imu_rate_hz": float(self.p["imu_rate_hz"]),
+            "subscribers": self.pub_imu.get_subscription_count(),
+        }
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().nanoseconds,
+                [
+                    StatusSpec(
+                        name="road_id: vehicle_simulator",
+                        hardware_id="road_id",
+                        level=level,
+                        message=message,
+                        values=values,
+                    )
+                ],
+            )
+        )
 
 
 class _Pace:
@@ -310,8 +419,9 @@ def _spin(node: VehicleSimulator, stop: StopRequest) -> None:
     try:
         n = node.run()
         how = f"stopped by {stop.signal_name}" if stop.is_set() else "drive finished"
-        node.get_logger().info(f"published {n} IMU samples ({node.stream.length_m or 'endless'} m drive, "
-                               f"{how})")
+        node.get_logger().info(
+            f"published {n} IMU samples ({node.stream.length_m or 'endless'} m drive, {how})"
+        )
     finally:
         done.set()
         spinner.join(timeout=5.0)

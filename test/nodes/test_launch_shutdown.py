@@ -4,6 +4,7 @@ Before: Ctrl-C killed ``road_identifier`` with a pybind11 abort (exit -6) or a R
 ``EventsExecutor.spin_once`` and ``vehicle_simulator`` with a KeyboardInterrupt in destroy_node.
 Needs ``ros2 launch`` (launch, launch_ros, ros2cli: a full ROS install); skipped without it.
 """
+
 from __future__ import annotations
 
 import os
@@ -45,8 +46,14 @@ def test_ctrl_c_under_ros2_launch_finishes_every_node_cleanly(tmp_path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
     with open(log, "w") as out:
         # Own process group, signalled as a whole: what a terminal's Ctrl-C does.
-        proc = subprocess.Popen([ros2, "launch", "road_id", "pipeline.launch.py"], cwd=tmp_path, stdout=out,
-                                stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        proc = subprocess.Popen(
+            [ros2, "launch", "road_id", "pipeline.launch.py"],
+            cwd=tmp_path,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 120
         while len(profiles) < 3 and time.monotonic() < deadline and proc.poll() is None:

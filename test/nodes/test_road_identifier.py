@@ -157,7 +157,9 @@ def test_standstill_holds_without_new_road(ros, micro_car, ridge_model_file):
 
 
 def test_accel_input_through_dds_publishes_profile_clouds(ros, micro_car, ridge_model_file):
-    node = _node(model_file=ridge_model_file, speed_kmh=80.0, input="accel", qos_reliability="reliable")
+    # A reader history for the whole burst: on a loaded machine the executor falls behind 2 kHz.
+    node = _node(model_file=ridge_model_file, speed_kmh=80.0, input="accel", qos_reliability="reliable",
+                 qos_depth=20_000)
     feeder = Node("feeder")
     from geometry_msgs.msg import AccelStamped
     from road_id.nodes.vehicle_simulator import sensor_qos

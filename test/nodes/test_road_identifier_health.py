@@ -1,11 +1,10 @@
-"""road_identifier diagnostics tell the truth: each fault of issue 11 gives WARN/ERROR with its reason.
+"""road_identifier diagnostics tell the truth: each fault of issue 11 gives WARN/ERROR and why.
 
 Callbacks are called directly with crafted messages (deterministic, no DDS timing); the
 diagnostics period is advanced with explicit clock values where a duration matters.
 """
-from __future__ import annotations
 
-import time
+from __future__ import annotations
 
 import numpy as np
 import pytest
@@ -36,7 +35,9 @@ def ridge_model_file(tmp_path_factory, micro_car):
     from road_id.identification.model_file import save_model
     from road_id.identification.training import TrainingSpec, train
 
-    model = train(micro_car, TrainingSpec(method="ridge", speeds_kmh=(80.0,), classes=("C",), length_m=600.0))
+    model = train(
+        micro_car, TrainingSpec(method="ridge", speeds_kmh=(80.0,), classes=("C",), length_m=600.0)
+    )
     return str(save_model(model, tmp_path_factory.mktemp("m") / "ridge.npz"))
 
 
@@ -47,20 +48,34 @@ def drive(micro_car):
 
 
 def _node(model_file: str, **params) -> RoadIdentifier:
-    overrides = [Parameter("method", value="ridge"), Parameter("model_file", value=model_file),
-                 *(Parameter(k, value=v) for k, v in params.items())]
+    overrides = [
+        Parameter("method", value="ridge"),
+        Parameter("model_file", value=model_file),
+        *(Parameter(k, value=v) for k, v in params.items()),
+    ]
     return RoadIdentifier(parameter_overrides=overrides)
 
 
 def _feed(node: RoadIdentifier, c, rows, force=None) -> None:
     force = c.specific_force if force is None else force
     for i in rows:
-        node._on_imu(make_imu_msg(T0_NS + int(round(c.time_s[i] * 1e9)), force[i], c.gyro[i], check_finite=False))
+        node._on_imu(
+            make_imu_msg(
+                T0_NS + int(round(c.time_s[i] * 1e9)), force[i], c.gyro[i], check_finite=False
+            )
+        )
 
 
 def _odom(node: RoadIdentifier, c, i: int) -> None:
-    node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=T0_NS + int(round(c.time_s[i] * 1e9)),
-                                                 distance_m=float(c.distance_m[i]), speed_mps=U)))
+    node._on_odom(
+        odometry_to_msg(
+            OdometrySample(
+                stamp_ns=T0_NS + int(round(c.time_s[i] * 1e9)),
+                distance_m=float(c.distance_m[i]),
+                speed_mps=U,
+            )
+        )
+    )
 
 
 def _collect(node: RoadIdentifier) -> list:
@@ -91,11 +106,15 @@ def test_clean_input_is_ok_and_the_rate_is_measured_beyond_2000_hz(ros, drive, r
     node._flush_batch()
     level, message, values = _diagnose(node, now=101.0)  # 5000 samples in one second
     assert (level, message) == ("OK", "identifying")
-    assert float(values["input_rate_hz"]) == pytest.approx(5000.0)  # a 2000-entry window saturated at 2000
+    assert float(values["input_rate_hz"]) == pytest.approx(
+        5000.0
+    )  # a 2000-entry window saturated at 2000
     node.destroy_node()
 
 
-def test_identification_errors_are_warned_then_an_error_with_the_reason(ros, drive, ridge_model_file):
+def test_identification_errors_are_warned_then_an_error_with_the_reason(
+    ros, drive, ridge_model_file
+):
     node = _node(ridge_model_file, speed_kmh=80.0)
 
     def broken(*args, **kwargs):
@@ -103,12 +122,18 @@ def test_identification_errors_are_warned_then_an_error_with_the_reason(ros, dri
 
     node.identifier.push = broken
     node.start_worker()
-    _feed(node, drive, range(200))  # ten 20-sample blocks; each one that reaches the identifier fails
+    _feed(
+        node, drive, range(200)
+    )  # ten 20-sample blocks; each one that reaches the identifier fails
     node.stop_worker()
     errors = node.counts["errors"]
     assert errors >= 8
     level, message, _ = _diagnose(node)
-    assert level == "ERROR" and f"{errors} identification error(s)" in message and "singular matrix" in message
+    assert (
+        level == "ERROR"
+        and f"{errors} identification error(s)" in message
+        and "singular matrix" in message
+    )
     node.start_worker()
     _feed(node, drive, range(200, 220))  # one more failure in the next period: a WARN
     node.stop_worker()
@@ -130,9 +155,13 @@ def test_invalid_samples_above_a_share_warn(ros, drive, ridge_model_file):
 
 
 @pytest.mark.parametrize("spike", [1e30, 1000.0])
-def test_implausible_samples_are_masked_counted_warned_and_the_estimate_stays(ros, drive, ridge_model_file,
-                                                                               spike):
-    clean, spiked = _node(ridge_model_file, speed_kmh=80.0), _node(ridge_model_file, speed_kmh=80.0)
+def test_implausible_samples_are_masked_counted_warned_and_the_estimate_stays(
+    ros, drive, ridge_model_file, spike
+):
+    clean, spiked = (
+        _node(ridge_model_file, speed_kmh=80.0),
+        _node(ridge_model_file, speed_kmh=80.0),
+    )
     out_clean, out_spiked = _collect(clean), _collect(spiked)
     force = drive.specific_force.copy()
     force[5000, 2] = spike
@@ -153,7 +182,7 @@ def test_implausible_samples_are_masked_counted_warned_and_the_estimate_stays(ro
     assert set(b) <= set(a)
     diff = np.array([b[d] - a[d] for d in both])
     assert np.all(np.isfinite(diff))
-    # Unmasked, 1000 m/s^2 gave 0.24 m spikes and 1e30 gave |z| ~ 1e26 m; masked it is a few mm at most.
+    # Unmasked, 1000 m/s^2 gave 0.24 m spikes and 1e30 |z| ~ 1e26 m; masked: a few mm at most.
     assert np.max(np.abs(diff)) < 0.005, np.max(np.abs(diff))
     clean.destroy_node()
     spiked.destroy_node()
@@ -177,8 +206,10 @@ def test_resets_and_gaps_warn_with_the_reason(ros, drive, ridge_model_file):
     _feed(node, drive, range(1000))
     _diagnose(node)
     _feed(node, drive, range(1000, 1100))
-    _feed(node, drive, [1500])          # 0.401 s gap: bridged with 400 masked samples
-    node._on_imu(make_imu_msg(T0_NS + int(2.5e9), drive.specific_force[0], drive.gyro[0]))  # 1 s gap
+    _feed(node, drive, [1500])  # 0.401 s gap: bridged with 400 masked samples
+    node._on_imu(
+        make_imu_msg(T0_NS + int(2.5e9), drive.specific_force[0], drive.gyro[0])
+    )  # 1 s gap
     level, message, _ = _diagnose(node)
     assert node.counts["resets"] == 1 and node.counts["bridged"] == 400
     assert level == "WARN" and "1 reset(s): 1.00 s gap in the input" in message
@@ -211,7 +242,9 @@ def test_stale_odometry_stops_the_road_and_says_so(ros, micro_car, ridge_model_f
     node._flush_batch()
     assert node.counts["resets"] == 1  # the held stretch is a gap, never bridged with an old speed
     d = np.concatenate([e.distance_m for e in out])
-    assert not np.any((d > drive.distance_m[5980] + 0.5 * U + 0.1) & (d < drive.distance_m[9000] - 0.5 * U))
+    assert not np.any(
+        (d > drive.distance_m[5980] + 0.5 * U + 0.1) & (d < drive.distance_m[9000] - 0.5 * U)
+    )
     assert node.published_points > emitted_before + grown
     node.destroy_node()
 
@@ -225,9 +258,13 @@ def test_waiting_for_odometry_and_no_input_warn(ros, ridge_model_file):
 
 def test_diagnostics_period_changes_live(ros, ridge_model_file):
     node = _node(ridge_model_file, speed_kmh=80.0)
-    result = node.set_parameters([Parameter("diagnostics_period_s", value=5)])[0]  # an integer literal
+    result = node.set_parameters([Parameter("diagnostics_period_s", value=5)])[
+        0
+    ]  # an integer literal
     assert result.successful
-    assert node.diag_timer.timer_period_ns == 5_000_000_000 and node.p["diagnostics_period_s"] == 5.0
+    assert (
+        node.diag_timer.timer_period_ns == 5_000_000_000 and node.p["diagnostics_period_s"] == 5.0
+    )
     node.destroy_node()
 
 
@@ -239,7 +276,9 @@ def _segments(node: RoadIdentifier) -> list:
     return sent, lambda: [s for m in sent for s in roughness_from_msg(m)[1]]
 
 
-def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(ros, micro_car, ridge_model_file):
+def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(
+    ros, micro_car, ridge_model_file
+):
     s = DriveStream(micro_car, U, noise=0.05, seed=13, length_m=700.0)
     drive = s.next_chunk(s.total_samples)
     node = _node(ridge_model_file)
@@ -247,19 +286,31 @@ def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(ros, mic
     _, segments = _segments(node)
     offset = 500.0  # odometry's x at the start of the drive
     force = drive.specific_force.copy()
-    force[12_000:12_300, 2] = np.nan  # a 0.3 s hole (6.7 m of road): masked, left out of the profile
+    force[12_000:12_300, 2] = (
+        np.nan
+    )  # a 0.3 s hole (6.7 m of road): masked, left out of the profile
     for start in range(0, len(drive) - 20, 20):
-        node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=T0_NS + int(round(drive.time_s[start] * 1e9)),
-                                                     distance_m=offset + float(drive.distance_m[start]),
-                                                     speed_mps=U)))
+        node._on_odom(
+            odometry_to_msg(
+                OdometrySample(
+                    stamp_ns=T0_NS + int(round(drive.time_s[start] * 1e9)),
+                    distance_m=offset + float(drive.distance_m[start]),
+                    speed_mps=U,
+                )
+            )
+        )
         _feed(node, drive, range(start, start + 20), force)
     node._flush_batch()
     rows = segments()
     first = min(e.distance_m[0] for e in out)
     assert rows and first > offset
-    for r in rows:  # every segment is 100 m of odom x, on the grid that starts at the first estimate
+    for (
+        r
+    ) in rows:  # every segment is 100 m of odom x, on the grid that starts at the first estimate
         assert r.end_m - r.start_m == pytest.approx(100.0, abs=0.2)
-        assert (r.start_m - first) / 100.0 == pytest.approx(round((r.start_m - first) / 100.0), abs=1e-3)
+        assert (r.start_m - first) / 100.0 == pytest.approx(
+            round((r.start_m - first) / 100.0), abs=1e-3
+        )
     # The hole lies in the profile: a segment over it is flagged (or dropped), never spliced whole.
     hole = offset + drive.distance_m[12_000]
     over = [r for r in rows if r.start_m <= hole <= r.end_m]

@@ -5,6 +5,7 @@ Before: ``vehicle_simulator`` died with ``RCLError: publisher's context is inval
 executor, because rclpy's own handlers shut the context down under the running node.
 The processes are started the way ``ros2 run`` starts them (``<prefix>/lib/road_id/<name>``).
 """
+
 from __future__ import annotations
 
 import os
@@ -27,7 +28,13 @@ from road_id.nodes.startup import run_node  # noqa: E402
 from road_id.nodes.vehicle_simulator import sensor_qos  # noqa: E402
 
 pytestmark = pytest.mark.ros
-BAD_SIGNS = ("Traceback", "context is invalid", "identification failed", "RCLError", "KeyboardInterrupt")
+BAD_SIGNS = (
+    "Traceback",
+    "context is invalid",
+    "identification failed",
+    "RCLError",
+    "KeyboardInterrupt",
+)
 
 
 def _executable(name: str) -> list[str]:
@@ -40,8 +47,14 @@ def _start(name: str, *params: str) -> subprocess.Popen:
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
     args = [*_executable(name), "--ros-args", *(x for p in params for x in ("-p", p))]
     # Own session: a signal goes to this process only (and SIGINT is not inherited as ignored).
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)
+    return subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
 
 
 def _stop(proc: subprocess.Popen, sig: signal.Signals) -> tuple[int, str]:
@@ -60,10 +73,15 @@ def listener():
     rclpy.init()
     node = Node("shutdown_listener")
     seen = {"imu": 0, "profile": 0}
-    node.create_subscription(Imu, "imu/data_raw", lambda _: seen.__setitem__("imu", seen["imu"] + 1),
-                             sensor_qos(100))
-    node.create_subscription(PointCloud2, "road/profile",
-                             lambda _: seen.__setitem__("profile", seen["profile"] + 1), 100)
+    node.create_subscription(
+        Imu, "imu/data_raw", lambda _: seen.__setitem__("imu", seen["imu"] + 1), sensor_qos(100)
+    )
+    node.create_subscription(
+        PointCloud2,
+        "road/profile",
+        lambda _: seen.__setitem__("profile", seen["profile"] + 1),
+        100,
+    )
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     threading.Thread(target=ex.spin, daemon=True).start()
@@ -86,16 +104,23 @@ def _wait(cond, timeout_s: float, procs) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_nodes_stop_cleanly_mid_run(listener, sig):
-    # Integer literals for doubles (speed_kmh:=80, length_m:=667) used to crash both nodes at start.
-    ident = _start("road_identifier", "method:=kalman", "speed_kmh:=80", "qos_reliability:=reliable")
-    sim = _start("vehicle_simulator", "length_m:=667", "qos_reliability:=reliable", "wait_for_subscribers:=1")
+    # Integer literals for doubles (speed_kmh:=80, length_m:=667) used to crash both at start.
+    ident = _start(
+        "road_identifier", "method:=kalman", "speed_kmh:=80", "qos_reliability:=reliable"
+    )
+    sim = _start(
+        "vehicle_simulator",
+        "length_m:=667",
+        "qos_reliability:=reliable",
+        "wait_for_subscribers:=1",
+    )
     try:
         _wait(lambda: listener["profile"] >= 2, 90.0, (ident, sim))  # identifying, mid-drive
         code, text = _stop(ident, sig)
         assert code == 0, text[-3000:]
         assert not [s for s in BAD_SIGNS if s in text], text[-3000:]
         seen = listener["imu"]
-        _wait(lambda: listener["imu"] > seen + 100, 20.0, (sim,))   # the simulator is still driving
+        _wait(lambda: listener["imu"] > seen + 100, 20.0, (sim,))  # the simulator is still driving
         code, text = _stop(sim, sig)
         assert code == 0, text[-3000:]
         assert not [s for s in BAD_SIGNS if s in text], text[-3000:]

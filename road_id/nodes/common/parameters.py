@@ -1,4 +1,4 @@
-"""Node parameters declared from one table of :class:`ParamSpec`: descriptors, checks, live changes.
+"""Node parameters from one table of :class:`ParamSpec`: descriptors, checks, live changes.
 
 Every parameter is either *live* (a change is validated in the on-set callback and applied after
 it, as ros2/demos ``parameters/`` does) or *read-only* (its descriptor says so and rclpy refuses
@@ -9,14 +9,20 @@ Double parameters are declared with ``dynamic_typing`` so that an integer litera
 then enforces the type (a number, not a bool or a string), finiteness and the range itself.
 Other types are static: a wrong type at start-up becomes a one-line :class:`UserError`.
 """
+
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -74,17 +80,29 @@ class ParamSpec:
 
 def descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
     """The ``ros2 param describe`` view of ``spec``: description, range, read-only flag."""
-    d = ParameterDescriptor(name=name, description=spec.description, read_only=not spec.live,
-                            additional_constraints=spec.constraint_text())
+    d = ParameterDescriptor(
+        name=name,
+        description=spec.description,
+        read_only=not spec.live,
+        additional_constraints=spec.constraint_text(),
+    )
     if spec.kind == "double":
         d.dynamic_typing = True  # integer literals accepted; check_value enforces the type
-        d.floating_point_range = [FloatingPointRange(
-            from_value=-math.inf if spec.low is None else float(spec.low),
-            to_value=math.inf if spec.high is None else float(spec.high), step=0.0)]
+        d.floating_point_range = [
+            FloatingPointRange(
+                from_value=-math.inf if spec.low is None else float(spec.low),
+                to_value=math.inf if spec.high is None else float(spec.high),
+                step=0.0,
+            )
+        ]
     elif spec.kind == "integer" and (spec.low is not None or spec.high is not None):
-        d.integer_range = [IntegerRange(
-            from_value=-2**63 if spec.low is None else int(spec.low),
-            to_value=2**63 - 1 if spec.high is None else int(spec.high), step=1)]
+        d.integer_range = [
+            IntegerRange(
+                from_value=-(2**63) if spec.low is None else int(spec.low),
+                to_value=2**63 - 1 if spec.high is None else int(spec.high),
+                step=1,
+            )
+        ]
     elif spec.kind == "double_array":
         d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
     return d
@@ -164,10 +182,14 @@ def declare_all(node: Node, specs: Mapping[str, ParamSpec]) -> dict[str, Value]:
     return values
 
 
-def live_parameters(node: Node, specs: Mapping[str, ParamSpec], values: dict[str, Value],
-                    apply: Callable[[Sequence[str]], None],
-                    extra_check: Callable[[str, Value], str | None] | None = None) -> None:
-    """Validate changes of live parameters, then store them in ``values`` and call ``apply(names)``.
+def live_parameters(
+    node: Node,
+    specs: Mapping[str, ParamSpec],
+    values: dict[str, Value],
+    apply: Callable[[Sequence[str]], None],
+    extra_check: Callable[[str, Value], str | None] | None = None,
+) -> None:
+    """Validate live parameter changes, then store them in ``values`` and call ``apply(names)``.
 
     Read-only ones never reach the callback (rclpy refuses them from the descriptor), nor do
     undeclared names; ``extra_check(name, value)`` adds node-specific refusals.
@@ -179,8 +201,10 @@ def live_parameters(node: Node, specs: Mapping[str, ParamSpec], values: dict[str
             if spec is None:
                 continue  # not ours (e.g. use_sim_time): rclpy's own handling
             if not spec.live:
-                return SetParametersResult(successful=False, reason=(
-                    f"{param.name} is read at start-up; restart the node to change it"))
+                return SetParametersResult(
+                    successful=False,
+                    reason=(f"{param.name} is read at start-up; restart the node to change it"),
+                )
             reason = check_value(param.name, spec, param.value)
             if reason is None and extra_check is not None:
                 reason = extra_check(param.name, coerce(spec, param.value))
@@ -196,10 +220,15 @@ def live_parameters(node: Node, specs: Mapping[str, ParamSpec], values: dict[str
             apply(changed)
 
     def pre_set(params: list[Parameter]) -> list[Parameter]:
-        """Store an integer literal given for a double as that double (``ros2 param get`` shows double)."""
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in specs and specs[p.name].kind == "double" and p.type_ == Parameter.Type.INTEGER
-                else p for p in params]
+        """Store an integer literal given for a double as a double (``ros2 param get``: double)."""
+        return [
+            Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if p.name in specs
+            and specs[p.name].kind == "double"
+            and p.type_ == Parameter.Type.INTEGER
+            else p
+            for p in params
+        ]
 
     node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
