@@ -272,8 +272,7 @@ class RoadIdentifier(Node):
         if name == "speed_kmh" and self.uses_odometry != (float(value) <= 0):
             return (
                 "speed_kmh switches between odometry (0) and a fixed speed (> 0) only at "
-                "start-up; "
-                "restart the node to switch"
+                "start-up; restart the node to switch"
             )
         return None
 
