@@ -116,7 +116,7 @@ def test_the_imu_pose_is_what_makes_the_offset_imu_work(
 ):
     """The same stream through a model for an IMU at the centroid: the pose is not a detail."""
     seed = HELDOUT_SEED_BASE + 83_000
-    drive = _drive(offset_car, seed, 70.0, "C", 397.3, 0.04, jitter=2e-4, drop=0.01, length=600.0)
+    drive = _drive(offset_car, seed, 70.0, "C", 397.3, 0.04, jitter=2e-4, drop=0.01)
     err, _ = _score(imu_model_400hz_offset, drive, seed)
     m_ignoring_pose = from_drive(
         dataclasses.replace(drive, imu_pose=micro_car.imu_pose), source="imu", use_roll=False
