@@ -182,7 +182,9 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--length-m", type=float, default=None, help="length of each training drive (default 1500)")
     p.add_argument("--centres", type=int, default=None, help="clustered GRNN with this many k-means centres")
     p.add_argument("--source", choices=("body", "imu"), default="body",
-                   help="train on body accelerations or on IMU signals (gyro-derived angular accelerations)")
+                   help="train on body accelerations or on IMU signals (at the vehicle YAML's IMU pose)")
+    p.add_argument("--input-rate-hz", type=float, default=None,
+                   help="rate of the simulated training streams (default 1000; match the IMU's)")
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(handler=_cmd_train, roll=False)
 
@@ -211,7 +213,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     vehicle = _vehicle(args.vehicle)
     spec = TrainingSpec(method=args.method, use_roll=args.roll, source=args.source)
     changes = {k: v for k, v in (("speeds_kmh", args.speeds_kmh), ("classes", args.classes),
-                                 ("length_m", args.length_m), ("n_centres", args.centres)) if v is not None}
+                                 ("length_m", args.length_m), ("n_centres", args.centres),
+                                 ("input_rate_hz", args.input_rate_hz)) if v is not None}
     try:
         spec = replace(spec, noise=args.noise, **changes)
     except ValueError as exc:

@@ -87,8 +87,10 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
     if vehicle is not None and meta["vehicle_digest"] not in accepted:
         ours = vehicle.digest(include_imu=spec.source == "imu")
         raise UserError(f"{path} was trained for vehicle '{meta['vehicle_name']}' "
-                        f"({meta['vehicle_digest']}), not for '{vehicle.name}' ({ours}); retrain "
-                        "with 'road-id train --vehicle ...'")
+                        f"({meta['vehicle_digest']}), not for '{vehicle.name}' ({ours})"
+                        + ("; an IMU model is also tied to imu.position_m and imu.orientation_rpy_rad"
+                           if spec.source == "imu" else "")
+                        + "; retrain with 'road-id train --vehicle ...'")
     try:
         estimator = _estimator(method, config, arrays)
     except (KeyError, ValueError) as exc:

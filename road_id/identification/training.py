@@ -55,6 +55,8 @@ class TrainingSpec:
             class_gd_n0(c)
         if not 0 <= self.noise < 1:
             raise ValueError(f"noise must be a fraction in [0, 1), got {self.noise}")
+        if not 50.0 <= self.input_rate_hz <= 20_000.0:
+            raise ValueError(f"input rate must be 50 Hz to 20 kHz, got {self.input_rate_hz:g}")
         if self.source not in ("body", "imu"):
             raise ValueError(f"unknown source {self.source!r}; use 'body' or 'imu'")
 
