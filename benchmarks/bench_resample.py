@@ -24,7 +24,8 @@ from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
 from road_id.model.vehicle import load_vehicle
 from road_id.resampling import grid_rate_hz, resample
-from road_id.signals import ImuStreamConverter, from_imu
+from road_id.signals import from_imu
+from road_id.streaming import ImuStreamConverter
 
 RATES_HZ = (100.0, 400.0, 1000.0)
 DURATION_S = 60.0
@@ -77,9 +78,7 @@ def _streamed(drive, pose) -> int:
 def main() -> None:
     vehicle = dataclasses.replace(load_vehicle(), imu_position_m=(0.6, 0.3, 0.25))
     pose = vehicle.imu_pose
-    print(
-        "training a small projected GRNN for the identifier figures (IMU, 60-100 km/h, class C)"
-    )
+    print("training a small projected GRNN for the identifier figures (IMU, 60-100 km/h, class C)")
     model = train(
         vehicle,
         TrainingSpec(

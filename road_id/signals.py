@@ -24,7 +24,7 @@ from scipy import signal
 from road_id.errors import UserError
 from road_id.model.simulation import GRAVITY_MPS2, Drive
 from road_id.model.vehicle import ImuPose
-from road_id.resampling import GapReport, Resampled, StreamingResampler, resample
+from road_id.resampling import GapReport, resample
 
 SG_WINDOW_S = 0.021
 SG_ORDER = 2
@@ -354,12 +354,11 @@ def from_drive(drive: Drive, *, source: str = "body", use_roll: bool = True) -> 
             input_rate_hz=drive.rate_hz,
         )
     if source == "imu":
-        gyro = drive.gyro.copy()
         return from_imu(
             drive.time_s,
             drive.speed_mps,
             drive.specific_force,
-            gyro,
+            drive.gyro,
             pose=drive.imu_pose,
             use_roll=use_roll,
             input_rate_hz=drive.rate_hz,
@@ -367,200 +366,18 @@ def from_drive(drive: Drive, *, source: str = "body", use_roll: bool = True) -> 
     raise ValueError(f"unknown source {source!r}; use 'body' or 'imu'")
 
 
-# --------------------------------------------------------------------------- streaming
-@dataclass
-class MeasurementChunk:
-    """Newly final grid samples of a stream: the fields of :class:`Measurements` for them."""
-
-    time_s: np.ndarray
-    speed_mps: np.ndarray
-    body_acc: np.ndarray
-    valid: np.ndarray
-    imu: ImuChannels | None
-    gaps: GapReport
-
-    def __len__(self) -> int:
-        return self.time_s.size
+_STREAMING = (
+    "BodyStreamConverter",
+    "ImuStreamConverter",
+    "MeasurementChunk",
+    "StreamingImuConverter",
+)
 
 
-class ImuStreamConverter:
-    """:func:`from_imu` sample by sample: IMU samples in (any timing), grid samples out.
+def __getattr__(name: str) -> object:
+    """The streaming converters live in :mod:`road_id.streaming` (imported on first use here)."""
+    if name in _STREAMING:
+        from road_id import streaming
 
-    The same rotation, resampler, Savitzky-Golay derivative and lever-arm terms as offline, so
-    every emitted sample equals the whole-record conversion (same nominal rate). Latency: the
-    resampler's kernel half-width plus half the derivative window.
-    """
-
-    def __init__(
-        self,
-        input_rate_hz: float,
-        *,
-        pose: ImuPose = ImuPose(),
-        use_roll: bool = False,
-        gravity_mps2: float = GRAVITY_MPS2,
-        force_measured: tuple[bool, bool, bool] = (True, True, True),
-        gyro_measured: tuple[bool, bool, bool] = (True, True, True),
-    ) -> None:
-        nan = np.full((1, 3), np.nan)
-        force = np.where(np.array(force_measured)[None, :], 0.0, nan)
-        gyro = np.where(np.array(gyro_measured)[None, :], 0.0, nan)
-        self.layout = _imu_layout(pose, force, gyro, use_roll)
-        self.pose, self.use_roll, self.gravity = pose, use_roll, gravity_mps2
-        self.resampler = StreamingResampler(input_rate_hz, 6, 1, what="IMU")
-        self.rate_hz = self.resampler.rate_hz
-        self.window = _sg_window(self.rate_hz)
-        self.half = self.window // 2
-        self._coeffs = signal.savgol_coeffs(
-            self.window, SG_ORDER, deriv=1, delta=1.0 / self.rate_hz, use="dot"
-        )
-        self.reset()
-
-    @property
-    def gaps(self) -> GapReport:
-        return self.resampler.gaps
-
-    @property
-    def latency_s(self) -> float:
-        return self.resampler.latency_s + self.half / self.rate_hz
-
-    def reset(self) -> None:
-        self.resampler.reset()
-        self._grid = np.empty((0, 9))  # time, speed, force (3), gyro (3), valid
-
-    def push(
-        self,
-        time_s: np.ndarray,
-        speed_mps: np.ndarray | float,
-        specific_force_mps2: np.ndarray,
-        gyro_radps: np.ndarray,
-    ) -> MeasurementChunk:
-        """Sensor-frame samples (n, 3) each; returns the grid samples now complete."""
-        t = np.asarray(time_s, dtype=float).ravel()
-        u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
-        force = np.asarray(specific_force_mps2, dtype=float).reshape(t.size, 3)
-        gyro = np.asarray(gyro_radps, dtype=float).reshape(t.size, 3)
-        lay = self.layout
-        ok = (
-            np.isfinite(u)
-            & np.all(np.isfinite(force[:, lay.sensor_force]), axis=1)
-            & np.all(np.isfinite(gyro[:, lay.sensor_gyro]), axis=1)
-        )
-        chans = np.column_stack(
-            [
-                np.nan_to_num(lay.to_body(force, lay.sensor_force, lay.force_body)),
-                np.nan_to_num(lay.to_body(gyro, lay.sensor_gyro, lay.gyro_body)),
-            ]
-        )
-        r = self.resampler.push(t, chans, u[:, None], ok)
-        return self._derive(r)
-
-    def _derive(self, r: Resampled) -> MeasurementChunk:
-        new = np.column_stack([r.time_s, r.held[:, 0], r.values, r.valid.astype(float)])
-        buf = np.vstack([self._grid, new])
-        n_out = buf.shape[0] - self.window + 1
-        if n_out <= 0:
-            self._grid = buf
-            return self._chunk(np.empty((0, 9)), np.empty((0, 2)), np.empty(0, dtype=bool), r.gaps)
-        windows = np.lib.stride_tricks.sliding_window_view(
-            buf[:, 5:7], self.window, axis=0
-        )  # (n_out, 2, W)
-        alpha = windows @ self._coeffs
-        valid_win = np.lib.stride_tricks.sliding_window_view(buf[:, 8] > 0.5, self.window).all(
-            axis=1
-        )
-        centre = buf[self.half : self.half + n_out]
-        self._grid = buf[n_out:]
-        return self._chunk(centre, alpha, valid_win, r.gaps)
-
-    def _chunk(
-        self, centre: np.ndarray, alpha: np.ndarray, valid: np.ndarray, gaps: GapReport
-    ) -> MeasurementChunk:
-        lay = self.layout
-        force = np.where(lay.force_body[None, :], centre[:, 2:5], np.nan)
-        gyro = np.where(lay.gyro_body[None, :], centre[:, 5:8], np.nan)
-        if not lay.gyro_body[0]:
-            alpha = alpha.copy()
-            alpha[:, 0] = np.nan
-        az = centroid_vertical_acc(
-            force[:, 2], gyro, alpha, np.asarray(self.pose.position_m), self.gravity
-        )
-        roll = alpha[:, 0] if self.use_roll else np.full(az.size, np.nan)
-        acc = np.column_stack([az, roll, alpha[:, 1]])
-        imu = (
-            ImuChannels(force, gyro, np.asarray(self.pose.position_m, dtype=float))
-            if az.size
-            else None
-        )
-        return MeasurementChunk(centre[:, 0], centre[:, 1], acc, valid, imu, gaps)
-
-
-class BodyStreamConverter:
-    """:func:`from_body` sample by sample (the node's ``accel`` input): any timing in, grid out."""
-
-    def __init__(self, input_rate_hz: float, *, use_roll: bool = False) -> None:
-        self.use_roll = use_roll
-        self.resampler = StreamingResampler(input_rate_hz, 3 if use_roll else 2, 1,
-                                            what="body accelerations")
-        self.rate_hz = self.resampler.rate_hz
-
-    @property
-    def gaps(self) -> GapReport:
-        return self.resampler.gaps
-
-    @property
-    def latency_s(self) -> float:
-        return self.resampler.latency_s
-
-    def reset(self) -> None:
-        self.resampler.reset()
-
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
-             body_acc: np.ndarray) -> MeasurementChunk:
-        """Samples of ``[z5'', z6'', z7'']`` (n, 3); returns the grid samples now complete."""
-        t = np.asarray(time_s, dtype=float).ravel()
-        u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
-        acc = np.asarray(body_acc, dtype=float).reshape(t.size, 3)
-        cols = acc[:, [0, 2, 1]] if self.use_roll else acc[:, [0, 2]]
-        r = self.resampler.push(t, cols, u[:, None], np.isfinite(u))
-        roll = r.values[:, 2] if self.use_roll else np.full(r.time_s.size, np.nan)
-        out = np.column_stack([r.values[:, 0], roll, r.values[:, 1]])
-        return MeasurementChunk(r.time_s, r.held[:, 0], out, r.valid, None, r.gaps)
-
-
-class StreamingImuConverter:
-    """The node's former interface over :class:`ImuStreamConverter` (IMU at the centroid, level).
-
-    ``push(t, speed, fz, gyro_x, gyro_y) -> (t, speed, body_acc)`` on the grid, invalid rows NaN.
-    """
-
-    def __init__(
-        self, rate_hz: float, gravity_mps2: float = GRAVITY_MPS2, pose: ImuPose = ImuPose()
-    ) -> None:
-        self._conv = ImuStreamConverter(
-            rate_hz,
-            pose=pose,
-            use_roll=True,
-            gravity_mps2=gravity_mps2,
-            force_measured=(False, False, True),
-            gyro_measured=(True, True, False),
-        )
-        self.rate_hz = self._conv.rate_hz
-
-    def reset(self) -> None:
-        self._conv.reset()
-
-    def push(
-        self,
-        time_s: np.ndarray,
-        speed_mps: np.ndarray,
-        fz: np.ndarray,
-        gyro_x: np.ndarray,
-        gyro_y: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(time_s, dtype=float).ravel()
-        nan = np.full(t.size, np.nan)
-        force = np.column_stack([nan, nan, fz])
-        gyro = np.column_stack([gyro_x, gyro_y, nan])
-        chunk = self._conv.push(t, speed_mps, force, gyro)
-        body = np.where(chunk.valid[:, None], chunk.body_acc, np.nan)
-        return chunk.time_s, chunk.speed_mps, body
+        return getattr(streaming, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,8 +20,8 @@ from road_id.resampling import (
     grid_rate_hz,
     resample,
 )
-from road_id.signals import (BodyStreamConverter, ImuStreamConverter, StreamingImuConverter, from_body,
-                             from_drive, from_imu)
+from road_id.signals import from_body, from_drive, from_imu
+from road_id.streaming import BodyStreamConverter, ImuStreamConverter, StreamingImuConverter
 
 
 def _signal(t: np.ndarray, f2: float = 17.0) -> np.ndarray:
@@ -305,7 +305,7 @@ def test_streaming_body_conversion_equals_offline():
     acc = np.column_stack([_signal(t)[:, 0], 0.5 * _signal(t)[:, 0], -_signal(t)[:, 0]])
     offline = from_body(t, 20.0, acc[:, 0], acc[:, 2], acc[:, 1], input_rate_hz=rate)
     conv = BodyStreamConverter(rate, use_roll=True)
-    chunks = [conv.push(t[i:i + 33], 20.0, acc[i:i + 33]) for i in range(0, t.size, 33)]
+    chunks = [conv.push(t[i : i + 33], 20.0, acc[i : i + 33]) for i in range(0, t.size, 33)]
     k = np.rint((np.concatenate([c.time_s for c in chunks]) - t[0]) * conv.rate_hz).astype(int)
     valid = np.concatenate([c.valid for c in chunks])
     np.testing.assert_array_equal(valid, offline.valid[k])
