@@ -40,6 +40,7 @@ KERNEL_ZEROS = 12  # zero crossings of the sinc on each side
 KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
+_BLOCK = 50_000  # grid points resampled at a time
 
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
@@ -280,18 +281,19 @@ def resample(
     report.invalid_samples = int((~ok).sum())
     n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
     pad = kernel.half_taps
-    lat_index = np.arange(-pad, kernel.step * (n_out - 1) + pad + 1)
-    lat, lat_ok, lat_held = _read_lattice(
-        t,
-        x,
-        ok,
-        np.where(np.isfinite(hv), hv, 0.0),
-        long_idx,
-        t[0] + lat_index / kernel.lattice_hz,
-    )
-    y, good = _filter(lat, lat_ok, kernel, pad, n_out)
+    hv = np.where(np.isfinite(hv), hv, 0.0)
+    y = np.empty((n_out, x.shape[1]))
+    h = np.empty((n_out, hv.shape[1]))
+    good = np.empty(n_out, dtype=bool)
+    for m0 in range(0, n_out, _BLOCK):  # in blocks: an hour at 4 kHz stays small in memory
+        m1 = min(n_out, m0 + _BLOCK)
+        lat_index = np.arange(kernel.step * m0 - pad, kernel.step * (m1 - 1) + pad + 1)
+        lat, lat_ok, lat_held = _read_lattice(
+            t, x, ok, hv, long_idx, t[0] + lat_index / kernel.lattice_hz
+        )
+        y[m0:m1], good[m0:m1] = _filter(lat, lat_ok, kernel, pad, m1 - m0)
+        h[m0:m1] = lat_held[pad + kernel.step * np.arange(m1 - m0)]
     grid = t[0] + np.arange(n_out) / f_out
-    h = lat_held[pad + kernel.step * np.arange(n_out)]
     return Resampled(
         time_s=grid,
         values=y,

@@ -312,3 +312,14 @@ def test_streaming_body_conversion_equals_offline():
     out = np.vstack([c.body_acc for c in chunks])
     np.testing.assert_allclose(out[valid], offline.body_acc[k][valid], rtol=0, atol=1e-12)
     assert offline.rate_hz == pytest.approx(800.0)
+
+
+def test_long_records_are_resampled_in_blocks_with_the_same_numbers(monkeypatch):
+    import road_id.resampling as resampling
+
+    t = _stamps(1000.0, 12.0, 1e-4, 0.01, seed=2)
+    whole = resample(t, _signal(t))
+    monkeypatch.setattr(resampling, "_BLOCK", 997)
+    blocks = resample(t, _signal(t))
+    np.testing.assert_array_equal(blocks.valid, whole.valid)
+    np.testing.assert_array_equal(blocks.values, whole.values)
