@@ -20,8 +20,8 @@ from road_id.resampling import (
     grid_rate_hz,
     resample,
 )
-from road_id.signals import (BodyStreamConverter, ImuStreamConverter, StreamingImuConverter, from_body,
-                             from_drive, from_imu)
+from road_id.signals import from_body, from_drive, from_imu
+from road_id.streaming import BodyStreamConverter, ImuStreamConverter, StreamingImuConverter
 
 
 def _signal(t: np.ndarray, f2: float = 17.0) -> np.ndarray:
@@ -305,10 +305,21 @@ def test_streaming_body_conversion_equals_offline():
     acc = np.column_stack([_signal(t)[:, 0], 0.5 * _signal(t)[:, 0], -_signal(t)[:, 0]])
     offline = from_body(t, 20.0, acc[:, 0], acc[:, 2], acc[:, 1], input_rate_hz=rate)
     conv = BodyStreamConverter(rate, use_roll=True)
-    chunks = [conv.push(t[i:i + 33], 20.0, acc[i:i + 33]) for i in range(0, t.size, 33)]
+    chunks = [conv.push(t[i : i + 33], 20.0, acc[i : i + 33]) for i in range(0, t.size, 33)]
     k = np.rint((np.concatenate([c.time_s for c in chunks]) - t[0]) * conv.rate_hz).astype(int)
     valid = np.concatenate([c.valid for c in chunks])
     np.testing.assert_array_equal(valid, offline.valid[k])
     out = np.vstack([c.body_acc for c in chunks])
     np.testing.assert_allclose(out[valid], offline.body_acc[k][valid], rtol=0, atol=1e-12)
     assert offline.rate_hz == pytest.approx(800.0)
+
+
+def test_long_records_are_resampled_in_blocks_with_the_same_numbers(monkeypatch):
+    import road_id.resampling as resampling
+
+    t = _stamps(1000.0, 12.0, 1e-4, 0.01, seed=2)
+    whole = resample(t, _signal(t))
+    monkeypatch.setattr(resampling, "_BLOCK", 997)
+    blocks = resample(t, _signal(t))
+    np.testing.assert_array_equal(blocks.valid, whole.valid)
+    np.testing.assert_array_equal(blocks.values, whole.values)

@@ -59,7 +59,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--source",
         choices=("body", "imu"),
         default="body",
-        help="train on body accelerations or on IMU signals",
+        help="train on body accelerations or on IMU signals (at the vehicle YAML's IMU pose)",
+    )
+    p.add_argument(
+        "--input-rate-hz",
+        type=float,
+        default=None,
+        help="rate of the simulated training streams (default 1000; match the IMU's)",
     )
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(handler=run, roll=False)
@@ -80,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
             ("classes", args.classes),
             ("length_m", args.length_m),
             ("n_centres", args.centres),
+            ("input_rate_hz", args.input_rate_hz),
         )
         if v is not None
     }
