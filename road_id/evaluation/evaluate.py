@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,38 @@ class Case:
     engine: str = "linear"
     length_m: float = 1000.0
     label: str = ""
+    # The input: 'body' centroid accelerations, or an 'imu' stream (specific force and gyro) at
+    # rate_hz with jittered stamps and dropped samples, mounted at imu_position_m (body axes).
+    source: str = "body"
+    rate_hz: float = 1000.0
+    jitter_s: float = 0.0
+    drop_fraction: float = 0.0
+    imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def model_key(self) -> tuple:
+        """Key of the learned model this case needs: one per method, roll and input kind."""
+        if self.source == "body":
+            return (self.method, self.use_roll)
+        return (self.method, self.use_roll, self.source, self.rate_hz, self.imu_position_m)
+
+    def vehicle(self, book: Vehicle) -> Vehicle:
+        """Return the book car with the IMU where this case mounts it."""
+        return replace(book, imu_position_m=tuple(self.imu_position_m))
+
+    @property
+    def input_text(self) -> str:
+        """How the input was measured, for the table."""
+        if self.source == "body":
+            return "body"
+        parts = [f"IMU {self.rate_hz:g} Hz"]
+        if self.jitter_s:
+            parts.append(f"{1e3 * self.jitter_s:g} ms jitter")
+        if self.drop_fraction:
+            parts.append(f"{100 * self.drop_fraction:g} % dropped")
+        if any(self.imu_position_m):
+            parts.append("at (" + ", ".join(f"{v:g}" for v in self.imu_position_m) + ") m")
+        return ", ".join(parts)
 
 
 @dataclass
@@ -122,6 +154,36 @@ def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Ca
         entry = registry.entry(method)
         if entry.separates_tracks:
             add(roll=True, label="roll")
+        if method == registry.DEFAULT or not entry.learned:
+            # Real IMUs: the IMU layout at 1 kHz, a slow IMU, an irregular one off-centre.
+            imu_cases = [((80.0, "C"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0))]
+            if not quick:
+                imu_cases = [
+                    ((65.0, "B"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
+                    ((80.0, "C"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
+                    ((105.0, "D"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
+                    ((50.0, "D"), 100.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
+                    ((70.0, "C"), 401.3, 2e-4, 0.01, (0.6, 0.3, 0.25)),
+                ]
+            for (speed, cls), rate, jitter, drop, arm in imu_cases:
+                cases.append(
+                    Case(
+                        method,
+                        speed,
+                        cls,
+                        0.03,
+                        False,
+                        next(seeds),
+                        "linear",
+                        length,
+                        "imu",
+                        "imu",
+                        rate,
+                        jitter,
+                        drop,
+                        arm,
+                    )
+                )
         if not quick:
             add(engine="multibody", label="multibody")
             if not entry.learned:  # it knows the speed: the whole speed x class grid
@@ -154,13 +216,16 @@ def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
             start_m=0.0,
         )
     return simulate_drive(
-        vehicle,
+        case.vehicle(vehicle),
         road,
         u,
         duration_s=case.length_m / u,
+        rate_hz=case.rate_hz,
         noise=case.noise,
         seed=case.seed,
         start_m=0.0,
+        jitter_s=case.jitter_s,
+        drop_fraction=case.drop_fraction,
     )
 
 
@@ -220,18 +285,20 @@ def run_case(
     ``drive`` defaults to :func:`simulate_case`; learned methods take their model from ``models``.
     """
     drive = drive or simulate_case(vehicle, case)
-    m = from_drive(drive, use_roll=case.use_roll)
+    m = from_drive(drive, source=case.source, use_roll=case.use_roll)
     entry = registry.entry(case.method)
     identifier: Identifier
     if entry.learned:
-        model = models[(case.method, case.use_roll)]
+        model = models[case.model_key]
         check_held_out(model, [case.seed])
         identifier = LearnedIdentifier(model)
     else:
-        identifier = entry.make(vehicle, case.use_roll)
+        identifier = entry.make(case.vehicle(vehicle), case.use_roll)
     est = identify_measurements(identifier, m)
     band = identifier.band_m
-    dist = dataset.front_axle_distance(drive.time_s, drive.speed_mps)  # truth at the drive's stamps
+    dist = dataset.front_axle_distance(
+        drive.time_s, drive.speed_mps
+    )  # truth at the drive's stamps
     raw = entry.raw_target
     scores = score_estimate(est, dist, drive.q[:, :2], band)
     result = {k: v.as_dict() for k, v in scores.items()}
@@ -288,10 +355,19 @@ def evaluate(
     say = progress or (lambda _m: None)
     cases = plan(methods, quick)
     models = dict(models or {})
-    for key in sorted({(c.method, c.use_roll) for c in cases if registry.entry(c.method).learned}):
-        if key not in models:
-            say(f"model {key[0]} {'with' if key[1] else 'without'} roll")
-            models[key] = default_model(vehicle, key[0], key[1])
+    for case in cases:
+        if registry.entry(case.method).learned and case.model_key not in models:
+            say(
+                f"model {case.method} {'with' if case.use_roll else 'without'} roll, "
+                f"{case.input_text}"
+            )
+            models[case.model_key] = default_model(
+                case.vehicle(vehicle),
+                case.method,
+                case.use_roll,
+                source=case.source,
+                input_rate_hz=case.rate_hz,
+            )
     out = Evaluation()
     for case in cases:
         say(
@@ -363,10 +439,10 @@ def markdown_table(ev: Evaluation) -> str:
     Each row: relative RMS error / correlation on the 0.5-30 m band (and raw for the paper).
     """
     lines = [
-        "| method | case | speed km/h | class | noise | roll | engine | avg err / corr | "
+        "| method | case | speed km/h | class | noise | roll | engine | input | avg err / corr | "
         "left err / corr | "
         "HRI within 10 % | IRI left within 10 % |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in ev.results:
         c = r.case
@@ -376,7 +452,8 @@ def markdown_table(ev: Evaluation) -> str:
         pct = lambda v: "-" if v is None else f"{100 * v:.0f} % of {r.n_segments}"  # noqa: E731
         lines.append(
             f"| {c.method} | {c.label} | {c.speed_kmh:g} | {c.road_class} | {c.noise:g} | "
-            f"{'yes' if c.use_roll else 'no'} | {c.engine} | {fmt(avg)} | {fmt(left)} | "
+            f"{'yes' if c.use_roll else 'no'} | {c.engine} | {c.input_text} | {fmt(avg)} | "
+            f"{fmt(left)} | "
             f"{pct(r.hri_within_10pct)} | {pct(r.iri_left_within_10pct)} |"
         )
     if ev.training_road:
