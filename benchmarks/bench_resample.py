@@ -3,7 +3,8 @@
 A 60 s IMU stream of the micro car at 80 km/h on a class-C road (3 % noise), once uniform and once
 with 0.2 ms stamp jitter and 1 % dropped samples, put through :func:`road_id.resampling.resample`
 (six channels plus speed), the whole :func:`road_id.signals.from_imu` conversion (IMU 0.6 / 0.3 /
-0.25 m off the centroid), its streaming counterpart fed in 20 ms chunks, and the learned identifier
+0.25 m off the centroid), its streaming counterpart fed in 20 ms and 200 ms chunks (a fixed cost per
+call of about 0.5-1 ms dominates at 20 ms), and the learned identifier
 (a small projected GRNN trained here) on the converted record. The baseline, timed in the same
 run, is ``np.interp`` of the same seven channels onto the same grid: the cheapest resampler there
 is (no anti-alias, no gap handling); every figure is also given as a ratio to it.
@@ -29,7 +30,10 @@ from road_id.streaming import ImuStreamConverter
 
 RATES_HZ = (100.0, 400.0, 1000.0)
 DURATION_S = 60.0
-CHUNK_S = 0.02
+CHUNKS_S = (
+    0.02,
+    0.2,
+)  # the node hands samples on every 20 ms; larger chunks show the per-call cost
 SPEED_KMH = 80.0
 
 
@@ -59,9 +63,9 @@ def _baseline(drive) -> np.ndarray:
     return np.column_stack([np.interp(grid, t, cols[:, j]) for j in range(cols.shape[1])])
 
 
-def _streamed(drive, pose) -> int:
+def _streamed(drive, pose, chunk_s: float) -> int:
     conv = ImuStreamConverter(drive.rate_hz, pose=pose)
-    step = max(1, int(CHUNK_S * drive.rate_hz))
+    step = max(1, int(chunk_s * drive.rate_hz))
     n = 0
     for i in range(0, len(drive), step):
         n += len(
@@ -91,7 +95,7 @@ def main() -> None:
         ),
     )
     print(f"{'stream':>28s} {'samples':>8s} | us per input sample (ratio to np.interp baseline)")
-    header = ("baseline", "resample", "from_imu", "streaming", "grnn")
+    header = ("baseline", "resample", "from_imu", "stream 20ms", "stream 200ms", "grnn")
     print(f"{'':>28s} {'':>8s} | " + " ".join(f"{h:>17s}" for h in header))
     for rate in RATES_HZ:
         for irregular in (False, True):
@@ -123,7 +127,8 @@ def main() -> None:
                         input_rate_hz=rate,
                     )
                 ),
-                "streaming": best_time(lambda: _streamed(drive, pose), repeat=1),
+                "stream 20ms": best_time(lambda: _streamed(drive, pose, CHUNKS_S[0]), repeat=1),
+                "stream 200ms": best_time(lambda: _streamed(drive, pose, CHUNKS_S[1]), repeat=1),
                 "grnn": best_time(lambda: identify(model, m), repeat=1),
             }
             base = times["baseline"]
