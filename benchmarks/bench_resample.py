@@ -3,8 +3,8 @@
 A 60 s IMU stream of the micro car at 80 km/h on a class-C road (3 % noise), once uniform and once
 with 0.2 ms stamp jitter and 1 % dropped samples, put through :func:`road_id.resampling.resample`
 (six channels plus speed), the whole :func:`road_id.signals.from_imu` conversion (IMU 0.6 / 0.3 /
-0.25 m off the centroid), its streaming counterpart fed in 20 ms and 200 ms chunks (a fixed cost per
-call of about 0.5-1 ms dominates at 20 ms), and the learned identifier
+0.25 m off the centroid), its streaming counterpart fed in 20 ms and 200 ms chunks (a fixed cost
+per call of about 0.5-1 ms dominates at 20 ms), and the learned identifier
 (a small projected GRNN trained here) on the converted record. The baseline, timed in the same
 run, is ``np.interp`` of the same seven channels onto the same grid: the cheapest resampler there
 is (no anti-alias, no gap handling); every figure is also given as a ratio to it.

@@ -274,3 +274,112 @@ def test_live_path_equals_offline_on_a_jittered_lossy_odd_rate_stream(offset_car
     assert inside.mean() > 0.98
     ref = np.interp(d[inside], offline.distance_m, offline.avg_m)
     assert np.max(np.abs(v[inside] - ref)) <= 1e-6 * np.max(np.abs(ref))
+
+
+def _vehicle_yaml(tmp_path, position, orientation=(0.0, 0.0, 0.0), name="car.yaml"):
+    from road_id.resources import default_vehicle_file
+
+    text = default_vehicle_file().read_text()
+    text = text.replace("position_m: [0.0, 0.0, 0.0]", f"position_m: {list(position)}")
+    text = text.replace(
+        "orientation_rpy_rad: [0.0, 0.0, 0.0]", f"orientation_rpy_rad: {list(orientation)}"
+    )
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_real_imu_stream_through_the_command_line(tmp_path, capsys):
+    """Vehicle YAML with the IMU pose -> simulate a jittered, lossy 397.3 Hz stream -> identify."""
+    from road_id.identification.model_file import save_model
+    from road_id.model.vehicle import load_vehicle
+
+    car = _vehicle_yaml(tmp_path, LEVER_ARM_M, (0.0, 0.03, 0.2))
+    vehicle = load_vehicle(car)
+    model = save_model(
+        train(
+            vehicle,
+            TrainingSpec(
+                method="ridge",
+                speeds_kmh=(70.0, 80.0),
+                classes=("C",),
+                length_m=500.0,
+                source="imu",
+                input_rate_hz=400.0,
+            ),
+        ),
+        tmp_path / "ridge.npz",
+    )
+    drive, est = tmp_path / "drive.csv", tmp_path / "est.csv"
+    assert (
+        main(
+            [
+                "simulate",
+                "--vehicle",
+                str(car),
+                "--imu-rate-hz",
+                "397.3",
+                "--jitter-s",
+                "0.0002",
+                "--drop-fraction",
+                "0.01",
+                "--speed-kmh",
+                "75",
+                "--length-m",
+                "500",
+                "--noise",
+                "0.04",
+                "--seed",
+                str(HELDOUT_SEED_BASE + 87_000),
+                "--out",
+                str(drive),
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "identify",
+                str(drive),
+                "--vehicle",
+                str(car),
+                "--model",
+                str(model),
+                "--out",
+                str(est),
+            ]
+        )
+        == 0
+    )
+    captured = capsys.readouterr()
+    assert "missing input sample(s)" in captured.err and "were bridged" in captured.err
+    err = float(captured.out.split("relative RMS error ")[1].split(",")[0])
+    assert err < 0.1, captured.out
+    # The same model for the car without the IMU pose: refused, saying why; nothing written.
+    est.unlink()
+    assert main(["identify", str(drive), "--model", str(model), "--out", str(est)]) == 2
+    assert "imu.position_m" in capsys.readouterr().err and not est.exists()
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        ("slow", "30.0 Hz is below the 50 Hz"),
+        ("backwards", "time stamps go backwards"),
+    ],
+)
+def test_bad_streams_exit_2_naming_the_cause(tmp_path, capsys, edit, message):
+    drive, est = tmp_path / "drive.csv", tmp_path / "est.csv"
+    rate = "30" if edit == "slow" else "400"
+    assert main(["simulate", "--imu-rate-hz", rate, "--length-m", "200", "--out", str(drive)]) == 0
+    if edit == "backwards":
+        lines = drive.read_text().splitlines()
+        lines[50], lines[51] = lines[51], lines[50]
+        drive.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["identify", str(drive), "--method", "kalman", "--out", str(est)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not est.exists()
