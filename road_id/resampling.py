@@ -41,6 +41,8 @@ KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
 _BLOCK = 50_000  # grid points resampled at a time
+_DIAG = np.arange(4)
+_EYE4 = np.eye(4)
 
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
@@ -210,25 +212,25 @@ def _read_lattice(
     n = t.size
     i = np.searchsorted(t, times, side="right") - 1
     inside = (i >= 1) & (i + 2 <= n - 1)
-    nodes = np.clip(i[:, None] + np.arange(-1, 3)[None, :], 0, n - 1)
+    # Four distinct stamps everywhere (outside points are masked below), so no zero divisor.
+    nodes = np.clip(i - 1, 0, n - 4)[:, None] + np.arange(4)[None, :]
     tt = t[nodes]
-    lag = np.ones((times.size, 4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for a in range(4):
-            for b in range(4):
-                if a != b:
-                    lag[:, a] *= (times - tt[:, b]) / (tt[:, a] - tt[:, b])
+    d = np.broadcast_to((times[:, None] - tt)[:, None, :], (times.size, 4, 4)).copy()
+    d[:, _DIAG, _DIAG] = 1.0
+    den = tt[:, :, None] - tt[:, None, :] + _EYE4
+    lag = np.prod(d, axis=2) / np.prod(den, axis=2)
     lag[~inside] = 0.0
     xs = np.where(ok[:, None], x, 0.0)
     values = np.einsum("ma,mac->mc", lag, xs[nodes])
-    long_before = np.concatenate([[0], np.cumsum(np.isin(np.arange(n - 1), long_idx))])
-    spans_long = long_before[np.clip(i + 2, 0, n - 1)] - long_before[np.clip(i - 1, 0, n - 1)] > 0
+    is_long = np.zeros(max(n - 1, 0), dtype=int)
+    is_long[long_idx] = 1
+    long_before = np.concatenate([[0], np.cumsum(is_long)])
+    spans_long = long_before[nodes[:, 3]] - long_before[nodes[:, 0]] > 0
     valid = inside & np.all(ok[nodes], axis=1) & ~spans_long
     values[~valid] = 0.0
-    lo, hi = np.clip(i, 0, n - 1), np.clip(i + 1, 0, n - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(hi > lo, (times - t[lo]) / (t[hi] - t[lo]), 0.0)
-    held = hv[lo] + (hv[hi] - hv[lo]) * np.clip(frac, 0.0, 1.0)[:, None]
+    lo = np.clip(i, 0, n - 2)
+    frac = np.clip((times - t[lo]) / (t[lo + 1] - t[lo]), 0.0, 1.0)
+    held = hv[lo] + (hv[lo + 1] - hv[lo]) * frac[:, None]
     return values, valid, held
 
 
