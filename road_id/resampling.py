@@ -5,13 +5,13 @@ samples. :func:`resample` puts such a stream on the uniform grid ``t0 + k / rate
 first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz`) in two steps:
 
 1. a local cubic (Lagrange through the two stamps each side) reads the stream at the points of a
-   uniform lattice ``LATTICE`` times finer than the grid and at least as fine as the input. The
-   stamps are taken as the true sample times, so jitter costs nothing, and a short gap is bridged
-   by the same cubic over its neighbours;
+   uniform lattice, an integer multiple of the grid rate about as fine as the input. The stamps
+   are taken as the true sample times, so jitter costs nothing, and a short gap is bridged by the
+   same cubic over its neighbours;
 2. a zero-phase windowed-sinc FIR on the lattice (the anti-alias filter: cutoff
    ``ANTI_ALIAS_FRACTION`` of the lower of the input and grid Nyquist frequencies, Kaiser window,
-   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; flat to 1e-3 up
-   to 0.32 of the lower rate) is evaluated at the grid points.
+   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; the FIR is
+   flat to 1e-3 up to 0.32 of the lower rate) is evaluated at the grid points.
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
@@ -47,7 +47,7 @@ _EYE4 = np.eye(4)
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
     """Grid rate for an input rate: the nearest integer multiple of ``base_hz`` (>= base)."""
-    # Halfway rates (500 Hz) go down: the grid never claims more than the input holds.
+    # Halfway rates (500 Hz) take the lower multiple.
     return base_hz * max(1, int(np.floor(input_rate_hz / base_hz + 0.5 - 1e-3)))
 
 
