@@ -5,13 +5,13 @@ samples. :func:`resample` puts such a stream on the uniform grid ``t0 + k / rate
 first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz`) in two steps:
 
 1. a local cubic (Lagrange through the two stamps each side) reads the stream at the points of a
-   uniform lattice ``LATTICE`` times finer than the grid and at least as fine as the input. The
-   stamps are taken as the true sample times, so jitter costs nothing, and a short gap is bridged
-   by the same cubic over its neighbours;
+   uniform lattice, an integer multiple of the grid rate about as fine as the input. The stamps
+   are taken as the true sample times, so jitter costs nothing, and a short gap is bridged by the
+   same cubic over its neighbours;
 2. a zero-phase windowed-sinc FIR on the lattice (the anti-alias filter: cutoff
    ``ANTI_ALIAS_FRACTION`` of the lower of the input and grid Nyquist frequencies, Kaiser window,
-   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; flat to 1e-3 up
-   to 0.32 of the lower rate) is evaluated at the grid points.
+   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; the FIR is
+   flat to 1e-3 up to 0.32 of the lower rate) is evaluated at the grid points.
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
@@ -41,11 +41,13 @@ KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
 _BLOCK = 50_000  # grid points resampled at a time
+_DIAG = np.arange(4)
+_EYE4 = np.eye(4)
 
 
 def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
     """Grid rate for an input rate: the nearest integer multiple of ``base_hz`` (>= base)."""
-    # Halfway rates (500 Hz) go down: the grid never claims more than the input holds.
+    # Halfway rates (500 Hz) take the lower multiple.
     return base_hz * max(1, int(np.floor(input_rate_hz / base_hz + 0.5 - 1e-3)))
 
 
@@ -210,25 +212,25 @@ def _read_lattice(
     n = t.size
     i = np.searchsorted(t, times, side="right") - 1
     inside = (i >= 1) & (i + 2 <= n - 1)
-    nodes = np.clip(i[:, None] + np.arange(-1, 3)[None, :], 0, n - 1)
+    # Four distinct stamps everywhere (outside points are masked below), so no zero divisor.
+    nodes = np.clip(i - 1, 0, n - 4)[:, None] + np.arange(4)[None, :]
     tt = t[nodes]
-    lag = np.ones((times.size, 4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for a in range(4):
-            for b in range(4):
-                if a != b:
-                    lag[:, a] *= (times - tt[:, b]) / (tt[:, a] - tt[:, b])
+    d = np.broadcast_to((times[:, None] - tt)[:, None, :], (times.size, 4, 4)).copy()
+    d[:, _DIAG, _DIAG] = 1.0
+    den = tt[:, :, None] - tt[:, None, :] + _EYE4
+    lag = np.prod(d, axis=2) / np.prod(den, axis=2)
     lag[~inside] = 0.0
     xs = np.where(ok[:, None], x, 0.0)
     values = np.einsum("ma,mac->mc", lag, xs[nodes])
-    long_before = np.concatenate([[0], np.cumsum(np.isin(np.arange(n - 1), long_idx))])
-    spans_long = long_before[np.clip(i + 2, 0, n - 1)] - long_before[np.clip(i - 1, 0, n - 1)] > 0
+    is_long = np.zeros(max(n - 1, 0), dtype=int)
+    is_long[long_idx] = 1
+    long_before = np.concatenate([[0], np.cumsum(is_long)])
+    spans_long = long_before[nodes[:, 3]] - long_before[nodes[:, 0]] > 0
     valid = inside & np.all(ok[nodes], axis=1) & ~spans_long
     values[~valid] = 0.0
-    lo, hi = np.clip(i, 0, n - 1), np.clip(i + 1, 0, n - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(hi > lo, (times - t[lo]) / (t[hi] - t[lo]), 0.0)
-    held = hv[lo] + (hv[hi] - hv[lo]) * np.clip(frac, 0.0, 1.0)[:, None]
+    lo = np.clip(i, 0, n - 2)
+    frac = np.clip((times - t[lo]) / (t[lo + 1] - t[lo]), 0.0, 1.0)
+    held = hv[lo] + (hv[lo + 1] - hv[lo]) * frac[:, None]
     return values, valid, held
 
 
