@@ -1,0 +1,214 @@
+"""Offline calibration: maximum-likelihood car parameters from a drive's spectra, with uncertainty.
+
+:func:`calibrate` fits the log scale factors of :mod:`road_id.calibration.parameters`, the road
+level Gd(n0) and one noise level per channel by Fisher scoring (Levenberg-Marquardt damped) on the
+Whittle likelihood of :mod:`road_id.calibration.whittle`, starting from the book car. The
+covariance of the estimate is the inverse Fisher information at the optimum; 95 % intervals are
+``exp(theta +- 1.96 sd)`` on each scale. The eigenvectors of the vehicle block of that covariance
+whose 95 % half-width exceeds ``UNIDENTIFIED_HALF_WIDTH`` (in log scale) are reported as
+combinations the drive cannot separate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from road_id.calibration.parameters import DEFAULT_GROUPS, Parameter, parameters_for
+from road_id.calibration.spectra import SpectralData, measured_spectra
+from road_id.calibration.whittle import WhittleModel
+from road_id.errors import UserError
+from road_id.model.vehicle import Vehicle
+from road_id.signals import Measurements
+
+Z95 = 1.959964
+MAX_ITERATIONS = 60
+LOG_SCALE_LIMIT = 1.2          # a scale beyond exp(+-1.2) = 0.30..3.3 x book is not a calibration
+UNIDENTIFIED_HALF_WIDTH = 0.25  # 95 % half-width (log) beyond which a direction is not identified
+MIN_SIGNAL_TO_NOISE = 3.0       # median road-to-noise PSD ratio needed on the first channel
+
+
+class CalibrationError(UserError):
+    """The drive cannot calibrate the car: too short, too smooth, no body motion."""
+
+
+class NotConverged(Exception):
+    """The fit did not converge to a plausible car; the book values stand."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One scale factor: estimate and 95 % interval (multiplicative, 1 = book)."""
+
+    parameter: Parameter
+    scale: float
+    low: float
+    high: float
+
+    @property
+    def change_pct(self) -> float:
+        return 100.0 * (self.scale - 1.0)
+
+
+@dataclass(frozen=True)
+class Combination:
+    """A direction in log-parameter space the drive does not identify: weights and 95 % half-width."""
+
+    weights: dict[str, float]
+    half_width_95: float
+
+    def describe(self) -> str:
+        terms = " ".join(f"{w:+.2f} log {name}" for name, w in self.weights.items()
+                         if abs(w) >= 0.1)
+        return f"{terms} (95 % half-width {self.half_width_95:.2f} in log scale)"
+
+
+@dataclass
+class Calibration:
+    """The outcome of a fit: the fitted car, estimates, road level, and what was not identified."""
+
+    book: Vehicle
+    fitted: Vehicle
+    estimates: list[Estimate]
+    gd_n0_m3: float
+    gd_interval_95: tuple[float, float]
+    noise_psd: np.ndarray
+    covariance: np.ndarray             # (P, P) of the log vehicle scales
+    unidentified: list[Combination] = field(default_factory=list)
+    iterations: int = 0
+    distance_m: float = 0.0
+    n_segments: int = 0
+    channels: tuple[str, ...] = ()
+    theta: np.ndarray | None = None
+
+    def estimate(self, name: str) -> Estimate:
+        return next(e for e in self.estimates if e.parameter.name == name)
+
+
+def _initial_theta(model: WhittleModel) -> np.ndarray:
+    """Book car; the road level matched to the measured power; noise 1e-3 of each channel's PSD."""
+    theta = np.zeros(model.n_theta)
+    road = model.road_spectra(model.book, 1.0)
+    P = model.data.periodogram
+    diag_p = np.einsum("...ii->...i", P).real
+    diag_r = np.einsum("...ii->...i", road).real
+    theta[model.n_vehicle] = np.log(np.sum(diag_p[..., 0]) / np.sum(diag_r[..., 0]))
+    theta[model.n_vehicle + 1:] = np.log(1e-3 * np.median(diag_p, axis=(0, 1)))
+    return theta
+
+
+def _newton_decrement(ev, free: np.ndarray) -> float:
+    g = ev.gradient[free]
+    return float(g @ np.linalg.lstsq(ev.fisher[np.ix_(free, free)], g, rcond=1e-12)[0])
+
+
+def maximise(model: WhittleModel, theta0: np.ndarray,
+             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, np.ndarray, int]:
+    """Levenberg-Marquardt damped Fisher scoring; returns (theta, Fisher information, iterations).
+
+    Noise levels have a floor far below the signal (a noise-free record must not drive them to
+    zero); one held at its floor is left out of the step. Raises :class:`NotConverged` when the
+    fit does not converge or leaves the plausible range.
+    """
+    theta = np.asarray(theta0, dtype=float).copy()
+    nv = model.n_vehicle
+    floor = np.full(theta.size, -np.inf)
+    floor[nv + 1:] = np.log(1e-9 * np.median(np.einsum("...ii->...i", model.data.periodogram).real,
+                                             axis=(0, 1)))
+    theta = np.maximum(theta, floor)
+    ev = model.evaluate(theta)
+    lam = 1e-3
+    for it in range(1, max_iterations + 1):
+        free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
+        F = ev.fisher[np.ix_(free, free)]
+        scale = np.sqrt(np.maximum(np.diag(F), 1e-300))
+        Fn = F / np.outer(scale, scale)
+        gn = ev.gradient[free] / scale
+        decrement = None
+        for _ in range(30):
+            step = np.zeros_like(theta)
+            step[free] = -np.linalg.solve(Fn + lam * np.eye(gn.size), gn) / scale
+            step[:nv] = np.clip(step[:nv], -0.3, 0.3)
+            trial = np.maximum(theta + step, floor)
+            nll = model.nll(trial)
+            if nll < ev.nll:
+                decrement = ev.nll - nll
+                theta = trial
+                lam = max(lam / 5, 1e-9)
+                break
+            lam *= 5
+        if decrement is None:
+            break  # no downhill step: at the optimum to numerical precision
+        ev = model.evaluate(theta)
+        if np.any(np.abs(theta[:nv]) > LOG_SCALE_LIMIT):
+            raise NotConverged(
+                "the fit did not converge to a plausible car (a parameter left 0.3-3.3 x its book "
+                "value); the book values are kept")
+        free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
+        if _newton_decrement(ev, free) < 1e-6 and decrement < 1e-4:
+            return theta, ev.fisher, it
+    free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
+    if _newton_decrement(ev, free) < 1e-3:
+        return theta, ev.fisher, it
+    raise NotConverged(f"the fit did not converge in {max_iterations} iterations; the book "
+                       "values are kept")
+
+
+def _vehicle_covariance(fisher: np.ndarray, nv: int) -> np.ndarray:
+    """Covariance of all parameters (pseudo-inverse, tiny ridge for unresolved noise levels)."""
+    ridge = 1e-9 * np.max(np.diag(fisher)) * np.eye(fisher.shape[0])
+    return np.linalg.inv(fisher + ridge)
+
+
+def _unidentified(cov: np.ndarray, params: tuple[Parameter, ...]) -> list[Combination]:
+    w, V = np.linalg.eigh(cov)
+    out = []
+    for k in np.argsort(w)[::-1]:
+        half = Z95 * float(np.sqrt(max(w[k], 0.0)))
+        if half <= UNIDENTIFIED_HALF_WIDTH:
+            break
+        v = V[:, k] * np.sign(V[np.argmax(np.abs(V[:, k])), k])
+        out.append(Combination({p.name: float(x) for p, x in zip(params, v)}, half))
+    return out
+
+
+def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...],
+                theta0: np.ndarray | None = None) -> Calibration:
+    """Fit the car to measured spectra (see module docstring)."""
+    model = WhittleModel(book, params, data)
+    start = _initial_theta(model) if theta0 is None else np.asarray(theta0, dtype=float)
+    diag_p = np.einsum("...ii->...i", data.periodogram).real
+    if not np.all(np.isfinite(diag_p)) or np.median(diag_p[..., 0]) <= 0:
+        raise CalibrationError("the drive shows no body motion to calibrate from (a smooth road "
+                               "or a car at rest)")
+    theta, fisher, iterations = maximise(model, start)
+    nv = model.n_vehicle
+    full_cov = _vehicle_covariance(fisher, nv)
+    road = model.road_spectra(model.vehicle(theta), float(np.exp(theta[nv])))
+    snr = np.median(np.einsum("...ii->...i", road).real[..., 0]) / np.exp(theta[nv + 1])
+    if snr < MIN_SIGNAL_TO_NOISE:
+        raise CalibrationError(f"the road is too smooth to calibrate on: its body response is "
+                               f"only {snr:.1f} x the sensor noise (at least "
+                               f"{MIN_SIGNAL_TO_NOISE:g} x needed)")
+    cov = full_cov[:nv, :nv]
+    unidentified = _unidentified(cov, params)
+    for c in unidentified:  # not guessed: the book value stands along what the drive cannot see
+        v = np.array([c.weights[p.name] for p in params])
+        theta[:nv] -= (v @ theta[:nv]) * v
+    sd = np.sqrt(np.maximum(np.diag(full_cov), 0.0))
+    estimates = [Estimate(p, float(np.exp(theta[i])), float(np.exp(theta[i] - Z95 * sd[i])),
+                          float(np.exp(theta[i] + Z95 * sd[i]))) for i, p in enumerate(params)]
+    return Calibration(
+        book=book, fitted=model.vehicle(theta), estimates=estimates,
+        gd_n0_m3=float(np.exp(theta[nv])),
+        gd_interval_95=(float(np.exp(theta[nv] - Z95 * sd[nv])),
+                        float(np.exp(theta[nv] + Z95 * sd[nv]))),
+        noise_psd=np.exp(theta[nv + 1:]), covariance=cov, unidentified=unidentified,
+        iterations=iterations, distance_m=data.distance_m, n_segments=data.n_segments,
+        channels=data.layout.names, theta=theta)
+
+
+def calibrate(book: Vehicle, m: Measurements,
+              groups: tuple[str, ...] = DEFAULT_GROUPS) -> Calibration:
+    """Calibrate ``book`` on a drive's measurements (body or IMU signals and speed)."""
+    return fit_spectra(book, measured_spectra(m), parameters_for(groups))

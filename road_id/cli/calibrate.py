@@ -1,0 +1,83 @@
+"""``road-id calibrate``: fit the car (payload, dampers, springs, tyres) to a drive."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from road_id.calibration import Calibration, NotConverged, calibrate
+from road_id.calibration.parameters import DEFAULT_GROUPS, GROUPS, field_value
+from road_id.calibration.vehicle_yaml import read_tree, write_fitted_yaml
+from road_id.cli.common import add_vehicle, output_path, vehicle_arg
+from road_id.cli.inputs import load_drive
+from road_id.model.iso8608 import classify_gd_n0
+from road_id.model.vehicle import Vehicle
+from road_id.signals import Measurements
+
+
+def add_params(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", default=",".join(DEFAULT_GROUPS),
+                   help=f"what to estimate, comma-separated from {','.join(GROUPS)} "
+                        f"(default: all)")
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="fit the car's mass, dampers, springs and tyres to a drive",
+                       description="Estimate the sprung mass (inertias in proportion), the damper "
+                                   "and spring rates per axle and the tyre stiffness from a "
+                                   "drive's body or IMU signals and speed alone, on an unknown "
+                                   "road; write the fitted vehicle YAML (docs/calibration.md).")
+    p.add_argument("input", help="drive CSV or rosbag2 directory")
+    add_vehicle(p)
+    add_params(p)
+    p.add_argument("--no-roll", dest="roll", action="store_false",
+                   help="ignore the roll channel even when the drive has one")
+    p.add_argument("--out", required=True, help="fitted vehicle YAML")
+    p.set_defaults(handler=run)
+
+
+def drive_measurements(path: str, use_roll: bool) -> Measurements:
+    """A drive's measurements, without roll when asked."""
+    m = load_drive(path).measurements
+    if not use_roll and m.has_roll:
+        m = Measurements(m.time_s, m.speed_mps, m.body_acc, False, m.valid, m.imu)
+    return m
+
+
+def summary(cal: Calibration) -> list[str]:
+    """The estimates, their 95 % intervals and change from the book, one line each."""
+    lines = [f"calibrated {cal.book.name} on {cal.distance_m:.0f} m ({cal.n_segments} segments; "
+             f"channels {', '.join(cal.channels)}; {cal.iterations} iterations)"]
+    for e in cal.estimates:
+        path = e.parameter.yaml_paths[0]
+        book = field_value(cal.book, path)
+        lines.append(f"  {e.parameter.label:38s} x{e.scale:.3f} [{e.low:.3f}, {e.high:.3f}] "
+                     f"{e.change_pct:+6.1f} %  ({path} {book:g} -> {book * e.scale:.6g})")
+    lo, hi = cal.gd_interval_95
+    lines.append(f"  {'road level Gd(n0)':38s} {cal.gd_n0_m3 * 1e6:.1f}e-6 m^3 "
+                 f"[{lo * 1e6:.1f}e-6, {hi * 1e6:.1f}e-6] (ISO 8608 class "
+                 f"{classify_gd_n0(cal.gd_n0_m3)})")
+    for c in cal.unidentified:
+        lines.append(f"  not separable by this drive (book kept along it): {c.describe()}")
+    return lines
+
+
+def calibrate_drive(path: str, vehicle: Vehicle, params: str, use_roll: bool = True) -> Calibration:
+    """Calibrate ``vehicle`` on the drive at ``path`` (raises CalibrationError, NotConverged)."""
+    groups = tuple(g.strip() for g in params.split(",") if g.strip())
+    return calibrate(vehicle, drive_measurements(path, use_roll), groups)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = output_path(args.out)
+    book = vehicle_arg(args.vehicle)
+    tree = read_tree(args.vehicle)
+    try:
+        cal = calibrate_drive(args.input, book, args.params, args.roll)
+    except NotConverged as exc:
+        print(f"road-id calibrate: {exc}; nothing written", file=sys.stderr)
+        return 1
+    write_fitted_yaml(out, tree, cal, args.input)
+    for line in summary(cal):
+        print(line)
+    print(f"-> {out}")
+    return 0
