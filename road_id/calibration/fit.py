@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from road_id.calibration.errors import CalibrationError, NotConverged
 from road_id.calibration.parameters import DEFAULT_GROUPS, Parameter, parameters_for
 from road_id.calibration.spectra import SpectralData, measured_spectra
 from road_id.calibration.whittle import WhittleModel
-from road_id.errors import UserError
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
@@ -26,14 +26,6 @@ MAX_ITERATIONS = 60
 LOG_SCALE_LIMIT = 1.2          # a scale beyond exp(+-1.2) = 0.30..3.3 x book is not a calibration
 UNIDENTIFIED_HALF_WIDTH = 0.25  # 95 % half-width (log) beyond which a direction is not identified
 MIN_SIGNAL_TO_NOISE = 3.0       # median road-to-noise PSD ratio needed on the first channel
-
-
-class CalibrationError(UserError):
-    """The drive cannot calibrate the car: too short, too smooth, no body motion."""
-
-
-class NotConverged(Exception):
-    """The fit did not converge to a plausible car; the book values stand."""
 
 
 @dataclass(frozen=True)
@@ -112,10 +104,12 @@ def maximise(model: WhittleModel, theta0: np.ndarray,
     """
     theta = np.asarray(theta0, dtype=float).copy()
     nv = model.n_vehicle
+    power = np.einsum("...ii->...i", model.data.periodogram).real
     floor = np.full(theta.size, -np.inf)
-    floor[nv + 1:] = np.log(1e-9 * np.median(np.einsum("...ii->...i", model.data.periodogram).real,
-                                             axis=(0, 1)))
-    theta = np.maximum(theta, floor)
+    floor[nv + 1:] = np.log(1e-9 * np.median(power, axis=(0, 1)))
+    ceiling = np.full(theta.size, np.inf)
+    ceiling[nv + 1:] = np.log(1e3 * np.max(power, axis=(0, 1)))
+    theta = np.clip(theta, floor, ceiling)
     ev = model.evaluate(theta)
     lam = 1e-3
     for it in range(1, max_iterations + 1):
@@ -129,7 +123,7 @@ def maximise(model: WhittleModel, theta0: np.ndarray,
             step = np.zeros_like(theta)
             step[free] = -np.linalg.solve(Fn + lam * np.eye(gn.size), gn) / scale
             step[:nv] = np.clip(step[:nv], -0.3, 0.3)
-            trial = np.maximum(theta + step, floor)
+            trial = np.clip(theta + step, floor, ceiling)
             nll = model.nll(trial)
             if nll < ev.nll:
                 decrement = ev.nll - nll
@@ -172,24 +166,42 @@ def _unidentified(cov: np.ndarray, params: tuple[Parameter, ...]) -> list[Combin
     return out
 
 
+def road_to_noise(book: Vehicle, data: SpectralData) -> tuple[float, np.ndarray]:
+    """Median road-to-noise PSD ratio of the first channel with the book car, and that fit's theta.
+
+    Only the road level and the noise levels are fitted (the car is the book's), so a drive with
+    no road in it is recognised before the car parameters can wander off on noise.
+    """
+    model = WhittleModel(book, (), data)
+    theta, _, _ = maximise(model, _initial_theta(model))
+    road = model.road_spectra(book, float(np.exp(theta[0])))
+    return float(np.median(np.einsum("...ii->...i", road).real[..., 0]) / np.exp(theta[1])), theta
+
+
 def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...],
                 theta0: np.ndarray | None = None) -> Calibration:
-    """Fit the car to measured spectra (see module docstring)."""
-    model = WhittleModel(book, params, data)
-    start = _initial_theta(model) if theta0 is None else np.asarray(theta0, dtype=float)
+    """Fit the car to measured spectra (see module docstring).
+
+    Raises :class:`CalibrationError` when the drive shows no road (too smooth for the sensor
+    noise) and :class:`NotConverged` when the fit fails.
+    """
     diag_p = np.einsum("...ii->...i", data.periodogram).real
     if not np.all(np.isfinite(diag_p)) or np.median(diag_p[..., 0]) <= 0:
         raise CalibrationError("the drive shows no body motion to calibrate from (a smooth road "
                                "or a car at rest)")
+    model = WhittleModel(book, params, data)
+    if theta0 is None:
+        snr, base = road_to_noise(book, data)
+        if snr < MIN_SIGNAL_TO_NOISE:
+            raise CalibrationError(f"the road is too smooth to calibrate on: its body response "
+                                   f"is only {snr:.1f} x the sensor noise (at least "
+                                   f"{MIN_SIGNAL_TO_NOISE:g} x needed)")
+        start = np.concatenate([np.zeros(len(params)), base])
+    else:
+        start = np.asarray(theta0, dtype=float)
     theta, fisher, iterations = maximise(model, start)
     nv = model.n_vehicle
     full_cov = _vehicle_covariance(fisher, nv)
-    road = model.road_spectra(model.vehicle(theta), float(np.exp(theta[nv])))
-    snr = np.median(np.einsum("...ii->...i", road).real[..., 0]) / np.exp(theta[nv + 1])
-    if snr < MIN_SIGNAL_TO_NOISE:
-        raise CalibrationError(f"the road is too smooth to calibrate on: its body response is "
-                               f"only {snr:.1f} x the sensor noise (at least "
-                               f"{MIN_SIGNAL_TO_NOISE:g} x needed)")
     cov = full_cov[:nv, :nv]
     unidentified = _unidentified(cov, params)
     for c in unidentified:  # not guessed: the book value stands along what the drive cannot see

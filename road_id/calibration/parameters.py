@@ -49,7 +49,7 @@ PARAMETERS: tuple[Parameter, ...] = (
               "tyre stiffness"),
 )
 GROUPS = ("mass", "damping", "springs", "tyre")
-DEFAULT_GROUPS = GROUPS
+DEFAULT_GROUPS = ("mass", "damping", "tyre")  # springs do not wear: fitting them costs precision
 
 
 def parameters_for(groups: tuple[str, ...] | list[str]) -> tuple[Parameter, ...]:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from road_id.calibration.errors import CalibrationError
 from road_id.errors import UserError
 from road_id.series import runs
 from road_id.signals import Measurements
@@ -170,7 +171,7 @@ def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
                         segment_s, offsets, weights)
     if data.distance_m < min_distance_m:
         moving = float(np.sum(np.where(ok, m.speed_mps, 0.0)) / fs)
-        raise UserError(f"too little usable driving to calibrate: {data.distance_m:.0f} m in "
+        raise CalibrationError(f"too little usable driving to calibrate: {data.distance_m:.0f} m in "
                         f"{segment_s:g} s stretches of steady speed (at least {min_distance_m:g} m "
                         f"needed; the drive covers {moving:.0f} m while moving)")
     return data
