@@ -7,8 +7,9 @@ import sys
 from road_id.calibration import Calibration, NotConverged, calibrate
 from road_id.calibration.parameters import DEFAULT_GROUPS, GROUPS, field_value
 from road_id.calibration.vehicle_yaml import read_tree, write_fitted_yaml
-from road_id.cli.common import add_vehicle, output_path, vehicle_arg
+from road_id.cli.common import add_vehicle, output_path, vehicle_arg, warn
 from road_id.cli.inputs import load_drive
+from road_id.errors import UserError
 from road_id.model.iso8608 import classify_gd_n0
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
@@ -17,7 +18,7 @@ from road_id.signals import Measurements
 def add_params(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", default=",".join(DEFAULT_GROUPS),
                    help=f"what to estimate, comma-separated from {','.join(GROUPS)} "
-                        f"(default: all)")
+                        f"(default: {','.join(DEFAULT_GROUPS)})")
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -65,6 +66,21 @@ def calibrate_drive(path: str, vehicle: Vehicle, params: str, use_roll: bool = T
     """Calibrate ``vehicle`` on the drive at ``path`` (raises CalibrationError, NotConverged)."""
     groups = tuple(g.strip() for g in params.split(",") if g.strip())
     return calibrate(vehicle, drive_measurements(path, use_roll), groups)
+
+
+def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicle:
+    """``identify --calibrate``: the car fitted to the drive, or the book car when the fit fails."""
+    if has_model_file:
+        raise UserError("--calibrate cannot use --model: a model file belongs to the book car; "
+                        "the default model is trained for the fitted car instead")
+    try:
+        cal = calibrate_drive(path, book, ",".join(DEFAULT_GROUPS))
+    except NotConverged as exc:
+        warn("identify", [f"calibration: {exc}"])
+        return book
+    for line in summary(cal):
+        print(line)
+    return cal.fitted
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from road_id.cli.calibrate import calibrated_vehicle
 from road_id.cli.common import add_vehicle, output_path, progress_bar, vehicle_arg, warn
 from road_id.cli.inputs import identify_file
 from road_id.errors import UserError
@@ -28,6 +29,9 @@ def add(sub: argparse._SubParsersAction) -> None:
                       help="use roll: separates the left and right tracks (needs roll in the "
                            "input; the default roll model is trained on first use)")
     roll.add_argument("--no-roll", dest="roll", action="store_false", help="ignore roll")
+    p.add_argument("--calibrate", action="store_true",
+                   help="fit the car to this drive first (road-id calibrate) and identify on the "
+                        "fitted car; a learned default model is trained for it on first use")
     p.add_argument("--out", required=True, help="estimate CSV")
     p.set_defaults(handler=run)
 
@@ -37,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--dx-m must be > 0 and at most 1 m")
     out = output_path(args.out)
     vehicle = vehicle_arg(args.vehicle)
+    if args.calibrate:
+        vehicle = calibrated_vehicle(args.input, vehicle, args.model is not None)
     with progress_bar(0, "training the default model (first use)", "steps") as bar:
         def progress(message: str) -> None:
             bar.update(1)

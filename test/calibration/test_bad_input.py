@@ -95,3 +95,15 @@ def test_the_fitted_file_is_a_complete_vehicle_file(tmp_path, capsys):
     assert low < fields["body.mass_kg"]["value"] == fitted.mass_kg < high
     assert "not_separable" in tree["calibration"]
     assert out.read_text().startswith("# micro_car calibrated by 'road-id calibrate'")
+
+
+def test_identify_calibrate_identifies_on_the_fitted_car(tmp_path, capsys):
+    car = scaled_vehicle(BOOK, {"mass": 1.2})
+    csv = tmp_path / "drive.csv"
+    write_drive_csv(csv, _drive(car, 1200.0, seed=930_003))
+    est = tmp_path / "est.csv"
+    assert main(["identify", str(csv), "--method", "kalman", "--calibrate", "--out", str(est)]) == 0
+    printed = capsys.readouterr().out
+    assert "calibrated micro_car" in printed and "sprung mass" in printed and est.exists()
+    assert main(["identify", str(csv), "--calibrate", "--model", "m.npz",
+                 "--out", str(est)]) == 2
