@@ -17,7 +17,7 @@ import numpy as np
 from road_id.calibration.errors import CalibrationError, NotConverged
 from road_id.calibration.parameters import DEFAULT_GROUPS, Parameter, parameters_for
 from road_id.calibration.spectra import SpectralData, measured_spectra
-from road_id.calibration.whittle import WhittleModel
+from road_id.calibration.whittle import Evaluation, WhittleModel
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
@@ -95,8 +95,8 @@ def _newton_decrement(ev, free: np.ndarray) -> float:
 
 
 def maximise(model: WhittleModel, theta0: np.ndarray,
-             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, np.ndarray, int]:
-    """Levenberg-Marquardt damped Fisher scoring; returns (theta, Fisher information, iterations).
+             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, Evaluation, int]:
+    """Levenberg-Marquardt damped Fisher scoring; returns (theta, its evaluation, iterations).
 
     Noise levels have a floor far below the signal (a noise-free record must not drive them to
     zero); one held at its floor is left out of the step. Raises :class:`NotConverged` when the
@@ -140,18 +140,21 @@ def maximise(model: WhittleModel, theta0: np.ndarray,
                 "value); the book values are kept")
         free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
         if _newton_decrement(ev, free) < 1e-6 and decrement < 1e-4:
-            return theta, ev.fisher, it
+            return theta, ev, it
     free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
     if _newton_decrement(ev, free) < 1e-3:
-        return theta, ev.fisher, it
+        return theta, ev, it
     raise NotConverged(f"the fit did not converge in {max_iterations} iterations; the book "
                        "values are kept")
 
 
-def _vehicle_covariance(fisher: np.ndarray, nv: int) -> np.ndarray:
-    """Covariance of all parameters (pseudo-inverse, tiny ridge for unresolved noise levels)."""
+def _covariance(ev: Evaluation) -> np.ndarray:
+    """Covariance of all parameters: ``F^-1 F2 F^-1`` (F2 the information with squared segment
+    weights; ``F^-1`` itself with unit weights), a tiny ridge for unresolved noise levels."""
+    fisher = ev.fisher
     ridge = 1e-9 * np.max(np.diag(fisher)) * np.eye(fisher.shape[0])
-    return np.linalg.inv(fisher + ridge)
+    inverse = np.linalg.inv(fisher + ridge)
+    return inverse @ ev.fisher_squared_weights @ inverse
 
 
 def _unidentified(cov: np.ndarray, params: tuple[Parameter, ...]) -> list[Combination]:
@@ -199,9 +202,9 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
         start = np.concatenate([np.zeros(len(params)), base])
     else:
         start = np.asarray(theta0, dtype=float)
-    theta, fisher, iterations = maximise(model, start)
+    theta, ev, iterations = maximise(model, start)
     nv = model.n_vehicle
-    full_cov = _vehicle_covariance(fisher, nv)
+    full_cov = _covariance(ev)
     cov = full_cov[:nv, :nv]
     unidentified = _unidentified(cov, params)
     for c in unidentified:  # not guessed: the book value stands along what the drive cannot see

@@ -75,6 +75,11 @@ class SpectralData:
     segment_s: float
     kernel_offsets_hz: np.ndarray = field(default_factory=lambda: np.zeros(1))
     kernel_weights: np.ndarray = field(default_factory=lambda: np.ones(1))
+    weights: np.ndarray | None = None  # (K,) segment weights (a forgetting factor), None = 1
+
+    @property
+    def segment_weights(self) -> np.ndarray:
+        return np.ones(self.n_segments) if self.weights is None else self.weights
 
     @property
     def n_segments(self) -> int:
@@ -82,13 +87,14 @@ class SpectralData:
 
     @property
     def distance_m(self) -> float:
-        """Road covered by the segments used (m)."""
+        """Road covered by the segments used (m), unweighted."""
         return float(np.sum(self.speed_mps) * self.segment_s)
 
     def subset(self, keep: np.ndarray) -> "SpectralData":
         return SpectralData(self.layout, self.freq_hz, self.speed_mps[keep],
                             self.periodogram[keep], self.segment_s, self.kernel_offsets_hz,
-                            self.kernel_weights)
+                            self.kernel_weights,
+                            None if self.weights is None else self.weights[keep])
 
 
 def _channels(m: Measurements) -> tuple[ChannelLayout, np.ndarray, np.ndarray]:
@@ -142,36 +148,52 @@ def spectral_window(window: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarr
     return offsets, power / power.sum()
 
 
+class SegmentTransform:
+    """Periodograms of ``segment_s`` segments sampled at ``fs`` Hz, on the kept bins of ``band_hz``."""
+
+    def __init__(self, fs: float, segment_s: float = SEGMENT_S,
+                 band_hz: tuple[float, float] = BAND_HZ) -> None:
+        if band_hz[1] >= fs / 2:
+            raise UserError(f"the calibration band reaches {band_hz[1]:g} Hz; the drive is "
+                            f"sampled at {fs:g} Hz and needs more than {2 * band_hz[1]:g} Hz")
+        self.fs, self.segment_s = float(fs), float(segment_s)
+        self.n = int(round(segment_s * fs))
+        freq_all = np.fft.rfftfreq(self.n, 1.0 / fs)
+        first = int(np.ceil(band_hz[0] * segment_s - 1e-9))
+        bins = np.arange(first, freq_all.size, 2)
+        self.bins = bins[freq_all[bins] <= band_hz[1] + 1e-9]
+        self.freq_hz = freq_all[self.bins]
+        self.window = np.hanning(self.n + 2)[1:-1]
+        self._scale = 2.0 / (fs * np.sum(self.window**2))
+        self.offsets_hz, self.weights = spectral_window(self.window, fs)
+
+    def periodogram(self, segment: np.ndarray) -> np.ndarray:
+        """Cross-periodogram (F, p, p) of one segment (n, p), its mean removed."""
+        X = np.fft.rfft(self.window[:, None] * (segment - segment.mean(axis=0)), axis=0)[self.bins]
+        return self._scale * X[:, :, None] * np.conj(X[:, None, :])
+
+    def data(self, layout: ChannelLayout, speeds: list[float] | np.ndarray,
+             periodograms: list[np.ndarray], weights: np.ndarray | None = None) -> SpectralData:
+        p = len(layout.names)
+        pg = np.asarray(periodograms, dtype=complex).reshape(len(speeds), self.bins.size, p, p)
+        return SpectralData(layout, self.freq_hz, np.asarray(speeds, dtype=float), pg,
+                            self.segment_s, self.offsets_hz, self.weights, weights)
+
+
 def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
                      band_hz: tuple[float, float] = BAND_HZ,
                      min_distance_m: float = MIN_DISTANCE_M) -> SpectralData:
-    """Periodograms of a drive's usable segments; a UserError when too little road is usable."""
+    """Periodograms of a drive's usable segments; a CalibrationError when too little road is usable."""
     layout, x, ok = _channels(m)
-    fs = m.rate_hz
-    if band_hz[1] >= fs / 2:
-        raise UserError(f"the calibration band reaches {band_hz[1]:g} Hz; the drive is sampled at "
-                        f"{fs:g} Hz and needs more than {2 * band_hz[1]:g} Hz")
-    n_seg = int(round(segment_s * fs))
-    starts = segment_starts(m.time_s, m.speed_mps, ok, n_seg)
-    freq_all = np.fft.rfftfreq(n_seg, 1.0 / fs)
-    first = int(np.ceil(band_hz[0] * segment_s - 1e-9))
-    bins = np.arange(first, freq_all.size, 2)
-    bins = bins[freq_all[bins] <= band_hz[1] + 1e-9]
-    window = np.hanning(n_seg + 2)[1:-1]
-    scale = 2.0 / (fs * np.sum(window**2))
-    offsets, weights = spectral_window(window, fs)
-    speeds, pgrams = [], []
-    for s in starts:
-        seg = x[s:s + n_seg]
-        X = np.fft.rfft(window[:, None] * (seg - seg.mean(axis=0)), axis=0)[bins]  # (F, p)
-        pgrams.append(scale * X[:, :, None] * np.conj(X[:, None, :]))
-        speeds.append(float(np.mean(m.speed_mps[s:s + n_seg])))
-    data = SpectralData(layout, freq_all[bins], np.asarray(speeds),
-                        np.asarray(pgrams).reshape(len(speeds), bins.size, x.shape[1], x.shape[1]),
-                        segment_s, offsets, weights)
+    transform = SegmentTransform(m.rate_hz, segment_s, band_hz)
+    n = transform.n
+    starts = segment_starts(m.time_s, m.speed_mps, ok, n)
+    data = transform.data(layout, [float(np.mean(m.speed_mps[s:s + n])) for s in starts],
+                          [transform.periodogram(x[s:s + n]) for s in starts])
     if data.distance_m < min_distance_m:
-        moving = float(np.sum(np.where(ok, m.speed_mps, 0.0)) / fs)
-        raise CalibrationError(f"too little usable driving to calibrate: {data.distance_m:.0f} m in "
-                        f"{segment_s:g} s stretches of steady speed (at least {min_distance_m:g} m "
-                        f"needed; the drive covers {moving:.0f} m while moving)")
+        moving = float(np.sum(np.where(ok, m.speed_mps, 0.0)) / m.rate_hz)
+        raise CalibrationError(
+            f"too little usable driving to calibrate: {data.distance_m:.0f} m in {segment_s:g} s "
+            f"stretches of steady speed (at least {min_distance_m:g} m needed; the drive covers "
+            f"{moving:.0f} m while moving)")
     return data

@@ -44,6 +44,7 @@ class Evaluation:
     nll: float
     gradient: np.ndarray
     fisher: np.ndarray
+    fisher_squared_weights: np.ndarray  # the information with squared segment weights (sandwich)
 
 
 class WhittleModel:
@@ -68,6 +69,7 @@ class WhittleModel:
         self.n_vehicle = len(params)
         self.n_channels = data.periodogram.shape[-1]
         self.n_theta = self.n_vehicle + 1 + self.n_channels
+        self._w = data.segment_weights
 
     # ------------------------------------------------------------------ model
     def vehicle(self, theta: np.ndarray) -> Vehicle:
@@ -104,8 +106,9 @@ class WhittleModel:
         if np.any(sign.real <= 0):
             return float("inf")
         Sinv = np.linalg.inv(S)
-        return float(np.sum(logdet) + np.sum(np.einsum("...ij,...ji->...", Sinv,
-                                                       self.data.periodogram).real))
+        per_segment = np.sum(logdet + np.einsum("...ij,...ji->...", Sinv,
+                                                self.data.periodogram).real, axis=1)
+        return float(self._w @ per_segment)
 
     def evaluate(self, theta: np.ndarray) -> Evaluation:
         """NLL, gradient and expected (Fisher) information at ``theta``."""
@@ -131,7 +134,11 @@ class WhittleModel:
                 dS.append(d)
         A = np.stack([Sinv @ d for d in dS])                          # (P, K, F, p, p)
         B = Sinv @ self.data.periodogram                              # S^-1 P
-        grad = np.array([np.sum(np.einsum("...ii->...", a) - np.einsum("...ij,...ji->...", a, B)).real
-                         for a in A])
-        fisher = np.einsum("akfij,bkfji->ab", A, A).real
-        return Evaluation(self._nll(S), grad, 0.5 * (fisher + fisher.T))
+        w = self._w
+        grad = np.array([w @ np.sum(np.einsum("...ii->...", a)
+                                    - np.einsum("...ij,...ji->...", a, B), axis=1).real for a in A])
+        per_segment = np.einsum("akfij,bkfji->kab", A, A).real
+        fisher = np.einsum("k,kab->ab", w, per_segment)
+        fisher2 = np.einsum("k,kab->ab", w**2, per_segment)
+        return Evaluation(self._nll(S), grad, 0.5 * (fisher + fisher.T),
+                          0.5 * (fisher2 + fisher2.T))

@@ -1,0 +1,163 @@
+"""Online calibration: the offline fit re-run on spectra accumulated over a sliding stretch of road.
+
+:class:`OnlineCalibrator` takes body accelerations in chunks (any size), cuts them into the
+offline fit's segments (same taper, bins and steadiness rules), keeps each segment's periodogram
+with the distance at which it ended, and every ``refit_every_m`` of new road refits the car by
+:func:`road_id.calibration.fit.fit_spectra` (warm-started from the previous fit). Segments older
+than ``window_m`` are dropped, and older ones count less with the forgetting factor
+``forgetting_per_km`` (weight ``f ** age_km``; the covariance is then the sandwich
+``F^-1 F2 F^-1``). A standstill longer than ``reset_standstill_s`` forgets everything: the load
+may have changed (passengers, luggage) before the next drive.
+
+The estimate is *converged* when the last refit succeeded on at least ``min_distance_m`` of road,
+every scale's 95 % interval is narrower than +-``converged_half_width`` (log scale) and no
+combination is unseparated. Pure numpy; no ROS.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from road_id.calibration.errors import CalibrationError, NotConverged
+from road_id.calibration.fit import Calibration, fit_spectra
+from road_id.calibration.parameters import DEFAULT_GROUPS, parameters_for
+from road_id.calibration.spectra import (MIN_SPEED_MPS, SEGMENT_S, ChannelLayout, SegmentTransform,
+                                         segment_starts)
+from road_id.model.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class OnlineStatus:
+    """What the tracker knows now (for diagnostics): state, road used, the latest fit if any."""
+
+    state: str  # 'collecting', 'converging', 'converged', 'not converged' (fit failed), 'failed'
+    distance_m: float               # road in the current window (m)
+    calibration: Calibration | None
+    message: str = ""
+
+    @property
+    def converged(self) -> bool:
+        return self.state == "converged"
+
+
+class OnlineCalibrator:
+    """Sliding-window calibration of ``book`` from streamed body accelerations at ``rate_hz``."""
+
+    def __init__(self, book: Vehicle, rate_hz: float, *, use_roll: bool = False,
+                 groups: tuple[str, ...] = DEFAULT_GROUPS, window_m: float = 4000.0,
+                 forgetting_per_km: float = 1.0, refit_every_m: float = 250.0,
+                 min_distance_m: float = 1000.0, converged_half_width: float = 0.10,
+                 reset_standstill_s: float = 60.0, segment_s: float = SEGMENT_S) -> None:
+        if not 0 < forgetting_per_km <= 1:
+            raise ValueError(f"forgetting factor must be in (0, 1], got {forgetting_per_km}")
+        self.book = book
+        self.params = parameters_for(groups)
+        self.layout = ChannelLayout("body", bool(use_roll))
+        self.transform = SegmentTransform(rate_hz, segment_s)
+        self.window_m, self.forgetting = float(window_m), float(forgetting_per_km)
+        self.refit_every_m, self.min_distance_m = float(refit_every_m), float(min_distance_m)
+        self.converged_half_width = float(converged_half_width)
+        self.reset_standstill_s = float(reset_standstill_s)
+        self._columns = [0, 1, 2] if use_roll else [0, 2]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every segment and fit (a new drive, a new load)."""
+        self._buf = np.empty((0, 2 + len(self._columns)))   # time, speed, channels
+        self._buf_ok = np.empty(0, dtype=bool)
+        self._segments: deque[tuple[float, float, np.ndarray]] = deque()  # (end distance, speed, P)
+        self._distance_m = 0.0
+        self._last_fit_m = -np.inf
+        self._last_moving_t: float | None = None
+        self._theta: np.ndarray | None = None
+        self._status = OnlineStatus("collecting", 0.0, None, "no road yet")
+        self.n_resets = getattr(self, "n_resets", -1) + 1
+
+    @property
+    def status(self) -> OnlineStatus:
+        return self._status
+
+    @property
+    def window_distance_m(self) -> float:
+        return float(sum(u for _, u, _ in self._segments) * self.transform.segment_s)
+
+    # ------------------------------------------------------------------ input
+    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
+             valid: np.ndarray | None = None) -> OnlineStatus:
+        """Add samples ([z5'', z6'', z7''] in m/s^2, rad/s^2); refits when enough road is new."""
+        t = np.asarray(time_s, dtype=float)
+        u = np.asarray(speed_mps, dtype=float)
+        x = np.asarray(body_acc, dtype=float)[:, self._columns]
+        ok = np.isfinite(t) & np.isfinite(u) & np.all(np.isfinite(x), axis=1)
+        if valid is not None:
+            ok &= np.asarray(valid, dtype=bool)
+        if t.size == 0:
+            return self._status
+        self._watch_standstill(t, np.where(np.isfinite(u), u, 0.0))
+        self._buf = np.vstack([self._buf, np.column_stack([t, u, x])])
+        self._buf_ok = np.concatenate([self._buf_ok, ok])
+        self._cut_segments()
+        new = self._distance_m - self._last_fit_m
+        if self.window_distance_m >= self.min_distance_m and new >= self.refit_every_m:
+            self.refit()
+        return self._status
+
+    def _watch_standstill(self, t: np.ndarray, u: np.ndarray) -> None:
+        """Reset when the car has stood still for ``reset_standstill_s`` (gaps count as standing)."""
+        moving = np.flatnonzero(u >= MIN_SPEED_MPS)
+        last = self._last_moving_t
+        until = t[moving[0]] if moving.size else t[-1]
+        if last is not None and until - last >= self.reset_standstill_s:
+            if self._segments or self._status.calibration is not None:
+                self.reset()
+                self._status = OnlineStatus("collecting", 0.0, None,
+                                            f"reset after a {until - last:.0f} s standstill "
+                                            "(the load may have changed)")
+        if moving.size:
+            self._last_moving_t = float(t[moving[-1]])
+
+    def _cut_segments(self) -> None:
+        n = self.transform.n
+        buf, ok = self._buf, self._buf_ok
+        if buf.shape[0] < n:
+            return
+        starts = segment_starts(buf[:, 0], buf[:, 1], ok, n)
+        for s in starts:
+            speed = float(np.mean(buf[s:s + n, 1]))
+            self._distance_m += speed * self.transform.segment_s
+            self._segments.append((self._distance_m, speed,
+                                   self.transform.periodogram(buf[s:s + n, 2:])))
+        # Keep what a later segment may still start in.
+        keep_from = max(starts[-1] + n if starts else 0, buf.shape[0] - n + 1)
+        self._buf, self._buf_ok = buf[keep_from:], ok[keep_from:]
+        while self._segments and self._distance_m - self._segments[0][0] > self.window_m:
+            self._segments.popleft()
+
+    # ------------------------------------------------------------------ fit
+    def refit(self) -> OnlineStatus:
+        """Refit now on the segments in the window (also called by push every refit_every_m)."""
+        self._last_fit_m = self._distance_m
+        ends = np.array([d for d, _, _ in self._segments])
+        age_km = (self._distance_m - ends) / 1000.0
+        weights = None if self.forgetting == 1.0 else self.forgetting ** age_km
+        data = self.transform.data(self.layout, [u for _, u, _ in self._segments],
+                                   [p for _, _, p in self._segments], weights)
+        distance = self.window_distance_m
+        try:
+            cal = fit_spectra(self.book, data, self.params, self._theta)
+        except CalibrationError as exc:
+            self._status = OnlineStatus("failed", distance, None, str(exc))
+            return self._status
+        except NotConverged as exc:
+            self._theta = None
+            self._status = OnlineStatus("not converged", distance, None, str(exc))
+            return self._status
+        self._theta = cal.theta
+        widths = [np.log(e.high / e.low) / 2 for e in cal.estimates]
+        converged = max(widths) <= self.converged_half_width and not cal.unidentified
+        self._status = OnlineStatus(
+            "converged" if converged else "converging", distance, cal,
+            f"fitted on {distance:.0f} m; widest 95 % half-width {100 * max(widths):.1f} %")
+        return self._status

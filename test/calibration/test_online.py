@@ -1,0 +1,73 @@
+"""The online tracker: streamed in 0.1 s chunks, it reaches the offline fit, and forgets on a stop."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from road_id.calibration import calibrate
+from road_id.calibration.compare import response_error
+from road_id.calibration.online import OnlineCalibrator
+from road_id.model.vehicle import load_vehicle
+from test.calibration.cases import CASES, case_drive, case_measurements, true_car
+
+BOOK = load_vehicle()
+RATE_HZ = 500.0
+CHUNK = 50  # 0.1 s
+
+
+def _stream(tracker: OnlineCalibrator, drive, stop: int | None = None) -> float | None:
+    """Push a drive; returns the distance at which the tracker first reported convergence."""
+    first = None
+    for i in range(0, len(drive) if stop is None else stop, CHUNK):
+        status = tracker.push(drive.time_s[i:i + CHUNK], drive.speed_mps[i:i + CHUNK],
+                              drive.body_acc[i:i + CHUNK])
+        if status.converged and first is None:
+            first = float(drive.distance_m[min(i + CHUNK, len(drive)) - 1])
+    return first
+
+
+def test_the_tracker_reaches_the_offline_fit_within_3_km():
+    drive = case_drive("mix", RATE_HZ)
+    tracker = OnlineCalibrator(BOOK, RATE_HZ)
+    first = _stream(tracker, drive)
+    assert first is not None and first <= 3000.0
+    status = tracker.status
+    assert status.converged and status.calibration is not None
+    offline = calibrate(BOOK, case_measurements("mix"))
+    for on, off in zip(status.calibration.estimates, offline.estimates):
+        assert on.scale == pytest.approx(off.scale, rel=0.01)
+        assert on.low == pytest.approx(off.low, rel=0.01)
+    assert response_error(status.calibration.fitted, true_car(CASES["mix"])) <= 0.05
+
+
+def test_a_long_standstill_forgets_the_load_and_the_next_drive_is_fitted_afresh():
+    tracker = OnlineCalibrator(BOOK, RATE_HZ)
+    _stream(tracker, case_drive("payload", RATE_HZ))
+    assert tracker.status.calibration.estimate("mass").low > 1.1  # the payload is seen
+    t0 = float(case_drive("payload", RATE_HZ).time_s[-1])
+    t = t0 + np.arange(1, int(70 * RATE_HZ)) / RATE_HZ
+    rng = np.random.default_rng(3)
+    for i in range(0, t.size, CHUNK):
+        tracker.push(t[i:i + CHUNK], np.zeros(t[i:i + CHUNK].size),
+                     0.01 * rng.standard_normal((t[i:i + CHUNK].size, 3)))
+    assert tracker.status.state == "collecting" and "standstill" in tracker.status.message
+    assert tracker.window_distance_m == 0.0
+    book_drive = case_drive("book", RATE_HZ)
+    later = type(book_drive)(**{**book_drive.__dict__, "time_s": book_drive.time_s + t[-1] + 0.01})
+    _stream(tracker, later, stop=int(1600.0 / (CASES["book"].speed_kmh / 3.6) * RATE_HZ))
+    mass = tracker.status.calibration.estimate("mass")
+    assert mass.low <= 1.0 <= mass.high  # the unladen car again
+
+
+def test_a_forgetting_factor_widens_the_intervals_honestly():
+    drive = case_drive("dampers", RATE_HZ)
+    plain = OnlineCalibrator(BOOK, RATE_HZ, refit_every_m=1e9, min_distance_m=1e9)
+    faded = OnlineCalibrator(BOOK, RATE_HZ, forgetting_per_km=0.5, refit_every_m=1e9,
+                             min_distance_m=1e9)
+    for tracker in (plain, faded):
+        _stream(tracker, drive)
+        tracker.min_distance_m = 0.0
+        tracker.refit()
+    for a, b in zip(plain.status.calibration.estimates, faded.status.calibration.estimates):
+        assert np.log(b.high / b.low) > 1.1 * np.log(a.high / a.low)
+        assert b.low <= CASES["dampers"].scales.get(b.parameter.name, 1.0) <= b.high
