@@ -96,6 +96,16 @@ def _newton_decrement(ev, free: np.ndarray) -> float:
 
 def maximise(model: WhittleModel, theta0: np.ndarray,
              max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, Evaluation, int]:
+    """:func:`_maximise`, with numerical failure reported as :class:`NotConverged`."""
+    try:
+        with np.errstate(all="ignore"):
+            return _maximise(model, theta0, max_iterations)
+    except np.linalg.LinAlgError:
+        raise NotConverged("the fit failed numerically; the book values are kept") from None
+
+
+def _maximise(model: WhittleModel, theta0: np.ndarray,
+             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, Evaluation, int]:
     """Levenberg-Marquardt damped Fisher scoring; returns (theta, its evaluation, iterations).
 
     Noise levels have a floor far below the signal (a noise-free record must not drive them to
@@ -196,9 +206,11 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
     if theta0 is None:
         snr, base = road_to_noise(book, data)
         if snr < MIN_SIGNAL_TO_NOISE:
-            raise CalibrationError(f"the road is too smooth to calibrate on: its body response "
-                                   f"is only {snr:.1f} x the sensor noise (at least "
-                                   f"{MIN_SIGNAL_TO_NOISE:g} x needed)")
+            raise CalibrationError(
+                f"the road is too smooth to calibrate on (or the signals are not this car's, or "
+                f"not from where the vehicle file puts the IMU): the road explains only "
+                f"{snr:.1f} x the rest of the measured power (at least {MIN_SIGNAL_TO_NOISE:g} x "
+                f"needed)")
         start = np.concatenate([np.zeros(len(params)), base])
     else:
         start = np.asarray(theta0, dtype=float)

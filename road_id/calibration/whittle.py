@@ -53,7 +53,9 @@ class WhittleModel:
     def __init__(self, book: Vehicle, params: tuple[Parameter, ...], data: SpectralData) -> None:
         self.book, self.params, self.data = book, params, data
         # Model frequencies: each kept bin smoothed by the taper's spectral window.
-        f = (data.freq_hz[:, None] + data.kernel_offsets_hz[None, :]).ravel()
+        # A real process's spectrum is even: the window's reach below 0 Hz folds back (|f|).
+        f = np.abs(data.freq_hz[:, None] + data.kernel_offsets_hz[None, :])
+        f = np.maximum(f, 1e-3).ravel()
         self._model_freq = f
         self._shape = (data.freq_hz.size, data.kernel_offsets_hz.size)
         u = data.speed_mps[:, None]                                   # (K, 1)

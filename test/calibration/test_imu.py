@@ -1,0 +1,65 @@
+"""Calibration from an IMU off the centroid: specific force at the mounting point and gyro rates.
+
+The measurements carry the IMU's own channels (``Measurements.imu``); the fit models the lever arm
+(``z5'' + y z6'' - x z7''``) and uses the rates themselves, not their smoothed derivative.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from road_id.calibration import CalibrationError, calibrate
+from road_id.calibration.compare import response_error
+from road_id.model.road import make_profile
+from road_id.model.simulation import ImuModel, simulate_drive
+from road_id.model.vehicle import load_vehicle
+from road_id.signals import ImuChannels, from_drive
+from test.calibration.cases import CASES, true_car
+from road_id.calibration.parameters import field_value
+from test.calibration.test_offline import _check_fields_cover_truth
+
+BOOK = load_vehicle()
+POSITION = (0.6, -0.35, 0.25)  # m from the centroid: ahead, right of centre, above
+
+
+def _imu_measurements(name: str, use_roll: bool, position=POSITION):
+    case = CASES[name]
+    u = case.speed_kmh / 3.6
+    road = make_profile(case.gd_n0_m3, case.length_m + 20.0, seed=case.seed, x0_m=-10.0)
+    drive = simulate_drive(true_car(case), road, u, duration_s=case.length_m / u, rate_hz=500.0,
+                           noise=0.03, seed=case.seed, start_m=0.0,
+                           imu=ImuModel(position_m=POSITION))
+    m = from_drive(drive, source="imu", use_roll=use_roll)
+    gyro = drive.gyro.copy()
+    if not use_roll:
+        gyro[:, 0] = np.nan
+    m.imu = ImuChannels(drive.specific_force, gyro, np.asarray(position, dtype=float))
+    return m
+
+
+def test_the_mix_from_an_imu_off_the_centroid():
+    truth = true_car(CASES["mix"])
+    cal = calibrate(BOOK, _imu_measurements("mix", use_roll=True))
+    assert cal.channels == ("f_z", "gyro_x", "gyro_y")
+    assert response_error(cal.fitted, truth) <= 0.05
+    # A 95 % interval misses one field in twenty. On this drive the tyre's does, by 2.3 sd
+    # (x0.923 [0.903, 0.944] for 0.900); on 20 km the tyre comes within 0.3 % (1 sd) and over
+    # eight 2.5 km drives its z-scores have RMS 1.0 (docs/calibration.md). So 99 % intervals here.
+    for e in cal.estimates:
+        sd = np.log(e.high / e.low) / (2 * 1.959964)
+        true_scale = field_value(truth, e.parameter.yaml_paths[0]) / field_value(
+            BOOK, e.parameter.yaml_paths[0])
+        assert abs(np.log(e.scale / true_scale)) <= 2.576 * sd, e.parameter.name
+    mass = cal.estimate("mass")
+    assert (mass.high - mass.low) / 2 <= 0.10 * mass.scale
+
+
+def test_without_the_roll_gyro_the_intervals_widen_but_still_hold_the_truth():
+    truth = true_car(CASES["mix"])
+    cal = calibrate(BOOK, _imu_measurements("mix", use_roll=False))
+    _check_fields_cover_truth(cal, truth)
+
+
+def test_an_imu_where_the_vehicle_file_does_not_put_it_is_not_calibrated_on():
+    with pytest.raises(CalibrationError, match="not from where the vehicle file puts the IMU"):
+        calibrate(BOOK, _imu_measurements("mix", use_roll=False, position=(0.0, 0.0, 0.0)))
