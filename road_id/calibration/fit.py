@@ -211,7 +211,10 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
                 f"not from where the vehicle file puts the IMU): the road explains only "
                 f"{snr:.1f} x the rest of the measured power (at least {MIN_SIGNAL_TO_NOISE:g} x "
                 f"needed)")
-        start = np.concatenate([np.zeros(len(params)), base])
+        # The road level from the pre-fit; the noise levels afresh (with the book car's misfit
+        # they may sit at their floor, from where they climb out slowly).
+        start = _initial_theta(model)
+        start[model.n_vehicle] = base[0]
     else:
         start = np.asarray(theta0, dtype=float)
     theta, ev, iterations = maximise(model, start)

@@ -31,8 +31,8 @@ from road_id.signals import Measurements
 SEGMENT_S = 8.0
 BAND_HZ = (0.5, 20.0)
 SPEED_TOLERANCE = 0.05
-KERNEL_HALF_BINS = 4       # the taper's spectral window is integrated over +-4 Fourier bins ...
-KERNEL_PER_BIN = 4         # ... at a quarter-bin spacing
+KERNEL_HALF_BINS = 3       # the taper's spectral window is integrated over +-3 Fourier bins ...
+KERNEL_PER_BIN = 2         # ... at half-bin spacing (as exact as +-4 at quarter bins)
 MIN_SPEED_MPS = 3.0
 MIN_DISTANCE_M = 300.0
 

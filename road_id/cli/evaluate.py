@@ -17,15 +17,19 @@ def add(sub: argparse._SubParsersAction) -> None:
                                    "MuJoCo multibody car) and write JSON, a Markdown table and PNG "
                                    "plots.")
     add_vehicle(p)
-    p.add_argument("--methods", default=",".join(registry.names()),
-                   help="comma-separated methods (default: all)")
+    p.add_argument("--methods", default=None,
+                   help="comma-separated methods (default: all; kalman,grnn with --calibration)")
+    p.add_argument("--calibration", action="store_true",
+                   help="instead: cars unlike their book (payload, worn dampers, soft tyres) "
+                        "identified with and without calibration (docs/calibration.md)")
     p.add_argument("--quick", action="store_true", help="a smaller grid on shorter drives")
     p.add_argument("--out", default="evaluation", help="output directory (default ./evaluation)")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    default = "kalman,grnn" if args.calibration else ",".join(registry.names())
+    methods = tuple(m.strip() for m in (args.methods or default).split(",") if m.strip())
     if not methods:
         raise UserError("--methods names no identifier")
     for name in methods:
@@ -36,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror}") from None
+    if args.calibration:
+        return run_calibration(vehicle, methods, args.quick, out)
     with progress_bar(len(plan(methods, args.quick)), "evaluate", "cases") as bar:
         def progress(message: str) -> None:
             if not message.startswith("model"):
@@ -48,4 +54,25 @@ def run(args: argparse.Namespace) -> int:
     (out / "evaluation.md").write_text(table)
     print(table)
     print(f"wrote {out / 'evaluation.json'}, {out / 'evaluation.md'} and estimate_<method>.png")
+    return 0
+
+
+def run_calibration(vehicle, methods: tuple[str, ...], quick: bool, out: Path) -> int:
+    """``--calibration``: the calibration cases, written as JSON and Markdown."""
+    import json
+
+    from road_id.calibration.evaluation import (calibration_cases, calibration_table,
+                                                evaluate_calibration)
+
+    with progress_bar(len(calibration_cases(quick)), "evaluate calibration", "cases") as bar:
+        def progress(message: str) -> None:
+            bar.update(1)
+            bar.set_postfix_str(message)
+
+        results = evaluate_calibration(vehicle, methods, quick, progress)
+    (out / "calibration.json").write_text(json.dumps([r.as_dict() for r in results], indent=2))
+    table = calibration_table(results)
+    (out / "calibration.md").write_text(table)
+    print(table)
+    print(f"wrote {out / 'calibration.json'} and {out / 'calibration.md'}")
     return 0

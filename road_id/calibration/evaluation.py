@@ -1,0 +1,140 @@
+"""Evaluation of calibration: cars that are not their book, identified with and without calibrating.
+
+Each case is a held-out drive (road and noise seeds from the evaluation range) of the book car
+changed as a real car changes: a payload, worn dampers, soft tyres, and all at once. The
+identifier is told only the book car. Per case: how far the book car's and the fitted car's bounce
+and pitch response are from the true car's (0.5-20 Hz), and per method the axle-average relative
+RMS error (0.5-30 m band) and the HRI agreement of 100 m segments, on the book car and on the
+fitted car. ``road-id evaluate --calibration`` runs it.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from road_id.calibration.compare import response_error
+from road_id.calibration.errors import CalibrationError, NotConverged
+from road_id.calibration.fit import calibrate
+from road_id.calibration.parameters import scaled_vehicle
+from road_id.evaluation.evaluate import _segment_agreement
+from road_id.evaluation.scoring import score_estimate
+from road_id.identification import dataset
+from road_id.identification.identify import build_identifier, identify_measurements
+from road_id.identification.training import HELDOUT_SEED_BASE
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import simulate_drive
+from road_id.model.vehicle import Vehicle
+from road_id.signals import from_drive
+
+SEED_BASE = HELDOUT_SEED_BASE + 90_000
+
+
+@dataclass(frozen=True)
+class CalibrationCase:
+    """A car (scale factors on the book car) and its held-out drive."""
+
+    label: str
+    scales: dict
+    speed_kmh: float
+    length_m: float
+    seed: int
+
+
+def calibration_cases(quick: bool = False) -> list[CalibrationCase]:
+    """Payload, worn dampers, soft tyres, all three, and the book car itself."""
+    length = 1500.0 if quick else 2800.0
+    cars = (("book car", {}), ("payload +22 %", {"mass": 1.22}),
+            ("dampers at 70 %", {"damping_front": 0.7, "damping_rear": 0.7}),
+            ("tyres at 85 %", {"tyre": 0.85}),
+            ("mass +13 %, dampers 80 %, tyres 90 %",
+             {"mass": 1.13, "damping_front": 0.8, "damping_rear": 0.8, "tyre": 0.9}))
+    speeds = (75.0, 68.0, 86.0, 80.0, 62.0)
+    return [CalibrationCase(label, scales, speed, length, SEED_BASE + i)
+            for i, ((label, scales), speed) in enumerate(zip(cars, speeds))]
+
+
+@dataclass
+class CalibrationResult:
+    case: CalibrationCase
+    response_error_book: float
+    response_error_fitted: float | None
+    fitted_scales: dict = field(default_factory=dict)
+    scores: dict = field(default_factory=dict)   # method -> {'book'|'fitted': {error, hri}}
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _identify(car: Vehicle, drive, method: str) -> dict[str, float]:
+    m = from_drive(drive, use_roll=False)
+    identifier = build_identifier(car, method=method)
+    est = identify_measurements(identifier, m)
+    distance = dataset.front_axle_distance(m.time_s, m.speed_mps)
+    error = score_estimate(est, distance, drive.q[:, :2], identifier.band_m)["avg"]
+    hri, _, n = _segment_agreement(est, distance, drive.q[:, :2], False)
+    return {"error": float(error.relative_rms_error), "hri_within_10pct": hri, "segments": n}
+
+
+def run_calibration_case(book: Vehicle, case: CalibrationCase,
+                         methods: tuple[str, ...]) -> CalibrationResult:
+    truth = scaled_vehicle(book, case.scales)
+    u = case.speed_kmh / 3.6
+    road = make_profile(class_gd_n0("C"), case.length_m + 20.0, seed=case.seed, x0_m=-10.0)
+    drive = simulate_drive(truth, road, u, duration_s=case.length_m / u, noise=0.03,
+                           seed=case.seed, start_m=0.0)
+    result = CalibrationResult(case, response_error(book, truth), None)
+    try:
+        cal = calibrate(book, from_drive(drive, use_roll=False))
+        fitted: Vehicle | None = cal.fitted
+        result.response_error_fitted = response_error(cal.fitted, truth)
+        result.fitted_scales = {e.parameter.name: [round(e.scale, 4), round(e.low, 4),
+                                                   round(e.high, 4)] for e in cal.estimates}
+    except (CalibrationError, NotConverged) as exc:
+        fitted, result.note = None, str(exc)
+    for method in methods:
+        result.scores[method] = {"book": _identify(book, drive, method)}
+        if fitted is not None:
+            result.scores[method]["fitted"] = _identify(fitted, drive, method)
+    return result
+
+
+def evaluate_calibration(book: Vehicle, methods: tuple[str, ...] = ("kalman", "grnn"),
+                         quick: bool = False,
+                         progress: Callable[[str], None] | None = None) -> list[CalibrationResult]:
+    """Every calibration case; learned methods train a default model per fitted car (cached)."""
+    out = []
+    for case in calibration_cases(quick):
+        if progress is not None:
+            progress(f"calibration {case.label}")
+        out.append(run_calibration_case(book, case, methods))
+    return out
+
+
+def calibration_table(results: list[CalibrationResult]) -> str:
+    """Markdown: response error and identification error without and with calibration."""
+    methods = sorted({m for r in results for m in r.scores})
+    head = ("| true car | km/h | response off, book / fitted | fitted scales | "
+            + " | ".join(f"{m} error book / fitted | {m} HRI within 10 % book / fitted"
+                         for m in methods) + " |")
+    lines = [head, "|" + "---|" * (4 + 2 * len(methods))]
+
+    def pct(v):
+        return "-" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{100 * v:.0f} %"
+
+    for r in results:
+        fitted = "-" if r.response_error_fitted is None else f"{r.response_error_fitted:.3f}"
+        scales = ", ".join(f"{k} {v[0]:.3f}" for k, v in r.fitted_scales.items()) or r.note
+        cells = []
+        for m in methods:
+            s = r.scores.get(m, {})
+            b, f = s.get("book", {}), s.get("fitted", {})
+            cells.append(f"{b.get('error', float('nan')):.3f} / "
+                         f"{f['error']:.3f}" if f else f"{b.get('error', float('nan')):.3f} / -")
+            cells.append(f"{pct(b.get('hri_within_10pct'))} / {pct(f.get('hri_within_10pct'))}")
+        lines.append(f"| {r.case.label} | {r.case.speed_kmh:g} | {r.response_error_book:.3f} / "
+                     f"{fitted} | {scales} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
