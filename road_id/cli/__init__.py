@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from road_id.cli import bags, demo, evaluate, identify, roughness, simulate, train
+from road_id.cli import bags, calibrate, demo, evaluate, identify, roughness, simulate, train
 from road_id.errors import UserError
 
 COMMANDS = (
@@ -24,6 +24,7 @@ COMMANDS = (
     bags.add_play,
     bags.add_bag,
     demo.add,
+    calibrate.add,
 )
 
 
