@@ -35,6 +35,13 @@ def add(sub: argparse._SubParsersAction) -> None:
     span.add_argument("--duration-s", type=float, help="drive duration")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="sample rate (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="road and noise seed (default 0)")
+    p.add_argument("--route", metavar="ROUTE.geojson|default",
+                   help="drive this GeoJSON LineString route from its start (default length: all "
+                        "of it) and write GPS fixes as lat_deg, lon_deg (docs/fleet.md)")
+    p.add_argument("--road-seed", type=int,
+                   help="with --route: the road's seed, so passes see the same road (default "
+                        "--seed); --seed then fixes the noise")
+    p.add_argument("--gps-rate-hz", type=float, default=10.0, help="GPS fix rate (default 10)")
     p.add_argument("--noise", type=float, default=0.0,
                    help="white noise as a fraction of each channel's RMS")
     p.add_argument("--engine", choices=("linear", "multibody"), default="linear",
@@ -55,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.noise < 1:
         raise UserError("--noise is a fraction of each channel's RMS, in [0, 1)")
     out = output_path(args.out)
+    if args.route is not None:
+        return run_route(args, vehicle, out)
     road = read_road_csv(args.road_csv) if args.road_csv else None
     gd = None if road is not None else (
         args.gd if args.gd is not None else class_gd_n0(args.road_class or "C"))
@@ -75,4 +84,33 @@ def run(args: argparse.Namespace) -> int:
     print(f"{vehicle.name}: {len(drive)} samples, {drive.distance_m[-1]:.1f} m at "
           f"{args.speed_kmh:g} km/h ({args.engine}); body RMS z5'' {rms[0]:.3f} m/s^2, "
           f"roll {rms[1]:.3f} rad/s^2, pitch {rms[2]:.3f} rad/s^2 -> {out}")
+    return 0
+
+
+def run_route(args: argparse.Namespace, vehicle, out: str) -> int:
+    """``simulate --route``: a drive along a route over its seeded road, with GPS fixes."""
+    from road_id.fleet.simulate import route_road, simulate_route_drive
+    from road_id.io.route import read_route
+    from road_id.model.route import GpsModel
+
+    if args.road_csv or args.engine != "linear":
+        raise UserError("--route drives a generated road with the linear model; drop --road-csv "
+                        "and --engine")
+    if not 0 < args.gps_rate_hz <= args.rate_hz:
+        raise UserError("--gps-rate-hz must be > 0 and at most --rate-hz")
+    route = read_route(args.route)
+    speed = args.speed_kmh / 3.6
+    length = args.length_m if args.duration_s is None else args.duration_s * speed
+    if length is not None and length > route.length_m:
+        raise UserError(f"the route is {route.length_m:.1f} m long; asked for {length:.1f} m")
+    gd = args.gd if args.gd is not None else class_gd_n0(args.road_class or "C")
+    road_seed = args.seed if args.road_seed is None else args.road_seed
+    road = route_road(route, gd, road_seed, vehicle.wheelbase_m, method=args.road_method)
+    run = simulate_route_drive(vehicle, route, road, speed, rate_hz=args.rate_hz,
+                               noise=args.noise, seed=args.seed, length_m=length,
+                               gps=GpsModel(rate_hz=args.gps_rate_hz))
+    write_drive_csv(out, run.drive, (run.fix_time_s, run.lat_deg, run.lon_deg))
+    print(f"{vehicle.name}: {len(run.drive)} samples, {run.drive.distance_m[-1]:.1f} m of route "
+          f"{route.name} ({route.length_m:.0f} m) at {args.speed_kmh:g} km/h, road seed "
+          f"{road_seed}, {run.fix_time_s.size} GPS fixes -> {out}")
     return 0

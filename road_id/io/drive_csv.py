@@ -6,7 +6,8 @@ Columns written by :func:`write_drive_csv` (SI units, REP 103 body axes):
 ``q_fl_m, q_fr_m, q_rl_m, q_rr_m`` (road under each tyre, the ground truth),
 ``accel_z_mps2`` (body-centroid vertical acceleration z5'', gravity removed),
 ``roll_acc_radps2, pitch_acc_radps2`` (z6'', z7''), ``gyro_x_radps, gyro_y_radps, gyro_z_radps``,
-``imu_accel_x_mps2, imu_accel_y_mps2, imu_accel_z_mps2`` (IMU specific force, +g on z when level).
+``imu_accel_x_mps2, imu_accel_y_mps2, imu_accel_z_mps2`` (IMU specific force, +g on z when level),
+and, for a drive along a route, ``lat_deg, lon_deg`` (WGS 84 GPS fixes; empty between fixes).
 
 Two input layouts are accepted for identification (:func:`read_drive_csv`):
 
@@ -30,12 +31,27 @@ DRIVE_COLUMNS = ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_
                  "gyro_z_radps", "imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
 
 
-def write_drive_csv(path: str | Path, drive: Drive) -> None:
-    """Write a simulated drive (see module docstring for the columns)."""
+POSITION_COLUMNS = ("lat_deg", "lon_deg")
+
+
+def write_drive_csv(path: str | Path, drive: Drive,
+                    fixes: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+    """Write a simulated drive (see module docstring for the columns).
+
+    ``fixes`` (time s, latitude deg, longitude deg) go on the rows nearest their times.
+    """
     data = np.column_stack([drive.time_s, drive.distance_m, drive.speed_mps, drive.q,
                             drive.body_acc[:, 0], drive.body_acc[:, 1], drive.body_acc[:, 2],
                             drive.gyro, drive.specific_force])
-    np.savetxt(path, data, delimiter=",", header=",".join(DRIVE_COLUMNS), comments="", fmt="%.9g")
+    columns = DRIVE_COLUMNS
+    if fixes is not None:
+        fix_t, lat, lon = (np.asarray(a, dtype=float) for a in fixes)
+        rows = np.clip(np.searchsorted(drive.time_s, fix_t - 0.5 / drive.rate_hz), 0, len(drive) - 1)
+        pos = np.full((len(drive), 2), np.nan)
+        pos[rows, 0], pos[rows, 1] = lat, lon
+        data = np.column_stack([data, pos])
+        columns = DRIVE_COLUMNS + POSITION_COLUMNS
+    np.savetxt(path, data, delimiter=",", header=",".join(columns), comments="", fmt="%.9g")
 
 
 @dataclass

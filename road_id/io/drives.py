@@ -12,6 +12,15 @@ from road_id.signals import Measurements, from_body, from_imu
 
 
 @dataclass
+class Fixes:
+    """GPS fixes of a drive: times (s, the measurements' clock), latitude and longitude (deg)."""
+
+    time_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+
+
+@dataclass
 class DriveInput:
     """Measurements of a drive, with front-track truth at the same samples when the source has it."""
 
@@ -19,6 +28,7 @@ class DriveInput:
     truth_front: np.ndarray | None = None   # (n, 2) road heights under the front tyres (m): left, right
     warnings: list[str] = field(default_factory=list)
     distance_offset_m: float = 0.0          # odometry distance of the first sample (bags), else 0
+    fixes: Fixes | None = None              # GPS fixes (CSV lat_deg, lon_deg), when recorded
 
 
 def drive_from_table(table: CsvTable) -> DriveInput:
@@ -39,6 +49,10 @@ def drive_from_table(table: CsvTable) -> DriveInput:
     drive = DriveInput(measurements=m)
     if table.has("q_fl_m", "q_fr_m"):
         drive.truth_front = np.column_stack([table.get("q_fl_m"), table.get("q_fr_m")])
+    if table.has("lat_deg", "lon_deg"):
+        lat, lon = table.get("lat_deg"), table.get("lon_deg")
+        ok = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(t)
+        drive.fixes = Fixes(t[ok], lat[ok], lon[ok])
     return drive
 
 
