@@ -1,0 +1,194 @@
+"""Batch processing of many drives on Dask distributed: one task per drive, results as they come.
+
+The client (this process) reads each input, identifies it by its content (SHA-256; its
+pseudonymous id is an HMAC of that), skips drives already done in the database, and submits
+one task per drive with the drive's bytes, so workers on other machines need no shared disk.
+Workers identify the drive and rate its stations (:func:`road_id.fleet.drive_segments`); the
+client writes each result in its own transaction as soon as it arrives, and merges all segments
+onto the stations at the end. A drive that fails (unreadable, not on the route, a worker that
+died) is recorded with its reason and the rest go on. At most ``2 x workers`` drives are in
+flight, so memory stays bounded whatever the number of inputs.
+"""
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from road_id.errors import UserError
+from road_id.fleet.drive_segments import DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult, drive_segments
+from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
+from road_id.io.route import route_from_geojson, route_to_geojson
+from road_id.model.route import Route
+from road_id.model.vehicle import load_vehicle
+
+
+@dataclass(frozen=True)
+class DriveJob:
+    """One input: a drive CSV or bag directory, its vehicle model and its vehicle's label."""
+
+    path: str
+    vehicle_path: str | None = None      # vehicle YAML (None: the default micro car)
+    vehicle_label: str = "vehicle"       # which physical car (pseudonymised before storing)
+    payload_known: bool = True           # whether the vehicle YAML holds its actual load
+
+
+@dataclass
+class BatchSummary:
+    """What a batch did."""
+
+    done: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    n_stations: int = 0
+    database: Path | None = None
+
+
+def input_digest(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, or of a directory's files (names and bytes, sorted)."""
+    p = Path(path)
+    h = hashlib.sha256()
+    try:
+        if p.is_dir():
+            for f in sorted(q for q in p.rglob("*") if q.is_file()):
+                h.update(str(f.relative_to(p)).encode() + b"\0")
+                h.update(f.read_bytes())
+        else:
+            h.update(p.read_bytes())
+    except OSError as exc:
+        raise UserError(f"cannot read {p}: {exc.strerror or exc}") from None
+    return h.hexdigest()
+
+
+def pack_input(path: str | Path) -> dict[str, bytes]:
+    """The input's files as ``{relative name: bytes}`` (one entry for a file)."""
+    p = Path(path)
+    if p.is_dir():
+        return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}
+    return {p.name: p.read_bytes()}
+
+
+def process_packed(files: dict[str, bytes], is_dir: bool, identifier, route_geojson: str,
+                   trim_m: float, station_m: float, name: str = "drive"
+                   ) -> tuple[str, DriveResult | str]:
+    """Worker side: ``("done", DriveResult)`` or ``("failed", reason)``, never an exception.
+
+    ``name`` replaces the worker's temporary path in reasons.
+    """
+    from road_id.cli.inputs import load_drive
+
+    root = Path("drive")
+    try:
+        route = route_from_geojson(route_geojson)
+        with tempfile.TemporaryDirectory(prefix="road_id_drive_") as tmp:
+            root = Path(tmp) / "drive"
+            root.mkdir()
+            for name, data in files.items():
+                target = root / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+            drive = load_drive(root if is_dir else root / next(iter(files)))
+            return "done", drive_segments(drive, identifier, route, trim_m=trim_m,
+                                          station_m=station_m)
+    except UserError as exc:
+        reason = str(exc)
+    except Exception as exc:  # noqa: BLE001 - one bad drive must not stop the batch
+        reason = f"{type(exc).__name__}: {exc}"
+    where = str(root) if is_dir else str(root / next(iter(files), ""))
+    return "failed", reason.replace(where, name).replace(str(root), name)
+
+
+def _identifiers(jobs: Sequence[DriveJob], method: str | None, model_path: str | None):
+    from road_id.identification.identify import build_identifier
+
+    vehicles, identifiers = {}, {}
+    for job in jobs:
+        if job.vehicle_path not in vehicles:
+            vehicles[job.vehicle_path] = load_vehicle(job.vehicle_path)
+        digest = vehicles[job.vehicle_path].digest()
+        if digest not in identifiers:
+            identifiers[digest] = build_identifier(vehicles[job.vehicle_path], method=method,
+                                                   model_path=model_path)
+    return vehicles, identifiers
+
+
+def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, client, *,
+              method: str | None = None, model_path: str | None = None,
+              trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
+              key_file: str | Path | None = None, max_in_flight: int | None = None,
+              on_result: Callable[[str, str, str], None] | None = None) -> BatchSummary:
+    """Process ``jobs`` on ``client`` into ``out_dir/segments.duckdb`` (see module docstring).
+
+    ``on_result(input, status, message)`` is called as each drive finishes (status ``done``,
+    ``failed`` or ``skipped``).
+    """
+    from distributed import as_completed
+
+    if not trim_m >= 0:
+        raise UserError("--trim-m must be >= 0")
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror}") from None
+    key = load_key(key_file or out / KEY_NAME)
+    notify = on_result or (lambda *_: None)
+    summary = BatchSummary(database=out / DB_NAME)
+    vehicles, identifiers = _identifiers(jobs, method, model_path)
+    route_text = route_to_geojson(route)
+    with SegmentStore(out / DB_NAME) as store:
+        store.check_meta({"route": route.name, "route_length_m": f"{route.length_m:.1f}",
+                          "station_m": f"{station_m:g}", "trim_m": f"{trim_m:g}"})
+        pending = []
+        for job in jobs:
+            if not Path(job.path).exists():
+                reason = f"{job.path}: no such file or directory"
+                summary.failed.append((job.path, reason))
+                notify(job.path, "failed", reason)
+                continue
+            drive_id = pseudonym(key, "drive", input_digest(job.path))
+            if store.drive_status(drive_id) == "done":
+                summary.skipped.append(job.path)
+                notify(job.path, "skipped", "already in the database")
+                continue
+            pending.append((job, drive_id))
+        scattered = {d: client.scatter(i, broadcast=True) for d, i in identifiers.items()}
+        limit = max_in_flight or max(2, 2 * len(client.scheduler_info().get("workers", {})))
+        futures = as_completed(loop=client.loop)
+        queue = list(pending)
+        running = {}
+
+        def submit_next() -> None:
+            job, drive_id = queue.pop(0)
+            digest = vehicles[job.vehicle_path].digest()
+            future = client.submit(process_packed, pack_input(job.path), Path(job.path).is_dir(),
+                                   scattered[digest], route_text, trim_m, station_m,
+                                   Path(job.path).name, key=f"drive-{drive_id}", pure=False, retries=0)
+            running[future.key] = (job, drive_id, digest)
+            futures.add(future)
+
+        while queue and len(running) < limit:
+            submit_next()
+        for future in futures:
+            job, drive_id, digest = running.pop(future.key)
+            vehicle_id = pseudonym(key, "vehicle", job.vehicle_label, 12)
+            try:
+                status, value = future.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker fails this drive only
+                status, value = "failed", f"the task failed: {type(exc).__name__}: {exc}"
+            future.release()
+            if status == "done":
+                store.write_drive(drive_id, vehicle_id, digest, job.payload_known, value)
+                summary.done.append(job.path)
+                notify(job.path, "done", f"{len(value.segments)} stations")
+            else:
+                store.write_failure(drive_id, vehicle_id, digest, job.payload_known, value)
+                summary.failed.append((job.path, value))
+                notify(job.path, "failed", value)
+            if queue:
+                submit_next()
+        merged, _ = store.merge(route, station_m)
+        summary.n_stations = len(merged)
+    return summary
