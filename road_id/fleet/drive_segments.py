@@ -3,7 +3,9 @@
 The identified profile (front axle, odometry distance) is placed on the route
 (:mod:`road_id.fleet.placement`), resampled onto route distance and cut to whole stations
 (``[k station_m, (k + 1) station_m)``), after trimming ``trim_m`` at the trip's start and end
-(privacy: where a trip starts and ends is where its driver lives or works). Each station gets the
+(privacy: where a trip starts and ends is where its driver lives or works), widened by three
+times the placement's residual (at least 5 m) so that it holds whatever the GPS error. Each
+station gets the
 HRI (and with separated tracks the IRI of each), Gd(n0) and ISO class from
 :func:`road_id.roughness.segment_roughness`, the valid fraction, the route coordinates of its ends
 and an uncertainty of the HRI:
@@ -33,6 +35,8 @@ DEFAULT_TRIM_M = 200.0
 DEFAULT_STATION_M = 100.0
 SIGMA_FLOOR = 0.005     # relative: the estimate's sigma never claims better than 0.5 %
 GRID_DX_M = 0.1
+PLACEMENT_GUARD_SIGMAS = 3.0   # trimmed stretch widened by 3 x the placement's residual RMS
+MIN_GUARD_M = 5.0
 
 
 @dataclass
@@ -98,8 +102,12 @@ def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
     est = identify_measurements(identifier, m)
     notes += gap_warnings(m, est)
     s_first, s_last = place.route_m(odo[0]), place.route_m(odo[-1])
-    lo = max(np.ceil((s_first + trim_m) / station_m - 1e-9), 0.0) * station_m
-    hi = min(np.floor((s_last - trim_m) / station_m + 1e-9) * station_m,
+    # The trimmed stretch grows by the placement's uncertainty, so it holds wherever the trip
+    # really started.
+    guard = trim_m + (max(PLACEMENT_GUARD_SIGMAS * place.residual_rms_m, MIN_GUARD_M)
+                      if place.by_gps and trim_m > 0 else 0.0)
+    lo = max(np.ceil((s_first + guard) / station_m - 1e-9), 0.0) * station_m
+    hi = min(np.floor((s_last - guard) / station_m + 1e-9) * station_m,
              np.floor(route.length_m / station_m + 1e-9) * station_m)
     s_est = place.route_m(est.distance_m)
     lo = max(lo, np.ceil(s_est[0] / station_m - 1e-9) * station_m)
