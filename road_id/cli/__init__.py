@@ -10,11 +10,11 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from road_id.cli import bags, batch, demo, evaluate, identify, roughness, simulate, train
+from road_id.cli import bags, batch, demo, evaluate, identify, map, roughness, simulate, train
 from road_id.errors import UserError
 
 COMMANDS = (simulate.add, train.add, identify.add, evaluate.add, roughness.add_iri,
-            roughness.add_report, bags.add_play, bags.add_bag, demo.add, batch.add)
+            roughness.add_report, bags.add_play, bags.add_bag, demo.add, batch.add, map.add)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,9 +7,11 @@ Every pass (one drive over one station) brings an HRI with its 1-sigma. Per stat
   other vehicle's gain is the median, over the stations both cover, of the known vehicles'
   merged HRI divided by its own; its passes are scaled by it (at least ``MIN_GAIN_STATIONS``
   shared stations, else the vehicle is left unscaled and flagged);
-* the merged HRI is the inverse-variance weighted mean of the passes; its 1-sigma is the
-  weighted mean's, times the Birge ratio ``sqrt(chi2 / (n - 1))`` when the passes scatter more
-  than their sigmas say;
+* the merged HRI is the inverse-variance weighted mean of the passes. Its 1-sigma is the
+  standard error from the passes' own scatter, ``std / sqrt(n)``, when there are two passes or
+  more; a single pass keeps its own sigma. (An identifier's sigma is a pointwise profile error:
+  it ranks the passes well, but for the model-based smoother it includes long waves the IRI
+  ignores, so it overstates the HRI's error; the passes' scatter does not.);
 * repeatability is the sample standard deviation of the passes' HRI (m/km) and its ratio to the
   merged HRI (coefficient of variation), with the number of passes and of vehicles.
 
@@ -117,9 +119,8 @@ def merge_passes(passes: list[Pass], payload_known: dict[str, bool]
         n = len(group)
         rep = rep_cv = None
         if n >= 2:
-            chi2 = float(np.sum(w * (h - mean) ** 2))
-            sigma *= max(1.0, np.sqrt(chi2 / (n - 1)))
             rep = float(np.std(h, ddof=1))
+            sigma = rep / np.sqrt(n)
             rep_cv = rep / mean if mean > 0 else None
 
         def track(name: str) -> float | None:
