@@ -163,22 +163,24 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
         def submit_next() -> None:
             job, drive_id = queue.pop(0)
             digest = vehicles[job.vehicle_path].digest()
-            future = client.submit(process_packed, pack_input(job.path), Path(job.path).is_dir(),
+            data = client.scatter(pack_input(job.path), hash=False)
+            future = client.submit(process_packed, data, Path(job.path).is_dir(),
                                    scattered[digest], route_text, trim_m, station_m,
                                    Path(job.path).name, key=f"drive-{drive_id}", pure=False, retries=0)
-            running[future.key] = (job, drive_id, digest)
+            running[future.key] = (job, drive_id, digest, data)
             futures.add(future)
 
         while queue and len(running) < limit:
             submit_next()
         for future in futures:
-            job, drive_id, digest = running.pop(future.key)
+            job, drive_id, digest, data = running.pop(future.key)
             vehicle_id = pseudonym(key, "vehicle", job.vehicle_label, 12)
             try:
                 status, value = future.result()
             except Exception as exc:  # noqa: BLE001 - a lost worker fails this drive only
                 status, value = "failed", f"the task failed: {type(exc).__name__}: {exc}"
             future.release()
+            data.release()
             if status == "done":
                 store.write_drive(drive_id, vehicle_id, digest, job.payload_known, value)
                 summary.done.append(job.path)

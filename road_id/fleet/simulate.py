@@ -73,3 +73,67 @@ def simulate_route_drive(vehicle: Vehicle, route: Route, road: TrackProfile, spe
                                 gps or GpsModel(), seed)
     return RouteDrive(drive=drive, fix_time_s=fix_t, lat_deg=lat, lon_deg=lon,
                       route_start_m=float(start_m))
+
+
+# --------------------------------------------------------------------------- a simulated fleet
+@dataclass(frozen=True)
+class FleetScenario:
+    """Vehicles (payload in kg each, unknown to the identifier when > 0) driving one route.
+
+    Each vehicle makes ``passes`` drives over the whole route; pass ``j`` of vehicle ``i``
+    drives at ``speeds_kmh[(i + j) % len(speeds_kmh)]``, with noise seed ``1000 i + j``.
+    """
+
+    payloads_kg: tuple[float, ...] = (0.0, 0.0, 0.0, 150.0, 250.0)
+    passes: int = 4
+    speeds_kmh: tuple[float, ...] = (50.0, 60.0, 70.0, 80.0, 90.0)
+    road_seed: int = 7
+    gd_n0_m3: float = 256e-6
+    rate_hz: float = 200.0
+    noise: float = 0.03
+
+
+def write_fleet(folder, route: Route, vehicle: Vehicle, scenario: FleetScenario,
+                route_file: str = "default") -> tuple[str, TrackProfile]:
+    """Simulate the fleet's drives as CSVs in ``folder`` with a ``fleet.yaml`` manifest.
+
+    Returns the manifest's path and the true road (x in route distance).
+    """
+    from pathlib import Path
+
+    import yaml
+
+    from road_id.io.drive_csv import write_drive_csv
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    road = route_road(route, scenario.gd_n0_m3, scenario.road_seed, vehicle.wheelbase_m)
+    drives, vehicles = [], {}
+    for i, payload in enumerate(scenario.payloads_kg):
+        label = f"car{i}"
+        vehicles[label] = {"payload_known": payload == 0}
+        loaded = with_payload(vehicle, payload)
+        for j in range(scenario.passes):
+            speed = scenario.speeds_kmh[(i + j) % len(scenario.speeds_kmh)] / 3.6
+            run = simulate_route_drive(loaded, route, road, speed, rate_hz=scenario.rate_hz,
+                                       noise=scenario.noise, seed=1000 * i + j)
+            name = f"{label}_pass{j}.csv"
+            write_drive_csv(out / name, run.drive, (run.fix_time_s, run.lat_deg, run.lon_deg))
+            drives.append({"path": name, "vehicle": label})
+    manifest = out / "fleet.yaml"
+    manifest.write_text(yaml.safe_dump({"route": route_file, "vehicles": vehicles,
+                                        "drives": drives}, sort_keys=False))
+    return str(manifest), road
+
+
+def true_station_hri(road: TrackProfile, route: Route, station_m: float = 100.0,
+                     dx_m: float = 0.05) -> dict[int, float]:
+    """HRI (m/km) of the true road's axle average over each station of the route."""
+    from road_id.roughness import segment_roughness
+
+    end = np.floor(route.length_m / station_m + 1e-9) * station_m
+    grid = np.arange(0.0, end + 1e-9, dx_m)
+    avg = np.interp(grid, road.distance_m, 0.5 * (road.left_m + road.right_m))
+    rows = segment_roughness(grid, {"single": avg}, station_m)
+    return {int(round(r.start_m / station_m)): r.iri_m_per_km for r in rows
+            if r.end_m - r.start_m >= station_m - 1e-6}

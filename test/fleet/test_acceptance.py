@@ -1,0 +1,66 @@
+"""Acceptance run of the fleet pipeline: 20 drives of 5 vehicles over the 5 km default route.
+
+Two of the five vehicles carry a payload their vehicle model does not know (150 and 250 kg);
+4 passes each at 3 % noise, 200 Hz body layout, speeds at the posted limits 50-90 km/h. The
+drives go through the real CLI (``road-id batch --manifest`` on a local 2-worker cluster) and
+the merged HRI per 100 m station is compared with the HRI of the true road's axle average.
+The GRNN's error depends on speed (it reads 1-3 % low at its training speeds, up to 6 % low
+between them: docs/fleet.md section 6), which merging cannot remove; the merge removes the
+payload vehicles' gain error and the passes' scatter.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from road_id.cli import main
+from road_id.fleet.simulate import FleetScenario, true_station_hri, write_fleet
+from road_id.fleet.store import SegmentStore
+from road_id.io.route import read_route
+
+
+@pytest.mark.slow
+def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, capsys):
+    route = read_route("default")
+    scenario = FleetScenario()
+    manifest, road = write_fleet(tmp_path / "drives", route, micro_car, scenario)
+    out = tmp_path / "out"
+    assert main(["batch", "--manifest", manifest, "--out", str(out), "--workers", "2"]) == 0
+    assert "20 drives done, 0 skipped (already done), 0 failed" in capsys.readouterr().out
+    truth = true_station_hri(road, route)
+    with SegmentStore(out / "segments.duckdb", read_only=True) as store:
+        merged = store.merged_rows()
+        passes = store.con.execute("SELECT d.drive_id, s.station, s.hri_m_per_km, "
+                                   "v.payload_known FROM segments s JOIN drives d USING "
+                                   "(drive_id) JOIN vehicles v ON v.vehicle_id = d.vehicle_id"
+                                   ).fetchall()
+        gains = store.table("vehicle_gains")
+    # Every station between the trimmed ends of the route is rated by all 20 passes.
+    assert len(merged) >= 40 and all(m["n_passes"] == 20 and m["n_vehicles"] == 5
+                                     for m in merged)
+    err = np.array([m["hri_m_per_km"] / truth[m["station"]] - 1 for m in merged])
+    within = float(np.mean(np.abs(err) <= 0.05))
+    per_pass = defaultdict(list)
+    unknown = set()
+    for drive_id, station, hri, known in passes:
+        per_pass[drive_id].append(hri / truth[station] - 1)
+        if not known:
+            unknown.add(drive_id)
+    pass_within = {d: float(np.mean(np.abs(e) <= 0.05)) for d, e in per_pass.items()}
+    pass_rms = {d: float(np.sqrt(np.mean(np.square(e)))) for d, e in per_pass.items()}
+    rms = float(np.sqrt(np.mean(err**2)))
+    print(f"merged HRI within 5 %: {within:.3f} of {len(merged)} stations, RMS error {rms:.4f}; "
+          f"single passes within 5 %: {min(pass_within.values()):.2f}-"
+          f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
+          f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}")
+    assert within >= 0.95
+    assert within >= max(pass_within.values())          # never worse than the best pass
+    assert rms < np.median(list(pass_rms.values()))     # better than the typical pass
+    assert rms < min(pass_rms[d] for d in unknown) / 3  # the payload error is removed
+    # The two payload vehicles' gains were estimated (a heavier car reads low: gain > 1).
+    assert len(gains) == 2 and all(g[3] and 1.05 < g[1] < 1.5 for g in gains)
+    # Repeatability between passes is stored per station.
+    cv = [m["repeatability_cv"] for m in merged]
+    assert all(c is not None and 0 < c < 0.1 for c in cv)
