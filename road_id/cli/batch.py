@@ -8,6 +8,7 @@ from pathlib import Path
 import yaml
 
 from road_id.cli.common import progress_bar
+from road_id.cli.inputs import load_drive
 from road_id.errors import UserError
 from road_id.fleet.batch import DriveJob, run_batch
 from road_id.fleet.cluster import TlsFiles, connect
@@ -121,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
 
             summary = run_batch(jobs, args.out, route, client, method=args.method,
                                 model_path=args.model, trim_m=args.trim_m,
-                                key_file=args.key_file, on_result=on_result)
+                                key_file=args.key_file, on_result=on_result, load=load_drive)
     finally:
         client.close()
         if cluster is not None:

@@ -20,9 +20,13 @@ from pathlib import Path
 from road_id.errors import UserError
 from road_id.fleet.drive_segments import DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult, drive_segments
 from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
+from road_id.io.drives import DriveInput, read_drive_csv
 from road_id.io.route import route_from_geojson, route_to_geojson
 from road_id.model.route import Route
 from road_id.model.vehicle import load_vehicle
+
+
+Loader = Callable[[Path], DriveInput]
 
 
 @dataclass(frozen=True)
@@ -70,15 +74,14 @@ def pack_input(path: str | Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes()}
 
 
-def process_packed(files: dict[str, bytes], is_dir: bool, identifier, route_geojson: str,
-                   trim_m: float, station_m: float, name: str = "drive"
+def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifier,
+                   route_geojson: str, trim_m: float, station_m: float, name: str = "drive"
                    ) -> tuple[str, DriveResult | str]:
     """Worker side: ``("done", DriveResult)`` or ``("failed", reason)``, never an exception.
 
-    ``name`` replaces the worker's temporary path in reasons.
+    ``load`` reads the unpacked drive (a CSV or bag path); ``name`` replaces the worker's
+    temporary path in reasons.
     """
-    from road_id.cli.inputs import load_drive
-
     root = Path("drive")
     try:
         route = route_from_geojson(route_geojson)
@@ -89,7 +92,7 @@ def process_packed(files: dict[str, bytes], is_dir: bool, identifier, route_geoj
                 target = root / name
                 target.parent.mkdir(parents=True, exist_ok=True)
                 target.write_bytes(data)
-            drive = load_drive(root if is_dir else root / next(iter(files)))
+            drive = load(root if is_dir else root / next(iter(files)))
             return "done", drive_segments(drive, identifier, route, trim_m=trim_m,
                                           station_m=station_m)
     except UserError as exc:
@@ -118,11 +121,13 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
               method: str | None = None, model_path: str | None = None,
               trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
               key_file: str | Path | None = None, max_in_flight: int | None = None,
+              load: Loader = read_drive_csv,
               on_result: Callable[[str, str, str], None] | None = None) -> BatchSummary:
     """Process ``jobs`` on ``client`` into ``out_dir/segments.duckdb`` (see module docstring).
 
     ``on_result(input, status, message)`` is called as each drive finishes (status ``done``,
-    ``failed`` or ``skipped``).
+    ``failed`` or ``skipped``). ``load`` reads a drive on the workers (default: CSVs only; the
+    CLI passes its loader of CSVs and bags, which needs ROS message support on the workers).
     """
     from distributed import as_completed
 
@@ -164,7 +169,7 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
             job, drive_id = queue.pop(0)
             digest = vehicles[job.vehicle_path].digest()
             data = client.scatter(pack_input(job.path), hash=False)
-            future = client.submit(process_packed, data, Path(job.path).is_dir(),
+            future = client.submit(process_packed, data, Path(job.path).is_dir(), load,
                                    scattered[digest], route_text, trim_m, station_m,
                                    Path(job.path).name, key=f"drive-{drive_id}", pure=False, retries=0)
             running[future.key] = (job, drive_id, digest, data)
