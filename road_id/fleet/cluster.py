@@ -117,5 +117,6 @@ def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure:
     kwargs = {"protocol": "tls://", "security": sec} if sec is not None else {}
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
+                           worker_dashboard_address=None,
                            silence_logs=logging.ERROR, **kwargs)
     return Client(cluster, security=sec, set_as_default=False)
