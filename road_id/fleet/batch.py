@@ -168,7 +168,7 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
         def submit_next() -> None:
             job, drive_id = queue.pop(0)
             digest = vehicles[job.vehicle_path].digest()
-            data = client.scatter(pack_input(job.path), hash=False)
+            data = client.scatter([pack_input(job.path)], hash=False)[0]
             future = client.submit(process_packed, data, Path(job.path).is_dir(), load,
                                    scattered[digest], route_text, trim_m, station_m,
                                    Path(job.path).name, key=f"drive-{drive_id}", pure=False, retries=0)
