@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from road_id.errors import UserError
-from road_id.fleet.drive_segments import DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult, drive_segments
+from road_id.fleet.drive_segments import (DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult,
+                                          drive_segments)
 from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
 from road_id.io.drives import DriveInput, read_drive_csv
 from road_id.io.route import route_from_geojson, route_to_geojson
@@ -171,7 +172,8 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
             data = client.scatter([pack_input(job.path)], hash=False)[0]
             future = client.submit(process_packed, data, Path(job.path).is_dir(), load,
                                    scattered[digest], route_text, trim_m, station_m,
-                                   Path(job.path).name, key=f"drive-{drive_id}", pure=False, retries=0)
+                                   Path(job.path).name, key=f"drive-{drive_id}", pure=False,
+                                   retries=0)
             running[future.key] = (job, drive_id, digest, data)
             futures.add(future)
 

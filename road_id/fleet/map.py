@@ -96,6 +96,7 @@ def _fmt(value, spec: str, unit: str = "") -> str:
 
 def popup_html(p: dict) -> str:
     """The popup of one station: value, class, passes and repeatability."""
+    cv = None if p["repeatability_cv"] is None else 100 * p["repeatability_cv"]
     rows = [("station", f"{p['station']} ({p['start_m']:.0f}-{p['end_m']:.0f} m)"),
             ("HRI", f"{p['hri_m_per_km']:.2f} &plusmn; {p['sigma_hri_m_per_km']:.2f} m/km"),
             ("IRI left / right", f"{_fmt(p['iri_left_m_per_km'], '.2f')} / "
@@ -104,7 +105,7 @@ def popup_html(p: dict) -> str:
                                f"(Gd(n0) {p['gd_n0_m3']:.3g} m&sup3;)"),
             ("passes / vehicles", f"{p['n_passes']} / {p['n_vehicles']}"),
             ("repeatability", f"{_fmt(p['repeatability_m_per_km'], '.2f', ' m/km')} "
-                              f"({_fmt(None if p['repeatability_cv'] is None else 100 * p['repeatability_cv'], '.1f', ' %')})")]
+                              f"({_fmt(cv, '.1f', ' %')})")]
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
     return f"<table class='road-id-popup'>{body}</table>"
 

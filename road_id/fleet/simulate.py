@@ -40,7 +40,7 @@ def route_road(route: Route, gd_n0_m3: float, road_seed: int, wheelbase_m: float
 
 
 def with_payload(vehicle: Vehicle, payload_kg: float) -> Vehicle:
-    """``vehicle`` carrying ``payload_kg`` at its centroid, spread like the body (inertia scaled)."""
+    """``vehicle`` with ``payload_kg`` at its centroid, spread like the body (inertia scaled)."""
     if payload_kg == 0:
         return vehicle
     scale = (vehicle.mass_kg + payload_kg) / vehicle.mass_kg

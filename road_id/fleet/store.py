@@ -1,4 +1,4 @@
-"""The segment database: one DuckDB file of vehicles, drives, per-pass segments and merged stations.
+"""The segment database: one DuckDB file of vehicles, drives, per-pass segments, merged stations.
 
 Tables (units in the column names; route distances in m from the route's start, coordinates in
 WGS 84 degrees, roughness in m/km):
@@ -157,7 +157,8 @@ class SegmentStore:
 
     # ------------------------------------------------------------------ drives
     def drive_status(self, drive_id: str) -> str | None:
-        row = self.con.execute("SELECT status FROM drives WHERE drive_id = ?", [drive_id]).fetchone()
+        row = self.con.execute("SELECT status FROM drives WHERE drive_id = ?",
+                               [drive_id]).fetchone()
         return row[0] if row else None
 
     def _vehicle(self, con, vehicle_id: str, digest: str, payload_known: bool) -> None:
@@ -180,8 +181,8 @@ class SegmentStore:
                          json.dumps(result.warnings)])
             rows = [[drive_id, vehicle_id, *(asdict(s)[c] for c in SEGMENT_COLUMNS)]
                     for s in result.segments]
-            con.executemany(f"INSERT INTO segments VALUES ({', '.join('?' * (len(SEGMENT_COLUMNS) + 2))})",
-                            rows)
+            marks = ", ".join("?" * (len(SEGMENT_COLUMNS) + 2))
+            con.executemany(f"INSERT INTO segments VALUES ({marks})", rows)
 
     def write_failure(self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool,
                       reason: str) -> None:
@@ -201,7 +202,8 @@ class SegmentStore:
         known = dict(self.con.execute("SELECT vehicle_id, payload_known FROM vehicles").fetchall())
         return [Pass(*r) for r in rows], known
 
-    def merge(self, route: Route, station_m: float) -> tuple[list[MergedStation], list[VehicleGain]]:
+    def merge(self, route: Route, station_m: float
+              ) -> tuple[list[MergedStation], list[VehicleGain]]:
         """Recompute the merged stations and vehicle gains from all segments (one transaction)."""
         passes, known = self.passes()
         merged, gains = merge_passes(passes, known)
@@ -218,8 +220,8 @@ class SegmentStore:
                 d.update(start_m=start, end_m=end, geometry_json=geometry)
                 rows.append([d[c] for c in MERGED_COLUMNS])
             if rows:
-                con.executemany(f"INSERT INTO merged VALUES ({', '.join('?' * len(MERGED_COLUMNS))})",
-                                rows)
+                marks = ", ".join("?" * len(MERGED_COLUMNS))
+                con.executemany(f"INSERT INTO merged VALUES ({marks})", rows)
             if gains:
                 con.executemany("INSERT INTO vehicle_gains VALUES (?, ?, ?, ?)",
                                 [[g.vehicle_id, g.gain, g.n_stations, g.estimated] for g in gains])

@@ -46,7 +46,8 @@ def write_drive_csv(path: str | Path, drive: Drive,
     columns = DRIVE_COLUMNS
     if fixes is not None:
         fix_t, lat, lon = (np.asarray(a, dtype=float) for a in fixes)
-        rows = np.clip(np.searchsorted(drive.time_s, fix_t - 0.5 / drive.rate_hz), 0, len(drive) - 1)
+        rows = np.clip(np.searchsorted(drive.time_s, fix_t - 0.5 / drive.rate_hz), 0,
+                       len(drive) - 1)
         pos = np.full((len(drive), 2), np.nan)
         pos[rows, 0], pos[rows, 1] = lat, lon
         data = np.column_stack([data, pos])

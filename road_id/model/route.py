@@ -1,4 +1,4 @@
-"""A route on the Earth: a polyline of WGS 84 positions, and distance along it <-> latitude/longitude.
+"""A route on the Earth: a polyline of WGS 84 positions; distance along it <-> latitude/longitude.
 
 Geometry is worked in a local tangent plane (east, north in m) about the route's mean latitude
 and longitude: the equirectangular projection ``east = R cos(lat0) dlon``, ``north = R dlat``
@@ -20,7 +20,7 @@ EARTH_RADIUS_M = 6_371_008.8  # WGS 84 mean radius (IUGG R1)
 
 @dataclass(frozen=True)
 class Route:
-    """A route through the vertices ``lat_deg``, ``lon_deg`` (WGS 84, degrees), in driving order."""
+    """A route through the vertices ``lat_deg``, ``lon_deg`` (WGS 84 degrees), in driving order."""
 
     lat_deg: np.ndarray
     lon_deg: np.ndarray
@@ -94,7 +94,7 @@ class Route:
         return self.from_plane(*self.plane_at(distance_m))
 
     def heading_at(self, distance_m: np.ndarray) -> np.ndarray:
-        """Direction of travel (rad, ENU: 0 east, counter-clockwise) at distances along the route."""
+        """Direction of travel (rad, ENU: 0 east, counter-clockwise) at route distances (m)."""
         east, north = self._plane
         seg = np.clip(np.searchsorted(self._s, np.asarray(distance_m, dtype=float), "right") - 1,
                       0, self._s.size - 2)

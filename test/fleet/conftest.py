@@ -80,7 +80,8 @@ class Cluster:
         while not self.scheduler_file.exists():
             if time.monotonic() > deadline or self.processes[0].poll() is not None:
                 self.stop()
-                pytest.fail(f"the dask scheduler did not start: {(folder / 'cluster.log').read_text()}")
+                log_text = (folder / "cluster.log").read_text()
+                pytest.fail(f"the dask scheduler did not start: {log_text}")
             time.sleep(0.2)
         self.address = json.loads(self.scheduler_file.read_text())["address"]
         for i in range(n_workers):
@@ -96,7 +97,8 @@ class Cluster:
 
         from road_id.fleet.cluster import TlsFiles, security
 
-        sec = security(TlsFiles(str(tls["ca"]), str(tls["cert"]), str(tls["key"]))) if tls else None
+        sec = (security(TlsFiles(str(tls["ca"]), str(tls["cert"]), str(tls["key"])))
+               if tls else None)
         with Client(self.address, security=sec, timeout=30, set_as_default=False) as client:
             client.wait_for_workers(n, timeout=120)
 

@@ -97,7 +97,8 @@ def test_placement_refuses_a_drive_elsewhere():
 def test_simulate_route_writes_positions_on_the_route(tmp_path, capsys):
     out = tmp_path / "d.csv"
     assert main(["simulate", "--route", "default", "--road-seed", "4", "--seed", "1",
-                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03", "--out", str(out)]) == 0
+                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03",
+                 "--out", str(out)]) == 0
     drive = load_drive(out)
     route = read_route("default")
     assert drive.fixes is not None and drive.fixes.time_s.size == 10 * 27 + 1
@@ -109,7 +110,8 @@ def test_simulate_route_writes_positions_on_the_route(tmp_path, capsys):
     # Same road seed, other noise seed: the same road under the wheels.
     out2 = tmp_path / "d2.csv"
     assert main(["simulate", "--route", "default", "--road-seed", "4", "--seed", "2",
-                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03", "--out", str(out2)]) == 0
+                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03",
+                 "--out", str(out2)]) == 0
     a, b = load_drive(out), load_drive(out2)
     assert np.array_equal(a.truth_front, b.truth_front)
     assert not np.array_equal(a.measurements.body_acc, b.measurements.body_acc)
