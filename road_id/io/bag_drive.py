@@ -1,8 +1,8 @@
 """A recorded drive from a rosbag2 directory, as the offline identifiers and reports need it.
 
 Reads ``imu/data_raw`` (sensor_msgs/Imu, preferred) or ``body/accel`` (geometry_msgs/AccelStamped),
-``odom`` (speed and distance) and, when recorded, ``road/truth`` (the simulator's true profile)
-and ``road/profile`` (what the live identifier published). Times are the messages' header stamps.
+``odom`` (speed and distance) and, when recorded, ``road/truth`` (the simulator's true profile),
+``road/profile`` (what the live identifier published) and ``fix`` (sensor_msgs/NavSatFix GPS). Times are the messages' header stamps.
 """
 from __future__ import annotations
 
@@ -17,11 +17,12 @@ from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.errors import UserError
 from road_id.identification.dataset import TRUTH_GRID_DX_M
 from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
-from road_id.io.drives import DriveInput
+from road_id.io.drives import DriveInput, Fixes
 from road_id.signals import from_body, from_imu
 
 IMU_TOPIC, ACCEL_TOPIC, ODOM_TOPIC = "/imu/data_raw", "/body/accel", "/odom"
 TRUTH_TOPIC, PROFILE_TOPIC = "/road/truth", "/road/profile"
+FIX_TOPIC = "/fix"
 
 
 @dataclass
@@ -111,6 +112,12 @@ def drive_from_bag(bag_dir: str | Path) -> DriveInput:
                                                  np.interp(at, truth.distance_m, truth.right_m)])
         else:
             warnings.append(f"{TRUTH_TOPIC} covers only {100 * inside.mean():.0f} % of the drive; not scored")
+    if FIX_TOPIC in topics:
+        from msg_adapters.navsatfix import fixes_from_msgs
+
+        fixes = fixes_from_msgs([m for _, m in read_topic_arrays(bag_dir, FIX_TOPIC)])
+        if len(fixes):
+            drive.fixes = Fixes(fixes.stamp_ns * 1e-9, fixes.lat_deg, fixes.lon_deg)
     return drive
 
 
