@@ -6,10 +6,15 @@ drives go through the real CLI (``road-id batch --manifest`` on a local 2-worker
 the merged HRI per 100 m station is compared with the HRI of the true road's axle average.
 The GRNN's error depends on speed (it reads 1-3 % low at its training speeds, up to 6 % low
 between them: docs/fleet.md section 6), which merging cannot remove; the merge removes the
-payload vehicles' gain error and the passes' scatter.
+payload vehicles' gain error and the passes' scatter, so the merged map beats the typical pass
+but not the best one (the slowest passes of known payload have the smallest bias).
+
+``ROAD_ID_FLEET_METHOD=kalman`` runs the same acceptance with the model-based smoother (about
+20 minutes on a busy 2-core machine at today's ~14x real time; not for CI).
 """
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 
 import numpy as np
@@ -27,7 +32,9 @@ def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, cap
     scenario = FleetScenario()
     manifest, road = write_fleet(tmp_path / "drives", route, micro_car, scenario)
     out = tmp_path / "out"
-    assert main(["batch", "--manifest", manifest, "--out", str(out), "--workers", "2"]) == 0
+    method = os.environ.get("ROAD_ID_FLEET_METHOD", "grnn")
+    assert main(["batch", "--manifest", manifest, "--out", str(out), "--workers", "2",
+                 "--method", method]) == 0
     assert "20 drives done, 0 skipped (already done), 0 failed" in capsys.readouterr().out
     truth = true_station_hri(road, route)
     with SegmentStore(out / "segments.duckdb", read_only=True) as store:
@@ -51,7 +58,7 @@ def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, cap
     pass_within = {d: float(np.mean(np.abs(e) <= 0.05)) for d, e in per_pass.items()}
     pass_rms = {d: float(np.sqrt(np.mean(np.square(e)))) for d, e in per_pass.items()}
     rms = float(np.sqrt(np.mean(err**2)))
-    print(f"merged HRI within 5 %: {within:.3f} of {len(merged)} stations, RMS error {rms:.4f}; "
+    print(f"{method}: merged HRI within 5 %: {within:.3f} of {len(merged)} stations, RMS error {rms:.4f}; "
           f"single passes within 5 %: {min(pass_within.values()):.2f}-"
           f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
           f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}")
