@@ -11,7 +11,7 @@ from road_id.cli.common import progress_bar
 from road_id.cli.inputs import load_drive
 from road_id.errors import UserError
 from road_id.fleet.batch import DriveJob, run_batch
-from road_id.fleet.cluster import TlsFiles, connect
+from road_id.fleet.cluster import CONNECT_TIMEOUT_S, TlsFiles, connect
 from road_id.fleet.drive_segments import DEFAULT_TRIM_M
 from road_id.identification import registry
 from road_id.io.route import read_route
@@ -46,6 +46,9 @@ def add(sub: argparse._SubParsersAction) -> None:
                        help="a running Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT")
     where.add_argument("--workers", type=int, default=2,
                        help="workers of the local cluster (default 2)")
+    p.add_argument("--connect-timeout-s", type=float, default=CONNECT_TIMEOUT_S,
+                   help=f"give up on the scheduler after this long (default "
+                        f"{CONNECT_TIMEOUT_S:g})")
     p.add_argument("--insecure", action="store_true",
                    help="allow plain TCP to a scheduler on another host")
     p.add_argument("--tls-ca-file", help="TLS: the CA certificate of the cluster (PEM)")
@@ -106,7 +109,9 @@ def run(args: argparse.Namespace) -> int:
                 for p in args.inputs]
     route = read_route(args.route)
     tls = _tls(args)
-    client = connect(args.scheduler, args.workers, tls, args.insecure)
+    if not args.connect_timeout_s > 0:
+        raise UserError("--connect-timeout-s must be > 0")
+    client = connect(args.scheduler, args.workers, tls, args.insecure, args.connect_timeout_s)
     cluster = None if args.scheduler else client.cluster
     try:
         with progress_bar(len(jobs), "batch", "drives") as bar:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from road_id.errors import UserError
 
-CONNECT_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,8 @@ def check_address(address: str, tls: TlsFiles | None, insecure: bool) -> str:
     return f"{scheme}://{location}"
 
 
-def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure: bool):
+def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure: bool,
+            timeout_s: float = CONNECT_TIMEOUT_S):
     """A ``distributed.Client``: to ``scheduler``, else to a new local cluster of ``workers``.
 
     UserError when the scheduler cannot be reached. The caller closes the client (and its
@@ -106,7 +107,7 @@ def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure:
     if scheduler is not None:
         address = check_address(scheduler, tls, insecure)
         try:
-            return Client(address, security=sec, timeout=CONNECT_TIMEOUT_S,
+            return Client(address, security=sec, timeout=timeout_s,
                           set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise UserError(f"cannot reach the Dask scheduler at {address}: "

@@ -123,7 +123,8 @@ def test_scheduler_errors_exit_2(short_drives, tmp_path, capsys):
     assert main(["batch", drive, "--scheduler", "tcp://192.0.2.10:8786", "--out", out]) == 2
     err = capsys.readouterr().err
     assert "refusing to send drives over plain TCP to 192.0.2.10" in err
-    assert main(["batch", drive, "--scheduler", "tcp://127.0.0.1:9", "--out", out]) == 2
+    assert main(["batch", drive, "--scheduler", "tcp://127.0.0.1:9", "--out", out,
+                 "--connect-timeout-s", "3"]) == 2
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in capsys.readouterr().err
     assert main(["batch", drive, "--scheduler", "tcp://127.0.0.1:9", "--out", out,
                  "--tls-ca-file", "x"]) == 2
