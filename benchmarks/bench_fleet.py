@@ -4,8 +4,11 @@ Eight 1.5 km drives along the default route (200 Hz body layout, 3 % noise, 50-9
 processed by ``run_batch`` on a local cluster of 1 and then 2 worker processes (one thread
 each), into fresh databases, for each identifier in ``METHODS``. Times are wall times of the
 batch alone (the cluster is started before the clock); the speed-up is the ratio of the two
-measured in this run. The machine's load average is printed because the benchmark machine is
-shared: on a busy 2-core machine two workers cannot reach 2x.
+measured in this run. Hours of driving per core-minute are given two ways: per minute of the
+workers' own CPU time in the tasks (what a dedicated core achieves, insensitive to other load)
+and per wall minute times the number of workers (what this machine delivered). The load average
+is printed because the benchmark machine is shared: on a busy 2-core machine two workers cannot
+reach 2x.
 """
 from __future__ import annotations
 
@@ -41,7 +44,7 @@ def _drives(folder: Path) -> tuple[list[DriveJob], float]:
     return jobs, seconds
 
 
-def _timed(jobs: list[DriveJob], workers: int, method: str, out: Path) -> float:
+def _timed(jobs: list[DriveJob], workers: int, method: str, out: Path) -> tuple[float, float]:
     client = connect(None, workers, None, False)
     try:
         client.wait_for_workers(workers)
@@ -53,7 +56,7 @@ def _timed(jobs: list[DriveJob], workers: int, method: str, out: Path) -> float:
         client.close()
         cluster.close()
     assert len(summary.done) == len(jobs), summary.failed
-    return elapsed
+    return elapsed, summary.cpu_s
 
 
 def main() -> None:
@@ -63,12 +66,13 @@ def main() -> None:
         print(f"   {N_DRIVES} drives x {LENGTH_M:.0f} m, {driving_s / 3600:.3f} h of driving; "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         for method in METHODS:
-            times = {n: _timed(jobs, n, method, folder / f"{method}{n}") for n in (1, 2)}
-            for n, t in times.items():
-                per_core_min = (driving_s / 3600) / (t * n / 60)
-                print(f"   {method:7s} {n} worker(s): {t:7.1f} s   {per_core_min:7.2f} h of "
-                      f"driving per core-minute   ({driving_s / t:6.0f}x real time)")
-            print(f"   {method:7s} speed-up 1 -> 2 workers: {times[1] / times[2]:.2f}x "
+            runs = {n: _timed(jobs, n, method, folder / f"{method}{n}") for n in (1, 2)}
+            hours = driving_s / 3600
+            for n, (t, cpu) in runs.items():
+                print(f"   {method:7s} {n} worker(s): wall {t:7.1f} s ({driving_s / t:5.0f}x real "
+                      f"time), {hours / (t * n / 60):6.2f} h of driving per core-minute of wall "
+                      f"time, {hours / (cpu / 60):6.2f} per core-minute of task CPU")
+            print(f"   {method:7s} speed-up 1 -> 2 workers: {runs[1][0] / runs[2][0]:.2f}x "
                   f"(load average now {os.getloadavg()[0]:.1f})")
 
 

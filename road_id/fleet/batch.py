@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,8 @@ class BatchSummary:
     """What a batch did."""
 
     done: list[str] = field(default_factory=list)
+    cpu_s: float = 0.0            # summed worker CPU time of the done drives (s)
+    driving_s: float = 0.0        # summed duration of the done drives (s)
     skipped: list[str] = field(default_factory=list)
     failed: list[tuple[str, str]] = field(default_factory=list)
     n_stations: int = 0
@@ -84,6 +87,7 @@ def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifi
     temporary path in reasons.
     """
     root = Path("drive")
+    cpu0 = time.process_time()
     try:
         route = route_from_geojson(route_geojson)
         with tempfile.TemporaryDirectory(prefix="road_id_drive_") as tmp:
@@ -94,8 +98,10 @@ def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifi
                 target.parent.mkdir(parents=True, exist_ok=True)
                 target.write_bytes(data)
             drive = load(root if is_dir else root / next(iter(files)))
-            return "done", drive_segments(drive, identifier, route, trim_m=trim_m,
-                                          station_m=station_m)
+            result = drive_segments(drive, identifier, route, trim_m=trim_m,
+                                    station_m=station_m)
+            result.cpu_s = time.process_time() - cpu0
+            return "done", result
     except UserError as exc:
         reason = str(exc)
     except Exception as exc:  # noqa: BLE001 - one bad drive must not stop the batch
@@ -191,6 +197,8 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
             if status == "done":
                 store.write_drive(drive_id, vehicle_id, digest, job.payload_known, value)
                 summary.done.append(job.path)
+                summary.cpu_s += value.cpu_s
+                summary.driving_s += value.duration_s
                 notify(job.path, "done", f"{len(value.segments)} stations")
             else:
                 store.write_failure(drive_id, vehicle_id, digest, job.payload_known, value)

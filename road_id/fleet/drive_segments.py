@@ -72,6 +72,7 @@ class DriveResult:
     placement: Placement
     segments: list[StationSegment]
     warnings: list[str] = field(default_factory=list)
+    cpu_s: float = 0.0      # worker CPU time of the task (s): reading, identifying, rating
 
     def as_dict(self) -> dict:
         return asdict(self)
