@@ -11,7 +11,18 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from road_id.cli import bags, calibrate, demo, evaluate, identify, roughness, simulate, train
+from road_id.cli import (
+    bags,
+    batch,
+    calibrate,
+    demo,
+    evaluate,
+    identify,
+    map,
+    roughness,
+    simulate,
+    train,
+)
 from road_id.errors import UserError
 
 COMMANDS = (
@@ -25,6 +36,8 @@ COMMANDS = (
     bags.add_bag,
     demo.add,
     calibrate.add,
+    batch.add,
+    map.add,
 )
 
 

@@ -6,7 +6,8 @@ Columns written by :func:`write_drive_csv` (SI units, REP 103 body axes):
 ``q_fl_m, q_fr_m, q_rl_m, q_rr_m`` (road under each tyre, the ground truth),
 ``accel_z_mps2`` (body-centroid vertical acceleration z5'', gravity removed),
 ``roll_acc_radps2, pitch_acc_radps2`` (z6'', z7''), ``gyro_x_radps, gyro_y_radps, gyro_z_radps``,
-``imu_accel_x_mps2, imu_accel_y_mps2, imu_accel_z_mps2`` (IMU specific force, +g on z when level).
+``imu_accel_x_mps2, imu_accel_y_mps2, imu_accel_z_mps2`` (IMU specific force, +g on z when level),
+and, for a drive along a route, ``lat_deg, lon_deg`` (WGS 84 GPS fixes; empty between fixes).
 
 Two input layouts are accepted for identification (any rate from 50 Hz, irregular stamps and
 dropped rows are resampled, see :mod:`road_id.resampling`):
@@ -20,6 +21,7 @@ dropped rows are resampled, see :mod:`road_id.resampling`):
 
 ``road-id simulate --layout imu`` writes only the IMU layout (with the truth columns).
 """
+
 from __future__ import annotations
 
 import csv
@@ -33,25 +35,92 @@ from road_id.model.simulation import Drive
 
 IMU_FORCE_COLUMNS = ("imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
 IMU_GYRO_COLUMNS = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
-LAYOUTS = {"full": None,
-           "imu": ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
-                   *IMU_GYRO_COLUMNS, *IMU_FORCE_COLUMNS),
-           "body": ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
-                    "accel_z_mps2", "roll_acc_radps2", "pitch_acc_radps2")}
-DRIVE_COLUMNS = ("time_s", "distance_m", "speed_mps", "q_fl_m", "q_fr_m", "q_rl_m", "q_rr_m",
-                 "accel_z_mps2", "roll_acc_radps2", "pitch_acc_radps2", "gyro_x_radps", "gyro_y_radps",
-                 "gyro_z_radps", "imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
+LAYOUTS = {
+    "full": None,
+    "imu": (
+        "time_s",
+        "distance_m",
+        "speed_mps",
+        "q_fl_m",
+        "q_fr_m",
+        "q_rl_m",
+        "q_rr_m",
+        *IMU_GYRO_COLUMNS,
+        *IMU_FORCE_COLUMNS,
+    ),
+    "body": (
+        "time_s",
+        "distance_m",
+        "speed_mps",
+        "q_fl_m",
+        "q_fr_m",
+        "q_rl_m",
+        "q_rr_m",
+        "accel_z_mps2",
+        "roll_acc_radps2",
+        "pitch_acc_radps2",
+    ),
+}
+DRIVE_COLUMNS = (
+    "time_s",
+    "distance_m",
+    "speed_mps",
+    "q_fl_m",
+    "q_fr_m",
+    "q_rl_m",
+    "q_rr_m",
+    "accel_z_mps2",
+    "roll_acc_radps2",
+    "pitch_acc_radps2",
+    "gyro_x_radps",
+    "gyro_y_radps",
+    "gyro_z_radps",
+    "imu_accel_x_mps2",
+    "imu_accel_y_mps2",
+    "imu_accel_z_mps2",
+)
 
 
-def write_drive_csv(path: str | Path, drive: Drive, layout: str = "full") -> None:
-    """Write a simulated drive: every column ('full'), or only the 'imu' or 'body' layout's."""
+POSITION_COLUMNS = ("lat_deg", "lon_deg")
+
+
+def write_drive_csv(
+    path: str | Path,
+    drive: Drive,
+    layout: str = "full",
+    fixes: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> None:
+    """Write a simulated drive: every column ('full'), or only the 'imu' or 'body' layout's.
+
+    ``fixes`` (time s, latitude deg, longitude deg) go on the rows nearest their times, in
+    ``lat_deg, lon_deg`` columns (empty between fixes).
+    """
     if layout not in LAYOUTS:
         raise ValueError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
-    data = np.column_stack([drive.time_s, drive.distance_m, drive.speed_mps, drive.q,
-                            drive.body_acc[:, 0], drive.body_acc[:, 1], drive.body_acc[:, 2],
-                            drive.gyro, drive.specific_force])
+    data = np.column_stack(
+        [
+            drive.time_s,
+            drive.distance_m,
+            drive.speed_mps,
+            drive.q,
+            drive.body_acc[:, 0],
+            drive.body_acc[:, 1],
+            drive.body_acc[:, 2],
+            drive.gyro,
+            drive.specific_force,
+        ]
+    )
     names = LAYOUTS[layout] or DRIVE_COLUMNS
     data = data[:, [DRIVE_COLUMNS.index(n) for n in names]]
+    if fixes is not None:
+        fix_t, lat, lon = (np.asarray(a, dtype=float) for a in fixes)
+        rows = np.clip(
+            np.searchsorted(drive.time_s, fix_t - 0.5 / drive.rate_hz), 0, len(drive) - 1
+        )
+        pos = np.full((len(drive), 2), np.nan)
+        pos[rows, 0], pos[rows, 1] = lat, lon
+        data = np.column_stack([data, pos])
+        names = tuple(names) + POSITION_COLUMNS
     # Stamps of an irregular stream need more digits than the signals (ns over hours).
     fmt = ["%.12g" if n == "time_s" else "%.9g" for n in names]
     np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
@@ -69,7 +138,9 @@ class CsvTable:
 
     def get(self, name: str) -> np.ndarray:
         if name not in self.columns:
-            raise UserError(f"{self.path}: missing column '{name}' (columns: {', '.join(self.columns)})")
+            raise UserError(
+                f"{self.path}: missing column '{name}' (columns: {', '.join(self.columns)})"
+            )
         return self.columns[name]
 
 
@@ -96,7 +167,9 @@ def read_numeric_csv(path: str | Path) -> CsvTable:
             if not row or all(not cell.strip() for cell in row):
                 continue
             if len(row) != len(header):
-                raise UserError(f"{file}: line {line_no}: expected {len(header)} values, found {len(row)}")
+                raise UserError(
+                    f"{file}: line {line_no}: expected {len(header)} values, found {len(row)}"
+                )
             try:
                 rows.append([float(cell) if cell.strip() else np.nan for cell in row])
             except ValueError:
@@ -121,8 +194,13 @@ def imu_columns(table: CsvTable) -> tuple[np.ndarray, np.ndarray]:
     fz = table.columns.get("imu_accel_z_mps2", table.columns.get("accel_z_mps2"))
     if fz is None:
         table.get("imu_accel_z_mps2")
-    force = np.column_stack([table.columns.get("imu_accel_x_mps2", nan),
-                             table.columns.get("imu_accel_y_mps2", nan), fz])
+    force = np.column_stack(
+        [
+            table.columns.get("imu_accel_x_mps2", nan),
+            table.columns.get("imu_accel_y_mps2", nan),
+            fz,
+        ]
+    )
     gyro = np.column_stack([table.columns.get(c, nan) for c in IMU_GYRO_COLUMNS])
     return force, gyro
 

@@ -14,6 +14,15 @@ from road_id.signals import Measurements, from_body, from_imu
 
 
 @dataclass
+class Fixes:
+    """GPS fixes of a drive: times (s, the measurements' clock), latitude and longitude (deg)."""
+
+    time_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+
+
+@dataclass
 class DriveInput:
     """Measurements of a drive, with front-track truth at the same samples if the source has it."""
 
@@ -22,6 +31,7 @@ class DriveInput:
     truth_front: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
     distance_offset_m: float = 0.0  # odometry distance of the first sample (bags), else 0
+    fixes: Fixes | None = None  # GPS fixes (CSV lat_deg, lon_deg), when recorded
 
 
 def drive_from_table(table: CsvTable, pose: ImuPose = ImuPose()) -> DriveInput:
@@ -55,6 +65,10 @@ def drive_from_table(table: CsvTable, pose: ImuPose = ImuPose()) -> DriveInput:
         drive.truth_front = np.column_stack(
             [np.interp(m.time_s, t[stamped], table.get(c)[stamped]) for c in ("q_fl_m", "q_fr_m")]
         )
+    if table.has("lat_deg", "lon_deg"):
+        lat, lon = table.get("lat_deg"), table.get("lon_deg")
+        ok = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(t)
+        drive.fixes = Fixes(t[ok], lat[ok], lon[ok])
     return drive
 
 
