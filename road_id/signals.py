@@ -364,20 +364,3 @@ def from_drive(drive: Drive, *, source: str = "body", use_roll: bool = True) -> 
             input_rate_hz=drive.rate_hz,
         )
     raise ValueError(f"unknown source {source!r}; use 'body' or 'imu'")
-
-
-_STREAMING = (
-    "BodyStreamConverter",
-    "ImuStreamConverter",
-    "MeasurementChunk",
-    "StreamingImuConverter",
-)
-
-
-def __getattr__(name: str) -> object:
-    """The streaming converters live in :mod:`road_id.streaming` (imported on first use here)."""
-    if name in _STREAMING:
-        from road_id import streaming
-
-        return getattr(streaming, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

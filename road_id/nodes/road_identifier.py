@@ -63,7 +63,7 @@ from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import DEFAULT_RANGE, beyond_range
 from road_id.roughness import RoughnessWarning, StreamingRoughness
-from road_id.signals import StreamingImuConverter
+from road_id.streaming import StreamingImuConverter
 
 SPECS: dict[str, ParamSpec] = {
     "input": ParamSpec(
