@@ -1,10 +1,13 @@
-"""Bag write and read throughput: BagWriter (public mcap Writer, chunk CRCs) and the checked
-reader, against rosbags' Writer and Reader (the engine of the previous writer and reader).
+"""Measure bag write and read throughput against rosbags.
+
+BagWriter (public mcap Writer, chunk CRCs) and the checked reader, against rosbags' Writer and
+Reader (the engine of the previous writer and reader).
 
 Writes 20,000 serialized ``sensor_msgs/Imu`` messages (1 kHz for 20 s) into a fresh bag,
 uncompressed and zstd, chunks closed by size only, and reads every message back.
 Prints messages per second of each and the ratio against rosbags, measured in this run.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -33,14 +36,21 @@ def _payloads() -> list[bytes]:
 
     out = []
     for i in range(N):
-        msg = imu(h(t(i // 1000, (i % 1000) * 1_000_000), "imu_link"), q(0.0, 0.0, 0.0, 1.0),
-                  np.zeros(9), v(0.001 * i, 0.0, 0.0), np.zeros(9),
-                  v(0.0, 0.0, 9.80665 + 1e-4 * i), np.zeros(9))
+        msg = imu(
+            h(t(i // 1000, (i % 1000) * 1_000_000), "imu_link"),
+            q(0.0, 0.0, 0.0, 1.0),
+            np.zeros(9),
+            v(0.001 * i, 0.0, 0.0),
+            np.zeros(9),
+            v(0.0, 0.0, 9.80665 + 1e-4 * i),
+            np.zeros(9),
+        )
         out.append(bytes(store.serialize_cdr(msg, IMU)))
     return out
 
 
 def main() -> None:
+    """Run the write and read benchmark and print messages per second and ratios."""
     payloads = _payloads()
     tmp = Path(tempfile.mkdtemp(prefix="bench_bags_"))
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -73,9 +83,11 @@ def main() -> None:
         for compression in ("none", "zstd"):
             t_theirs = best_time(lambda c=compression: theirs(c))
             t_ours = best_time(lambda c=compression: ours(c))
-            print(f"   write {compression:4s}  rosbags Writer (baseline) "
-                  f"{N / t_theirs:10,.0f} msg/s"
-                  f"   BagWriter {N / t_ours:10,.0f} msg/s   {t_theirs / t_ours:5.2f}x")
+            print(
+                f"   write {compression:4s}  rosbags Writer (baseline) "
+                f"{N / t_theirs:10,.0f} msg/s"
+                f"   BagWriter {N / t_ours:10,.0f} msg/s   {t_theirs / t_ours:5.2f}x"
+            )
             ours_bag, theirs_bag = ours(compression), theirs(compression)
 
             def read_ours(bag: Path = ours_bag) -> int:
@@ -87,9 +99,11 @@ def main() -> None:
 
             assert read_ours() == read_theirs() == N
             r_theirs, r_ours = best_time(read_theirs), best_time(read_ours)
-            print(f"   read  {compression:4s}  rosbags Reader (baseline) "
-                  f"{N / r_theirs:10,.0f} msg/s"
-                  f"   read_messages (CRC checked) {N / r_ours:10,.0f} msg/s"
-                  f"   {r_theirs / r_ours:5.2f}x")
+            print(
+                f"   read  {compression:4s}  rosbags Reader (baseline) "
+                f"{N / r_theirs:10,.0f} msg/s"
+                f"   read_messages (CRC checked) {N / r_ours:10,.0f} msg/s"
+                f"   {r_theirs / r_ours:5.2f}x"
+            )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -80,6 +80,7 @@ def _streamed(drive, pose, chunk_s: float) -> int:
 
 
 def main() -> None:
+    """Run the resampling and conversion benchmark and print costs and ratios."""
     vehicle = dataclasses.replace(load_vehicle(), imu_position_m=(0.6, 0.3, 0.25))
     pose = vehicle.imu_pose
     print("training a small projected GRNN for the identifier figures (IMU, 60-100 km/h, class C)")
