@@ -16,6 +16,7 @@ All estimate the band-limited front-track elevation at each identifier sample (t
 front axle at that sample's time; the centred window gives a fixed latency). Design and measured
 figures of each: docs/identifiers/.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -24,145 +25,33 @@ from typing import ClassVar
 import numpy as np
 
 from road_id.identification.dataset import PreparedDrive, TrainingDrives
-from road_id.identification.features import (Decimated, FeatureConfig, apply_window_filter, trailing_rms,
-                                             window_matrix, window_valid)
+from road_id.identification.features import (
+    Decimated,
+    FeatureConfig,
+    trailing_rms,
+    window_matrix,
+)
 from road_id.identification.grnn import GRNN
-from road_id.identification.linear import RidgeAccumulator, RidgeSolution, solve_ridge
 from road_id.identification.profile import EstimateSamples
+
+# The ridge identifier lives in its own module; these names stay importable from here.
+from road_id.identification.speed_ridge import RIDGE_ALPHAS as RIDGE_ALPHAS
+from road_id.identification.speed_ridge import SpeedRidge as SpeedRidge
+from road_id.identification.speed_ridge import _tracks_from_avg
+from road_id.identification.speed_ridge import train_speed_ridge as train_speed_ridge
 
 SCALE_WINDOW_S = 10.0
 SCALE_FLOOR_M = 1e-4
 TRACKS = ("left", "right", "avg")
 
 
-def _tracks_from_avg(avg: np.ndarray) -> np.ndarray:
-    """Without roll the tracks are not separable: both tracks carry the axle average."""
-    return np.column_stack([avg, avg, avg])
-
-
-# --------------------------------------------------------------------------- ridge
-def _valid_rows(dec: Decimated, config: FeatureConfig) -> np.ndarray:
-    """Samples whose whole window is valid, taken while moving (a standing car sees no new road)."""
-    return window_valid(dec.valid, config) & (dec.speed_mps > 0.5)
-
-
-@dataclass
-class SpeedRidge:
-    """Ridge window filters per training speed (m/s), linearly interpolated in speed."""
-
-    config: FeatureConfig
-    speeds_mps: np.ndarray          # (S,) ascending
-    weights: np.ndarray             # (S, F, 3)
-    intercepts: np.ndarray          # (S, 3)
-    alphas: np.ndarray              # (S,)
-
-    method = "ridge"
-    uses_more_drives: ClassVar[bool] = False  # fit() calls drives.more()
-    separates_tracks: ClassVar[bool] = True
-    row_subset: ClassVar[bool] = False
-
-    @classmethod
-    def fit(cls, drives: TrainingDrives) -> "SpeedRidge":
-        return train_speed_ridge(drives.first, drives.validation, drives.config)
-
-    def projections(self, dec: Decimated) -> np.ndarray:
-        """Filter outputs (S, n, 3) of the speeds' filters; filters no sample's speed needs are left at 0."""
-        needed = self._needed(dec.speed_mps)
-        out = np.zeros((self.speeds_mps.size, dec.acc.shape[0], 3))
-        for i in needed:
-            out[i] = apply_window_filter(dec.acc, self.weights[i], self.config) + self.intercepts[i]
-        return out
-
-    def _needed(self, speed: np.ndarray) -> list[int]:
-        s = self.speeds_mps
-        if s.size == 1:
-            return [0]
-        pos = np.interp(speed[np.isfinite(speed)], s, np.arange(s.size))
-        lo = np.clip(np.floor(pos).astype(int), 0, s.size - 2)
-        return sorted(set(lo.tolist()) | set((lo + 1).tolist()))
-
-    def interpolate(self, per_speed: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Speed-interpolated outputs (n, 3) and a flag for speeds outside the trained range."""
-        s = self.speeds_mps
-        if s.size == 1:
-            return per_speed[0], np.abs(speed - s[0]) > 0.1 * s[0]
-        pos = np.interp(speed, s, np.arange(s.size))
-        lo = np.clip(np.floor(pos).astype(int), 0, s.size - 2)
-        frac = (pos - lo)[:, None]
-        rows = np.arange(speed.size)
-        out = (1 - frac) * per_speed[lo, rows] + frac * per_speed[lo + 1, rows]
-        outside = (speed < s[0] * 0.95) | (speed > s[-1] * 1.05)
-        return out, outside
-
-    def valid_rows(self, dec: Decimated) -> np.ndarray:
-        return _valid_rows(dec, self.config)
-
-    def predict(self, dec: Decimated, rows: np.ndarray | None = None) -> EstimateSamples:
-        """Estimates at every sample (``rows`` is accepted for interface parity; linear filters are cheap)."""
-        value, outside = self.interpolate(self.projections(dec), dec.speed_mps)
-        if not self.config.use_roll:
-            value = _tracks_from_avg(value[:, 2])
-        return EstimateSamples(value=value, sigma=np.zeros_like(value), valid=self.valid_rows(dec),
-                               out_of_distribution=outside)
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        return {"ridge_speeds_mps": self.speeds_mps, "ridge_weights": self.weights,
-                "ridge_intercepts": self.intercepts, "ridge_alphas": self.alphas}
-
-    @classmethod
-    def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "SpeedRidge":
-        w = np.asarray(arrays["ridge_weights"], dtype=float)
-        s = np.asarray(arrays["ridge_speeds_mps"], dtype=float)
-        if w.ndim != 3 or w.shape[0] != s.size or w.shape[1] != config.n_features or w.shape[2] != 3:
-            raise ValueError(f"ridge weights have shape {w.shape}, expected ({s.size}, {config.n_features}, 3)")
-        return cls(config=config, speeds_mps=s, weights=w,
-                   intercepts=np.asarray(arrays["ridge_intercepts"], dtype=float),
-                   alphas=np.asarray(arrays["ridge_alphas"], dtype=float))
-
-
-RIDGE_ALPHAS = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
-
-
-def _accumulate(drives: list[PreparedDrive], config: FeatureConfig, step: int = 1) -> RidgeAccumulator:
-    acc = RidgeAccumulator(config.n_features, 3)
-    for d in drives:
-        rows = np.arange(0, len(d), step)
-        X, ok = window_matrix(d.dec.acc, d.dec.valid, config, rows)
-        acc.add(X[ok], d.target_band[rows[ok]])
-    return acc
-
-
-def _ridge_error(sol: RidgeSolution, drives: list[PreparedDrive], config: FeatureConfig) -> float:
-    num = den = 0.0
-    for d in drives:
-        pred = apply_window_filter(d.dec.acc, sol.weights, config) + sol.intercept
-        ok = _valid_rows(d.dec, config)
-        cols = [0, 1, 2] if config.use_roll else [2]
-        num += np.sum((pred[ok][:, cols] - d.target_band[ok][:, cols]) ** 2)
-        den += np.sum(d.target_band[ok][:, cols] ** 2)
-    return float(np.sqrt(num / den))
-
-
-def train_speed_ridge(train: dict[float, list[PreparedDrive]], validation: dict[float, list[PreparedDrive]],
-                      config: FeatureConfig, alphas: tuple[float, ...] = RIDGE_ALPHAS) -> SpeedRidge:
-    """One ridge filter per speed; each speed's penalty chosen on that speed's validation drives."""
-    speeds = sorted(train)
-    weights, intercepts, chosen = [], [], []
-    for u in speeds:
-        acc = _accumulate(train[u], config)
-        best = min((solve_ridge(acc, a) for a in alphas),
-                   key=lambda sol: _ridge_error(sol, validation[u], config))
-        weights.append(best.weights)
-        intercepts.append(best.intercept)
-        chosen.append(best.alpha)
-    return SpeedRidge(config=config, speeds_mps=np.array(speeds), weights=np.stack(weights),
-                      intercepts=np.stack(intercepts), alphas=np.array(chosen))
-
-
-# --------------------------------------------------------------------------- projected GRNN (default)
+# ------------------------------------------------------------------------ projected GRNN (default)
 @dataclass
 class ProjectedGRNN:
-    """GRNN over ``[ridge outputs / scale, speed / speed_unit]`` predicting the ridge's correction."""
+    """GRNN predicting the ridge's correction.
+
+    Its inputs are ``[ridge outputs / scale, speed / speed_unit]``.
+    """
 
     ridge: SpeedRidge
     grnn: GRNN
@@ -170,11 +59,12 @@ class ProjectedGRNN:
 
     method = "grnn"
     uses_more_drives: ClassVar[bool] = True  # fit() calls drives.more()
-    separates_tracks: ClassVar[bool] = True   # with roll, left and right are separate estimates
-    row_subset: ClassVar[bool] = True         # predict(rows=...) runs the costly stage only there
+    separates_tracks: ClassVar[bool] = True  # with roll, left and right are separate estimates
+    row_subset: ClassVar[bool] = True  # predict(rows=...) runs the costly stage only there
 
     @classmethod
     def fit(cls, drives: TrainingDrives) -> "ProjectedGRNN":
+        """Train the ridge, then the GRNN correction on more drives."""
         ridge = SpeedRidge.fit(drives)
         second = drives.more()
         drives.progress("fitting the GRNN correction")
@@ -182,24 +72,33 @@ class ProjectedGRNN:
 
     @classmethod
     def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "ProjectedGRNN":
-        return cls(ridge=SpeedRidge.from_arrays(config, arrays),
-                   grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
-                   speed_unit_mps=float(arrays["speed_unit_mps"]))
+        """Rebuild the estimator from a model file's arrays."""
+        return cls(
+            ridge=SpeedRidge.from_arrays(config, arrays),
+            grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
+            speed_unit_mps=float(arrays["speed_unit_mps"]),
+        )
 
     @property
     def config(self) -> FeatureConfig:
+        """Feature configuration of the ridge stage."""
         return self.ridge.config
 
     def _inputs(self, dec: Decimated) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         p, outside = self.ridge.interpolate(self.ridge.projections(dec), dec.speed_mps)
         valid = self.ridge.valid_rows(dec)
-        scale = trailing_rms(p[:, 2], valid, int(SCALE_WINDOW_S * self.config.rate_hz), SCALE_FLOOR_M)
+        scale = trailing_rms(
+            p[:, 2], valid, int(SCALE_WINDOW_S * self.config.rate_hz), SCALE_FLOOR_M
+        )
         cols = [0, 1] if self.config.use_roll else [2]
         z = np.column_stack([p[:, cols] / scale[:, None], dec.speed_mps / self.speed_unit_mps])
         return z, p, scale, valid & ~outside
 
     def predict(self, dec: Decimated, rows: np.ndarray | None = None) -> EstimateSamples:
-        """Estimates at every sample; with ``rows``, the kernel stage runs only there (others invalid)."""
+        """Estimate at every sample.
+
+        With ``rows``, the kernel stage runs only there (others invalid).
+        """
         z, p, scale, valid = self._inputs(dec)
         rows = np.arange(z.shape[0]) if rows is None else np.asarray(rows)
         k = 2 if self.config.use_roll else 1
@@ -220,9 +119,14 @@ class ProjectedGRNN:
         else:
             value = _tracks_from_avg(p[:, 2] + corr[:, 0])
             sigma = _tracks_from_avg(std[:, 0])
-        return EstimateSamples(value=value, sigma=sigma, valid=valid, out_of_distribution=ood | ~valid)
+        return EstimateSamples(
+            value=value, sigma=sigma, valid=valid, out_of_distribution=ood | ~valid
+        )
 
-    def training_pairs(self, drives: list[PreparedDrive], step: int) -> tuple[np.ndarray, np.ndarray]:
+    def training_pairs(
+        self, drives: list[PreparedDrive], step: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return GRNN inputs and scaled ridge corrections at every ``step``-th valid sample."""
         zs, rs = [], []
         for d in drives:
             z, p, scale, valid = self._inputs(d.dec)
@@ -233,8 +137,12 @@ class ProjectedGRNN:
         return np.vstack(zs), np.vstack(rs)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {**self.ridge.to_arrays(), **self.grnn.to_arrays(prefix="grnn_"),
-                "speed_unit_mps": np.array(self.speed_unit_mps)}
+        """Return the arrays that a model file stores for this estimator."""
+        return {
+            **self.ridge.to_arrays(),
+            **self.grnn.to_arrays(prefix="grnn_"),
+            "speed_unit_mps": np.array(self.speed_unit_mps),
+        }
 
 
 def _thin(n: int, limit: int) -> np.ndarray:
@@ -246,11 +154,21 @@ SEARCH_TRAIN_POINTS = 20_000
 SEARCH_QUERIES = 5_000
 
 
-def train_projected_grnn(ridge: SpeedRidge, train: list[PreparedDrive], validation: list[PreparedDrive],
-                         n_centres: int | None, spreads_p: tuple[float, ...] = (0.1, 0.2, 0.4, 0.8),
-                         spreads_u: tuple[float, ...] = (0.5, 1.0), step: int = 4, seed: int = 0) -> ProjectedGRNN:
-    """Fit the correction GRNN. The anisotropic spread (input units) is chosen on held-out drives with an
-    exact GRNN on an even subsample; the final model uses every training pair (clustered if asked)."""
+def train_projected_grnn(
+    ridge: SpeedRidge,
+    train: list[PreparedDrive],
+    validation: list[PreparedDrive],
+    n_centres: int | None,
+    spreads_p: tuple[float, ...] = (0.1, 0.2, 0.4, 0.8),
+    spreads_u: tuple[float, ...] = (0.5, 1.0),
+    step: int = 4,
+    seed: int = 0,
+) -> ProjectedGRNN:
+    """Fit the correction GRNN.
+
+    The anisotropic spread (input units) is chosen on held-out drives with an exact GRNN on an even
+    subsample; the final model uses every training pair (clustered if asked).
+    """
     speed_unit = 5.0  # m/s: a spread of 1 in speed units is 18 km/h
     model = ProjectedGRNN(ridge=ridge, grnn=GRNN(1.0), speed_unit_mps=speed_unit)
     Z, R = model.training_pairs(train, step)
@@ -261,7 +179,9 @@ def train_projected_grnn(ridge: SpeedRidge, train: list[PreparedDrive], validati
     for sp in spreads_p:
         for su in spreads_u:
             g = GRNN(np.array([sp] * n_p + [su])).fit(Z[sub], R[sub])
-            scores[(sp, su)] = float(np.sqrt(np.mean((g.predict(Zv[vsub]).reshape(Rv[vsub].shape) - Rv[vsub]) ** 2)))
+            scores[(sp, su)] = float(
+                np.sqrt(np.mean((g.predict(Zv[vsub]).reshape(Rv[vsub].shape) - Rv[vsub]) ** 2))
+            )
     sp, su = min(scores, key=scores.get)
     model.grnn = GRNN(np.array([sp] * n_p + [su]), n_centres=n_centres, seed=seed).fit(Z, R)
     return model
@@ -285,37 +205,62 @@ class WindowGRNN:
 
     @classmethod
     def fit(cls, drives: TrainingDrives) -> "WindowGRNN":
-        return train_window_grnn(drives.all_first, drives.all_validation, drives.config.use_roll,
-                                 drives.n_centres)
+        """Train on all first drives, the spread chosen on the validation drives."""
+        return train_window_grnn(
+            drives.all_first, drives.all_validation, drives.config.use_roll, drives.n_centres
+        )
 
     @classmethod
     def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "WindowGRNN":
+        """Rebuild the estimator from a model file's arrays."""
         return cls(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"))
 
-    def _inputs(self, dec: Decimated, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _inputs(
+        self, dec: Decimated, rows: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_win = int(SCALE_WINDOW_S * self.config.rate_hz)
         scale = trailing_rms(dec.acc[:, 0], dec.valid, n_win, 1e-6)
         X, ok = window_matrix(dec.acc / scale[:, None], dec.valid, self.config, rows)
         return X, ok & (dec.speed_mps[rows if rows is not None else slice(None)] > 0.5), scale
 
     def predict(self, dec: Decimated, rows: np.ndarray | None = None) -> EstimateSamples:
+        """Estimate at every sample of a whole record (``rows`` is not supported)."""
         if rows is not None:
             raise NotImplementedError("the plain window GRNN runs on whole records only")
         X, ok, scale = self._inputs(dec)
         full = self.grnn.predict_full(X)
-        # Targets are elevation per unit of acceleration scale (the map is linear in road amplitude).
+        # Targets are elevation per unit of acceleration scale (the map is linear in road
+        # amplitude).
         mean = np.atleast_2d(full.mean.T).T * scale[:, None]
         std = np.atleast_2d(full.std.T).T * scale[:, None]
-        value, sigma = (mean, std) if self.config.use_roll else (_tracks_from_avg(mean[:, -1]), _tracks_from_avg(std[:, -1]))
-        return EstimateSamples(value=value, sigma=sigma, valid=ok, out_of_distribution=np.asarray(full.out_of_distribution))
+        value, sigma = (
+            (mean, std)
+            if self.config.use_roll
+            else (_tracks_from_avg(mean[:, -1]), _tracks_from_avg(std[:, -1]))
+        )
+        return EstimateSamples(
+            value=value,
+            sigma=sigma,
+            valid=ok,
+            out_of_distribution=np.asarray(full.out_of_distribution),
+        )
 
     def to_arrays(self) -> dict[str, np.ndarray]:
+        """Return the arrays that a model file stores for this estimator."""
         return self.grnn.to_arrays(prefix="grnn_")
 
 
-def train_window_grnn(train: list[PreparedDrive], validation: list[PreparedDrive], use_roll: bool,
-                      n_centres: int | None, spreads: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0),
-                      step: int = 4, seed: int = 0, config: FeatureConfig = PLAIN_WINDOW) -> WindowGRNN:
+def train_window_grnn(
+    train: list[PreparedDrive],
+    validation: list[PreparedDrive],
+    use_roll: bool,
+    n_centres: int | None,
+    spreads: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0),
+    step: int = 4,
+    seed: int = 0,
+    config: FeatureConfig = PLAIN_WINDOW,
+) -> WindowGRNN:
+    """Train the plain window GRNN; the spread is chosen on the validation drives."""
     config = replace(config, use_roll=use_roll)
     model = WindowGRNN(config=config, grnn=GRNN(1.0))
 
@@ -331,9 +276,20 @@ def train_window_grnn(train: list[PreparedDrive], validation: list[PreparedDrive
     X, Y = pairs(train, step)
     Xv, Yv = pairs(validation, step * 2)
     sub, vsub = _thin(len(X), SEARCH_TRAIN_POINTS), _thin(len(Xv), SEARCH_QUERIES)
-    scores = {sp: float(np.sqrt(np.mean((GRNN(sp, dtype=np.float32).fit(X[sub], Y[sub]).predict(Xv[vsub])
-                                         - Yv[vsub]) ** 2))) for sp in spreads}
-    model.grnn = GRNN(min(scores, key=scores.get), dtype=np.float32, n_centres=n_centres, seed=seed).fit(X, Y)
+    scores = {
+        sp: float(
+            np.sqrt(
+                np.mean(
+                    (GRNN(sp, dtype=np.float32).fit(X[sub], Y[sub]).predict(Xv[vsub]) - Yv[vsub])
+                    ** 2
+                )
+            )
+        )
+        for sp in spreads
+    }
+    model.grnn = GRNN(
+        min(scores, key=scores.get), dtype=np.float32, n_centres=n_centres, seed=seed
+    ).fit(X, Y)
     return model
 
 
@@ -343,7 +299,10 @@ PAPER_FEATURES = FeatureConfig(window_s=(0.0, 0.0), tap_step=1)
 
 @dataclass
 class PaperGRNN:
-    """The paper's GRNN: [z5''(t), z7''(t)] (standardised) -> raw front-track elevation at time t."""
+    """The paper's GRNN.
+
+    Maps [z5''(t), z7''(t)] (standardised) to the raw front-track elevation at time t.
+    """
 
     config: FeatureConfig
     grnn: GRNN
@@ -356,37 +315,66 @@ class PaperGRNN:
 
     @classmethod
     def fit(cls, drives: TrainingDrives) -> "PaperGRNN":
+        """Train on all first drives, the spread chosen on the validation drives."""
         return train_paper_grnn(drives.all_first, drives.all_validation)
 
     @classmethod
     def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "PaperGRNN":
-        return cls(config=config, grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
-                   input_std=np.asarray(arrays["paper_input_std"], dtype=float))
+        """Rebuild the estimator from a model file's arrays."""
+        return cls(
+            config=config,
+            grnn=GRNN.from_arrays(arrays, prefix="grnn_"),
+            input_std=np.asarray(arrays["paper_input_std"], dtype=float),
+        )
 
     def predict(self, dec: Decimated, rows: np.ndarray | None = None) -> EstimateSamples:
+        """Estimate at every sample of a whole record (``rows`` is not supported)."""
         if rows is not None:
             raise NotImplementedError("the paper-literal GRNN runs on whole records only")
         X = dec.acc[:, [0, 2]] / self.input_std
         full = self.grnn.predict_full(X)
         mean = np.atleast_2d(full.mean.T).T
         std = np.atleast_2d(full.std.T).T
-        return EstimateSamples(value=mean, sigma=std, valid=dec.valid.copy(),
-                               out_of_distribution=np.asarray(full.out_of_distribution))
+        return EstimateSamples(
+            value=mean,
+            sigma=std,
+            valid=dec.valid.copy(),
+            out_of_distribution=np.asarray(full.out_of_distribution),
+        )
 
     def to_arrays(self) -> dict[str, np.ndarray]:
+        """Return the arrays that a model file stores for this estimator."""
         return {**self.grnn.to_arrays(prefix="grnn_"), "paper_input_std": self.input_std}
 
 
-def train_paper_grnn(train: list[PreparedDrive], validation: list[PreparedDrive],
-                     spreads: tuple[float, ...] = (0.05, 0.1, 0.2, 0.5, 1.0), step: int = 2) -> PaperGRNN:
+def train_paper_grnn(
+    train: list[PreparedDrive],
+    validation: list[PreparedDrive],
+    spreads: tuple[float, ...] = (0.05, 0.1, 0.2, 0.5, 1.0),
+    step: int = 2,
+) -> PaperGRNN:
+    """Train the paper-literal GRNN; the spread is chosen on the validation drives."""
     X = np.vstack([d.dec.acc[::step][:, [0, 2]] for d in train])
     Y = np.vstack([d.target_raw[::step] for d in train])
     std = X.std(axis=0)
     Xv = np.vstack([d.dec.acc[::step][:, [0, 2]] for d in validation]) / std
     Yv = np.vstack([d.target_raw[::step] for d in validation])
-    # The paper's network keeps every training sample as a neuron; the spread search uses an even subsample.
+    # The paper's network keeps every training sample as a neuron; the spread search uses an even
+    # subsample.
     sub, vsub = _thin(len(X), SEARCH_TRAIN_POINTS), _thin(len(Xv), SEARCH_QUERIES)
-    scores = {sp: float(np.sqrt(np.mean((GRNN(sp, dtype=np.float32).fit(X[sub] / std, Y[sub]).predict(Xv[vsub])
-                                         - Yv[vsub]) ** 2))) for sp in spreads}
+    scores = {
+        sp: float(
+            np.sqrt(
+                np.mean(
+                    (
+                        GRNN(sp, dtype=np.float32).fit(X[sub] / std, Y[sub]).predict(Xv[vsub])
+                        - Yv[vsub]
+                    )
+                    ** 2
+                )
+            )
+        )
+        for sp in spreads
+    }
     grnn = GRNN(min(scores, key=scores.get), dtype=np.float32).fit(X / std, Y)
     return PaperGRNN(config=PAPER_FEATURES, grnn=grnn, input_std=std)

@@ -4,6 +4,7 @@ Every filter here is a centred (linear-phase) FIR or a trailing window, so the s
 sliding buffer (the ROS node) and on a whole record (offline) gives the same numbers away from the
 record's edges, with a fixed latency of ``FeatureConfig.lookahead_s``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -44,41 +45,55 @@ class FeatureConfig:
 
     @property
     def n_features(self) -> int:
+        """Number of features per sample: window taps times channels."""
         return self.offsets.size * len(self.channels)
 
     def lookahead_s(self, input_rate_hz: float) -> float:
-        """How far past an estimate's time the inputs must reach (window plus anti-alias filter)."""
+        """Return how far (s) past an estimate's time the inputs must reach.
+
+        The window's future part plus the anti-alias filter's half length.
+        """
         return max(self.window_s[1], 0.0) + anti_alias_half_length_s(input_rate_hz, self.rate_hz)
 
 
 def anti_alias_half_length_s(input_rate_hz: float, output_rate_hz: float) -> float:
+    """Return the half length (s) of the anti-alias FIR from ``input_rate_hz`` down (0 if none)."""
     ratio = decimation_ratio(input_rate_hz, output_rate_hz)
     return (ANTI_ALIAS_TAPS_PER_RATIO * ratio // 2) / input_rate_hz if ratio > 1 else 0.0
 
 
 def decimation_ratio(input_rate_hz: float, output_rate_hz: float) -> int:
+    """Return the integer ratio of the two rates; raise ValueError if it is not an integer."""
     ratio = input_rate_hz / output_rate_hz
     r = int(round(ratio))
     if r < 1 or abs(ratio - r) > 1e-3 * ratio:
-        raise ValueError(f"input rate {input_rate_hz:g} Hz is not an integer multiple of the "
-                         f"identifier rate {output_rate_hz:g} Hz; build Measurements with "
-                         "road_id.signals (it resamples)")
+        raise ValueError(
+            f"input rate {input_rate_hz:g} Hz is not an integer multiple of the "
+            f"identifier rate {output_rate_hz:g} Hz; build Measurements with "
+            "road_id.signals (it resamples)"
+        )
     return r
 
 
 @dataclass
 class Decimated:
-    """Measurements at the identifier rate; ``valid`` is False where any contributing sample was bad."""
+    """Measurements at the identifier rate.
+
+    ``valid`` is False where any contributing sample was bad.
+    """
 
     time_s: np.ndarray
     speed_mps: np.ndarray
-    acc: np.ndarray      # (n, 3) [z5'', z6'', z7'']
+    acc: np.ndarray  # (n, 3) [z5'', z6'', z7'']
     valid: np.ndarray
 
 
 def decimate(m: Measurements, rate_hz: float) -> Decimated:
-    """Anti-alias (centred windowed-sinc FIR) and keep every r-th sample. Bad samples are bridged for
-    the filter and flagged: outputs whose filter support touches a bad sample are invalid."""
+    """Anti-alias (centred windowed-sinc FIR) and keep every r-th sample.
+
+    Bad samples are bridged for the filter and flagged: outputs whose filter support touches a bad
+    sample are invalid.
+    """
     r = decimation_ratio(m.rate_hz, rate_hz)
     acc = m.body_acc.copy()
     valid = m.valid.copy()
@@ -99,7 +114,9 @@ def decimate(m: Measurements, rate_hz: float) -> Decimated:
     return Decimated(m.time_s[keep], m.speed_mps[keep], filtered[keep], ~bad[keep])
 
 
-def window_valid(valid: np.ndarray, config: FeatureConfig, rows: np.ndarray | None = None) -> np.ndarray:
+def window_valid(
+    valid: np.ndarray, config: FeatureConfig, rows: np.ndarray | None = None
+) -> np.ndarray:
     """Rows whose whole window span lies inside the record and holds only valid samples."""
     offsets = config.offsets
     n = valid.size
@@ -111,9 +128,12 @@ def window_valid(valid: np.ndarray, config: FeatureConfig, rows: np.ndarray | No
     return inside & (bad[hi_c] - bad[lo_c] == 0)
 
 
-def window_matrix(acc: np.ndarray, valid: np.ndarray, config: FeatureConfig,
-                  rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Window features (len(rows), n_features) float32 and a mask of rows whose window is complete and valid.
+def window_matrix(
+    acc: np.ndarray, valid: np.ndarray, config: FeatureConfig, rows: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return window features and a mask of rows whose window is complete and valid.
+
+    Features are (len(rows), n_features) float32.
 
     Feature order: channel-major (all taps of z5'', then z6'' if used, then z7'').
     """
@@ -139,7 +159,7 @@ def apply_window_filter(acc: np.ndarray, weights: np.ndarray, config: FeatureCon
     span = np.arange(offsets[0], offsets[-1] + 1)
     for ci, c in enumerate(config.channels):
         kernel = np.zeros((span.size, weights.shape[1]))
-        kernel[offsets - offsets[0]] = weights[ci * n_taps:(ci + 1) * n_taps]
+        kernel[offsets - offsets[0]] = weights[ci * n_taps : (ci + 1) * n_taps]
         # y[t] = sum_k w[k] x[t + off_k]: a correlation, i.e. convolution with the reversed kernel.
         full = signal.oaconvolve(acc[:, c][:, None], kernel[::-1], mode="full", axes=0)
         start = span.size - 1 + offsets[0]
@@ -151,12 +171,15 @@ def _shifted(full: np.ndarray, start: int, n: int) -> np.ndarray:
     res = np.zeros((n, full.shape[1]))
     lo, hi = max(0, start), min(full.shape[0], start + n)
     if hi > lo:
-        res[lo - start:hi - start] = full[lo:hi]
+        res[lo - start : hi - start] = full[lo:hi]
     return res
 
 
 def trailing_rms(x: np.ndarray, valid: np.ndarray, n_window: int, floor: float) -> np.ndarray:
-    """RMS over the last ``n_window`` valid samples (an expanding window at the start), >= floor."""
+    """Return the RMS over the last ``n_window`` valid samples, at least ``floor``.
+
+    The window expands from the start of the record.
+    """
     sq = np.where(valid, x, 0.0) ** 2
     csum = np.concatenate([[0.0], np.cumsum(sq)])
     ccount = np.concatenate([[0], np.cumsum(valid.astype(int))])

@@ -4,6 +4,7 @@ Seeds are allocated from disjoint ranges: training and validation drives draw fr
 ``TRAIN_SEED_BASE``; evaluation (:mod:`road_id.evaluation.evaluate`) draws from
 ``HELDOUT_SEED_BASE`` and refuses any seed a model was trained on.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -19,9 +20,9 @@ from road_id.identification.registry import learned_entry, learned_names
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
-from road_id.signals import from_drive
 from road_id.model.simulation import simulate_drive
 from road_id.model.vehicle import Vehicle
+from road_id.signals import from_drive
 
 TRAIN_SEED_BASE = 10_000
 HELDOUT_SEED_BASE = 500_000
@@ -30,7 +31,10 @@ Estimator = ProjectedGRNN | WindowGRNN | PaperGRNN | SpeedRidge
 
 @dataclass(frozen=True)
 class TrainingSpec:
-    """What to train on. Speeds in km/h; classes ISO 8608 names; noise a fraction of each channel's RMS."""
+    """What to train on.
+
+    Speeds in km/h; classes ISO 8608 names; noise a fraction of each channel's RMS.
+    """
 
     method: str = "grnn"
     speeds_kmh: tuple[float, ...] = (40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0)
@@ -42,13 +46,16 @@ class TrainingSpec:
     rate_hz: float = 200.0
     window_s: tuple[float, float] = (-3.0, 3.0)  # long waves at low speed need the long window
     band_m: tuple[float, float] = DEFAULT_BAND_M
-    n_centres: int | None = 2000  # clustered GRNN (k-means centres); None = every training pair a neuron
-    source: str = "body"          # 'body' accelerations, or 'imu' signals at the vehicle's IMU pose
+    n_centres: int | None = (
+        2000  # clustered GRNN (k-means centres); None = every training pair a neuron
+    )
+    source: str = "body"  # 'body' accelerations, or 'imu' signals at the vehicle's IMU pose
 
     def __post_init__(self) -> None:
         if self.method not in learned_names():
-            raise ValueError(f"unknown method {self.method!r}; choose one of "
-                             f"{', '.join(learned_names())}")
+            raise ValueError(
+                f"unknown method {self.method!r}; choose one of {', '.join(learned_names())}"
+            )
         if not self.speeds_kmh or any(not s > 0 for s in self.speeds_kmh):
             raise ValueError("training speeds must be positive km/h values")
         for c in self.classes:
@@ -61,6 +68,7 @@ class TrainingSpec:
             raise ValueError(f"unknown source {self.source!r}; use 'body' or 'imu'")
 
     def as_dict(self) -> dict:
+        """Return the spec as a plain dict."""
         return asdict(self)
 
 
@@ -76,18 +84,33 @@ class TrainedModel:
 
     @property
     def method(self) -> str:
+        """Name of the trained method."""
         return self.spec.method
 
     @property
     def config(self) -> FeatureConfig:
+        """Feature configuration of the fitted estimator."""
         return self.estimator.config
 
 
-def simulate_prepared(vehicle: Vehicle, speed_kmh: float, road_class: str, seed: int, *, length_m: float,
-                      noise: float, input_rate_hz: float, rate_hz: float, band_m: tuple[float, float],
-                      use_roll: bool, source: str = "body", road_method: str = "fwn",
-                      gd_n0_m3: float | None = None, jitter_s: float = 0.0,
-                      drop_fraction: float = 0.0) -> PreparedDrive:
+def simulate_prepared(
+    vehicle: Vehicle,
+    speed_kmh: float,
+    road_class: str,
+    seed: int,
+    *,
+    length_m: float,
+    noise: float,
+    input_rate_hz: float,
+    rate_hz: float,
+    band_m: tuple[float, float],
+    use_roll: bool,
+    source: str = "body",
+    road_method: str = "fwn",
+    gd_n0_m3: float | None = None,
+    jitter_s: float = 0.0,
+    drop_fraction: float = 0.0,
+) -> PreparedDrive:
     """One simulated drive at constant speed, prepared with band-limited front-track truth.
 
     ``source`` 'imu' simulates the vehicle's IMU (at its pose) and converts it as a real one is.
@@ -96,14 +119,34 @@ def simulate_prepared(vehicle: Vehicle, speed_kmh: float, road_class: str, seed:
     gd = class_gd_n0(road_class) if gd_n0_m3 is None else gd_n0_m3
     margin = vehicle.wheelbase_m + 5.0
     road = make_profile(gd, length_m + 2 * margin, method=road_method, seed=seed, x0_m=-margin)
-    drive = simulate_drive(vehicle, road, u, duration_s=length_m / u, rate_hz=input_rate_hz, noise=noise,
-                           seed=seed, start_m=0.0, jitter_s=jitter_s, drop_fraction=drop_fraction)
+    drive = simulate_drive(
+        vehicle,
+        road,
+        u,
+        duration_s=length_m / u,
+        rate_hz=input_rate_hz,
+        noise=noise,
+        seed=seed,
+        start_m=0.0,
+        jitter_s=jitter_s,
+        drop_fraction=drop_fraction,
+    )
     m = from_drive(drive, source=source, use_roll=use_roll)
     # Truth at the measurement grid's samples (the stream's own stamps may differ from the grid).
     q_front = np.column_stack([np.interp(m.time_s, drive.time_s, drive.q[:, j]) for j in range(2)])
-    return dataset.prepare(m, rate_hz, q_front, band_m,
-                           meta={"speed_kmh": speed_kmh, "road_class": road_class, "seed": seed,
-                                 "noise": noise, "road_method": road_method})
+    return dataset.prepare(
+        m,
+        rate_hz,
+        q_front,
+        band_m,
+        meta={
+            "speed_kmh": speed_kmh,
+            "road_class": road_class,
+            "seed": seed,
+            "noise": noise,
+            "road_method": road_method,
+        },
+    )
 
 
 class _Seeds:
@@ -125,7 +168,9 @@ def planned_drives(spec: TrainingSpec) -> int:
     return n
 
 
-def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] | None = None) -> TrainedModel:
+def train(
+    vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] | None = None
+) -> TrainedModel:
     """Simulate the training and validation drives and fit ``spec.method``.
 
     Drives: for every speed and class one ridge-training drive and one GRNN-training drive, and per
@@ -136,9 +181,19 @@ def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] 
 
     def make(speed: float, cls: str) -> PreparedDrive:
         say(f"simulating {speed:g} km/h class {cls}")
-        return simulate_prepared(vehicle, speed, cls, seeds.take(), length_m=spec.length_m, noise=spec.noise,
-                                 input_rate_hz=spec.input_rate_hz, rate_hz=spec.rate_hz, band_m=spec.band_m,
-                                 use_roll=spec.use_roll, source=spec.source)
+        return simulate_prepared(
+            vehicle,
+            speed,
+            cls,
+            seeds.take(),
+            length_m=spec.length_m,
+            noise=spec.noise,
+            input_rate_hz=spec.input_rate_hz,
+            rate_hz=spec.rate_hz,
+            band_m=spec.band_m,
+            use_roll=spec.use_roll,
+            source=spec.source,
+        )
 
     config = FeatureConfig(rate_hz=spec.rate_hz, window_s=spec.window_s, use_roll=spec.use_roll)
     drives = TrainingDrives(
@@ -146,9 +201,16 @@ def train(vehicle: Vehicle, spec: TrainingSpec, progress: Callable[[str], None] 
         first={u / 3.6: [make(u, c) for c in spec.classes] for u in spec.speeds_kmh},
         validation={u / 3.6: [make(u, "C")] for u in spec.speeds_kmh},
         more=lambda: [make(u, c) for u in spec.speeds_kmh for c in spec.classes],
-        n_centres=spec.n_centres, progress=say)
+        n_centres=spec.n_centres,
+        progress=say,
+    )
     say(f"fitting {spec.method}")
     estimator: Estimator = learned_entry(spec.method).estimator.fit(drives)
     digest = vehicle.digest(include_imu=spec.source == "imu")
-    return TrainedModel(spec=spec, estimator=estimator, vehicle_digest=digest,
-                        vehicle_name=vehicle.name, seeds=seeds.used)
+    return TrainedModel(
+        spec=spec,
+        estimator=estimator,
+        vehicle_digest=digest,
+        vehicle_name=vehicle.name,
+        seeds=seeds.used,
+    )

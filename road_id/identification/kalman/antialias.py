@@ -4,6 +4,7 @@ The analog Butterworth of :func:`antialias_analog` is both applied to the input 
 :class:`Decimator`, discretised exactly at the input step) and modelled as states in the
 estimator, so the decimated samples are modelled exactly (see ``docs/identifiers/kalman.md``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,9 @@ from scipy import linalg, signal
 from road_id.identification.kalman.config import AA_ORDER
 
 
-def antialias_analog(cutoff_hz: float,
-                     order: int = AA_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def antialias_analog(
+    cutoff_hz: float, order: int = AA_ORDER
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Analog Butterworth low-pass of one channel as a state space (A, B, C), unit DC gain.
 
     A cascade of second-order sections, each with states ``(p, v)``:
@@ -48,10 +50,10 @@ def foh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     n, m = A.shape[0], B.shape[1]
     aug = np.zeros((n + 2 * m, n + 2 * m))
     aug[:n, :n] = A
-    aug[:n, n:n + m] = B
-    aug[n:n + m, n + m:] = np.eye(m)
+    aug[:n, n : n + m] = B
+    aug[n : n + m, n + m :] = np.eye(m)
     E = linalg.expm(aug * dt)
-    return E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
+    return E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
 
 
 class Decimator:
@@ -73,8 +75,9 @@ class Decimator:
             Bd1 = G1[:, 0] / dt_in_s
             # z+ = Phi z + (G0 - Bd1) u + Bd1 u+; with xi = z - Bd1 u:
             # xi+ = Phi xi + (Phi Bd1 + G0 - Bd1) u, output C z = C xi + C Bd1 u.
-            b, a = signal.ss2tf(Phi, (Phi @ Bd1 + G0[:, 0] - Bd1)[:, None], C[None, :],
-                                np.array([[C @ Bd1]]))
+            b, a = signal.ss2tf(
+                Phi, (Phi @ Bd1 + G0[:, 0] - Bd1)[:, None], C[None, :], np.array([[C @ Bd1]])
+            )
             self.sos = signal.tf2sos(b[0], a)
             impulse = signal.sosfilt(self.sos, np.r_[1.0, np.zeros(int(2.0 / dt_in_s))])
             envelope = np.abs(impulse) / np.max(np.abs(impulse))
@@ -82,7 +85,7 @@ class Decimator:
             self.settle = int(np.flatnonzero(envelope > 1e-3)[-1]) + 1
             self._zi = np.zeros((self.sos.shape[0], 2, channels))
             # How a bridged sample's error variance reaches the outputs (an FIR of h^2).
-            self._h2 = impulse[:self.settle] ** 2
+            self._h2 = impulse[: self.settle] ** 2
             self._wzi = np.zeros((self._h2.size - 1, channels))
         else:
             self.sos, self.settle, self._zi = None, 1, None
@@ -91,10 +94,12 @@ class Decimator:
         self._last = np.zeros(channels)
         self._n = 0
 
-    def push(self, values: np.ndarray, fill_var: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Filter input rows (n, c); returns (output step numbers, values (m, c), valid (m, c),
-        extra variance (m, c) or None).
+    def push(
+        self, values: np.ndarray, fill_var: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Filter input rows (n, c).
+
+        Returns (output step numbers, values (m, c), valid (m, c), extra variance (m, c) or None).
 
         ``fill_var`` (n, c): the error variance of input samples that were bridged (0 for a
         measured one); each output gets the sum of what its filter window holds of it, the
@@ -108,8 +113,9 @@ class Decimator:
         since = np.empty((n_in, self._channels), dtype=int)
         for j in range(self._channels):
             last_good = np.maximum.accumulate(np.where(~bad[:, j], idx, -1))
-            held[:, j] = np.where(last_good >= 0, values[np.maximum(last_good, 0), j],
-                                  self._last[j])
+            held[:, j] = np.where(
+                last_good >= 0, values[np.maximum(last_good, 0), j], self._last[j]
+            )
             last_bad = np.maximum.accumulate(np.where(bad[:, j], idx, -1))
             since[:, j] = np.where(last_bad >= 0, idx - last_bad, self._since_bad[j] + idx + 1)
         if self.sos is not None:
@@ -125,8 +131,7 @@ class Decimator:
         extra = None
         if fill_var is not None and (np.any(fill_var) or np.any(self._wzi)):
             if self._wzi.size:
-                spread, self._wzi = signal.lfilter(self._h2, [1.0], fill_var, axis=0,
-                                                   zi=self._wzi)
+                spread, self._wzi = signal.lfilter(self._h2, [1.0], fill_var, axis=0, zi=self._wzi)
             else:
                 spread = fill_var
             extra = spread[keep]
@@ -148,10 +153,10 @@ def interpolation_error_var(values: np.ndarray, max_run: int) -> np.ndarray:
     for g in range(1, max_run + 1):
         if n < g + 2 + 64:
             break
-        left, right = x[:n - g - 1], x[g + 1:]
+        left, right = x[: n - g - 1], x[g + 1 :]
         worst = np.zeros(c)
         for i in range(1, g + 1):
-            error = left + (right - left) * (i / (g + 1)) - x[i:n - g - 1 + i]
+            error = left + (right - left) * (i / (g + 1)) - x[i : n - g - 1 + i]
             ok = np.isfinite(error)
             for j in range(c):
                 if ok[:, j].sum() >= 64:
@@ -177,11 +182,11 @@ class GapBridge:
     def __init__(self, max_run: int, channels: int, stat_samples: int) -> None:
         self.max_run = max_run
         self.stat_samples = stat_samples
-        self.error_var: np.ndarray | None = None    # (max_run, channels) once known
+        self.error_var: np.ndarray | None = None  # (max_run, channels) once known
         self._buf = np.zeros((0, channels))
-        self._last = np.full(channels, np.nan)       # last released finite value per channel
-        self._run_before = np.zeros(channels, int)   # released non-finite samples at the end
-        self.n_bridged = 0                           # input rows with a filled channel so far
+        self._last = np.full(channels, np.nan)  # last released finite value per channel
+        self._run_before = np.zeros(channels, int)  # released non-finite samples at the end
+        self.n_bridged = 0  # input rows with a filled channel so far
 
     def push(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Input rows (n, c) in; returns the released rows (m, c) and their fill variance."""
@@ -190,7 +195,7 @@ class GapBridge:
             if buf.shape[0] < self.stat_samples:
                 self._buf = buf
                 return self._release(buf, 0)
-            self.error_var = interpolation_error_var(buf[:self.stat_samples], self.max_run)
+            self.error_var = interpolation_error_var(buf[: self.stat_samples], self.max_run)
         n = release = buf.shape[0]
         for j in range(buf.shape[1]):
             good = np.flatnonzero(np.isfinite(buf[:, j]))
@@ -220,16 +225,24 @@ class GapBridge:
                 for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
                     left = self._last[j] if a == 0 else x[a - 1]
                     g = b - a
-                    if (b < x.size and (a > 0 or self._run_before[j] == 0) and g <= self.max_run
-                            and np.isfinite(left) and np.isfinite(self.error_var[g - 1, j])):
+                    if (
+                        b < x.size
+                        and (a > 0 or self._run_before[j] == 0)
+                        and g <= self.max_run
+                        and np.isfinite(left)
+                        and np.isfinite(self.error_var[g - 1, j])
+                    ):
                         x[a:b] = left + (x[b] - left) * np.arange(1, g + 1) / (g + 1)
                         var[a:b, j] = self.error_var[g - 1, j]
                         filled[a:b, j] = True
                 bad = ~np.isfinite(x)
             if x.size:
                 last_good = np.flatnonzero(~bad)
-                self._run_before[j] = (x.size - (last_good[-1] + 1) if last_good.size
-                                       else self._run_before[j] + x.size)
+                self._run_before[j] = (
+                    x.size - (last_good[-1] + 1)
+                    if last_good.size
+                    else self._run_before[j] + x.size
+                )
                 if last_good.size:
                     self._last[j] = x[last_good[-1]]
         self.n_bridged += int(np.count_nonzero(filled.any(axis=1)))

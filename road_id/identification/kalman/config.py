@@ -1,4 +1,5 @@
 """Settings and output type of the model-based road estimator, and its fixed constants."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
@@ -8,19 +9,19 @@ import numpy as np
 from road_id.errors import ConfigError
 
 CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")  # columns of body_acc
-AA_ORDER = 4                 # order of the anti-alias Butterworth low-pass (even)
-AA_CUTOFF_FRACTION = 0.3     # its cut-off as a fraction of the estimator's rate (60 Hz at 200 Hz)
-INIT_SAMPLES = 16            # samples buffered before the sampling interval is fixed
-MAX_SUBSTEPS = 64            # cap on the sub-steps of one step (a speed glitch must not stall it)
-R_FRACTION = 1e-4            # direct measurement noise, as a fraction of the filtered noise
+AA_ORDER = 4  # order of the anti-alias Butterworth low-pass (even)
+AA_CUTOFF_FRACTION = 0.3  # its cut-off as a fraction of the estimator's rate (60 Hz at 200 Hz)
+INIT_SAMPLES = 16  # samples buffered before the sampling interval is fixed
+MAX_SUBSTEPS = 64  # cap on the sub-steps of one step (a speed glitch must not stall it)
+R_FRACTION = 1e-4  # direct measurement noise, as a fraction of the filtered noise
 # IMU layout: each used channel has a bias state, a random walk from an initial spread (std of
 # [f_z, p, q]: a MEMS offset plus local gravity; about 1 deg/s) at a slow drift (per sqrt(s)).
 IMU_BIAS_STD = (0.3, 0.02, 0.02)
 IMU_BIAS_WALK = (1e-3, 1e-4, 1e-4)
-BRIDGE_MIN_SAMPLES = 4       # missing input samples always bridged before the anti-alias filter
-BRIDGE_MAX_S = 0.005         # ... or up to this long a run, if that is more samples
-BRIDGE_STAT_S = 2.0          # first seconds of a record from which a fill's error is read
-MAX_LEVER_ARM_M = 5.0        # largest |component| of imu_position_m (a point on the car)
+BRIDGE_MIN_SAMPLES = 4  # missing input samples always bridged before the anti-alias filter
+BRIDGE_MAX_S = 0.005  # ... or up to this long a run, if that is more samples
+BRIDGE_STAT_S = 2.0  # first seconds of a record from which a fill's error is read
+MAX_LEVER_ARM_M = 5.0  # largest |component| of imu_position_m (a point on the car)
 
 
 @dataclass(frozen=True)
@@ -72,37 +73,58 @@ class KalmanConfig:
     imu_position_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "gd_n0_m3", "grid_dx_m", "block_m", "block_s", "init_window_s",
-                     "max_gap_s"):
+        for name in (
+            "rate_hz",
+            "gd_n0_m3",
+            "grid_dx_m",
+            "block_m",
+            "block_s",
+            "init_window_s",
+            "max_gap_s",
+        ):
             if not _is_number(getattr(self, name)) or getattr(self, name) <= 0:
-                raise ConfigError(f"KalmanConfig.{name} must be a finite number > 0, "
-                                  f"got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"KalmanConfig.{name} must be a finite number > 0, got {getattr(self, name)!r}"
+                )
         for name in ("lag_s", "lag_m"):
             if not _is_number(getattr(self, name)) or getattr(self, name) < 0:
-                raise ConfigError(f"KalmanConfig.{name} must be a finite number >= 0, "
-                                  f"got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"KalmanConfig.{name} must be a finite number >= 0, "
+                    f"got {getattr(self, name)!r}"
+                )
         for name in ("use_roll", "estimate_gd"):
             if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"KalmanConfig.{name} must be true or false, "
-                                  f"got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"KalmanConfig.{name} must be true or false, got {getattr(self, name)!r}"
+                )
         if self.noise_std is not None:
             std = np.asarray(self.noise_std, dtype=float)
             if std.shape != (3,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-                raise ConfigError("KalmanConfig.noise_std must be None or three finite numbers "
-                                  f">= 0 (one per input channel), got {self.noise_std!r}")
+                raise ConfigError(
+                    "KalmanConfig.noise_std must be None or three finite numbers "
+                    f">= 0 (one per input channel), got {self.noise_std!r}"
+                )
         if self.imu_position_m is not None:
             arm = np.asarray(self.imu_position_m, dtype=float)
-            if (arm.shape != (3,) or not np.all(np.isfinite(arm))
-                    or np.any(np.abs(arm) > MAX_LEVER_ARM_M)):
-                raise ConfigError("KalmanConfig.imu_position_m must be None or three finite "
-                                  f"numbers within +-{MAX_LEVER_ARM_M} m (x, y, z from the "
-                                  f"body centroid), got {self.imu_position_m!r}")
+            if (
+                arm.shape != (3,)
+                or not np.all(np.isfinite(arm))
+                or np.any(np.abs(arm) > MAX_LEVER_ARM_M)
+            ):
+                raise ConfigError(
+                    "KalmanConfig.imu_position_m must be None or three finite "
+                    f"numbers within +-{MAX_LEVER_ARM_M} m (x, y, z from the "
+                    f"body centroid), got {self.imu_position_m!r}"
+                )
 
 
 def _is_number(value: object) -> bool:
-    """A finite int or float (not a bool)."""
-    return (not isinstance(value, bool) and isinstance(value, (int, float))
-            and bool(np.isfinite(value)))
+    """Tell whether ``value`` is a finite int or float (not a bool)."""
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, (int, float))
+        and bool(np.isfinite(value))
+    )
 
 
 @dataclass(frozen=True)
@@ -132,10 +154,17 @@ class RoadEstimate:
         return int(self.time_s.size)
 
     def average_only(self) -> RoadEstimate:
-        """The same estimate with the tracks not told apart: left and right repeat the average
-        and its sigma."""
-        return replace(self, left_m=self.avg_m.copy(), right_m=self.avg_m.copy(),
-                       sigma_left_m=self.sigma_avg_m.copy(), sigma_right_m=self.sigma_avg_m.copy())
+        """Return the same estimate with the tracks not told apart.
+
+        Left and right repeat the average and its sigma.
+        """
+        return replace(
+            self,
+            left_m=self.avg_m.copy(),
+            right_m=self.avg_m.copy(),
+            sigma_left_m=self.sigma_avg_m.copy(),
+            sigma_right_m=self.sigma_avg_m.copy(),
+        )
 
     @staticmethod
     def concatenate(parts: list[RoadEstimate | None]) -> RoadEstimate | None:
@@ -143,5 +172,9 @@ class RoadEstimate:
         kept = [p for p in parts if p is not None and len(p)]
         if not kept:
             return None
-        return RoadEstimate(**{f.name: np.concatenate([getattr(p, f.name) for p in kept])
-                               for f in fields(RoadEstimate)})
+        return RoadEstimate(
+            **{
+                f.name: np.concatenate([getattr(p, f.name) for p in kept])
+                for f in fields(RoadEstimate)
+            }
+        )

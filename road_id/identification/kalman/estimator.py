@@ -5,6 +5,7 @@ with missing ones, low-passes and decimates them (:class:`Decimator`), integrate
 axle's distance and drives the filter/smoother (:class:`RoadKalman`). See
 ``docs/identifiers/kalman.md``.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -56,18 +57,21 @@ class KalmanRoadEstimator:
         self._filter: RoadKalman | None = None
         self._decimator: Decimator | None = None
         self._bridge: GapBridge | None = None
-        self._noise_std: np.ndarray | None = (None if self.config.noise_std is None
-                                              else np.asarray(self.config.noise_std, dtype=float))
+        self._noise_std: np.ndarray | None = (
+            None
+            if self.config.noise_std is None
+            else np.asarray(self.config.noise_std, dtype=float)
+        )
         # Samples buffered before initialisation.
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._dt_in: float | None = None
         self._last_time: float | None = None
         self._last_speed = 0.0
         self._distance = 0.0
-        self._n_in = 0                      # input samples consumed (after gap filling)
+        self._n_in = 0  # input samples consumed (after gap filling)
         # (step, time, distance, speed ok) of the decimated steps still in the decimator.
         self._queue: deque[tuple[int, float, float, bool]] = deque()
-        self.n_missing_samples = 0          # non-finite or filled input samples so far
+        self.n_missing_samples = 0  # non-finite or filled input samples so far
         self.gd_n0_m3: float | None = None  # the road prior level in use, once known
 
     @property
@@ -81,9 +85,12 @@ class KalmanRoadEstimator:
         return None if self._noise_std is None else self._noise_std.copy()
 
     def latency_s(self, speed_mps: float) -> float:
-        """Longest wait (s) from the front axle passing a point to its estimate being published by
-        :meth:`push`, at a steady ``speed_mps``: a block plus its lag, plus the held block's
-        cross-fade (the stream's first ``init_window_s`` come on top once, at its start)."""
+        """Return the longest wait (s) from the front axle passing a point to its estimate.
+
+        The estimate is published by :meth:`push`, at a steady ``speed_mps``: a block plus its lag,
+        plus the held block's cross-fade (the stream's first ``init_window_s`` come on top once, at
+        its start).
+        """
         c = self.config
         u = max(float(speed_mps), 1e-9)
         return min(c.lag_m / u, c.lag_s) + 2.0 * min(c.block_m / u, c.block_s)
@@ -93,8 +100,9 @@ class KalmanRoadEstimator:
         """The actual rate (input rate / decimation factor), None before initialisation."""
         return None if self._filter is None else 1.0 / self._filter.dt
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
-             channels: np.ndarray) -> RoadEstimate | None:
+    def push(
+        self, time_s: np.ndarray, speed_mps: np.ndarray | float, channels: np.ndarray
+    ) -> RoadEstimate | None:
         """Feed input samples (n, 3) of the layout; returns the newly final estimates, or None."""
         t, u, acc = self._validate(time_s, speed_mps, channels)
         acc = self._working(acc)
@@ -105,9 +113,11 @@ class KalmanRoadEstimator:
                 t_prev = np.concatenate([p[0] for p in self._pending])
                 dt = float(np.median(np.diff(t_prev))) if t_prev.size > 1 else 0.0
                 if t[0] - t_prev[-1] > self.config.max_gap_s + dt:
-                    raise UserError(f"time_s jumps by {t[0] - t_prev[-1]:.3f} s (more than "
-                                    f"max_gap_s = {self.config.max_gap_s} s): start a new record "
-                                    "with reset()")
+                    raise UserError(
+                        f"time_s jumps by {t[0] - t_prev[-1]:.3f} s (more than "
+                        f"max_gap_s = {self.config.max_gap_s} s): start a new record "
+                        "with reset()"
+                    )
             self._pending.append((t, u, acc))
             self._last_time = float(t[-1])
             t_all = np.concatenate([p[0] for p in self._pending])
@@ -132,8 +142,9 @@ class KalmanRoadEstimator:
         return RoadEstimate.concatenate([first, tail, self._filter.finish()])
 
     # ---- offline
-    def estimate(self, time_s: np.ndarray, speed_mps: np.ndarray | float,
-                 channels: np.ndarray) -> RoadEstimate:
+    def estimate(
+        self, time_s: np.ndarray, speed_mps: np.ndarray | float, channels: np.ndarray
+    ) -> RoadEstimate:
         """Whole-record estimate (fixed-lag smoother; the end is smoothed with the data there is).
 
         Uses a fresh internal state, so it does not disturb a stream in progress. With
@@ -146,8 +157,9 @@ class KalmanRoadEstimator:
         config = self.config
         given = None if config.noise_std is None else np.asarray(config.noise_std)
         std, gd = self._priors(t, u, self._working(acc), given)
-        config = replace(config, noise_std=tuple(float(v) for v in std), gd_n0_m3=gd,
-                         estimate_gd=False)
+        config = replace(
+            config, noise_std=tuple(float(v) for v in std), gd_n0_m3=gd, estimate_gd=False
+        )
         self.last_noise_std, self.last_gd_n0_m3 = std, gd
         worker = KalmanRoadEstimator(self.vehicle, config)
         result = RoadEstimate.concatenate([worker.push(t, u, acc), worker.finish()])
@@ -164,10 +176,14 @@ class KalmanRoadEstimator:
         if acc.ndim == 1 and acc.size == 3 and t.size == 1:
             acc = acc[None, :]
         if acc.ndim != 2 or acc.shape != (t.size, 3):
-            what = ("body_acc", "[z5'', z6'', z7'']") if self.config.imu_position_m is None \
+            what = (
+                ("body_acc", "[z5'', z6'', z7'']")
+                if self.config.imu_position_m is None
                 else ("the IMU channels", "[f_z, gyro_x, gyro_y]")
-            raise UserError(f"{what[0]} must have shape ({t.size}, 3) for {what[1]}, "
-                            f"got {acc.shape}")
+            )
+            raise UserError(
+                f"{what[0]} must have shape ({t.size}, 3) for {what[1]}, got {acc.shape}"
+            )
         if np.ndim(speed_mps) == 0:
             u = np.full(t.shape, float(speed_mps))
         else:
@@ -183,21 +199,29 @@ class KalmanRoadEstimator:
             raise UserError(f"time_s goes back: {t[0]} s after {last} s")
         ok = np.isfinite(u)
         if np.any(u[ok] < 0):
-            raise UserError("speed_mps must be >= 0 (reversing is not modelled), "
-                            f"got {u[ok].min()}")
+            raise UserError(
+                f"speed_mps must be >= 0 (reversing is not modelled), got {u[ok].min()}"
+            )
         return t, u, acc
 
     def _working(self, channels: np.ndarray) -> np.ndarray:
-        """The channels the model measures: in the IMU layout, the vertical one without g."""
+        """Return the channels the model measures.
+
+        In the IMU layout, the vertical one is taken without g.
+        """
         if self.config.imu_position_m is None:
             return channels
         out = channels.copy()
         out[:, 0] -= GRAVITY_MPS2
         return out
 
-    def _priors(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray,
-                noise_std: np.ndarray | None) -> tuple[np.ndarray, float]:
-        """The noise std (3,) and the road level to use: given, or estimated from these samples."""
+    def _priors(
+        self, t: np.ndarray, u: np.ndarray, acc: np.ndarray, noise_std: np.ndarray | None
+    ) -> tuple[np.ndarray, float]:
+        """Return the noise std (3,) and the road level to use.
+
+        Each is given, or estimated from these samples.
+        """
         dt = float(np.median(np.diff(t)))
         used = np.array([0, 1, 2] if self.config.use_roll else [0, 2])
         if noise_std is None:
@@ -205,15 +229,28 @@ class KalmanRoadEstimator:
             for j in used:
                 if not np.isfinite(noise_std[j]):
                     name = channel_names(self.config.imu_position_m)[j]
-                    raise UserError(f"cannot estimate the noise of {name}: too few "
-                                    "finite samples (give KalmanConfig.noise_std)")
+                    raise UserError(
+                        f"cannot estimate the noise of {name}: too few "
+                        "finite samples (give KalmanConfig.noise_std)"
+                    )
         noise_std = np.where(np.isfinite(noise_std), noise_std, 0.0)
         gd = self.config.gd_n0_m3
         if self.config.estimate_gd:
             factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
             cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
-            gd = estimate_gd_n0(self.vehicle, u, acc, 1.0 / dt, noise_std, used, cutoff,
-                                self.config.imu_position_m) or gd
+            gd = (
+                estimate_gd_n0(
+                    self.vehicle,
+                    u,
+                    acc,
+                    1.0 / dt,
+                    noise_std,
+                    used,
+                    cutoff,
+                    self.config.imu_position_m,
+                )
+                or gd
+            )
         return noise_std, gd
 
     def _start_pending(self) -> RoadEstimate | None:
@@ -246,8 +283,10 @@ class KalmanRoadEstimator:
         full_t = t if prev is None else np.concatenate([[prev], t])
         steps = np.diff(full_t)
         if steps.size and np.max(steps) > self.config.max_gap_s + dt:
-            raise UserError(f"time_s jumps by {np.max(steps):.3f} s (more than max_gap_s = "
-                            f"{self.config.max_gap_s} s): start a new record with reset()")
+            raise UserError(
+                f"time_s jumps by {np.max(steps):.3f} s (more than max_gap_s = "
+                f"{self.config.max_gap_s} s): start a new record with reset()"
+            )
         count = np.maximum(1, np.rint(steps / dt).astype(int))
         if not steps.size or np.all(count == 1):
             return t, u, acc
@@ -263,7 +302,7 @@ class KalmanRoadEstimator:
                 out_t.append(fill)
                 out_u.append(np.full(fill.size, np.nan))
                 out_acc.append(np.full((fill.size, 3), np.nan))
-            out_t.append(t[j:j + 1]), out_u.append(u[j:j + 1]), out_acc.append(acc[j:j + 1])
+            out_t.append(t[j : j + 1]), out_u.append(u[j : j + 1]), out_acc.append(acc[j : j + 1])
         return np.concatenate(out_t), np.concatenate(out_u), np.concatenate(out_acc)
 
     def _feed(self, t: np.ndarray, u: np.ndarray, acc: np.ndarray) -> RoadEstimate | None:
@@ -287,8 +326,9 @@ class KalmanRoadEstimator:
         factor = self._decimator.factor
         index = self._n_in + np.arange(t.size)
         for i in np.flatnonzero(index % factor == 0):  # an unknown speed skips the update
-            self._queue.append((int(index[i] // factor), float(t[i]), float(dist[i]),
-                                bool(speed_ok[i])))
+            self._queue.append(
+                (int(index[i] // factor), float(t[i]), float(dist[i]), bool(speed_ok[i]))
+            )
         self._n_in += t.size
         self._distance = float(dist[-1])
         self._last_time = float(t[-1])
@@ -307,15 +347,20 @@ class KalmanRoadEstimator:
             number, time_s, distance, speed_good = self._queue.popleft()
             assert number == step
             valid = ok if speed_good else np.zeros(3, bool)
-            parts.append(self._filter.step(time_s, distance, y, valid,
-                                           None if extra is None else extra[i]))
+            parts.append(
+                self._filter.step(time_s, distance, y, valid, None if extra is None else extra[i])
+            )
         return RoadEstimate.concatenate(parts)
 
 
-def estimate_road(vehicle: Vehicle, m: Measurements, use_roll: bool,
-                  config: KalmanConfig = KalmanConfig()) -> RoadEstimate:
-    """Whole-record estimate from :class:`Measurements`: the IMU's own channels when it has
-    them (:func:`.measurement.estimator_input`), else the body accelerations."""
+def estimate_road(
+    vehicle: Vehicle, m: Measurements, use_roll: bool, config: KalmanConfig = KalmanConfig()
+) -> RoadEstimate:
+    """Estimate the road over a whole record from :class:`Measurements`.
+
+    Uses the IMU's own channels when it has them (:func:`.measurement.estimator_input`), else the
+    body accelerations.
+    """
     channels, config, average_only = estimator_input(m, use_roll, config)
     raw = KalmanRoadEstimator(vehicle, config).estimate(m.time_s, m.speed_mps, channels)
     return raw.average_only() if average_only else raw

@@ -13,6 +13,7 @@ Two input layouts, both (n, 3), body axes per REP 103 (x forward, y left, z up):
   the estimator by :func:`vertical_specific_force` (see ``docs/identifiers/kalman.md`` for
   their size and for what is neglected).
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -41,7 +42,7 @@ def measured_rows(A: np.ndarray, imu_position_m: tuple[float, float, float] | No
     the lever arm and the roll and pitch rates (gravity is taken off the vertical channel by
     the estimator).
     """
-    C_acc = A[N_DOF + BOUNCE:, :]
+    C_acc = A[N_DOF + BOUNCE :, :]
     if imu_position_m is None:
         return C_acc.copy()
     x, y, _ = imu_position_m
@@ -52,20 +53,24 @@ def measured_rows(A: np.ndarray, imu_position_m: tuple[float, float, float] | No
     return C
 
 
-def measured_frf(H_acc: np.ndarray, freq_hz: np.ndarray,
-                 imu_position_m: tuple[float, float, float] | None) -> np.ndarray:
+def measured_frf(
+    H_acc: np.ndarray, freq_hz: np.ndarray, imu_position_m: tuple[float, float, float] | None
+) -> np.ndarray:
     """FRF (F, 3, k) of the measured channels from that of ``[z5'', z6'', z7'']`` (F, 3, k)."""
     if imu_position_m is None:
         return H_acc
     x, y, _ = imu_position_m
     jw = (2j * np.pi * np.asarray(freq_hz, dtype=float))[:, None]
-    return np.stack([H_acc[:, 0] + y * H_acc[:, 1] - x * H_acc[:, 2],
-                     H_acc[:, 1] / jw, H_acc[:, 2] / jw], axis=1)
+    return np.stack(
+        [H_acc[:, 0] + y * H_acc[:, 1] - x * H_acc[:, 2], H_acc[:, 1] / jw, H_acc[:, 2] / jw],
+        axis=1,
+    )
 
 
-def vertical_specific_force(specific_force_mps2: np.ndarray, gyro_radps: np.ndarray,
-                            position_m: np.ndarray) -> np.ndarray:
-    """The IMU's f_z (n,) less the quadratic (centripetal) terms of its lever arm.
+def vertical_specific_force(
+    specific_force_mps2: np.ndarray, gyro_radps: np.ndarray, position_m: np.ndarray
+) -> np.ndarray:
+    """Return the IMU's f_z (n,) less the quadratic (centripetal) terms of its lever arm.
 
     For a body rotating at ``w = (p, q, r)`` about the centroid, the point ``(x, y, z)`` has
     the extra vertical acceleration ``(w x (w x r))_z = r (p x + q y) - z (p^2 + q^2)``; it is
@@ -79,22 +84,27 @@ def vertical_specific_force(specific_force_mps2: np.ndarray, gyro_radps: np.ndar
     return f[:, 2] - (r * (p * x + q * y) - z * (p**2 + q**2))
 
 
-def imu_input(specific_force_mps2: np.ndarray, gyro_radps: np.ndarray,
-              position_m: np.ndarray) -> np.ndarray:
-    """The estimator's IMU-layout input (n, 3) ``[f_z, p, q]`` from an IMU's body-frame channels.
+def imu_input(
+    specific_force_mps2: np.ndarray, gyro_radps: np.ndarray, position_m: np.ndarray
+) -> np.ndarray:
+    """Return the estimator's IMU-layout input (n, 3) ``[f_z, p, q]``.
+
+    It is built from an IMU's body-frame channels.
 
     ``specific_force_mps2`` and ``gyro_radps`` are (n, 3) at the IMU point, already rotated
     into the body axes; ``position_m`` the lever arm (3,) from the centroid (m). The vertical
     channel has the quadratic lever-arm terms taken off (:func:`vertical_specific_force`).
     """
     gyro = np.asarray(gyro_radps, dtype=float)
-    return np.column_stack([vertical_specific_force(specific_force_mps2, gyro, position_m),
-                            gyro[:, 0], gyro[:, 1]])
+    return np.column_stack(
+        [vertical_specific_force(specific_force_mps2, gyro, position_m), gyro[:, 0], gyro[:, 1]]
+    )
 
 
-def estimator_input(m: Measurements, use_roll: bool, config: KalmanConfig = KalmanConfig()
-                    ) -> tuple[np.ndarray, KalmanConfig, bool]:
-    """What the estimator is given for a record: (channels (n, 3), its config, average only).
+def estimator_input(
+    m: Measurements, use_roll: bool, config: KalmanConfig = KalmanConfig()
+) -> tuple[np.ndarray, KalmanConfig, bool]:
+    """Return what the estimator is given for a record: (channels (n, 3), config, average only).
 
     With the IMU's own channels (``m.imu``) the IMU layout at its lever arm, measuring the roll
     rate whenever the IMU has one (off the centre line the vertical channel holds roll too),

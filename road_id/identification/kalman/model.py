@@ -7,6 +7,7 @@ Each measured channel has its anti-alias filter as states and its sensor noise w
 from the rear axle to just ahead of the front axle, moved on as the car drives, with new states
 drawn from the road prior (an exact AR(1) in distance). See ``docs/identifiers/kalman.md``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,12 +39,13 @@ class Shift:
         self.M, self.s = M, s
         self.keep = max(0, M - s)
         self.offsets = np.arange(self.keep, M) - (M - 1 - s)  # a of the new states in the window
-        self.scale = rho ** self.offsets
+        self.scale = rho**self.offsets
         src = np.concatenate([np.arange(self.keep) + s, np.full(M - self.keep, M - 1)])
         self._src = np.concatenate([src, src + M])
         self._mult = np.concatenate([np.ones(self.keep), self.scale] * 2)
 
     def apply(self, X: np.ndarray) -> np.ndarray:
+        """Return ``F X`` for road states X (2M rows, or a 2M vector)."""
         if self.s == 0:
             return X
         return X[self._src] * (self._mult[:, None] if X.ndim == 2 else self._mult)
@@ -55,10 +57,9 @@ class Shift:
             return
         M, s, keep = self.M, self.s, self.keep
         Y[s:M] += X[:keep]
-        Y[M + s:] += X[M:M + keep]
+        Y[M + s :] += X[M : M + keep]
         Y[M - 1] += self.scale @ X[keep:M]
-        Y[2 * M - 1] += self.scale @ X[M + keep:]
-
+        Y[2 * M - 1] += self.scale @ X[M + keep :]
 
 
 class CarRoadModel:
@@ -72,18 +73,27 @@ class CarRoadModel:
     anti-alias cut-off (None: the input is not decimated).
     """
 
-    def __init__(self, vehicle: Vehicle, config: KalmanConfig, dt_s: float,
-                 noise_std_in: np.ndarray, dt_in_s: float, cutoff_hz: float | None) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: KalmanConfig,
+        dt_s: float,
+        noise_std_in: np.ndarray,
+        dt_in_s: float,
+        cutoff_hz: float | None,
+    ) -> None:
         self.vehicle = vehicle
         self.dt = dt_s
         self.h = config.grid_dx_m
         self.wheelbase = vehicle.wheelbase_m
         self.use_roll = config.use_roll
         self.rows_all = np.array([0, 1, 2] if config.use_roll else [0, 2])
-        self.imu_position = (None if config.imu_position_m is None
-                             else tuple(float(v) for v in config.imu_position_m))
-        self._build_car(cutoff_hz, np.asarray(noise_std_in, dtype=float), dt_in_s,
-                        config.gd_n0_m3)
+        self.imu_position = (
+            None
+            if config.imu_position_m is None
+            else tuple(float(v) for v in config.imu_position_m)
+        )
+        self._build_car(cutoff_hz, np.asarray(noise_std_in, dtype=float), dt_in_s, config.gd_n0_m3)
         self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._shifts: dict[int, Shift] = {}
         self._grids: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -98,8 +108,13 @@ class CarRoadModel:
         self.j0 = 0
         self.distance = 0.0
 
-    def _build_car(self, cutoff_hz: float | None, noise_std_in: np.ndarray, dt_in_s: float,
-                   config_gd_n0_m3: float) -> None:
+    def _build_car(
+        self,
+        cutoff_hz: float | None,
+        noise_std_in: np.ndarray,
+        dt_in_s: float,
+        config_gd_n0_m3: float,
+    ) -> None:
         """Continuous car model with, per measured channel, its anti-alias filter and noise.
 
         State ``[car (14) | anti-alias states | bias states]`` (the bias states only in the IMU
@@ -178,7 +193,7 @@ class CarRoadModel:
         self.R = np.maximum(R_FRACTION * out_var, 1e-24)
 
     def _padded(self, B: np.ndarray) -> np.ndarray:
-        """The car's road-input matrix (14, 4) with zero rows for the other states."""
+        """Pad the car's road-input matrix (14, 4) with zero rows for the other states."""
         return np.vstack([B, np.zeros((self.nv - N_STATES, B.shape[1]))])
 
     def _scale_car(self, gd_n0_m3: float) -> None:
@@ -221,11 +236,11 @@ class CarRoadModel:
             n = self.nv
             aug = np.zeros((n + 8, n + 8))
             aug[:n, :n] = self.A_car
-            aug[:n, n:n + 4] = self.Bq_car
-            aug[:n, n + 4:] = self.Bqd_car
-            aug[n:n + 4, n + 4:] = np.eye(4)
+            aug[:n, n : n + 4] = self.Bq_car
+            aug[:n, n + 4 :] = self.Bqd_car
+            aug[n : n + 4, n + 4 :] = np.eye(4)
             E = linalg.expm(aug * dt)
-            Phi_sub, Gq, Gs = E[:n, :n], E[:n, n:n + 4], E[:n, n + 4:]
+            Phi_sub, Gq, Gs = E[:n, :n], E[:n, n : n + 4], E[:n, n + 4 :]
             Gqm, Gsd = Gq - Gs / dt, Gs / dt  # coefficients of q_i and q_{i+1}
             powers = [np.eye(n)]
             for _ in range(n_sub):
@@ -256,18 +271,21 @@ class CarRoadModel:
         return int(np.floor((distance_m - self.wheelbase) / self.h + 1e-9))
 
     def _inputs(self, positions: np.ndarray, j0: int, width: int) -> np.ndarray:
-        """W (4 len(positions), 2 width): tyre inputs FL, FR, RL, RR (rows, per position) at
-        front-axle positions, from grid states starting at index j0 (``width`` per track: the
-        left block, then the right)."""
+        """Return W (4 len(positions), 2 width), the tyre inputs from grid states.
+
+        Rows are tyre inputs FL, FR, RL, RR (per position) at front-axle positions, from grid
+        states starting at index j0 (``width`` per track: the left block, then the right).
+        """
         count = positions.size
         g = np.concatenate([positions, positions - self.wheelbase]) / self.h  # front, then rear
         j = np.floor(g + 1e-9)
-        f = (g - j)[self._wheel_axle[:, None] * count + np.arange(count)].T   # (count, 4)
+        f = (g - j)[self._wheel_axle[:, None] * count + np.arange(count)].T  # (count, 4)
         i = j.astype(int) - j0
         if i.min() < 0 or i.max() > width - 2:
             raise AssertionError("road grid does not cover the tyres")  # a bug, not user input
-        lo = (i[self._wheel_axle[:, None] * count + np.arange(count)].T
-              + np.array([0, width, 0, width]))                         # (count, 4)
+        lo = i[self._wheel_axle[:, None] * count + np.arange(count)].T + np.array(
+            [0, width, 0, width]
+        )  # (count, 4)
         W = np.zeros((4 * count, 2 * width))
         rows = np.arange(4 * count)
         W[rows, lo.ravel()] = 1.0 - f.ravel()
@@ -275,19 +293,21 @@ class CarRoadModel:
         return W
 
     def _ou_cov(self, offsets: np.ndarray) -> np.ndarray:
-        """Covariance of new grid states ``offsets`` steps ahead of the frontmost one, given it
-        (in units of the prior variance)."""
+        """Return the covariance of new grid states ``offsets`` steps ahead of the frontmost one.
+
+        It is conditioned on the frontmost state, in units of the prior variance.
+        """
         a = offsets.astype(float)
         return self.rho ** np.abs(a[:, None] - a[None, :]) - self.rho ** (a[:, None] + a[None, :])
-
 
     def _new_states(self, s: int) -> dict[str, np.ndarray]:
         """Index and noise bookkeeping of a step that appends ``s`` states per track (cached)."""
         if s not in self._news:
             M, width = self.M, self.M + s
             a = np.arange(1, s + 1)
-            chol = (np.linalg.cholesky(self._ou_cov(a) + 1e-15 * np.eye(s)) if s
-                    else np.zeros((0, 0)))
+            chol = (
+                np.linalg.cholesky(self._ou_cov(a) + 1e-15 * np.eye(s)) if s else np.zeros((0, 0))
+            )
             kept = min(s, M)
             # Rows of the new states that stay in the window, and their noise columns.
             rows = np.concatenate([track * M + np.arange(M - kept, M) for track in (0, 1)])
@@ -295,14 +315,20 @@ class CarRoadModel:
             L = np.zeros((2 * s, 2 * s))
             L[:s, :s] = chol
             L[s:, s:] = chol
-            self._news[s] = {"old": np.r_[0:M, width:width + M],
-                             "new": np.r_[M:width, width + M:2 * width],
-                             "scale": self.rho ** a, "L": L, "rows": rows, "cols": cols}
+            self._news[s] = {
+                "old": np.r_[0:M, width : width + M],
+                "new": np.r_[M:width, width + M : 2 * width],
+                "scale": self.rho**a,
+                "L": L,
+                "rows": rows,
+                "cols": cols,
+            }
         return self._news[s]
 
-    def _transition(self, distance_m: float
-                    ) -> tuple[np.ndarray, np.ndarray, Shift, np.ndarray, np.ndarray]:
-        """The step to ``distance_m``: (Phi, T, shift, GL, L), moving the grid.
+    def _transition(
+        self, distance_m: float
+    ) -> tuple[np.ndarray, np.ndarray, Shift, np.ndarray, np.ndarray]:
+        """Return the step to ``distance_m``: (Phi, T, shift, GL, L), moving the grid.
 
         ``car+ = Phi car + T road + G w`` and ``road+ = F road + (w in the new states)``, with w
         the new grid states' deviations from their predicted mean, ``w = L e``, e ~ N(0, I);
@@ -315,12 +341,12 @@ class CarRoadModel:
         n_sub = int(min(MAX_SUBSTEPS, max(1, np.ceil(travel / (0.5 * self.h) - 1e-9))))
         Phi, B = self._sub_model(n_sub)
         positions = self.distance + travel * np.arange(n_sub + 1) / n_sub
-        U = B @ self._inputs(positions, self.j0, width)             # car <- road, in prior stds
+        U = B @ self._inputs(positions, self.j0, width)  # car <- road, in prior stds
         new = self._new_states(s)
         T = U[:, new["old"]]
         if s:
-            T[:, M - 1] += U[:, M:width] @ new["scale"]             # the new states' mean follows
-            T[:, 2 * M - 1] += U[:, width + M:] @ new["scale"]      # the frontmost old one
+            T[:, M - 1] += U[:, M:width] @ new["scale"]  # the new states' mean follows
+            T[:, 2 * M - 1] += U[:, width + M :] @ new["scale"]  # the frontmost old one
             GL = U[:, new["new"]] @ new["L"]
         else:
             GL = np.zeros((self.nv, 0))
@@ -329,7 +355,7 @@ class CarRoadModel:
         return Phi, T, self._shift(s), GL, new["L"]
 
     def _apply(self, Phi: np.ndarray, T: np.ndarray, shift: Shift, X: np.ndarray) -> np.ndarray:
-        """A @ X for A = [[Phi, T], [0, F]] (X has n rows)."""
+        """Return A @ X for A = [[Phi, T], [0, F]] (X has n rows)."""
         nv = self.nv
         out = np.empty_like(X)
         out[:nv] = Phi @ X[:nv] + T @ X[nv:]
@@ -337,11 +363,10 @@ class CarRoadModel:
         return out
 
     def _apply_t(self, Phi: np.ndarray, T: np.ndarray, shift: Shift, X: np.ndarray) -> np.ndarray:
-        """A' @ X."""
+        """Return A' @ X."""
         nv = self.nv
         out = np.empty_like(X)
         out[:nv] = Phi.T @ X[:nv]
         out[nv:] = T.T @ X[:nv]
         shift.add_t(X[nv:], out[nv:])
         return out
-

@@ -5,6 +5,7 @@ inverse of the state covariance, which is ill-conditioned here). Estimates are s
 blocks once ``lag_m`` (or ``lag_s``) more has been driven, and each published block is
 cross-faded from its own backward pass to the next block's (:meth:`RoadKalman._blend_held`).
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -27,27 +28,25 @@ def _inverse(S: np.ndarray) -> np.ndarray:
     return np.linalg.inv(S)
 
 
-
 @dataclass
 class _Step:
     """What the backward pass needs of one filter step."""
 
     missing: bool
-    distance_m: float           # front-axle distance at this step
-    Phi: np.ndarray | None      # transition from the previous step: A = [[Phi, T], [0, F]]
+    distance_m: float  # front-axle distance at this step
+    Phi: np.ndarray | None  # transition from the previous step: A = [[Phi, T], [0, F]]
     T: np.ndarray | None
     shift: Shift | None
-    rows: np.ndarray            # measurement rows used (indices into Hv)
-    HS: np.ndarray | None       # S^-1 (m, m), the innovation's inverse covariance
-    K: np.ndarray | None        # Kalman gain (n, m)
+    rows: np.ndarray  # measurement rows used (indices into Hv)
+    HS: np.ndarray | None  # S^-1 (m, m), the innovation's inverse covariance
+    K: np.ndarray | None  # Kalman gain (n, m)
     innovation: np.ndarray | None
-    out_cols: np.ndarray        # state columns published at this step: left states, then right
-    out_distance: np.ndarray    # their front-axle distances (m)
-    out_time: np.ndarray        # when the front axle passed them (s)
+    out_cols: np.ndarray  # state columns published at this step: left states, then right
+    out_distance: np.ndarray  # their front-axle distances (m)
+    out_time: np.ndarray  # when the front axle passed them (s)
     out_pred: np.ndarray | None  # predicted values of those states
     out_gain: np.ndarray | None  # P_pred[:, out_cols]
-    out_cov: np.ndarray | None   # P_pred[out_cols][:, out_cols]
-
+    out_cov: np.ndarray | None  # P_pred[out_cols][:, out_cols]
 
 
 class RoadKalman(CarRoadModel):
@@ -57,24 +56,31 @@ class RoadKalman(CarRoadModel):
     filter's state, the steps the backward pass needs, and the blocks waiting for their lag.
     """
 
-    def __init__(self, vehicle: Vehicle, config: KalmanConfig, dt_s: float,
-                 noise_std_in: np.ndarray, dt_in_s: float, cutoff_hz: float | None) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: KalmanConfig,
+        dt_s: float,
+        noise_std_in: np.ndarray,
+        dt_in_s: float,
+        cutoff_hz: float | None,
+    ) -> None:
         super().__init__(vehicle, config, dt_s, noise_std_in, dt_in_s, cutoff_hz)
         self.lag_m, self.lag_s = config.lag_m, config.lag_s
         self.block_m, self.block_s = config.block_m, config.block_s
-        self.k = -1                 # number of the last filtered step
+        self.k = -1  # number of the last filtered step
         self.time = 0.0
-        self.next_tap = 0           # grid index of the next state to publish
+        self.next_tap = 0  # grid index of the next state to publish
         self.x = np.zeros(self.n)
         self.P = np.zeros((self.n, self.n))
         self.store: deque[_Step] = deque()
-        self.first_stored = 0       # step number of store[0]
-        self.next_output = 0        # first step not yet in a smoothed block
+        self.first_stored = 0  # step number of store[0]
+        self.next_output = 0  # first step not yet in a smoothed block
         # (time, distance) of the open block's start; (last step, time, distance) of closed ones.
         self.block_start: tuple[float, float] | None = None
         self.closed: deque[tuple[int, float, float]] = deque()
         self.held: dict[str, np.ndarray] | None = None  # last smoothed block, to be blended
-        self.held_start = 0         # its first step
+        self.held_start = 0  # its first step
 
     def _initialise(self, distance_m: float) -> None:
         self.j0 = self._grid_start(distance_m)
@@ -83,32 +89,39 @@ class RoadKalman(CarRoadModel):
         idx = np.arange(self.M)
         road = self.rho ** np.abs(idx[:, None] - idx[None, :])  # in units of the prior variance
         Pr = np.zeros((2 * self.M, 2 * self.M))
-        Pr[:self.M, :self.M] = road
-        Pr[self.M:, self.M:] = road
+        Pr[: self.M, : self.M] = road
+        Pr[self.M :, self.M :] = road
         W = self._inputs(np.array([distance_m]), self.j0, self.M)
         S = np.zeros((self.nv, 2 * self.M))
         # The car starts at rest on the road.
         S[:N_DOF] = self._static @ W * self.road_scale / self.scale[:N_DOF, None]
         P = np.zeros((self.n, self.n))
-        P[self.nv:, self.nv:] = Pr
-        P[:self.nv, self.nv:] = S @ Pr
-        P[self.nv:, :self.nv] = (S @ Pr).T
-        P[:self.nv, :self.nv] = S @ Pr @ S.T
+        P[self.nv :, self.nv :] = Pr
+        P[: self.nv, self.nv :] = S @ Pr
+        P[self.nv :, : self.nv] = (S @ Pr).T
+        P[: self.nv, : self.nv] = S @ Pr @ S.T
         spread = np.array([1e-6] * N_DOF + [1e-2] * N_DOF)
         P[:N_STATES, :N_STATES] += np.diag(spread / self.scale[:N_STATES] ** 2)
         if self.Qn is not None:
-            P[:self.nv, :self.nv] += self.Qn
+            P[: self.nv, : self.nv] += self.Qn
         b = self.bias_states
         P[b, b] += 1.0  # the sensor's offsets: their initial spread is their scale
         self.x = np.zeros(self.n)
         self.P = P
 
+    def step(
+        self,
+        time_s: float,
+        distance_m: float,
+        y: np.ndarray,
+        valid: np.ndarray,
+        extra_var: np.ndarray | None = None,
+    ) -> RoadEstimate | None:
+        """Predict to the next step (front axle at ``distance_m``), update with y (3,) where valid.
 
-    def step(self, time_s: float, distance_m: float, y: np.ndarray, valid: np.ndarray,
-             extra_var: np.ndarray | None = None) -> RoadEstimate | None:
-        """Predict to the next step (front axle at ``distance_m``), update with y (3,) where valid;
-        returns the estimates that became final, if any. ``extra_var`` (3,): variance (input
-        units) the measurements carry on top of the model's noise (from bridged samples)."""
+        Returns the estimates that became final, if any. ``extra_var`` (3,): variance (input
+        units) the measurements carry on top of the model's noise (from bridged samples).
+        """
         Phi = T = shift = None
         if self.k < 0:
             self._initialise(distance_m)
@@ -122,11 +135,11 @@ class RoadKalman(CarRoadModel):
             if shift.s:  # the new road states' noise, in the car (G w) and where they land
                 new = self._new_states(shift.s)
                 EL = np.zeros((self.n, L.shape[1]))
-                EL[:self.nv] = GL
+                EL[: self.nv] = GL
                 EL[self.nv + new["rows"]] = L[new["cols"]]
                 P_pred += EL @ EL.T
             if self.Qn is not None:
-                P_pred[:self.nv, :self.nv] += self.Qn
+                P_pred[: self.nv, : self.nv] += self.Qn
         self.k += 1
         self.time = time_s
         # Grid states the front axle reached during this step are published from this step.
@@ -136,14 +149,29 @@ class RoadKalman(CarRoadModel):
         local = taps - self.j0
         cols = self.nv + np.concatenate([local, local + self.M])
         travel = distance_m - d_prev
-        frac = (np.clip((taps * self.h - d_prev) / travel, 0.0, 1.0) if travel > 0
-                else np.ones(taps.size))
+        frac = (
+            np.clip((taps * self.h - d_prev) / travel, 0.0, 1.0)
+            if travel > 0
+            else np.ones(taps.size)
+        )
         rows = self.rows_all[valid[self.rows_all]]
-        st = _Step(missing=rows.size < self.rows_all.size, distance_m=distance_m, Phi=Phi, T=T,
-                   shift=shift, rows=rows, HS=None, K=None, innovation=None, out_cols=cols,
-                   out_distance=taps * self.h,
-                   out_time=t_prev + frac * (time_s - t_prev), out_pred=x_pred[cols],
-                   out_gain=P_pred[:, cols], out_cov=P_pred[cols][:, cols])
+        st = _Step(
+            missing=rows.size < self.rows_all.size,
+            distance_m=distance_m,
+            Phi=Phi,
+            T=T,
+            shift=shift,
+            rows=rows,
+            HS=None,
+            K=None,
+            innovation=None,
+            out_cols=cols,
+            out_distance=taps * self.h,
+            out_time=t_prev + frac * (time_s - t_prev),
+            out_pred=x_pred[cols],
+            out_gain=P_pred[:, cols],
+            out_cov=P_pred[cols][:, cols],
+        )
         if rows.size:
             R = self.R[rows]
             if extra_var is not None:
@@ -155,9 +183,9 @@ class RoadKalman(CarRoadModel):
                 nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
             else:
                 Hr = self.Hv[rows]
-                PHt = P_pred[:, :self.nv] @ Hr.T
-                S = Hr @ PHt[:self.nv] + np.diag(R)
-                nu = y[rows] - Hr @ x_pred[:self.nv]
+                PHt = P_pred[:, : self.nv] @ Hr.T
+                S = Hr @ PHt[: self.nv] + np.diag(R)
+                nu = y[rows] - Hr @ x_pred[: self.nv]
             S_inv = _inverse(S)
             K = PHt @ S_inv
             self.x = x_pred + K @ nu
@@ -171,8 +199,10 @@ class RoadKalman(CarRoadModel):
         # Blocks: close one after block_m / block_s, publish the oldest closed one after its lag.
         if self.block_start is None:
             self.block_start = (time_s, distance_m)
-        elif (time_s - self.block_start[0] >= self.block_s
-              or distance_m - self.block_start[1] >= self.block_m):
+        elif (
+            time_s - self.block_start[0] >= self.block_s
+            or distance_m - self.block_start[1] >= self.block_m
+        ):
             self.closed.append((self.k, time_s, distance_m))
             self.block_start = None
         if self.closed:
@@ -200,7 +230,7 @@ class RoadKalman(CarRoadModel):
             with_cov = k >= cov_start
             if st.K is not None:
                 S_inv, K = st.HS, st.K
-                KtLam = K.T @ Lam if with_cov else None          # (m, n)
+                KtLam = K.T @ Lam if with_cov else None  # (m, n)
                 # lam and Lam are fresh arrays of this pass: update them in place.
                 if self.meas_state is not None:
                     idx = self.meas_state[st.rows]
@@ -213,19 +243,21 @@ class RoadKalman(CarRoadModel):
                     Hr = self.Hv[st.rows]
                     lam[:nv] += Hr.T @ (S_inv @ st.innovation - K.T @ lam)
                     if with_cov:
-                        HtKtLam = Hr.T @ KtLam                  # (nv, n)
+                        HtKtLam = Hr.T @ KtLam  # (nv, n)
                         Lam[:nv] -= HtKtLam
                         Lam[:, :nv] -= HtKtLam.T
                         Lam[:nv, :nv] += Hr.T @ (KtLam @ K + S_inv) @ Hr
             if k < stop and st.out_cols.size:
                 g = st.out_gain
-                rows.append((st, st.out_pred + g.T @ lam,
-                             st.out_cov - g.T @ Lam @ g if with_cov else None))
+                rows.append(
+                    (st, st.out_pred + g.T @ lam, st.out_cov - g.T @ Lam @ g if with_cov else None)
+                )
             if k > start:
                 lam = self._apply_t(st.Phi, st.T, st.shift, lam)
                 if k - 1 >= cov_start:
-                    Lam = self._apply_t(st.Phi, st.T, st.shift,
-                                        self._apply_t(st.Phi, st.T, st.shift, Lam).T)
+                    Lam = self._apply_t(
+                        st.Phi, st.T, st.shift, self._apply_t(st.Phi, st.T, st.shift, Lam).T
+                    )
                     Lam = 0.5 * (Lam + Lam.T)  # keep it symmetric: antisymmetric rounding grows
         rows.reverse()
         rs = self.road_scale
@@ -263,10 +295,17 @@ class RoadKalman(CarRoadModel):
         avg = 0.5 * (left + right)
         if not self.use_roll:
             left, right = avg.copy(), avg.copy()
-        return RoadEstimate(time_s=part["time"], distance_m=part["distance"], left_m=left,
-                            right_m=right, avg_m=avg, sigma_left_m=np.sqrt(part["var_left"]),
-                            sigma_right_m=np.sqrt(part["var_right"]),
-                            sigma_avg_m=np.sqrt(part["var_avg"]), missing=part["missing"])
+        return RoadEstimate(
+            time_s=part["time"],
+            distance_m=part["distance"],
+            left_m=left,
+            right_m=right,
+            avg_m=avg,
+            sigma_left_m=np.sqrt(part["var_left"]),
+            sigma_right_m=np.sqrt(part["var_right"]),
+            sigma_avg_m=np.sqrt(part["var_avg"]),
+            missing=part["missing"],
+        )
 
     def _blend_held(self, new: dict[str, np.ndarray]) -> RoadEstimate | None:
         """Publish the held block, cross-faded from its own pass to the later one ``new``.
@@ -289,7 +328,10 @@ class RoadKalman(CarRoadModel):
         return self._estimate(held)
 
     def _publish(self, end: int) -> RoadEstimate | None:
-        """The closed block ending at step ``end`` has its lag: publish the held one before it."""
+        """Publish the held block once the closed block ending at step ``end`` has its lag.
+
+        The held block is the one before that closed block.
+        """
         block_start = self.next_output
         start = self.held_start if self.held is not None else block_start
         part = self._backward(start, block_start, end + 1)
