@@ -18,6 +18,7 @@ Each damaged chunk becomes a :class:`ChunkDamage` (file, byte offset, length, de
 log-time range, reason). A chunk written without a CRC (rosbag2's default, old rosbags
 files) cannot be checked: :attr:`McapFile.unchecked_chunks` counts them.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -40,10 +41,10 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from road_id.errors import UserError
 
 MAGIC = b"\x89MCAP0\r\n"
-_HEAD = struct.Struct("<BQ")               # record opcode and length
-_FOOTER = struct.Struct("<BQQQI")          # opcode, length, summary start, offsets start, crc
-_FOOTER_SIZE = _FOOTER.size                # 29 bytes, followed by the closing magic
-_MIN_CHUNK = 8 + 8 + 8 + 4 + 4 + 8         # a chunk record's fixed fields (bytes)
+_HEAD = struct.Struct("<BQ")  # record opcode and length
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, offsets start, crc
+_FOOTER_SIZE = _FOOTER.size  # 29 bytes, followed by the closing magic
+_MIN_CHUNK = 8 + 8 + 8 + 4 + 4 + 8  # a chunk record's fixed fields (bytes)
 _KNOWN = {int(op) for op in Opcode}
 
 
@@ -51,13 +52,13 @@ _KNOWN = {int(op) for op in Opcode}
 class ChunkDamage:
     """A chunk (or a stretch of bytes) of an MCAP file that could not be read."""
 
-    file: str                   #: file name
-    offset: int                 #: byte offset of the chunk record in the file
-    length: int                 #: bytes skipped
+    file: str  #: file name
+    offset: int  #: byte offset of the chunk record in the file
+    length: int  #: bytes skipped
     reason: str
-    start_ns: int = 0           #: declared first log time (ns since epoch); 0 = unknown
-    end_ns: int = 0             #: declared last log time (ns); 0 = unknown
-    kind: str = "chunk"         #: 'chunk', or 'summary' (the file was read without its index)
+    start_ns: int = 0  #: declared first log time (ns since epoch); 0 = unknown
+    end_ns: int = 0  #: declared last log time (ns); 0 = unknown
+    kind: str = "chunk"  #: 'chunk', or 'summary' (the file was read without its index)
 
     def describe(self) -> str:
         """One line: which file, where, which time range, why."""
@@ -66,10 +67,14 @@ class ChunkDamage:
         span = ""
         if self.start_ns and self.end_ns >= self.start_ns:
             t0 = datetime.fromtimestamp(self.start_ns / 1e9, timezone.utc)
-            span = (f", log time {t0:%Y-%m-%d %H:%M:%S.%f}"[:-3]
-                    + f" UTC + {(self.end_ns - self.start_ns) / 1e9:.3f} s")
-        return (f"{self.file}: damaged chunk at byte {self.offset} ({self.length} bytes{span}) "
-                f"skipped, its messages are missing: {self.reason}")
+            span = (
+                f", log time {t0:%Y-%m-%d %H:%M:%S.%f}"[:-3]
+                + f" UTC + {(self.end_ns - self.start_ns) / 1e9:.3f} s"
+            )
+        return (
+            f"{self.file}: damaged chunk at byte {self.offset} ({self.length} bytes{span}) "
+            f"skipped, its messages are missing: {self.reason}"
+        )
 
 
 @dataclass
@@ -77,10 +82,10 @@ class Block:
     """One unit of the data section: a good chunk's (or a lone record's) records, or damage."""
 
     offset: int
-    records: list[Any] = field(default_factory=list)   #: Schema, Channel and Message records
-    start_ns: int = 0                                   #: declared first log time
+    records: list[Any] = field(default_factory=list)  #: Schema, Channel and Message records
+    start_ns: int = 0  #: declared first log time
     damage: ChunkDamage | None = None
-    compression: str = ""                               #: the chunk's ('' = none)
+    compression: str = ""  #: the chunk's ('' = none)
 
 
 def _reason(exc: BaseException) -> str:
@@ -91,7 +96,7 @@ def _reason(exc: BaseException) -> str:
 
 
 def _parse_one(buf: bytes | memoryview) -> Any:
-    """The single record ``buf`` holds (opcode, length, content), parsed by mcap."""
+    """Parse the single record ``buf`` holds (opcode, length, content) with mcap."""
     return next(iter(StreamReader(io.BytesIO(buf), skip_magic=True, emit_chunks=True).records))
 
 
@@ -112,8 +117,9 @@ class McapFile:
         except OSError as exc:
             raise UserError(f"cannot read {self.path}: {exc.strerror or exc}") from None
         self.size = self.path.stat().st_size
-        self._mm: Any = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ) \
-            if self.size else b""
+        self._mm: Any = (
+            mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ) if self.size else b""
+        )
         self.summary: Any = None
         self.status, self.problem = self._read_summary()
         self.chunks = 0
@@ -124,14 +130,14 @@ class McapFile:
     # ------------------------------------------------------------------ opening
     def _read_summary(self) -> tuple[str, str]:
         mm, size = self._mm, self.size
-        if size < 2 * len(MAGIC) + _FOOTER_SIZE or mm[size - len(MAGIC):] != MAGIC:
+        if size < 2 * len(MAGIC) + _FOOTER_SIZE or mm[size - len(MAGIC) :] != MAGIC:
             return "unclosed", "no footer (the file was not closed)"
         op, length, start, _offsets, crc = _FOOTER.unpack_from(mm, size - 8 - _FOOTER_SIZE)
         if op != Opcode.FOOTER or length != _FOOTER_SIZE - 9 or start >= size:
             return "summary damaged", "the footer is damaged"
         if start == 0:
             return "summary damaged", "the file has no summary"
-        if crc and zlib.crc32(mm[start:size - 12]) != crc:
+        if crc and zlib.crc32(mm[start : size - 12]) != crc:
             return "summary damaged", "the summary fails its CRC"
         try:
             self._fh.seek(0)
@@ -143,6 +149,7 @@ class McapFile:
         return "closed", ""
 
     def close(self) -> None:
+        """Close the file (and its memory map)."""
         if isinstance(self._mm, mmap.mmap):
             self._mm.close()
         self._fh.close()
@@ -158,46 +165,69 @@ class McapFile:
         """Every chunk of the data section in order: its records, or its damage."""
         summary = self.summary
         indexed = self.status == "closed" and (
-            summary.chunk_indexes or summary.statistics is None
-            or summary.statistics.message_count == 0)
+            summary.chunk_indexes
+            or summary.statistics is None
+            or summary.statistics.message_count == 0
+        )
         yield from (self._indexed() if indexed else self._walk())
 
     def _chunk_block(self, offset: int, end: int) -> Block:
-        """The chunk record at ``offset`` (ending at ``end``), checked."""
+        """Read and check the chunk record at ``offset`` (ending at ``end``)."""
         try:
             chunk = _parse_one(self._mm[offset:end])
             if not isinstance(chunk, Chunk):
                 raise ValueError(f"expected a chunk record, found {type(chunk).__name__}")
         except Exception as exc:  # noqa: BLE001 - a record that does not parse is damage
-            return Block(offset, damage=ChunkDamage(self.name, offset, end - offset,
-                                                    _reason(exc)))
+            return Block(offset, damage=ChunkDamage(self.name, offset, end - offset, _reason(exc)))
         try:
             records = breakup_chunk(chunk, validate_crc=True)
         except Exception as exc:  # noqa: BLE001 - zstd/lz4/CRC/struct errors alike
-            return Block(offset, start_ns=chunk.message_start_time, damage=ChunkDamage(
-                self.name, offset, end - offset, _reason(exc), chunk.message_start_time,
-                chunk.message_end_time))
+            return Block(
+                offset,
+                start_ns=chunk.message_start_time,
+                damage=ChunkDamage(
+                    self.name,
+                    offset,
+                    end - offset,
+                    _reason(exc),
+                    chunk.message_start_time,
+                    chunk.message_end_time,
+                ),
+            )
         self.chunks += 1
         self.unchecked_chunks += chunk.uncompressed_crc == 0
         return Block(offset, records, chunk.message_start_time, compression=chunk.compression)
 
     def _indexed(self) -> Iterator[Block]:
-        for ci in sorted(self.summary.chunk_indexes,
-                         key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+        for ci in sorted(
+            self.summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)
+        ):
             start, end = ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length
             if end > self.size:
-                yield Block(start, damage=ChunkDamage(self.name, start, ci.chunk_length,
-                                                      "the chunk lies beyond the end of file",
-                                                      ci.message_start_time,
-                                                      ci.message_end_time))
+                yield Block(
+                    start,
+                    damage=ChunkDamage(
+                        self.name,
+                        start,
+                        ci.chunk_length,
+                        "the chunk lies beyond the end of file",
+                        ci.message_start_time,
+                        ci.message_end_time,
+                    ),
+                )
                 continue
             block = self._chunk_block(start, end)
             # the index's times are covered by the summary CRC, the record's are not
             block.start_ns = ci.message_start_time
             if block.damage is not None:
-                block.damage = ChunkDamage(self.name, start, ci.chunk_length,
-                                           block.damage.reason, ci.message_start_time,
-                                           ci.message_end_time)
+                block.damage = ChunkDamage(
+                    self.name,
+                    start,
+                    ci.chunk_length,
+                    block.damage.reason,
+                    ci.message_start_time,
+                    ci.message_end_time,
+                )
             yield block
 
     def _walk(self) -> Iterator[Block]:
@@ -214,9 +244,13 @@ class McapFile:
             if end > size or (op not in _KNOWN and op < 0x80) or op == 0:
                 found = self._resync(pos + 1)
                 if found is None:
-                    break                                   # the incomplete tail
-                yield Block(pos, damage=ChunkDamage(self.name, pos, found - pos,
-                                                    "unreadable bytes (a damaged record)"))
+                    break  # the incomplete tail
+                yield Block(
+                    pos,
+                    damage=ChunkDamage(
+                        self.name, pos, found - pos, "unreadable bytes (a damaged record)"
+                    ),
+                )
                 pos = found
                 continue
             if op == Opcode.CHUNK:
@@ -234,12 +268,11 @@ class McapFile:
                 try:
                     record = _parse_one(mm[pos:end])
                 except Exception as exc:  # noqa: BLE001
-                    yield Block(pos, damage=ChunkDamage(self.name, pos, end - pos,
-                                                        _reason(exc)))
+                    yield Block(pos, damage=ChunkDamage(self.name, pos, end - pos, _reason(exc)))
                 else:
                     yield Block(pos, [record], getattr(record, "log_time", 0))
             elif op == Opcode.FOOTER or op == Opcode.DATA_END and self.status != "unclosed":
-                pos = size                      # a closed file's summary follows: done
+                pos = size  # a closed file's summary follows: done
                 break
             pos = end
         if pos < size:
@@ -257,7 +290,7 @@ class McapFile:
             length = _HEAD.unpack_from(mm, pos)[1]
             if _MIN_CHUNK <= length <= size - pos - _HEAD.size:
                 try:
-                    chunk = _parse_one(mm[pos:pos + _HEAD.size + length])
+                    chunk = _parse_one(mm[pos : pos + _HEAD.size + length])
                     # a chunk without CRC is taken when its records parse
                     if isinstance(chunk, Chunk) and breakup_chunk(chunk, validate_crc=True):
                         return pos
@@ -271,12 +304,15 @@ class FileMessages:
     """What :func:`iter_messages` found besides the messages."""
 
     damage: list[ChunkDamage] = field(default_factory=list)
-    orphans: int = 0             #: messages whose channel record was lost
+    orphans: int = 0  #: messages whose channel record was lost
 
 
-def iter_messages(mfile: McapFile, on_damage: Callable[[ChunkDamage], None],
-                  topics: Collection[str] | None = None, found: FileMessages | None = None
-                  ) -> Iterator[tuple[Channel, Schema | None, Message]]:
+def iter_messages(
+    mfile: McapFile,
+    on_damage: Callable[[ChunkDamage], None],
+    topics: Collection[str] | None = None,
+    found: FileMessages | None = None,
+) -> Iterator[tuple[Channel, Schema | None, Message]]:
     """Messages of one file in log-time order (ties in file order), damaged chunks skipped.
 
     ``on_damage`` is called once per damaged chunk; ``topics`` restricts by channel topic.
@@ -321,14 +357,15 @@ def _log_time(message: Message) -> int:
     return message.log_time
 
 
-def _emit(message: Message, channels: dict[int, Channel], schemas: dict[int, Schema]
-          ) -> tuple[Channel, Schema | None, Message]:
+def _emit(
+    message: Message, channels: dict[int, Channel], schemas: dict[int, Schema]
+) -> tuple[Channel, Schema | None, Message]:
     channel = channels[message.channel_id]
     return channel, schemas.get(channel.schema_id), message
 
 
 def record_name(opcode: int | None) -> str:
-    """``'a chunk record'`` for an opcode, for reports of what a lost tail began."""
+    """Name an opcode's record (``'a chunk record'``), for reports of what a lost tail began."""
     if opcode is None:
         return "a partial record"
     try:

@@ -4,13 +4,14 @@ Messages are decoded into rclpy's generated classes (``sensor_msgs.msg.Imu`` ...
 ``msg_adapters`` converts to numpy. rclpy is imported on first use only (its
 serialization functions need no ``rclpy.init``).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from road_id.io.bags.reader import read_messages
 from road_id.io.bags.msgtypes import resolve_msg_class
+from road_id.io.bags.reader import read_messages
 
 
 def read_topic_arrays(bag_dir: str | Path, topic: str) -> list[tuple[int, Any]]:

@@ -1,5 +1,6 @@
-"""A bag directory as a reader needs it: a checked metadata.yaml, its files, and whether the
-recording was closed.
+"""Open a bag directory as a reader needs it.
+
+A checked metadata.yaml, its files, and whether the recording was closed.
 
 ``metadata.yaml`` is validated field by field (a wrong type is a UserError naming the
 field, never a TypeError). A recording that did not end with ``close()`` is recognised by
@@ -7,6 +8,7 @@ an MCAP file without footer or an MCAP file that metadata.yaml does not list (th
 lists a file once it is closed); :func:`unclosed_error` then says how many messages
 ``road-id bag recover`` can restore.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -30,23 +32,30 @@ class BagLayout:
 
     path: Path
     storage: str
-    files: list[Path]                          #: listed storage files, in order
-    unlisted: list[Path] = field(default_factory=list)   #: .mcap files metadata.yaml omits
-    unclosed: list[Path] = field(default_factory=list)   #: listed MCAP files without footer
+    files: list[Path]  #: listed storage files, in order
+    unlisted: list[Path] = field(default_factory=list)  #: .mcap files metadata.yaml omits
+    unclosed: list[Path] = field(default_factory=list)  #: listed MCAP files without footer
     topic_types: dict[str, str] = field(default_factory=dict)
     topic_hashes: dict[str, str] = field(default_factory=dict)
     topic_qos: dict[str, tuple[Qos, ...]] = field(default_factory=dict)
     ros_distro: str = ""
 
 
-def _field(info: Mapping[str, Any], name: str, kind: type | tuple[type, ...], path: Path,
-           default: Any = None) -> Any:
+def _field(
+    info: Mapping[str, Any],
+    name: str,
+    kind: type | tuple[type, ...],
+    path: Path,
+    default: Any = None,
+) -> Any:
     value = info.get(name, default)
     if value is None and default is None:
         return None
     if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        raise UserError(f"{path}: field '{name}' is malformed (got {value!r}); the file is "
-                        "damaged (if the recording crashed, 'road-id bag recover' rewrites it)")
+        raise UserError(
+            f"{path}: field '{name}' is malformed (got {value!r}); the file is "
+            "damaged (if the recording crashed, 'road-id bag recover' rewrites it)"
+        )
     return value
 
 
@@ -55,8 +64,10 @@ def _mcap_files(path: Path) -> list[Path]:
 
 
 def open_layout(bag_dir: str | Path, *, check_closed: bool = True) -> BagLayout:
-    """The bag at ``bag_dir``; UserError when it is not a bag, its metadata.yaml is
-    malformed, a listed file is missing, or (``check_closed``) the recording was not closed.
+    """Open the bag at ``bag_dir``.
+
+    UserError when it is not a bag, its metadata.yaml is malformed, a listed file is missing, or
+    (``check_closed``) the recording was not closed.
     """
     path = Path(bag_dir)
     if not path.is_dir():
@@ -69,8 +80,9 @@ def open_layout(bag_dir: str | Path, *, check_closed: bool = True) -> BagLayout:
     info = load_metadata(path)
     storage = _field(info, "storage_identifier", str, meta_path, "")
     if storage not in STORAGES:
-        raise UserError(f"{meta_path}: storage_identifier {storage!r} is not one of "
-                        f"{', '.join(STORAGES)}")
+        raise UserError(
+            f"{meta_path}: storage_identifier {storage!r} is not one of {', '.join(STORAGES)}"
+        )
     names = _field(info, "relative_file_paths", list, meta_path, [])
     files = []
     for name in names:
@@ -84,15 +96,21 @@ def open_layout(bag_dir: str | Path, *, check_closed: bool = True) -> BagLayout:
     layout.ros_distro = str(_field(info, "ros_distro", str, meta_path, ""))
     for entry in _field(info, "topics_with_message_count", list, meta_path, []):
         meta = entry.get("topic_metadata") if isinstance(entry, dict) else None
-        if not isinstance(meta, dict) or not isinstance(meta.get("name"), str) \
-                or not isinstance(meta.get("type"), str):
-            raise UserError(f"{meta_path}: a topics_with_message_count entry is malformed "
-                            f"(needs topic_metadata with name and type): {entry!r}"[:300])
+        if (
+            not isinstance(meta, dict)
+            or not isinstance(meta.get("name"), str)
+            or not isinstance(meta.get("type"), str)
+        ):
+            raise UserError(
+                f"{meta_path}: a topics_with_message_count entry is malformed "
+                f"(needs topic_metadata with name and type): {entry!r}"[:300]
+            )
         layout.topic_types[meta["name"]] = meta["type"]
         layout.topic_hashes[meta["name"]] = str(meta.get("type_description_hash") or "")
         try:
-            layout.topic_qos[meta["name"]] = tuple(parse_offered_qos(
-                meta.get("offered_qos_profiles")))
+            layout.topic_qos[meta["name"]] = tuple(
+                parse_offered_qos(meta.get("offered_qos_profiles"))
+            )
         except UserError as exc:
             raise UserError(f"{meta_path}: topic {meta['name']}: {exc}") from None
     if storage == "mcap":
@@ -105,8 +123,7 @@ def open_layout(bag_dir: str | Path, *, check_closed: bool = True) -> BagLayout:
                 elif mfile.summary is not None:  # topics metadata.yaml may not declare
                     for channel in mfile.summary.channels.values():
                         schema = mfile.summary.schemas.get(channel.schema_id)
-                        layout.topic_types.setdefault(channel.topic,
-                                                      schema.name if schema else "")
+                        layout.topic_types.setdefault(channel.topic, schema.name if schema else "")
         if check_closed and (layout.unlisted or layout.unclosed):
             raise unclosed_error(layout)
     return layout
@@ -126,17 +143,20 @@ def recoverable_counts(layout: BagLayout) -> tuple[int, int]:
 
 
 def unclosed_error(layout: BagLayout) -> UserError:
-    """The error for a recording that was not closed, with what recovery can restore."""
+    """Build the error for a recording that was not closed, with what recovery can restore."""
     pending, closed = recoverable_counts(layout)
     parts = []
     if layout.unlisted:
-        parts.append(f"{', '.join(f.name for f in layout.unlisted)} not listed in "
-                     f"{METADATA_FILE}" if (layout.path / METADATA_FILE).is_file()
-                     else f"no {METADATA_FILE}")
+        parts.append(
+            f"{', '.join(f.name for f in layout.unlisted)} not listed in {METADATA_FILE}"
+            if (layout.path / METADATA_FILE).is_file()
+            else f"no {METADATA_FILE}"
+        )
     if layout.unclosed:
         parts.append(f"{', '.join(f.name for f in layout.unclosed)} without summary")
     return UserError(
         f"bag {layout.path} was not closed (the recorder was killed or crashed, or is still "
         f"recording: {'; '.join(parts)}): {pending + closed} messages are recoverable "
         f"({pending} in complete chunks of the unfinished file(s)); run "
-        f"'road-id bag recover {layout.path}'")
+        f"'road-id bag recover {layout.path}'"
+    )

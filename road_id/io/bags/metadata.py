@@ -6,6 +6,7 @@ split bag needs the combined form, so this module writes it from per-file figure
 file), and per topic its type, ``cdr``, the offered QoS list and the RIHS01
 ``type_description_hash``. Field order follows rosbag2's YAML emitter.
 """
+
 from __future__ import annotations
 
 import os
@@ -18,8 +19,8 @@ from typing import Any
 import yaml
 from rosbags.interfaces import Qos
 
-from road_id.io.bags.qos import metadata_qos, parse_offered_qos
 from road_id.errors import UserError
+from road_id.io.bags.qos import metadata_qos, parse_offered_qos
 
 METADATA_FILE = "metadata.yaml"
 VERSION = 9
@@ -30,10 +31,10 @@ ROS_DISTRO = "jazzy"
 class TopicSpec:
     """One recorded topic: what a bag needs to describe and decode it."""
 
-    name: str                      #: fully qualified topic name, e.g. ``/imu/data_raw``
-    msgtype: str                   #: ``package/msg/Name``
-    msgdef: str                    #: ``ros2msg`` schema text stored in the MCAP file
-    type_description_hash: str     #: ``RIHS01_<hex>``
+    name: str  #: fully qualified topic name, e.g. ``/imu/data_raw``
+    msgtype: str  #: ``package/msg/Name``
+    msgdef: str  #: ``ros2msg`` schema text stored in the MCAP file
+    type_description_hash: str  #: ``RIHS01_<hex>``
     offered_qos_profiles: tuple[Qos, ...] = ()
     serialization_format: str = "cdr"
 
@@ -42,9 +43,9 @@ class TopicSpec:
 class FileStats:
     """Figures of one storage file of a bag, for ``files`` in metadata.yaml."""
 
-    path: str                      #: file name relative to the bag directory
-    start_ns: int = 2**63 - 1      #: earliest message time in the file (ns since epoch)
-    end_ns: int = 0                #: latest message time (ns)
+    path: str  #: file name relative to the bag directory
+    start_ns: int = 2**63 - 1  #: earliest message time in the file (ns since epoch)
+    end_ns: int = 0  #: latest message time (ns)
     message_count: int = 0
     topic_counts: dict[str, int] = field(default_factory=dict)
 
@@ -62,19 +63,24 @@ class FileStats:
 
     @property
     def duration_ns(self) -> int:
+        """Time (ns) from the first to the last message: 0 for a file without messages."""
         return self.end_ns - self.start_ns if self.message_count else 0
 
 
 def split_index(path: Path | str) -> int:
-    """The ``N`` of ``<name>_N.mcap`` (files sort by it), or -1."""
+    """Return the ``N`` of ``<name>_N.mcap`` (files sort by it), or -1."""
     match = re.search(r"_(\d+)\.mcap$", str(path))
     return int(match.group(1)) if match else -1
 
 
-def build_metadata(files: Sequence[FileStats], topics: Sequence[TopicSpec],
-                   custom_data: Mapping[str, str] | None = None,
-                   compression_format: str = "", compression_mode: str = "") -> dict[str, Any]:
-    """The metadata.yaml document for a bag made of ``files`` holding ``topics``."""
+def build_metadata(
+    files: Sequence[FileStats],
+    topics: Sequence[TopicSpec],
+    custom_data: Mapping[str, str] | None = None,
+    compression_format: str = "",
+    compression_mode: str = "",
+) -> dict[str, Any]:
+    """Build the metadata.yaml document for a bag made of ``files`` holding ``topics``."""
     counted = [f for f in files if f.message_count]
     start = min((f.start_ns for f in counted), default=0)
     end = max((f.end_ns for f in counted), default=0)
@@ -134,7 +140,7 @@ def write_metadata(bag_dir: Path, document: Mapping[str, Any]) -> Path:
 
 
 def load_metadata(bag_dir: Path) -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a bag; UserError when absent or broken."""
+    """Load the ``rosbag2_bagfile_information`` mapping of a bag; UserError if absent or broken."""
     path = Path(bag_dir) / METADATA_FILE
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))

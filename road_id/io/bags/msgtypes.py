@@ -9,6 +9,7 @@ from ``share/<package>/msg/<Name>.msg`` under ``AMENT_PREFIX_PATH`` (and this
 interpreter's prefix), dependencies included, and registered in a private copy of
 the store. Nothing here imports rclpy.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -35,13 +36,15 @@ def normalize_msgtype(msgtype: str) -> str:
     """``pkg/Name`` or ``pkg/msg/Name`` -> ``pkg/msg/Name``; UserError for anything else."""
     match = _NAME.match(msgtype.strip()) if isinstance(msgtype, str) else None
     if not match:
-        raise UserError(f"invalid message type name {msgtype!r}: expected 'package/msg/Name', "
-                        "e.g. 'sensor_msgs/msg/Imu'")
+        raise UserError(
+            f"invalid message type name {msgtype!r}: expected 'package/msg/Name', "
+            "e.g. 'sensor_msgs/msg/Imu'"
+        )
     return f"{match.group(1)}/msg/{match.group(3)}"
 
 
 def resolve_msg_class(msgtype: str) -> type[Any]:
-    """The generated Python class of a ROS message type, found with importlib.
+    """Find the generated Python class of a ROS message type with importlib.
 
     ``resolve_msg_class("sensor_msgs/msg/Imu")`` is ``sensor_msgs.msg.Imu``. Raises
     UserError when the package or the message does not exist in this environment.
@@ -51,17 +54,20 @@ def resolve_msg_class(msgtype: str) -> type[Any]:
     try:
         module = importlib.import_module(f"{package}.msg")
     except ImportError as exc:
-        raise UserError(f"unknown message type {msgtype!r}: cannot import {package}.msg ({exc}); "
-                        "is the interface package installed?") from None
+        raise UserError(
+            f"unknown message type {msgtype!r}: cannot import {package}.msg ({exc}); "
+            "is the interface package installed?"
+        ) from None
     cls = getattr(module, cls_name, None)
     if not isinstance(cls, type):
-        raise UserError(f"unknown message type {msgtype!r}: {package}.msg has no message "
-                        f"{cls_name!r}")
+        raise UserError(
+            f"unknown message type {msgtype!r}: {package}.msg has no message {cls_name!r}"
+        )
     return cls
 
 
 def typestore() -> Typestore:
-    """The process-wide Jazzy typestore, extended with types registered here."""
+    """Return the process-wide Jazzy typestore, extended with types registered here."""
     global _store
     with _lock:
         if _store is None:
@@ -115,8 +121,10 @@ def _register_from_share(store: Typestore, name: str, seen: set[str]) -> None:
         if path.is_file():
             break
     else:
-        raise UserError(f"unknown message type {name!r}: not in the ROS 2 Jazzy typestore and no "
-                        f"{package}/msg/{cls_name}.msg under AMENT_PREFIX_PATH")
+        raise UserError(
+            f"unknown message type {name!r}: not in the ROS 2 Jazzy typestore and no "
+            f"{package}/msg/{cls_name}.msg under AMENT_PREFIX_PATH"
+        )
     seen.add(name)
     try:
         types = get_types_from_msg(path.read_text(encoding="utf-8"), name)
@@ -142,5 +150,6 @@ def _nested_types(fields: Any) -> list[str]:
         elif isinstance(node, list):
             for item in node:
                 walk(item)
+
     walk(fields)
     return [normalize_msgtype(n) for n in found if _NAME.match(n)]

@@ -6,6 +6,7 @@ YAML list with lower-case enum names; in an MCAP channel's metadata they are the
 list dumped to a YAML string. The enum values are rmw's, so a node converts an rclpy
 ``QoSProfile`` with :func:`qos_from_rmw` and back with :func:`rmw_kwargs`.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -38,32 +39,58 @@ def _ns(t: QosTime) -> int:
     return t.sec * NS_PER_S + t.nsec
 
 
-def qos_from_rmw(*, history: int, depth: int, reliability: int, durability: int,
-                 deadline_ns: int = DURATION_INFINITE_NS, lifespan_ns: int = DURATION_INFINITE_NS,
-                 liveliness: int = 1, liveliness_lease_duration_ns: int = DURATION_INFINITE_NS,
-                 avoid_ros_namespace_conventions: bool = False) -> Qos:
-    """A rosbags Qos from rmw enum values (as ``int(rclpy QoS policy)``) and durations in ns."""
-    return Qos(QosHistory(int(history)), int(depth), QosReliability(int(reliability)),
-               QosDurability(int(durability)), _time(deadline_ns), _time(lifespan_ns),
-               QosLiveliness(int(liveliness)), _time(liveliness_lease_duration_ns),
-               bool(avoid_ros_namespace_conventions))
+def qos_from_rmw(
+    *,
+    history: int,
+    depth: int,
+    reliability: int,
+    durability: int,
+    deadline_ns: int = DURATION_INFINITE_NS,
+    lifespan_ns: int = DURATION_INFINITE_NS,
+    liveliness: int = 1,
+    liveliness_lease_duration_ns: int = DURATION_INFINITE_NS,
+    avoid_ros_namespace_conventions: bool = False,
+) -> Qos:
+    """Build a rosbags Qos from rmw enum values (as ``int(rclpy QoS policy)``), durations in ns."""
+    return Qos(
+        QosHistory(int(history)),
+        int(depth),
+        QosReliability(int(reliability)),
+        QosDurability(int(durability)),
+        _time(deadline_ns),
+        _time(lifespan_ns),
+        QosLiveliness(int(liveliness)),
+        _time(liveliness_lease_duration_ns),
+        bool(avoid_ros_namespace_conventions),
+    )
 
 
 def rmw_kwargs(qos: Qos) -> dict[str, Any]:
-    """The fields of ``qos`` as rmw ints and ns durations, keyed like :func:`qos_from_rmw`."""
+    """Return the fields of ``qos`` as rmw ints and ns durations.
+
+    Keyed like :func:`qos_from_rmw`.
+    """
     return {
-        "history": qos.history.value, "depth": qos.depth, "reliability": qos.reliability.value,
-        "durability": qos.durability.value, "deadline_ns": _ns(qos.deadline),
-        "lifespan_ns": _ns(qos.lifespan), "liveliness": qos.liveliness.value,
+        "history": qos.history.value,
+        "depth": qos.depth,
+        "reliability": qos.reliability.value,
+        "durability": qos.durability.value,
+        "deadline_ns": _ns(qos.deadline),
+        "lifespan_ns": _ns(qos.lifespan),
+        "liveliness": qos.liveliness.value,
         "liveliness_lease_duration_ns": _ns(qos.liveliness_lease_duration),
         "avoid_ros_namespace_conventions": qos.avoid_ros_namespace_conventions,
     }
 
 
-def parse_offered_qos(profiles: str | Sequence[Qos] | Sequence[Mapping[str, Any]] | None
-                      ) -> list[Qos]:
-    """Profiles from a rosbag2 YAML string (v8 or v9 style), the list metadata.yaml v9 holds,
-    a list of Qos, or None/''."""
+def parse_offered_qos(
+    profiles: str | Sequence[Qos] | Sequence[Mapping[str, Any]] | None,
+) -> list[Qos]:
+    """Parse QoS profiles.
+
+    From a rosbag2 YAML string (v8 or v9 style), the list metadata.yaml v9 holds, a list of Qos,
+    or None/''.
+    """
     if not profiles:
         return []
     items = profiles if isinstance(profiles, str) else list(profiles)
@@ -76,14 +103,15 @@ def parse_offered_qos(profiles: str | Sequence[Qos] | Sequence[Mapping[str, Any]
 
 
 def dump_offered_qos(profiles: Sequence[Qos]) -> str:
-    """The YAML string rosbag2 (version 9) puts in an MCAP channel's metadata."""
+    """Return the YAML string rosbag2 (version 9) puts in an MCAP channel's metadata."""
     if not profiles:
         return ""
     # rosbag2 keeps the field order (history, depth, reliability, ...): no sorting
-    return yaml.safe_dump(metadata_qos(profiles), sort_keys=False,
-                          default_flow_style=False).strip()
+    return yaml.safe_dump(
+        metadata_qos(profiles), sort_keys=False, default_flow_style=False
+    ).strip()
 
 
 def metadata_qos(profiles: Sequence[Qos]) -> list[dict[str, Any]]:
-    """The list ``metadata.yaml`` version 9 holds under ``offered_qos_profiles``."""
+    """Return the list ``metadata.yaml`` version 9 holds under ``offered_qos_profiles``."""
     return [dict(d) for d in dump_qos_v9(list(profiles))]

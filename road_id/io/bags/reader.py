@@ -15,6 +15,7 @@ file that metadata.yaml does not list) is refused with a UserError that says how
 messages ``road-id bag recover`` can restore: reading only its closed files would pass
 for the whole recording.
 """
+
 from __future__ import annotations
 
 import logging
@@ -36,13 +37,16 @@ _reported: set[tuple[str, str, int]] = set()
 
 
 def log_damage(damage: ChunkDamage, bag_dir: Path | None = None) -> None:
-    """The default ``on_damage``: one warning per damaged chunk and process."""
+    """Warn once per damaged chunk and process (the default ``on_damage``)."""
     key = (str(bag_dir or ""), damage.file, damage.offset)
     if key not in _reported:
         _reported.add(key)
         where = f"bag {bag_dir}: " if bag_dir else ""
-        LOG.warning("warning: %s%s (road-id bag recover rewrites the bag without it)",
-                    where, damage.describe())
+        LOG.warning(
+            "warning: %s%s (road-id bag recover rewrites the bag without it)",
+            where,
+            damage.describe(),
+        )
 
 
 @dataclass(frozen=True)
@@ -61,17 +65,17 @@ class BagInfo:
     """Summary of a bag (from metadata.yaml and the storage files' summaries)."""
 
     path: Path
-    storage: str                       #: ``mcap`` or ``sqlite3``
+    storage: str  #: ``mcap`` or ``sqlite3``
     files: tuple[str, ...]
     topics: tuple[TopicInfo, ...]
     message_count: int
-    start_ns: int                      #: first message's log time (ns); 0 when empty
-    end_ns: int                        #: last message's log time (ns); 0 when empty
-    chunk_compression: str             #: MCAP chunk compression seen ('' = none)
+    start_ns: int  #: first message's log time (ns); 0 when empty
+    end_ns: int  #: last message's log time (ns); 0 when empty
+    chunk_compression: str  #: MCAP chunk compression seen ('' = none)
     ros_distro: str
-    chunks: int = 0                    #: MCAP chunks in the files' indexes
-    verified: bool = False             #: every chunk was read and checked
-    unchecked_chunks: int = 0          #: chunks without CRC (when verified)
+    chunks: int = 0  #: MCAP chunks in the files' indexes
+    verified: bool = False  #: every chunk was read and checked
+    unchecked_chunks: int = 0  #: chunks without CRC (when verified)
     damage: tuple[ChunkDamage, ...] = ()  #: damaged chunks found (when verified)
 
     @property
@@ -80,33 +84,37 @@ class BagInfo:
         return (self.end_ns - self.start_ns) / 1e9 if self.message_count else 0.0
 
     def topic(self, name: str) -> TopicInfo:
-        """The topic called ``name``; UserError listing the bag's topics otherwise."""
+        """Return the topic called ``name``; UserError listing the bag's topics otherwise."""
         for t in self.topics:
             if t.name == name:
                 return t
-        raise UserError(f"topic {name!r} is not in bag {self.path}; it has: "
-                        f"{', '.join(t.name for t in self.topics) or 'no topics'}")
+        raise UserError(
+            f"topic {name!r} is not in bag {self.path}; it has: "
+            f"{', '.join(t.name for t in self.topics) or 'no topics'}"
+        )
 
     def format(self) -> str:
         """Human-readable summary, like ``ros2 bag info``, with the chunk check."""
-        lines = [f"Bag:          {self.path}",
-                 f"Storage:      {self.storage} ({len(self.files)} file(s): "
-                 f"{', '.join(self.files)})",
-                 f"Compression:  {self.chunk_compression or 'none'}",
-                 f"Duration:     {self.duration_s:.3f} s",
-                 f"Start (ns):   {self.start_ns}",
-                 f"Messages:     {self.message_count}"]
+        lines = [
+            f"Bag:          {self.path}",
+            f"Storage:      {self.storage} ({len(self.files)} file(s): {', '.join(self.files)})",
+            f"Compression:  {self.chunk_compression or 'none'}",
+            f"Duration:     {self.duration_s:.3f} s",
+            f"Start (ns):   {self.start_ns}",
+            f"Messages:     {self.message_count}",
+        ]
         if self.storage == "mcap":
-            lines.append(f"Chunks:       {self.chunks}" + (self._check() if self.verified
-                                                           else ""))
+            lines.append(f"Chunks:       {self.chunks}" + (self._check() if self.verified else ""))
         lines.append("Topics:")
         width = max((len(t.name) for t in self.topics), default=0)
         for t in self.topics:
             lines.append(f"  {t.name:<{width}}  {t.msgtype:<36} {t.message_count:>9} msgs")
         lines.extend(f"  DAMAGED: {d.describe()}" for d in self.damage)
         if self.damage:
-            lines.append(f"  the messages of {len(self.damage)} damaged chunk(s) are unreadable; "
-                         f"'road-id bag recover {self.path}' rewrites the bag without them")
+            lines.append(
+                f"  the messages of {len(self.damage)} damaged chunk(s) are unreadable; "
+                f"'road-id bag recover {self.path}' rewrites the bag without them"
+            )
         return "\n".join(lines)
 
     def _check(self) -> str:
@@ -115,8 +123,7 @@ class BagInfo:
         if self.unchecked_chunks == self.chunks and self.chunks:
             return ", written without CRCs: damage cannot be detected"
         if self.unchecked_chunks:
-            return (f", CRCs good ({self.unchecked_chunks} written without CRC, "
-                    "not checkable)")
+            return f", CRCs good ({self.unchecked_chunks} written without CRC, not checkable)"
         return ", every CRC good"
 
 
@@ -127,14 +134,18 @@ def _topic_filter(layout: BagLayout, topics: Iterable[str] | None) -> set[str] |
     have = set(layout.topic_types)
     missing = wanted - have
     if missing:
-        raise UserError(f"bag {layout.path} has no topic {', '.join(sorted(missing))}; "
-                        f"it has: {', '.join(sorted(have)) or 'no topics'}")
+        raise UserError(
+            f"bag {layout.path} has no topic {', '.join(sorted(missing))}; "
+            f"it has: {', '.join(sorted(have)) or 'no topics'}"
+        )
     return wanted
 
 
-def read_messages(bag_dir: str | Path, topics: Iterable[str] | None = None,
-                  on_damage: Callable[[ChunkDamage], None] | None = None
-                  ) -> Iterator[tuple[str, str, int, bytes]]:
+def read_messages(
+    bag_dir: str | Path,
+    topics: Iterable[str] | None = None,
+    on_damage: Callable[[ChunkDamage], None] | None = None,
+) -> Iterator[tuple[str, str, int, bytes]]:
     """Yield ``(topic, msgtype, stamp_ns, raw_cdr_bytes)`` for every message of the bag.
 
     ``topics`` restricts to those names; a name the bag does not hold is a UserError
@@ -152,12 +163,17 @@ def read_messages(bag_dir: str | Path, topics: Iterable[str] | None = None,
             if mfile.status == "summary damaged":
                 report(ChunkDamage(path.name, 0, 0, mfile.problem, kind="summary"))
             for channel, schema, message in iter_messages(mfile, report, wanted):
-                yield (channel.topic, schema.name if schema else layout.topic_types.get(
-                    channel.topic, ""), message.log_time, message.data)
+                yield (
+                    channel.topic,
+                    schema.name if schema else layout.topic_types.get(channel.topic, ""),
+                    message.log_time,
+                    message.data,
+                )
 
 
-def _rosbags_messages(layout: BagLayout, wanted: set[str] | None
-                      ) -> Iterator[tuple[str, str, int, bytes]]:
+def _rosbags_messages(
+    layout: BagLayout, wanted: set[str] | None
+) -> Iterator[tuple[str, str, int, bytes]]:
     from rosbags.rosbag2 import Reader
     from rosbags.rosbag2.errors import ReaderError
 
@@ -179,8 +195,12 @@ def deserialize(raw: bytes, msgtype: str) -> Any:
     return deserialize_message(raw, resolve_msg_class(msgtype))
 
 
-def bag_info(bag_dir: str | Path, *, verify: bool = False,
-             on_damage: Callable[[ChunkDamage], None] | None = None) -> BagInfo:
+def bag_info(
+    bag_dir: str | Path,
+    *,
+    verify: bool = False,
+    on_damage: Callable[[ChunkDamage], None] | None = None,
+) -> BagInfo:
     """Topics, types, counts, time span and files of a bag.
 
     With ``verify`` every chunk is read and checked (``damage`` lists what fails);
@@ -220,8 +240,9 @@ def bag_info(bag_dir: str | Path, *, verify: bool = False,
                 counts.setdefault(channel.topic, 0)
                 if channel.topic not in qos and channel.metadata.get("offered_qos_profiles"):
                     try:
-                        qos[channel.topic] = tuple(parse_offered_qos(
-                            channel.metadata["offered_qos_profiles"]))
+                        qos[channel.topic] = tuple(
+                            parse_offered_qos(channel.metadata["offered_qos_profiles"])
+                        )
                     except UserError:
                         pass
                 if channel.metadata.get("topic_type_hash"):
@@ -243,12 +264,26 @@ def bag_info(bag_dir: str | Path, *, verify: bool = False,
                 unchecked += mfile.unchecked_chunks
     for name, q in layout.topic_qos.items():
         qos.setdefault(name, q)
-    topics = tuple(TopicInfo(name, types[name], counts.get(name, 0), qos.get(name, ()),
-                             hashes.get(name, "")) for name in sorted(types))
+    topics = tuple(
+        TopicInfo(name, types[name], counts.get(name, 0), qos.get(name, ()), hashes.get(name, ""))
+        for name in sorted(types)
+    )
     compression.discard("")
-    return BagInfo(layout.path, "mcap", tuple(p.name for p in layout.files), topics, total,
-                   start if total else 0, end if total else 0, ",".join(sorted(compression)),
-                   layout.ros_distro, chunks, verify, unchecked, tuple(damage))
+    return BagInfo(
+        layout.path,
+        "mcap",
+        tuple(p.name for p in layout.files),
+        topics,
+        total,
+        start if total else 0,
+        end if total else 0,
+        ",".join(sorted(compression)),
+        layout.ros_distro,
+        chunks,
+        verify,
+        unchecked,
+        tuple(damage),
+    )
 
 
 def _rosbags_info(layout: BagLayout) -> BagInfo:
@@ -260,13 +295,28 @@ def _rosbags_info(layout: BagLayout) -> BagInfo:
             topics = []
             for name, info in sorted(reader.topics.items()):
                 conn = info.connections[0]
-                topics.append(TopicInfo(name, info.msgtype or conn.msgtype, info.msgcount,
-                                        tuple(getattr(conn.ext, "offered_qos_profiles", ())),
-                                        conn.digest))
+                topics.append(
+                    TopicInfo(
+                        name,
+                        info.msgtype or conn.msgtype,
+                        info.msgcount,
+                        tuple(getattr(conn.ext, "offered_qos_profiles", ())),
+                        conn.digest,
+                    )
+                )
             count = reader.message_count
             start = reader.start_time if count else 0
             end = reader.end_time - 1 if count else 0  # rosbags reports end as last + 1 ns
     except (ReaderError, OSError, KeyError, ValueError, TypeError) as exc:
         raise UserError(f"cannot read bag {layout.path}: {exc}") from None
-    return BagInfo(layout.path, "sqlite3", tuple(p.name for p in layout.files), tuple(topics),
-                   count, start, end, "", layout.ros_distro)
+    return BagInfo(
+        layout.path,
+        "sqlite3",
+        tuple(p.name for p in layout.files),
+        tuple(topics),
+        count,
+        start,
+        end,
+        "",
+        layout.ros_distro,
+    )

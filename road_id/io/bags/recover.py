@@ -21,6 +21,7 @@ truncated tail and which record they began (an incomplete chunk loses its messag
 an incomplete message index or summary loses none), each damaged chunk (offset, time
 range, reason), and messages whose channel record was lost.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -55,17 +56,18 @@ class FileReport:
     """What recovery found in one storage file."""
 
     name: str
-    status: str                    #: 'intact', 'recovered' or 'empty' (nothing recoverable)
+    status: str  #: 'intact', 'recovered' or 'empty' (nothing recoverable)
     topic_counts: dict[str, int] = field(default_factory=dict)
-    lost_bytes: int = 0            #: bytes after the last complete record
-    lost_record: str = ""          #: kind of the record the lost tail began, '' if none
+    lost_bytes: int = 0  #: bytes after the last complete record
+    lost_record: str = ""  #: kind of the record the lost tail began, '' if none
     lost_messages_unknown: bool = False  #: the tail began a chunk/message: its count is unknown
     damage: list[ChunkDamage] = field(default_factory=list)  #: damaged chunks skipped
-    orphan_messages: int = 0       #: messages whose channel record was never found
+    orphan_messages: int = 0  #: messages whose channel record was never found
     backup: Path | None = None
 
     @property
     def message_count(self) -> int:
+        """Messages recovered from this file, all topics."""
         return sum(self.topic_counts.values())
 
     @property
@@ -80,17 +82,19 @@ class RecoveryReport:
 
     bag_dir: Path
     files: list[FileReport]
-    recovered: dict[str, int]      #: messages per topic now in the bag
-    previous: dict[str, int]       #: per topic in the old metadata.yaml (closed files only)
-    metadata_before: str           #: 'missing', 'unreadable' or 'present'
+    recovered: dict[str, int]  #: messages per topic now in the bag
+    previous: dict[str, int]  #: per topic in the old metadata.yaml (closed files only)
+    metadata_before: str  #: 'missing', 'unreadable' or 'present'
     notes: list[str] = field(default_factory=list)
 
     @property
     def message_count(self) -> int:
+        """Messages now in the bag, all topics."""
         return sum(self.recovered.values())
 
     @property
     def lost_bytes(self) -> int:
+        """Bytes lost after the last complete record, summed over the files."""
         return sum(f.lost_bytes for f in self.files)
 
     @property
@@ -100,6 +104,7 @@ class RecoveryReport:
 
     @property
     def changed(self) -> bool:
+        """True when a file was recovered or metadata.yaml was missing or unreadable."""
         return any(f.status != "intact" for f in self.files) or self.metadata_before != "present"
 
     def format(self) -> str:
@@ -108,10 +113,14 @@ class RecoveryReport:
         for f in self.files:
             line = f"  {f.name}: {f.status}, {f.message_count} messages"
             if f.lost_bytes:
-                line += (f"; lost tail of {f.lost_bytes} bytes starting "
-                         f"{f.lost_record or 'a record'}")
-                line += (" (its messages are lost)" if f.lost_messages_unknown
-                         else " (no messages in it)")
+                line += (
+                    f"; lost tail of {f.lost_bytes} bytes starting {f.lost_record or 'a record'}"
+                )
+                line += (
+                    " (its messages are lost)"
+                    if f.lost_messages_unknown
+                    else " (no messages in it)"
+                )
             if f.bad_chunks:
                 line += f"; {f.bad_chunks} damaged chunk(s) skipped (their messages are lost)"
             if f.orphan_messages:
@@ -123,15 +132,17 @@ class RecoveryReport:
         lines.append("  messages per topic (recovered / in old metadata.yaml):")
         for topic in sorted(set(self.recovered) | set(self.previous)):
             prev = self.previous.get(topic)
-            lines.append(f"    {topic}: {self.recovered.get(topic, 0)}"
-                         f" / {prev if prev is not None else '-'}")
+            lines.append(
+                f"    {topic}: {self.recovered.get(topic, 0)}"
+                f" / {prev if prev is not None else '-'}"
+            )
         lines.append(f"  total: {self.message_count} messages; lost tail bytes: {self.lost_bytes}")
         lines.extend(f"  note: {n}" for n in self.notes)
         return "\n".join(lines)
 
 
 def is_bag_dir(path: Path) -> bool:
-    """A directory holding metadata.yaml or .mcap files."""
+    """Tell whether ``path`` is a directory holding metadata.yaml or .mcap files."""
     return path.is_dir() and ((path / METADATA_FILE).is_file() or any(path.glob("*.mcap")))
 
 
@@ -144,8 +155,9 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
     if not path.is_dir():
         raise UserError(f"{path} is not a directory")
     if not is_bag_dir(path):
-        raise UserError(f"{path} is not a rosbag2 bag directory: no {METADATA_FILE} and no "
-                        ".mcap files")
+        raise UserError(
+            f"{path} is not a rosbag2 bag directory: no {METADATA_FILE} and no .mcap files"
+        )
     old_info: dict[str, Any] = {}
     metadata_before = "missing"
     if (path / METADATA_FILE).is_file():
@@ -155,8 +167,10 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
         except UserError:
             metadata_before = "unreadable"
     if old_info and str(old_info.get("storage_identifier", "mcap")) != "mcap":
-        raise UserError(f"{path} uses storage {old_info.get('storage_identifier')!r}; only mcap "
-                        "bags can be recovered")
+        raise UserError(
+            f"{path} uses storage {old_info.get('storage_identifier')!r}; only mcap "
+            "bags can be recovered"
+        )
     old_topics = topics_from_metadata(old_info) if old_info else {}
     notes: list[str] = []
     _remove_writer_leftovers(path)
@@ -181,14 +195,20 @@ def recover_bag(bag_dir: str | Path, *, keep_backup: bool = True) -> RecoveryRep
         for spec in file_specs:
             have = specs.setdefault(spec.name, spec)
             if have.msgtype != spec.msgtype:
-                notes.append(f"{file.name}: topic {spec.name} has type {spec.msgtype}, "
-                             f"earlier files {have.msgtype}; kept {have.msgtype} in metadata")
+                notes.append(
+                    f"{file.name}: topic {spec.name} has type {spec.msgtype}, "
+                    f"earlier files {have.msgtype}; kept {have.msgtype} in metadata"
+                )
         if file_stats is not None:
             stats.append(file_stats)
 
     custom = old_info.get("custom_data") if isinstance(old_info.get("custom_data"), dict) else None
-    write_metadata(path, build_metadata(stats, list(specs.values()),
-                                        {str(k): str(v) for k, v in (custom or {}).items()}))
+    write_metadata(
+        path,
+        build_metadata(
+            stats, list(specs.values()), {str(k): str(v) for k, v in (custom or {}).items()}
+        ),
+    )
     recovered = _verify(path, stats)
     previous = {name: t["count"] for name, t in old_topics.items()}
     return RecoveryReport(path, reports, recovered, previous, metadata_before, notes)
@@ -209,16 +229,20 @@ def _usable(info: dict[str, Any]) -> dict[str, Any]:
 
 def _remove_writer_leftovers(bag_dir: Path) -> None:
     """Temporary files BagWriter may leave when killed between two steps."""
-    for tmp in [*bag_dir.glob(".*.metadata.yaml"), *bag_dir.glob(".*.metadata.yaml.tmp"),
-                bag_dir / (METADATA_FILE + ".tmp")]:
+    for tmp in [
+        *bag_dir.glob(".*.metadata.yaml"),
+        *bag_dir.glob(".*.metadata.yaml.tmp"),
+        bag_dir / (METADATA_FILE + ".tmp"),
+    ]:
         tmp.unlink(missing_ok=True)
     for sub in bag_dir.iterdir():
         if sub.is_dir() and split_index(sub.name + ".mcap") >= 0 and not any(sub.iterdir()):
             sub.rmdir()
 
 
-def _spec(channel: Channel, schema: Schema | None, old_topics: dict[str, dict[str, Any]]
-          ) -> TopicSpec:
+def _spec(
+    channel: Channel, schema: Schema | None, old_topics: dict[str, dict[str, Any]]
+) -> TopicSpec:
     if schema is None:
         raise UserError(f"channel {channel.topic} has no schema record")
     msgtype = schema.name
@@ -262,8 +286,9 @@ def _read_intact(file: Path) -> tuple[FileStats, list[TopicSpec]] | None:
 class _Rewriter:
     """Copies the good records of a damaged file into a new file of the same name."""
 
-    def __init__(self, bag_dir: Path, stem: str, old_topics: dict[str, dict[str, Any]],
-                 report: FileReport) -> None:
+    def __init__(
+        self, bag_dir: Path, stem: str, old_topics: dict[str, dict[str, Any]], report: FileReport
+    ) -> None:
         self.bag_dir, self.stem, self.old_topics, self.report = bag_dir, stem, old_topics, report
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -284,15 +309,17 @@ class _Rewriter:
                     continue
                 if rec.channel_id not in self.specs:
                     self.specs[rec.channel_id] = _spec(
-                        channel, self.schemas.get(channel.schema_id), self.old_topics)
+                        channel, self.schemas.get(channel.schema_id), self.old_topics
+                    )
                 if self.out is None:
                     self.out = StorageFile(self.bag_dir, self.stem, self.compression)
                 self.out.add(self.specs[rec.channel_id])
                 self.out.write(channel.topic, rec.log_time, rec.data)
 
 
-def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
-             keep_backup: bool) -> tuple[FileReport, FileStats | None, list[TopicSpec]]:
+def _rewrite(
+    bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]], keep_backup: bool
+) -> tuple[FileReport, FileStats | None, list[TopicSpec]]:
     backup = file.with_name(file.name + BACKUP_SUFFIX)
     if backup.exists():
         raise UserError(f"{backup} exists (an earlier recovery?); move it away and retry")
@@ -304,8 +331,7 @@ def _rewrite(bag_dir: Path, file: Path, old_topics: dict[str, dict[str, Any]],
             if mfile.summary is not None:  # closed: the schemas and channels are all known
                 rewriter.take([*mfile.summary.schemas.values(), *mfile.summary.channels.values()])
             elif mfile.status == "summary damaged":
-                report.damage.append(ChunkDamage(file.name, 0, 0, mfile.problem,
-                                                 kind="summary"))
+                report.damage.append(ChunkDamage(file.name, 0, 0, mfile.problem, kind="summary"))
             for block in mfile.blocks():
                 if block.damage is not None:
                     report.damage.append(block.damage)

@@ -19,6 +19,7 @@ uncompressed records, so readers can tell a damaged chunk from a good one
 when the open chunk holds ``chunk_size`` bytes of messages, and on :meth:`flush`. A
 closed chunk is a complete record in the file, so a crash loses only the open chunk.
 """
+
 from __future__ import annotations
 
 import os
@@ -38,12 +39,12 @@ CHUNK_SIZE_BYTES = 1024 * 1024  #: close the open chunk once it holds this much 
 #: Bytes a message record adds to its payload: opcode 1, length 8, channel 2,
 #: sequence 4, log and publish time 8 each.
 MESSAGE_RECORD_OVERHEAD = 31
-_NO_AUTO_CHUNKING = 2**62      #: mcap's own size rule is never reached: this class decides
+_NO_AUTO_CHUNKING = 2**62  #: mcap's own size rule is never reached: this class decides
 LIBRARY = f"road_id ({LIBRARY_IDENTIFIER})"
 
 
 def _create(path: Path) -> BinaryIO:
-    """A new file open for writing; FileExistsError when it exists."""
+    """Create a new file open for writing; FileExistsError when it exists."""
     return path.open("xb")
 
 
@@ -54,11 +55,17 @@ class StorageFile:
     file system (a full disk) propagates from every method; the caller decides.
     """
 
-    def __init__(self, bag_dir: Path, stem: str, compression: str = "none",
-                 chunk_size: int = CHUNK_SIZE_BYTES) -> None:
+    def __init__(
+        self,
+        bag_dir: Path,
+        stem: str,
+        compression: str = "none",
+        chunk_size: int = CHUNK_SIZE_BYTES,
+    ) -> None:
         if compression not in COMPRESSIONS:
-            raise UserError(f"compression must be one of {', '.join(COMPRESSIONS)}, "
-                            f"got {compression!r}")
+            raise UserError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            )
         self.path = Path(bag_dir) / f"{stem}.mcap"
         try:
             self._fh = _create(self.path)
@@ -69,12 +76,14 @@ class StorageFile:
         self._specs: dict[str, TopicSpec] = {}
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
-        self._pending = 0          # message bytes in the open chunk
+        self._pending = 0  # message bytes in the open chunk
         self._open = True
         self._writer = Writer(
-            self._fh, chunk_size=_NO_AUTO_CHUNKING,
+            self._fh,
+            chunk_size=_NO_AUTO_CHUNKING,
             compression=CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE,
-            enable_crcs=True)
+            enable_crcs=True,
+        )
         self._writer.start(profile="ros2", library=LIBRARY)
 
     def add(self, spec: TopicSpec) -> None:
@@ -83,19 +92,24 @@ class StorageFile:
             return
         schema_id = self._schema_ids.get(spec.msgtype)
         if schema_id is None:
-            schema_id = self._writer.register_schema(spec.msgtype, "ros2msg",
-                                                     spec.msgdef.encode("utf-8"))
+            schema_id = self._writer.register_schema(
+                spec.msgtype, "ros2msg", spec.msgdef.encode("utf-8")
+            )
             self._schema_ids[spec.msgtype] = schema_id
-        metadata = {"offered_qos_profiles": dump_offered_qos(spec.offered_qos_profiles),
-                    "topic_type_hash": spec.type_description_hash}
+        metadata = {
+            "offered_qos_profiles": dump_offered_qos(spec.offered_qos_profiles),
+            "topic_type_hash": spec.type_description_hash,
+        }
         self._channel_ids[spec.name] = self._writer.register_channel(
-            spec.name, spec.serialization_format, schema_id, metadata)
+            spec.name, spec.serialization_format, schema_id, metadata
+        )
         self._specs[spec.name] = spec
 
     def write(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message with its log time (ns since epoch)."""
-        self._writer.add_message(self._channel_ids[topic], int(stamp_ns), data,
-                                 publish_time=int(stamp_ns), sequence=0)
+        self._writer.add_message(
+            self._channel_ids[topic], int(stamp_ns), data, publish_time=int(stamp_ns), sequence=0
+        )
         self.stats.add(topic, int(stamp_ns))
         self._pending += len(data) + MESSAGE_RECORD_OVERHEAD
         if self._pending >= self.chunk_size:
@@ -117,9 +131,13 @@ class StorageFile:
 
     def close(self, custom_data: Mapping[str, str] | None = None) -> FileStats:
         """Write the metadata record, summary and footer; fsync; return the file's figures."""
-        self._writer.add_metadata("rosbag2", {
-            "serialized_metadata": self._serialized_metadata(custom_data),
-            "ROS_DISTRO": ROS_DISTRO})
+        self._writer.add_metadata(
+            "rosbag2",
+            {
+                "serialized_metadata": self._serialized_metadata(custom_data),
+                "ROS_DISTRO": ROS_DISTRO,
+            },
+        )
         self._writer.finish()
         self._fh.flush()
         os.fsync(self._fh.fileno())

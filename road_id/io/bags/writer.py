@@ -17,6 +17,7 @@ rosbag2's recorder does on top:
 * a failing file system (full disk, I/O error) ends the bag with :class:`BagWriteError`
   naming the complete files and the incomplete one; later calls raise it again.
 """
+
 from __future__ import annotations
 
 import threading
@@ -68,10 +69,17 @@ class BagWriter:
     so executor threads may share one writer.
     """
 
-    def __init__(self, bag_dir: str | Path, *, max_duration_s: float = 0.0,
-                 max_size_bytes: int = 0, compression: str = "none",
-                 chunk_interval_s: float = 1.0, chunk_size_bytes: int = CHUNK_SIZE_BYTES,
-                 custom_data: Mapping[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        bag_dir: str | Path,
+        *,
+        max_duration_s: float = 0.0,
+        max_size_bytes: int = 0,
+        compression: str = "none",
+        chunk_interval_s: float = 1.0,
+        chunk_size_bytes: int = CHUNK_SIZE_BYTES,
+        custom_data: Mapping[str, str] | None = None,
+    ) -> None:
         self.path = Path(bag_dir)
         if not self.path.name:
             raise UserError(f"invalid bag directory {str(bag_dir)!r}")
@@ -80,14 +88,16 @@ class BagWriter:
         if not (max_size_bytes >= 0):
             raise UserError(f"max_size_bytes must be >= 0 (0 = no split), got {max_size_bytes}")
         if compression not in COMPRESSIONS:
-            raise UserError(f"compression must be one of {', '.join(COMPRESSIONS)}, "
-                            f"got {compression!r}")
+            raise UserError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            )
         if not (chunk_interval_s >= 0):
             raise UserError(f"chunk_interval_s must be >= 0, got {chunk_interval_s}")
         if not (chunk_size_bytes >= 1):
             raise UserError(f"chunk_size_bytes must be >= 1, got {chunk_size_bytes}")
-        if custom_data and not all(isinstance(k, str) and isinstance(v, str)
-                                   for k, v in custom_data.items()):
+        if custom_data and not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()
+        ):
             raise UserError("custom_data keys and values must be strings")
         self.max_duration_ns = int(round(max_duration_s * 1e9))
         self.max_size_bytes = int(max_size_bytes)
@@ -111,8 +121,10 @@ class BagWriter:
             if self._current is not None or self._closed:
                 raise UserError(f"bag {self.path} was already opened")
             if self.path.exists() or self.path.is_symlink():
-                raise UserError(f"{self.path} exists already; refusing to overwrite a bag "
-                                "(choose another output directory)")
+                raise UserError(
+                    f"{self.path} exists already; refusing to overwrite a bag "
+                    "(choose another output directory)"
+                )
             try:
                 self.path.mkdir(parents=True)
             except OSError as exc:
@@ -145,14 +157,22 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self.open()
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     # ------------------------------------------------------------------ topics and messages
-    def add_topic(self, topic: str, msgtype: str,
-                  offered_qos_profiles: str | Sequence[Qos] | None = None,
-                  type_description_hash: str | None = None) -> TopicSpec:
+    def add_topic(
+        self,
+        topic: str,
+        msgtype: str,
+        offered_qos_profiles: str | Sequence[Qos] | None = None,
+        type_description_hash: str | None = None,
+    ) -> TopicSpec:
         """Declare a topic before writing to it.
 
         Args:
@@ -174,8 +194,10 @@ class BagWriter:
             self._require_open()
             if (have := self._topics.get(topic)) is not None:
                 if have.msgtype != msgtype:
-                    raise UserError(f"topic {topic} is already recorded as {have.msgtype}, "
-                                    f"cannot add it again as {msgtype}")
+                    raise UserError(
+                        f"topic {topic} is already recorded as {have.msgtype}, "
+                        f"cannot add it again as {msgtype}"
+                    )
                 return have
             msgdef, rihs01 = message_definition(msgtype)
             spec = TopicSpec(topic, msgtype, msgdef, type_description_hash or rihs01, qos)
@@ -199,8 +221,9 @@ class BagWriter:
             try:
                 if current.stats.message_count and self._split_due(current, stamp_ns):
                     current = self._split()
-                current.write(topic, int(stamp_ns), bytes(data) if isinstance(data, bytearray)
-                              else data)
+                current.write(
+                    topic, int(stamp_ns), bytes(data) if isinstance(data, bytearray) else data
+                )
                 self._flush_if_due(current)
             except OSError as exc:
                 raise self._fail(exc, "writing a message") from None
@@ -227,8 +250,11 @@ class BagWriter:
                     raise self._fail(exc, "starting a new file") from None
 
     def flush_if_due(self) -> bool:
-        """Write the open chunk out if ``chunk_interval_s`` has passed; for a caller's timer,
-        so an idle writer loses at most that interval. True when a chunk was written."""
+        """Write the open chunk out if ``chunk_interval_s`` has passed.
+
+        For a caller's timer, so an idle writer loses at most that interval. True when a chunk was
+        written.
+        """
         with self._lock:
             if self._current is None or self._failure is not None:
                 return False
@@ -256,6 +282,7 @@ class BagWriter:
 
     @property
     def message_count(self) -> int:
+        """Messages written so far, all topics."""
         return sum(self.topic_counts.values())
 
     @property
@@ -278,16 +305,20 @@ class BagWriter:
             raise UserError(f"bag {self.path} is not open (call open() or use 'with')")
 
     def _flush_if_due(self, current: StorageFile) -> bool:
-        if not (self.chunk_interval_s and current.pending_bytes
-                and time.monotonic() - self._last_flush >= self.chunk_interval_s):
+        if not (
+            self.chunk_interval_s
+            and current.pending_bytes
+            and time.monotonic() - self._last_flush >= self.chunk_interval_s
+        ):
             return False
         current.flush()
         self._last_flush = time.monotonic()
         return True
 
     def _new_file(self, index: int) -> StorageFile:
-        file = StorageFile(self.path, f"{self.path.name}_{index}", self.compression,
-                           self.chunk_size_bytes)
+        file = StorageFile(
+            self.path, f"{self.path.name}_{index}", self.compression, self.chunk_size_bytes
+        )
         for spec in self._topics.values():
             file.add(spec)
         return file
@@ -307,8 +338,9 @@ class BagWriter:
 
     def _write_metadata(self) -> None:
         # Only closed files are listed: every listed file is then readable at any moment.
-        write_metadata(self.path, build_metadata(self._done, list(self._topics.values()),
-                                                 self.custom_data))
+        write_metadata(
+            self.path, build_metadata(self._done, list(self._topics.values()), self.custom_data)
+        )
         self._listed = {f.path for f in self._done}
 
     def _fail(self, exc: OSError, during: str) -> BagWriteError:
@@ -321,22 +353,29 @@ class BagWriter:
         self._closed = True
         done = [f.path for f in self._done]
         listed = ", ".join(n for n in done if n in self._listed) or "none"
-        text = (f"cannot write bag {self.path} ({during}): {exc.strerror or exc}; recording "
-                f"stopped. Complete files listed in metadata.yaml: {listed}.")
+        text = (
+            f"cannot write bag {self.path} ({during}): {exc.strerror or exc}; recording "
+            f"stopped. Complete files listed in metadata.yaml: {listed}."
+        )
         unlisted = [n for n in done if n not in self._listed]
         if unlisted:
             text += f" Complete but not listed (metadata.yaml not updated): {', '.join(unlisted)}."
-        incomplete = sorted((p.name for p in self.path.glob("*.mcap") if p.name not in done),
-                            key=lambda n: (len(n), n))
+        incomplete = sorted(
+            (p.name for p in self.path.glob("*.mcap") if p.name not in done),
+            key=lambda n: (len(n), n),
+        )
         if incomplete:
-            text += (f" Incomplete: {', '.join(incomplete)}.")
+            text += f" Incomplete: {', '.join(incomplete)}."
         if incomplete or unlisted:
-            text += (f" Once there is space, 'road-id bag recover {self.path}' restores "
-                     "every complete chunk.")
+            text += (
+                f" Once there is space, 'road-id bag recover {self.path}' restores "
+                "every complete chunk."
+            )
         self._failure = BagWriteError(text)
         return self._failure
 
     def _summary(self) -> WriteSummary:
         counts = self.topic_counts
-        return WriteSummary(self.path, tuple(f.path for f in self._done), counts,
-                            sum(counts.values()))
+        return WriteSummary(
+            self.path, tuple(f.path for f in self._done), counts, sum(counts.values())
+        )
