@@ -21,9 +21,10 @@ FINE_RATE_HZ = (
 
 @dataclass(frozen=True)
 class ImuModel:
-    """Accelerometer + gyro at ``position_m`` (body frame, from the centroid), mounted with
-    ``orientation_rpy_rad`` (sensor frame relative to the body, REP 103), with white noise and a
-    constant bias.
+    """Accelerometer + gyro with white noise and a constant bias.
+
+    At ``position_m`` (body frame, from the centroid), mounted with ``orientation_rpy_rad`` (sensor
+    frame relative to the body, REP 103).
 
     Noise standard deviations are absolute (m/s^2 per axis, rad/s per axis, sensor axes); see
     :func:`road_id.model.simulation.noise_from_fraction` for the ``--noise`` convention.
@@ -38,6 +39,7 @@ class ImuModel:
 
     @property
     def pose(self) -> ImuPose:
+        """Lever arm and mounting rotation of the IMU."""
         return ImuPose(self.position_m, self.orientation_rpy_rad)
 
 
@@ -79,8 +81,11 @@ def imu_signals(
 
 @dataclass(frozen=True)
 class StreamTiming:
-    """When a real IMU delivers samples: nominal ``rate_hz``, Gaussian stamp jitter (std, s), and a
-    fraction of samples dropped at random (the first and last are kept)."""
+    """When a real IMU delivers samples.
+
+    Nominal ``rate_hz``, Gaussian stamp jitter (std, s), and a fraction of samples dropped at
+    random (the first and last are kept).
+    """
 
     rate_hz: float
     jitter_s: float = 0.0
@@ -99,6 +104,7 @@ class StreamTiming:
 
     @property
     def irregular(self) -> bool:
+        """True when the stamps are jittered or samples are dropped."""
         return self.jitter_s > 0 or self.drop_fraction > 0
 
     def stamps(self, duration_s: float, rng: np.random.Generator) -> np.ndarray:

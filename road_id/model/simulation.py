@@ -9,13 +9,14 @@ streaming ``step``/``advance`` path give the same numbers.
 
 Outputs (body frame, REP 103: x forward, y left, z up):
 
-* ``body_acc``: ``[z5'', z6'', z7'']`` body-centroid vertical acceleration (m/s^2, gravity removed),
-  roll and pitch angular accelerations (rad/s^2);
+* ``body_acc``: ``[z5'', z6'', z7'']`` body-centroid vertical acceleration (m/s^2, gravity
+  removed), roll and pitch angular accelerations (rad/s^2);
 * ``body_rate``: ``[z6', z7']`` roll and pitch rates (rad/s);
 * IMU (REP 145, :mod:`road_id.model.imu`): specific force (m/s^2) at the mounting point, including
   +g on z when level, and gyro rates (rad/s), in the sensor frame of its mounting rotation, with
   optional white noise and constant bias; at any rate, with jittered and dropped samples.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -25,19 +26,42 @@ import numpy as np
 from scipy import linalg, signal
 
 from road_id.model.imu import GRAVITY_MPS2, ImuModel, StreamTiming, imu_signals, sample_at
+from road_id.model.road import TrackProfile, wheel_inputs
+from road_id.model.vehicle import (
+    BOUNCE,
+    N_DOF,
+    N_STATES,
+    PITCH,
+    ROLL,
+    ImuPose,
+    Vehicle,
+    state_space,
+    static_deflection,
+)
 
 MIN_SIM_RATE_HZ = 1000.0  # slower outputs are read off a simulation at least this fine
-from road_id.model.road import TrackProfile, wheel_inputs
-from road_id.model.vehicle import (BOUNCE, N_DOF, N_STATES, PITCH, ROLL, ImuPose, Vehicle,
-                                   state_space, static_deflection)
 
-__all__ = ["GRAVITY_MPS2", "ImuModel", "StreamTiming", "imu_signals", "Drive", "DriveStream",
-           "Simulator", "simulate_drive", "noise_from_fraction", "speed_profile", "discretise"]
+__all__ = [
+    "GRAVITY_MPS2",
+    "ImuModel",
+    "StreamTiming",
+    "imu_signals",
+    "Drive",
+    "DriveStream",
+    "Simulator",
+    "simulate_drive",
+    "noise_from_fraction",
+    "speed_profile",
+    "discretise",
+]
 
 
 @dataclass(frozen=True)
 class DiscreteModel:
-    """``x[k+1] = Phi x[k] + Gq q[k] + Gs (q[k+1] - q[k]) / dt`` (exact for linear q between samples)."""
+    """``x[k+1] = Phi x[k] + Gq q[k] + Gs (q[k+1] - q[k]) / dt``.
+
+    Exact for a road input q linear between samples.
+    """
 
     dt_s: float
     Phi: np.ndarray
@@ -54,12 +78,17 @@ def discretise(vehicle: Vehicle, dt_s: float) -> DiscreteModel:
     n, m = N_STATES, 4
     aug = np.zeros((n + 2 * m, n + 2 * m))
     aug[:n, :n] = ss.A
-    aug[:n, n:n + m] = ss.Bq
-    aug[:n, n + m:] = ss.Bqd
-    aug[n:n + m, n + m:] = np.eye(m)  # q' = s, s' = 0 over one step
+    aug[:n, n : n + m] = ss.Bq
+    aug[:n, n + m :] = ss.Bqd
+    aug[n : n + m, n + m :] = np.eye(m)  # q' = s, s' = 0 over one step
     E = linalg.expm(aug * dt_s)
-    return DiscreteModel(dt_s=dt_s, Phi=E[:n, :n], Gq=E[:n, n:n + m], Gs=E[:n, n + m:],
-                         C_body_acc=ss.A[N_DOF + BOUNCE:, :])
+    return DiscreteModel(
+        dt_s=dt_s,
+        Phi=E[:n, :n],
+        Gq=E[:n, n : n + m],
+        Gs=E[:n, n + m :],
+        C_body_acc=ss.A[N_DOF + BOUNCE :, :],
+    )
 
 
 @dataclass
@@ -110,8 +139,9 @@ class Simulator:
         xi = np.empty((2 * k, q.shape[0]))
         for row, j in enumerate(self._keep):
             lam = self._lam[j]
-            y, _ = signal.lfilter([1.0], [1.0, -lam], modal[row] + 1j * modal[k + row],
-                                  zi=[lam * self._xi[j]])
+            y, _ = signal.lfilter(
+                [1.0], [1.0, -lam], modal[row] + 1j * modal[k + row], zi=[lam * self._xi[j]]
+            )
             xi[row], xi[k + row] = y.real, y.imag
         last = xi[:k, -1] + 1j * xi[k:, -1]
         self._xi[self._keep] = last
@@ -124,7 +154,9 @@ class Simulator:
     def step(self, q_next: np.ndarray) -> np.ndarray:
         """One step to the next road sample (4,); returns the new state (14,)."""
         q_next = np.asarray(q_next, dtype=float)
-        self._xi = self._lam * self._xi + self._Fq @ self._q_last + self._Fs @ (q_next - self._q_last)
+        self._xi = (
+            self._lam * self._xi + self._Fq @ self._q_last + self._Fs @ (q_next - self._q_last)
+        )
         self._q_last = q_next.copy()
         return self.state
 
@@ -136,19 +168,22 @@ class Simulator:
 # --------------------------------------------------------------------------- drives
 @dataclass
 class Drive:
-    """A simulated drive, sampled at ``rate_hz``. Distance is the front axle's, 0 at the first sample."""
+    """A simulated drive, sampled at ``rate_hz``.
+
+    Distance is the front axle's, 0 at the first sample.
+    """
 
     time_s: np.ndarray
     distance_m: np.ndarray
     speed_mps: np.ndarray
-    q: np.ndarray            # (n, 4) road heights under FL, FR, RL, RR (m)
-    states: np.ndarray       # (n, 14)
-    body_acc: np.ndarray     # (n, 3) [z5'', z6'', z7''] measured (noise added if any)
-    body_rate: np.ndarray    # (n, 2) [z6', z7'] measured
+    q: np.ndarray  # (n, 4) road heights under FL, FR, RL, RR (m)
+    states: np.ndarray  # (n, 14)
+    body_acc: np.ndarray  # (n, 3) [z5'', z6'', z7''] measured (noise added if any)
+    body_rate: np.ndarray  # (n, 2) [z6', z7'] measured
     specific_force: np.ndarray  # (n, 3) IMU accelerometer (m/s^2, with g)
-    gyro: np.ndarray         # (n, 3) IMU gyro (rad/s)
-    body_acc_true: np.ndarray   # (n, 3) noise-free
-    rate_hz: float             # nominal rate (the stamps are irregular with jitter or drops)
+    gyro: np.ndarray  # (n, 3) IMU gyro (rad/s)
+    body_acc_true: np.ndarray  # (n, 3) noise-free
+    rate_hz: float  # nominal rate (the stamps are irregular with jitter or drops)
     road: TrackProfile | None = None
     road_offset_m: float = 0.0  # road-profile coordinate of distance 0
     imu_pose: ImuPose = ImuPose()  # where the simulated IMU sat and how it was turned
@@ -161,7 +196,10 @@ SpeedSpec = float | np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 
 def speed_profile(speed: SpeedSpec, time_s: np.ndarray) -> np.ndarray:
-    """Speed (m/s) at each time: a constant, an array of per-sample speeds, or a function of time."""
+    """Return the speed (m/s) at each time.
+
+    ``speed`` is a constant, an array of per-sample speeds, or a function of time.
+    """
     if callable(speed):
         u = np.asarray(speed(time_s), dtype=float)
     else:
@@ -174,16 +212,30 @@ def speed_profile(speed: SpeedSpec, time_s: np.ndarray) -> np.ndarray:
 
 
 def noise_from_fraction(fraction: float, clean: np.ndarray) -> np.ndarray:
-    """Per-channel white-noise std: ``fraction`` times each channel's RMS about its mean (so +g is excluded)."""
+    """Return the per-channel white-noise std.
+
+    ``fraction`` times each channel's RMS about its mean (so +g is excluded).
+    """
     clean = np.atleast_2d(clean)
     return fraction * np.sqrt(np.mean((clean - clean.mean(axis=0)) ** 2, axis=0))
 
 
-def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, duration_s: float,
-                   rate_hz: float = 1000.0, noise: float = 0.0, seed: int | None = 0,
-                   start_m: float | None = None, imu: ImuModel | None = None,
-                   jitter_s: float = 0.0, drop_fraction: float = 0.0, progress: Callable[[int], None] | None = None,
-                   chunk: int = 200_000) -> Drive:
+def simulate_drive(
+    vehicle: Vehicle,
+    road: TrackProfile,
+    speed: SpeedSpec,
+    *,
+    duration_s: float,
+    rate_hz: float = 1000.0,
+    noise: float = 0.0,
+    seed: int | None = 0,
+    start_m: float | None = None,
+    imu: ImuModel | None = None,
+    jitter_s: float = 0.0,
+    drop_fraction: float = 0.0,
+    progress: Callable[[int], None] | None = None,
+    chunk: int = 200_000,
+) -> Drive:
     """Drive over ``road`` for ``duration_s`` at ``rate_hz`` (any rate, also non-integer).
 
     ``start_m`` is the road coordinate of the front axle at t = 0 (default: one wheelbase in, so
@@ -221,32 +273,49 @@ def simulate_drive(vehicle: Vehicle, road: TrackProfile, speed: SpeedSpec, *, du
     if timing.irregular:
         stamp_rng = np.random.default_rng(None if seed is None else seed + 104_729)
         stamps = timing.stamps(time[-1], stamp_rng)
-        states, body_acc, long_acc = (sample_at(time, v, stamps)
-                                      for v in (states, body_acc, long_acc))
+        states, body_acc, long_acc = (
+            sample_at(time, v, stamps) for v in (states, body_acc, long_acc)
+        )
         distance, u = sample_at(time, distance, stamps), sample_at(time, u, stamps)
         q = wheel_inputs(road, offset + distance, vehicle.wheelbase_m)
         time = stamps
     elif every > 1:
         states, body_acc, long_acc, distance, u, q, time = (
-            v[::every] for v in (states, body_acc, long_acc, distance, u, q, time))
-    imu = imu or ImuModel(position_m=vehicle.imu_position_m,
-                          orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
+            v[::every] for v in (states, body_acc, long_acc, distance, u, q, time)
+        )
+    imu = imu or ImuModel(
+        position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
+    )
     force, gyro = imu_signals(states, body_acc, imu.position_m, long_acc, imu.orientation_rpy_rad)
     body_rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
     measured = {}
     for name, clean, extra, bias in (
-            ("body_acc", body_acc, None, None), ("body_rate", body_rate, None, None),
-            ("force", force, imu.accel_noise_mps2, imu.accel_bias_mps2),
-            ("gyro", gyro, imu.gyro_noise_radps, imu.gyro_bias_radps)):
+        ("body_acc", body_acc, None, None),
+        ("body_rate", body_rate, None, None),
+        ("force", force, imu.accel_noise_mps2, imu.accel_bias_mps2),
+        ("gyro", gyro, imu.gyro_noise_radps, imu.gyro_bias_radps),
+    ):
         std = noise_from_fraction(noise, clean) if noise > 0 else np.zeros(clean.shape[1])
         if extra is not None:
             std = np.sqrt(std**2 + np.asarray(extra) ** 2)
         value = clean + rng.standard_normal(clean.shape) * std
         measured[name] = value + (np.asarray(bias) if bias is not None else 0.0)
-    return Drive(time_s=time, distance_m=distance, speed_mps=u, q=q, states=states,
-                 body_acc=measured["body_acc"], body_rate=measured["body_rate"],
-                 specific_force=measured["force"], gyro=measured["gyro"], body_acc_true=body_acc,
-                 rate_hz=rate_hz, road=road, road_offset_m=offset, imu_pose=imu.pose)
+    return Drive(
+        time_s=time,
+        distance_m=distance,
+        speed_mps=u,
+        q=q,
+        states=states,
+        body_acc=measured["body_acc"],
+        body_rate=measured["body_rate"],
+        specific_force=measured["force"],
+        gyro=measured["gyro"],
+        body_acc_true=body_acc,
+        rate_hz=rate_hz,
+        road=road,
+        road_offset_m=offset,
+        imu_pose=imu.pose,
+    )
 
 
 # --------------------------------------------------------------------------- streaming drives
@@ -268,16 +337,28 @@ class DriveChunk:
 
 
 class DriveStream:
-    """An endless (or bounded) drive at constant speed, simulated chunk by chunk for a live publisher.
+    """An endless (or bounded) drive at constant speed, simulated chunk by chunk.
 
-    The road is generated ahead as needed (filtered white noise), or given as a profile; noise
-    levels are ``noise`` times each channel's RMS, measured once on a noise-free pre-run of the
-    first ``calibration_s`` seconds of the same drive (the batch convention of :func:`simulate_drive`).
+    For a live publisher. The road is generated ahead as needed (filtered white noise), or given as
+    a profile; noise levels are ``noise`` times each channel's RMS, measured once on a noise-free
+    pre-run of the first ``calibration_s`` seconds of the same drive (the batch convention of
+    :func:`simulate_drive`).
     """
 
-    def __init__(self, vehicle: Vehicle, speed_mps: float, *, rate_hz: float = 1000.0, noise: float = 0.0,
-                 seed: int = 0, gd_n0_m3: float | None = 256e-6, road: TrackProfile | None = None,
-                 length_m: float | None = None, calibration_s: float = 20.0, block_m: float = 500.0) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        speed_mps: float,
+        *,
+        rate_hz: float = 1000.0,
+        noise: float = 0.0,
+        seed: int = 0,
+        gd_n0_m3: float | None = 256e-6,
+        road: TrackProfile | None = None,
+        length_m: float | None = None,
+        calibration_s: float = 20.0,
+        block_m: float = 500.0,
+    ) -> None:
         if not speed_mps > 0:
             raise ValueError(f"speed must be > 0 m/s, got {speed_mps}")
         if road is None and not (gd_n0_m3 and gd_n0_m3 > 0):
@@ -290,8 +371,9 @@ class DriveStream:
         self._gd = gd_n0_m3
         self._fixed_road = road
         self._rng = np.random.default_rng(seed + 7_919)
-        self._imu = ImuModel(position_m=vehicle.imu_position_m,
-                             orientation_rpy_rad=vehicle.imu_orientation_rpy_rad)
+        self._imu = ImuModel(
+            position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
+        )
         self._noise_std = None
         if noise > 0:
             self._noise_std = self._calibrate(noise, calibration_s)
@@ -308,7 +390,9 @@ class DriveStream:
             self._gen = FilteredNoiseRoad(self._gd, seed=self._seed)
             n = int(np.ceil((wb + 2 * self._block_m) / self._gen.dx_m)) + 1
             left, right = self._gen.generate(n)
-            self._road = TrackProfile(x0_m=-wb - 1.0, dx_m=self._gen.dx_m, left_m=left, right_m=right)
+            self._road = TrackProfile(
+                x0_m=-wb - 1.0, dx_m=self._gen.dx_m, left_m=left, right_m=right
+            )
             self._offset = 0.0
         self._k = 0
         q0 = wheel_inputs(self._road, np.array([self._offset]), wb)[0]
@@ -323,13 +407,18 @@ class DriveStream:
         if self.length_m:
             n = min(n, int(self.length_m / self.speed_mps * self.rate_hz))
         chunk = self.next_chunk(max(n, 10))
-        return {name: noise_from_fraction(noise, getattr(chunk, name))
-                for name in ("body_acc", "body_rate", "specific_force", "gyro")}
+        return {
+            name: noise_from_fraction(noise, getattr(chunk, name))
+            for name in ("body_acc", "body_rate", "specific_force", "gyro")
+        }
 
     @property
     def noise_std(self) -> dict[str, np.ndarray]:
-        """White-noise std per channel of each output (``body_acc``, ``body_rate``, ``specific_force``,
-        ``gyro``), in that output's units; zeros when noise-free. Copies: the stream's levels stay."""
+        """White-noise std per channel of each output.
+
+        Outputs ``body_acc``, ``body_rate``, ``specific_force``, ``gyro``, in that output's units;
+        zeros when noise-free. Copies: the stream's levels stay.
+        """
         widths = {"body_acc": 3, "body_rate": 2, "specific_force": 3, "gyro": 3}
         if self._noise_std is None:
             return {name: np.zeros(n) for name, n in widths.items()}
@@ -337,17 +426,21 @@ class DriveStream:
 
     @property
     def total_samples(self) -> int | None:
-        """Samples of a bounded drive (as :func:`simulate_drive` counts them), None when endless."""
+        """Samples of a bounded drive (as :func:`simulate_drive` counts them); None if endless."""
         if self.length_m is None:
             return None
         return int(round(self.length_m / self.speed_mps * self.rate_hz)) + 1
 
     @property
     def finished(self) -> bool:
+        """True when a bounded drive has delivered all its samples."""
         return self.length_m is not None and self._k >= self.total_samples
 
     def _extend_road(self, from_m: float, to_m: float) -> None:
-        """Generate road up to ``to_m``; forget road behind ``from_m`` minus a wheelbase (bounded memory)."""
+        """Generate road up to ``to_m``.
+
+        Road behind ``from_m`` minus a wheelbase is forgotten (bounded memory).
+        """
         if self._fixed_road is not None:
             return
         road = self._road
@@ -360,12 +453,18 @@ class DriveStream:
             pieces_r.append(right)
             end += n * road.dx_m
         left, right = np.concatenate(pieces_l), np.concatenate(pieces_r)
-        drop = max(0, int(np.floor((from_m - self.vehicle.wheelbase_m - 1.0 - road.x0_m) / road.dx_m)))
-        self._road = TrackProfile(x0_m=road.x0_m + drop * road.dx_m, dx_m=road.dx_m, left_m=left[drop:],
-                                  right_m=right[drop:])
+        drop = max(
+            0, int(np.floor((from_m - self.vehicle.wheelbase_m - 1.0 - road.x0_m) / road.dx_m))
+        )
+        self._road = TrackProfile(
+            x0_m=road.x0_m + drop * road.dx_m,
+            dx_m=road.dx_m,
+            left_m=left[drop:],
+            right_m=right[drop:],
+        )
 
     def next_chunk(self, n: int) -> DriveChunk:
-        """The next ``n`` samples (fewer at the end of a bounded drive)."""
+        """Simulate the next ``n`` samples (fewer at the end of a bounded drive)."""
         if self.length_m is not None:
             remaining = self.total_samples - self._k
             n = max(0, min(n, remaining))
@@ -381,11 +480,17 @@ class DriveStream:
             states = self._sim.advance(q)
         self._k += n
         body_acc = self._sim.body_acceleration(states)
-        force, gyro = imu_signals(states, body_acc, self._imu.position_m,
-                                  orientation_rpy_rad=self._imu.orientation_rpy_rad)
+        force, gyro = imu_signals(
+            states,
+            body_acc,
+            self._imu.position_m,
+            orientation_rpy_rad=self._imu.orientation_rpy_rad,
+        )
         rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
         values = {"body_acc": body_acc, "body_rate": rate, "specific_force": force, "gyro": gyro}
         if self._noise_std is not None:
             for name, v in values.items():
                 values[name] = v + self._rng.standard_normal(v.shape) * self._noise_std[name]
-        return DriveChunk(time_s=time, distance_m=distance, speed_mps=np.full(n, self.speed_mps), q=q, **values)
+        return DriveChunk(
+            time_s=time, distance_m=distance, speed_mps=np.full(n, self.speed_mps), q=q, **values
+        )

@@ -1,4 +1,6 @@
-"""The 7-DOF full-car model: parameters from YAML, matrices, state space, modes, frequency response.
+"""The 7-DOF full-car model.
+
+Parameters from YAML, matrices, state space, modes, frequency response.
 
 Generalised coordinates ``Z = [z1 z2 z3 z4 z5 z6 z7]``: unsprung vertical displacement of the
 front-left, front-right, rear-left and rear-right wheels (m), body bounce at the centroid (m),
@@ -11,6 +13,7 @@ pitch z7 > 0 is a rotation about +y (left) and lowers the nose. The body height 
 K and C follow from that geometry (Lagrange), which reproduces the paper's printed matrices with
 their bracket typos corrected (docs/method.md sections 2 and 3).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -25,8 +28,13 @@ from road_id.errors import ConfigError
 from road_id.resources import default_vehicle_file
 
 CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
-CORNER_FIELDS = ("unsprung_mass_kg", "tyre_stiffness_n_per_m", "tyre_damping_ns_per_m",
-                 "spring_stiffness_n_per_m", "damper_ns_per_m")
+CORNER_FIELDS = (
+    "unsprung_mass_kg",
+    "tyre_stiffness_n_per_m",
+    "tyre_damping_ns_per_m",
+    "spring_stiffness_n_per_m",
+    "damper_ns_per_m",
+)
 # Fields that may be zero (a tyre with no damping is physical); all others must be > 0.
 _MAY_BE_ZERO = {"tyre_damping_ns_per_m"}
 
@@ -66,8 +74,11 @@ def rotation_from_rpy(rpy_rad: tuple[float, float, float]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ImuPose:
-    """Where the IMU is and how it is turned: lever arm from the body centroid (m, body axes) and
-    the mounting rotation of the sensor frame relative to the body (roll, pitch, yaw in rad)."""
+    """Where the IMU is and how it is turned.
+
+    Lever arm from the body centroid (m, body axes) and the mounting rotation of the sensor frame
+    relative to the body (roll, pitch, yaw in rad).
+    """
 
     position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -82,22 +93,33 @@ class ImuPose:
 
     @property
     def is_identity(self) -> bool:
+        """True when the IMU sits at the centroid with its axes along the body's."""
         return not any(self.position_m) and not any(self.orientation_rpy_rad)
 
 
 def check_imu_pose(position_m: object, orientation_rpy_rad: object, where: str = "imu") -> None:
-    """A ConfigError unless both are three finite numbers and the lever arm is plausible."""
+    """Raise a ConfigError unless both are three finite numbers and the lever arm is plausible."""
     for name, value in (("position_m", position_m), ("orientation_rpy_rad", orientation_rpy_rad)):
-        if (not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3
-                or not all(isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
-                           and np.isfinite(v) for v in value)):
-            raise ConfigError(f"field '{where}.{name}' must be three finite numbers, "
-                              f"got {value!r}")
+        if (
+            not isinstance(value, (list, tuple, np.ndarray))
+            or len(value) != 3
+            or not all(
+                isinstance(v, (int, float, np.floating))
+                and not isinstance(v, bool)
+                and np.isfinite(v)
+                for v in value
+            )
+        ):
+            raise ConfigError(
+                f"field '{where}.{name}' must be three finite numbers, got {value!r}"
+            )
     arm = float(np.linalg.norm(np.asarray(position_m, dtype=float)))
     if arm > MAX_IMU_LEVER_ARM_M:
-        raise ConfigError(f"field '{where}.position_m' puts the IMU {arm:.2f} m from the body "
-                          f"centroid (more than {MAX_IMU_LEVER_ARM_M:g} m); it is in metres, body "
-                          "frame (x forward, y left, z up)")
+        raise ConfigError(
+            f"field '{where}.position_m' puts the IMU {arm:.2f} m from the body "
+            f"centroid (more than {MAX_IMU_LEVER_ARM_M:g} m); it is in metres, body "
+            "frame (x forward, y left, z up)"
+        )
 
 
 @dataclass(frozen=True)
@@ -117,14 +139,16 @@ class Vehicle:
 
     @property
     def wheelbase_m(self) -> float:
+        """Distance (m) between the front and rear axles."""
         return self.a_m + self.b_m
 
     @property
     def imu_pose(self) -> ImuPose:
+        """Lever arm and mounting rotation of the vehicle's IMU."""
         return ImuPose(self.imu_position_m, self.imu_orientation_rpy_rad)
 
     def digest(self, include_imu: bool = True) -> str:
-        """A short hash of every physical parameter, used to tie a trained model to its vehicle.
+        """Return a short hash of every physical parameter, tying a trained model to its vehicle.
 
         ``include_imu=False`` leaves out the IMU pose (for models of body accelerations, which do
         not depend on where the IMU is).
@@ -140,7 +164,9 @@ class Vehicle:
 
 
 # --------------------------------------------------------------------------- loading
-def _number(tree: dict, key: str, where: str, *, positive: bool = True, allow_zero: bool = False) -> float:
+def _number(
+    tree: dict, key: str, where: str, *, positive: bool = True, allow_zero: bool = False
+) -> float:
     path = f"{where}.{key}" if where else key
     if not isinstance(tree, dict) or key not in tree:
         raise ConfigError(f"missing field '{path}'")
@@ -165,21 +191,34 @@ def _section(tree: dict, key: str) -> dict:
 
 
 def vehicle_from_dict(tree: dict) -> Vehicle:
-    """Build and validate a :class:`Vehicle` from the YAML structure (see config/vehicles/micro_car.yaml)."""
+    """Build and validate a :class:`Vehicle` from the YAML structure.
+
+    See config/vehicles/micro_car.yaml.
+    """
     if not isinstance(tree, dict):
         raise ConfigError("a vehicle file must be a mapping with sections body, geometry, corners")
-    body, geometry, corners = _section(tree, "body"), _section(tree, "geometry"), _section(tree, "corners")
+    body, geometry, corners = (
+        _section(tree, "body"),
+        _section(tree, "geometry"),
+        _section(tree, "corners"),
+    )
     corner_objs = []
     for name in CORNERS:
         if name not in corners or not isinstance(corners[name], dict):
             raise ConfigError(f"missing section 'corners.{name}'")
-        corner_objs.append(Corner(**{
-            f: _number(corners[name], f, f"corners.{name}", allow_zero=f in _MAY_BE_ZERO)
-            for f in CORNER_FIELDS}))
+        corner_objs.append(
+            Corner(
+                **{
+                    f: _number(corners[name], f, f"corners.{name}", allow_zero=f in _MAY_BE_ZERO)
+                    for f in CORNER_FIELDS
+                }
+            )
+        )
     imu = tree.get("imu", {}) or {}
     if not isinstance(imu, dict):
-        raise ConfigError("section 'imu' must be a mapping with position_m and "
-                          "orientation_rpy_rad")
+        raise ConfigError(
+            "section 'imu' must be a mapping with position_m and orientation_rpy_rad"
+        )
     position = imu.get("position_m", [0.0, 0.0, 0.0])
     orientation = imu.get("orientation_rpy_rad", [0.0, 0.0, 0.0])
     check_imu_pose(position, orientation)
@@ -249,8 +288,14 @@ def matrices(vehicle: Vehicle) -> Matrices:
     wheel[:4, :4] = np.eye(4)
     K = E.T @ np.diag(ks) @ E + wheel @ np.diag(kt) @ wheel.T
     C = E.T @ np.diag(cs) @ E + wheel @ np.diag(ct) @ wheel.T
-    M = np.diag([*(c.unsprung_mass_kg for c in vehicle.corners),
-                 vehicle.mass_kg, vehicle.roll_inertia_kgm2, vehicle.pitch_inertia_kgm2])
+    M = np.diag(
+        [
+            *(c.unsprung_mass_kg for c in vehicle.corners),
+            vehicle.mass_kg,
+            vehicle.roll_inertia_kgm2,
+            vehicle.pitch_inertia_kgm2,
+        ]
+    )
     return Matrices(M=M, C=C, K=K, Kt=wheel @ np.diag(kt), Ct=wheel @ np.diag(ct))
 
 
@@ -264,6 +309,7 @@ class StateSpace:
 
 
 def state_space(vehicle: Vehicle) -> StateSpace:
+    """Return the continuous 14-state model ``x' = A x + Bq q + Bqd q'`` of the vehicle."""
     m = matrices(vehicle)
     Minv = np.linalg.inv(m.M)
     A = np.zeros((N_STATES, N_STATES))
@@ -286,6 +332,8 @@ def static_deflection(vehicle: Vehicle, q: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- modes
 @dataclass(frozen=True)
 class Mode:
+    """A mode: label, undamped and damped frequency (Hz), modal damping ratio and shape."""
+
     label: str
     undamped_hz: float
     damped_hz: float
@@ -307,7 +355,9 @@ def _label(shape: np.ndarray) -> str:
 
 
 def modes(vehicle: Vehicle) -> list[Mode]:
-    """Undamped modes (frequency, shape, label) with the modal damping ratio of each, sorted by frequency.
+    """Return the undamped modes (frequency, shape, label) with the modal damping ratio of each.
+
+    Sorted by frequency.
 
     The damping ratio is ``phi' C phi / (2 omega phi' M phi)`` of the undamped shape and
     ``damped_hz = undamped_hz sqrt(1 - zeta^2)`` (0 when overdamped): the classical modal
@@ -325,20 +375,29 @@ def modes(vehicle: Vehicle) -> list[Mode]:
         omega = float(np.sqrt(w2[k]))
         zeta = float(shape @ m.C @ shape / (2 * omega * (shape @ m.M @ shape)))
         weighted = shape * np.sqrt(np.diag(m.M))
-        out.append(Mode(label=_label(weighted), undamped_hz=omega / (2 * np.pi),
-                        damped_hz=omega * np.sqrt(1 - zeta**2) / (2 * np.pi) if zeta < 1 else 0.0,
-                        damping_ratio=zeta, shape=shape / np.max(np.abs(shape))))
+        out.append(
+            Mode(
+                label=_label(weighted),
+                undamped_hz=omega / (2 * np.pi),
+                damped_hz=omega * np.sqrt(1 - zeta**2) / (2 * np.pi) if zeta < 1 else 0.0,
+                damping_ratio=zeta,
+                shape=shape / np.max(np.abs(shape)),
+            )
+        )
     return out
 
 
 # --------------------------------------------------------------------------- frequency response
 def body_acceleration_frf(vehicle: Vehicle, freq_hz: np.ndarray) -> np.ndarray:
-    """Complex FRF (F, 3, 4) from the four road displacements to [z5'', z6'', z7''] (m/s^2 or rad/s^2 per m)."""
+    """Return the complex FRF (F, 3, 4) from the four road displacements to [z5'', z6'', z7''].
+
+    In m/s^2 or rad/s^2 per m.
+    """
     m = matrices(vehicle)
     w = 2 * np.pi * np.asarray(freq_hz, dtype=float)
     out = np.empty((w.size, 3, 4), dtype=complex)
     for i, wi in enumerate(w):
-        dyn = -wi**2 * m.M + 1j * wi * m.C + m.K
+        dyn = -(wi**2) * m.M + 1j * wi * m.C + m.K
         Z = np.linalg.solve(dyn, m.Kt + 1j * wi * m.Ct)
-        out[i] = -wi**2 * Z[BOUNCE:]
+        out[i] = -(wi**2) * Z[BOUNCE:]
     return out
