@@ -19,6 +19,7 @@ Parameters: ``bag`` (string, required), ``rate`` (> 0), ``loop`` (bool), ``topic
 (>= 0: skip that much of the bag's start), ``delay_s`` (>= 0: wait before the first
 message, for subscribers to connect), ``qos_depth`` (>= 1).
 """
+
 from __future__ import annotations
 
 import signal
@@ -43,8 +44,8 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from road_id.io.bags import BagInfo, ChunkDamage, bag_info, read_messages, resolve_msg_class
 from road_id.errors import ConfigError, UserError
+from road_id.io.bags import BagInfo, ChunkDamage, bag_info, read_messages, resolve_msg_class
 
 NODE_NAME = "bag_player"
 #: Reliable, so that best-effort (rclpy's TimeSource, rclcpp's ClockQoS) and reliable
@@ -69,21 +70,26 @@ class PlayOptions:
     wait_for_subscribers: int = 0
 
     def validate(self) -> PlayOptions:
+        """Return the options unchanged; raise ConfigError naming the first bad parameter."""
         if not (self.rate > 0 and self.rate < float("inf")):
             raise ConfigError(f"parameter 'rate' must be a finite number > 0, got {self.rate}")
         if not self.clock_rate_hz >= 0:
-            raise ConfigError(f"parameter 'clock_rate_hz' must be >= 0 (0 = with each "
-                              f"message), got {self.clock_rate_hz}")
+            raise ConfigError(
+                f"parameter 'clock_rate_hz' must be >= 0 (0 = with each "
+                f"message), got {self.clock_rate_hz}"
+            )
         if not self.start_offset_s >= 0:
-            raise ConfigError(f"parameter 'start_offset_s' must be >= 0, "
-                              f"got {self.start_offset_s}")
+            raise ConfigError(
+                f"parameter 'start_offset_s' must be >= 0, got {self.start_offset_s}"
+            )
         if not self.delay_s >= 0:
             raise ConfigError(f"parameter 'delay_s' must be >= 0, got {self.delay_s}")
         if self.qos_depth < 1:
             raise ConfigError(f"parameter 'qos_depth' must be >= 1, got {self.qos_depth}")
         if self.wait_for_subscribers < 0:
-            raise ConfigError(f"parameter 'wait_for_subscribers' must be >= 0, "
-                              f"got {self.wait_for_subscribers}")
+            raise ConfigError(
+                f"parameter 'wait_for_subscribers' must be >= 0, got {self.wait_for_subscribers}"
+            )
         return self
 
 
@@ -93,27 +99,36 @@ class PlayStats:
 
     published: dict[str, int] = field(default_factory=dict)
     clock_messages: int = 0
-    loops: int = 0                 #: complete passes over the bag
-    wall_s: float = 0.0            #: time from the first to the last message published (s)
-    stopped: bool = False          #: ended by the stop event or a shutdown
+    loops: int = 0  #: complete passes over the bag
+    wall_s: float = 0.0  #: time from the first to the last message published (s)
+    stopped: bool = False  #: ended by the stop event or a shutdown
 
     @property
     def message_count(self) -> int:
+        """Messages published, all topics (``/clock`` not counted)."""
         return sum(self.published.values())
 
 
 def publisher_qos(offered: Sequence[Qos], depth: int = 100) -> QoSProfile:
-    """Publisher QoS replaying what the recorded publishers offered (module docstring)."""
+    """Build the publisher QoS replaying what the recorded publishers offered.
+
+    See the module docstring.
+    """
     if not offered:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
     best_effort = all(q.reliability == QosReliability.BEST_EFFORT for q in offered)
     latched = all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _time_msg(ns: int) -> TimeMsg:
@@ -128,28 +143,50 @@ class BagPlayer(Node):
         super().__init__(NODE_NAME, **node_kwargs)
         d = options or PlayOptions(Path(""))
         ro = {"read_only": True}
-        self.declare_parameter("bag", str(d.bag) if options else "",
-                               ParameterDescriptor(description="bag directory", **ro))
-        self.declare_parameter("rate", float(d.rate), ParameterDescriptor(
-            description="playback speed factor", **ro))
+        self.declare_parameter(
+            "bag",
+            str(d.bag) if options else "",
+            ParameterDescriptor(description="bag directory", **ro),
+        )
+        self.declare_parameter(
+            "rate", float(d.rate), ParameterDescriptor(description="playback speed factor", **ro)
+        )
         self.declare_parameter("loop", bool(d.loop), ParameterDescriptor(**ro))
         # An empty default would be typed as a byte array: declare the type, no value.
-        self.declare_parameter("topics", list(d.topics) or Parameter.Type.STRING_ARRAY,
-                               ParameterDescriptor(description="topics to play (unset = all)",
-                                                   **ro))
-        self.declare_parameter("clock", bool(d.clock), ParameterDescriptor(
-            description="publish /clock with the bag time", **ro))
-        self.declare_parameter("clock_rate_hz", float(d.clock_rate_hz), ParameterDescriptor(
-            description="/clock rate (Hz); 0 = with each message", **ro))
-        self.declare_parameter("start_offset_s", float(d.start_offset_s), ParameterDescriptor(
-            description="skip this much of the bag's start (s)", **ro))
-        self.declare_parameter("delay_s", float(d.delay_s), ParameterDescriptor(
-            description="wait this long before playing (s)", **ro))
+        self.declare_parameter(
+            "topics",
+            list(d.topics) or Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description="topics to play (unset = all)", **ro),
+        )
+        self.declare_parameter(
+            "clock",
+            bool(d.clock),
+            ParameterDescriptor(description="publish /clock with the bag time", **ro),
+        )
+        self.declare_parameter(
+            "clock_rate_hz",
+            float(d.clock_rate_hz),
+            ParameterDescriptor(description="/clock rate (Hz); 0 = with each message", **ro),
+        )
+        self.declare_parameter(
+            "start_offset_s",
+            float(d.start_offset_s),
+            ParameterDescriptor(description="skip this much of the bag's start (s)", **ro),
+        )
+        self.declare_parameter(
+            "delay_s",
+            float(d.delay_s),
+            ParameterDescriptor(description="wait this long before playing (s)", **ro),
+        )
         self.declare_parameter("qos_depth", int(d.qos_depth), ParameterDescriptor(**ro))
         self.declare_parameter(
-            "wait_for_subscribers", int(d.wait_for_subscribers), ParameterDescriptor(
-                description="wait (up to 30 s) until every played topic has this many "
-                            "subscribers", **ro))
+            "wait_for_subscribers",
+            int(d.wait_for_subscribers),
+            ParameterDescriptor(
+                description="wait (up to 30 s) until every played topic has this many subscribers",
+                **ro,
+            ),
+        )
         get = self.get_parameter
         try:
             topics = tuple(t for t in (get("topics").value or []) if t.strip())
@@ -157,27 +194,39 @@ class BagPlayer(Node):
             topics = ()
         bag = str(get("bag").value).strip()
         if not bag:
-            raise ConfigError("parameter 'bag': the bag directory to play is required "
-                              "(-p bag:=DIR)")
+            raise ConfigError(
+                "parameter 'bag': the bag directory to play is required (-p bag:=DIR)"
+            )
         self.options = PlayOptions(
-            Path(bag), float(get("rate").value), bool(get("loop").value),
+            Path(bag),
+            float(get("rate").value),
+            bool(get("loop").value),
             tuple(t if t.startswith("/") else self.resolve_topic_name(t) for t in topics),
-            bool(get("clock").value), float(get("clock_rate_hz").value),
-            float(get("start_offset_s").value), float(get("delay_s").value),
-            int(get("qos_depth").value), int(get("wait_for_subscribers").value)).validate()
+            bool(get("clock").value),
+            float(get("clock_rate_hz").value),
+            float(get("start_offset_s").value),
+            float(get("delay_s").value),
+            int(get("qos_depth").value),
+            int(get("wait_for_subscribers").value),
+        ).validate()
         self.info: BagInfo = bag_info(self.options.bag)
         names = self.options.topics or tuple(t.name for t in self.info.topics)
         self._topic_pubs: dict[str, Any] = {}
         for name in names:
             topic = self.info.topic(name)
             self._topic_pubs[name] = self.create_publisher(
-                resolve_msg_class(topic.msgtype), name,
-                publisher_qos(topic.offered_qos_profiles, self.options.qos_depth))
-        self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) \
-            if self.options.clock else None
+                resolve_msg_class(topic.msgtype),
+                name,
+                publisher_qos(topic.offered_qos_profiles, self.options.qos_depth),
+            )
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", CLOCK_QOS) if self.options.clock else None
+        )
         self.damage: list[ChunkDamage] = []  #: damaged chunks skipped (each reported once)
-        self.get_logger().info(f"bag {self.options.bag}: {len(names)} topic(s), "
-                               f"{self.info.duration_s:.3f} s, rate {self.options.rate}")
+        self.get_logger().info(
+            f"bag {self.options.bag}: {len(names)} topic(s), "
+            f"{self.info.duration_s:.3f} s, rate {self.options.rate}"
+        )
 
     @property
     def topics(self) -> list[str]:
@@ -185,24 +234,31 @@ class BagPlayer(Node):
         return sorted(self._topic_pubs)
 
     def publisher_for(self, topic: str) -> Any:
-        """The publisher of ``topic``, or of ``/clock``."""
+        """Return the publisher of ``topic``, or of ``/clock``."""
         if topic == "/clock" and self._clock_pub is not None:
             return self._clock_pub
         return self._topic_pubs[topic]
 
     # ------------------------------------------------------------------ playback
-    def play(self, stop: threading.Event | None = None, max_loops: int | None = None
-             ) -> PlayStats:
-        """Play the bag (again and again with ``loop``) until done, ``stop`` is set, or the
-        context shuts down. ``max_loops`` bounds the passes when looping."""
+    def play(self, stop: threading.Event | None = None, max_loops: int | None = None) -> PlayStats:
+        """Play the bag (again and again with ``loop``).
+
+        Until done, ``stop`` is set, or the context shuts down. ``max_loops`` bounds the passes
+        when looping.
+        """
         stop = stop or threading.Event()
         stats = PlayStats({name: 0 for name in self._topic_pubs})
         if self.options.delay_s and stop.wait(self.options.delay_s):
             stats.stopped = True
             return stats
         deadline = time.monotonic() + 30.0
-        while any(pub.get_subscription_count() < self.options.wait_for_subscribers
-                  for pub in self._topic_pubs.values()) and time.monotonic() < deadline:
+        while (
+            any(
+                pub.get_subscription_count() < self.options.wait_for_subscribers
+                for pub in self._topic_pubs.values()
+            )
+            and time.monotonic() < deadline
+        ):
             if stop.wait(0.05):
                 stats.stopped = True
                 return stats
@@ -228,8 +284,7 @@ class BagPlayer(Node):
     def _running(self, stop: threading.Event) -> bool:
         return not stop.is_set() and self.context.ok()
 
-    def _play_once(self, stop: threading.Event, stats: PlayStats
-                   ) -> tuple[bool, int | None, int]:
+    def _play_once(self, stop: threading.Event, stats: PlayStats) -> tuple[bool, int | None, int]:
         """One pass; returns (completed, wall ns of first publish, wall ns of last)."""
         opts = self.options
         start_ns = self.info.start_ns + int(round(opts.start_offset_s * 1e9))
@@ -239,8 +294,9 @@ class BagPlayer(Node):
         bag0 = start_ns
         next_tick = 0
         last_wall = 0
-        messages = read_messages(opts.bag, list(self._topic_pubs) or None,
-                                 on_damage=self._on_damage)
+        messages = read_messages(
+            opts.bag, list(self._topic_pubs) or None, on_damage=self._on_damage
+        )
         try:
             for topic, _msgtype, stamp, raw in messages:
                 if stamp < start_ns:
@@ -286,15 +342,18 @@ class BagPlayer(Node):
 
 
 def _overrides(options: PlayOptions) -> list[Parameter]:
-    return [Parameter("bag", value=str(options.bag)), Parameter("rate", value=float(options.rate)),
-            Parameter("loop", value=bool(options.loop)),
-            *([Parameter("topics", value=list(options.topics))] if options.topics else []),
-            Parameter("clock", value=bool(options.clock)),
-            Parameter("clock_rate_hz", value=float(options.clock_rate_hz)),
-            Parameter("start_offset_s", value=float(options.start_offset_s)),
-            Parameter("delay_s", value=float(options.delay_s)),
-            Parameter("qos_depth", value=int(options.qos_depth)),
-            Parameter("wait_for_subscribers", value=int(options.wait_for_subscribers))]
+    return [
+        Parameter("bag", value=str(options.bag)),
+        Parameter("rate", value=float(options.rate)),
+        Parameter("loop", value=bool(options.loop)),
+        *([Parameter("topics", value=list(options.topics))] if options.topics else []),
+        Parameter("clock", value=bool(options.clock)),
+        Parameter("clock_rate_hz", value=float(options.clock_rate_hz)),
+        Parameter("start_offset_s", value=float(options.start_offset_s)),
+        Parameter("delay_s", value=float(options.delay_s)),
+        Parameter("qos_depth", value=int(options.qos_depth)),
+        Parameter("wait_for_subscribers", value=int(options.wait_for_subscribers)),
+    ]
 
 
 def run_player(options: PlayOptions | None = None, args: Sequence[str] | None = None) -> PlayStats:
@@ -305,11 +364,15 @@ def run_player(options: PlayOptions | None = None, args: Sequence[str] | None = 
     main thread (signal handlers).
     """
     context = Context()
-    rclpy.init(args=list(args) if args is not None else None, context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        args=list(args) if args is not None else None,
+        context=context,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set())
-                for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {
+        s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)
+    }
     node: BagPlayer | None = None
     executor = SingleThreadedExecutor(context=context)
     spinner: threading.Thread | None = None
@@ -323,8 +386,10 @@ def run_player(options: PlayOptions | None = None, args: Sequence[str] | None = 
         spinner.start()
         stats = node.play(stop)
         log = node.get_logger()
-        log.info(f"published {stats.message_count} messages in {stats.wall_s:.3f} s "
-                 f"({stats.loops} pass(es)){' - stopped' if stats.stopped else ''}")
+        log.info(
+            f"published {stats.message_count} messages in {stats.wall_s:.3f} s "
+            f"({stats.loops} pass(es)){' - stopped' if stats.stopped else ''}"
+        )
         return stats
     finally:
         stop.set()

@@ -32,6 +32,7 @@ SIGINT and SIGTERM close the bag cleanly (summary, footer, metadata.yaml) and th
 logs the message count per topic. A file-system error (a full disk) ends the recording:
 the node logs what is complete and what ``road-id bag recover`` can restore, and exits 1.
 """
+
 from __future__ import annotations
 
 import signal
@@ -55,18 +56,34 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
+from road_id.errors import ConfigError, UserError
 from road_id.io.bags import BagWriteError, BagWriter, WriteSummary, resolve_msg_class
 from road_id.io.bags.qos import qos_from_rmw
-from road_id.errors import ConfigError, UserError
 
 NODE_NAME = "bag_recorder"
 DRAIN_S = 0.2  #: after a stop signal, keep taking queued messages this long (s)
 FLUSH_CHECKS = 4  #: flush-timer ticks per chunk_interval_s (loss <= 1.25 intervals)
-_PARAMETERS = ("topics", "output", "max_duration_s", "max_size_mb", "compression", "qos_depth",
-               "discovery_period_s", "chunk_interval_s", "executor")
+_PARAMETERS = (
+    "topics",
+    "output",
+    "max_duration_s",
+    "max_size_mb",
+    "compression",
+    "qos_depth",
+    "discovery_period_s",
+    "chunk_interval_s",
+    "executor",
+)
 EXECUTORS = ("events", "single")
-DEFAULT_TOPICS = ["imu/data_raw", "body/accel", "odom", "road/truth", "road/profile",
-                  "road/roughness", "/diagnostics"]
+DEFAULT_TOPICS = [
+    "imu/data_raw",
+    "body/accel",
+    "odom",
+    "road/truth",
+    "road/profile",
+    "road/roughness",
+    "/diagnostics",
+]
 
 
 @dataclass(frozen=True)
@@ -90,10 +107,17 @@ def default_output(now: datetime | None = None) -> Path:
     return Path("bags") / f"road_id_{now.strftime('%Y_%m_%d-%H_%M_%S')}"
 
 
-def validate_config(topics: Sequence[str], output: str, max_duration_s: float,
-                    max_size_mb: float, compression: str, qos_depth: int,
-                    discovery_period_s: float = 0.25, chunk_interval_s: float = 1.0,
-                    executor: str = "events") -> RecorderConfig:
+def validate_config(
+    topics: Sequence[str],
+    output: str,
+    max_duration_s: float,
+    max_size_mb: float,
+    compression: str,
+    qos_depth: int,
+    discovery_period_s: float = 0.25,
+    chunk_interval_s: float = 1.0,
+    executor: str = "events",
+) -> RecorderConfig:
     """Check every parameter; ConfigError names the parameter and the reason."""
     names = [t.strip() for t in topics]
     if not names or any(not t for t in names):
@@ -101,11 +125,13 @@ def validate_config(topics: Sequence[str], output: str, max_duration_s: float,
     if len(set(names)) != len(names):
         raise ConfigError(f"parameter 'topics': duplicate names in {names}")
     if not max_duration_s >= 0:
-        raise ConfigError(f"parameter 'max_duration_s' must be >= 0 (0 = no split), "
-                          f"got {max_duration_s}")
+        raise ConfigError(
+            f"parameter 'max_duration_s' must be >= 0 (0 = no split), got {max_duration_s}"
+        )
     if not max_size_mb >= 0:
-        raise ConfigError(f"parameter 'max_size_mb' must be >= 0 (0 = no split), "
-                          f"got {max_size_mb}")
+        raise ConfigError(
+            f"parameter 'max_size_mb' must be >= 0 (0 = no split), got {max_size_mb}"
+        )
     if compression not in ("none", "zstd"):
         raise ConfigError(f"parameter 'compression' must be 'none' or 'zstd', got {compression!r}")
     if qos_depth < 1:
@@ -115,40 +141,60 @@ def validate_config(topics: Sequence[str], output: str, max_duration_s: float,
     if not chunk_interval_s >= 0:
         raise ConfigError(f"parameter 'chunk_interval_s' must be >= 0, got {chunk_interval_s}")
     if executor not in EXECUTORS:
-        raise ConfigError(f"parameter 'executor' must be one of {', '.join(EXECUTORS)}, "
-                          f"got {executor!r}")
+        raise ConfigError(
+            f"parameter 'executor' must be one of {', '.join(EXECUTORS)}, got {executor!r}"
+        )
     out = Path(output) if output.strip() else default_output()
     if out.exists():
         raise ConfigError(f"parameter 'output': {out} exists already; refusing to overwrite")
-    return RecorderConfig(tuple(names), out, float(max_duration_s), float(max_size_mb),
-                          compression, int(qos_depth), float(discovery_period_s),
-                          float(chunk_interval_s), executor)
+    return RecorderConfig(
+        tuple(names),
+        out,
+        float(max_duration_s),
+        float(max_size_mb),
+        compression,
+        int(qos_depth),
+        float(discovery_period_s),
+        float(chunk_interval_s),
+        executor,
+    )
 
 
 def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int) -> QoSProfile:
-    """A QoS that matches every publisher (see the module docstring)."""
+    """Build a QoS that matches every publisher (see the module docstring)."""
     profiles = [p.qos_profile for p in publishers]
     reliable = bool(profiles) and all(
-        q.reliability == ReliabilityPolicy.RELIABLE for q in profiles)
+        q.reliability == ReliabilityPolicy.RELIABLE for q in profiles
+    )
     latched = bool(profiles) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles)
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles
+    )
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def offered_qos(publishers: Sequence[TopicEndpointInfo]) -> list[Any]:
-    """The publishers' QoS as rosbags Qos tuples, for ``offered_qos_profiles``."""
+    """Return the publishers' QoS as rosbags Qos tuples, for ``offered_qos_profiles``."""
     out = []
     for info in publishers:
         q = info.qos_profile
-        out.append(qos_from_rmw(
-            history=int(q.history), depth=int(q.depth), reliability=int(q.reliability),
-            durability=int(q.durability), deadline_ns=q.deadline.nanoseconds,
-            lifespan_ns=q.lifespan.nanoseconds, liveliness=int(q.liveliness),
-            liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
-            avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions)))
+        out.append(
+            qos_from_rmw(
+                history=int(q.history),
+                depth=int(q.depth),
+                reliability=int(q.reliability),
+                durability=int(q.durability),
+                deadline_ns=q.deadline.nanoseconds,
+                lifespan_ns=q.lifespan.nanoseconds,
+                liveliness=int(q.liveliness),
+                liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
+                avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
+            )
+        )
     return out
 
 
@@ -158,37 +204,76 @@ class BagRecorder(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         ro = {"read_only": True}
-        self.declare_parameter("topics", list(DEFAULT_TOPICS), ParameterDescriptor(
-            description="topics to record", **ro))
-        self.declare_parameter("output", "", ParameterDescriptor(
-            description="bag directory to create ('' = bags/road_id_<UTC time>)", **ro))
-        self.declare_parameter("max_duration_s", 0.0, ParameterDescriptor(
-            description="split after this many seconds (0 = never)", **ro))
-        self.declare_parameter("max_size_mb", 0.0, ParameterDescriptor(
-            description="split at this many MB (10^6 bytes; 0 = never)", **ro))
-        self.declare_parameter("compression", "none", ParameterDescriptor(
-            description="'none' or 'zstd' chunk compression", **ro))
-        self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
-            description="subscription history depth", **ro))
-        self.declare_parameter("discovery_period_s", 0.25, ParameterDescriptor(
-            description="period of the search for topics not yet found (s)", **ro))
-        self.declare_parameter("chunk_interval_s", 1.0, ParameterDescriptor(
-            description="write the open MCAP chunk out this often (s)", **ro))
-        self.declare_parameter("executor", "events", ParameterDescriptor(
-            description="'events' (experimental EventsExecutor) or 'single'", **ro))
+        self.declare_parameter(
+            "topics",
+            list(DEFAULT_TOPICS),
+            ParameterDescriptor(description="topics to record", **ro),
+        )
+        self.declare_parameter(
+            "output",
+            "",
+            ParameterDescriptor(
+                description="bag directory to create ('' = bags/road_id_<UTC time>)", **ro
+            ),
+        )
+        self.declare_parameter(
+            "max_duration_s",
+            0.0,
+            ParameterDescriptor(description="split after this many seconds (0 = never)", **ro),
+        )
+        self.declare_parameter(
+            "max_size_mb",
+            0.0,
+            ParameterDescriptor(description="split at this many MB (10^6 bytes; 0 = never)", **ro),
+        )
+        self.declare_parameter(
+            "compression",
+            "none",
+            ParameterDescriptor(description="'none' or 'zstd' chunk compression", **ro),
+        )
+        self.declare_parameter(
+            "qos_depth", 1000, ParameterDescriptor(description="subscription history depth", **ro)
+        )
+        self.declare_parameter(
+            "discovery_period_s",
+            0.25,
+            ParameterDescriptor(
+                description="period of the search for topics not yet found (s)", **ro
+            ),
+        )
+        self.declare_parameter(
+            "chunk_interval_s",
+            1.0,
+            ParameterDescriptor(description="write the open MCAP chunk out this often (s)", **ro),
+        )
+        self.declare_parameter(
+            "executor",
+            "events",
+            ParameterDescriptor(
+                description="'events' (experimental EventsExecutor) or 'single'", **ro
+            ),
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         get = self.get_parameter
         self.config = validate_config(
-            list(get("topics").value or []), str(get("output").value),
-            float(get("max_duration_s").value), float(get("max_size_mb").value),
-            str(get("compression").value), int(get("qos_depth").value),
-            float(get("discovery_period_s").value), float(get("chunk_interval_s").value),
-            str(get("executor").value))
-        self.writer = BagWriter(self.config.output, max_duration_s=self.config.max_duration_s,
-                                max_size_bytes=int(self.config.max_size_mb * 1e6),
-                                compression=self.config.compression,
-                                chunk_interval_s=self.config.chunk_interval_s,
-                                custom_data={"recorder": f"road_id {NODE_NAME}"})
+            list(get("topics").value or []),
+            str(get("output").value),
+            float(get("max_duration_s").value),
+            float(get("max_size_mb").value),
+            str(get("compression").value),
+            int(get("qos_depth").value),
+            float(get("discovery_period_s").value),
+            float(get("chunk_interval_s").value),
+            str(get("executor").value),
+        )
+        self.writer = BagWriter(
+            self.config.output,
+            max_duration_s=self.config.max_duration_s,
+            max_size_bytes=int(self.config.max_size_mb * 1e6),
+            compression=self.config.compression,
+            chunk_interval_s=self.config.chunk_interval_s,
+            custom_data={"recorder": f"road_id {NODE_NAME}"},
+        )
         self.writer.open()
         self._pending = {self.resolve_topic_name(t) for t in self.config.topics}
         self._recording_subs: dict[str, Any] = {}
@@ -198,9 +283,11 @@ class BagRecorder(Node):
         self.get_logger().info(f"recording {sorted(self._pending)} into {self.config.output}")
         self._timer = self.create_timer(self.config.discovery_period_s, self._discover)
         # An idle recorder must also write its open chunk out, or a crash loses it.
-        self._flush_timer = self.create_timer(
-            max(self.config.chunk_interval_s / FLUSH_CHECKS, 0.01), self._flush) \
-            if self.config.chunk_interval_s else None
+        self._flush_timer = (
+            self.create_timer(max(self.config.chunk_interval_s / FLUSH_CHECKS, 0.01), self._flush)
+            if self.config.chunk_interval_s
+            else None
+        )
         self._discover()
 
     # ------------------------------------------------------------------ discovery
@@ -216,15 +303,23 @@ class BagRecorder(Node):
                     continue  # not published yet: the type and offered QoS are unknown
                 msgtype = types[0]
                 if len(types) > 1:
-                    self.get_logger().warning(f"{topic} has several types {types}; "
-                                              f"recording {msgtype}")
+                    self.get_logger().warning(
+                        f"{topic} has several types {types}; recording {msgtype}"
+                    )
                 self._pending.discard(topic)
                 try:
                     cls = resolve_msg_class(msgtype)
-                    hashes = {str(p.topic_type_hash) for p in publishers
-                              if p.topic_type == msgtype and p.topic_type_hash.version > 0}
-                    self.writer.add_topic(topic, msgtype, offered_qos(publishers),
-                                          hashes.pop() if len(hashes) == 1 else None)
+                    hashes = {
+                        str(p.topic_type_hash)
+                        for p in publishers
+                        if p.topic_type == msgtype and p.topic_type_hash.version > 0
+                    }
+                    self.writer.add_topic(
+                        topic,
+                        msgtype,
+                        offered_qos(publishers),
+                        hashes.pop() if len(hashes) == 1 else None,
+                    )
                 except BagWriteError as exc:
                     self._fail(exc)
                     return
@@ -233,9 +328,11 @@ class BagRecorder(Node):
                     continue
                 qos = subscription_qos(publishers, self.config.qos_depth)
                 self._recording_subs[topic] = self.create_subscription(
-                    cls, topic, partial(self._on_message, topic), qos, raw=True)
+                    cls, topic, partial(self._on_message, topic), qos, raw=True
+                )
                 self.get_logger().info(
-                    f"subscribed to {topic} [{msgtype}], {qos.reliability.name.lower()}")
+                    f"subscribed to {topic} [{msgtype}], {qos.reliability.name.lower()}"
+                )
             if not self._pending:
                 self._timer.cancel()
 
@@ -269,9 +366,11 @@ class BagRecorder(Node):
         if not fixed:
             return SetParametersResult(successful=True)
         names = ", ".join(fixed)
-        return SetParametersResult(successful=False,
-                                   reason=f"bag_recorder parameters are fixed while recording "
-                                          f"({names}); restart the node to change them")
+        return SetParametersResult(
+            successful=False,
+            reason=f"bag_recorder parameters are fixed while recording "
+            f"({names}); restart the node to change them",
+        )
 
     # ------------------------------------------------------------------ state
     @property
@@ -304,11 +403,15 @@ class BagRecorder(Node):
         if first:
             log = self.get_logger()
             if self.failure is not None:
-                log.error(f"recording ended by a write failure; {summary.message_count} "
-                          f"messages in {len(summary.files)} complete file(s)")
+                log.error(
+                    f"recording ended by a write failure; {summary.message_count} "
+                    f"messages in {len(summary.files)} complete file(s)"
+                )
             else:
-                log.info(f"closed bag {summary.path}: {summary.message_count} messages in "
-                         f"{len(summary.files)} file(s)")
+                log.info(
+                    f"closed bag {summary.path}: {summary.message_count} messages in "
+                    f"{len(summary.files)} file(s)"
+                )
             for topic, n in sorted(summary.topic_counts.items()):
                 log.info(f"  {topic}: {n}")
             for topic in sorted(self._pending):
@@ -330,8 +433,9 @@ def main(args: Sequence[str] | None = None) -> int:
     node: BagRecorder | None = None
     try:
         node = BagRecorder()
-        executor = EventsExecutor() if node.config.executor == "events" \
-            else SingleThreadedExecutor()
+        executor = (
+            EventsExecutor() if node.config.executor == "events" else SingleThreadedExecutor()
+        )
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok() and node.failure is None:
             executor.spin_once(timeout_sec=0.1)

@@ -47,9 +47,11 @@ class StopRequest:
         self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
+        """Handle the stop signals here, keeping the previous handlers for :meth:`restore`."""
         self._previous = {s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
 
     def restore(self) -> None:
+        """Put back the signal handlers that :meth:`install` replaced."""
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous = {}
@@ -65,12 +67,15 @@ class StopRequest:
         self._callbacks.append(callback)
 
     def is_set(self) -> bool:
+        """Tell whether a stop was requested."""
         return self.event.is_set()
 
     def wait(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` (s) for a stop; True if one was requested."""
         return self.event.wait(timeout_s)
 
     def set(self) -> None:
+        """Request a stop and run the callbacks."""
         self.event.set()
         for callback in self._callbacks:
             callback()

@@ -49,12 +49,12 @@ from msg_adapters import (
     profile_to_cloud,
 )
 from road_id.errors import UserError
-from road_id.nodes.common.health import simulator_status
-from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
-from road_id.nodes.startup import StopRequest, run_node
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.simulation import DriveStream
 from road_id.model.vehicle import load_vehicle
+from road_id.nodes.common.health import simulator_status
+from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
+from road_id.nodes.startup import StopRequest, run_node
 
 CHUNK_S = 0.02
 #: Variance published for what the simulation knows exactly (0 would mean "unknown" to consumers).
@@ -137,7 +137,7 @@ def sensor_qos(depth: int, reliability: str = "best_effort") -> QoSProfile:
 
 
 def validate_parameters(p: dict[str, object]) -> str | None:
-    """A reason the combination of (individually valid) parameters is unusable, or None."""
+    """Return a reason the combination of (individually valid) parameters is unusable, or None."""
     if not p["road_csv"] and not float(p["gd_n0_m3"]):
         try:
             class_gd_n0(str(p["road_class"]))
@@ -232,6 +232,7 @@ class VehicleSimulator(Node):
         }
 
     def stop(self) -> None:
+        """Ask the publishing loop and any wait to end."""
         self._stop.set()
 
     def wait_for_subscribers(self) -> bool:
@@ -429,6 +430,7 @@ def _spin(node: VehicleSimulator, stop: StopRequest) -> None:
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the vehicle simulator node; return the process exit code."""
     return run_node(VehicleSimulator, args, _spin)
 
 

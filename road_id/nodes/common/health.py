@@ -21,7 +21,10 @@ class CounterWindow:
         self._t = now_s
 
     def advance(self, counts: Mapping[str, int], now_s: float) -> tuple[dict[str, int], float]:
-        """(counts since the last call, seconds since it); a restarted counter counts from 0."""
+        """Return (counts since the last call, seconds since it).
+
+        A restarted counter counts from 0.
+        """
         delta = {
             k: v - self._prev.get(k, 0) if v >= self._prev.get(k, 0) else v
             for k, v in counts.items()

@@ -51,6 +51,7 @@ class ParamSpec:
 
     @property
     def kind(self) -> str:
+        """ROS parameter type of the default: bool, integer, double, string or double_array."""
         if isinstance(self.default, bool):
             return "bool"
         if isinstance(self.default, int):
@@ -62,7 +63,7 @@ class ParamSpec:
         return "double_array"
 
     def value_text(self) -> str:
-        """The accepted values in words, e.g. ``>= 0; < 1``."""
+        """Describe the accepted values in words, e.g. ``>= 0; < 1``."""
         parts = []
         if self.choices:
             parts.append("one of " + ", ".join(repr(c) for c in self.choices))
@@ -79,7 +80,7 @@ class ParamSpec:
 
 
 def descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
-    """The ``ros2 param describe`` view of ``spec``: description, range, read-only flag."""
+    """Build the ``ros2 param describe`` view of ``spec``: description, range, read-only flag."""
     d = ParameterDescriptor(
         name=name,
         description=spec.description,
@@ -123,7 +124,7 @@ def _in_range(name: str, spec: ParamSpec, v: float) -> str | None:
 
 
 def check_value(name: str, spec: ParamSpec, value: object) -> str | None:
-    """A reason ``value`` is not acceptable for ``name``, or None."""
+    """Return a reason ``value`` is not acceptable for ``name``, or None."""
     kind = spec.kind
     if kind == "double":
         if not _number(value):
