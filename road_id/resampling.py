@@ -62,6 +62,7 @@ class Kernel:
 
     @classmethod
     def for_rates(cls, input_rate_hz: float, grid_rate_hz: float) -> "Kernel":
+        """Build the Kaiser-windowed sinc for ``input_rate_hz`` onto a ``grid_rate_hz`` grid."""
         cutoff = ANTI_ALIAS_FRACTION * 0.5 * min(input_rate_hz, grid_rate_hz)
         lattice = grid_rate_hz * max(1, int(np.ceil(0.98 * input_rate_hz / grid_rate_hz)))
         half = int(np.ceil(KERNEL_ZEROS / (2.0 * cutoff) * lattice))
@@ -77,6 +78,7 @@ class Kernel:
 
     @property
     def half_taps(self) -> int:
+        """Taps on each side of the centre tap."""
         return (self.taps.size - 1) // 2
 
     @property
@@ -86,6 +88,7 @@ class Kernel:
 
     @property
     def half_width_s(self) -> float:
+        """Half the kernel's support (s)."""
         return self.half_taps / self.lattice_hz
 
 
@@ -102,6 +105,7 @@ class GapReport:
     invalid_samples: int = 0  # stamped samples with a non-finite or invalid value (masked)
 
     def merge(self, other: "GapReport") -> None:
+        """Add the counts and long gaps of ``other`` to this report."""
         self.bridged_gaps += other.bridged_gaps
         self.bridged_samples += other.bridged_samples
         self.long_gaps += other.long_gaps
@@ -167,7 +171,9 @@ def _check_increasing(time_s: np.ndarray, what: str) -> None:
 def nominal_period_s(
     time_s: np.ndarray, input_rate_hz: float | None = None, what: str = "input"
 ) -> float:
-    """The nominal sample period: ``1 / input_rate_hz`` when given, else the median stamp interval.
+    """Return the nominal sample period (s).
+
+    ``1 / input_rate_hz`` when given, else the median stamp interval.
 
     Raises a UserError below ``MIN_INPUT_RATE_HZ``.
     """
@@ -181,7 +187,7 @@ def nominal_period_s(
 
 
 def _gap_intervals(time_s: np.ndarray, period: float) -> tuple[np.ndarray, GapReport]:
-    """Indices i of long gaps (between stamps i and i + 1) and the report of all gaps."""
+    """Return the indices i of long gaps (between stamps i and i + 1) and a report of all gaps."""
     dt = np.diff(time_s)
     missing = np.where(dt > GAP_FACTOR * period, np.rint(dt / period).astype(int) - 1, 0)
     missing = np.maximum(missing, 0)
@@ -204,10 +210,11 @@ def _read_lattice(
     long_idx: np.ndarray,
     times: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The stream at ``times``: cubic through stamps i-1..i+2 around each time (t_i <= T < t_i+1).
+    """Interpolate the stream at ``times``.
 
-    Valid where all four stamps exist and are valid and no long gap lies between them; held
-    channels are linear between stamps i and i+1.
+    Cubic through stamps i-1..i+2 around each time (t_i <= T < t_i+1). Valid where all four
+    stamps exist and are valid and no long gap lies between them; held channels are linear
+    between stamps i and i+1.
     """
     n = t.size
     i = np.searchsorted(t, times, side="right") - 1

@@ -88,6 +88,7 @@ class Measurements:
 
     @property
     def rate_hz(self) -> float:
+        """Sample rate (Hz) from the median stamp interval."""
         return float(1.0 / np.median(np.diff(self.time_s)))
 
 
@@ -153,7 +154,7 @@ def rate_derivative(time_s: np.ndarray, rate: np.ndarray) -> np.ndarray:
 
 
 def _dilate_invalid(valid: np.ndarray, half: int) -> np.ndarray:
-    """False wherever a bad sample lies within ``half`` samples (the derivative window)."""
+    """Mark False wherever a bad sample lies within ``half`` samples (the derivative window)."""
     bad = np.concatenate([[0], np.cumsum(~valid)])
     i = np.arange(valid.size)
     return (bad[np.minimum(i + half + 1, valid.size)] - bad[np.maximum(i - half, 0)]) == 0
@@ -375,7 +376,7 @@ _STREAMING = (
 
 
 def __getattr__(name: str) -> object:
-    """The streaming converters live in :mod:`road_id.streaming` (imported on first use here)."""
+    """Resolve the streaming converters from :mod:`road_id.streaming` (imported on first use)."""
     if name in _STREAMING:
         from road_id import streaming
 
