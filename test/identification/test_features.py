@@ -1,10 +1,17 @@
 """Feature plumbing: FIR window filters equal explicit window matrices; decimation and masks."""
+
 from __future__ import annotations
 
 import numpy as np
 
-from road_id.identification.features import (FeatureConfig, apply_window_filter, decimate, trailing_rms,
-                                             window_matrix, window_valid)
+from road_id.identification.features import (
+    FeatureConfig,
+    apply_window_filter,
+    decimate,
+    trailing_rms,
+    window_matrix,
+    window_valid,
+)
 from road_id.signals import from_body
 
 
@@ -40,7 +47,9 @@ def test_decimation_keeps_absolute_alignment_and_flags_bad_input():
     assert np.all(np.isfinite(dec.acc[:, [0, 2]]))
     assert not dec.valid[300] and dec.valid[100] and dec.valid[500]
     # a 2 Hz sine passes the anti-alias filter unchanged
-    np.testing.assert_allclose(dec.acc[50:-50, 0], np.sin(2 * np.pi * 2 * dec.time_s[50:-50]), atol=1e-2)
+    np.testing.assert_allclose(
+        dec.acc[50:-50, 0], np.sin(2 * np.pi * 2 * dec.time_s[50:-50]), atol=1e-2
+    )
 
 
 def test_trailing_rms_is_a_causal_window():

@@ -3,6 +3,7 @@
 Every accuracy figure here is measured on roads the model never saw (seeds from the held-out
 range, speeds and classes outside training) against band-limited ground truth.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -18,8 +19,13 @@ from road_id.identification.online import OnlineIdentifier
 from road_id.identification.training import HELDOUT_SEED_BASE, TrainingSpec, train
 from road_id.signals import from_drive
 
-SMALL = TrainingSpec(method="ridge", speeds_kmh=(70.0, 80.0, 90.0), classes=("C",), length_m=800.0,
-                     window_s=(-1.0, 1.0))  # the +-1 s linear inverse of the acceptance
+SMALL = TrainingSpec(
+    method="ridge",
+    speeds_kmh=(70.0, 80.0, 90.0),
+    classes=("C",),
+    length_m=800.0,
+    window_s=(-1.0, 1.0),
+)  # the +-1 s linear inverse of the acceptance
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +38,14 @@ def paper_grnn(micro_car):
     return train(micro_car, replace(SMALL, method="grnn-paper", speeds_kmh=(80.0,)))
 
 
-def _case(method: str, k: int, speed: float = 80.0, cls: str = "C", roll: bool = False, length: float = 800.0) -> Case:
+def _case(
+    method: str,
+    k: int,
+    speed: float = 80.0,
+    cls: str = "C",
+    roll: bool = False,
+    length: float = 800.0,
+) -> Case:
     return Case(method, speed, cls, 0.05, roll, HELDOUT_SEED_BASE + 900 + k, length_m=length)
 
 
@@ -47,7 +60,9 @@ def test_paper_literal_grnn_looks_good_only_on_its_training_road(micro_car, pape
     from road_id.evaluation.evaluate import _paper_on_training_road
 
     leak = _paper_on_training_road(micro_car, paper_grnn)
-    assert leak["training_road"]["raw_left"]["correlation"] > 0.8  # memorised: what the paper's check shows
+    assert (
+        leak["training_road"]["raw_left"]["correlation"] > 0.8
+    )  # memorised: what the paper's check shows
     assert abs(leak["held_out_road"]["raw_left"]["correlation"]) < 0.35  # and what is really there
 
 
@@ -65,16 +80,33 @@ def test_ridge_works_at_a_training_speed_on_a_held_out_road(micro_car, small_rid
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("speed, cls, bound", [(80.0, "C", 0.10), (55.0, "C", 0.15), (75.0, "C", 0.15),
-                                               (105.0, "C", 0.15), (80.0, "B", 0.15), (80.0, "D", 0.15)])
-def test_default_grnn_on_held_out_roads_speeds_and_classes(micro_car, default_grnn, speed, cls, bound):
+@pytest.mark.parametrize(
+    "speed, cls, bound",
+    [
+        (80.0, "C", 0.10),
+        (55.0, "C", 0.15),
+        (75.0, "C", 0.15),
+        (105.0, "C", 0.15),
+        (80.0, "B", 0.15),
+        (80.0, "D", 0.15),
+    ],
+)
+def test_default_grnn_on_held_out_roads_speeds_and_classes(
+    micro_car, default_grnn, speed, cls, bound
+):
     k = int(speed) * 10 + ord(cls)
-    result, _, _ = run_case(micro_car, _case("grnn", k, speed, cls, length=1000.0), {("grnn", False): default_grnn})
+    result, _, _ = run_case(
+        micro_car, _case("grnn", k, speed, cls, length=1000.0), {("grnn", False): default_grnn}
+    )
     avg = result.scores["avg"]
     assert avg["relative_rms_error"] <= bound, avg
     if (speed, cls) == (80.0, "C"):
         assert avg["correlation"] >= 0.99
-    assert speed not in default_grnn.spec.speeds_kmh or cls not in default_grnn.spec.classes or speed == 80.0
+    assert (
+        speed not in default_grnn.spec.speeds_kmh
+        or cls not in default_grnn.spec.classes
+        or speed == 80.0
+    )
 
 
 def test_model_file_round_trip_and_refusals(tmp_path, micro_car, small_ridge):
@@ -113,7 +145,9 @@ def test_nan_and_inf_samples_are_masked_and_reported(micro_car, small_ridge):
     assert len(est) > 0 and np.all(np.isfinite(est.avg_m)) and np.all(np.isfinite(est.sigma_avg_m))
     assert len(est.gaps) >= 1
     t_gap = drive.time_s[10_000]
-    assert not np.any(np.abs(est.time_s - t_gap) < 0.5)  # no estimate whose window saw the bad samples
+    assert not np.any(
+        np.abs(est.time_s - t_gap) < 0.5
+    )  # no estimate whose window saw the bad samples
 
 
 def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_ridge):
@@ -124,8 +158,9 @@ def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_r
     parts = []
     body = np.where(m.valid[:, None], m.body_acc, np.nan)  # what the resampler masked, marked
     for start in range(0, len(m), 37):
-        parts += online.push(m.time_s[start:start + 37], m.speed_mps[start:start + 37],
-                             body[start:start + 37])
+        parts += online.push(
+            m.time_s[start : start + 37], m.speed_mps[start : start + 37], body[start : start + 37]
+        )
     d = np.concatenate([p.distance_m for p in parts])
     v = np.concatenate([p.avg_m for p in parts])
     assert np.all(np.diff(d) > 0)  # every point once, in order
@@ -139,7 +174,9 @@ def test_default_grnn_with_roll_separates_the_tracks(micro_car):
     from road_id.identification.defaults import default_model
 
     model = default_model(micro_car, "grnn", True)
-    result, est, _ = run_case(micro_car, _case("grnn", 7, roll=True, length=1000.0), {("grnn", True): model})
+    result, est, _ = run_case(
+        micro_car, _case("grnn", 7, roll=True, length=1000.0), {("grnn", True): model}
+    )
     assert est.tracks_separable
     assert result.scores["left"]["relative_rms_error"] <= 0.15, result.scores["left"]
     assert result.scores["right"]["relative_rms_error"] <= 0.15, result.scores["right"]

@@ -5,6 +5,7 @@ settings were chosen. Accuracy is scored as docs/identifiability.md sections 1-2
 estimate and truth on the same 0.05 m distance grid, both band-passed 0.5-30 m, 30 m discarded
 at each end.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 
 from road_id.errors import ConfigError, UserError
+from road_id.evaluation.metrics import score
 from road_id.identification.kalman import (
     KalmanConfig,
     KalmanRoadEstimator,
@@ -22,7 +24,6 @@ from road_id.identification.kalman import (
     estimate_gd_n0,
     estimate_noise_std,
 )
-from road_id.evaluation.metrics import score
 from road_id.identification.targets import bandpass_distance, to_distance_grid
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -33,12 +34,27 @@ VEHICLE = load_vehicle()
 GRID = 0.05
 
 
-def _drive(kmh: float, iso_class: str, seed: int, length_m: float = 400.0, noise: float = 0.05,
-           speed=None, duration_s: float | None = None) -> Drive:
+def _drive(
+    kmh: float,
+    iso_class: str,
+    seed: int,
+    length_m: float = 400.0,
+    noise: float = 0.05,
+    speed=None,
+    duration_s: float | None = None,
+) -> Drive:
     u = kmh / 3.6
-    road = make_profile(class_gd_n0(iso_class), length_m + 2 * VEHICLE.wheelbase_m + 40.0, seed=seed)
-    return simulate_drive(VEHICLE, road, u if speed is None else speed,
-                          duration_s=duration_s or length_m / u, noise=noise, seed=seed)
+    road = make_profile(
+        class_gd_n0(iso_class), length_m + 2 * VEHICLE.wheelbase_m + 40.0, seed=seed
+    )
+    return simulate_drive(
+        VEHICLE,
+        road,
+        u if speed is None else speed,
+        duration_s=duration_s or length_m / u,
+        noise=noise,
+        seed=seed,
+    )
 
 
 def _error(est: RoadEstimate, drive: Drive, track: str = "avg") -> float:
@@ -47,7 +63,9 @@ def _error(est: RoadEstimate, drive: Drive, track: str = "avg") -> float:
     left, right = drive.road.at(drive.road_offset_m + grid)
     truth = {"avg": 0.5 * (left + right), "left": left, "right": right}[track]
     keep = slice(int(30 / GRID), -int(30 / GRID))
-    return score(bandpass_distance(values, GRID)[keep], bandpass_distance(truth, GRID)[keep]).relative_rms_error
+    return score(
+        bandpass_distance(values, GRID)[keep], bandpass_distance(truth, GRID)[keep]
+    ).relative_rms_error
 
 
 def _true_noise(drive: Drive, fraction: float = 0.05) -> tuple[float, float, float]:
@@ -84,7 +102,8 @@ def test_speed_and_class_sweep(kmh: float, iso_class: str):
 def test_roll_separates_the_tracks():
     drive = _drive(80, "D", seed=20002, length_m=400)
     est = KalmanRoadEstimator(VEHICLE, KalmanConfig(use_roll=True)).estimate(
-        drive.time_s, drive.speed_mps, drive.body_acc)
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
     assert _error(est, drive, "left") <= 0.06
     assert _error(est, drive, "right") <= 0.06
     assert _error(est, drive, "avg") <= 0.03
@@ -112,7 +131,9 @@ def _chunks(n: int, rng: np.random.Generator) -> list[slice]:
 def test_streaming_equals_offline():
     drive = _drive(80, "C", seed=20004, length_m=250)
     config = KalmanConfig(noise_std=_true_noise(drive), estimate_gd=False, use_roll=True)
-    offline = KalmanRoadEstimator(VEHICLE, config).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
+    offline = KalmanRoadEstimator(VEHICLE, config).estimate(
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
     stream = KalmanRoadEstimator(VEHICLE, config)
     parts = []
     for sl in _chunks(len(drive), np.random.default_rng(1)):
@@ -122,7 +143,9 @@ def test_streaming_equals_offline():
     online = RoadEstimate.concatenate(parts)
     assert published_before_end is not None and 0 < len(published_before_end) < len(online)
     for field in ("distance_m", "time_s", "left_m", "right_m", "avg_m", "sigma_avg_m"):
-        np.testing.assert_allclose(getattr(online, field), getattr(offline, field), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            getattr(online, field), getattr(offline, field), rtol=0, atol=1e-9
+        )
     # Streaming publishes with at most lag + two blocks of latency (here 60 m + 2 x 60 m).
     assert published_before_end.distance_m[-1] > drive.distance_m[-1] - 190.0
 
@@ -131,8 +154,10 @@ def test_streaming_with_estimated_priors_is_nearly_offline():
     drive = _drive(80, "C", seed=20005, length_m=300)
     offline = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
     stream = KalmanRoadEstimator(VEHICLE)
-    parts = [stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
-             for sl in _chunks(len(drive), np.random.default_rng(2))]
+    parts = [
+        stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
+        for sl in _chunks(len(drive), np.random.default_rng(2))
+    ]
     online = RoadEstimate.concatenate(parts + [stream.finish()])
     assert stream.gd_n0_m3 == pytest.approx(class_gd_n0("C"), rel=0.35)
     np.testing.assert_allclose(online.distance_m, offline.distance_m)
@@ -176,8 +201,12 @@ def test_dropped_samples_are_filled_as_missing():
     keep = np.ones(len(drive), dtype=bool)
     keep[4000:4030] = False  # a 30 ms gap in the time stamps
     stream = KalmanRoadEstimator(VEHICLE, KalmanConfig(noise_std=_true_noise(drive)))
-    est = RoadEstimate.concatenate([stream.push(drive.time_s[keep], drive.speed_mps[keep],
-                                                drive.body_acc[keep]), stream.finish()])
+    est = RoadEstimate.concatenate(
+        [
+            stream.push(drive.time_s[keep], drive.speed_mps[keep], drive.body_acc[keep]),
+            stream.finish(),
+        ]
+    )
     assert stream.n_missing_samples == 30
     gap = (est.distance_m >= drive.distance_m[4000]) & (est.distance_m <= drive.distance_m[4029])
     assert gap.any() and est.missing[gap].all()
@@ -188,7 +217,9 @@ def test_dropped_samples_are_filled_as_missing():
 def test_time_varying_speed_with_a_stop():
     # 3 s standing, accelerating to 100 km/h, braking to a 2 s stop, and off again at 60 km/h.
     def speed(t: np.ndarray) -> np.ndarray:
-        return np.interp(t, [0, 3, 13, 20, 22, 24, 28, 40], np.array([0, 0, 100, 100, 0, 0, 60, 60]) / 3.6)
+        return np.interp(
+            t, [0, 3, 13, 20, 22, 24, 28, 40], np.array([0, 0, 100, 100, 0, 0, 60, 60]) / 3.6
+        )
 
     drive = _drive(60, "C", seed=20008, length_m=700, speed=speed, duration_s=40.0)
     est = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
@@ -203,8 +234,10 @@ def test_time_varying_speed_with_a_stop():
 def test_standing_still_publishes_nothing_new_and_does_not_crash():
     drive = _drive(50, "C", seed=20009, length_m=10, speed=0.0, duration_s=3.0)
     stream = KalmanRoadEstimator(VEHICLE, KalmanConfig(noise_std=(0.01, 0.01, 0.01)))
-    parts = [stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
-             for sl in _chunks(len(drive), np.random.default_rng(3))]
+    parts = [
+        stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
+        for sl in _chunks(len(drive), np.random.default_rng(3))
+    ]
     est = RoadEstimate.concatenate(parts + [stream.finish()])
     assert est is not None and len(est) == 1 and est.distance_m[0] == 0.0  # only the start point
     assert np.all(np.isfinite(est.avg_m))
@@ -216,17 +249,37 @@ def test_noise_and_road_level_estimates():
         drive = _drive(70, iso_class, seed=seed, length_m=300)
         noise = estimate_noise_std(drive.body_acc, drive.rate_hz)
         np.testing.assert_allclose(noise, _true_noise(drive), rtol=0.1)
-        gd = estimate_gd_n0(VEHICLE, drive.speed_mps, drive.body_acc, drive.rate_hz, noise,
-                            np.array([0, 1, 2]), 60.0)
+        gd = estimate_gd_n0(
+            VEHICLE,
+            drive.speed_mps,
+            drive.body_acc,
+            drive.rate_hz,
+            noise,
+            np.array([0, 1, 2]),
+            60.0,
+        )
         assert gd == pytest.approx(class_gd_n0(iso_class), rel=0.3)
     standing = _drive(50, "C", seed=20012, length_m=10, speed=0.0, duration_s=2.0)
-    assert estimate_gd_n0(VEHICLE, standing.speed_mps, standing.body_acc, 1000.0, np.ones(3),
-                          np.array([0, 2]), 60.0) is None
+    assert (
+        estimate_gd_n0(
+            VEHICLE,
+            standing.speed_mps,
+            standing.body_acc,
+            1000.0,
+            np.ones(3),
+            np.array([0, 2]),
+            60.0,
+        )
+        is None
+    )
 
 
 def test_model_reproduces_the_simulator():
-    """The filter's discrete model (car, road grid, anti-alias states) predicts the decimated
-    accelerations of :func:`simulate_drive` when it is given the true road heights."""
+    """The filter's discrete model (car, road grid, anti-alias states) predicts the simulator.
+
+    It predicts the decimated accelerations of :func:`simulate_drive` when it is given the true
+    road heights.
+    """
     car = dataclasses.replace(VEHICLE, a_m=1.1, b_m=1.1)  # wheelbase on the road grid
     road = make_profile(class_gd_n0("C"), 200.0, dx_m=0.1, seed=20013)
     for kmh in (40.0, 120.0):
@@ -240,9 +293,11 @@ def test_model_reproduces_the_simulator():
         rs = kf.road_scale
         errors = []
         for k in range(1, len(measured)):
+
             def heights(j0: int, count: int) -> np.ndarray:
                 left, right = road.at(drive.road_offset_m + (j0 + np.arange(count)) * kf.h)
                 return np.concatenate([left, right]) / rs
+
             old = heights(kf.j0, kf.M)
             j_last = kf.j0 + kf.M - 1
             Phi, T, shift, GL, L = kf._transition(drive.distance_m[5 * k])
@@ -254,7 +309,10 @@ def test_model_reproduces_the_simulator():
                 w = np.concatenate([left - kf.rho**a * last_l, right - kf.rho**a * last_r]) / rs
                 x = x + GL @ np.linalg.solve(L, w)
             if k > 20:
-                errors.append((x[kf.meas_state] * kf.meas_scale - measured[k]) / drive.body_acc_true.std(axis=0))
+                errors.append(
+                    (x[kf.meas_state] * kf.meas_scale - measured[k])
+                    / drive.body_acc_true.std(axis=0)
+                )
         assert np.sqrt(np.mean(np.square(errors))) < 0.02
 
 
@@ -282,8 +340,16 @@ def test_bad_input_is_a_clear_user_error():
         KalmanRoadEstimator(VEHICLE).estimate(t, 10.0, np.full((100, 3), np.nan))
 
 
-@pytest.mark.parametrize("field, value", [("rate_hz", 0.0), ("lag_m", -1.0), ("grid_dx_m", np.nan),
-                                          ("noise_std", (1.0, 2.0)), ("use_roll", "yes")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("rate_hz", 0.0),
+        ("lag_m", -1.0),
+        ("grid_dx_m", np.nan),
+        ("noise_std", (1.0, 2.0)),
+        ("use_roll", "yes"),
+    ],
+)
 def test_bad_config_is_a_config_error(field: str, value):
     with pytest.raises(ConfigError, match=field):
         KalmanConfig(**{field: value})

@@ -1,5 +1,6 @@
-"""The model-based smoother on an IMU's own channels: gyro rates as measured, any lever arm, rate
-and timing.
+"""The model-based smoother on an IMU's own channels.
+
+Gyro rates as measured, any lever arm, rate and timing.
 
 Every drive here is held out (seeds 500000 and up, never used while the estimator was built).
 The IMU streams are made the way a real one arrives: the simulator samples the IMU at its
@@ -8,6 +9,7 @@ dropped; ``signals.from_imu`` resamples them onto a uniform grid with a validity
 Accuracy: axle average, 0.5-30 m band, relative RMS error against the band-limited truth
 (``road_id.evaluation.scoring``), 30 m trimmed at each end.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,26 +41,48 @@ BAND = (0.5, 30.0)
 
 @dataclasses.dataclass
 class ImuStream:
-    measurements: Measurements   # uniform grid, with the IMU channels and the validity mask
-    distance_m: np.ndarray       # truth: front-axle distance and front-track heights (4 kHz)
+    measurements: Measurements  # uniform grid, with the IMU channels and the validity mask
+    distance_m: np.ndarray  # truth: front-axle distance and front-track heights (4 kHz)
     q_front: np.ndarray
 
 
-def _stream(kmh: float, iso_class: str, seed: int, *, length_m: float = 700.0,
-            rate_hz: float = 1000.0, noise: float = 0.05, position=(0.0, 0.0, 0.0),
-            jitter_s: float = 0.0, drop: float = 0.0,
-            accel_bias=(0.0, 0.0, 0.0), gyro_bias=(0.0, 0.0, 0.0)) -> ImuStream:
-    """An IMU stream the way a real one arrives, through the project's own path: the simulator
-    samples the IMU at its (jittered) stamps with noise and drops, and signals.from_imu resamples
-    it onto the uniform grid with its validity mask."""
+def _stream(
+    kmh: float,
+    iso_class: str,
+    seed: int,
+    *,
+    length_m: float = 700.0,
+    rate_hz: float = 1000.0,
+    noise: float = 0.05,
+    position=(0.0, 0.0, 0.0),
+    jitter_s: float = 0.0,
+    drop: float = 0.0,
+    accel_bias=(0.0, 0.0, 0.0),
+    gyro_bias=(0.0, 0.0, 0.0),
+) -> ImuStream:
+    """Make an IMU stream the way a real one arrives, through the project's own path.
+
+    The simulator samples the IMU at its (jittered) stamps with noise and drops, and
+    signals.from_imu resamples it onto the uniform grid with its validity mask.
+    """
     u = kmh / 3.6
     margin = VEHICLE.wheelbase_m + 5.0
     road = make_profile(class_gd_n0(iso_class), length_m + 2 * margin, seed=seed, x0_m=-margin)
-    drive = simulate_drive(VEHICLE, road, u, duration_s=length_m / u, rate_hz=rate_hz,
-                           noise=noise, seed=seed, start_m=0.0,
-                           imu=ImuModel(position_m=tuple(position), accel_bias_mps2=accel_bias,
-                                        gyro_bias_radps=gyro_bias), jitter_s=jitter_s,
-                           drop_fraction=drop)
+    drive = simulate_drive(
+        VEHICLE,
+        road,
+        u,
+        duration_s=length_m / u,
+        rate_hz=rate_hz,
+        noise=noise,
+        seed=seed,
+        start_m=0.0,
+        imu=ImuModel(
+            position_m=tuple(position), accel_bias_mps2=accel_bias, gyro_bias_radps=gyro_bias
+        ),
+        jitter_s=jitter_s,
+        drop_fraction=drop,
+    )
     m = from_drive(drive, source="imu", use_roll=True)
     return ImuStream(m, drive.distance_m, drive.q[:, :2])
 
@@ -69,8 +93,9 @@ def _error(s: ImuStream, use_roll: bool = False) -> float:
 
 
 # --------------------------------------------------------------------------- acceptance
-@pytest.mark.parametrize("kmh, iso_class, seed", [(65.0, "B", 500011), (80.0, "C", 500012),
-                                                  (105.0, "D", 500013)])
+@pytest.mark.parametrize(
+    "kmh, iso_class, seed", [(65.0, "B", 500011), (80.0, "C", 500012), (105.0, "D", 500013)]
+)
 def test_1khz_imu_at_the_centroid(kmh, iso_class, seed):
     assert _error(_stream(kmh, iso_class, seed)) <= 0.03
 
@@ -80,8 +105,9 @@ def test_100hz_imu():
 
 
 def test_400hz_jittered_dropped_and_off_the_centroid():
-    s = _stream(70.0, "C", 500031, rate_hz=401.3, jitter_s=2e-4, drop=0.01,
-                position=(0.6, 0.3, 0.25))
+    s = _stream(
+        70.0, "C", 500031, rate_hz=401.3, jitter_s=2e-4, drop=0.01, position=(0.6, 0.3, 0.25)
+    )
     gaps = s.measurements.gaps  # the drops are there: single ones bridged and counted
     assert gaps.bridged_gaps > 50 and np.mean(~s.measurements.valid) < 0.03
     assert _error(s) <= 0.04
@@ -94,11 +120,15 @@ def test_sensor_bias_is_estimated():
 
 
 def test_gyro_rates_beat_their_derivative():
-    """Same drive, same identifier: the IMU's channels used as measured against the body
-    accelerations signals.py derives from them (differentiated gyro)."""
+    """Same drive, same identifier: the IMU's channels as measured against derived ones.
+
+    The IMU's channels used as measured against the body accelerations signals.py derives from
+    them (differentiated gyro).
+    """
     gyro = _stream(90.0, "C", 500041)
-    derived = dataclasses.replace(gyro, measurements=dataclasses.replace(gyro.measurements,
-                                                                         imu=None))
+    derived = dataclasses.replace(
+        gyro, measurements=dataclasses.replace(gyro.measurements, imu=None)
+    )
     e_gyro, e_derived = _error(gyro), _error(derived)
     assert e_gyro < 0.75 * e_derived
 
@@ -115,8 +145,11 @@ def test_measurement_rows_follow_rep103():
 
 
 def test_model_matches_the_simulated_imu_at_a_lever_arm():
-    """The simulator's specific force at the lever arm and its gyro rates, predicted from its
-    states by the estimator's measurement rows (independent code paths)."""
+    """The simulator's specific force at the lever arm and its gyro rates, from its states.
+
+    Predicted from the simulator's states by the estimator's measurement rows (independent code
+    paths).
+    """
     arm = (0.6, 0.3, 0.25)
     road = make_profile(class_gd_n0("C"), 200.0, seed=500051)
     drive = simulate_drive(VEHICLE, road, 20.0, duration_s=5.0, imu=ImuModel(position_m=arm))
@@ -137,7 +170,8 @@ def test_quadratic_lever_arm_terms():
     assert vertical_specific_force(f, w, np.array([x, y, z]))[0] == pytest.approx(expected)
     no_yaw = np.array([[0.2, 0.1, np.nan]])  # an unmeasured rate counts as zero
     assert vertical_specific_force(f, no_yaw, np.array([x, y, z]))[0] == pytest.approx(
-        9.8 + z * (0.2**2 + 0.1**2))
+        9.8 + z * (0.2**2 + 0.1**2)
+    )
 
 
 # --------------------------------------------------------------------------- timing and gaps
@@ -155,8 +189,10 @@ def test_masked_samples_are_skipped_and_long_gaps_flagged():
     masked[gap] = np.nan
     masked[short] = np.nan
     stream = KalmanRoadEstimator(VEHICLE, config)
-    parts = [stream.push(m.time_s[i:i + 333], m.speed_mps[i:i + 333], masked[i:i + 333])
-             for i in range(0, m.time_s.size, 333)]
+    parts = [
+        stream.push(m.time_s[i : i + 333], m.speed_mps[i : i + 333], masked[i : i + 333])
+        for i in range(0, m.time_s.size, 333)
+    ]
     est = RoadEstimate.concatenate(parts + [stream.finish()])
     assert stream.n_bridged_samples == 3 and stream.n_missing_samples == gap.stop - gap.start + 3
     for field in dataclasses.fields(RoadEstimate):
@@ -172,27 +208,41 @@ def test_masked_samples_are_skipped_and_long_gaps_flagged():
 
 
 def test_imu_streaming_equals_offline():
-    """Given priors, chunks of any size give the whole-record numbers, bridged samples, skipped
-    ones and the bias states included."""
-    s = _stream(80.0, "C", 500091, length_m=250.0, drop=0.01, jitter_s=1e-4,
-                position=(-1.2, 0.4, 0.3))
+    """Given priors, chunks of any size give the whole-record numbers.
+
+    Bridged samples, skipped ones and the bias states included.
+    """
+    s = _stream(
+        80.0, "C", 500091, length_m=250.0, drop=0.01, jitter_s=1e-4, position=(-1.2, 0.4, 0.3)
+    )
     m = s.measurements
     ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
     ch[~m.valid] = np.nan
     ch[5000:5050] = np.nan
-    config = KalmanConfig(use_roll=True, imu_position_m=(-1.2, 0.4, 0.3), estimate_gd=False,
-                          noise_std=(0.05, 0.004, 0.002))
+    config = KalmanConfig(
+        use_roll=True,
+        imu_position_m=(-1.2, 0.4, 0.3),
+        estimate_gd=False,
+        noise_std=(0.05, 0.004, 0.002),
+    )
     offline = KalmanRoadEstimator(VEHICLE, config).estimate(m.time_s, m.speed_mps, ch)
     stream = KalmanRoadEstimator(VEHICLE, config)
-    edges = np.unique(np.r_[0, np.sort(np.random.default_rng(7).integers(1, ch.shape[0], 40)),
-                            ch.shape[0]])
-    parts = [stream.push(m.time_s[a:b], m.speed_mps[a:b], ch[a:b])
-             for a, b in zip(edges[:-1], edges[1:])]
+    edges = np.unique(
+        np.r_[0, np.sort(np.random.default_rng(7).integers(1, ch.shape[0], 40)), ch.shape[0]]
+    )
+    parts = [
+        stream.push(m.time_s[a:b], m.speed_mps[a:b], ch[a:b])
+        for a, b in zip(edges[:-1], edges[1:])
+    ]
     online = RoadEstimate.concatenate(parts + [stream.finish()])
     assert stream.n_bridged_samples > 50
     for field in ("distance_m", "left_m", "right_m", "avg_m", "sigma_avg_m", "missing"):
-        np.testing.assert_allclose(getattr(online, field).astype(float),
-                                   getattr(offline, field).astype(float), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            getattr(online, field).astype(float),
+            getattr(offline, field).astype(float),
+            rtol=0,
+            atol=1e-9,
+        )
 
 
 def test_gap_bridge_is_chunk_invariant():
@@ -204,7 +254,7 @@ def test_gap_bridge_is_chunk_invariant():
     whole = GapBridge(4, 3, 500)
     a = [whole.push(x), whole.flush()]
     chunked = GapBridge(4, 3, 500)
-    b = [chunked.push(x[i:i + 37]) for i in range(0, 3000, 37)] + [chunked.flush()]
+    b = [chunked.push(x[i : i + 37]) for i in range(0, 3000, 37)] + [chunked.flush()]
     for k in (0, 1):
         ra, rb = np.vstack([p[k] for p in a]), np.vstack([p[k] for p in b])
         np.testing.assert_array_equal(ra, rb)
@@ -223,8 +273,9 @@ def test_rates_from_100hz_to_4khz_run():
             assert len(est) > 1000 and np.all(np.isfinite(est.avg_m))
         m = s.measurements
         expected = m.rate_hz / max(1, round(m.rate_hz / 200.0))  # the resampler's grid, decimated
-        config = KalmanConfig(imu_position_m=(0.0, 0.0, 0.0), noise_std=(0.1, 0.01, 0.01),
-                              estimate_gd=False)
+        config = KalmanConfig(
+            imu_position_m=(0.0, 0.0, 0.0), noise_std=(0.1, 0.01, 0.01), estimate_gd=False
+        )
         estimator = KalmanRoadEstimator(VEHICLE, config)
         ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
         estimator.push(m.time_s[:100], m.speed_mps[:100], ch[:100])
@@ -246,21 +297,38 @@ def test_wrong_imu_shape_is_a_user_error():
 
 def main() -> None:
     """Print the figures behind the bounds above (docs/identifiers/kalman.md)."""
-    cases = [("1 kHz, centroid, 65 km/h, class B", dict(kmh=65.0, iso_class="B", seed=500011)),
-             ("1 kHz, centroid, 80 km/h, class C", dict(kmh=80.0, iso_class="C", seed=500012)),
-             ("1 kHz, centroid, 105 km/h, class D", dict(kmh=105.0, iso_class="D", seed=500013)),
-             ("100 Hz, centroid, 50 km/h, class D", dict(kmh=50.0, iso_class="D", seed=500021,
-                                                       rate_hz=100.0)),
-             ("401.3 Hz, 0.2 ms jitter, 1 % dropped, IMU at (0.6, 0.3, 0.25) m, 70 km/h, "
-              "class C", dict(kmh=70.0, iso_class="C", seed=500031, rate_hz=401.3,
-                              jitter_s=2e-4, drop=0.01, position=(0.6, 0.3, 0.25))),
-             ("1 kHz, centroid, 90 km/h, class C", dict(kmh=90.0, iso_class="C", seed=500041))]
+    cases = [
+        ("1 kHz, centroid, 65 km/h, class B", dict(kmh=65.0, iso_class="B", seed=500011)),
+        ("1 kHz, centroid, 80 km/h, class C", dict(kmh=80.0, iso_class="C", seed=500012)),
+        ("1 kHz, centroid, 105 km/h, class D", dict(kmh=105.0, iso_class="D", seed=500013)),
+        (
+            "100 Hz, centroid, 50 km/h, class D",
+            dict(kmh=50.0, iso_class="D", seed=500021, rate_hz=100.0),
+        ),
+        (
+            "401.3 Hz, 0.2 ms jitter, 1 % dropped, IMU at (0.6, 0.3, 0.25) m, 70 km/h, class C",
+            dict(
+                kmh=70.0,
+                iso_class="C",
+                seed=500031,
+                rate_hz=401.3,
+                jitter_s=2e-4,
+                drop=0.01,
+                position=(0.6, 0.3, 0.25),
+            ),
+        ),
+        ("1 kHz, centroid, 90 km/h, class C", dict(kmh=90.0, iso_class="C", seed=500041)),
+    ]
     for label, kwargs in cases:
         s = _stream(**kwargs)
-        derived = dataclasses.replace(s, measurements=dataclasses.replace(s.measurements,
-                                                                          imu=None))
-        print(f"{label}: gyro as measured {_error(s):.4f}, "
-              f"differentiated gyro {_error(derived):.4f}", flush=True)
+        derived = dataclasses.replace(
+            s, measurements=dataclasses.replace(s.measurements, imu=None)
+        )
+        print(
+            f"{label}: gyro as measured {_error(s):.4f}, "
+            f"differentiated gyro {_error(derived):.4f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
