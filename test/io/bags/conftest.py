@@ -1,4 +1,5 @@
 """Shared helpers for the bag tests: Imu messages with distinct, checkable values."""
+
 from __future__ import annotations
 
 import json
@@ -53,7 +54,7 @@ def odom_bytes(i: int) -> bytes:
 
 
 def write_drive(path: Path, n: int, **kwargs) -> list[tuple[str, str, int, bytes]]:
-    """n Imu at 1 kHz plus Odometry at 100 Hz; chunks closed every 100 Imu messages.
+    """N Imu at 1 kHz plus Odometry at 100 Hz; chunks closed every 100 Imu messages.
 
     Returns every message as read back.
     """
@@ -74,5 +75,5 @@ def write_drive(path: Path, n: int, **kwargs) -> list[tuple[str, str, int, bytes
 
 @pytest.fixture
 def bag_path(tmp_path: Path) -> Path:
-    """A not-yet-existing bag directory."""
+    """Return a not-yet-existing bag directory."""
     return tmp_path / "drive"

@@ -1,6 +1,10 @@
-"""Damaged bags: flipped bits, a damaged chunk, record header or summary, malformed
-metadata.yaml, an unclosed recording. Each is a warning naming the chunk or a one-line
-error, never a traceback, never a silently different set of messages."""
+"""Damaged bags.
+
+Flipped bits, a damaged chunk, record header or summary, malformed metadata.yaml, an unclosed
+recording. Each is a warning naming the chunk or a one-line error, never a traceback, never a
+silently different set of messages.
+"""
+
 from __future__ import annotations
 
 import os
@@ -23,8 +27,9 @@ SAMPLE = Path(__file__).resolve().parents[3] / "bags" / "sample_c80"
 
 def _chunks(file: Path) -> list:
     with file.open("rb") as fh:
-        return sorted(make_reader(fh).get_summary().chunk_indexes,
-                      key=lambda c: c.chunk_start_offset)
+        return sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
 
 
 def _flip(file: Path, byte: int, bit: int = 0) -> None:
@@ -45,8 +50,11 @@ def _is_subsequence(part: list, whole: list) -> bool:
 
 @pytest.mark.parametrize("compression", ["none", "zstd"])
 def test_single_bit_flips_are_detected_or_harmless(tmp_path: Path, compression: str) -> None:
-    """200 random single-bit flips anywhere in the file: what is read is always the original
-    messages or a subsequence of them, and a subsequence always comes with a warning."""
+    """200 random single-bit flips anywhere in the file.
+
+    What is read is always the original messages or a subsequence of them, and a subsequence
+    always comes with a warning.
+    """
     bag = tmp_path / "drive"
     original = write_drive(bag, 1000, compression=compression)
     file = bag / "drive_0.mcap"
@@ -74,7 +82,8 @@ def test_single_bit_flips_are_detected_or_harmless(tmp_path: Path, compression: 
 
 
 def test_a_damaged_chunk_is_skipped_named_and_recovered_around(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from road_id.cli import main as cli_main
 
     bag = tmp_path / "drive"
@@ -87,8 +96,11 @@ def test_a_damaged_chunk_is_skipped_named_and_recovered_around(
 
     got, damage = _read(bag)
     (d,) = damage
-    assert (d.file, d.offset, d.length) == ("drive_0.mcap", bad.chunk_start_offset,
-                                           bad.chunk_length)
+    assert (d.file, d.offset, d.length) == (
+        "drive_0.mcap",
+        bad.chunk_start_offset,
+        bad.chunk_length,
+    )
     assert (d.start_ns, d.end_ns) == (bad.message_start_time, bad.message_end_time)
     text = d.describe()
     assert f"byte {bad.chunk_start_offset}" in text and "log time 2023-11-14" in text
@@ -113,8 +125,11 @@ def test_a_damaged_chunk_is_skipped_named_and_recovered_around(
 
 
 def test_a_damaged_record_header_in_an_unclosed_file_is_resynchronised(tmp_path: Path) -> None:
-    """The length field of a chunk in a file without summary: the walk finds the next
-    good chunk by its CRC, and recovery keeps every chunk after the damaged one."""
+    """The length field of a chunk in a file without summary is damaged.
+
+    The walk finds the next good chunk by its CRC, and recovery keeps every chunk after the
+    damaged one.
+    """
     bag = tmp_path / "drive"
     original = write_drive(bag, 1000)
     file = bag / "drive_0.mcap"
@@ -124,14 +139,21 @@ def test_a_damaged_record_header_in_an_unclosed_file_is_resynchronised(tmp_path:
     _flip(file, bad.chunk_start_offset + 1 + 5, 6)  # a high byte of the record length
     with McapFile(file) as mfile:
         assert mfile.status == "unclosed"
-    with pytest.raises(UserError, match=r"not closed.*: 880 messages are recoverable.*"
-                                        r"road-id bag recover"):
+    with pytest.raises(
+        UserError,
+        match=r"not closed.*: 880 messages are recoverable.*"
+        r"road-id bag recover",
+    ):
         list(read_messages(bag))
 
     report = recover_bag(bag)
     (f,) = report.files
-    kept = [m for m in original if not (bad.message_start_time <= m[2] <= bad.message_end_time)
-            and m[2] <= chunks[-2].message_end_time]
+    kept = [
+        m
+        for m in original
+        if not (bad.message_start_time <= m[2] <= bad.message_end_time)
+        and m[2] <= chunks[-2].message_end_time
+    ]
     assert report.recovered == {"/imu/data_raw": 800, "/odom": 80}
     assert list(read_messages(bag)) == kept
     assert f.bad_chunks == 1 and f.damage[0].offset == bad.chunk_start_offset
@@ -150,26 +172,40 @@ def test_a_damaged_summary_is_read_without_its_index(tmp_path: Path) -> None:
     assert "summary fails its CRC" in damage[0].describe()
     info = bag_info(bag, verify=True)
     assert info.message_count == 330 and {t.name: t.message_count for t in info.topics} == {
-        "/imu/data_raw": 300, "/odom": 30}
+        "/imu/data_raw": 300,
+        "/odom": 30,
+    }
     report = recover_bag(bag)
     assert report.files[0].status == "recovered" and report.recovered == {
-        "/imu/data_raw": 300, "/odom": 30}
+        "/imu/data_raw": 300,
+        "/odom": 30,
+    }
     assert _read(bag) == (original, [])
 
 
-@pytest.mark.parametrize("edit, field", [
-    (lambda i: i.update(relative_file_paths=5), "relative_file_paths"),
-    (lambda i: i.update(relative_file_paths=[None]), "relative_file_paths"),
-    (lambda i: i.update(storage_identifier=["mcap"]), "storage_identifier"),
-    (lambda i: i.update(topics_with_message_count={"a": 1}), "topics_with_message_count"),
-    (lambda i: i["topics_with_message_count"][0].update(topic_metadata=3),
-     "topics_with_message_count"),
-    (lambda i: i["topics_with_message_count"][0]["topic_metadata"].update(
-        offered_qos_profiles=[{"history": 7}]), "/imu/data_raw"),
-    (lambda i: i.update(relative_file_paths=["gone.mcap"]), "gone.mcap, which is missing"),
-])
-def test_malformed_metadata_is_one_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                               edit, field: str) -> None:
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda i: i.update(relative_file_paths=5), "relative_file_paths"),
+        (lambda i: i.update(relative_file_paths=[None]), "relative_file_paths"),
+        (lambda i: i.update(storage_identifier=["mcap"]), "storage_identifier"),
+        (lambda i: i.update(topics_with_message_count={"a": 1}), "topics_with_message_count"),
+        (
+            lambda i: i["topics_with_message_count"][0].update(topic_metadata=3),
+            "topics_with_message_count",
+        ),
+        (
+            lambda i: i["topics_with_message_count"][0]["topic_metadata"].update(
+                offered_qos_profiles=[{"history": 7}]
+            ),
+            "/imu/data_raw",
+        ),
+        (lambda i: i.update(relative_file_paths=["gone.mcap"]), "gone.mcap, which is missing"),
+    ],
+)
+def test_malformed_metadata_is_one_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, field: str
+) -> None:
     from road_id.cli import main as cli_main
 
     bag = tmp_path / "drive"
@@ -204,9 +240,12 @@ def test_metadata_that_is_not_a_mapping(tmp_path: Path) -> None:
 
 
 def test_an_unclosed_sample_is_refused_by_info_identify_and_play(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The sample bag cut mid-file and without metadata.yaml, as a SIGKILLed recorder
-    leaves it: every reader names the recoverable count and the recover command."""
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sample bag cut mid-file and without metadata.yaml, as a SIGKILLed recorder leaves it.
+
+    Every reader names the recoverable count and the recover command.
+    """
     from road_id.cli import main as cli_main
 
     bag = tmp_path / "sample_c80"
@@ -216,13 +255,16 @@ def test_an_unclosed_sample_is_refused_by_info_identify_and_play(
     chunks = _chunks(file)
     os.truncate(file, chunks[10].chunk_start_offset + 100)
     with McapFile(file) as mfile:
-        expected = sum(1 for b in mfile.blocks() for r in b.records
-                       if type(r).__name__ == "Message")
+        expected = sum(
+            1 for b in mfile.blocks() for r in b.records if type(r).__name__ == "Message"
+        )
     assert 10_000 < expected < 37021
-    for argv in (["bag", "info", str(bag)],
-                 ["identify", str(bag), "--out", str(tmp_path / "x.csv")],
-                 ["report", str(bag), "--out", str(tmp_path / "report")],
-                 ["play", str(bag)]):
+    for argv in (
+        ["bag", "info", str(bag)],
+        ["identify", str(bag), "--out", str(tmp_path / "x.csv")],
+        ["report", str(bag), "--out", str(tmp_path / "report")],
+        ["play", str(bag)],
+    ):
         assert cli_main(argv) == 2, argv
         err = capsys.readouterr().err
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
@@ -239,8 +281,9 @@ def test_a_bag_written_without_crcs_says_damage_cannot_be_detected(tmp_path: Pat
 
     bag = tmp_path / "old"
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:  # rosbags: CRC 0
-        conn = writer.add_connection("/x", "std_msgs/msg/String",
-                                     typestore=get_typestore(Stores.ROS2_JAZZY))
+        conn = writer.add_connection(
+            "/x", "std_msgs/msg/String", typestore=get_typestore(Stores.ROS2_JAZZY)
+        )
         writer.write(conn, 1, b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00")
     info = bag_info(bag, verify=True)
     assert info.chunks == 1 and info.unchecked_chunks == 1

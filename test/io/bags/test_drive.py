@@ -1,12 +1,13 @@
 """read_topic_arrays and read_messages: decoded messages of one topic, merged time order."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
 
-from road_id.io.bags import BagWriter, bag_info, read_messages, read_topic_arrays
 from road_id.errors import UserError
+from road_id.io.bags import BagWriter, bag_info, read_messages, read_topic_arrays
 
 from .conftest import T0_NS, imu_bytes, make_imu
 
@@ -21,8 +22,9 @@ def _two_topics(path: Path) -> None:
         for i in range(50):
             writer.write("/imu/data_raw", T0_NS + 2 * i * 1_000_000, imu_bytes(i))
             # written late but stamped between Imu samples: the reader must merge by time
-            writer.write("/note", T0_NS + (2 * i - 1) * 1_000_000,
-                         serialize_message(String(data=f"n{i}")))
+            writer.write(
+                "/note", T0_NS + (2 * i - 1) * 1_000_000, serialize_message(String(data=f"n{i}"))
+            )
 
 
 def test_read_topic_arrays_decodes_rclpy_messages(bag_path: Path) -> None:

@@ -1,5 +1,8 @@
-"""recover_bag and `road-id bag recover|info`: truncated files, a real crash, intact bags,
-unknown types, refusals."""
+"""recover_bag and `road-id bag recover|info`.
+
+Truncated files, a real crash, intact bags, unknown types, refusals.
+"""
+
 from __future__ import annotations
 
 import os
@@ -13,8 +16,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from road_id.io.bags import deserialize, read_messages, recover_bag
 from road_id.errors import UserError
+from road_id.io.bags import deserialize, read_messages, recover_bag
 
 from .conftest import T0_NS, make_imu, official_hash
 from .conftest import write_drive as _write_drive
@@ -24,8 +27,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 def _chunks(file: Path) -> list:
     with file.open("rb") as fh:
-        return sorted(make_reader(fh).get_summary().chunk_indexes,
-                      key=lambda c: c.chunk_start_offset)
+        return sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
 
 
 @pytest.mark.parametrize("compression", ["none", "zstd"])
@@ -60,14 +64,19 @@ def test_truncated_file_gives_back_every_complete_chunk(bag_path: Path, compress
     info = yaml.safe_load((bag_path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9 and info["message_count"] == 660
     assert info["relative_file_paths"] == ["drive_0.mcap"]
-    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
-              for t in info["topics_with_message_count"]}
-    assert hashes == {"/imu/data_raw": official_hash("sensor_msgs/msg/Imu"),
-                      "/odom": official_hash("nav_msgs/msg/Odometry")}
+    hashes = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+        for t in info["topics_with_message_count"]
+    }
+    assert hashes == {
+        "/imu/data_raw": official_hash("sensor_msgs/msg/Imu"),
+        "/odom": official_hash("nav_msgs/msg/Odometry"),
+    }
     with file.open("rb") as fh:  # a complete MCAP file again, chunks compressed as before
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         assert {c.compression for c in reader.get_summary().chunk_indexes} == {
-            "" if compression == "none" else "zstd"}
+            "" if compression == "none" else "zstd"
+        }
         decoded = list(reader.iter_decoded_messages(topics=["/odom"]))
     assert [m.pose.pose.position.x for *_, m in decoded] == [0.5 * i for i in range(60)]
     with Reader(bag_path) as rosbags_reader:
@@ -79,7 +88,7 @@ def test_a_killed_recording_is_recovered_up_to_the_last_written_chunk(bag_path: 
     script = f"""
 import os, sys
 sys.path.insert(0, {str(ROOT)!r})
-sys.path.insert(0, {str(ROOT / 'test' / 'io')!r})
+sys.path.insert(0, {str(ROOT / "test" / "io")!r})
 from bags.conftest import imu_bytes, T0_NS
 from road_id.io.bags import BagWriter
 w = BagWriter({str(bag_path)!r}, max_duration_s=0.5, chunk_interval_s=0).open()
@@ -90,15 +99,19 @@ for i in range(1000):
         w.flush()
 os._exit(0)
 """
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0, proc.stderr
     names = sorted(p.name for p in bag_path.iterdir())
     assert names == ["drive_0.mcap", "drive_1.mcap", "metadata.yaml"]
     # the stale metadata lists file 0 only: reading it alone would pass for the whole drive
-    with pytest.raises(UserError, match=r"was not closed .*drive_1\.mcap not listed.*: 900 "
-                                        r"messages are recoverable \(400 in complete chunks.*"
-                                        r"run 'road-id bag recover "):
+    with pytest.raises(
+        UserError,
+        match=r"was not closed .*drive_1\.mcap not listed.*: 900 "
+        r"messages are recoverable \(400 in complete chunks.*"
+        r"run 'road-id bag recover ",
+    ):
         list(read_messages(bag_path))
 
     report = recover_bag(bag_path, keep_backup=False)
@@ -144,8 +157,9 @@ def test_a_type_unknown_here_is_recovered_from_its_stored_definition(bag_path: P
     bag_path.mkdir()
     inner = bag_path / "drive_0"
     with Writer(inner, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/wheel", "my_msgs/msg/Wheel", msgdef="float64 speed\n",
-                                     rihs01="RIHS01_" + "ab" * 32)
+        conn = writer.add_connection(
+            "/wheel", "my_msgs/msg/Wheel", msgdef="float64 speed\n", rihs01="RIHS01_" + "ab" * 32
+        )
         for i in range(5):
             writer.write(conn, T0_NS + i, (b"\x00\x01\x00\x00" + bytes([i]) * 8))
     (inner / "drive_0.mcap").replace(bag_path / "drive_0.mcap")
@@ -157,12 +171,15 @@ def test_a_type_unknown_here_is_recovered_from_its_stored_definition(bag_path: P
     assert report.recovered == {"/wheel": 5}
     assert not report.messages_lost_unknown
     assert [m[2:] for m in read_messages(bag_path)] == [
-        (T0_NS + i, b"\x00\x01\x00\x00" + bytes([i]) * 8) for i in range(5)]
+        (T0_NS + i, b"\x00\x01\x00\x00" + bytes([i]) * 8) for i in range(5)
+    ]
     meta = yaml.safe_load((bag_path / "metadata.yaml").read_text())
     topic = meta["rosbag2_bagfile_information"]["topics_with_message_count"][0]["topic_metadata"]
     assert topic["type"] == "my_msgs/msg/Wheel"
-    assert topic["type_description_hash"].startswith("RIHS01_") and len(
-        topic["type_description_hash"]) == 71
+    assert (
+        topic["type_description_hash"].startswith("RIHS01_")
+        and len(topic["type_description_hash"]) == 71
+    )
 
 
 def test_not_a_bag_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

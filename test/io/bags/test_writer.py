@@ -1,5 +1,9 @@
-"""BagWriter: bags read back by rosbags and by mcap + mcap-ros2-support, rosbag2 v9 metadata,
-splitting, zstd, refusals."""
+"""BagWriter.
+
+Bags read back by rosbags and by mcap + mcap-ros2-support, rosbag2 v9 metadata, splitting,
+zstd, refusals.
+"""
+
 from __future__ import annotations
 
 import os
@@ -20,15 +24,24 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from road_id.io.bags import BagWriter, bag_info, deserialize, message_definition, read_messages
 from road_id.errors import UserError
+from road_id.io.bags import BagWriter, bag_info, deserialize, message_definition, read_messages
 
 from .conftest import T0_NS, imu_bytes, make_imu, official_hash
 
 IMU = "sensor_msgs/msg/Imu"
 INF = QosTime(9223372036, 854775807)
-SENSOR_QOS = Qos(QosHistory.UNKNOWN, 0, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
-                 INF, INF, QosLiveliness.AUTOMATIC, INF, False)
+SENSOR_QOS = Qos(
+    QosHistory.UNKNOWN,
+    0,
+    QosReliability.BEST_EFFORT,
+    QosDurability.VOLATILE,
+    INF,
+    INF,
+    QosLiveliness.AUTOMATIC,
+    INF,
+    False,
+)
 
 
 def _write_imu(path: Path, n: int, period_ns: int = 1_000_000, **kwargs) -> None:
@@ -41,7 +54,11 @@ def _write_imu(path: Path, n: int, period_ns: int = 1_000_000, **kwargs) -> None
 def _check_imu_fields(i: int, accel_x: float, accel_z: float, gyro_y: float, frame: str) -> None:
     ref = make_imu(i)
     assert (accel_x, accel_z, gyro_y, frame) == (
-        ref.linear_acceleration.x, ref.linear_acceleration.z, ref.angular_velocity.y, "imu_link")
+        ref.linear_acceleration.x,
+        ref.linear_acceleration.z,
+        ref.angular_velocity.y,
+        "imu_link",
+    )
 
 
 def test_rosbags_reader_reads_back_every_message_and_field(bag_path: Path) -> None:
@@ -54,8 +71,13 @@ def test_rosbags_reader_reads_back_every_message_and_field(bag_path: Path) -> No
         for i, (conn, stamp, raw) in enumerate(reader.messages()):
             assert conn.topic == "/imu/data_raw" and conn.msgtype == IMU
             msg = store.deserialize_cdr(raw, conn.msgtype)
-            _check_imu_fields(i, msg.linear_acceleration.x, msg.linear_acceleration.z,
-                              msg.angular_velocity.y, msg.header.frame_id)
+            _check_imu_fields(
+                i,
+                msg.linear_acceleration.x,
+                msg.linear_acceleration.z,
+                msg.angular_velocity.y,
+                msg.header.frame_id,
+            )
             stamps.append(stamp)
     assert stamps == [T0_NS + i * 1_000_000 for i in range(n)]
 
@@ -75,8 +97,13 @@ def test_mcap_ros2_support_decodes_the_file(bag_path: Path) -> None:
         assert schema.name == IMU and schema.encoding == "ros2msg"
         assert channel.topic == "/imu/data_raw" and channel.message_encoding == "cdr"
         assert message.log_time == T0_NS + i * 1_000_000
-        _check_imu_fields(i, msg.linear_acceleration.x, msg.linear_acceleration.z,
-                          msg.angular_velocity.y, msg.header.frame_id)
+        _check_imu_fields(
+            i,
+            msg.linear_acceleration.x,
+            msg.linear_acceleration.z,
+            msg.angular_velocity.y,
+            msg.header.frame_id,
+        )
         assert msg.header.stamp.nanosec == (i % 1000) * 1_000_000
 
 
@@ -88,19 +115,34 @@ def test_metadata_is_rosbag2_jazzy_version_9(bag_path: Path) -> None:
             writer.write("/imu/data_raw", T0_NS + i * 10_000_000, imu_bytes(i))
     doc = yaml.safe_load((bag_path / "metadata.yaml").read_text())
     info = doc["rosbag2_bagfile_information"]
-    assert list(info) == ["version", "storage_identifier", "duration", "starting_time",
-                          "message_count", "topics_with_message_count", "compression_format",
-                          "compression_mode", "relative_file_paths", "files", "custom_data",
-                          "ros_distro"]
+    assert list(info) == [
+        "version",
+        "storage_identifier",
+        "duration",
+        "starting_time",
+        "message_count",
+        "topics_with_message_count",
+        "compression_format",
+        "compression_mode",
+        "relative_file_paths",
+        "files",
+        "custom_data",
+        "ros_distro",
+    ]
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert info["ros_distro"] == "jazzy" and info["custom_data"] == {"vehicle": "micro_car"}
     assert info["message_count"] == 10
     assert info["starting_time"] == {"nanoseconds_since_epoch": T0_NS}
     assert info["duration"] == {"nanoseconds": 90_000_000}
     assert info["relative_file_paths"] == ["drive_0.mcap"]
-    assert info["files"] == [{"path": "drive_0.mcap",
-                              "starting_time": {"nanoseconds_since_epoch": T0_NS},
-                              "duration": {"nanoseconds": 90_000_000}, "message_count": 10}]
+    assert info["files"] == [
+        {
+            "path": "drive_0.mcap",
+            "starting_time": {"nanoseconds_since_epoch": T0_NS},
+            "duration": {"nanoseconds": 90_000_000},
+            "message_count": 10,
+        }
+    ]
     assert info["compression_format"] == "" and info["compression_mode"] == ""
     imu, odom = info["topics_with_message_count"]
     assert imu["message_count"] == 10 and odom["message_count"] == 0
@@ -110,15 +152,22 @@ def test_metadata_is_rosbag2_jazzy_version_9(bag_path: Path) -> None:
     assert meta["type_description_hash"] == official_hash(IMU)
     assert odom["topic_metadata"]["type"] == "nav_msgs/msg/Odometry"
     assert odom["topic_metadata"]["type_description_hash"] == official_hash(
-        "nav_msgs/msg/Odometry")
+        "nav_msgs/msg/Odometry"
+    )
     assert odom["topic_metadata"]["offered_qos_profiles"] == []
-    assert meta["offered_qos_profiles"] == [{
-        "history": "unknown", "depth": 0, "reliability": "best_effort", "durability": "volatile",
-        "deadline": {"sec": 9223372036, "nsec": 854775807},
-        "lifespan": {"sec": 9223372036, "nsec": 854775807},
-        "liveliness": "automatic",
-        "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
-        "avoid_ros_namespace_conventions": False}]
+    assert meta["offered_qos_profiles"] == [
+        {
+            "history": "unknown",
+            "depth": 0,
+            "reliability": "best_effort",
+            "durability": "volatile",
+            "deadline": {"sec": 9223372036, "nsec": 854775807},
+            "lifespan": {"sec": 9223372036, "nsec": 854775807},
+            "liveliness": "automatic",
+            "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+            "avoid_ros_namespace_conventions": False,
+        }
+    ]
     # rosbags reads the QoS back, from metadata.yaml and from the MCAP channel alike
     with Reader(bag_path) as reader:
         conns = {c.topic: c for c in reader.connections}
@@ -127,15 +176,20 @@ def test_metadata_is_rosbag2_jazzy_version_9(bag_path: Path) -> None:
 
 
 def test_qos_given_as_rosbag2_yaml_string(bag_path: Path) -> None:
-    text = ("- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n"
-            "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
-            "  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
-            "  avoid_ros_namespace_conventions: false\n")
+    text = (
+        "- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n"
+        "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
+        "  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
+        "  avoid_ros_namespace_conventions: false\n"
+    )
     with BagWriter(bag_path) as writer:
         spec = writer.add_topic("/odom", "nav_msgs/msg/Odometry", text)
     qos = spec.offered_qos_profiles[0]
-    assert (qos.history, qos.depth, qos.reliability) == (QosHistory.KEEP_LAST, 10,
-                                                          QosReliability.RELIABLE)
+    assert (qos.history, qos.depth, qos.reliability) == (
+        QosHistory.KEEP_LAST,
+        10,
+        QosReliability.RELIABLE,
+    )
     assert bag_info(bag_path).topic("/odom").offered_qos_profiles == (qos,)
 
 
@@ -154,8 +208,10 @@ def test_split_by_duration_keeps_every_message(bag_path: Path) -> None:
             assert make_reader(fh).get_summary().statistics.message_count == counts[k]
     assert info["message_count"] == n
     assert info["duration"]["nanoseconds"] == (n - 1) * period
-    got = [(stamp, deserialize(raw, t).linear_acceleration.x)
-           for _, t, stamp, raw in read_messages(bag_path)]
+    got = [
+        (stamp, deserialize(raw, t).linear_acceleration.x)
+        for _, t, stamp, raw in read_messages(bag_path)
+    ]
     assert got == [(T0_NS + i * period, make_imu(i).linear_acceleration.x) for i in range(n)]
     with Reader(bag_path) as reader:
         assert reader.message_count == n and len(list(reader.messages())) == n
@@ -183,8 +239,9 @@ def test_zstd_chunks_are_compressed_and_readable(bag_path: Path, tmp_path: Path)
     assert bag_info(bag_path).chunk_compression == "zstd"
     assert [r for *_, r in read_messages(bag_path)] == [r for *_, r in read_messages(plain)]
     with (bag_path / "drive_0.mcap").open("rb") as fh:
-        decoded = list(make_reader(fh, decoder_factories=[DecoderFactory()])
-                       .iter_decoded_messages())
+        decoded = list(
+            make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+        )
     assert len(decoded) == n
     assert decoded[-1][3].angular_velocity.y == make_imu(n - 1).angular_velocity.y
 
@@ -200,8 +257,9 @@ def test_refuses_to_overwrite(bag_path: Path) -> None:
         BagWriter(bag_path.parent / "afile").open()
 
 
-def test_close_leaves_a_valid_bag_after_an_error_and_when_empty(bag_path: Path,
-                                                                 tmp_path: Path) -> None:
+def test_close_leaves_a_valid_bag_after_an_error_and_when_empty(
+    bag_path: Path, tmp_path: Path
+) -> None:
     with pytest.raises(RuntimeError), BagWriter(bag_path) as writer:
         writer.add_topic("/imu/data_raw", IMU)
         writer.write("/imu/data_raw", T0_NS, imu_bytes(0))
@@ -243,9 +301,12 @@ def test_a_type_missing_from_the_typestore_comes_from_its_msg_file() -> None:
 
 
 def test_a_full_disk_ends_the_bag_with_every_earlier_file_intact(
-        bag_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """ENOSPC injected below the MCAP files (a size-limited raw file under the buffer),
-    as a full disk raises it."""
+    bag_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ENOSPC injected below the MCAP files, as a full disk raises it.
+
+    A size-limited raw file under the buffer.
+    """
     import errno
     import io
 
@@ -262,8 +323,9 @@ def test_a_full_disk_ends_the_bag_with_every_earlier_file_intact(
             return super().write(b)
 
     monkeypatch.setattr(storage, "_create", lambda p: io.BufferedWriter(SmallDisk(p, "xb")))
-    writer = BagWriter(bag_path, max_size_bytes=64 * 1024, chunk_interval_s=0,
-                       chunk_size_bytes=8 * 1024).open()
+    writer = BagWriter(
+        bag_path, max_size_bytes=64 * 1024, chunk_interval_s=0, chunk_size_bytes=8 * 1024
+    ).open()
     writer.add_topic("/imu/data_raw", IMU)
     written = 0
     with pytest.raises(BagWriteError) as failure:
@@ -315,8 +377,9 @@ def test_records_are_what_rosbag2_writes_and_every_chunk_has_a_crc(bag_path: Pat
         (meta,) = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
         assert meta.metadata["ROS_DISTRO"] == "jazzy"
         assert yaml.safe_load(meta.metadata["serialized_metadata"])["message_count"] == 3000
-    chunks = [r for r in StreamReader(str(file), emit_chunks=True).records
-              if type(r).__name__ == "Chunk"]
+    chunks = [
+        r for r in StreamReader(str(file), emit_chunks=True).records if type(r).__name__ == "Chunk"
+    ]
     assert len(chunks) == len(summary.chunk_indexes) > 5
     for chunk in chunks:  # the CRC of the uncompressed records, as the MCAP spec defines it
         stream, length = get_chunk_data_stream(chunk)
