@@ -1,5 +1,9 @@
-"""bag_player node and ``road-id play``: every message in order with scaled timing, topic
-filter, start offset, loop, /clock, QoS from the bag, refusals."""
+"""bag_player node and ``road-id play``.
+
+Every message in order with scaled timing, topic filter, start offset, loop, /clock, QoS from
+the bag, refusals.
+"""
+
 from __future__ import annotations
 
 import threading
@@ -28,8 +32,8 @@ from rosbags.interfaces import (  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
-from road_id.io.bags import BagWriter  # noqa: E402
 from road_id.errors import ConfigError, UserError  # noqa: E402
+from road_id.io.bags import BagWriter  # noqa: E402
 from road_id.nodes.bag_player import BagPlayer, PlayOptions  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -38,8 +42,17 @@ INF = QosTime(9223372036, 854775807)
 
 
 def _qos(reliability: QosReliability) -> Qos:
-    return Qos(QosHistory.UNKNOWN, 0, reliability, QosDurability.VOLATILE, INF, INF,
-               QosLiveliness.AUTOMATIC, INF, False)
+    return Qos(
+        QosHistory.UNKNOWN,
+        0,
+        reliability,
+        QosDurability.VOLATILE,
+        INF,
+        INF,
+        QosLiveliness.AUTOMATIC,
+        INF,
+        False,
+    )
 
 
 def _imu(i: int) -> Imu:
@@ -58,8 +71,11 @@ def _odom(i: int) -> Odometry:
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """2 s drive: /imu/data_raw 50 Hz (reliable offered), /odom 10 Hz (reliable),
-    /imu/sensor 10 Hz offered best effort."""
+    """Write a 2 s drive.
+
+    /imu/data_raw 50 Hz (reliable offered), /odom 10 Hz (reliable), /imu/sensor 10 Hz offered
+    best effort.
+    """
     path = tmp_path_factory.mktemp("play") / "drive"
     with BagWriter(path) as writer:
         writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu", [_qos(QosReliability.RELIABLE)])
@@ -87,8 +103,11 @@ class Listener:
 
     def __init__(self, ctx: Context) -> None:
         self.node = Node("listener", context=ctx)
-        self.got: dict[str, list[tuple[float, object]]] = {"/imu/data_raw": [], "/odom": [],
-                                                           "/clock": []}
+        self.got: dict[str, list[tuple[float, object]]] = {
+            "/imu/data_raw": [],
+            "/odom": [],
+            "/clock": [],
+        }
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, cls in (("/imu/data_raw", Imu), ("/odom", Odometry)):
             self.node.create_subscription(cls, topic, self._cb(topic), reliable)
@@ -136,9 +155,11 @@ def _player(ctx: Context, options: PlayOptions, listener: Listener) -> BagPlayer
     player = BagPlayer(options, context=ctx)
     deadline = time.monotonic() + 10
     topics = [t for t in player.topics if t in listener.got] + (
-        ["/clock"] if options.clock else [])
+        ["/clock"] if options.clock else []
+    )
     while time.monotonic() < deadline and not all(
-            player.publisher_for(t).get_subscription_count() >= 1 for t in topics):
+        player.publisher_for(t).get_subscription_count() >= 1 for t in topics
+    ):
         time.sleep(0.01)
     return player
 
@@ -164,8 +185,9 @@ def test_plays_every_message_in_order_with_scaled_timing(ctx, listener, bag) -> 
 
 
 def test_topic_filter_start_offset_and_qos_from_the_bag(ctx, listener, bag) -> None:
-    player = _player(ctx, PlayOptions(bag, rate=20.0, topics=("odom",), start_offset_s=1.0),
-                     listener)
+    player = _player(
+        ctx, PlayOptions(bag, rate=20.0, topics=("odom",), start_offset_s=1.0), listener
+    )
     try:
         assert player.topics == ["/odom"]  # relative name resolved, no other publisher made
         stats = player.play()
@@ -179,17 +201,22 @@ def test_topic_filter_start_offset_and_qos_from_the_bag(ctx, listener, bag) -> N
     player = BagPlayer(PlayOptions(bag, topics=("/imu/sensor", "/odom")), context=ctx)
     try:
         by_topic = {t: player.get_publishers_info_by_topic(t) for t in player.topics}
-        reliability = {t: [i.qos_profile.reliability for i in infos if
-                           i.node_name == "bag_player"] for t, infos in by_topic.items()}
+        reliability = {
+            t: [i.qos_profile.reliability for i in infos if i.node_name == "bag_player"]
+            for t, infos in by_topic.items()
+        }
     finally:
         player.destroy_node()
-    assert reliability == {"/imu/sensor": [ReliabilityPolicy.BEST_EFFORT],
-                           "/odom": [ReliabilityPolicy.RELIABLE]}
+    assert reliability == {
+        "/imu/sensor": [ReliabilityPolicy.BEST_EFFORT],
+        "/odom": [ReliabilityPolicy.RELIABLE],
+    }
 
 
 def test_loop_replays_the_bag_and_clock_follows_bag_time(ctx, listener, bag) -> None:
-    options = PlayOptions(bag, rate=10.0, loop=True, topics=("/odom",), clock=True,
-                          clock_rate_hz=100.0)
+    options = PlayOptions(
+        bag, rate=10.0, loop=True, topics=("/odom",), clock=True, clock_rate_hz=100.0
+    )
     player = _player(ctx, options, listener)
     try:
         stats = player.play(max_loops=3)
@@ -210,8 +237,11 @@ def test_loop_replays_the_bag_and_clock_follows_bag_time(ctx, listener, bag) -> 
 
 
 def test_clock_with_each_message(ctx, listener, bag) -> None:
-    player = _player(ctx, PlayOptions(bag, rate=20.0, topics=("/odom",), clock=True,
-                                      clock_rate_hz=0.0), listener)
+    player = _player(
+        ctx,
+        PlayOptions(bag, rate=20.0, topics=("/odom",), clock=True, clock_rate_hz=0.0),
+        listener,
+    )
     try:
         stats = player.play()
     finally:
@@ -235,11 +265,15 @@ def test_stop_event_ends_a_loop(ctx, bag) -> None:
     assert 0 < stats.published["/imu/data_raw"] < 100
 
 
-@pytest.mark.parametrize("options, field", [
-    (dict(rate=0.0), "rate"), (dict(rate=-2.0), "rate"),
-    (dict(start_offset_s=-1.0), "start_offset_s"),
-    (dict(clock_rate_hz=-5.0), "clock_rate_hz"),
-])
+@pytest.mark.parametrize(
+    "options, field",
+    [
+        (dict(rate=0.0), "rate"),
+        (dict(rate=-2.0), "rate"),
+        (dict(start_offset_s=-1.0), "start_offset_s"),
+        (dict(clock_rate_hz=-5.0), "clock_rate_hz"),
+    ],
+)
 def test_bad_options_name_the_field(ctx, bag, options, field) -> None:
     with pytest.raises(ConfigError, match=field):
         BagPlayer(PlayOptions(bag, **options), context=ctx)
@@ -265,7 +299,8 @@ def test_cli_play(listener, bag, capsys) -> None:
 
 
 def test_a_damaged_chunk_is_skipped_with_a_warning_and_the_rest_played(
-        ctx, listener, tmp_path: Path) -> None:
+    ctx, listener, tmp_path: Path
+) -> None:
     from mcap.reader import make_reader
 
     path = tmp_path / "damaged"
@@ -277,8 +312,9 @@ def test_a_damaged_chunk_is_skipped_with_a_warning_and_the_rest_played(
                 writer.flush()
     file = path / "damaged_0.mcap"
     with file.open("rb") as fh:
-        chunks = sorted(make_reader(fh).get_summary().chunk_indexes,
-                        key=lambda c: c.chunk_start_offset)
+        chunks = sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
     data = bytearray(file.read_bytes())
     data[chunks[1].chunk_start_offset + chunks[1].chunk_length // 2] ^= 0x10
     file.write_bytes(bytes(data))
@@ -290,5 +326,4 @@ def test_a_damaged_chunk_is_skipped_with_a_warning_and_the_rest_played(
     assert stats.published == {"/imu/data_raw": 75}
     assert [d.offset for d in player.damage] == [chunks[1].chunk_start_offset]
     assert listener.wait_count("/imu/data_raw", 75)
-    assert listener.values("/imu/data_raw") == [float(i) for i in range(100)
-                                                if not 25 <= i < 50]
+    assert listener.values("/imu/data_raw") == [float(i) for i in range(100) if not 25 <= i < 50]

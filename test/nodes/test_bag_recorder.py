@@ -1,5 +1,9 @@
-"""bag_recorder node: every published message in the bag, QoS handling, parameter checks,
-and a clean close on SIGTERM / SIGINT of the real executable."""
+"""bag_recorder node.
+
+Every published message in the bag, QoS handling, parameter checks, and a clean close on
+SIGTERM / SIGINT of the real executable.
+"""
+
 from __future__ import annotations
 
 import os
@@ -23,8 +27,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # 
 from rosbags.rosbag2 import Reader  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
-from road_id.io.bags import bag_info, deserialize, read_messages  # noqa: E402
 from road_id.errors import ConfigError  # noqa: E402
+from road_id.io.bags import bag_info, deserialize, read_messages  # noqa: E402
 from road_id.nodes.bag_recorder import BagRecorder  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -60,17 +64,20 @@ def ctx() -> Iterator[Context]:
 
 @pytest.fixture
 def spin(ctx: Context) -> Iterator[Callable[..., None]]:
-    """spin(node, ...): spin the nodes in a background SingleThreadedExecutor."""
+    """Yield ``spin(node, ...)``, which spins the nodes in a background SingleThreadedExecutor."""
     executor = SingleThreadedExecutor(context=ctx)
     stop = threading.Event()
-    thread = threading.Thread(target=lambda: [executor.spin_once(timeout_sec=0.02)
-                                              for _ in iter(stop.is_set, True)], daemon=True)
+    thread = threading.Thread(
+        target=lambda: [executor.spin_once(timeout_sec=0.02) for _ in iter(stop.is_set, True)],
+        daemon=True,
+    )
 
     def add(*nodes: Node) -> None:
         for node in nodes:
             executor.add_node(node)
         if not thread.is_alive():
             thread.start()
+
     yield add
     stop.set()
     thread.join(timeout=5)
@@ -81,8 +88,10 @@ def spin(ctx: Context) -> Iterator[Callable[..., None]]:
 
 
 def recorder(ctx: Context, output: Path, **params: object) -> BagRecorder:
-    overrides = [Parameter("output", value=str(output)),
-                 Parameter("discovery_period_s", value=0.05)]
+    overrides = [
+        Parameter("output", value=str(output)),
+        Parameter("discovery_period_s", value=0.05),
+    ]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
     return BagRecorder(context=ctx, parameter_overrides=overrides)
 
@@ -90,8 +99,9 @@ def recorder(ctx: Context, output: Path, **params: object) -> BagRecorder:
 def test_records_every_reliable_message_in_order(ctx: Context, spin, tmp_path: Path) -> None:
     n = 500
     source = Node("imu_source", context=ctx)
-    pub = source.create_publisher(Imu, "imu/data_raw",
-                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    pub = source.create_publisher(
+        Imu, "imu/data_raw", QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+    )
     rec = recorder(ctx, tmp_path / "bag", topics=["imu/data_raw", "/not_published"])
     spin(source, rec)
     assert wait_for(lambda: rec.subscribed_topics == [TOPIC] and pub.get_subscription_count() == 1)
@@ -136,15 +146,19 @@ def test_sensor_data_publisher_is_recorded_best_effort(ctx: Context, spin, tmp_p
     assert topic.type_description_hash.startswith("RIHS01_")
 
 
-@pytest.mark.parametrize("params, field", [
-    ({"compression": "lz4"}, "compression"),
-    ({"qos_depth": 0}, "qos_depth"),
-    ({"max_duration_s": -1.0}, "max_duration_s"),
-    ({"topics": ["imu/data_raw", "imu/data_raw"]}, "topics"),
-    ({"executor": "multi"}, "executor"),
-])
-def test_bad_parameters_are_refused_with_the_name(ctx: Context, tmp_path: Path,
-                                                  params: dict, field: str) -> None:
+@pytest.mark.parametrize(
+    "params, field",
+    [
+        ({"compression": "lz4"}, "compression"),
+        ({"qos_depth": 0}, "qos_depth"),
+        ({"max_duration_s": -1.0}, "max_duration_s"),
+        ({"topics": ["imu/data_raw", "imu/data_raw"]}, "topics"),
+        ({"executor": "multi"}, "executor"),
+    ],
+)
+def test_bad_parameters_are_refused_with_the_name(
+    ctx: Context, tmp_path: Path, params: dict, field: str
+) -> None:
     with pytest.raises(ConfigError, match=field):
         recorder(ctx, tmp_path / "bag", **params)
     assert not (tmp_path / "bag").exists()
@@ -167,20 +181,39 @@ def test_existing_output_and_runtime_changes_are_refused(ctx: Context, tmp_path:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig, executor", [(signal.SIGTERM, "events"), (signal.SIGINT, "single")])
-def test_signal_closes_the_bag_of_the_real_executable(ctx: Context, tmp_path: Path,
-                                                      sig: signal.Signals, executor: str) -> None:
+def test_signal_closes_the_bag_of_the_real_executable(
+    ctx: Context, tmp_path: Path, sig: signal.Signals, executor: str
+) -> None:
     n = 300
     out = tmp_path / "bag"
     source = Node("imu_source", context=ctx)
-    pub = source.create_publisher(Imu, "imu/data_raw",
-                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    pub = source.create_publisher(
+        Imu, "imu/data_raw", QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+    )
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "road_id.nodes.bag_recorder", "--ros-args",
-         "-p", "topics:=[imu/data_raw]", "-p", f"output:={out}",
-         "-p", "discovery_period_s:=0.05", "-p", "max_duration_s:=0.2",
-         "-p", f"executor:={executor}"],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        [
+            sys.executable,
+            "-m",
+            "road_id.nodes.bag_recorder",
+            "--ros-args",
+            "-p",
+            "topics:=[imu/data_raw]",
+            "-p",
+            f"output:={out}",
+            "-p",
+            "discovery_period_s:=0.05",
+            "-p",
+            "max_duration_s:=0.2",
+            "-p",
+            f"executor:={executor}",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         assert wait_for(lambda: pub.get_subscription_count() == 1, timeout=30), "no recorder"
         for i in range(n):
@@ -199,19 +232,22 @@ def test_signal_closes_the_bag_of_the_real_executable(ctx: Context, tmp_path: Pa
     info = bag_info(out)
     assert info.message_count == n and len(info.files) >= 2  # split by duration
     assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
-        make_imu(i) for i in range(n)]
+        make_imu(i) for i in range(n)
+    ]
     assert not [p for p in out.iterdir() if p.name not in info.files + ("metadata.yaml",)]
 
 
-def test_an_idle_recorder_writes_its_open_chunk_within_a_second(ctx: Context, spin,
-                                                                tmp_path: Path) -> None:
+def test_an_idle_recorder_writes_its_open_chunk_within_a_second(
+    ctx: Context, spin, tmp_path: Path
+) -> None:
     from road_id.io.bags.chunks import McapFile, iter_messages
 
     n = 20
     out = tmp_path / "bag"
     source = Node("imu_source", context=ctx)
-    pub = source.create_publisher(Imu, "imu/data_raw",
-                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    pub = source.create_publisher(
+        Imu, "imu/data_raw", QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+    )
     rec = recorder(ctx, out, topics=["imu/data_raw"])
     spin(source, rec)
     assert wait_for(lambda: pub.get_subscription_count() == 1)
@@ -233,29 +269,47 @@ def test_an_idle_recorder_writes_its_open_chunk_within_a_second(ctx: Context, sp
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "road_id.cli", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "road_id.cli", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def _start_recorder(out: Path, *params: str) -> subprocess.Popen[str]:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    args = [sys.executable, "-m", "road_id.nodes.bag_recorder", "--ros-args",
-            "-p", "topics:=[imu/data_raw]", "-p", f"output:={out}",
-            "-p", "discovery_period_s:=0.05"]
+    args = [
+        sys.executable,
+        "-m",
+        "road_id.nodes.bag_recorder",
+        "--ros-args",
+        "-p",
+        "topics:=[imu/data_raw]",
+        "-p",
+        f"output:={out}",
+        "-p",
+        "discovery_period_s:=0.05",
+    ]
     for p in params:
         args += ["-p", p]
-    return subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
 
 
 @pytest.mark.slow
-def test_a_killed_recorder_is_reported_by_every_reader_and_recovered(ctx: Context,
-                                                                     tmp_path: Path) -> None:
+def test_a_killed_recorder_is_reported_by_every_reader_and_recovered(
+    ctx: Context, tmp_path: Path
+) -> None:
     n = 300
     out = tmp_path / "bag"
     source = Node("imu_source", context=ctx)
-    pub = source.create_publisher(Imu, "imu/data_raw",
-                                  QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE))
+    pub = source.create_publisher(
+        Imu, "imu/data_raw", QoSProfile(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+    )
     proc = _start_recorder(out)
     try:
         assert wait_for(lambda: pub.get_subscription_count() == 1, timeout=30), "no recorder"
@@ -270,26 +324,36 @@ def test_a_killed_recorder_is_reported_by_every_reader_and_recovered(ctx: Contex
             proc.kill()
         source.destroy_node()
     assert proc.returncode == -signal.SIGKILL
-    for args in (("bag", "info", str(out)), ("play", str(out)),
-                 ("identify", str(out), "--out", str(tmp_path / "x.csv"))):
+    for args in (
+        ("bag", "info", str(out)),
+        ("play", str(out)),
+        ("identify", str(out), "--out", str(tmp_path / "x.csv")),
+    ):
         result = _cli(*args)
         assert result.returncode == 2, (args, result.stdout, result.stderr)
         assert "Traceback" not in result.stderr
-        assert "was not closed" in result.stderr and f"{n} messages are recoverable" in \
-            result.stderr and f"road-id bag recover {out}" in result.stderr, result.stderr
+        assert (
+            "was not closed" in result.stderr
+            and f"{n} messages are recoverable" in result.stderr
+            and f"road-id bag recover {out}" in result.stderr
+        ), result.stderr
     result = _cli("bag", "recover", str(out))
     assert result.returncode == 0 and f"total: {n} messages" in result.stdout, result.stdout
     assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
-        make_imu(i) for i in range(n)]
+        make_imu(i) for i in range(n)
+    ]
 
 
 @pytest.fixture
 def small_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 2 MB tmpfs (needs root); skipped where it cannot be mounted."""
+    """Mount a 2 MB tmpfs (needs root); skip where it cannot be mounted."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
-                             capture_output=True, text=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -300,14 +364,16 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
 
 @pytest.mark.slow
 def test_a_full_disk_ends_the_recording_with_every_earlier_file_intact(
-        ctx: Context, small_disk: Path) -> None:
+    ctx: Context, small_disk: Path
+) -> None:
     from road_id.io.bags.chunks import McapFile
     from road_id.io.bags.layout import open_layout
 
     out = small_disk / "bag"
     source = Node("imu_source", context=ctx)
-    pub = source.create_publisher(Imu, "imu/data_raw",
-                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    pub = source.create_publisher(
+        Imu, "imu/data_raw", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    )
     proc = _start_recorder(out, "max_size_mb:=0.4")
     try:
         assert wait_for(lambda: pub.get_subscription_count() == 1, timeout=30), "no recorder"
@@ -333,5 +399,7 @@ def test_a_full_disk_ends_the_recording_with_every_earlier_file_intact(
             assert mfile.status == "closed"
             assert mfile.summary.statistics.message_count > 500
             assert all(block.damage is None for block in mfile.blocks())
-    assert f"Complete files listed in metadata.yaml: {', '.join(f.name for f in layout.files)}" \
+    assert (
+        f"Complete files listed in metadata.yaml: {', '.join(f.name for f in layout.files)}"
         in output
+    )
