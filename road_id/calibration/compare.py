@@ -1,4 +1,4 @@
-"""How differently two cars respond: bounce and pitch acceleration per wheel input, in magnitude."""
+"""How differently two cars respond: bounce and pitch acceleration per wheel input (magnitude)."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,9 +9,9 @@ from road_id.model.vehicle import Vehicle
 RESPONSE_BAND_HZ = (0.5, 20.0)
 
 
-def response_error(car: Vehicle, reference: Vehicle, band_hz: tuple[float, float] = RESPONSE_BAND_HZ,
-                   n_freq: int = 400) -> float:
-    """Largest relative magnitude difference of ``car``'s bounce and pitch FRF from ``reference``'s.
+def response_error(car: Vehicle, reference: Vehicle,
+                   band_hz: tuple[float, float] = RESPONSE_BAND_HZ, n_freq: int = 400) -> float:
+    """Largest relative magnitude difference of ``car``'s bounce and pitch FRF from the reference.
 
     Over ``band_hz`` (log-spaced frequencies) and each of the four wheel inputs:
     ``max | |H_car| / |H_ref| - 1 |`` for ``z5''`` and ``z7''`` (m/s^2 and rad/s^2 per m of road).

@@ -1,4 +1,4 @@
-"""Evaluation of calibration: cars that are not their book, identified with and without calibrating.
+"""Evaluation of calibration: cars unlike their book, identified with and without calibrating.
 
 Each case is a held-out drive (road and noise seeds from the evaluation range) of the book car
 changed as a real car changes: a payload, worn dampers, soft tyres, and all at once. The
@@ -81,6 +81,7 @@ def _identify(car: Vehicle, drive, method: str) -> dict[str, float]:
 
 def run_calibration_case(book: Vehicle, case: CalibrationCase,
                          methods: tuple[str, ...]) -> CalibrationResult:
+    """Simulate the case's drive, calibrate on it, and identify on the book and fitted car."""
     truth = scaled_vehicle(book, case.scales)
     u = case.speed_kmh / 3.6
     road = make_profile(class_gd_n0("C"), case.length_m + 20.0, seed=case.seed, x0_m=-10.0)

@@ -44,7 +44,7 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Combination:
-    """A direction in log-parameter space the drive does not identify: weights and 95 % half-width."""
+    """A direction in log-parameter space the drive does not identify: weights, 95 % half-width."""
 
     weights: dict[str, float]
     half_width_95: float
@@ -159,8 +159,11 @@ def _maximise(model: WhittleModel, theta0: np.ndarray,
 
 
 def _covariance(ev: Evaluation) -> np.ndarray:
-    """Covariance of all parameters: ``F^-1 F2 F^-1`` (F2 the information with squared segment
-    weights; ``F^-1`` itself with unit weights), a tiny ridge for unresolved noise levels."""
+    """Covariance of all parameters, the sandwich ``F^-1 F2 F^-1``.
+
+    ``F2`` is the information with squared segment weights, so with unit weights this is
+    ``F^-1``; a tiny ridge covers noise levels the data do not resolve.
+    """
     fisher = ev.fisher
     ridge = 1e-9 * np.max(np.diag(fisher)) * np.eye(fisher.shape[0])
     inverse = np.linalg.inv(fisher + ridge)

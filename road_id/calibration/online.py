@@ -1,4 +1,4 @@
-"""Online calibration: the offline fit re-run on spectra accumulated over a sliding stretch of road.
+"""Online calibration: the offline fit re-run on spectra gathered over a sliding stretch of road.
 
 :class:`OnlineCalibrator` takes body accelerations in chunks (any size), cuts them into the
 offline fit's segments (same taper, bins and steadiness rules), keeps each segment's periodogram
@@ -67,7 +67,8 @@ class OnlineCalibrator:
         """Forget every segment and fit (a new drive, a new load)."""
         self._buf = np.empty((0, 2 + len(self._columns)))   # time, speed, channels
         self._buf_ok = np.empty(0, dtype=bool)
-        self._segments: deque[tuple[float, float, np.ndarray]] = deque()  # (end distance, speed, P)
+        # (distance at its end, speed, periodogram) of each segment in the window
+        self._segments: deque[tuple[float, float, np.ndarray]] = deque()
         self._distance_m = 0.0
         self._last_fit_m = -np.inf
         self._last_moving_t: float | None = None
@@ -105,7 +106,7 @@ class OnlineCalibrator:
         return self._status
 
     def _watch_standstill(self, t: np.ndarray, u: np.ndarray) -> None:
-        """Reset when the car has stood still for ``reset_standstill_s`` (gaps count as standing)."""
+        """Reset after a standstill of ``reset_standstill_s`` or more (gaps count as standing)."""
         moving = np.flatnonzero(u >= MIN_SPEED_MPS)
         last = self._last_moving_t
         until = t[moving[0]] if moving.size else t[-1]

@@ -26,7 +26,7 @@ FRONT, REAR = ("front_left", "front_right"), ("rear_left", "rear_right")
 
 @dataclass(frozen=True)
 class Parameter:
-    """One scale factor: its name, the ``--params`` group it belongs to and the YAML fields it scales."""
+    """One scale factor: its name, its ``--params`` group and the YAML fields it scales."""
 
     name: str
     group: str
@@ -35,7 +35,8 @@ class Parameter:
 
 
 PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("mass", "mass", ("body.mass_kg", "body.roll_inertia_kgm2", "body.pitch_inertia_kgm2"),
+    Parameter("mass", "mass",
+              ("body.mass_kg", "body.roll_inertia_kgm2", "body.pitch_inertia_kgm2"),
               "sprung mass (inertias in proportion)"),
     Parameter("damping_front", "damping",
               tuple(f"corners.{c}.damper_ns_per_m" for c in FRONT), "front dampers"),
@@ -53,7 +54,7 @@ DEFAULT_GROUPS = ("mass", "damping", "tyre")  # springs do not wear: fitting the
 
 
 def parameters_for(groups: tuple[str, ...] | list[str]) -> tuple[Parameter, ...]:
-    """The parameters of the named groups, in the canonical order; a UserError for unknown names."""
+    """The parameters of the named groups in the canonical order; a UserError for unknown names."""
     wanted = [g.strip() for g in groups if g.strip()]
     unknown = [g for g in wanted if g not in GROUPS]
     if unknown:
@@ -88,7 +89,7 @@ def scaled_vehicle(book: Vehicle, scales: dict[str, float]) -> Vehicle:
 
 
 def field_value(vehicle: Vehicle, yaml_path: str) -> float:
-    """The value of a vehicle field by its YAML path, e.g. ``corners.front_left.damper_ns_per_m``."""
+    """A vehicle field by its YAML path, e.g. ``corners.front_left.damper_ns_per_m``."""
     parts = yaml_path.split(".")
     if parts[0] == "body":
         return float({"mass_kg": vehicle.mass_kg, "roll_inertia_kgm2": vehicle.roll_inertia_kgm2,

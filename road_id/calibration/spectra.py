@@ -53,7 +53,7 @@ class ChannelLayout:
 
 
 def channel_frf(layout: ChannelLayout, body_frf: np.ndarray, freq_hz: np.ndarray) -> np.ndarray:
-    """FRF (F, p, 4) from the four wheel inputs to the measured channels, from the body FRF (F, 3, 4)."""
+    """FRF (F, p, 4) from the wheel inputs to the measured channels (body FRF: F, 3, 4)."""
     if layout.source == "body":
         rows = [0, 1, 2] if layout.has_roll else [0, 2]
         return body_frf[:, rows, :]
@@ -66,7 +66,7 @@ def channel_frf(layout: ChannelLayout, body_frf: np.ndarray, freq_hz: np.ndarray
 
 @dataclass
 class SpectralData:
-    """Cross-periodograms (K, F, p, p) of K segments at frequencies (F,) Hz, with their mean speeds."""
+    """Cross-periodograms (K, F, p, p) of K segments at frequencies (F,) Hz, and their speeds."""
 
     layout: ChannelLayout
     freq_hz: np.ndarray
@@ -149,7 +149,7 @@ def spectral_window(window: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarr
 
 
 class SegmentTransform:
-    """Periodograms of ``segment_s`` segments sampled at ``fs`` Hz, on the kept bins of ``band_hz``."""
+    """Periodograms of ``segment_s`` segments sampled at ``fs`` Hz on the kept bins of the band."""
 
     def __init__(self, fs: float, segment_s: float = SEGMENT_S,
                  band_hz: tuple[float, float] = BAND_HZ) -> None:
@@ -183,7 +183,7 @@ class SegmentTransform:
 def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
                      band_hz: tuple[float, float] = BAND_HZ,
                      min_distance_m: float = MIN_DISTANCE_M) -> SpectralData:
-    """Periodograms of a drive's usable segments; a CalibrationError when too little road is usable."""
+    """Periodograms of a drive's usable segments; a CalibrationError when too few are usable."""
     layout, x, ok = _channels(m)
     transform = SegmentTransform(m.rate_hz, segment_s, band_hz)
     n = transform.n

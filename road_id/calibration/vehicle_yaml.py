@@ -98,7 +98,8 @@ def fitted_tree(book_tree: dict, cal: Calibration, drive: str = "") -> dict:
     return tree
 
 
-def write_fitted_yaml(path: str | Path, book_tree: dict, cal: Calibration, drive: str = "") -> None:
+def write_fitted_yaml(path: str | Path, book_tree: dict, cal: Calibration,
+                      drive: str = "") -> None:
     """Write the fitted vehicle file (atomically: a failed write leaves no partial file)."""
     tree = fitted_tree(book_tree, cal, drive)
     fitted = "; ".join(e.parameter.label for e in cal.estimates)
@@ -114,3 +115,20 @@ def write_fitted_yaml(path: str | Path, book_tree: dict, cal: Calibration, drive
         tmp.replace(out)
     except OSError as exc:
         raise UserError(f"cannot write {out}: {exc.strerror or exc}") from None
+
+
+def calibration_meta(path: str | Path) -> dict[str, str]:
+    """Report lines for a vehicle file's ``calibration:`` section (empty when it has none)."""
+    section = read_tree(path).get("calibration")
+    if not isinstance(section, dict):
+        return {}
+    out = {"vehicle calibrated on": f"{section.get('drive', '?')} "
+                                    f"({section.get('distance_m', '?')} m)"}
+    for name, entry in (section.get("scales") or {}).items():
+        low, high = entry["interval_95"]
+        out[f"fitted {name}"] = f"x{entry['value']:.3f} (95 %: {low:.3f}-{high:.3f})"
+    for combo in section.get("not_separable") or []:
+        out.setdefault("not separable", "")
+        out["not separable"] += " ".join(f"{w:+.2f} {k}" for k, w in combo["weights"].items()
+                                         if abs(w) >= 0.1) + "; "
+    return out

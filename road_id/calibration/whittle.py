@@ -123,7 +123,8 @@ class WhittleModel:
             if i < nv:
                 step = np.zeros_like(theta)
                 step[i] = FD_STEP
-                dS.append((self.spectra(theta + step) - self.spectra(theta - step)) / (2 * FD_STEP))
+                dS.append((self.spectra(theta + step) - self.spectra(theta - step))
+                          / (2 * FD_STEP))
             elif i == nv:  # d S / d log Gd is the road part itself
                 road = S.copy()
                 idx = np.arange(self.n_channels)
@@ -138,7 +139,8 @@ class WhittleModel:
         B = Sinv @ self.data.periodogram                              # S^-1 P
         w = self._w
         grad = np.array([w @ np.sum(np.einsum("...ii->...", a)
-                                    - np.einsum("...ij,...ji->...", a, B), axis=1).real for a in A])
+                                    - np.einsum("...ij,...ji->...", a, B), axis=1).real
+                         for a in A])
         per_segment = np.einsum("akfij,bkfji->kab", A, A).real
         fisher = np.einsum("k,kab->ab", w, per_segment)
         fisher2 = np.einsum("k,kab->ab", w**2, per_segment)

@@ -16,13 +16,15 @@ from road_id.signals import Measurements
 
 
 def add_params(p: argparse.ArgumentParser) -> None:
+    """The ``--params`` option."""
     p.add_argument("--params", default=",".join(DEFAULT_GROUPS),
                    help=f"what to estimate, comma-separated from {','.join(GROUPS)} "
                         f"(default: {','.join(DEFAULT_GROUPS)})")
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("calibrate", help="fit the car's mass, dampers, springs and tyres to a drive",
+    """Register ``road-id calibrate``."""
+    p = sub.add_parser("calibrate", help="fit the car's mass, dampers and tyres to a drive",
                        description="Estimate the sprung mass (inertias in proportion), the damper "
                                    "and spring rates per axle and the tyre stiffness from a "
                                    "drive's body or IMU signals and speed alone, on an unknown "
@@ -62,14 +64,15 @@ def summary(cal: Calibration) -> list[str]:
     return lines
 
 
-def calibrate_drive(path: str, vehicle: Vehicle, params: str, use_roll: bool = True) -> Calibration:
+def calibrate_drive(path: str, vehicle: Vehicle, params: str,
+                    use_roll: bool = True) -> Calibration:
     """Calibrate ``vehicle`` on the drive at ``path`` (raises CalibrationError, NotConverged)."""
     groups = tuple(g.strip() for g in params.split(",") if g.strip())
     return calibrate(vehicle, drive_measurements(path, use_roll), groups)
 
 
 def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicle:
-    """``identify --calibrate``: the car fitted to the drive, or the book car when the fit fails."""
+    """``identify --calibrate``: the car fitted to the drive, the book car if the fit fails."""
     if has_model_file:
         raise UserError("--calibrate cannot use --model: a model file belongs to the book car; "
                         "the default model is trained for the fitted car instead")
@@ -84,6 +87,7 @@ def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicl
 
 
 def run(args: argparse.Namespace) -> int:
+    """Calibrate, write the fitted file, print the estimates (exit 1 when not converged)."""
     out = output_path(args.out)
     book = vehicle_arg(args.vehicle)
     tree = read_tree(args.vehicle)

@@ -74,6 +74,8 @@ def add_report(sub: argparse._SubParsersAction) -> None:
                    help="folder for the report (created if missing)")
     _add_band(p)
     p.add_argument("--title", help="page title (default: the input file name)")
+    p.add_argument("--vehicle", help="vehicle YAML the profile was identified with; a fitted one "
+                                     "(road-id calibrate) lists its fitted parameters")
     p.set_defaults(handler=run_report)
 
 
@@ -91,6 +93,10 @@ def run_report(args: argparse.Namespace) -> int:
         meta = {"input": data.source, "segment_m": f"{args.segment_m:g}",
                 "ISO 8608 fit band (m)": f"{band[0]:g}-{band[1]:g}",
                 "length (m)": f"{data.distance_m[-1] - data.distance_m[0]:.2f}"}
+        if args.vehicle:
+            from road_id.calibration.vehicle_yaml import calibration_meta
+
+            meta.update({"vehicle": args.vehicle, **calibration_meta(args.vehicle)})
         title = args.title or f"Road roughness report: {Path(data.source).name}"
         index = report.write_report(args.out, data.distance_m, data.estimate, data.truth,
                                     segments, title, meta, truth_segments=truth_segments,

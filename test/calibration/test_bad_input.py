@@ -6,11 +6,13 @@ import pytest
 import yaml
 
 from road_id.calibration import CalibrationError, NotConverged, calibrate, scaled_vehicle
+from road_id.calibration.vehicle_yaml import calibration_meta
 from road_id.cli import main
 from road_id.io.drive_csv import write_drive_csv
 from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
 from road_id.model.vehicle import load_vehicle
+from road_id.resources import default_vehicle_file
 from road_id.signals import from_body, from_drive
 
 BOOK = load_vehicle()
@@ -95,6 +97,9 @@ def test_the_fitted_file_is_a_complete_vehicle_file(tmp_path, capsys):
     assert low < fields["body.mass_kg"]["value"] == fitted.mass_kg < high
     assert "not_separable" in tree["calibration"]
     assert out.read_text().startswith("# micro_car calibrated by 'road-id calibrate'")
+    meta = calibration_meta(out)  # what 'road-id report --vehicle' lists
+    assert meta["fitted mass"].startswith(f"x{tree['calibration']['scales']['mass']['value']:.3f}")
+    assert calibration_meta(default_vehicle_file()) == {}
 
 
 def test_identify_calibrate_identifies_on_the_fitted_car(tmp_path, capsys):
@@ -102,7 +107,8 @@ def test_identify_calibrate_identifies_on_the_fitted_car(tmp_path, capsys):
     csv = tmp_path / "drive.csv"
     write_drive_csv(csv, _drive(car, 1200.0, seed=930_003))
     est = tmp_path / "est.csv"
-    assert main(["identify", str(csv), "--method", "kalman", "--calibrate", "--out", str(est)]) == 0
+    assert main(["identify", str(csv), "--method", "kalman", "--calibrate",
+                 "--out", str(est)]) == 0
     printed = capsys.readouterr().out
     assert "calibrated micro_car" in printed and "sprung mass" in printed and est.exists()
     assert main(["identify", str(csv), "--calibrate", "--model", "m.npz",

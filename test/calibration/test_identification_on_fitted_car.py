@@ -1,4 +1,4 @@
-"""Identification on the calibrated car: the accuracy of a known car, from the book car and a drive.
+"""Identification on the calibrated car: a known car's accuracy from the book car and a drive.
 
 The drive is calibrated (book car + measurements only) and then identified on the fitted car;
 scored against its true road in the 0.5-30 m band (axle average) and by the HRI of 100 m segments.
@@ -25,7 +25,8 @@ def _identify(car, drive, method: str) -> tuple[float, float]:
     identifier = build_identifier(car, method=method)
     est = identify_measurements(identifier, m)
     distance = dataset.front_axle_distance(m.time_s, m.speed_mps)
-    error = score_estimate(est, distance, drive.q[:, :2], identifier.band_m)["avg"].relative_rms_error
+    scores = score_estimate(est, distance, drive.q[:, :2], identifier.band_m)
+    error = scores["avg"].relative_rms_error
     hri, _, _ = _segment_agreement(est, distance, drive.q[:, :2], False)
     return error, hri
 

@@ -22,7 +22,7 @@ def _check_fields_cover_truth(cal, truth) -> None:
     for path, entry in calibration_section(cal)["fields"].items():
         low, high = entry["interval_95"]
         true_value = field_value(truth, path)
-        assert low <= true_value <= high, f"{path}: true {true_value:g} outside [{low:g}, {high:g}]"
+        assert low <= true_value <= high, f"{path}: {true_value:g} outside [{low:g}, {high:g}]"
 
 
 @pytest.mark.parametrize("name, use_roll", [("payload", False), ("dampers", False),
@@ -50,7 +50,7 @@ def test_on_the_book_car_calibration_changes_nothing_beyond_its_uncertainty():
 
 
 def test_the_intervals_are_honest_across_drives():
-    """Over several held-out drives of one car the 95 % intervals hold the truth about 95 % of the time."""
+    """Over held-out drives of one car the 95 % intervals hold the truth about 95 % of the time."""
     from road_id.model.road import make_profile
     from road_id.model.simulation import simulate_drive
     from road_id.signals import from_drive

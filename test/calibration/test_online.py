@@ -1,4 +1,4 @@
-"""The online tracker: streamed in 0.1 s chunks, it reaches the offline fit, and forgets on a stop."""
+"""The online tracker: fed 0.1 s chunks it reaches the offline fit, and forgets on a stop."""
 from __future__ import annotations
 
 import numpy as np
