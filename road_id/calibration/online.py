@@ -41,6 +41,21 @@ class OnlineStatus:
     def converged(self) -> bool:
         return self.state == "converged"
 
+    def diagnostic_values(self) -> dict[str, float | str]:
+        """Key/values for a ``/diagnostics`` status: state, road used, each scale and interval."""
+        out: dict[str, float | str] = {"state": self.state, "window_m": round(self.distance_m, 1),
+                                       "message": self.message}
+        cal = self.calibration
+        if cal is not None:
+            for e in cal.estimates:
+                name = e.parameter.name
+                out[f"{name}_scale"] = round(e.scale, 4)
+                out[f"{name}_low_95"] = round(e.low, 4)
+                out[f"{name}_high_95"] = round(e.high, 4)
+            out["road_gd_n0_m3"] = float(f"{cal.gd_n0_m3:.4g}")
+            out["not_separable"] = len(cal.unidentified)
+        return out
+
 
 class OnlineCalibrator:
     """Sliding-window calibration of ``book`` from streamed body accelerations at ``rate_hz``."""

@@ -38,6 +38,9 @@ def test_the_tracker_reaches_the_offline_fit_within_3_km():
         assert on.scale == pytest.approx(off.scale, rel=0.01)
         assert on.low == pytest.approx(off.low, rel=0.01)
     assert response_error(status.calibration.fitted, true_car(CASES["mix"])) <= 0.05
+    values = status.diagnostic_values()
+    assert values["state"] == "converged" and values["mass_low_95"] < values["mass_scale"]
+    assert all(isinstance(v, (str, int, float)) for v in values.values())
 
 
 def test_a_long_standstill_forgets_the_load_and_the_next_drive_is_fitted_afresh():
