@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+import numpy as np
 
 from road_id.calibration import Calibration, NotConverged, calibrate
 from road_id.calibration.parameters import DEFAULT_GROUPS, GROUPS, field_value
@@ -10,9 +13,10 @@ from road_id.calibration.vehicle_yaml import read_tree, write_fitted_yaml
 from road_id.cli.common import add_vehicle, output_path, vehicle_arg, warn
 from road_id.cli.inputs import load_drive
 from road_id.errors import UserError
+from road_id.io.drive_csv import read_numeric_csv
 from road_id.model.iso8608 import classify_gd_n0
 from road_id.model.vehicle import Vehicle
-from road_id.signals import Measurements
+from road_id.signals import ImuChannels, Measurements
 
 
 def add_params(p: argparse.ArgumentParser) -> None:
@@ -38,9 +42,24 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
-def drive_measurements(path: str, use_roll: bool) -> Measurements:
-    """A drive's measurements, without roll when asked."""
+def drive_measurements(path: str, use_roll: bool, vehicle: Vehicle) -> Measurements:
+    """A drive's measurements, without roll when asked.
+
+    An IMU-layout drive CSV also brings its IMU channels (specific force, gyro rates, and the
+    vehicle file's IMU position), so the fit uses the rates as measured instead of their
+    smoothed derivative (docs/calibration.md section 2). Readers that attach the IMU channels
+    themselves take precedence.
+    """
     m = load_drive(path).measurements
+    if m.imu is None and not Path(path).is_dir():
+        table = read_numeric_csv(path)
+        if not table.has("pitch_acc_radps2") and table.has("gyro_y_radps"):
+            n = len(m)
+            fz = table.columns.get("imu_accel_z_mps2", table.get("accel_z_mps2"))
+            gx = table.columns.get("gyro_x_radps", np.full(n, np.nan))
+            force = np.column_stack([np.full(n, np.nan), np.full(n, np.nan), fz])
+            gyro = np.column_stack([gx, table.get("gyro_y_radps"), np.full(n, np.nan)])
+            m.imu = ImuChannels(force, gyro, np.asarray(vehicle.imu_position_m, dtype=float))
     if not use_roll and m.has_roll:
         m = Measurements(m.time_s, m.speed_mps, m.body_acc, False, m.valid, m.imu)
     return m
@@ -68,7 +87,7 @@ def calibrate_drive(path: str, vehicle: Vehicle, params: str,
                     use_roll: bool = True) -> Calibration:
     """Calibrate ``vehicle`` on the drive at ``path`` (raises CalibrationError, NotConverged)."""
     groups = tuple(g.strip() for g in params.split(",") if g.strip())
-    return calibrate(vehicle, drive_measurements(path, use_roll), groups)
+    return calibrate(vehicle, drive_measurements(path, use_roll, vehicle), groups)
 
 
 def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicle:

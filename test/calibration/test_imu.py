@@ -14,7 +14,7 @@ from road_id.model.road import make_profile
 from road_id.model.simulation import ImuModel, simulate_drive
 from road_id.model.vehicle import load_vehicle
 from road_id.signals import ImuChannels, from_drive
-from test.calibration.cases import CASES, true_car
+from test.calibration.cases import CASES, case_drive, true_car
 from road_id.calibration.parameters import field_value
 from test.calibration.test_offline import _check_fields_cover_truth
 
@@ -63,3 +63,20 @@ def test_without_the_roll_gyro_the_intervals_widen_but_still_hold_the_truth():
 def test_an_imu_where_the_vehicle_file_does_not_put_it_is_not_calibrated_on():
     with pytest.raises(CalibrationError, match="not from where the vehicle file puts the IMU"):
         calibrate(BOOK, _imu_measurements("mix", use_roll=False, position=(0.0, 0.0, 0.0)))
+
+
+def test_an_imu_layout_csv_is_fitted_on_the_gyro_rates(tmp_path):
+    """The IMU-layout CSV: the rates as measured, not the smoothed derivative (biased at 20 Hz)."""
+    from road_id.cli.calibrate import calibrate_drive
+
+    drive = case_drive("mix", 1000.0)
+    csv = tmp_path / "imu.csv"
+    np.savetxt(csv, np.column_stack([drive.time_s, drive.speed_mps, drive.specific_force[:, 2],
+                                     drive.gyro[:, 0], drive.gyro[:, 1]]), delimiter=",",
+               header="time_s,speed_mps,accel_z_mps2,gyro_x_radps,gyro_y_radps", comments="",
+               fmt="%.9g")
+    truth = true_car(CASES["mix"])
+    cal = calibrate_drive(str(csv), BOOK, "mass,damping,tyre")
+    assert cal.channels == ("f_z", "gyro_x", "gyro_y")
+    assert response_error(cal.fitted, truth) <= 0.05
+    _check_fields_cover_truth(cal, truth)
