@@ -82,8 +82,8 @@ class OnlineCalibrator:
         """Forget every segment and fit (a new drive, a new load)."""
         self._buf = np.empty((0, 2 + len(self._columns)))   # time, speed, channels
         self._buf_ok = np.empty(0, dtype=bool)
-        # (distance at its end, speed, periodogram) of each segment in the window
-        self._segments: deque[tuple[float, float, np.ndarray]] = deque()
+        # (distance at its end, speed nodes, periodogram) of each segment in the window
+        self._segments: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
         self._distance_m = 0.0
         self._last_fit_m = -np.inf
         self._last_moving_t: float | None = None
@@ -97,7 +97,8 @@ class OnlineCalibrator:
 
     @property
     def window_distance_m(self) -> float:
-        return float(sum(u for _, u, _ in self._segments) * self.transform.segment_s)
+        w = self.transform.node_weights
+        return float(sum(u @ w for _, u, _ in self._segments) * self.transform.segment_s)
 
     # ------------------------------------------------------------------ input
     def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
@@ -141,9 +142,9 @@ class OnlineCalibrator:
             return
         starts = segment_starts(buf[:, 0], buf[:, 1], ok, n)
         for s in starts:
-            speed = float(np.mean(buf[s:s + n, 1]))
-            self._distance_m += speed * self.transform.segment_s
-            self._segments.append((self._distance_m, speed,
+            nodes = self.transform.speed_nodes(buf[s:s + n, 1])
+            self._distance_m += float(nodes @ self.transform.node_weights) * self.transform.segment_s
+            self._segments.append((self._distance_m, nodes,
                                    self.transform.periodogram(buf[s:s + n, 2:])))
         # Keep what a later segment may still start in.
         keep_from = max(starts[-1] + n if starts else 0, buf.shape[0] - n + 1)

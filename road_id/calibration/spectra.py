@@ -1,7 +1,8 @@
 """Measured body-response spectra of a drive: tapered periodograms of near-constant-speed segments.
 
 A drive is cut into non-overlapping segments of ``SEGMENT_S`` seconds where every sample is valid
-and the speed stays within ``SPEED_TOLERANCE`` of its segment mean. Each segment gives the
+and the speed stays within ``SPEED_TOLERANCE`` of its segment mean (the model takes the speed
+of each quarter of the segment, weighted by the taper's energy in it). Each segment gives the
 cross-periodogram matrix of the measured channels (Hann taper, mean removed), one-sided, in
 (unit)^2/Hz. Only every other Fourier bin in ``BAND_HZ`` is kept: Hann-tapered bins one apart are
 strongly correlated (squared coherence 4/9), two apart nearly independent (1/36), so the kept
@@ -30,7 +31,8 @@ from road_id.signals import Measurements
 
 SEGMENT_S = 8.0
 BAND_HZ = (0.5, 20.0)
-SPEED_TOLERANCE = 0.05
+SPEED_TOLERANCE = 0.15
+SPEED_NODES = 4            # a segment is modelled at the speeds of its quarters (quasi-stationary)
 KERNEL_HALF_BINS = 3       # the taper's spectral window is integrated over +-3 Fourier bins ...
 KERNEL_PER_BIN = 2         # ... at half-bin spacing (as exact as +-4 at quarter bins)
 MIN_SPEED_MPS = 3.0
@@ -76,6 +78,8 @@ class SpectralData:
     kernel_offsets_hz: np.ndarray = field(default_factory=lambda: np.zeros(1))
     kernel_weights: np.ndarray = field(default_factory=lambda: np.ones(1))
     weights: np.ndarray | None = None  # (K,) segment weights (a forgetting factor), None = 1
+    speed_nodes_mps: np.ndarray | None = None  # (K, Q) speed of each part of a segment
+    node_weights: np.ndarray | None = None     # (Q,) the taper's share of energy in each part
 
     @property
     def segment_weights(self) -> np.ndarray:
@@ -94,7 +98,9 @@ class SpectralData:
         return SpectralData(self.layout, self.freq_hz, self.speed_mps[keep],
                             self.periodogram[keep], self.segment_s, self.kernel_offsets_hz,
                             self.kernel_weights,
-                            None if self.weights is None else self.weights[keep])
+                            None if self.weights is None else self.weights[keep],
+                            None if self.speed_nodes_mps is None else self.speed_nodes_mps[keep],
+                            self.node_weights)
 
 
 def _channels(m: Measurements) -> tuple[ChannelLayout, np.ndarray, np.ndarray]:
@@ -166,18 +172,29 @@ class SegmentTransform:
         self.window = np.hanning(self.n + 2)[1:-1]
         self._scale = 2.0 / (fs * np.sum(self.window**2))
         self.offsets_hz, self.weights = spectral_window(self.window, fs)
+        parts = np.array_split(np.arange(self.n), SPEED_NODES)
+        energy = np.array([np.sum(self.window[p] ** 2) for p in parts])
+        self._parts = parts
+        self.node_weights = energy / energy.sum()
+
+    def speed_nodes(self, speed_mps: np.ndarray) -> np.ndarray:
+        """The mean speed (Q,) of each part of one segment's speed samples (n,)."""
+        return np.array([np.mean(speed_mps[p]) for p in self._parts])
 
     def periodogram(self, segment: np.ndarray) -> np.ndarray:
         """Cross-periodogram (F, p, p) of one segment (n, p), its mean removed."""
         X = np.fft.rfft(self.window[:, None] * (segment - segment.mean(axis=0)), axis=0)[self.bins]
         return self._scale * X[:, :, None] * np.conj(X[:, None, :])
 
-    def data(self, layout: ChannelLayout, speeds: list[float] | np.ndarray,
+    def data(self, layout: ChannelLayout, speed_nodes: list[np.ndarray] | np.ndarray,
              periodograms: list[np.ndarray], weights: np.ndarray | None = None) -> SpectralData:
+        """Spectral data of segments given their speed nodes (K, Q) and periodograms."""
         p = len(layout.names)
-        pg = np.asarray(periodograms, dtype=complex).reshape(len(speeds), self.bins.size, p, p)
-        return SpectralData(layout, self.freq_hz, np.asarray(speeds, dtype=float), pg,
-                            self.segment_s, self.offsets_hz, self.weights, weights)
+        k = len(periodograms)
+        nodes = np.asarray(speed_nodes, dtype=float).reshape(k, SPEED_NODES)
+        pg = np.asarray(periodograms, dtype=complex).reshape(k, self.bins.size, p, p)
+        return SpectralData(layout, self.freq_hz, nodes @ self.node_weights, pg, self.segment_s,
+                            self.offsets_hz, self.weights, weights, nodes, self.node_weights)
 
 
 def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
@@ -188,7 +205,7 @@ def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
     transform = SegmentTransform(m.rate_hz, segment_s, band_hz)
     n = transform.n
     starts = segment_starts(m.time_s, m.speed_mps, ok, n)
-    data = transform.data(layout, [float(np.mean(m.speed_mps[s:s + n])) for s in starts],
+    data = transform.data(layout, [transform.speed_nodes(m.speed_mps[s:s + n]) for s in starts],
                           [transform.periodogram(x[s:s + n]) for s in starts])
     if data.distance_m < min_distance_m:
         moving = float(np.sum(np.where(ok, m.speed_mps, 0.0)) / m.rate_hz)

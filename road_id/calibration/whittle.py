@@ -58,14 +58,20 @@ class WhittleModel:
         f = np.maximum(f, 1e-3).ravel()
         self._model_freq = f
         self._shape = (data.freq_hz.size, data.kernel_offsets_hz.size)
-        u = data.speed_mps[:, None]                                   # (K, 1)
-        n = f[None, :] / u                                            # (K, F) cycles/m
-        self._road_unit = fwn_psd(n, 1.0) / u                         # (K, F) m^2/Hz at Gd = 1
+        # Each segment at the speeds of its parts (K, Q), unless the speed is steady throughout.
+        nodes = data.speed_mps[:, None] if data.speed_nodes_mps is None else data.speed_nodes_mps
+        if np.all(np.abs(nodes / data.speed_mps[:, None] - 1.0) < 0.005):
+            nodes = data.speed_mps[:, None]
+        self._node_weights = (np.ones(1) if nodes.shape[1] == 1
+                              else np.asarray(data.node_weights, dtype=float))
+        u = nodes[..., None]                                          # (K, Q, 1)
+        n = f[None, None, :] / u                                      # (K, Q, F) cycles/m
+        self._road_unit = fwn_psd(n, 1.0) / u                         # m^2/Hz at Gd = 1
         num, den = coherence_tf_distance()
         g = np.polyval(num, 2j * np.pi * n) / np.polyval(den, 2j * np.pi * n)
-        d = np.exp(-2j * np.pi * f[None, :] * book.wheelbase_m / u)
+        d = np.exp(-2j * np.pi * f[None, None, :] * book.wheelbase_m / u)
         one, zero = np.ones_like(g), np.zeros_like(g)
-        self._v1 = np.stack([one, g, d, g * d], axis=-1)              # (K, F, 4)
+        self._v1 = np.stack([one, g, d, g * d], axis=-1)              # (K, Q, F, 4)
         comp = np.sqrt(np.clip(1 - np.abs(g) ** 2, 0, None))
         self._v2 = np.stack([zero, comp, zero, comp * d], axis=-1)
         self.n_vehicle = len(params)
@@ -81,11 +87,12 @@ class WhittleModel:
         """Road-induced channel spectra (K, F, p, p) of ``vehicle`` at level ``gd_n0_m3``."""
         f = self._model_freq
         Y = channel_frf(self.data.layout, body_frf(vehicle, f), f)
-        r1 = np.einsum("fpj,kfj->kfp", Y, self._v1)
-        r2 = np.einsum("fpj,kfj->kfp", Y, self._v2)
+        r1 = np.einsum("fpj,kqfj->kqfp", Y, self._v1)
+        r2 = np.einsum("fpj,kqfj->kqfp", Y, self._v2)
         outer = (r1[..., :, None] * np.conj(r1[..., None, :])
                  + r2[..., :, None] * np.conj(r2[..., None, :]))
-        fine = (gd_n0_m3 * self._road_unit[..., None, None] * outer)
+        fine = np.einsum("kqfab,q->kfab", self._road_unit[..., None, None] * outer,
+                         self._node_weights) * gd_n0_m3
         fine = fine.reshape(fine.shape[0], *self._shape, *fine.shape[-2:])
         return np.einsum("kfjab,j->kfab", fine, self.data.kernel_weights)
 

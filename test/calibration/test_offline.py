@@ -77,3 +77,19 @@ def test_springs_can_be_fitted_too_and_their_intervals_hold_the_truth():
     cal = calibrate(BOOK, case_measurements("payload"), ("mass", "damping", "springs", "tyre"))
     assert {e.parameter.name for e in cal.estimates} >= {"springs_front", "springs_rear"}
     _check_fields_cover_truth(cal, truth)
+
+
+def test_a_drive_whose_speed_keeps_changing_is_used_whole():
+    """75 +- 15 km/h over a minute: each 8 s segment is modelled at the speeds of its quarters."""
+    from road_id.model.road import make_profile
+    from road_id.model.simulation import simulate_drive
+    from road_id.signals import from_drive
+
+    truth = true_car(CASES["payload"])
+    road = make_profile(256e-6, 3300.0, seed=940_001, x0_m=-10.0)
+    drive = simulate_drive(truth, road, lambda t: (75.0 + 15.0 * np.sin(2 * np.pi * t / 60)) / 3.6,
+                           duration_s=140.0, rate_hz=500.0, noise=0.03, seed=940_001, start_m=0.0)
+    cal = calibrate(BOOK, from_drive(drive, use_roll=False))
+    assert cal.distance_m > 0.9 * drive.distance_m[-1]
+    assert response_error(cal.fitted, truth) <= 0.05
+    _check_fields_cover_truth(cal, truth)
