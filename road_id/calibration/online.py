@@ -1,4 +1,4 @@
-"""Online calibration: the offline fit re-run on spectra accumulated over a sliding stretch of road.
+"""Online calibration: the offline fit re-run on spectra gathered over a sliding stretch of road.
 
 :class:`OnlineCalibrator` takes body accelerations in chunks (any size), cuts them into the
 offline fit's segments (same taper, bins and steadiness rules), keeps each segment's periodogram
@@ -41,6 +41,21 @@ class OnlineStatus:
     def converged(self) -> bool:
         return self.state == "converged"
 
+    def diagnostic_values(self) -> dict[str, float | str]:
+        """Key/values for a ``/diagnostics`` status: state, road used, each scale and interval."""
+        out: dict[str, float | str] = {"state": self.state, "window_m": round(self.distance_m, 1),
+                                       "message": self.message}
+        cal = self.calibration
+        if cal is not None:
+            for e in cal.estimates:
+                name = e.parameter.name
+                out[f"{name}_scale"] = round(e.scale, 4)
+                out[f"{name}_low_95"] = round(e.low, 4)
+                out[f"{name}_high_95"] = round(e.high, 4)
+            out["road_gd_n0_m3"] = float(f"{cal.gd_n0_m3:.4g}")
+            out["not_separable"] = len(cal.unidentified)
+        return out
+
 
 class OnlineCalibrator:
     """Sliding-window calibration of ``book`` from streamed body accelerations at ``rate_hz``."""
@@ -67,7 +82,8 @@ class OnlineCalibrator:
         """Forget every segment and fit (a new drive, a new load)."""
         self._buf = np.empty((0, 2 + len(self._columns)))   # time, speed, channels
         self._buf_ok = np.empty(0, dtype=bool)
-        self._segments: deque[tuple[float, float, np.ndarray]] = deque()  # (end distance, speed, P)
+        # (distance at its end, speed nodes, periodogram) of each segment in the window
+        self._segments: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
         self._distance_m = 0.0
         self._last_fit_m = -np.inf
         self._last_moving_t: float | None = None
@@ -81,7 +97,8 @@ class OnlineCalibrator:
 
     @property
     def window_distance_m(self) -> float:
-        return float(sum(u for _, u, _ in self._segments) * self.transform.segment_s)
+        w = self.transform.node_weights
+        return float(sum(u @ w for _, u, _ in self._segments) * self.transform.segment_s)
 
     # ------------------------------------------------------------------ input
     def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
@@ -105,7 +122,7 @@ class OnlineCalibrator:
         return self._status
 
     def _watch_standstill(self, t: np.ndarray, u: np.ndarray) -> None:
-        """Reset when the car has stood still for ``reset_standstill_s`` (gaps count as standing)."""
+        """Reset after a standstill of ``reset_standstill_s`` or more (gaps count as standing)."""
         moving = np.flatnonzero(u >= MIN_SPEED_MPS)
         last = self._last_moving_t
         until = t[moving[0]] if moving.size else t[-1]
@@ -125,9 +142,9 @@ class OnlineCalibrator:
             return
         starts = segment_starts(buf[:, 0], buf[:, 1], ok, n)
         for s in starts:
-            speed = float(np.mean(buf[s:s + n, 1]))
-            self._distance_m += speed * self.transform.segment_s
-            self._segments.append((self._distance_m, speed,
+            nodes = self.transform.speed_nodes(buf[s:s + n, 1])
+            self._distance_m += float(nodes @ self.transform.node_weights) * self.transform.segment_s
+            self._segments.append((self._distance_m, nodes,
                                    self.transform.periodogram(buf[s:s + n, 2:])))
         # Keep what a later segment may still start in.
         keep_from = max(starts[-1] + n if starts else 0, buf.shape[0] - n + 1)

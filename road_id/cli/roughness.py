@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id import report, roughness
+from road_id.calibration.vehicle_yaml import calibration_meta
 from road_id.cli.common import warn
 from road_id.errors import UserError
 from road_id.io import profile_csv
@@ -100,6 +101,11 @@ def add_report(sub: argparse._SubParsersAction) -> None:
     )
     _add_band(p)
     p.add_argument("--title", help="page title (default: the input file name)")
+    p.add_argument(
+        "--vehicle",
+        help="vehicle YAML the profile was identified with; a fitted one "
+        "(road-id calibrate) lists its fitted parameters",
+    )
     p.set_defaults(handler=run_report)
 
 
@@ -127,6 +133,8 @@ def run_report(args: argparse.Namespace) -> int:
             "ISO 8608 fit band (m)": f"{band[0]:g}-{band[1]:g}",
             "length (m)": f"{data.distance_m[-1] - data.distance_m[0]:.2f}",
         }
+        if args.vehicle:
+            meta.update({"vehicle": args.vehicle, **calibration_meta(args.vehicle)})
         title = args.title or f"Road roughness report: {Path(data.source).name}"
         index = report.write_report(
             args.out,
