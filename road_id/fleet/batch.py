@@ -153,7 +153,7 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
     with SegmentStore(out / DB_NAME) as store:
         store.check_meta({"route": route.name, "route_length_m": f"{route.length_m:.1f}",
                           "station_m": f"{station_m:g}", "trim_m": f"{trim_m:g}"})
-        pending = []
+        pending, seen = [], {}
         for job in jobs:
             if not Path(job.path).exists():
                 reason = f"{job.path}: no such file or directory"
@@ -161,6 +161,11 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
                 notify(job.path, "failed", reason)
                 continue
             drive_id = pseudonym(key, "drive", input_digest(job.path))
+            if drive_id in seen:
+                summary.skipped.append(job.path)
+                notify(job.path, "skipped", f"same content as {seen[drive_id]}")
+                continue
+            seen[drive_id] = job.path
             if store.drive_status(drive_id) == "done":
                 summary.skipped.append(job.path)
                 notify(job.path, "skipped", "already in the database")

@@ -118,3 +118,24 @@ def test_simulate_route_writes_positions_on_the_route(tmp_path, capsys):
     assert main(["simulate", "--route", "default", "--length-m", "6000", "--out",
                  str(out2)]) == 2
     assert "route is" in capsys.readouterr().err
+
+
+def test_a_drive_without_position_is_placed_by_distance_with_a_warning(tmp_path, micro_car):
+    from road_id.fleet.drive_segments import drive_segments
+    from road_id.identification.identify import build_identifier
+    from road_id.io.drives import read_drive_csv
+
+    out = tmp_path / "d.csv"
+    assert main(["simulate", "--route", "default", "--road-seed", "4", "--rate-hz", "200",
+                 "--length-m", "500", "--noise", "0.03", "--out", str(out)]) == 0
+    plain = tmp_path / "plain.csv"
+    lines = out.read_text().splitlines()
+    plain.write_text("\n".join(",".join(r.split(",")[:-2]) for r in lines) + "\n")
+    drive = read_drive_csv(plain)
+    assert drive.fixes is None
+    result = drive_segments(drive, build_identifier(micro_car, method="kalman"),
+                            read_route("default"), trim_m=100.0)
+    assert not result.placement.by_gps
+    assert any("no GPS position: placed by distance only" in w for w in result.warnings)
+    stations = [s.station for s in result.segments]   # the estimate ends before the drive does
+    assert stations in ([1, 2], [1, 2, 3])
