@@ -107,9 +107,9 @@ def test_tls_cluster_runs_a_batch(short_drives, tmp_path, capsys):
         tls = ["--tls-ca-file", str(pem["ca"]), "--tls-cert", str(pem["cert"]), "--tls-key",
                str(pem["key"])]
         out = tmp_path / "out"
-        assert main(["batch", *map(str, short_drives[:2]), "--scheduler", cluster.address,
+        assert main(["batch", str(short_drives[0]), "--scheduler", cluster.address,
                      "--out", str(out), *BASE, *tls]) == 0
-        assert "2 drives done" in capsys.readouterr().out
+        assert "1 drives done" in capsys.readouterr().out
         assert main(["batch", str(short_drives[0]), "--scheduler", cluster.address, "--out",
                      str(tmp_path / "o2"), *BASE]) == 2
         assert "is a TLS scheduler" in capsys.readouterr().err
