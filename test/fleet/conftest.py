@@ -44,6 +44,43 @@ def short_drives(tmp_path_factory) -> list[Path]:
             for i in range(5)]
 
 
+def write_route_bag(bag: Path, vehicle, *, start_m: float, length_m: float, seed: int = 2,
+                    road_seed: int = 5):
+    """A bag of a drive along the default route: /imu/data_raw, /odom (50 Hz) and /fix (10 Hz).
+
+    Returns the simulated :class:`~road_id.fleet.simulate.RouteDrive`.
+    """
+    from rclpy.serialization import serialize_message
+
+    from msg_adapters import OdometrySample, make_imu_msg, odometry_to_msg
+    from msg_adapters.navsatfix import fix_to_msg
+    from road_id.fleet.simulate import route_road, simulate_route_drive
+    from road_id.io.bags.writer import BagWriter
+    from road_id.io.route import read_route
+
+    t0_ns = 1_765_000_000_000_000_000
+    route = read_route("default")
+    road = route_road(route, 256e-6, road_seed, vehicle.wheelbase_m)
+    run = simulate_route_drive(vehicle, route, road, 20.0, rate_hz=200.0, noise=0.03, seed=seed,
+                               start_m=start_m, length_m=length_m)
+    d = run.drive
+    with BagWriter(bag) as writer:
+        writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
+        writer.add_topic("/odom", "nav_msgs/msg/Odometry")
+        writer.add_topic("/fix", "sensor_msgs/msg/NavSatFix")
+        for k in range(len(d)):
+            ns = t0_ns + int(round(d.time_s[k] * 1e9))
+            writer.write("/imu/data_raw", ns, serialize_message(
+                make_imu_msg(ns, d.specific_force[k], d.gyro[k])))
+            if k % 4 == 0:
+                writer.write("/odom", ns, serialize_message(odometry_to_msg(
+                    OdometrySample(ns, float(d.distance_m[k]), float(d.speed_mps[k])))))
+        for t, lat, lon in zip(run.fix_time_s, run.lat_deg, run.lon_deg):
+            ns = t0_ns + int(round(t * 1e9))
+            writer.write("/fix", ns, serialize_message(fix_to_msg(ns, lat, lon)))
+    return run
+
+
 def openssl_certificates(folder: Path) -> dict[str, Path]:
     """A test CA and one certificate for 127.0.0.1/localhost signed by it (PEM files)."""
     folder.mkdir(parents=True, exist_ok=True)

@@ -14,7 +14,7 @@ from road_id.cli import main
 from road_id.fleet.store import SegmentStore
 from road_id.io.route import read_route
 
-from test.fleet.conftest import Cluster, openssl_certificates, process_env
+from test.fleet.conftest import Cluster, openssl_certificates, process_env, write_route_bag
 
 TABLES = ("meta", "vehicles", "drives", "segments", "merged", "vehicle_gains")
 BASE = ["--method", "kalman", "--trim-m", "100"]
@@ -37,37 +37,40 @@ def _tables(db: Path) -> dict[str, list[tuple]]:
 
 @pytest.mark.slow
 def test_batch_on_a_cluster_reports_corrupt_inputs_and_processes_the_rest(
-        dask_cluster, short_drives, tmp_path, capsys):
+        dask_cluster, short_drives, micro_car, tmp_path, capsys):
     bag, csv = _corrupt_inputs(tmp_path)
+    good_bag = tmp_path / "good_bag"
+    write_route_bag(good_bag, micro_car, start_m=2000.0, length_m=600.0)
     out = tmp_path / "out"
-    inputs = [str(p) for p in short_drives[:3]] + [str(bag), str(csv)]
+    inputs = [str(p) for p in short_drives[:3]] + [str(bag), str(csv), str(good_bag)]
     assert main(["batch", *inputs, "--scheduler", dask_cluster.address, "--out", str(out),
                  *BASE]) == 0
     captured = capsys.readouterr()
-    assert "3 drives done, 0 skipped (already done), 2 failed" in captured.out
+    assert "4 drives done, 0 skipped (already done), 2 failed" in captured.out
     assert "broken_bag failed:" in captured.err and "broken.csv failed:" in captured.err
     assert "/tmp/road_id_drive_" not in captured.err     # reasons name the input, not the worker
     t = _tables(out / "segments.duckdb")
     status = sorted(r[2] for r in t["drives"])
-    assert status == ["done", "done", "done", "failed", "failed"]
+    assert status == ["done", "done", "done", "done", "failed", "failed"]
     route = read_route("default")
     for row in t["segments"]:
         start, end = row[3], row[4]
         assert end - start == pytest.approx(100.0)
-        assert start >= 100.0 and end <= 600.0 - 100.0  # trimmed 100 m at both ends
+        # Trimmed 100 m at both ends of each drive: the CSVs drove 0-600 m, the bag 2000-2600 m.
+        assert (100.0 <= start and end <= 500.0) or (2100.0 <= start and end <= 2500.0)
         lat, lon = row[7], row[8]
         s, off = route.locate(lat, lon)
         assert off[0] < 1e-3 and s[0] == pytest.approx(start, abs=1e-2)   # on the route
     merged = t["merged"]
     by_station = {m[0]: m for m in merged}
-    assert set(by_station) <= {1, 2, 3} and {2, 3} <= set(by_station)
+    assert set(by_station) <= {1, 2, 3, 21, 22, 23} and {2, 3, 22} <= set(by_station)
     assert by_station[2][10] == by_station[3][10] == 3     # three passes each
     assert all(0 <= m[13] < 0.2 for m in merged if m[10] >= 2)   # repeatability (CV)
     assert all(m[13] is None for m in merged if m[10] == 1)
     # A rerun skips the three done drives and tries the failed ones again.
     assert main(["batch", *inputs, "--scheduler", dask_cluster.address, "--out", str(out),
                  *BASE]) == 0
-    assert "0 drives done, 3 skipped (already done), 2 failed" in capsys.readouterr().out
+    assert "0 drives done, 4 skipped (already done), 2 failed" in capsys.readouterr().out
 
 
 @pytest.mark.slow
