@@ -58,7 +58,8 @@ def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, cap
     pass_within = {d: float(np.mean(np.abs(e) <= 0.05)) for d, e in per_pass.items()}
     pass_rms = {d: float(np.sqrt(np.mean(np.square(e)))) for d, e in per_pass.items()}
     rms = float(np.sqrt(np.mean(err**2)))
-    print(f"{method}: merged HRI within 5 %: {within:.3f} of {len(merged)} stations, RMS error {rms:.4f}; "
+    print(f"{method}: merged HRI within 5 %: {within:.3f} of {len(merged)} stations, "
+          f"RMS error {rms:.4f} (mean {err.mean():+.4f}); "
           f"single passes within 5 %: {min(pass_within.values()):.2f}-"
           f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
           f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}")
