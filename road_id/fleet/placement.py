@@ -6,8 +6,9 @@ is where the drive starts on the route, the scale absorbs an odometer's error (t
 Both are fitted to the fixes projected onto the route, robustly (fixes further than
 ``MAX_OFF_ROUTE_M`` from the route are dropped, then residuals beyond 3 sigma, twice). The GPS
 error wanders slowly (tens of seconds), so the fit averages only over the number of correlation
-times in the drive: over a 200 s drive its RMS error along the drive is about half a fix's
-along-route error (``test/fleet/test_route.py``), larger at the drive's two ends.
+times in the drive: over 200 s drives its RMS error along the drive is about two thirds of a
+fix's along-route error (1.6 m against 2.5 m, 40 simulated drives; ``test/fleet/test_route.py``
+asserts less than 0.8), larger at the drive's two ends.
 """
 from __future__ import annotations
 
