@@ -39,8 +39,9 @@ class ImuStreamConverter:
     """:func:`from_imu` sample by sample: IMU samples in (any timing), grid samples out.
 
     The same rotation, resampler, Savitzky-Golay derivative and lever-arm terms as offline, so
-    every emitted sample equals the whole-record conversion (same nominal rate). Latency: the
-    resampler's kernel half-width plus half the derivative window.
+    every emitted sample equals the whole-record conversion (same nominal rate), from the
+    record's first grid point on (the first half derivative window is invalid, as offline).
+    Latency: the resampler's kernel half-width plus half the derivative window.
     """
 
     def __init__(
@@ -78,6 +79,7 @@ class ImuStreamConverter:
     def reset(self) -> None:
         self.resampler.reset()
         self._grid = np.empty((0, 9))  # time, speed, force (3), gyro (3), valid
+        self._started = False  # the record's first grid points were emitted
 
     def push(
         self,
@@ -122,6 +124,13 @@ class ImuStreamConverter:
         )
         centre = buf[self.half : self.half + n_out]
         self._grid = buf[n_out:]
+        if not self._started:
+            # The record's first grid points have no complete derivative window: emitted as
+            # invalid, as from_imu keeps them, so the grid (and distance) starts where it does.
+            self._started = True
+            centre = np.vstack([buf[: self.half], centre])
+            alpha = np.vstack([np.full((self.half, 2), np.nan), alpha])
+            valid_win = np.concatenate([np.zeros(self.half, dtype=bool), valid_win])
         return self._chunk(centre, alpha, valid_win, r.gaps)
 
     def _chunk(

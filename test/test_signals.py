@@ -265,10 +265,9 @@ def test_streaming_imu_conversion_equals_offline(micro_car, rate, jitter, drop):
     ]
     t = np.concatenate([c.time_s for c in chunks])
     k = np.rint((t - offline.time_s[0]) * conv.rate_hz).astype(int)
-    assert k[0] == conv.half and np.all(
-        np.diff(k) == 1
-    )  # from the first complete derivative window on
+    # from the record's first grid point on; the first half window is invalid, as offline
     valid = np.concatenate([c.valid for c in chunks])
+    assert k[0] == 0 and np.all(np.diff(k) == 1) and not valid[: conv.half].any()
     np.testing.assert_array_equal(valid, offline.valid[k])
     acc = np.vstack([c.body_acc for c in chunks])
     np.testing.assert_allclose(acc[valid], offline.body_acc[k][valid], rtol=0, atol=1e-9)

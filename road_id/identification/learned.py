@@ -18,7 +18,7 @@ from road_id.identification.features import decimation_ratio
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, samples_to_grid
 from road_id.identification.training import TrainedModel
 from road_id.resampling import grid_rate_hz
-from road_id.signals import Measurements
+from road_id.signals import ImuChannels, Measurements
 
 PAST_CONTEXT_S = SCALE_WINDOW_S + 2.5
 
@@ -113,8 +113,12 @@ class LearnedStream:
         body_acc: np.ndarray,
         valid: np.ndarray,
         distance_m: np.ndarray,
+        imu: ImuChannels | None = None,
     ) -> list[ProfileEstimate]:
-        """Buffer the samples; identify once ``update_s`` passed and return new stretches."""
+        """Buffer the samples; identify once ``update_s`` passed and return new stretches.
+
+        ``imu`` is ignored: the learned models work from the centroid accelerations, as offline.
+        """
         self._t = np.concatenate([self._t, time_s])
         self._u = np.concatenate([self._u, speed_mps])
         self._a = np.vstack([self._a, body_acc])
@@ -167,7 +171,9 @@ class LearnedStream:
 
     def _trim(self) -> None:
         """Drop samples older than the past context, at a multiple of the decimation ratio."""
-        keep_from = int(np.searchsorted(self._t, self._t[-1] - self.past_context_s - self.lookahead_s))
+        keep_from = int(
+            np.searchsorted(self._t, self._t[-1] - self.past_context_s - self.lookahead_s)
+        )
         keep_from -= keep_from % self._ratio
         if keep_from > 0:
             self._t, self._u, self._a = (

@@ -16,10 +16,12 @@ from road_id.identification.kalman import (
     KalmanRoadEstimator,
     RoadEstimate,
     estimate_road,
+    estimator_input,
 )
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate, band_limit_raw
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.vehicle import Vehicle
+from road_id.resampling import grid_rate_hz
 from road_id.signals import ImuChannels, Measurements
 
 # online: a point is final once this much road lies beyond it (band-pass edge)
@@ -27,15 +29,22 @@ BAND_MARGIN_M = 90.0
 BUFFER_M = 400.0  # online: raw estimate kept for the zero-phase band-pass
 
 
+def native_step(grid_rate_hz: float, input_rate_hz: float | None) -> int:
+    """Every how many grid samples the stream's own rate takes one (1: the grid is its rate)."""
+    if not input_rate_hz:
+        return 1
+    return max(1, int(round(grid_rate_hz / input_rate_hz)))
+
+
 def native_rate(m: Measurements) -> Measurements:
-    """The measurements at the stream's own rate when the resampler's grid upsampled them.
+    """Return the measurements at the stream's own rate when the grid upsampled them.
 
     A 100 Hz IMU arrives on a 200 Hz grid (the learned identifiers' base rate); the smoother
     models its anti-alias filter at its own rate, so it takes every k-th grid sample instead.
     """
     if m.input_rate_hz is None or len(m) < 2:
         return m
-    k = int(round(m.rate_hz / m.input_rate_hz))
+    k = native_step(m.rate_hz, m.input_rate_hz)
     if k < 2:
         return m
     every = slice(None, None, k)
@@ -90,9 +99,11 @@ class KalmanIdentifier:
     def stream(self, input_rate_hz: float, dx_m: float, update_s: float) -> "KalmanStream":
         """Return a :class:`KalmanStream` emitting on a ``dx_m`` (m) grid.
 
-        ``input_rate_hz`` and ``update_s`` are not needed: it emits as soon as a stretch is final.
+        The samples arrive on the resampler's grid for a stream at ``input_rate_hz`` (the nominal
+        rate of the raw stream); the smoother takes them at the stream's own rate, as offline
+        (:func:`native_rate`). ``update_s`` is not needed: it emits once a stretch is final.
         """
-        return KalmanStream(self, dx_m)
+        return KalmanStream(self, dx_m, input_rate_hz)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Return no arrays: the model is the vehicle file."""
@@ -100,12 +111,23 @@ class KalmanIdentifier:
 
 
 class KalmanStream:
-    """The smoother's fixed-lag output band-limited on a sliding distance buffer, as offline."""
+    """The smoother's fixed-lag output band-limited on a sliding distance buffer, as offline.
 
-    def __init__(self, identifier: KalmanIdentifier, dx_m: float) -> None:
+    It is given what the offline identifier is given (:func:`.kalman.estimator_input`): the
+    IMU's own channels at its lever arm when they come with the samples, else the centroid
+    accelerations; the layout is fixed by the first chunk after a reset.
+    """
+
+    def __init__(
+        self, identifier: KalmanIdentifier, dx_m: float, input_rate_hz: float | None = None
+    ) -> None:
         self.identifier = identifier
         self.dx_m = dx_m
-        self._kalman = KalmanRoadEstimator(identifier.vehicle, identifier.config)
+        self._every = (
+            1 if input_rate_hz is None else native_step(grid_rate_hz(input_rate_hz), input_rate_hz)
+        )
+        # the latency depends on the lag and block settings only, not on the input layout
+        self._timing = KalmanRoadEstimator(identifier.vehicle, identifier.config)
         self.reset()
 
     @property
@@ -115,7 +137,10 @@ class KalmanStream:
 
     def reset(self) -> None:
         """Forget the smoother's state and the buffered estimate."""
-        self._kalman.reset()
+        self._kalman: KalmanRoadEstimator | None = None  # made at the first push
+        self._average_only = False
+        self._distance0 = 0.0
+        self._seen = 0  # grid samples pushed since the reset (for the native-rate pick)
         self._raw: RoadEstimate | None = None
         self._emitted_to_m = -np.inf
 
@@ -125,7 +150,7 @@ class KalmanStream:
         A non-positive speed is taken as 80 km/h.
         """
         u = speed_mps if speed_mps > 0 else 80 / 3.6
-        return self._kalman.latency_s(u) + BAND_MARGIN_M / u
+        return self._timing.latency_s(u) + BAND_MARGIN_M / u
 
     def push(
         self,
@@ -134,14 +159,45 @@ class KalmanStream:
         body_acc: np.ndarray,
         valid: np.ndarray,
         distance_m: np.ndarray,
+        imu: ImuChannels | None = None,
     ) -> list[ProfileEstimate]:
-        """Smooth the samples (invalid ones as gaps); return the newly final stretch, if any."""
-        a = np.where(valid[:, None], body_acc, np.nan)
-        self._raw = RoadEstimate.concatenate([self._raw, self._kalman.push(time_s, speed_mps, a)])
+        """Smooth the samples (invalid ones as gaps); return the newly final stretch, if any.
+
+        ``imu``: the IMU's own channels on the same samples (then measured at the lever arm).
+        """
+        n = np.asarray(time_s).size
+        pick = np.flatnonzero((self._seen + np.arange(n)) % self._every == 0)
+        self._seen += n
+        if not pick.size:
+            return []
+        if imu is not None:
+            imu = ImuChannels(imu.specific_force_mps2[pick], imu.gyro_radps[pick], imu.position_m)
+        ident = self.identifier
+        m = Measurements(
+            np.asarray(time_s, dtype=float)[pick],
+            np.asarray(speed_mps, dtype=float)[pick],
+            np.asarray(body_acc, dtype=float)[pick],
+            ident.use_roll,
+            np.asarray(valid, dtype=bool)[pick],
+            imu=imu,
+        )
+        channels, config, average_only = estimator_input(m, ident.use_roll, ident.config)
+        if self._kalman is None:
+            self._kalman = KalmanRoadEstimator(ident.vehicle, config)
+            self._average_only = average_only
+            # the smoother counts distance from its first sample; the caller's frame (odom)
+            self._distance0 = float(np.asarray(distance_m, dtype=float)[pick[0]])
+        elif (config.imu_position_m is None) != (self._kalman.config.imu_position_m is None):
+            raise ValueError("the input layout (IMU channels or not) changed without a reset")
+        new = self._kalman.push(m.time_s, m.speed_mps, channels)
+        if new is not None:
+            new = replace(new, distance_m=new.distance_m + self._distance0)
+            if self._average_only:
+                new = new.average_only()
+        self._raw = RoadEstimate.concatenate([self._raw, new])
         buf = self._raw
         if buf is None or buf.distance_m[-1] - buf.distance_m[0] < 2 * BAND_MARGIN_M:
             return []
-        ident = self.identifier
         est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
         final = (est.distance_m > self._emitted_to_m + 1e-9) & (
             est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M

@@ -4,6 +4,7 @@
 on the road (distance from odometry after a reset, then the integral of speed) and hands them to
 the identifier's :class:`~road_id.identification.protocol.ProfileStream`, whatever the method.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -13,6 +14,7 @@ import numpy as np
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
 from road_id.identification.protocol import Identifier
 from road_id.series import body_channels, trapezoid_distance
+from road_id.signals import ImuChannels
 
 
 @dataclass
@@ -30,8 +32,14 @@ class OnlineStats:
 class OnlineIdentifier:
     """Streaming wrapper over any :class:`~road_id.identification.protocol.Identifier`."""
 
-    def __init__(self, identifier: Identifier, input_rate_hz: float, *,
-                 dx_m: float = DEFAULT_OUTPUT_DX_M, update_s: float = 0.25) -> None:
+    def __init__(
+        self,
+        identifier: Identifier,
+        input_rate_hz: float,
+        *,
+        dx_m: float = DEFAULT_OUTPUT_DX_M,
+        update_s: float = 0.25,
+    ) -> None:
         self.identifier = identifier
         self.method = identifier.name
         self.use_roll = identifier.use_roll
@@ -53,7 +61,9 @@ class OnlineIdentifier:
 
     def reset(self) -> None:
         """Forget the buffer (after a backward time jump or a long gap); distance restarts."""
-        self._last: tuple[float, float, float] | None = None  # time, speed, distance of the last sample
+        self._last: tuple[float, float, float] | None = (
+            None  # time, speed, distance of the last sample
+        )
         self._distance0 = 0.0
         self._stream.reset()
 
@@ -63,23 +73,34 @@ class OnlineIdentifier:
         u = self._last[1] if self._last is not None and self._last[1] > 0 else 80 / 3.6
         return self._stream.latency_s(u)
 
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             distance_start_m: float | None = None,
-             valid: np.ndarray | None = None) -> list[ProfileEstimate]:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        distance_start_m: float | None = None,
+        valid: np.ndarray | None = None,
+        imu: ImuChannels | None = None,
+    ) -> list[ProfileEstimate]:
         """Append samples (time s, speed m/s, [z5'', z6'', z7'']); returns new final stretches.
 
         ``distance_start_m`` places the first sample after a reset on the road (e.g. odometry's
         distance, so published profiles share the odom frame); later distances integrate speed.
         ``valid`` marks samples the source already distrusts (e.g. a resampler's masked gaps);
-        non-finite values are invalid in any case.
+        non-finite values are invalid in any case. ``imu``: the IMU's own channels on the same
+        samples (a converter's :attr:`~road_id.streaming.MeasurementChunk.imu`), for the
+        identifiers that measure them directly (``kalman``), as offline.
         """
         t = np.asarray(time_s, dtype=float).ravel()
         if t.size == 0:
             return []
         u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape).copy()
         a = np.asarray(body_acc, dtype=float).reshape(t.size, 3).copy()
-        ok = (np.isfinite(t) & np.isfinite(u)
-              & np.all(np.isfinite(a[:, body_channels(self.use_roll)]), axis=1))
+        ok = (
+            np.isfinite(t)
+            & np.isfinite(u)
+            & np.all(np.isfinite(a[:, body_channels(self.use_roll)]), axis=1)
+        )
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool).ravel()
         self.stats.samples += t.size
@@ -91,10 +112,13 @@ class OnlineIdentifier:
                 self._distance0 = float(distance_start_m)
             self._last = (float(t[0]), float(u[0]), self._distance0)
         prev_t, prev_u, prev_d = self._last
-        d = trapezoid_distance(np.concatenate([[prev_t], t]), np.concatenate([[prev_u], u]),
-                               prev_d)[1:]
+        d = trapezoid_distance(
+            np.concatenate([[prev_t], t]), np.concatenate([[prev_u], u]), prev_d
+        )[1:]
         self._last = (float(t[-1]), float(u[-1]), float(d[-1]))
-        return self._count(self._stream.push(t, u, a, ok, d))
+        if imu is not None and imu.specific_force_mps2.shape != (t.size, 3):
+            raise ValueError("imu channels must be (n, 3) on the pushed samples")
+        return self._count(self._stream.push(t, u, a, ok, d, imu))
 
     def flush(self) -> list[ProfileEstimate]:
         """Emit what the buffer still holds at the end of a drive."""

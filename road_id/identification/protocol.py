@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
-from road_id.signals import Measurements
+from road_id.signals import ImuChannels, Measurements
 
 
 class ProfileStream(Protocol):
@@ -27,8 +27,13 @@ class ProfileStream(Protocol):
         body_acc: np.ndarray,
         valid: np.ndarray,
         distance_m: np.ndarray,
+        imu: ImuChannels | None = None,
     ) -> list[ProfileEstimate]:
-        """Append samples (s, m/s, [z5'', z6'', z7''], validity, front-axle distance in m)."""
+        """Append samples (s, m/s, [z5'', z6'', z7''], validity, front-axle distance in m).
+
+        ``imu``: the IMU's own channels on the same samples when the source is an IMU (as
+        :attr:`Measurements.imu` offline); an identifier that does not use them ignores them.
+        """
         ...
 
     def flush(self) -> list[ProfileEstimate]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from road_id.cli import main
@@ -215,63 +214,3 @@ def test_model_argument_wins_over_first_use_training(micro_car, small_imu_ridge,
     identifier = build_identifier(micro_car, model_path=path, progress=heard.append)
     est = identify_measurements(identifier, m)
     assert len(est) > 0 and est.method == "ridge" and not heard
-
-
-def test_live_path_equals_offline_on_a_jittered_lossy_odd_rate_stream(offset_car, tmp_path):
-    """ImuStreamConverter -> OnlineIdentifier (the node's path) gives the offline profile."""
-    from road_id.identification.online import OnlineIdentifier
-    from road_id.signals import from_imu
-    from road_id.streaming import ImuStreamConverter
-
-    rate = 397.0
-    model = train(
-        offset_car,
-        TrainingSpec(
-            method="ridge", speeds_kmh=(70.0, 80.0), classes=("C",), length_m=500.0, source="imu"
-        ),
-    )
-    drive = _drive(
-        offset_car,
-        HELDOUT_SEED_BASE + 86_000,
-        75.0,
-        "C",
-        rate,
-        0.04,
-        jitter=2e-4,
-        drop=0.01,
-        length=500.0,
-    )
-    m = from_imu(
-        drive.time_s,
-        drive.speed_mps,
-        drive.specific_force,
-        drive.gyro,
-        pose=offset_car.imu_pose,
-        use_roll=False,
-        input_rate_hz=rate,
-    )
-    offline = identify(model, m)
-    conv = ImuStreamConverter(rate, pose=offset_car.imu_pose)
-    online = OnlineIdentifier(offset_car, model, rate)
-    dist = front_axle_distance(m.time_s, m.speed_mps)
-    parts, start_d = [], None
-    for i in range(0, len(drive), 8):  # 20 ms batches, as the node hands them on
-        chunk = conv.push(
-            drive.time_s[i : i + 8],
-            drive.speed_mps[i : i + 8],
-            drive.specific_force[i : i + 8],
-            drive.gyro[i : i + 8],
-        )
-        if not len(chunk):
-            continue
-        if start_d is None:  # the node takes this from odometry
-            start_d = float(np.interp(chunk.time_s[0], m.time_s, dist))
-        body = np.where(chunk.valid[:, None], chunk.body_acc, np.nan)
-        parts += online.push(chunk.time_s, chunk.speed_mps, body, distance_start_m=start_d)
-    d = np.concatenate([p.distance_m for p in parts])
-    v = np.concatenate([p.avg_m for p in parts])
-    assert np.all(np.diff(d) > 0) and d[-1] > offline.distance_m[-1] - 60.0
-    inside = (d >= offline.distance_m[0]) & (d <= offline.distance_m[-1])
-    assert inside.mean() > 0.98
-    ref = np.interp(d[inside], offline.distance_m, offline.avg_m)
-    assert np.max(np.abs(v[inside] - ref)) <= 1e-6 * np.max(np.abs(ref))

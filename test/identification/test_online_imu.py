@@ -1,0 +1,156 @@
+"""Live equals offline on a real IMU's stream: odd rate, jitter, drops, the IMU off the centroid.
+
+The node's path (:class:`~road_id.streaming.ImuStreamConverter` ->
+:class:`~road_id.identification.online.OnlineIdentifier`, chunks of any size, the converter's
+validity and the IMU's own channels passed on) must give the profile that
+:func:`~road_id.identification.identify.identify_measurements` gives for
+:func:`~road_id.signals.from_imu` of the whole record, for a learned and the model-based method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from road_id.identification.identify import identify_measurements
+from road_id.identification.kalman import KalmanRoadEstimator, estimator_input
+from road_id.identification.learned import LearnedIdentifier
+from road_id.identification.model_based import KalmanIdentifier, native_rate
+from road_id.identification.online import OnlineIdentifier
+from road_id.identification.training import HELDOUT_SEED_BASE, TrainingSpec, train
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import simulate_drive
+from road_id.signals import from_imu
+from road_id.streaming import ImuStreamConverter
+
+LEVER_ARM_M = (0.6, 0.3, 0.25)
+RATE_HZ = 401.3
+
+
+@pytest.fixture(scope="module")
+def offset_car(micro_car):
+    return dataclasses.replace(micro_car, imu_position_m=LEVER_ARM_M)
+
+
+@pytest.fixture(scope="module")
+def lossy_drive(offset_car):
+    """~600 m at 70 km/h on class C: 0.2 ms stamp jitter, 1 % of the samples dropped."""
+    u, length, seed = 70 / 3.6, 600.0, HELDOUT_SEED_BASE + 87_000
+    margin = offset_car.wheelbase_m + 5.0
+    road = make_profile(class_gd_n0("C"), length + 2 * margin, seed=seed, x0_m=-margin)
+    return simulate_drive(
+        offset_car,
+        road,
+        u,
+        duration_s=length / u,
+        rate_hz=RATE_HZ,
+        noise=0.04,
+        seed=seed,
+        start_m=0.0,
+        jitter_s=2e-4,
+        drop_fraction=0.01,
+    )
+
+
+def _offline(identifier, drive, pose):
+    m = from_imu(
+        drive.time_s,
+        drive.speed_mps,
+        drive.specific_force,
+        drive.gyro,
+        pose=pose,
+        input_rate_hz=RATE_HZ,
+    )
+    return identify_measurements(identifier, m)
+
+
+def _live(identifier, drive, pose):
+    """Run the node's path over chunks of 1 to 40 samples; return (distance, axle average)."""
+    conv = ImuStreamConverter(RATE_HZ, pose=pose, use_roll=True)
+    online = OnlineIdentifier(identifier, RATE_HZ)
+    sizes = np.random.default_rng(7).integers(1, 41, size=len(drive))
+    edges = np.concatenate([[0], np.cumsum(sizes)])
+    parts = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if a >= len(drive):
+            break
+        chunk = conv.push(
+            drive.time_s[a:b], drive.speed_mps[a:b], drive.specific_force[a:b], drive.gyro[a:b]
+        )
+        if len(chunk):
+            parts += online.push(
+                chunk.time_s,
+                chunk.speed_mps,
+                chunk.body_acc,
+                distance_start_m=0.0,
+                valid=chunk.valid,
+                imu=chunk.imu,
+            )
+    parts += online.flush()
+    assert online.stats.invalid > 0  # the drops reach the identifier as invalid samples
+    return (
+        np.concatenate([p.distance_m for p in parts]),
+        np.concatenate([p.avg_m for p in parts]),
+    )
+
+
+def _compare(identifier, drive, pose) -> tuple[float, float]:
+    """(relative RMS difference live vs offline, share of the offline profile covered live)."""
+    offline = _offline(identifier, drive, pose)
+    d, avg = _live(identifier, drive, pose)
+    assert np.all(np.diff(d) > 0) and np.all(np.isfinite(avg))
+    inside = (d >= offline.distance_m[0]) & (d <= offline.distance_m[-1])
+    assert inside.mean() > 0.98
+    ref = np.interp(d[inside], offline.distance_m, offline.avg_m)
+    rel = float(np.sqrt(np.mean((avg[inside] - ref) ** 2) / np.mean(ref**2)))
+    span = offline.distance_m[-1] - offline.distance_m[0]
+    return rel, float((d[inside][-1] - d[inside][0]) / span)
+
+
+def test_learned_live_equals_offline(offset_car, lossy_drive):
+    spec = TrainingSpec(
+        method="ridge", speeds_kmh=(65.0, 75.0), classes=("C",), length_m=400.0, source="imu"
+    )
+    identifier = LearnedIdentifier(train(offset_car, spec))
+    rel, covered = _compare(identifier, lossy_drive, offset_car.imu_pose)
+    print(f"ridge live vs offline: relative RMS difference {rel:.2e}, covered {covered:.3f}")
+    assert rel < 1e-3 and covered > 0.9
+
+
+def test_kalman_live_equals_offline(offset_car, lossy_drive):
+    """The smoother gets the IMU's channels at its lever arm, live as offline.
+
+    With the same priors (sensor noise, road level) live equals offline; with priors estimated
+    from the data they differ by what the first ``init_window_s`` of a stream tells about them
+    compared with the whole record (see ``KalmanConfig``), a small part of the estimate.
+    """
+    identifier = KalmanIdentifier(offset_car)
+    estimated, covered = _compare(identifier, lossy_drive, offset_car.imu_pose)
+    m = from_imu(
+        lossy_drive.time_s,
+        lossy_drive.speed_mps,
+        lossy_drive.specific_force,
+        lossy_drive.gyro,
+        pose=offset_car.imu_pose,
+        input_rate_hz=RATE_HZ,
+    )
+    channels, config, _ = estimator_input(native_rate(m), False, identifier.config)
+    whole = KalmanRoadEstimator(offset_car, config)
+    whole.estimate(m.time_s, m.speed_mps, channels)
+    identifier.config = dataclasses.replace(
+        identifier.config,
+        noise_std=tuple(float(v) for v in whole.last_noise_std),
+        gd_n0_m3=float(whole.last_gd_n0_m3),
+        estimate_gd=False,
+    )
+    given, _ = _compare(identifier, lossy_drive, offset_car.imu_pose)
+    print(
+        f"kalman live vs offline: relative RMS difference {given:.2e} with the same priors, "
+        f"{estimated:.2e} with estimated ones; covered {covered:.3f}"
+    )
+    assert covered > 0.5  # the last lag + band margin of a record is final only offline
+    assert given < 1e-3
+    assert estimated < 5e-3
