@@ -6,6 +6,12 @@ identifier) and :class:`road_id.roughness.StreamingRoughness`.
 Subscribes: ``imu/data_raw`` (sensor_msgs/Imu, REP 145; parameter ``input: imu``, the default) or
 ``body/accel`` (geometry_msgs/AccelStamped; ``input: accel``), and ``odom`` (nav_msgs/Odometry,
 forward speed = twist.linear.x) unless ``speed_kmh`` > 0 fixes the speed.
+
+Conversion as offline (``road-id identify BAG``): all six IMU channels (sensor frame) go through
+:class:`road_id.streaming.ImuStreamConverter` at the vehicle's IMU pose (lever arm and mounting
+rotation; the parameters ``imu_position_m`` and ``imu_orientation_rpy_rad`` override the YAML),
+body accelerations through :class:`road_id.streaming.BodyStreamConverter`; the resampler's
+validity and the IMU's own channels reach the identifier (the model-based one measures them).
 Publishes: ``road/profile`` (sensor_msgs/PointCloud2 in ``odom``: each newly identified stretch,
 x = distance, y = +-track/2, z = elevation, sigma), ``road/roughness`` (diagnostic_msgs/
 DiagnosticArray, one status per track for each completed segment: IRI, Gd(n0), ISO class) and
@@ -14,8 +20,9 @@ latency, out-of-distribution share).
 
 Input handling: NaN/Inf samples are masked and counted (nothing NaN is published); finite values
 beyond the sensor's full scale (:mod:`road_id.plausibility`) are masked and counted the same way;
-out-of-order stamps are dropped and counted; a stamp gap up to ``max_gap_s`` is bridged with
-masked samples, a longer gap or a backward time jump resets the identifier; standstill holds
+out-of-order stamps are dropped and counted; a stamp gap up to ``max_gap_s`` goes to the
+resampler (a few missing samples are bridged, more are masked, as offline), a longer gap or a
+backward time jump resets the identifier; standstill holds
 (no new road); IMU samples wait (up to ``odom_timeout_s``) for the first odometry, and for fresh
 odometry when it goes stale (older than ``odom_stale_s``): no road is produced on an old speed.
 ``/diagnostics`` is WARN or ERROR with the reason whenever any of this happens
@@ -24,6 +31,7 @@ odometry when it goes stale (older than ``odom_stale_s``): no road is produced o
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import threading
 import time
@@ -36,6 +44,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, PointCloud2
 
 from msg_adapters import (
@@ -47,23 +56,30 @@ from msg_adapters import (
     roughness_to_msg,
     speed_from_odometry,
 )
-from road_id.errors import UserError
+from road_id.errors import ConfigError, UserError
 from road_id.identification import registry
 from road_id.identification.identify import build_identifier
 from road_id.identification.online import OnlineIdentifier
-from road_id.model.vehicle import load_vehicle
+from road_id.model.vehicle import ImuPose, Vehicle, load_vehicle
 from road_id.nodes.common.health import (
     CounterWindow,
     IdentifierHealth,
     IdentifierLimits,
     identifier_status,
 )
-from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
+from road_id.nodes.common.parameters import (
+    ParamSpec,
+    check_value,
+    coerce,
+    declare_all,
+    descriptor,
+    live_parameters,
+)
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import DEFAULT_RANGE, beyond_range
 from road_id.roughness import RoughnessWarning, StreamingRoughness
-from road_id.signals import StreamingImuConverter
+from road_id.streaming import BodyStreamConverter, ImuStreamConverter
 
 SPECS: dict[str, ParamSpec] = {
     "input": ParamSpec(
@@ -157,6 +173,17 @@ SPECS: dict[str, ParamSpec] = {
 }
 
 
+# Read-only overrides of the vehicle YAML's IMU pose; not set (the default) = the YAML's.
+POSE_SPECS: dict[str, ParamSpec] = {
+    "imu_position_m": ParamSpec(
+        [], "IMU position [x, y, z] from the body centroid (REP 103 body axes), m; unset = YAML"
+    ),
+    "imu_orientation_rpy_rad": ParamSpec(
+        [], "IMU mounting rotation [roll, pitch, yaw] relative to the body, rad; unset = YAML"
+    ),
+}
+
+
 def check_combination(p: dict[str, object]) -> str | None:
     """A reason the (individually valid) parameters do not fit together, or None."""
     band = p["iso_fit_band_m"]
@@ -175,9 +202,18 @@ class RoadIdentifier(Node):
         if reason:
             raise UserError(f"road_identifier: {reason}")
         live_parameters(self, SPECS, self.p, self._apply, self._refuse_live)
-        self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
+        self.vehicle = self._posed_vehicle(load_vehicle(self.p["vehicle_file"] or None))
         self.identifier = self._make_identifier()
-        self.imu_converter = StreamingImuConverter(float(self.p["input_rate_hz"]))
+        rate = float(self.p["input_rate_hz"])
+        if self.p["input"] == "imu":
+            self.converter: ImuStreamConverter | BodyStreamConverter = ImuStreamConverter(
+                rate, pose=self.vehicle.imu_pose, use_roll=True
+            )
+            layout = self.converter.layout
+            self._used = np.concatenate([layout.sensor_force, layout.sensor_gyro])
+        else:
+            self.converter = BodyStreamConverter(rate, use_roll=self.identifier.use_roll)
+            self._used = np.array([True, self.identifier.use_roll, True])
         self.roughness: StreamingRoughness | None = None  # made at the first published stretch
         qos = sensor_qos(int(self.p["qos_depth"]), str(self.p["qos_reliability"]))
         if self.p["input"] == "imu":
@@ -240,6 +276,33 @@ class RoadIdentifier(Node):
         )
 
     # ------------------------------------------------------------------ setup
+    def _posed_vehicle(self, vehicle: Vehicle) -> Vehicle:
+        """Return the vehicle with the IMU pose parameters, where set, in place of the YAML's."""
+        label = self.get_name()
+        pose = {}
+        for name, spec in POSE_SPECS.items():
+            value = self.declare_parameter(
+                name, Parameter.Type.DOUBLE_ARRAY, descriptor(name, spec)
+            ).value
+            if value is None:
+                continue
+            reason = check_value(name, spec, value)
+            if reason is None and len(value) != 3:
+                reason = f"{name} must be three numbers, got {list(value)!r}"
+            if reason:
+                raise UserError(f"{label}: {reason}")
+            pose[name] = tuple(coerce(spec, value))
+        if not pose:
+            return vehicle
+        try:
+            ImuPose(
+                pose.get("imu_position_m", vehicle.imu_position_m),
+                pose.get("imu_orientation_rpy_rad", vehicle.imu_orientation_rpy_rad),
+            )
+        except (ConfigError, UserError) as exc:
+            raise UserError(f"{label}: {exc}") from None
+        return dataclasses.replace(vehicle, **pose)
+
     def _make_identifier(self) -> OnlineIdentifier:
         model_file = self.p["model_file"] or None
         if model_file is None and registry.entry(self.p["method"]).learned:
@@ -302,7 +365,13 @@ class RoadIdentifier(Node):
         start = time.perf_counter()
         t = header_stamp_ns(msg.header) * 1e-9
         a, w = msg.linear_acceleration, msg.angular_velocity
-        self._accept(t, (a.z, w.x, w.y))
+        if (
+            msg.linear_acceleration_covariance[0] == -1.0
+            or msg.angular_velocity_covariance[0] == -1.0
+        ):  # REP 145 "no estimate": an invalid sample, as offline
+            self._accept(t, (np.nan,) * 6)
+        else:
+            self._accept(t, (a.x, a.y, a.z, w.x, w.y, w.z))
         self.callback_s.append(time.perf_counter() - start)
 
     def _on_accel(self, msg: AccelStamped) -> None:
@@ -346,7 +415,6 @@ class RoadIdentifier(Node):
             self._process(t, sample, self.speed)
 
     def _process(self, t: float, sample: tuple, speed: float) -> None:
-        dt_nominal = 1.0 / float(self.p["input_rate_hz"])
         if self.last_t is not None:
             dt = t - self.last_t
             if dt < -1.0:
@@ -356,17 +424,7 @@ class RoadIdentifier(Node):
                 return
             elif dt > float(self.p["max_gap_s"]):
                 self._reset(f"{dt:.2f} s gap in the input")
-            elif dt > 1.5 * dt_nominal:
-                # Bridge a short gap with masked samples so the sample grid stays uniform.
-                n_missing = int(round(dt / dt_nominal)) - 1
-                self.counts["bridged"] += n_missing
-                for k in range(1, n_missing + 1):
-                    self._feed(
-                        self.last_t + k * dt_nominal,
-                        (np.nan, np.nan, np.nan),
-                        speed,
-                        received=False,
-                    )
+            # a shorter gap goes to the resampler: it bridges or masks it, as offline
         self.last_t = t
         if speed > 0 and self.feeding_since_wall is None:
             self.feeding_since_wall = time.monotonic()
@@ -374,8 +432,8 @@ class RoadIdentifier(Node):
             self.feeding_since_wall = None  # standing still: no road is due
         self._feed(t, sample, speed)
 
-    def _feed(self, t: float, sample: tuple, speed: float, received: bool = True) -> None:
-        self._batch.append((t, speed, *sample, 1.0 if received else 0.0))
+    def _feed(self, t: float, sample: tuple, speed: float) -> None:
+        self._batch.append((t, speed, *sample))
         if len(self._batch) >= self._batch_n:
             self._flush_batch()
 
@@ -391,30 +449,17 @@ class RoadIdentifier(Node):
         else:
             self._identify(arr, odom)
 
-    def _reject(self, raw: np.ndarray, received: np.ndarray) -> np.ndarray:
+    def _reject(self, raw: np.ndarray) -> np.ndarray:
         """Mask (NaN) rows with a used channel non-finite or beyond the sensor range; count."""
-        cols = [0, 1, 2] if self.identifier.use_roll else [0, 2]
         if self.p["input"] == "imu":
-            limits = np.array(
-                [
-                    self.p["accel_range_mps2"],
-                    self.p["gyro_range_radps"],
-                    self.p["gyro_range_radps"],
-                ],
-                dtype=float,
-            )
+            accel, gyro = self.p["accel_range_mps2"], self.p["gyro_range_radps"]
+            limits = np.array([accel] * 3 + [gyro] * 3, dtype=float)
         else:
-            limits = np.array(
-                [
-                    self.p["accel_range_mps2"],
-                    self.p["angular_accel_range_radps2"],
-                    self.p["angular_accel_range_radps2"],
-                ],
-                dtype=float,
-            )
-        used = raw[:, cols]
-        invalid = received & ~np.all(np.isfinite(used), axis=1)
-        implausible = beyond_range(used, limits[cols])
+            angular = self.p["angular_accel_range_radps2"]
+            limits = np.array([self.p["accel_range_mps2"], angular, angular], dtype=float)
+        used = raw[:, self._used]
+        invalid = ~np.all(np.isfinite(used), axis=1)
+        implausible = beyond_range(used, limits[self._used])
         self.counts["invalid"] += int(invalid.sum())
         n_out = int(implausible.sum())
         if n_out:
@@ -430,28 +475,35 @@ class RoadIdentifier(Node):
 
     def _identify(self, arr: np.ndarray, odom: tuple[float, float] | None) -> None:
         """Convert and identify a block of samples; per-sample numpy calls cost more."""
-        times, speeds = arr[:, 0], arr[:, 1]
-        raw = self._reject(arr[:, 2:5], arr[:, 5] > 0)
-        if self.p["input"] == "accel":
-            body = raw
+        raw = self._reject(arr[:, 2:])
+        if self.p["input"] == "imu":
+            chunk = self.converter.push(arr[:, 0], arr[:, 1], raw[:, :3], raw[:, 3:])
         else:
-            times, speeds, body = self.imu_converter.push(
-                times, speeds, raw[:, 0], raw[:, 1], raw[:, 2]
-            )
-            if times.size == 0:
-                return
+            chunk = self.converter.push(arr[:, 0], arr[:, 1], raw)
+        # missing samples the resampler filled: bridged (short gaps) or masked (longer ones)
+        rate = float(self.p["input_rate_hz"])
+        self.counts["bridged"] += chunk.gaps.bridged_samples + sum(
+            max(0, int(round((b - a) * rate)) - 1) for a, b in chunk.gaps.long_gaps
+        )
+        self.identified_t = float(arr[-1, 0])
+        if not len(chunk):
+            return
         start_d = None
-        if (
-            odom is not None
-        ):  # distances in the odom frame: odometry's x extrapolated with the speed
-            start_d = odom[1] + float(speeds[0]) * (float(times[0]) - odom[0])
+        if odom is not None:  # distances in the odom frame: odometry's x extrapolated
+            start_d = odom[1] + float(chunk.speed_mps[0]) * (float(chunk.time_s[0]) - odom[0])
         start = time.perf_counter()
-        stretches = self.identifier.push(times, speeds, body, distance_start_m=start_d)
+        stretches = self.identifier.push(
+            chunk.time_s,
+            chunk.speed_mps,
+            chunk.body_acc,
+            distance_start_m=start_d,
+            valid=chunk.valid,
+            imu=chunk.imu,
+        )
         if stretches:
             self.update_s.append(time.perf_counter() - start)
-        self.identified_t = float(arr[-1, 0])
         for est in stretches:
-            self._publish(est, times[-1])
+            self._publish(est, chunk.time_s[-1])
 
     def _reset(self, why: str) -> None:
         self.get_logger().warning(f"resetting the identifier: {why}")
@@ -467,7 +519,7 @@ class RoadIdentifier(Node):
 
     def _reset_state(self) -> None:
         self.identifier.reset()
-        self.imu_converter.reset()
+        self.converter.reset()
 
     # ------------------------------------------------------------------ worker
     def start_worker(self) -> None:
