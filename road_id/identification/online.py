@@ -47,17 +47,20 @@ class OnlineIdentifier:
         self.input_rate_hz = float(input_rate_hz)
         self.dx_m = dx_m
         self._stream = identifier.stream(self.input_rate_hz, dx_m, update_s)
+        self._update_s = float(update_s)
         self.stats = OnlineStats()
         self.reset()
 
     @property
     def update_s(self) -> float:
-        return getattr(self._stream, "update_s", 0.0)
+        """Return the update period (s); a stream that emits once final does not use it."""
+        return self._update_s
 
     @update_s.setter
     def update_s(self, value: float) -> None:
+        self._update_s = float(value)
         if hasattr(self._stream, "update_s"):
-            self._stream.update_s = float(value)
+            self._stream.update_s = self._update_s
 
     def reset(self) -> None:
         """Forget the buffer (after a backward time jump or a long gap); distance restarts."""

@@ -300,7 +300,7 @@ class RoadIdentifier(Node):
                 pose.get("imu_orientation_rpy_rad", vehicle.imu_orientation_rpy_rad),
             )
         except (ConfigError, UserError) as exc:
-            raise UserError(f"{label}: {exc}") from None
+            raise UserError(f"{label}: parameter {' / '.join(pose)}: {exc}") from None
         return dataclasses.replace(vehicle, **pose)
 
     def _make_identifier(self) -> OnlineIdentifier:

@@ -84,6 +84,24 @@ def test_bad_parameters_are_refused_with_a_reason(ros):
     node.destroy_node()
 
 
+def test_imu_pose_parameters_override_the_yaml_and_are_checked(ros):
+    node = _node("kalman", imu_position_m=[0.6, 0.3, 0.25], imu_orientation_rpy_rad=[0.0, 0.0, 0.1])
+    assert node.vehicle.imu_pose.position_m == (0.6, 0.3, 0.25)
+    assert node.converter.pose.orientation_rpy_rad == (0.0, 0.0, 0.1)
+    result = node.set_parameters([Parameter("imu_position_m", value=[0.0, 0.0, 0.0])])[0]
+    assert not result.successful and "read-only" in result.reason
+    node.destroy_node()
+    plain = _node("kalman")  # unset: the YAML's pose (the micro car's IMU at the centroid)
+    assert plain.vehicle.imu_pose.position_m == (0.0, 0.0, 0.0)
+    plain.destroy_node()
+    with pytest.raises(UserError, match="imu_position_m must be three numbers"):
+        _node("kalman", imu_position_m=[0.6, 0.3])
+    with pytest.raises(UserError, match="imu_position_m: .* puts the IMU 10.00 m"):
+        _node("kalman", imu_position_m=[10.0, 0.0, 0.0])
+    with pytest.raises(UserError, match="imu_orientation_rpy_rad must be finite"):
+        _node("kalman", imu_orientation_rpy_rad=[0.0, float("nan"), 0.0])
+
+
 def test_imu_stream_gives_a_continuous_finite_profile(ros, micro_car, ridge_model_file):
     node = _node(model_file=ridge_model_file, speed_kmh=80.0)
     out = _collect(node)
