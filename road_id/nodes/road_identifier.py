@@ -185,7 +185,7 @@ POSE_SPECS: dict[str, ParamSpec] = {
 
 
 def check_combination(p: dict[str, object]) -> str | None:
-    """A reason the (individually valid) parameters do not fit together, or None."""
+    """Return why the (individually valid) parameters do not fit together, or None."""
     band = p["iso_fit_band_m"]
     if len(band) != 2 or not band[0] < band[1]:
         return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
@@ -626,7 +626,7 @@ class RoadIdentifier(Node):
         return rows
 
     def health(self, now: float | None = None) -> tuple[IdentifierHealth, dict[str, int]]:
-        """What the last period looked like, for :func:`identifier_status`; advances the window."""
+        """Return the last period, for :func:`identifier_status`; advances the window."""
         now = time.monotonic() if now is None else now
         delta, dt = self._window.advance(self.counts, now)
         since_output = None
@@ -721,6 +721,7 @@ def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """Run the node (the ``road_identifier`` executable); return the exit status."""
     return run_node(RoadIdentifier, args, _spin)
 
 
