@@ -35,18 +35,17 @@ def offset_car(micro_car):
     return dataclasses.replace(micro_car, imu_position_m=LEVER_ARM_M)
 
 
-@pytest.fixture(scope="module")
-def lossy_drive(offset_car):
-    """~600 m at 70 km/h on class C: 0.2 ms stamp jitter, 1 % of the samples dropped."""
-    u, length, seed = 70 / 3.6, 600.0, HELDOUT_SEED_BASE + 87_000
-    margin = offset_car.wheelbase_m + 5.0
-    road = make_profile(class_gd_n0("C"), length + 2 * margin, seed=seed, x0_m=-margin)
+def _drive(vehicle, kmh: float, iso_class: str, rate_hz: float, seed: int, length_m: float):
+    """Simulate a drive with 0.2 ms stamp jitter and 1 % of the samples dropped (a real IMU)."""
+    u = kmh / 3.6
+    margin = vehicle.wheelbase_m + 5.0
+    road = make_profile(class_gd_n0(iso_class), length_m + 2 * margin, seed=seed, x0_m=-margin)
     return simulate_drive(
-        offset_car,
+        vehicle,
         road,
         u,
-        duration_s=length / u,
-        rate_hz=RATE_HZ,
+        duration_s=length_m / u,
+        rate_hz=rate_hz,
         noise=0.04,
         seed=seed,
         start_m=0.0,
@@ -55,22 +54,28 @@ def lossy_drive(offset_car):
     )
 
 
-def _offline(identifier, drive, pose):
+@pytest.fixture(scope="module")
+def lossy_drive(offset_car):
+    """~600 m at 70 km/h on class C at 401.3 Hz, the IMU 0.6 / 0.3 / 0.25 m off the centroid."""
+    return _drive(offset_car, 70.0, "C", RATE_HZ, HELDOUT_SEED_BASE + 87_000, 600.0)
+
+
+def _offline(identifier, drive, pose, rate_hz=RATE_HZ):
     m = from_imu(
         drive.time_s,
         drive.speed_mps,
         drive.specific_force,
         drive.gyro,
         pose=pose,
-        input_rate_hz=RATE_HZ,
+        input_rate_hz=rate_hz,
     )
     return identify_measurements(identifier, m)
 
 
-def _live(identifier, drive, pose):
+def _live(identifier, drive, pose, rate_hz=RATE_HZ):
     """Run the node's path over chunks of 1 to 40 samples; return (distance, axle average)."""
-    conv = ImuStreamConverter(RATE_HZ, pose=pose, use_roll=True)
-    online = OnlineIdentifier(identifier, RATE_HZ)
+    conv = ImuStreamConverter(rate_hz, pose=pose, use_roll=True)
+    online = OnlineIdentifier(identifier, rate_hz)
     sizes = np.random.default_rng(7).integers(1, 41, size=len(drive))
     edges = np.concatenate([[0], np.cumsum(sizes)])
     parts = []
@@ -97,10 +102,10 @@ def _live(identifier, drive, pose):
     )
 
 
-def _compare(identifier, drive, pose) -> tuple[float, float]:
+def _compare(identifier, drive, pose, rate_hz=RATE_HZ) -> tuple[float, float]:
     """(relative RMS difference live vs offline, share of the offline profile covered live)."""
-    offline = _offline(identifier, drive, pose)
-    d, avg = _live(identifier, drive, pose)
+    offline = _offline(identifier, drive, pose, rate_hz)
+    d, avg = _live(identifier, drive, pose, rate_hz)
     assert np.all(np.diff(d) > 0) and np.all(np.isfinite(avg))
     inside = (d >= offline.distance_m[0]) & (d <= offline.distance_m[-1])
     assert inside.mean() > 0.98
@@ -120,6 +125,35 @@ def test_learned_live_equals_offline(offset_car, lossy_drive):
     assert rel < 1e-3 and covered > 0.9
 
 
+def _kalman_differences(vehicle, drive, rate_hz) -> tuple[float, float, float]:
+    """Live vs offline with priors estimated, then with the offline priors given to both."""
+    identifier = KalmanIdentifier(vehicle)
+    estimated, covered = _compare(identifier, drive, vehicle.imu_pose, rate_hz)
+    m = from_imu(
+        drive.time_s,
+        drive.speed_mps,
+        drive.specific_force,
+        drive.gyro,
+        pose=vehicle.imu_pose,
+        input_rate_hz=rate_hz,
+    )
+    channels, config, _ = estimator_input(native_rate(m), False, identifier.config)
+    whole = KalmanRoadEstimator(vehicle, config)
+    whole.estimate(native_rate(m).time_s, native_rate(m).speed_mps, channels)
+    identifier.config = dataclasses.replace(
+        identifier.config,
+        noise_std=tuple(float(v) for v in whole.last_noise_std),
+        gd_n0_m3=float(whole.last_gd_n0_m3),
+        estimate_gd=False,
+    )
+    given, _ = _compare(identifier, drive, vehicle.imu_pose, rate_hz)
+    print(
+        f"kalman at {rate_hz:g} Hz, live vs offline: relative RMS difference {given:.2e} with "
+        f"the same priors, {estimated:.2e} with estimated ones; covered {covered:.3f}"
+    )
+    return given, estimated, covered
+
+
 def test_kalman_live_equals_offline(offset_car, lossy_drive):
     """The smoother gets the IMU's channels at its lever arm, live as offline.
 
@@ -127,30 +161,19 @@ def test_kalman_live_equals_offline(offset_car, lossy_drive):
     from the data they differ by what the first ``init_window_s`` of a stream tells about them
     compared with the whole record (see ``KalmanConfig``), a small part of the estimate.
     """
-    identifier = KalmanIdentifier(offset_car)
-    estimated, covered = _compare(identifier, lossy_drive, offset_car.imu_pose)
-    m = from_imu(
-        lossy_drive.time_s,
-        lossy_drive.speed_mps,
-        lossy_drive.specific_force,
-        lossy_drive.gyro,
-        pose=offset_car.imu_pose,
-        input_rate_hz=RATE_HZ,
-    )
-    channels, config, _ = estimator_input(native_rate(m), False, identifier.config)
-    whole = KalmanRoadEstimator(offset_car, config)
-    whole.estimate(m.time_s, m.speed_mps, channels)
-    identifier.config = dataclasses.replace(
-        identifier.config,
-        noise_std=tuple(float(v) for v in whole.last_noise_std),
-        gd_n0_m3=float(whole.last_gd_n0_m3),
-        estimate_gd=False,
-    )
-    given, _ = _compare(identifier, lossy_drive, offset_car.imu_pose)
-    print(
-        f"kalman live vs offline: relative RMS difference {given:.2e} with the same priors, "
-        f"{estimated:.2e} with estimated ones; covered {covered:.3f}"
-    )
+    given, estimated, covered = _kalman_differences(offset_car, lossy_drive, RATE_HZ)
     assert covered > 0.5  # the last lag + band margin of a record is final only offline
+    assert given < 1e-3
+    assert estimated < 5e-3
+
+
+def test_kalman_live_takes_a_slow_imu_at_its_own_rate_as_offline(micro_car):
+    """A 100 Hz IMU arrives on the 200 Hz grid: live as offline, every other sample is taken.
+
+    Without that the two differ by about 4 % of the estimate.
+    """
+    drive = _drive(micro_car, 50.0, "D", 100.0, HELDOUT_SEED_BASE + 87_100, 500.0)
+    given, estimated, covered = _kalman_differences(micro_car, drive, 100.0)
+    assert covered > 0.5
     assert given < 1e-3
     assert estimated < 5e-3
