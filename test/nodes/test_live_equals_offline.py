@@ -1,10 +1,9 @@
 """A real IMU's drive in a bag, played into ``road_identifier``, gives ``road-id identify BAG``.
 
 The drive: ~400 Hz, jittered stamps, dropped samples, the IMU off the centroid and turned, its
-pose in the vehicle YAML (issue 8, item 5).
-
-One play feeds two in-process nodes (a learned model and ``kalman``); each one's
-``road/profile`` is compared with the offline profile of the same bag
+pose in the vehicle YAML (issue 8, item 5); as an IMU stream (``input: imu``) and as body
+accelerations (``input: accel``). One play feeds two in-process nodes (a small ridge and
+``kalman``); each one's ``road/profile`` is compared with the offline profile of the same bag
 (:func:`road_id.cli.inputs.identify_file`, what ``road-id identify BAG`` runs).
 """
 
@@ -29,6 +28,7 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from msg_adapters import (  # noqa: E402
     OdometrySample,
+    body_accel_msg,
     cloud_to_profile,
     make_imu_msg,
     odometry_to_msg,
@@ -65,12 +65,14 @@ def posed(tmp_path_factory):
     return path, vehicle
 
 
-@pytest.fixture(scope="module")
-def bag(posed, tmp_path_factory) -> tuple[Path, int]:
-    """Write ~520 m at 70 km/h on class C to a bag.
+@pytest.fixture(scope="module", params=["imu", "accel"])
+def bag(request, posed, tmp_path_factory) -> tuple[str, Path, int]:
+    """Write ~520 m at 70 km/h on class C to a bag: (layout, bag, number of input messages).
 
-    /imu/data_raw at 401.3 Hz (0.2 ms jitter, 1 % dropped), /odom at 50 Hz.
+    /imu/data_raw (specific force and gyro rates at the IMU's pose) or /body/accel (centroid
+    accelerations) at 401.3 Hz with 0.2 ms jitter and 1 % dropped, and /odom at 50 Hz.
     """
+    layout = request.param
     _, vehicle = posed
     u, length, seed = 70 / 3.6, 520.0, HELDOUT_SEED_BASE + 88_000
     margin = vehicle.wheelbase_m + 5.0
@@ -87,11 +89,14 @@ def bag(posed, tmp_path_factory) -> tuple[Path, int]:
         jitter_s=2e-4,
         drop_fraction=0.01,
     )
-    path = tmp_path_factory.mktemp("bag") / "lossy"
+    path = tmp_path_factory.mktemp("bag") / f"lossy_{layout}"
     odom_every = 1.0 / 50.0
     next_odom = 0.0
     with BagWriter(path) as writer:
-        writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
+        if layout == "imu":
+            writer.add_topic("/imu/data_raw", "sensor_msgs/msg/Imu")
+        else:
+            writer.add_topic("/body/accel", "geometry_msgs/msg/AccelStamped")
         writer.add_topic("/odom", "nav_msgs/msg/Odometry")
         for i in range(len(drive)):
             t = float(drive.time_s[i])
@@ -104,19 +109,21 @@ def bag(posed, tmp_path_factory) -> tuple[Path, int]:
                 )
                 writer.write("/odom", stamp, serialize_message(odometry_to_msg(odo)))
                 next_odom += odom_every
-            msg = make_imu_msg(stamp, drive.specific_force[i], drive.gyro[i])
-            writer.write("/imu/data_raw", stamp, serialize_message(msg))
-    return path, len(drive)
+            if layout == "imu":
+                msg = make_imu_msg(stamp, drive.specific_force[i], drive.gyro[i])
+                writer.write("/imu/data_raw", stamp, serialize_message(msg))
+            else:
+                msg = body_accel_msg(stamp, *drive.body_acc[i])
+                writer.write("/body/accel", stamp, serialize_message(msg))
+    return layout, path, len(drive)
 
 
-@pytest.fixture(scope="module")
-def ridge_file(posed, tmp_path_factory) -> str:
-    """Train a small ridge on simulated IMU signals at the YAML's IMU pose."""
-    _, vehicle = posed
+def _ridge_file(vehicle, source: str, folder: Path) -> str:
+    """Train a small ridge on simulated IMU signals at the YAML's IMU pose, or body signals."""
     spec = TrainingSpec(
-        method="ridge", speeds_kmh=(65.0, 75.0), classes=("C",), length_m=400.0, source="imu"
+        method="ridge", speeds_kmh=(65.0, 75.0), classes=("C",), length_m=400.0, source=source
     )
-    return str(save_model(train(vehicle, spec), tmp_path_factory.mktemp("m") / "ridge.npz"))
+    return str(save_model(train(vehicle, spec), folder / f"ridge_{source}.npz"))
 
 
 def _play(bag_path: Path, n_imu: int, nodes: list[Node]) -> None:
@@ -168,10 +175,12 @@ def _relative_difference(clouds: list, offline) -> tuple[float, int]:
     return float(np.sqrt(np.mean((live[both] - ref) ** 2) / np.mean(ref**2))), int(both.sum())
 
 
-def test_a_bag_played_into_road_identifier_gives_the_offline_profile(posed, bag, ridge_file):
+def test_a_bag_played_into_road_identifier_gives_the_offline_profile(posed, bag, tmp_path):
     yaml_path, vehicle = posed
-    bag_path, n_imu = bag
+    layout, bag_path, n_imu = bag
+    ridge_file = _ridge_file(vehicle, "imu" if layout == "imu" else "body", tmp_path)
     common = [
+        Parameter("input", value=layout),
         Parameter("vehicle_file", value=str(yaml_path)),
         Parameter("input_rate_hz", value=RATE_HZ),
         Parameter("qos_reliability", value="reliable"),
@@ -215,7 +224,10 @@ def test_a_bag_played_into_road_identifier_gives_the_offline_profile(posed, bag,
     rel = {}
     for name in runs:
         rel[name], n = _relative_difference(clouds[name], offline[name])
-        print(f"{name}: live vs offline relative RMS difference {rel[name]:.2e} over {n} points")
+        print(
+            f"{layout}, {name}: live vs offline relative RMS difference {rel[name]:.2e} "
+            f"over {n} points"
+        )
         assert n > 1500
     assert rel["ridge"] <= 1e-3
     # kalman: its priors come from the first init_window_s live, the whole record offline
