@@ -35,7 +35,6 @@ import dataclasses
 import queue
 import threading
 import time
-import warnings
 from collections import deque
 from collections.abc import Sequence
 
@@ -48,12 +47,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, PointCloud2
 
 from msg_adapters import (
-    RoughnessSegment,
-    StatusSpec,
-    diagnostic_array,
     header_stamp_ns,
-    profile_to_cloud,
-    roughness_to_msg,
     speed_from_odometry,
 )
 from road_id.errors import ConfigError, UserError
@@ -63,136 +57,24 @@ from road_id.identification.online import OnlineIdentifier
 from road_id.model.vehicle import ImuPose, Vehicle, load_vehicle
 from road_id.nodes.common.health import (
     CounterWindow,
-    IdentifierHealth,
-    IdentifierLimits,
-    identifier_status,
 )
 from road_id.nodes.common.parameters import (
-    ParamSpec,
     check_value,
     coerce,
     declare_all,
     descriptor,
     live_parameters,
 )
+from road_id.nodes.road_identifier_outputs import IdentifierOutputs
+from road_id.nodes.road_identifier_params import POSE_SPECS, SPECS, check_combination
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
-from road_id.plausibility import DEFAULT_RANGE, beyond_range
-from road_id.roughness import RoughnessWarning, StreamingRoughness
+from road_id.plausibility import beyond_range
+from road_id.roughness import StreamingRoughness
 from road_id.streaming import BodyStreamConverter, ImuStreamConverter
 
-SPECS: dict[str, ParamSpec] = {
-    "input": ParamSpec(
-        "imu", "'imu' (imu/data_raw) or 'accel' (body/accel)", choices=("imu", "accel")
-    ),
-    "method": ParamSpec("grnn", "identification method", choices=registry.names()),
-    "model_file": ParamSpec(
-        "", "trained model (.npz); '' = the packaged default model for the vehicle"
-    ),
-    "vehicle_file": ParamSpec("", "vehicle YAML; '' = the paper's micro car"),
-    "use_roll": ParamSpec(False, "identify both tracks (needs gyro x or angular.x)"),
-    "speed_kmh": ParamSpec(
-        0.0,
-        "> 0: fixed forward speed in km/h instead of odometry (changes live "
-        "between fixed speeds; switching to odometry needs a restart)",
-        low=0.0,
-        high=500.0,
-        live=True,
-    ),
-    "input_rate_hz": ParamSpec(1000.0, "nominal input sample rate, Hz", low=1.0, high=100_000.0),
-    "update_period_s": ParamSpec(
-        0.25, "sliding-window update period, s", low=0.0, low_open=True, high=60.0, live=True
-    ),
-    "segment_m": ParamSpec(100.0, "roughness segment length, m", low=0.0, low_open=True),
-    # Gd(n0) is fitted inside the estimate's pass band: its 0.5 m and 30 m edges are attenuated.
-    "iso_fit_band_m": ParamSpec(
-        [1.0, 20.0], "[shortest, longest] wavelength of the Gd(n0) fit, m", low=0.0, low_open=True
-    ),
-    "max_gap_s": ParamSpec(
-        0.5,
-        "longest stamp gap bridged with masked samples; longer resets, s",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "odom_timeout_s": ParamSpec(
-        5.0,
-        "how long IMU samples wait for odometry before they are dropped, s",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "odom_stale_s": ParamSpec(
-        0.5,
-        "odometry older than this (vs the IMU stamp) is stale: no road on it, s",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "output_margin_s": ParamSpec(
-        2.0, "ERROR when no road comes for latency + update period + this, s", low=0.0, live=True
-    ),
-    "accel_range_mps2": ParamSpec(
-        DEFAULT_RANGE.accel_mps2,
-        "accelerometer full scale: beyond it a sample is implausible and masked, m/s^2",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "gyro_range_radps": ParamSpec(
-        DEFAULT_RANGE.gyro_radps,
-        "gyro full scale (input 'imu'), rad/s",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "angular_accel_range_radps2": ParamSpec(
-        DEFAULT_RANGE.angular_accel_radps2,
-        "angular acceleration bound (input 'accel'), rad/s^2",
-        low=0.0,
-        low_open=True,
-        live=True,
-    ),
-    "rejected_share_warn": ParamSpec(
-        0.01,
-        "WARN when rejected samples exceed this share of those received in a diagnostics period",
-        low=0.0,
-        high=1.0,
-        live=True,
-    ),
-    "diagnostics_period_s": ParamSpec(
-        1.0, "period of /diagnostics, s", low=0.0, low_open=True, high=3600.0, live=True
-    ),
-    "qos_depth": ParamSpec(1000, "input history depth", low=1, high=1_000_000),
-    "qos_reliability": ParamSpec(
-        "best_effort",
-        "input QoS: best_effort matches any publisher; reliable needs reliable ones",
-        choices=("best_effort", "reliable"),
-    ),
-    "frame_id": ParamSpec("odom", "frame_id of road/profile", live=True),
-}
 
-
-# Read-only overrides of the vehicle YAML's IMU pose; not set (the default) = the YAML's.
-POSE_SPECS: dict[str, ParamSpec] = {
-    "imu_position_m": ParamSpec(
-        [], "IMU position [x, y, z] from the body centroid (REP 103 body axes), m; unset = YAML"
-    ),
-    "imu_orientation_rpy_rad": ParamSpec(
-        [], "IMU mounting rotation [roll, pitch, yaw] relative to the body, rad; unset = YAML"
-    ),
-}
-
-
-def check_combination(p: dict[str, object]) -> str | None:
-    """Return why the (individually valid) parameters do not fit together, or None."""
-    band = p["iso_fit_band_m"]
-    if len(band) != 2 or not band[0] < band[1]:
-        return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
-    return None
-
-
-class RoadIdentifier(Node):
+class RoadIdentifier(IdentifierOutputs, Node):
     """Vibration in, road out; :meth:`start_worker` moves identification off the callbacks."""
 
     def __init__(self, **kwargs) -> None:
@@ -559,148 +441,6 @@ class RoadIdentifier(Node):
                 self.get_logger().error(
                     f"identification failed on a block of {len(arr)} samples: {exc!r}"
                 )
-
-    # ------------------------------------------------------------------ output
-    def _publish(self, est, latest_t: float) -> None:
-        if len(est) == 0:
-            return
-        stamp = int(round(latest_t * 1e9))
-        half = self.vehicle.track_m / 2
-        self.pub_profile.publish(
-            profile_to_cloud(
-                stamp,
-                est.distance_m,
-                est.left_m,
-                est.right_m,
-                half,
-                np.maximum(est.sigma_left_m, 0),
-                np.maximum(est.sigma_right_m, 0),
-                frame_id=self.p["frame_id"],
-            )
-        )
-        self.counts["published"] += 1
-        self.last_output_wall = time.monotonic()
-        self.published_points += len(est)
-        self.latency_s.append(latest_t - float(est.time_s[-1]))
-        rows = self._push_roughness(est)
-        if rows:
-            segs = [
-                RoughnessSegment(
-                    start_m=r.start_m,
-                    end_m=r.end_m,
-                    track=r.track,
-                    iri_m_per_km=r.iri_m_per_km,
-                    gd_n0_m3=r.gd_n0_m3,
-                    iso_class=r.iso_class,
-                    level="OK" if r.valid_fraction >= 0.999 else "WARN",
-                    note=""
-                    if r.valid_fraction >= 0.999
-                    else f"{100 * (1 - r.valid_fraction):.0f} % of the segment missing",
-                )
-                for r in rows
-            ]
-            self.pub_roughness.publish(roughness_to_msg(stamp, segs))
-
-    def _push_roughness(self, est) -> list:
-        """Segment rows on the odom-frame distance grid, placed by the profile's distances.
-
-        One stream for the node's life: a hole stays a hole and a reset (distance going back or
-        far ahead) closes the open segment as partial (road_id.roughness.streaming).
-        """
-        tracks = (
-            {"left": est.left_m, "right": est.right_m}
-            if self.identifier.use_roll
-            else {"single": est.avg_m}
-        )
-        if self.roughness is None:
-            self.roughness = self._make_roughness()
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", RoughnessWarning)
-            rows = self.roughness.push(tracks, est.distance_m)
-        for w in caught:
-            if issubclass(w.category, RoughnessWarning):
-                self.counts["segments_dropped"] += 1
-                self.get_logger().warning(
-                    f"road/roughness: {w.message}", throttle_duration_sec=5.0
-                )
-        return rows
-
-    def health(self, now: float | None = None) -> tuple[IdentifierHealth, dict[str, int]]:
-        """Return the last period, for :func:`identifier_status`; advances the window."""
-        now = time.monotonic() if now is None else now
-        delta, dt = self._window.advance(self.counts, now)
-        since_output = None
-        if self.feeding_since_wall is not None:
-            since_output = now - max(self.feeding_since_wall, self.last_output_wall or -np.inf)
-        backlog = 0.0
-        if (
-            self.newest_input_t is not None
-            and self.identified_t is not None
-            and self.feeding_since_wall
-        ):
-            backlog = max(0.0, self.newest_input_t - self.identified_t)
-        h = IdentifierHealth(
-            window_s=dt,
-            counts=delta,
-            waiting_for_odometry=self.uses_odometry and self.odom is None,
-            odometry_age_s=self.odometry_age_s(),
-            odometry_stale_s=float(self.p["odom_stale_s"]),
-            since_output_s=since_output,
-            output_limit_s=(
-                self.identifier.latency_s
-                + float(self.p["update_period_s"])
-                + float(self.p["output_margin_s"])
-            ),
-            backlog_s=backlog,
-            out_of_distribution=float(self.identifier.stats.out_of_distribution),
-            last_error=self.last_error,
-            last_reset=self.last_reset,
-        )
-        return h, delta
-
-    def _publish_diagnostics(self, now: float | None = None) -> None:
-        h, delta = self.health(now)
-        level, message = identifier_status(
-            h, IdentifierLimits(rejected_share_warn=float(self.p["rejected_share_warn"]))
-        )
-        # One call site per severity: rclpy's throttled logging refuses a changed severity.
-        if level == "ERROR":
-            self.get_logger().error(message, throttle_duration_sec=5.0)
-        elif level == "WARN":
-            self.get_logger().warning(message, throttle_duration_sec=5.0)
-        self.status = (level, message)
-        cb = np.array(self.callback_s) if self.callback_s else np.zeros(1)
-        up = np.array(self.update_s) if self.update_s else np.zeros(1)
-        values = {
-            **self.counts,
-            "input_rate_hz": delta["received"] / h.window_s,
-            "method": self.identifier.method,
-            "callback_p50_ms": 1e3 * float(np.percentile(cb, 50)),
-            "callback_p99_ms": 1e3 * float(np.percentile(cb, 99)),
-            "update_p50_ms": 1e3 * float(np.percentile(up, 50)),
-            "update_p99_ms": 1e3 * float(np.percentile(up, 99)),
-            "estimate_latency_s": float(np.median(self.latency_s)) if self.latency_s else 0.0,
-            "backlog_s": h.backlog_s,
-            "odometry_age_s": h.odometry_age_s if h.odometry_age_s is not None else "n/a",
-            "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
-            "profile_points": self.published_points,
-            "cpu_share": (time.process_time() - self._cpu0[0])
-            / max(1e-9, time.monotonic() - self._cpu0[1]),
-        }
-        self.pub_diag.publish(
-            diagnostic_array(
-                self.get_clock().now().nanoseconds,
-                [
-                    StatusSpec(
-                        name="road_id: road_identifier",
-                        hardware_id="road_id",
-                        level=level,
-                        message=message,
-                        values=values,
-                    )
-                ],
-            )
-        )
 
 
 def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
