@@ -88,6 +88,7 @@ class Measurements:
 
     @property
     def rate_hz(self) -> float:
+        """Sample rate of the grid (Hz), from the median step."""
         return float(1.0 / np.median(np.diff(self.time_s)))
 
 
@@ -153,7 +154,7 @@ def rate_derivative(time_s: np.ndarray, rate: np.ndarray) -> np.ndarray:
 
 
 def _dilate_invalid(valid: np.ndarray, half: int) -> np.ndarray:
-    """False wherever a bad sample lies within ``half`` samples (the derivative window)."""
+    """Mark invalid every sample within ``half`` samples of a bad one (the derivative window)."""
     bad = np.concatenate([[0], np.cumsum(~valid)])
     i = np.arange(valid.size)
     return (bad[np.minimum(i + half + 1, valid.size)] - bad[np.maximum(i - half, 0)]) == 0

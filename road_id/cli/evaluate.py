@@ -25,7 +25,8 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--methods",
         default=None,
-        help="comma-separated methods (default: all; with --calibration the default and the model-based ones)",
+        help="comma-separated methods (default: all; with --calibration the default and the "
+        "model-based ones)",
     )
     p.add_argument(
         "--calibration",

@@ -2,7 +2,8 @@
 
 Reads ``imu/data_raw`` (sensor_msgs/Imu, preferred) or ``body/accel`` (geometry_msgs/AccelStamped),
 ``odom`` (speed and distance) and, when recorded, ``road/truth`` (the simulator's true profile),
-``road/profile`` (what the live identifier published) and ``fix`` (sensor_msgs/NavSatFix GPS). Times are the messages' header stamps.
+``road/profile`` (what the live identifier published) and ``fix`` (sensor_msgs/NavSatFix GPS).
+Times are the messages' header stamps.
 """
 
 from __future__ import annotations
@@ -15,14 +16,13 @@ import numpy as np
 from msg_adapters import (
     accel_batch_from_msgs,
     cloud_to_profile,
-    header_stamp_ns,
     imu_batch_from_msgs,
     odometry_from_msg,
 )
-from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.errors import UserError
 from road_id.identification.dataset import TRUTH_GRID_DX_M
 from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
+from road_id.io.bags import bag_info, read_topic_arrays
 from road_id.io.drives import DriveInput, Fixes
 from road_id.model.vehicle import ImuPose
 from road_id.signals import from_body, from_imu
@@ -45,7 +45,7 @@ class BagProfile:
 
 
 def read_profile_topic(bag_dir: str | Path, topic: str) -> BagProfile | None:
-    """Every PointCloud2 profile message of ``topic``, in distance order (None when not recorded)."""
+    """Read every PointCloud2 profile message of ``topic``, in distance order (None if absent)."""
     topics = {t.name for t in bag_info(bag_dir).topics}
     if topic not in topics:
         return None
@@ -147,7 +147,10 @@ def drive_from_bag(bag_dir: str | Path, pose: ImuPose = ImuPose()) -> DriveInput
 
 
 def truth_on_grid(truth: BagProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A recorded true profile on the uniform scoring grid: (grid m, raw tracks (n, 2), band-limited (n, 2))."""
+    """Lay a recorded true profile on the uniform scoring grid.
+
+    Returns (grid m, raw tracks (n, 2), band-limited tracks (n, 2)).
+    """
     grid, tracks = to_distance_grid(
         truth.distance_m, np.column_stack([truth.left_m, truth.right_m]), TRUTH_GRID_DX_M
     )

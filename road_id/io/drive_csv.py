@@ -134,9 +134,11 @@ class CsvTable:
     path: Path
 
     def has(self, *names: str) -> bool:
+        """Whether every named column is present."""
         return all(n in self.columns for n in names)
 
     def get(self, name: str) -> np.ndarray:
+        """Return a column; a UserError naming the file and the columns when it is missing."""
         if name not in self.columns:
             raise UserError(
                 f"{self.path}: missing column '{name}' (columns: {', '.join(self.columns)})"
