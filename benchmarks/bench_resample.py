@@ -18,7 +18,8 @@ import dataclasses
 import numpy as np
 
 from benchmarks._timing import best_time
-from road_id.identification.identify import identify
+from road_id.identification.identify import identify_measurements
+from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.training import TrainingSpec, train
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -80,19 +81,22 @@ def _streamed(drive, pose, chunk_s: float) -> int:
 
 
 def main() -> None:
+    """Print the cost table."""
     vehicle = dataclasses.replace(load_vehicle(), imu_position_m=(0.6, 0.3, 0.25))
     pose = vehicle.imu_pose
     print("training a small projected GRNN for the identifier figures (IMU, 60-100 km/h, class C)")
-    model = train(
-        vehicle,
-        TrainingSpec(
-            method="grnn",
-            speeds_kmh=(60.0, 80.0, 100.0),
-            classes=("C",),
-            length_m=600.0,
-            source="imu",
-            n_centres=2000,
-        ),
+    model = LearnedIdentifier(
+        train(
+            vehicle,
+            TrainingSpec(
+                method="grnn",
+                speeds_kmh=(60.0, 80.0, 100.0),
+                classes=("C",),
+                length_m=600.0,
+                source="imu",
+                n_centres=2000,
+            ),
+        )
     )
     print(f"{'stream':>28s} {'samples':>8s} | us per input sample (ratio to np.interp baseline)")
     header = ("baseline", "resample", "from_imu", "stream 20ms", "stream 200ms", "grnn")
@@ -129,7 +133,7 @@ def main() -> None:
                 ),
                 "stream 20ms": best_time(lambda: _streamed(drive, pose, CHUNKS_S[0]), repeat=1),
                 "stream 200ms": best_time(lambda: _streamed(drive, pose, CHUNKS_S[1]), repeat=1),
-                "grnn": best_time(lambda: identify(model, m), repeat=1),
+                "grnn": best_time(lambda: identify_measurements(model, m), repeat=1),
             }
             base = times["baseline"]
             label = f"{rate:g} Hz " + ("0.2 ms jitter, 1 % drops" if irregular else "uniform")

@@ -4,14 +4,18 @@ A real IMU delivers samples at whatever rate its driver chose, with jittered sta
 samples. :func:`resample` puts such a stream on the uniform grid ``t0 + k / rate_hz`` (``t0`` the
 first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz`) in two steps:
 
-1. a local cubic (Lagrange through the two stamps each side) reads the stream at the points of a
-   uniform lattice, an integer multiple of the grid rate about as fine as the input. The stamps
-   are taken as the true sample times, so jitter costs nothing, and a short gap is bridged by the
-   same cubic over its neighbours;
-2. a zero-phase windowed-sinc FIR on the lattice (the anti-alias filter: cutoff
-   ``ANTI_ALIAS_FRACTION`` of the lower of the input and grid Nyquist frequencies, Kaiser window,
-   ``KERNEL_ZEROS`` zero crossings each side, unit DC gain so gravity stays exact; the FIR is
-   flat to 1e-3 up to 0.32 of the lower rate) is evaluated at the grid points.
+1. a local cubic (Lagrange through the two stamps each side) reads the stream at the points of
+   its own nominal lattice ``t0 + k / f_in`` (``f_in`` the nominal input rate). A stamp lies
+   within its jitter of its lattice point, so the cubic only moves it by that small offset and
+   is nearly exact; the stamps are taken as the true sample times, and a missing sample of a
+   short gap is bridged by the same cubic over its neighbours;
+2. a Kaiser-windowed sinc (the anti-alias filter: cutoff ``ANTI_ALIAS_FRACTION`` of the lower of
+   the input and grid Nyquist frequencies, ``KERNEL_ZEROS`` zero crossings each side) is
+   evaluated from the lattice at each grid point's own offset and normalised there to unit
+   sum, so gravity stays exact. Uniform input comes out flat to 1e-3 up to 0.32 of the lower of
+   the input and grid rates, at any input rate (any ratio of the rates). Jitter costs some
+   gain near that edge (0.2 ms at 400 Hz: -5 % at 0.3 of the rate), as does a clock that
+   drifts from the nominal rate (the stamps then leave their lattice points).
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
@@ -29,7 +33,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage, special
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy import special
 
 from road_id.errors import UserError
 
@@ -41,6 +46,7 @@ KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
 _BLOCK = 50_000  # grid points resampled at a time
+_TAP_BLOCK = 4096  # grid points weighed at a time
 _DIAG = np.arange(4)
 _EYE4 = np.eye(4)
 
@@ -53,40 +59,63 @@ def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
 
 @dataclass(frozen=True)
 class Kernel:
-    """Anti-alias FIR on the lattice: taps at offsets ``-half_taps..half_taps`` lattice steps."""
+    """The anti-alias interpolator from the input's nominal lattice to the grid.
+
+    A Kaiser-windowed sinc of cutoff ``cutoff_hz``, half-width ``(half_taps + 1)`` lattice
+    periods, evaluated at each grid point's own offset from the lattice (``2 * half_taps + 2``
+    taps) and normalised there to unit sum, so that a constant passes exactly.
+    """
 
     cutoff_hz: float
     grid_hz: float
-    lattice_hz: float
-    taps: np.ndarray
+    lattice_hz: float  # the input's nominal rate: lattice point k is at t0 + k / lattice_hz
+    half_taps: int
 
     @classmethod
     def for_rates(cls, input_rate_hz: float, grid_rate_hz: float) -> "Kernel":
+        """Build the kernel from an input (lattice) rate to a grid rate (Hz)."""
         cutoff = ANTI_ALIAS_FRACTION * 0.5 * min(input_rate_hz, grid_rate_hz)
-        lattice = grid_rate_hz * max(1, int(np.ceil(0.98 * input_rate_hz / grid_rate_hz)))
-        half = int(np.ceil(KERNEL_ZEROS / (2.0 * cutoff) * lattice))
-        j = np.arange(-half, half + 1)
-        x = j / (half + 1.0)
-        taps = np.sinc(2.0 * cutoff * j / lattice) * special.i0(KAISER_BETA * np.sqrt(1.0 - x * x))
+        half = int(np.ceil(KERNEL_ZEROS / (2.0 * cutoff) * input_rate_hz))
         return cls(
             cutoff_hz=cutoff,
             grid_hz=float(grid_rate_hz),
-            lattice_hz=float(lattice),
-            taps=taps / taps.sum(),
+            lattice_hz=float(input_rate_hz),
+            half_taps=half,
         )
 
     @property
-    def half_taps(self) -> int:
-        return (self.taps.size - 1) // 2
-
-    @property
-    def step(self) -> int:
-        """Lattice points per grid point."""
-        return int(round(self.lattice_hz / self.grid_hz))
+    def n_taps(self) -> int:
+        """Taps per grid point: every lattice point within the half-width."""
+        return 2 * self.half_taps + 2
 
     @property
     def half_width_s(self) -> float:
-        return self.half_taps / self.lattice_hz
+        """Reach (s) of the kernel either side of a grid point."""
+        return (self.half_taps + 1) / self.lattice_hz
+
+    def first_tap(self, grid_index: np.ndarray) -> np.ndarray:
+        """Lattice index of the first tap of each grid point (int array)."""
+        return self._position(grid_index)[0] - self.half_taps
+
+    def _position(self, grid_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = np.asarray(grid_index, dtype=float) * (self.lattice_hz / self.grid_hz)
+        base = np.floor(r)
+        return base.astype(np.int64), r - base
+
+    def weights(self, grid_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First tap (lattice index) and the (m, n_taps) weights of each grid point."""
+        base, frac = self._position(grid_index)
+        # Grid points share few offsets when the rates are commensurate: weigh each once.
+        phases, which = np.unique(frac, return_inverse=True)
+        s = phases[:, None] + (self.half_taps - np.arange(self.n_taps))[None, :]
+        x = s / (self.half_taps + 1.0)
+        w = np.sinc(2.0 * self.cutoff_hz * s / self.lattice_hz) * special.i0(
+            KAISER_BETA * np.sqrt(np.clip(1.0 - x * x, 0.0, None))
+        )
+        total = np.zeros(phases.size)
+        for j in range(self.n_taps):  # fixed summation order: chunked runs agree exactly
+            total += w[:, j]
+        return base - self.half_taps, (w / total[:, None])[which.ravel()]
 
 
 @dataclass
@@ -102,6 +131,7 @@ class GapReport:
     invalid_samples: int = 0  # stamped samples with a non-finite or invalid value (masked)
 
     def merge(self, other: "GapReport") -> None:
+        """Add another report's counts and gaps to this one."""
         self.bridged_gaps += other.bridged_gaps
         self.bridged_samples += other.bridged_samples
         self.long_gaps += other.long_gaps
@@ -167,7 +197,7 @@ def _check_increasing(time_s: np.ndarray, what: str) -> None:
 def nominal_period_s(
     time_s: np.ndarray, input_rate_hz: float | None = None, what: str = "input"
 ) -> float:
-    """The nominal sample period: ``1 / input_rate_hz`` when given, else the median stamp interval.
+    """Return the nominal period (s): ``1 / input_rate_hz`` if given, else the median interval.
 
     Raises a UserError below ``MIN_INPUT_RATE_HZ``.
     """
@@ -181,7 +211,7 @@ def nominal_period_s(
 
 
 def _gap_intervals(time_s: np.ndarray, period: float) -> tuple[np.ndarray, GapReport]:
-    """Indices i of long gaps (between stamps i and i + 1) and the report of all gaps."""
+    """Return the indices i of long gaps (stamps i to i + 1) and the report of all gaps."""
     dt = np.diff(time_s)
     missing = np.where(dt > GAP_FACTOR * period, np.rint(dt / period).astype(int) - 1, 0)
     missing = np.maximum(missing, 0)
@@ -200,14 +230,12 @@ def _read_lattice(
     t: np.ndarray,
     x: np.ndarray,
     ok: np.ndarray,
-    hv: np.ndarray,
     long_idx: np.ndarray,
     times: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The stream at ``times``: cubic through stamps i-1..i+2 around each time (t_i <= T < t_i+1).
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read the stream at ``times``: cubic through stamps i-1..i+2 (t_i <= T < t_i+1).
 
-    Valid where all four stamps exist and are valid and no long gap lies between them; held
-    channels are linear between stamps i and i+1.
+    Valid where all four stamps exist and are valid and no long gap lies between them.
     """
     n = t.size
     i = np.searchsorted(t, times, side="right") - 1
@@ -228,22 +256,43 @@ def _read_lattice(
     spans_long = long_before[nodes[:, 3]] - long_before[nodes[:, 0]] > 0
     valid = inside & np.all(ok[nodes], axis=1) & ~spans_long
     values[~valid] = 0.0
-    lo = np.clip(i, 0, n - 2)
+    return values, valid
+
+
+def _linear(t: np.ndarray, hv: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Held channels at ``times``: linear between the stamps either side (clamped at the ends)."""
+    lo = np.clip(np.searchsorted(t, times, side="right") - 1, 0, t.size - 2)
     frac = np.clip((times - t[lo]) / (t[lo + 1] - t[lo]), 0.0, 1.0)
-    held = hv[lo] + (hv[lo + 1] - hv[lo]) * frac[:, None]
-    return values, valid, held
+    return hv[lo] + (hv[lo + 1] - hv[lo]) * frac[:, None]
 
 
-def _filter(
-    lattice: np.ndarray, lat_valid: np.ndarray, kernel: Kernel, first: int, count: int
+def _interpolate(
+    t: np.ndarray,
+    x: np.ndarray,
+    ok: np.ndarray,
+    long_idx: np.ndarray,
+    t0: float,
+    kernel: Kernel,
+    grid_index: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """FIR outputs at lattice indices ``first + step * m`` (m < count) of a lattice array."""
-    centre = first + kernel.step * np.arange(count)
-    # A direct correlation (fixed summation order: chunked and whole-record runs agree exactly).
-    full = ndimage.correlate1d(lattice, kernel.taps, axis=0, mode="constant")
-    bad = np.concatenate([[0], np.cumsum(~lat_valid)])
-    valid = bad[centre + kernel.half_taps + 1] - bad[centre - kernel.half_taps] == 0
-    return full[centre], valid
+    """Grid points ``grid_index`` (at ``t0 + m / grid_hz``): values (m, k) and validity (m,).
+
+    The stream is read onto the lattice points the kernels reach (the cubic, over the offset
+    of each lattice point from its nearest stamp: the jitter, or a bridged gap), then weighed.
+    """
+    first, w = kernel.weights(grid_index)
+    lat_first = int(first[0])
+    lat_index = np.arange(lat_first, int(first[-1]) + kernel.n_taps)
+    lat, lat_ok = _read_lattice(t, x, ok, long_idx, t0 + lat_index / kernel.lattice_hz)
+    rows = first - lat_first
+    windows = sliding_window_view(lat, kernel.n_taps, axis=0)  # (lattice, k, taps), no copy
+    y = np.empty((grid_index.size, x.shape[1]))
+    for a in range(0, rows.size, _TAP_BLOCK):  # the gathered windows stay a few MB
+        b = a + _TAP_BLOCK
+        # einsum sums each point's taps in the same order however the record is chunked
+        y[a:b] = np.einsum("mkj,mj->mk", windows[rows[a:b]], w[a:b])
+    bad = np.concatenate([[0], np.cumsum(~lat_ok)])
+    return y, bad[rows + kernel.n_taps] - bad[rows] == 0
 
 
 def resample(
@@ -282,24 +331,17 @@ def resample(
     report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())
     n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
-    pad = kernel.half_taps
     hv = np.where(np.isfinite(hv), hv, 0.0)
     y = np.empty((n_out, x.shape[1]))
-    h = np.empty((n_out, hv.shape[1]))
     good = np.empty(n_out, dtype=bool)
     for m0 in range(0, n_out, _BLOCK):  # in blocks: an hour at 4 kHz stays small in memory
-        m1 = min(n_out, m0 + _BLOCK)
-        lat_index = np.arange(kernel.step * m0 - pad, kernel.step * (m1 - 1) + pad + 1)
-        lat, lat_ok, lat_held = _read_lattice(
-            t, x, ok, hv, long_idx, t[0] + lat_index / kernel.lattice_hz
-        )
-        y[m0:m1], good[m0:m1] = _filter(lat, lat_ok, kernel, pad, m1 - m0)
-        h[m0:m1] = lat_held[pad + kernel.step * np.arange(m1 - m0)]
+        m = np.arange(m0, min(n_out, m0 + _BLOCK))
+        y[m], good[m] = _interpolate(t, x, ok, long_idx, t[0], kernel, m)
     grid = t[0] + np.arange(n_out) / f_out
     return Resampled(
         time_s=grid,
         values=y,
-        held=h,
+        held=_linear(t, hv, grid),
         valid=good,
         rate_hz=f_out,
         input_rate_hz=1.0 / period,
@@ -381,25 +423,19 @@ class StreamingResampler:
             return self._empty(report)
         if self._t0 is None:
             self._t0 = float(self._t[0])
+        # Final grid points: the cubics of their last taps have two stamps beyond them.
         kern = self.kernel
-        # Final grid points: the cubic's two stamps beyond the filter support have arrived.
-        limit = (
-            self._t[-2] - self._t0
-        ) * kern.lattice_hz - kern.half_taps  # lattice index of the last centre
-        last = int(np.ceil(limit / kern.step - 1e-9)) - 1
-        if last < self._next:
+        upper = int(np.floor((self._t[-1] - self._t0) * self.rate_hz)) + 2
+        m = np.arange(self._next, max(self._next, upper))
+        last_tap = self._t0 + (kern.first_tap(m) + kern.n_taps - 1) / kern.lattice_hz
+        m = m[last_tap < self._t[-2]]
+        if m.size == 0:
             return self._empty(report)
-        count = last - self._next + 1
-        first_lat = kern.step * self._next - kern.half_taps
-        lat_index = np.arange(first_lat, kern.step * last + kern.half_taps + 1)
         long_idx, _ = _gap_intervals(self._t, self.period)
-        lat, lat_ok, lat_held = _read_lattice(
-            self._t, self._x, self._ok, self._h, long_idx, self._t0 + lat_index / kern.lattice_hz
-        )
-        y, good = _filter(lat, lat_ok, kern, kern.half_taps, count)
-        grid = self._t0 + np.arange(self._next, last + 1) / self.rate_hz
-        h = lat_held[kern.half_taps + kern.step * np.arange(count)]
-        self._next = last + 1
+        y, good = _interpolate(self._t, self._x, self._ok, long_idx, self._t0, kern, m)
+        grid = self._t0 + m / self.rate_hz
+        h = _linear(self._t, self._h, grid)
+        self._next = int(m[-1]) + 1
         self._trim()
         return Resampled(
             time_s=grid,
@@ -412,9 +448,9 @@ class StreamingResampler:
         )
 
     def _trim(self) -> None:
-        """Keep the stamps the next grid point's filter support (and its cubics) needs."""
+        """Keep the stamps the next grid point's taps (and their cubics) need."""
         kern = self.kernel
-        first_t = self._t0 + (kern.step * self._next - kern.half_taps) / kern.lattice_hz
+        first_t = self._t0 + kern.first_tap(np.array([self._next]))[0] / kern.lattice_hz
         cut = max(0, int(np.searchsorted(self._t, first_t, side="right")) - 3)
         if cut:
             self._t, self._x, self._h, self._ok = (
