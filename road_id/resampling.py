@@ -14,8 +14,8 @@ first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz
    evaluated from the lattice at each grid point's own offset and normalised there to unit
    sum, so gravity stays exact. Uniform input comes out flat to 1e-3 up to 0.32 of the lower of
    the input and grid rates, at any input rate (any ratio of the rates). Jitter costs some
-   gain near that edge (0.2 ms at 400 Hz: -5 % at 0.3 of the rate), as does a clock that
-   drifts from the nominal rate (the stamps then leave their lattice points).
+   gain near that edge (0.2 ms at 400 Hz: -4 % and 3 % of noise at 0.3 of the rate), as does
+   a clock that drifts from the nominal rate (the stamps then leave their lattice points).
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
@@ -61,9 +61,10 @@ def grid_rate_hz(input_rate_hz: float, base_hz: float = GRID_BASE_HZ) -> float:
 class Kernel:
     """The anti-alias interpolator from the input's nominal lattice to the grid.
 
-    A Kaiser-windowed sinc of cutoff ``cutoff_hz``, half-width ``(half_taps + 1)`` lattice
-    periods, evaluated at each grid point's own offset from the lattice (``2 * half_taps + 2``
-    taps) and normalised there to unit sum, so that a constant passes exactly.
+    A Kaiser-windowed sinc (window less its pedestal) of cutoff ``cutoff_hz`` and half-width
+    ``half_taps + 1`` lattice periods, evaluated at each grid point's own offset from the
+    lattice (``2 * half_taps + 2`` taps) and normalised there to unit sum, so that a constant
+    passes exactly.
     """
 
     cutoff_hz: float
@@ -109,9 +110,10 @@ class Kernel:
         phases, which = np.unique(frac, return_inverse=True)
         s = phases[:, None] + (self.half_taps - np.arange(self.n_taps))[None, :]
         x = s / (self.half_taps + 1.0)
-        w = np.sinc(2.0 * self.cutoff_hz * s / self.lattice_hz) * special.i0(
-            KAISER_BETA * np.sqrt(np.clip(1.0 - x * x, 0.0, None))
-        )
+        # The window less its pedestal (its value at the edge), so that a tap fades to zero as
+        # it leaves the support: the weights are continuous in the grid point's offset.
+        window = special.i0(KAISER_BETA * np.sqrt(np.clip(1.0 - x * x, 0.0, None))) - 1.0
+        w = np.sinc(2.0 * self.cutoff_hz * s / self.lattice_hz) * window
         total = np.zeros(phases.size)
         for j in range(self.n_taps):  # fixed summation order: chunked runs agree exactly
             total += w[:, j]

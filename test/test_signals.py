@@ -52,9 +52,37 @@ def test_any_rate_lands_on_a_grid_the_identifiers_accept(rate):
     assert r.valid.mean() > 0.9 and np.all(np.isfinite(r.values))
     truth = _signal(r.time_s, f2)
     err = np.abs(r.values[r.valid] - truth[r.valid]).max(axis=0)
-    # The tones pass unchanged (within the cubic's error near a slow stream's band edge).
-    assert err[0] < (2e-3 if rate >= 200 else 1e-2), err
+    # The tones pass unchanged at any rate (the grid points fall between the samples).
+    assert err[0] < 2e-4, err
     assert err[1] < 1e-9, err  # a constant is exact (normalised kernel)
+
+
+def _gain(rate: float, frac: float, seconds: float = 10.0) -> complex:
+    """Complex gain of the resampler for a tone of ``frac * rate`` on regular stamps."""
+    t = _stamps(rate, seconds)
+    f = frac * rate
+    r = resample(t, np.sin(2 * np.pi * f * t)[:, None], input_rate_hz=rate)
+    g = r.time_s[r.valid]
+    basis = np.column_stack([np.sin(2 * np.pi * f * g), np.cos(2 * np.pi * f * g)])
+    (a, b), *_ = np.linalg.lstsq(basis, r.values[r.valid, 0], rcond=None)
+    return complex(a, b)
+
+
+@pytest.mark.parametrize("rate", [100.0, 397.0])
+@pytest.mark.parametrize("frac", [0.1, 0.2, 0.3])
+def test_the_passband_is_flat_whatever_the_input_rate(rate, frac):
+    # 100 Hz lands on a 200 Hz grid, 397 Hz on a 400 Hz one: the grid points fall between the
+    # samples, where an interpolator through the samples alone droops (-11 % at 0.3 x 100 Hz).
+    gain = _gain(rate, frac)
+    assert abs(abs(gain) - 1.0) < 0.01 and abs(gain.imag) < 0.01, gain
+
+
+@pytest.mark.parametrize("rate", [300.0, 500.0])
+def test_a_faster_input_than_its_grid_is_band_limited_below_the_grid_nyquist(rate):
+    grid = grid_rate_hz(rate)
+    assert grid < rate
+    assert abs(abs(_gain(rate, 0.25 * grid / rate)) - 1.0) < 0.01  # passband of the grid
+    assert abs(_gain(rate, 0.55 * grid / rate)) < 1e-3  # would alias onto 0.45 of the grid
 
 
 @pytest.mark.parametrize(
