@@ -250,9 +250,9 @@ def test_live_path_equals_offline_on_a_jittered_lossy_odd_rate_stream(offset_car
         use_roll=False,
         input_rate_hz=rate,
     )
-    offline = identify(model, m)
+    offline = identify_measurements(LearnedIdentifier(model), m)
     conv = ImuStreamConverter(rate, pose=offset_car.imu_pose)
-    online = OnlineIdentifier(offset_car, model, rate)
+    online = OnlineIdentifier(LearnedIdentifier(model), conv.rate_hz)  # fed the 400 Hz grid
     dist = front_axle_distance(m.time_s, m.speed_mps)
     parts, start_d = [], None
     for i in range(0, len(drive), 8):  # 20 ms batches, as the node hands them on
