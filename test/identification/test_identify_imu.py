@@ -36,13 +36,13 @@ def offset_car(micro_car):
 
 @pytest.fixture(scope="session")
 def imu_model_100hz(micro_car):
-    """The first-use default model for a 100 Hz IMU at the centroid."""
+    """Return the first-use default model for a 100 Hz IMU at the centroid."""
     return default_model(micro_car, "grnn", False, source="imu", input_rate_hz=100.0)
 
 
 @pytest.fixture(scope="session")
 def imu_model_400hz_offset(offset_car):
-    """The first-use default model for a ~400 Hz IMU 0.6 / 0.3 / 0.25 m off the centroid."""
+    """Return the first-use default model for a ~400 Hz IMU 0.6 / 0.3 / 0.25 m off centre."""
     return default_model(offset_car, "grnn", False, source="imu", input_rate_hz=397.3)
 
 
