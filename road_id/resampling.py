@@ -14,8 +14,10 @@ first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz
    evaluated from the lattice at each grid point's own offset and normalised there to unit
    sum, so gravity stays exact. Uniform input comes out flat to 1e-3 up to 0.32 of the lower of
    the input and grid rates, at any input rate (any ratio of the rates). Jitter costs some
-   gain near that edge (0.2 ms at 400 Hz: -4 % and 3 % of noise at 0.3 of the rate), as does
-   a clock that drifts from the nominal rate (the stamps then leave their lattice points).
+   gain near that edge (0.2 ms at 400 Hz: -4 % and 3 % of noise at 0.3 of the rate). So does
+   a stream whose true rate is off the nominal one: its stamps then drift across the lattice
+   and the cubic reads between samples (0.1 % off: -14 % at 0.3 of the rate). Offline, the
+   default nominal rate is the median stamp interval, which follows the stream's clock.
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
