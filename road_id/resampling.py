@@ -242,6 +242,8 @@ def _read_lattice(
     Valid where all four stamps exist and are valid and no long gap lies between them.
     """
     n = t.size
+    if n < 4:  # no cubic anywhere
+        return np.zeros((times.size, x.shape[1])), np.zeros(times.size, dtype=bool)
     i = np.searchsorted(t, times, side="right") - 1
     inside = (i >= 1) & (i + 2 <= n - 1)
     # Four distinct stamps everywhere (outside points are masked below), so no zero divisor.
