@@ -18,6 +18,7 @@ Nothing of the GPS fixes is kept beyond the placement.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -28,13 +29,14 @@ from road_id.identification.identify import gap_warnings, identify_measurements
 from road_id.identification.protocol import Identifier
 from road_id.io.drives import DriveInput
 from road_id.model.route import Route
-from road_id.roughness import RoughnessWarning, segment_roughness
+from road_id.fleet.stations import Stretch, fixed_stations, rate_stretches
+from road_id.roughness import RoughnessWarning
 from road_id.series import trapezoid_distance
 
 DEFAULT_TRIM_M = 200.0
 DEFAULT_STATION_M = 100.0
 SIGMA_FLOOR = 0.005     # relative: the estimate's sigma never claims better than 0.5 %
-GRID_DX_M = 0.1
+GRID_DX_M = 0.05    # divides the IRI's 250 mm moving average exactly (0.1 m is 2.5 samples)
 PLACEMENT_GUARD_SIGMAS = 3.0   # trimmed stretch widened by 3 x the placement's residual RMS
 MIN_GUARD_M = 5.0
 
@@ -85,11 +87,14 @@ def _rms(x: np.ndarray) -> float:
 
 def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
                    trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
-                   start_m: float = 0.0) -> DriveResult:
+                   start_m: float = 0.0, stretches: Sequence[Stretch] | None = None
+                   ) -> DriveResult:
     """Identify ``drive`` and rate every whole station of ``route`` it covers after trimming.
 
-    Without GPS fixes the drive is placed by distance alone from route distance ``start_m``
-    (with a warning). UserError when it cannot be placed or leaves no whole station.
+    ``stretches`` (:mod:`road_id.fleet.stations`) replace the fixed ``station_m`` stations,
+    e.g. by a centreline network's segments. Without GPS fixes the drive is placed by distance
+    alone from route distance ``start_m`` (with a warning). UserError when it cannot be placed
+    or leaves no whole stretch.
     """
     m = drive.measurements
     notes = list(drive.warnings)
@@ -107,16 +112,19 @@ def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
     # really started.
     guard = trim_m + (max(PLACEMENT_GUARD_SIGMAS * place.residual_rms_m, MIN_GUARD_M)
                       if place.by_gps and trim_m > 0 else 0.0)
-    lo = max(np.ceil((s_first + guard) / station_m - 1e-9), 0.0) * station_m
-    hi = min(np.floor((s_last - guard) / station_m + 1e-9) * station_m,
-             np.floor(route.length_m / station_m + 1e-9) * station_m)
     s_est = place.route_m(est.distance_m)
-    lo = max(lo, np.ceil(s_est[0] / station_m - 1e-9) * station_m)
-    hi = min(hi, np.floor(s_est[-1] / station_m + 1e-9) * station_m)
-    if hi - lo < station_m - 1e-9:
-        raise UserError(f"no whole {station_m:g} m station left after trimming {trim_m:g} m at "
-                        f"each end of a {s_last - s_first:.0f} m drive")
-    grid = np.arange(lo, hi + 1e-9, GRID_DX_M)
+    lo = max(s_first + guard, s_est[0], 0.0) - 1e-9
+    hi = min(s_last - guard, s_est[-1], route.length_m) + 1e-9
+    covered = [st for st in (stretches if stretches is not None
+                             else fixed_stations(route, station_m))
+               if st.start_m >= lo and st.end_m <= hi]
+    if not covered:
+        what = "stretch of the network" if stretches is not None else f"{station_m:g} m station"
+        raise UserError(f"no whole {what} left after trimming {trim_m:g} m at each end of a "
+                        f"{s_last - s_first:.0f} m drive")
+    first = min(st.start_m for st in covered)
+    grid = first + GRID_DX_M * np.arange(
+        int(np.floor((max(st.end_m for st in covered) - first) / GRID_DX_M + 1e-6)) + 1)
     inside = np.ones(grid.size, dtype=bool)
     for a, b in est.gaps:   # no road is invented across a gap of the estimate
         inside &= ~((grid > place.route_m(a)) & (grid < place.route_m(b)))
@@ -129,17 +137,12 @@ def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
               else {"single": on_grid(est.avg_m)})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RoughnessWarning)
-        rows = segment_roughness(grid, tracks, station_m)
+        rated = rate_stretches(grid, tracks, covered)
     notes += [str(w.message) for w in caught]
     avg, sig = on_grid(est.avg_m), on_grid(est.sigma_avg_m)
     t_est = est.time_s
-    by_station: dict[int, dict] = {}
-    for r in rows:
-        k = int(round(r.start_m / station_m))
-        if r.end_m - r.start_m < station_m - 1e-6:
-            continue
-        entry = by_station.setdefault(k, {"start": r.start_m, "end": r.end_m})
-        entry[r.track] = r
+    by_station = {st.index: {"start": st.start_m, "end": st.end_m, **rated[st.index]}
+                  for st in covered if st.index in rated}
     segments = []
     for k, e in sorted(by_station.items()):
         main = e.get("hri") or e.get("single")
