@@ -31,6 +31,9 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="folder of the database")
     p.add_argument("--route", default="default", metavar="ROUTE.geojson|default",
                    help="the route the drives follow (default: the packaged 5 km route)")
+    p.add_argument("--network", metavar="CENTRELINES.geojson",
+                   help="rate the segments of this centreline network (LineStrings with segment "
+                        "ids) that lie along the route, instead of 100 m stations")
     p.add_argument("--vehicle", help="vehicle YAML of every INPUT (default: the micro car)")
     p.add_argument("--vehicle-label", default=None,
                    help="which car drove the INPUTs (default: the vehicle YAML's name)")
@@ -108,6 +111,12 @@ def run(args: argparse.Namespace) -> int:
         jobs = [DriveJob(path=p, vehicle_path=args.vehicle, vehicle_label=label)
                 for p in args.inputs]
     route = read_route(args.route)
+    network = None
+    if args.network:
+        try:
+            network = (Path(args.network).read_text(encoding="utf-8"), args.network)
+        except OSError as exc:
+            raise UserError(f"cannot read network {args.network}: {exc.strerror}") from None
     tls = _tls(args)
     if not args.connect_timeout_s > 0:
         raise UserError("--connect-timeout-s must be > 0")
@@ -127,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
 
             summary = run_batch(jobs, args.out, route, client, method=args.method,
                                 model_path=args.model, trim_m=args.trim_m,
-                                key_file=args.key_file, on_result=on_result, load=load_drive)
+                                key_file=args.key_file, on_result=on_result, load=load_drive,
+                                network=network)
     finally:
         client.close()
         if cluster is not None:

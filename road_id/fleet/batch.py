@@ -21,6 +21,7 @@ from pathlib import Path
 from road_id.errors import UserError
 from road_id.fleet.drive_segments import (DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult,
                                           drive_segments)
+from road_id.fleet.stations import Stretch, fixed_stations, network_stretches
 from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
 from road_id.io.drives import DriveInput, read_drive_csv
 from road_id.io.route import route_from_geojson, route_to_geojson
@@ -79,8 +80,8 @@ def pack_input(path: str | Path) -> dict[str, bytes]:
 
 
 def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifier,
-                   route_geojson: str, trim_m: float, station_m: float, name: str = "drive"
-                   ) -> tuple[str, DriveResult | str]:
+                   route_geojson: str, trim_m: float, stretches: list[Stretch],
+                   name: str = "drive") -> tuple[str, DriveResult | str]:
     """Worker side: ``("done", DriveResult)`` or ``("failed", reason)``, never an exception.
 
     ``load`` reads the unpacked drive (a CSV or bag path); ``name`` replaces the worker's
@@ -99,7 +100,7 @@ def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifi
                 target.write_bytes(data)
             drive = load(root if is_dir else root / next(iter(files)))
             result = drive_segments(drive, identifier, route, trim_m=trim_m,
-                                    station_m=station_m)
+                                    stretches=stretches)
             result.cpu_s = time.process_time() - cpu0
             return "done", result
     except UserError as exc:
@@ -128,13 +129,15 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
               method: str | None = None, model_path: str | None = None,
               trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
               key_file: str | Path | None = None, max_in_flight: int | None = None,
-              load: Loader = read_drive_csv,
+              load: Loader = read_drive_csv, network: tuple[str, str] | None = None,
               on_result: Callable[[str, str, str], None] | None = None) -> BatchSummary:
     """Process ``jobs`` on ``client`` into ``out_dir/segments.duckdb`` (see module docstring).
 
     ``on_result(input, status, message)`` is called as each drive finishes (status ``done``,
     ``failed`` or ``skipped``). ``load`` reads a drive on the workers (default: CSVs only; the
     CLI passes its loader of CSVs and bags, which needs ROS message support on the workers).
+    ``network`` is ``(GeoJSON text, name)`` of a centreline network to rate instead of the
+    fixed ``station_m`` stations (:mod:`road_id.fleet.stations`).
     """
     from distributed import as_completed
 
@@ -150,9 +153,15 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
     summary = BatchSummary(database=out / DB_NAME)
     vehicles, identifiers = _identifiers(jobs, method, model_path)
     route_text = route_to_geojson(route)
+    if network is None:
+        stretches = fixed_stations(route, station_m)
+        reference = f"stations every {station_m:g} m"
+    else:
+        stretches = network_stretches(network[0], route, network[1])
+        reference = f"network {hashlib.sha256(network[0].encode()).hexdigest()[:16]}"
     with SegmentStore(out / DB_NAME) as store:
         store.check_meta({"route": route.name, "route_length_m": f"{route.length_m:.1f}",
-                          "station_m": f"{station_m:g}", "trim_m": f"{trim_m:g}"})
+                          "reference": reference, "trim_m": f"{trim_m:g}"})
         pending, seen = [], {}
         for job in jobs:
             if not Path(job.path).exists():
@@ -182,7 +191,7 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
             digest = vehicles[job.vehicle_path].digest()
             data = client.scatter([pack_input(job.path)], hash=False)[0]
             future = client.submit(process_packed, data, Path(job.path).is_dir(), load,
-                                   scattered[digest], route_text, trim_m, station_m,
+                                   scattered[digest], route_text, trim_m, stretches,
                                    Path(job.path).name, key=f"drive-{drive_id}", pure=False,
                                    retries=0)
             running[future.key] = (job, drive_id, digest, data)
@@ -211,6 +220,6 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
                 notify(job.path, "failed", value)
             if queue:
                 submit_next()
-        merged, _ = store.merge(route, station_m)
+        merged, _ = store.merge(stretches)
         summary.n_stations = len(merged)
     return summary

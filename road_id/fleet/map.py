@@ -19,7 +19,7 @@ from pathlib import Path
 
 from road_id.errors import UserError
 
-PROPERTIES = ("station", "start_m", "end_m", "hri_m_per_km", "sigma_hri_m_per_km",
+PROPERTIES = ("station", "segment_id", "start_m", "end_m", "hri_m_per_km", "sigma_hri_m_per_km",
               "iri_left_m_per_km", "iri_right_m_per_km", "gd_n0_m3", "iso_class", "n_passes",
               "n_vehicles", "repeatability_m_per_km", "repeatability_cv")
 # ISO 8608 class -> colour, smooth (green) to rough (red).
@@ -97,7 +97,8 @@ def _fmt(value, spec: str, unit: str = "") -> str:
 def popup_html(p: dict) -> str:
     """The popup of one station: value, class, passes and repeatability."""
     cv = None if p["repeatability_cv"] is None else 100 * p["repeatability_cv"]
-    rows = [("station", f"{p['station']} ({p['start_m']:.0f}-{p['end_m']:.0f} m)"),
+    rows = [("segment", f"{html.escape(str(p['segment_id']))} "
+                        f"({p['start_m']:.0f}-{p['end_m']:.0f} m of the route)"),
             ("HRI", f"{p['hri_m_per_km']:.2f} &plusmn; {p['sigma_hri_m_per_km']:.2f} m/km"),
             ("IRI left / right", f"{_fmt(p['iri_left_m_per_km'], '.2f')} / "
                                  f"{_fmt(p['iri_right_m_per_km'], '.2f')} m/km"),

@@ -29,7 +29,7 @@ import hmac
 import json
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
@@ -39,7 +39,7 @@ import duckdb
 from road_id.errors import UserError
 from road_id.fleet.drive_segments import DriveResult
 from road_id.fleet.network import MergedStation, Pass, VehicleGain, merge_passes
-from road_id.model.route import Route
+from road_id.fleet.stations import Stretch
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -57,7 +57,7 @@ CREATE TABLE IF NOT EXISTS segments (
     iri_left_m_per_km DOUBLE, iri_right_m_per_km DOUBLE, gd_n0_m3 DOUBLE, iso_class TEXT,
     valid_fraction DOUBLE, PRIMARY KEY (drive_id, station));
 CREATE TABLE IF NOT EXISTS merged (
-    station INTEGER PRIMARY KEY, start_m DOUBLE, end_m DOUBLE, geometry_json TEXT,
+    station INTEGER PRIMARY KEY, segment_id TEXT, start_m DOUBLE, end_m DOUBLE, geometry_json TEXT,
     hri_m_per_km DOUBLE, sigma_hri_m_per_km DOUBLE, iri_left_m_per_km DOUBLE,
     iri_right_m_per_km DOUBLE, gd_n0_m3 DOUBLE, iso_class TEXT, n_passes INTEGER,
     n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE);
@@ -68,7 +68,7 @@ SEGMENT_COLUMNS = ("station", "start_m", "end_m", "t_start_s", "t_end_s", "start
                    "start_lon_deg", "end_lat_deg", "end_lon_deg", "hri_m_per_km",
                    "sigma_hri_m_per_km", "iri_left_m_per_km", "iri_right_m_per_km", "gd_n0_m3",
                    "iso_class", "valid_fraction")
-MERGED_COLUMNS = ("station", "start_m", "end_m", "geometry_json", "hri_m_per_km",
+MERGED_COLUMNS = ("station", "segment_id", "start_m", "end_m", "geometry_json", "hri_m_per_km",
                   "sigma_hri_m_per_km", "iri_left_m_per_km", "iri_right_m_per_km", "gd_n0_m3",
                   "iso_class", "n_passes", "n_vehicles", "repeatability_m_per_km",
                   "repeatability_cv")
@@ -202,9 +202,13 @@ class SegmentStore:
         known = dict(self.con.execute("SELECT vehicle_id, payload_known FROM vehicles").fetchall())
         return [Pass(*r) for r in rows], known
 
-    def merge(self, route: Route, station_m: float
+    def merge(self, stretches: Sequence[Stretch]
               ) -> tuple[list[MergedStation], list[VehicleGain]]:
-        """Recompute the merged stations and vehicle gains from all segments (one transaction)."""
+        """Recompute the merged stations and vehicle gains from all segments (one transaction).
+
+        ``stretches`` are the network the segments were rated on (their index is ``station``).
+        """
+        by_index = {st.index: st for st in stretches}
         passes, known = self.passes()
         merged, gains = merge_passes(passes, known)
         with self.transaction() as con:
@@ -212,12 +216,10 @@ class SegmentStore:
             con.execute("DELETE FROM vehicle_gains")
             rows = []
             for m in merged:
-                start, end = m.station * station_m, (m.station + 1) * station_m
-                lat, lon = route.stretch(start, end)
-                geometry = json.dumps([[round(float(b), 7), round(float(a), 7)]
-                                       for a, b in zip(lat, lon)])
+                st = by_index[m.station]
                 d = asdict(m)
-                d.update(start_m=start, end_m=end, geometry_json=geometry)
+                d.update(segment_id=st.segment_id, start_m=st.start_m, end_m=st.end_m,
+                         geometry_json=json.dumps([list(c) for c in st.coordinates]))
                 rows.append([d[c] for c in MERGED_COLUMNS])
             if rows:
                 marks = ", ".join("?" * len(MERGED_COLUMNS))

@@ -61,12 +61,13 @@ def test_batch_on_a_cluster_reports_corrupt_inputs_and_processes_the_rest(
         lat, lon = row[7], row[8]
         s, off = route.locate(lat, lon)
         assert off[0] < 1e-3 and s[0] == pytest.approx(start, abs=1e-2)   # on the route
-    merged = t["merged"]
-    by_station = {m[0]: m for m in merged}
+    with SegmentStore(out / "segments.duckdb", read_only=True) as store:
+        merged = store.merged_rows()
+    by_station = {m["station"]: m for m in merged}
     assert set(by_station) <= {1, 2, 3, 21, 22, 23} and {2, 3, 22} <= set(by_station)
-    assert by_station[2][10] == by_station[3][10] == 3     # three passes each
-    assert all(0 <= m[13] < 0.2 for m in merged if m[10] >= 2)   # repeatability (CV)
-    assert all(m[13] is None for m in merged if m[10] == 1)
+    assert by_station[2]["n_passes"] == by_station[3]["n_passes"] == 3   # three passes each
+    assert all(0 <= m["repeatability_cv"] < 0.2 for m in merged if m["n_passes"] >= 2)
+    assert all(m["repeatability_cv"] is None for m in merged if m["n_passes"] == 1)
     # A rerun skips the three done drives and tries the failed ones again.
     assert main(["batch", *inputs, "--scheduler", dask_cluster.address, "--out", str(out),
                  *BASE]) == 0

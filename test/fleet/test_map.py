@@ -17,6 +17,7 @@ from shapely.geometry import shape
 from road_id.cli import main
 from road_id.cli.inputs import load_drive
 from road_id.fleet.drive_segments import drive_segments
+from road_id.fleet.stations import fixed_stations
 from road_id.fleet.store import SegmentStore
 from road_id.identification.identify import build_identifier
 from road_id.io.route import read_route
@@ -35,7 +36,7 @@ def _database(folder: Path, drives: list[Path], trim_m: float = 100.0) -> Path:
         for i, path in enumerate(drives):
             result = drive_segments(load_drive(path), identifier, route, trim_m=trim_m)
             store.write_drive(f"d{i}", "v0", "digest", True, result)
-        store.merge(route, 100.0)
+        store.merge(fixed_stations(route))
     return db
 
 
