@@ -9,6 +9,7 @@ fitted car. ``road-id evaluate --calibration`` runs it.
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -27,6 +28,7 @@ from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
 from road_id.model.vehicle import Vehicle
+from road_id.roughness import RoughnessWarning
 from road_id.signals import from_drive
 
 SEED_BASE = HELDOUT_SEED_BASE + 90_000
@@ -75,7 +77,9 @@ def _identify(car: Vehicle, drive, method: str) -> dict[str, float]:
     est = identify_measurements(identifier, m)
     distance = dataset.front_axle_distance(m.time_s, m.speed_mps)
     error = score_estimate(est, distance, drive.q[:, :2], identifier.band_m)["avg"]
-    hri, _, n = _segment_agreement(est, distance, drive.q[:, :2], False)
+    with warnings.catch_warnings():  # a short last segment is left out, as it should be
+        warnings.simplefilter("ignore", RoughnessWarning)
+        hri, _, n = _segment_agreement(est, distance, drive.q[:, :2], False)
     return {"error": float(error.relative_rms_error), "hri_within_10pct": hri, "segments": n}
 
 
