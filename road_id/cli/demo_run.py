@@ -27,6 +27,7 @@ from road_id.cli.common import training_bar
 from road_id.cli.inputs import identify_file
 from road_id.errors import UserError
 from road_id.evaluation.metrics import score
+from road_id.identification import registry
 from road_id.identification.defaults import default_model, default_model_path
 from road_id.identification.training import TrainingSpec
 from road_id.io.bag_drive import PROFILE_TOPIC, TRUTH_TOPIC, read_profile_topic, truth_on_grid
@@ -88,11 +89,16 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     vehicle = load_vehicle()
     started = time.monotonic()
-    if not default_model_path(vehicle, cfg.method, False).is_file():
+    # The identifier node reads the simulator's 1 kHz IMU: the default model for that input is
+    # trained here, before any node starts (the simulator waits only so long for subscribers).
+    imu = {"source": "imu", "input_rate_hz": 1000.0}
+    if registry.entry(cfg.method).learned and not default_model_path(
+        vehicle, cfg.method, False, **imu
+    ).is_file():
         say(f"training the default {cfg.method} model (first use; cached afterwards) ...")
-        with training_bar(TrainingSpec(method=cfg.method)) as progress:
-            default_model(vehicle, cfg.method, False, progress=progress)
-    default_model(vehicle, cfg.method, False)
+        spec = TrainingSpec(method=cfg.method, source="imu", input_rate_hz=1000.0)
+        with training_bar(spec) as progress:
+            default_model(vehicle, cfg.method, False, progress=progress, **imu)
     name = cfg.name or "demo_" + datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     bag = cfg.bags_dir / name
     if bag.exists():
