@@ -10,6 +10,7 @@ and per wall minute times the number of workers (what this machine delivered). T
 is printed because the benchmark machine is shared: on a busy 2-core machine two workers cannot
 reach 2x.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,8 +36,9 @@ def _drives(folder: Path) -> tuple[list[DriveJob], float]:
     jobs, seconds = [], 0.0
     for i in range(N_DRIVES):
         speed = SPEEDS_KMH[i % len(SPEEDS_KMH)] / 3.6
-        run = simulate_route_drive(vehicle, route, road, speed, rate_hz=200.0, noise=0.03,
-                                   seed=i, length_m=LENGTH_M)
+        run = simulate_route_drive(
+            vehicle, route, road, speed, rate_hz=200.0, noise=0.03, seed=i, length_m=LENGTH_M
+        )
         path = folder / f"d{i}.csv"
         write_drive_csv(path, run.drive, (run.fix_time_s, run.lat_deg, run.lon_deg))
         jobs.append(DriveJob(str(path)))
@@ -63,17 +65,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp:
         folder = Path(tmp)
         jobs, driving_s = _drives(folder)
-        print(f"   {N_DRIVES} drives x {LENGTH_M:.0f} m, {driving_s / 3600:.3f} h of driving; "
-              f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        print(
+            f"   {N_DRIVES} drives x {LENGTH_M:.0f} m, {driving_s / 3600:.3f} h of driving; "
+            f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+        )
         for method in METHODS:
             runs = {n: _timed(jobs, n, method, folder / f"{method}{n}") for n in (1, 2)}
             hours = driving_s / 3600
             for n, (t, cpu) in runs.items():
-                print(f"   {method:7s} {n} worker(s): wall {t:7.1f} s ({driving_s / t:5.0f}x real "
-                      f"time), {hours / (t * n / 60):6.2f} h of driving per core-minute of wall "
-                      f"time, {hours / (cpu / 60):6.2f} per core-minute of task CPU")
-            print(f"   {method:7s} speed-up 1 -> 2 workers: {runs[1][0] / runs[2][0]:.2f}x "
-                  f"(load average now {os.getloadavg()[0]:.1f})")
+                print(
+                    f"   {method:7s} {n} worker(s): wall {t:7.1f} s ({driving_s / t:5.0f}x real "
+                    f"time), {hours / (t * n / 60):6.2f} h of driving per core-minute of wall "
+                    f"time, {hours / (cpu / 60):6.2f} per core-minute of task CPU"
+                )
+            print(
+                f"   {method:7s} speed-up 1 -> 2 workers: {runs[1][0] / runs[2][0]:.2f}x "
+                f"(load average now {os.getloadavg()[0]:.1f})"
+            )
 
 
 if __name__ == "__main__":

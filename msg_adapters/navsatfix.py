@@ -6,6 +6,7 @@ ellipsoid (NaN when unknown), ``position_covariance`` in m^2 in the ENU tangent 
 (diagonal: east, north, up). A fix without a position (``status.status == STATUS_NO_FIX``) or
 with non-finite latitude/longitude is dropped when reading a batch.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable
@@ -25,7 +26,8 @@ __all__ = ["DEFAULT_GPS_FRAME", "FixBatch", "fix_to_msg", "fixes_from_msgs"]
 @dataclass(frozen=True)
 class FixBatch:
     """Fixes as arrays: stamps (int ns), latitude, longitude (deg), altitude (m), horizontal
-    1-sigma (m, NaN when the covariance is unknown)."""
+    1-sigma (m, NaN when the covariance is unknown).
+    """
 
     stamp_ns: np.ndarray
     lat_deg: np.ndarray
@@ -37,9 +39,15 @@ class FixBatch:
         return int(self.stamp_ns.size)
 
 
-def fix_to_msg(stamp_ns: int, lat_deg: float, lon_deg: float, *, alt_m: float = float("nan"),
-               horizontal_sigma_m: float | None = None,
-               frame_id: str = DEFAULT_GPS_FRAME) -> NavSatFix:
+def fix_to_msg(
+    stamp_ns: int,
+    lat_deg: float,
+    lon_deg: float,
+    *,
+    alt_m: float = float("nan"),
+    horizontal_sigma_m: float | None = None,
+    frame_id: str = DEFAULT_GPS_FRAME,
+) -> NavSatFix:
     """A ``sensor_msgs/NavSatFix`` (status FIX, GPS service) for one position.
 
     ``horizontal_sigma_m`` fills a diagonal covariance (``COVARIANCE_TYPE_APPROXIMATED``);
@@ -72,14 +80,21 @@ def fixes_from_msgs(msgs: Iterable[NavSatFix]) -> FixBatch:
         if not (np.isfinite(m.latitude) and np.isfinite(m.longitude)):
             continue
         cov = m.position_covariance
-        sigma = (float(np.sqrt(0.5 * (cov[0] + cov[4])))
-                 if m.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN
-                 else float("nan"))
+        sigma = (
+            float(np.sqrt(0.5 * (cov[0] + cov[4])))
+            if m.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN
+            else float("nan")
+        )
         rows.append((header_stamp_ns(m.header), m.latitude, m.longitude, m.altitude, sigma))
     rows.sort(key=lambda r: r[0])
     if not rows:
         empty = np.empty(0)
         return FixBatch(np.empty(0, dtype=np.int64), empty, empty, empty, empty)
     stamp, lat, lon, alt, sig = zip(*rows)
-    return FixBatch(np.asarray(stamp, dtype=np.int64), np.asarray(lat, float),
-                    np.asarray(lon, float), np.asarray(alt, float), np.asarray(sig, float))
+    return FixBatch(
+        np.asarray(stamp, dtype=np.int64),
+        np.asarray(lat, float),
+        np.asarray(lon, float),
+        np.asarray(alt, float),
+        np.asarray(sig, float),
+    )

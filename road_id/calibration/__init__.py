@@ -5,9 +5,18 @@ Offline (:func:`calibrate`): the Whittle likelihood of a drive's body-response s
 (:class:`road_id.calibration.online.OnlineCalibrator`): the same fit on spectra accumulated over
 a sliding stretch of road.
 """
+
 from road_id.calibration.errors import CalibrationError, NotConverged
 from road_id.calibration.fit import Calibration, calibrate, fit_spectra
 from road_id.calibration.parameters import DEFAULT_GROUPS, GROUPS, scaled_vehicle
 
-__all__ = ["Calibration", "CalibrationError", "NotConverged", "calibrate", "fit_spectra",
-           "DEFAULT_GROUPS", "GROUPS", "scaled_vehicle"]
+__all__ = [
+    "Calibration",
+    "CalibrationError",
+    "NotConverged",
+    "calibrate",
+    "fit_spectra",
+    "DEFAULT_GROUPS",
+    "GROUPS",
+    "scaled_vehicle",
+]

@@ -1,4 +1,5 @@
 """How differently two cars respond: bounce and pitch acceleration per wheel input (magnitude)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +10,12 @@ from road_id.model.vehicle import Vehicle
 RESPONSE_BAND_HZ = (0.5, 20.0)
 
 
-def response_error(car: Vehicle, reference: Vehicle,
-                   band_hz: tuple[float, float] = RESPONSE_BAND_HZ, n_freq: int = 400) -> float:
+def response_error(
+    car: Vehicle,
+    reference: Vehicle,
+    band_hz: tuple[float, float] = RESPONSE_BAND_HZ,
+    n_freq: int = 400,
+) -> float:
     """Largest relative magnitude difference of ``car``'s bounce and pitch FRF from the reference.
 
     Over ``band_hz`` (log-spaced frequencies) and each of the four wheel inputs:

@@ -1,4 +1,5 @@
 """Why a drive cannot calibrate the car."""
+
 from __future__ import annotations
 
 from road_id.errors import UserError

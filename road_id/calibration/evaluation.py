@@ -7,6 +7,7 @@ and pitch response are from the true car's (0.5-20 Hz), and per method the axle-
 RMS error (0.5-30 m band) and the HRI agreement of 100 m segments, on the book car and on the
 fitted car. ``road-id evaluate --calibration`` runs it.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -48,14 +49,21 @@ class CalibrationCase:
 def calibration_cases(quick: bool = False) -> list[CalibrationCase]:
     """Payload, worn dampers, soft tyres, all three, and the book car itself."""
     length = 1500.0 if quick else 2800.0
-    cars = (("book car", {}), ("payload +22 %", {"mass": 1.22}),
-            ("dampers at 70 %", {"damping_front": 0.7, "damping_rear": 0.7}),
-            ("tyres at 85 %", {"tyre": 0.85}),
-            ("mass +13 %, dampers 80 %, tyres 90 %",
-             {"mass": 1.13, "damping_front": 0.8, "damping_rear": 0.8, "tyre": 0.9}))
+    cars = (
+        ("book car", {}),
+        ("payload +22 %", {"mass": 1.22}),
+        ("dampers at 70 %", {"damping_front": 0.7, "damping_rear": 0.7}),
+        ("tyres at 85 %", {"tyre": 0.85}),
+        (
+            "mass +13 %, dampers 80 %, tyres 90 %",
+            {"mass": 1.13, "damping_front": 0.8, "damping_rear": 0.8, "tyre": 0.9},
+        ),
+    )
     speeds = (75.0, 68.0, 86.0, 80.0, 62.0)
-    return [CalibrationCase(label, scales, speed, length, SEED_BASE + i)
-            for i, ((label, scales), speed) in enumerate(zip(cars, speeds))]
+    return [
+        CalibrationCase(label, scales, speed, length, SEED_BASE + i)
+        for i, ((label, scales), speed) in enumerate(zip(cars, speeds))
+    ]
 
 
 @dataclass
@@ -64,7 +72,7 @@ class CalibrationResult:
     response_error_book: float
     response_error_fitted: float | None
     fitted_scales: dict = field(default_factory=dict)
-    scores: dict = field(default_factory=dict)   # method -> {'book'|'fitted': {error, hri}}
+    scores: dict = field(default_factory=dict)  # method -> {'book'|'fitted': {error, hri}}
     note: str = ""
 
     def as_dict(self) -> dict:
@@ -83,21 +91,25 @@ def _identify(car: Vehicle, drive, method: str) -> dict[str, float]:
     return {"error": float(error.relative_rms_error), "hri_within_10pct": hri, "segments": n}
 
 
-def run_calibration_case(book: Vehicle, case: CalibrationCase,
-                         methods: tuple[str, ...]) -> CalibrationResult:
+def run_calibration_case(
+    book: Vehicle, case: CalibrationCase, methods: tuple[str, ...]
+) -> CalibrationResult:
     """Simulate the case's drive, calibrate on it, and identify on the book and fitted car."""
     truth = scaled_vehicle(book, case.scales)
     u = case.speed_kmh / 3.6
     road = make_profile(class_gd_n0("C"), case.length_m + 20.0, seed=case.seed, x0_m=-10.0)
-    drive = simulate_drive(truth, road, u, duration_s=case.length_m / u, noise=0.03,
-                           seed=case.seed, start_m=0.0)
+    drive = simulate_drive(
+        truth, road, u, duration_s=case.length_m / u, noise=0.03, seed=case.seed, start_m=0.0
+    )
     result = CalibrationResult(case, response_error(book, truth), None)
     try:
         cal = calibrate(book, from_drive(drive, use_roll=False))
         fitted: Vehicle | None = cal.fitted
         result.response_error_fitted = response_error(cal.fitted, truth)
-        result.fitted_scales = {e.parameter.name: [round(e.scale, 4), round(e.low, 4),
-                                                   round(e.high, 4)] for e in cal.estimates}
+        result.fitted_scales = {
+            e.parameter.name: [round(e.scale, 4), round(e.low, 4), round(e.high, 4)]
+            for e in cal.estimates
+        }
     except (CalibrationError, NotConverged) as exc:
         fitted, result.note = None, str(exc)
     for method in methods:
@@ -107,9 +119,12 @@ def run_calibration_case(book: Vehicle, case: CalibrationCase,
     return result
 
 
-def evaluate_calibration(book: Vehicle, methods: tuple[str, ...] = ("kalman", "grnn"),
-                         quick: bool = False,
-                         progress: Callable[[str], None] | None = None) -> list[CalibrationResult]:
+def evaluate_calibration(
+    book: Vehicle,
+    methods: tuple[str, ...] = ("kalman", "grnn"),
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> list[CalibrationResult]:
     """Every calibration case; learned methods train a default model per fitted car (cached)."""
     out = []
     for case in calibration_cases(quick):
@@ -122,9 +137,13 @@ def evaluate_calibration(book: Vehicle, methods: tuple[str, ...] = ("kalman", "g
 def calibration_table(results: list[CalibrationResult]) -> str:
     """Markdown: response error and identification error without and with calibration."""
     methods = sorted({m for r in results for m in r.scores})
-    head = ("| true car | km/h | response off, book / fitted | fitted scales | "
-            + " | ".join(f"{m} error book / fitted | {m} HRI within 10 % book / fitted"
-                         for m in methods) + " |")
+    head = (
+        "| true car | km/h | response off, book / fitted | fitted scales | "
+        + " | ".join(
+            f"{m} error book / fitted | {m} HRI within 10 % book / fitted" for m in methods
+        )
+        + " |"
+    )
     lines = [head, "|" + "---|" * (4 + 2 * len(methods))]
 
     def pct(v):
@@ -137,9 +156,14 @@ def calibration_table(results: list[CalibrationResult]) -> str:
         for m in methods:
             s = r.scores.get(m, {})
             b, f = s.get("book", {}), s.get("fitted", {})
-            cells.append(f"{b.get('error', float('nan')):.3f} / "
-                         f"{f['error']:.3f}" if f else f"{b.get('error', float('nan')):.3f} / -")
+            cells.append(
+                f"{b.get('error', float('nan')):.3f} / {f['error']:.3f}"
+                if f
+                else f"{b.get('error', float('nan')):.3f} / -"
+            )
             cells.append(f"{pct(b.get('hri_within_10pct'))} / {pct(f.get('hri_within_10pct'))}")
-        lines.append(f"| {r.case.label} | {r.case.speed_kmh:g} | {r.response_error_book:.3f} / "
-                     f"{fitted} | {scales} | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| {r.case.label} | {r.case.speed_kmh:g} | {r.response_error_book:.3f} / "
+            f"{fitted} | {scales} | " + " | ".join(cells) + " |"
+        )
     return "\n".join(lines) + "\n"

@@ -8,6 +8,7 @@ covariance of the estimate is the inverse Fisher information at the optimum; 95 
 whose 95 % half-width exceeds ``UNIDENTIFIED_HALF_WIDTH`` (in log scale) are reported as
 combinations the drive cannot separate.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -23,9 +24,9 @@ from road_id.signals import Measurements
 
 Z95 = 1.959964
 MAX_ITERATIONS = 60
-LOG_SCALE_LIMIT = 1.2          # a scale beyond exp(+-1.2) = 0.30..3.3 x book is not a calibration
+LOG_SCALE_LIMIT = 1.2  # a scale beyond exp(+-1.2) = 0.30..3.3 x book is not a calibration
 UNIDENTIFIED_HALF_WIDTH = 0.25  # 95 % half-width (log) beyond which a direction is not identified
-MIN_SIGNAL_TO_NOISE = 3.0       # median road-to-noise PSD ratio needed on the first channel
+MIN_SIGNAL_TO_NOISE = 3.0  # median road-to-noise PSD ratio needed on the first channel
 
 
 @dataclass(frozen=True)
@@ -50,8 +51,9 @@ class Combination:
     half_width_95: float
 
     def describe(self) -> str:
-        terms = " ".join(f"{w:+.2f} log {name}" for name, w in self.weights.items()
-                         if abs(w) >= 0.1)
+        terms = " ".join(
+            f"{w:+.2f} log {name}" for name, w in self.weights.items() if abs(w) >= 0.1
+        )
         return f"{terms} (95 % half-width {self.half_width_95:.2f} in log scale)"
 
 
@@ -65,7 +67,7 @@ class Calibration:
     gd_n0_m3: float
     gd_interval_95: tuple[float, float]
     noise_psd: np.ndarray
-    covariance: np.ndarray             # (P, P) of the log vehicle scales
+    covariance: np.ndarray  # (P, P) of the log vehicle scales
     unidentified: list[Combination] = field(default_factory=list)
     iterations: int = 0
     distance_m: float = 0.0
@@ -85,7 +87,7 @@ def _initial_theta(model: WhittleModel) -> np.ndarray:
     diag_p = np.einsum("...ii->...i", P).real
     diag_r = np.einsum("...ii->...i", road).real
     theta[model.n_vehicle] = np.log(np.sum(diag_p[..., 0]) / np.sum(diag_r[..., 0]))
-    theta[model.n_vehicle + 1:] = np.log(1e-3 * np.median(diag_p, axis=(0, 1)))
+    theta[model.n_vehicle + 1 :] = np.log(1e-3 * np.median(diag_p, axis=(0, 1)))
     return theta
 
 
@@ -94,8 +96,9 @@ def _newton_decrement(ev, free: np.ndarray) -> float:
     return float(g @ np.linalg.lstsq(ev.fisher[np.ix_(free, free)], g, rcond=1e-12)[0])
 
 
-def maximise(model: WhittleModel, theta0: np.ndarray,
-             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, Evaluation, int]:
+def maximise(
+    model: WhittleModel, theta0: np.ndarray, max_iterations: int = MAX_ITERATIONS
+) -> tuple[np.ndarray, Evaluation, int]:
     """:func:`_maximise`, with numerical failure reported as :class:`NotConverged`."""
     try:
         with np.errstate(all="ignore"):
@@ -104,8 +107,9 @@ def maximise(model: WhittleModel, theta0: np.ndarray,
         raise NotConverged("the fit failed numerically; the book values are kept") from None
 
 
-def _maximise(model: WhittleModel, theta0: np.ndarray,
-             max_iterations: int = MAX_ITERATIONS) -> tuple[np.ndarray, Evaluation, int]:
+def _maximise(
+    model: WhittleModel, theta0: np.ndarray, max_iterations: int = MAX_ITERATIONS
+) -> tuple[np.ndarray, Evaluation, int]:
     """Levenberg-Marquardt damped Fisher scoring; returns (theta, its evaluation, iterations).
 
     Noise levels have a floor far below the signal (a noise-free record must not drive them to
@@ -116,9 +120,9 @@ def _maximise(model: WhittleModel, theta0: np.ndarray,
     nv = model.n_vehicle
     power = np.einsum("...ii->...i", model.data.periodogram).real
     floor = np.full(theta.size, -np.inf)
-    floor[nv + 1:] = np.log(1e-9 * np.median(power, axis=(0, 1)))
+    floor[nv + 1 :] = np.log(1e-9 * np.median(power, axis=(0, 1)))
     ceiling = np.full(theta.size, np.inf)
-    ceiling[nv + 1:] = np.log(1e3 * np.max(power, axis=(0, 1)))
+    ceiling[nv + 1 :] = np.log(1e3 * np.max(power, axis=(0, 1)))
     theta = np.clip(theta, floor, ceiling)
     ev = model.evaluate(theta)
     lam = 1e-3
@@ -147,15 +151,17 @@ def _maximise(model: WhittleModel, theta0: np.ndarray,
         if np.any(np.abs(theta[:nv]) > LOG_SCALE_LIMIT):
             raise NotConverged(
                 "the fit did not converge to a plausible car (a parameter left 0.3-3.3 x its book "
-                "value); the book values are kept")
+                "value); the book values are kept"
+            )
         free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
         if _newton_decrement(ev, free) < 1e-6 and decrement < 1e-4:
             return theta, ev, it
     free = ~((theta <= floor + 1e-9) & (ev.gradient > 0))
     if _newton_decrement(ev, free) < 1e-3:
         return theta, ev, it
-    raise NotConverged(f"the fit did not converge in {max_iterations} iterations; the book "
-                       "values are kept")
+    raise NotConverged(
+        f"the fit did not converge in {max_iterations} iterations; the book values are kept"
+    )
 
 
 def _covariance(ev: Evaluation) -> np.ndarray:
@@ -194,8 +200,12 @@ def road_to_noise(book: Vehicle, data: SpectralData) -> tuple[float, np.ndarray]
     return float(np.median(np.einsum("...ii->...i", road).real[..., 0]) / np.exp(theta[1])), theta
 
 
-def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...],
-                theta0: np.ndarray | None = None) -> Calibration:
+def fit_spectra(
+    book: Vehicle,
+    data: SpectralData,
+    params: tuple[Parameter, ...],
+    theta0: np.ndarray | None = None,
+) -> Calibration:
     """Fit the car to measured spectra (see module docstring).
 
     Raises :class:`CalibrationError` when the drive shows no road (too smooth for the sensor
@@ -203,8 +213,9 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
     """
     diag_p = np.einsum("...ii->...i", data.periodogram).real
     if not np.all(np.isfinite(diag_p)) or np.median(diag_p[..., 0]) <= 0:
-        raise CalibrationError("the drive shows no body motion to calibrate from (a smooth road "
-                               "or a car at rest)")
+        raise CalibrationError(
+            "the drive shows no body motion to calibrate from (a smooth road or a car at rest)"
+        )
     model = WhittleModel(book, params, data)
     if theta0 is None:
         snr, base = road_to_noise(book, data)
@@ -213,7 +224,8 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
                 f"the road is too smooth to calibrate on (or the signals are not this car's, or "
                 f"not from where the vehicle file puts the IMU): the road explains only "
                 f"{snr:.1f} x the rest of the measured power (at least {MIN_SIGNAL_TO_NOISE:g} x "
-                f"needed)")
+                f"needed)"
+            )
         # The road level from the pre-fit; the noise levels afresh (with the book car's misfit
         # they may sit at their floor, from where they climb out slowly).
         start = _initial_theta(model)
@@ -229,19 +241,37 @@ def fit_spectra(book: Vehicle, data: SpectralData, params: tuple[Parameter, ...]
         v = np.array([c.weights[p.name] for p in params])
         theta[:nv] -= (v @ theta[:nv]) * v
     sd = np.sqrt(np.maximum(np.diag(full_cov), 0.0))
-    estimates = [Estimate(p, float(np.exp(theta[i])), float(np.exp(theta[i] - Z95 * sd[i])),
-                          float(np.exp(theta[i] + Z95 * sd[i]))) for i, p in enumerate(params)]
+    estimates = [
+        Estimate(
+            p,
+            float(np.exp(theta[i])),
+            float(np.exp(theta[i] - Z95 * sd[i])),
+            float(np.exp(theta[i] + Z95 * sd[i])),
+        )
+        for i, p in enumerate(params)
+    ]
     return Calibration(
-        book=book, fitted=model.vehicle(theta), estimates=estimates,
+        book=book,
+        fitted=model.vehicle(theta),
+        estimates=estimates,
         gd_n0_m3=float(np.exp(theta[nv])),
-        gd_interval_95=(float(np.exp(theta[nv] - Z95 * sd[nv])),
-                        float(np.exp(theta[nv] + Z95 * sd[nv]))),
-        noise_psd=np.exp(theta[nv + 1:]), covariance=cov, unidentified=unidentified,
-        iterations=iterations, distance_m=data.distance_m, n_segments=data.n_segments,
-        channels=data.layout.names, theta=theta)
+        gd_interval_95=(
+            float(np.exp(theta[nv] - Z95 * sd[nv])),
+            float(np.exp(theta[nv] + Z95 * sd[nv])),
+        ),
+        noise_psd=np.exp(theta[nv + 1 :]),
+        covariance=cov,
+        unidentified=unidentified,
+        iterations=iterations,
+        distance_m=data.distance_m,
+        n_segments=data.n_segments,
+        channels=data.layout.names,
+        theta=theta,
+    )
 
 
-def calibrate(book: Vehicle, m: Measurements,
-              groups: tuple[str, ...] = DEFAULT_GROUPS) -> Calibration:
+def calibrate(
+    book: Vehicle, m: Measurements, groups: tuple[str, ...] = DEFAULT_GROUPS
+) -> Calibration:
     """Calibrate ``book`` on a drive's measurements (body or IMU signals and speed)."""
     return fit_spectra(book, measured_spectra(m), parameters_for(groups))

@@ -13,6 +13,7 @@ The estimate is *converged* when the last refit succeeded on at least ``min_dist
 every scale's 95 % interval is narrower than +-``converged_half_width`` (log scale) and no
 combination is unseparated. Pure numpy; no ROS.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -23,8 +24,13 @@ import numpy as np
 from road_id.calibration.errors import CalibrationError, NotConverged
 from road_id.calibration.fit import Calibration, fit_spectra
 from road_id.calibration.parameters import DEFAULT_GROUPS, parameters_for
-from road_id.calibration.spectra import (MIN_SPEED_MPS, SEGMENT_S, ChannelLayout, SegmentTransform,
-                                         segment_starts)
+from road_id.calibration.spectra import (
+    MIN_SPEED_MPS,
+    SEGMENT_S,
+    ChannelLayout,
+    SegmentTransform,
+    segment_starts,
+)
 from road_id.model.vehicle import Vehicle
 
 
@@ -33,7 +39,7 @@ class OnlineStatus:
     """What the tracker knows now (for diagnostics): state, road used, the latest fit if any."""
 
     state: str  # 'collecting', 'converging', 'converged', 'not converged' (fit failed), 'failed'
-    distance_m: float               # road in the current window (m)
+    distance_m: float  # road in the current window (m)
     calibration: Calibration | None
     message: str = ""
 
@@ -43,8 +49,11 @@ class OnlineStatus:
 
     def diagnostic_values(self) -> dict[str, float | str]:
         """Key/values for a ``/diagnostics`` status: state, road used, each scale and interval."""
-        out: dict[str, float | str] = {"state": self.state, "window_m": round(self.distance_m, 1),
-                                       "message": self.message}
+        out: dict[str, float | str] = {
+            "state": self.state,
+            "window_m": round(self.distance_m, 1),
+            "message": self.message,
+        }
         cal = self.calibration
         if cal is not None:
             for e in cal.estimates:
@@ -60,11 +69,21 @@ class OnlineStatus:
 class OnlineCalibrator:
     """Sliding-window calibration of ``book`` from streamed body accelerations at ``rate_hz``."""
 
-    def __init__(self, book: Vehicle, rate_hz: float, *, use_roll: bool = False,
-                 groups: tuple[str, ...] = DEFAULT_GROUPS, window_m: float = 4000.0,
-                 forgetting_per_km: float = 1.0, refit_every_m: float = 250.0,
-                 min_distance_m: float = 1000.0, converged_half_width: float = 0.10,
-                 reset_standstill_s: float = 60.0, segment_s: float = SEGMENT_S) -> None:
+    def __init__(
+        self,
+        book: Vehicle,
+        rate_hz: float,
+        *,
+        use_roll: bool = False,
+        groups: tuple[str, ...] = DEFAULT_GROUPS,
+        window_m: float = 4000.0,
+        forgetting_per_km: float = 1.0,
+        refit_every_m: float = 250.0,
+        min_distance_m: float = 1000.0,
+        converged_half_width: float = 0.10,
+        reset_standstill_s: float = 60.0,
+        segment_s: float = SEGMENT_S,
+    ) -> None:
         if not 0 < forgetting_per_km <= 1:
             raise ValueError(f"forgetting factor must be in (0, 1], got {forgetting_per_km}")
         self.book = book
@@ -80,7 +99,7 @@ class OnlineCalibrator:
 
     def reset(self) -> None:
         """Forget every segment and fit (a new drive, a new load)."""
-        self._buf = np.empty((0, 2 + len(self._columns)))   # time, speed, channels
+        self._buf = np.empty((0, 2 + len(self._columns)))  # time, speed, channels
         self._buf_ok = np.empty(0, dtype=bool)
         # (distance at its end, speed nodes, periodogram) of each segment in the window
         self._segments: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
@@ -101,8 +120,13 @@ class OnlineCalibrator:
         return float(sum(u @ w for _, u, _ in self._segments) * self.transform.segment_s)
 
     # ------------------------------------------------------------------ input
-    def push(self, time_s: np.ndarray, speed_mps: np.ndarray, body_acc: np.ndarray,
-             valid: np.ndarray | None = None) -> OnlineStatus:
+    def push(
+        self,
+        time_s: np.ndarray,
+        speed_mps: np.ndarray,
+        body_acc: np.ndarray,
+        valid: np.ndarray | None = None,
+    ) -> OnlineStatus:
         """Add samples ([z5'', z6'', z7''] in m/s^2, rad/s^2); refits when enough road is new."""
         t = np.asarray(time_s, dtype=float)
         u = np.asarray(speed_mps, dtype=float)
@@ -129,9 +153,12 @@ class OnlineCalibrator:
         if last is not None and until - last >= self.reset_standstill_s:
             if self._segments or self._status.calibration is not None:
                 self.reset()
-                self._status = OnlineStatus("collecting", 0.0, None,
-                                            f"reset after a {until - last:.0f} s standstill "
-                                            "(the load may have changed)")
+                self._status = OnlineStatus(
+                    "collecting",
+                    0.0,
+                    None,
+                    f"reset after a {until - last:.0f} s standstill (the load may have changed)",
+                )
         if moving.size:
             self._last_moving_t = float(t[moving[-1]])
 
@@ -142,10 +169,13 @@ class OnlineCalibrator:
             return
         starts = segment_starts(buf[:, 0], buf[:, 1], ok, n)
         for s in starts:
-            nodes = self.transform.speed_nodes(buf[s:s + n, 1])
-            self._distance_m += float(nodes @ self.transform.node_weights) * self.transform.segment_s
-            self._segments.append((self._distance_m, nodes,
-                                   self.transform.periodogram(buf[s:s + n, 2:])))
+            nodes = self.transform.speed_nodes(buf[s : s + n, 1])
+            self._distance_m += (
+                float(nodes @ self.transform.node_weights) * self.transform.segment_s
+            )
+            self._segments.append(
+                (self._distance_m, nodes, self.transform.periodogram(buf[s : s + n, 2:]))
+            )
         # Keep what a later segment may still start in.
         keep_from = max(starts[-1] + n if starts else 0, buf.shape[0] - n + 1)
         self._buf, self._buf_ok = buf[keep_from:], ok[keep_from:]
@@ -158,9 +188,13 @@ class OnlineCalibrator:
         self._last_fit_m = self._distance_m
         ends = np.array([d for d, _, _ in self._segments])
         age_km = (self._distance_m - ends) / 1000.0
-        weights = None if self.forgetting == 1.0 else self.forgetting ** age_km
-        data = self.transform.data(self.layout, [u for _, u, _ in self._segments],
-                                   [p for _, _, p in self._segments], weights)
+        weights = None if self.forgetting == 1.0 else self.forgetting**age_km
+        data = self.transform.data(
+            self.layout,
+            [u for _, u, _ in self._segments],
+            [p for _, _, p in self._segments],
+            weights,
+        )
         distance = self.window_distance_m
         try:
             cal = fit_spectra(self.book, data, self.params, self._theta)
@@ -175,6 +209,9 @@ class OnlineCalibrator:
         widths = [np.log(e.high / e.low) / 2 for e in cal.estimates]
         converged = max(widths) <= self.converged_half_width and not cal.unidentified
         self._status = OnlineStatus(
-            "converged" if converged else "converging", distance, cal,
-            f"fitted on {distance:.0f} m; widest 95 % half-width {100 * max(widths):.1f} %")
+            "converged" if converged else "converging",
+            distance,
+            cal,
+            f"fitted on {distance:.0f} m; widest 95 % half-width {100 * max(widths):.1f} %",
+        )
         return self._status

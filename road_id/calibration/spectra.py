@@ -18,6 +18,7 @@ Channels, in this order, and how the model predicts them from the body FRF
   ``z5'' + y z6'' - x z7''`` (m/s^2, its mean, g, removed per segment), roll rate if measured and
   pitch rate (rad/s, ``H / (j w)``): the gyro itself rather than its smoothed derivative.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -32,9 +33,9 @@ from road_id.signals import Measurements
 SEGMENT_S = 8.0
 BAND_HZ = (0.5, 20.0)
 SPEED_TOLERANCE = 0.15
-SPEED_NODES = 4            # a segment is modelled at the speeds of its quarters (quasi-stationary)
-KERNEL_HALF_BINS = 3       # the taper's spectral window is integrated over +-3 Fourier bins ...
-KERNEL_PER_BIN = 2         # ... at half-bin spacing (as exact as +-4 at quarter bins)
+SPEED_NODES = 4  # a segment is modelled at the speeds of its quarters (quasi-stationary)
+KERNEL_HALF_BINS = 3  # the taper's spectral window is integrated over +-3 Fourier bins ...
+KERNEL_PER_BIN = 2  # ... at half-bin spacing (as exact as +-4 at quarter bins)
 MIN_SPEED_MPS = 3.0
 MIN_DISTANCE_M = 300.0
 
@@ -43,7 +44,7 @@ MIN_DISTANCE_M = 300.0
 class ChannelLayout:
     """What was measured: body accelerations or IMU signals, with or without roll."""
 
-    source: str                              # 'body' or 'imu'
+    source: str  # 'body' or 'imu'
     has_roll: bool
     imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -72,14 +73,14 @@ class SpectralData:
 
     layout: ChannelLayout
     freq_hz: np.ndarray
-    speed_mps: np.ndarray        # (K,) mean speed of each segment
-    periodogram: np.ndarray      # (K, F, p, p) complex, one-sided PSD estimates
+    speed_mps: np.ndarray  # (K,) mean speed of each segment
+    periodogram: np.ndarray  # (K, F, p, p) complex, one-sided PSD estimates
     segment_s: float
     kernel_offsets_hz: np.ndarray = field(default_factory=lambda: np.zeros(1))
     kernel_weights: np.ndarray = field(default_factory=lambda: np.ones(1))
     weights: np.ndarray | None = None  # (K,) segment weights (a forgetting factor), None = 1
     speed_nodes_mps: np.ndarray | None = None  # (K, Q) speed of each part of a segment
-    node_weights: np.ndarray | None = None     # (Q,) the taper's share of energy in each part
+    node_weights: np.ndarray | None = None  # (Q,) the taper's share of energy in each part
 
     @property
     def segment_weights(self) -> np.ndarray:
@@ -95,12 +96,18 @@ class SpectralData:
         return float(np.sum(self.speed_mps) * self.segment_s)
 
     def subset(self, keep: np.ndarray) -> "SpectralData":
-        return SpectralData(self.layout, self.freq_hz, self.speed_mps[keep],
-                            self.periodogram[keep], self.segment_s, self.kernel_offsets_hz,
-                            self.kernel_weights,
-                            None if self.weights is None else self.weights[keep],
-                            None if self.speed_nodes_mps is None else self.speed_nodes_mps[keep],
-                            self.node_weights)
+        return SpectralData(
+            self.layout,
+            self.freq_hz,
+            self.speed_mps[keep],
+            self.periodogram[keep],
+            self.segment_s,
+            self.kernel_offsets_hz,
+            self.kernel_weights,
+            None if self.weights is None else self.weights[keep],
+            None if self.speed_nodes_mps is None else self.speed_nodes_mps[keep],
+            self.node_weights,
+        )
 
 
 def _channels(m: Measurements) -> tuple[ChannelLayout, np.ndarray, np.ndarray]:
@@ -120,8 +127,9 @@ def _channels(m: Measurements) -> tuple[ChannelLayout, np.ndarray, np.ndarray]:
     return layout, x, ok
 
 
-def segment_starts(time_s: np.ndarray, speed_mps: np.ndarray, ok: np.ndarray,
-                   n_seg: int) -> list[int]:
+def segment_starts(
+    time_s: np.ndarray, speed_mps: np.ndarray, ok: np.ndarray, n_seg: int
+) -> list[int]:
     """First sample of each usable segment: valid, moving, near-constant speed, no time gap."""
     dt = np.diff(time_s)
     step = float(np.median(dt))
@@ -133,7 +141,7 @@ def segment_starts(time_s: np.ndarray, speed_mps: np.ndarray, ok: np.ndarray,
         cuts = [a, *gaps[(gaps > a) & (gaps < b)].tolist(), b]
         for lo, hi in zip(cuts[:-1], cuts[1:]):
             for s in range(lo, hi - n_seg + 1, n_seg):
-                u = speed_mps[s:s + n_seg]
+                u = speed_mps[s : s + n_seg]
                 if (u.max() - u.min()) <= 2 * SPEED_TOLERANCE * u.mean():
                     starts.append(s)
     return starts
@@ -147,8 +155,11 @@ def spectral_window(window: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarr
     filled in the model just as leakage fills them in the measurement.
     """
     n = window.size
-    offsets = np.arange(-KERNEL_HALF_BINS * KERNEL_PER_BIN,
-                        KERNEL_HALF_BINS * KERNEL_PER_BIN + 1) * fs / (n * KERNEL_PER_BIN)
+    offsets = (
+        np.arange(-KERNEL_HALF_BINS * KERNEL_PER_BIN, KERNEL_HALF_BINS * KERNEL_PER_BIN + 1)
+        * fs
+        / (n * KERNEL_PER_BIN)
+    )
     phase = np.exp(-2j * np.pi * np.outer(offsets, np.arange(n)) / fs)
     power = np.abs(phase @ window) ** 2
     return offsets, power / power.sum()
@@ -157,11 +168,14 @@ def spectral_window(window: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarr
 class SegmentTransform:
     """Periodograms of ``segment_s`` segments sampled at ``fs`` Hz on the kept bins of the band."""
 
-    def __init__(self, fs: float, segment_s: float = SEGMENT_S,
-                 band_hz: tuple[float, float] = BAND_HZ) -> None:
+    def __init__(
+        self, fs: float, segment_s: float = SEGMENT_S, band_hz: tuple[float, float] = BAND_HZ
+    ) -> None:
         if band_hz[1] >= fs / 2:
-            raise UserError(f"the calibration band reaches {band_hz[1]:g} Hz; the drive is "
-                            f"sampled at {fs:g} Hz and needs more than {2 * band_hz[1]:g} Hz")
+            raise UserError(
+                f"the calibration band reaches {band_hz[1]:g} Hz; the drive is "
+                f"sampled at {fs:g} Hz and needs more than {2 * band_hz[1]:g} Hz"
+            )
         self.fs, self.segment_s = float(fs), float(segment_s)
         self.n = int(round(segment_s * fs))
         freq_all = np.fft.rfftfreq(self.n, 1.0 / fs)
@@ -186,31 +200,54 @@ class SegmentTransform:
         X = np.fft.rfft(self.window[:, None] * (segment - segment.mean(axis=0)), axis=0)[self.bins]
         return self._scale * X[:, :, None] * np.conj(X[:, None, :])
 
-    def data(self, layout: ChannelLayout, speed_nodes: list[np.ndarray] | np.ndarray,
-             periodograms: list[np.ndarray], weights: np.ndarray | None = None) -> SpectralData:
+    def data(
+        self,
+        layout: ChannelLayout,
+        speed_nodes: list[np.ndarray] | np.ndarray,
+        periodograms: list[np.ndarray],
+        weights: np.ndarray | None = None,
+    ) -> SpectralData:
         """Spectral data of segments given their speed nodes (K, Q) and periodograms."""
         p = len(layout.names)
         k = len(periodograms)
         nodes = np.asarray(speed_nodes, dtype=float).reshape(k, SPEED_NODES)
         pg = np.asarray(periodograms, dtype=complex).reshape(k, self.bins.size, p, p)
-        return SpectralData(layout, self.freq_hz, nodes @ self.node_weights, pg, self.segment_s,
-                            self.offsets_hz, self.weights, weights, nodes, self.node_weights)
+        return SpectralData(
+            layout,
+            self.freq_hz,
+            nodes @ self.node_weights,
+            pg,
+            self.segment_s,
+            self.offsets_hz,
+            self.weights,
+            weights,
+            nodes,
+            self.node_weights,
+        )
 
 
-def measured_spectra(m: Measurements, *, segment_s: float = SEGMENT_S,
-                     band_hz: tuple[float, float] = BAND_HZ,
-                     min_distance_m: float = MIN_DISTANCE_M) -> SpectralData:
+def measured_spectra(
+    m: Measurements,
+    *,
+    segment_s: float = SEGMENT_S,
+    band_hz: tuple[float, float] = BAND_HZ,
+    min_distance_m: float = MIN_DISTANCE_M,
+) -> SpectralData:
     """Periodograms of a drive's usable segments; a CalibrationError when too few are usable."""
     layout, x, ok = _channels(m)
     transform = SegmentTransform(m.rate_hz, segment_s, band_hz)
     n = transform.n
     starts = segment_starts(m.time_s, m.speed_mps, ok, n)
-    data = transform.data(layout, [transform.speed_nodes(m.speed_mps[s:s + n]) for s in starts],
-                          [transform.periodogram(x[s:s + n]) for s in starts])
+    data = transform.data(
+        layout,
+        [transform.speed_nodes(m.speed_mps[s : s + n]) for s in starts],
+        [transform.periodogram(x[s : s + n]) for s in starts],
+    )
     if data.distance_m < min_distance_m:
         moving = float(np.sum(np.where(ok, m.speed_mps, 0.0)) / m.rate_hz)
         raise CalibrationError(
             f"too little usable driving to calibrate: {data.distance_m:.0f} m in {segment_s:g} s "
             f"stretches of steady speed (at least {min_distance_m:g} m needed; the drive covers "
-            f"{moving:.0f} m while moving)")
+            f"{moving:.0f} m while moving)"
+        )
     return data

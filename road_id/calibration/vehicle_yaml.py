@@ -6,6 +6,7 @@ section maps each estimated field by its YAML path (``body.mass_kg``,
 parameter combinations the drive could not separate; :func:`road_id.model.vehicle.load_vehicle`
 ignores that section, so the file is an ordinary vehicle file.
 """
+
 from __future__ import annotations
 
 import copy
@@ -55,8 +56,9 @@ class _Dumper(yaml.SafeDumper):
 
 
 _Dumper.add_representer(
-    _Pair, lambda dumper, data: dumper.represent_sequence("tag:yaml.org,2002:seq", data,
-                                                          flow_style=True))
+    _Pair,
+    lambda dumper, data: dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True),
+)
 
 
 def calibration_section(cal: Calibration, drive: str = "") -> dict:
@@ -65,9 +67,11 @@ def calibration_section(cal: Calibration, drive: str = "") -> dict:
     for e in cal.estimates:
         for path in e.parameter.yaml_paths:
             book = field_value(cal.book, path)
-            fields[path] = {"value": _sig(book * e.scale),
-                            "interval_95": _Pair([_sig(book * e.low), _sig(book * e.high)]),
-                            "book": _sig(book)}
+            fields[path] = {
+                "value": _sig(book * e.scale),
+                "interval_95": _Pair([_sig(book * e.low), _sig(book * e.high)]),
+                "book": _sig(book),
+            }
     return {
         "method": "Whittle maximum likelihood of the body-response spectra (docs/calibration.md)",
         "drive": str(drive),
@@ -75,15 +79,25 @@ def calibration_section(cal: Calibration, drive: str = "") -> dict:
         "distance_m": round(cal.distance_m, 1),
         "channels": _Pair(cal.channels),
         "fields": fields,
-        "scales": {e.parameter.name: {"value": round(e.scale, 4),
-                                      "interval_95": _Pair([round(e.low, 4), round(e.high, 4)])}
-                   for e in cal.estimates},
-        "road": {"gd_n0_m3": _sig(cal.gd_n0_m3),
-                 "interval_95": _Pair(_sig(v) for v in cal.gd_interval_95),
-                 "iso_class": classify_gd_n0(cal.gd_n0_m3)},
-        "not_separable": [{"weights": {k: round(v, 3) for k, v in c.weights.items()},
-                           "half_width_95_log": round(c.half_width_95, 3)}
-                          for c in cal.unidentified],
+        "scales": {
+            e.parameter.name: {
+                "value": round(e.scale, 4),
+                "interval_95": _Pair([round(e.low, 4), round(e.high, 4)]),
+            }
+            for e in cal.estimates
+        },
+        "road": {
+            "gd_n0_m3": _sig(cal.gd_n0_m3),
+            "interval_95": _Pair(_sig(v) for v in cal.gd_interval_95),
+            "iso_class": classify_gd_n0(cal.gd_n0_m3),
+        },
+        "not_separable": [
+            {
+                "weights": {k: round(v, 3) for k, v in c.weights.items()},
+                "half_width_95_log": round(c.half_width_95, 3),
+            }
+            for c in cal.unidentified
+        ],
     }
 
 
@@ -98,15 +112,18 @@ def fitted_tree(book_tree: dict, cal: Calibration, drive: str = "") -> dict:
     return tree
 
 
-def write_fitted_yaml(path: str | Path, book_tree: dict, cal: Calibration,
-                      drive: str = "") -> None:
+def write_fitted_yaml(
+    path: str | Path, book_tree: dict, cal: Calibration, drive: str = ""
+) -> None:
     """Write the fitted vehicle file (atomically: a failed write leaves no partial file)."""
     tree = fitted_tree(book_tree, cal, drive)
     fitted = "; ".join(e.parameter.label for e in cal.estimates)
-    text = (f"{tree.get('name', 'vehicle')} calibrated by 'road-id calibrate' on "
-            f"{drive or 'a drive'}. Fitted by Whittle maximum likelihood of the measured body "
-            f"spectra (docs/calibration.md): {fitted}. Every other field is the book file's; "
-            "the 'calibration' section gives each fitted field's 95 % interval.")
+    text = (
+        f"{tree.get('name', 'vehicle')} calibrated by 'road-id calibrate' on "
+        f"{drive or 'a drive'}. Fitted by Whittle maximum likelihood of the measured body "
+        f"spectra (docs/calibration.md): {fitted}. Every other field is the book file's; "
+        "the 'calibration' section gives each fitted field's 95 % interval."
+    )
     header = "".join(f"# {line}\n" for line in textwrap.wrap(text, 95))
     out = Path(path)
     tmp = out.with_name(out.name + ".tmp")
@@ -122,13 +139,16 @@ def calibration_meta(path: str | Path) -> dict[str, str]:
     section = read_tree(path).get("calibration")
     if not isinstance(section, dict):
         return {}
-    out = {"vehicle calibrated on": f"{section.get('drive', '?')} "
-                                    f"({section.get('distance_m', '?')} m)"}
+    out = {
+        "vehicle calibrated on": f"{section.get('drive', '?')} "
+        f"({section.get('distance_m', '?')} m)"
+    }
     for name, entry in (section.get("scales") or {}).items():
         low, high = entry["interval_95"]
         out[f"fitted {name}"] = f"x{entry['value']:.3f} (95 %: {low:.3f}-{high:.3f})"
     for combo in section.get("not_separable") or []:
         out.setdefault("not separable", "")
-        out["not separable"] += " ".join(f"{w:+.2f} {k}" for k, w in combo["weights"].items()
-                                         if abs(w) >= 0.1) + "; "
+        out["not separable"] += (
+            " ".join(f"{w:+.2f} {k}" for k, w in combo["weights"].items() if abs(w) >= 0.1) + "; "
+        )
     return out

@@ -14,6 +14,7 @@ and Fisher information follow from ``dS`` (central differences in the log parame
 
 The parameter vector is ``[log vehicle scales..., log Gd(n0), log sigma^2 per channel]``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,9 +33,9 @@ def body_frf(vehicle: Vehicle, freq_hz: np.ndarray) -> np.ndarray:
     """Body FRF (F, 3, 4) from wheel displacements to [z5'', z6'', z7''] (batched solve)."""
     m = matrices(vehicle)
     w = 2 * np.pi * np.asarray(freq_hz, dtype=float)[:, None, None]
-    dyn = -w**2 * m.M + 1j * w * m.C + m.K
+    dyn = -(w**2) * m.M + 1j * w * m.C + m.K
     Z = np.linalg.solve(dyn, m.Kt + 1j * w * m.Ct)
-    return -w**2 * Z[:, BOUNCE:]
+    return -(w**2) * Z[:, BOUNCE:]
 
 
 @dataclass(frozen=True)
@@ -62,16 +63,17 @@ class WhittleModel:
         nodes = data.speed_mps[:, None] if data.speed_nodes_mps is None else data.speed_nodes_mps
         if np.all(np.abs(nodes / data.speed_mps[:, None] - 1.0) < 0.005):
             nodes = data.speed_mps[:, None]
-        self._node_weights = (np.ones(1) if nodes.shape[1] == 1
-                              else np.asarray(data.node_weights, dtype=float))
-        u = nodes[..., None]                                          # (K, Q, 1)
-        n = f[None, None, :] / u                                      # (K, Q, F) cycles/m
-        self._road_unit = fwn_psd(n, 1.0) / u                         # m^2/Hz at Gd = 1
+        self._node_weights = (
+            np.ones(1) if nodes.shape[1] == 1 else np.asarray(data.node_weights, dtype=float)
+        )
+        u = nodes[..., None]  # (K, Q, 1)
+        n = f[None, None, :] / u  # (K, Q, F) cycles/m
+        self._road_unit = fwn_psd(n, 1.0) / u  # m^2/Hz at Gd = 1
         num, den = coherence_tf_distance()
         g = np.polyval(num, 2j * np.pi * n) / np.polyval(den, 2j * np.pi * n)
         d = np.exp(-2j * np.pi * f[None, None, :] * book.wheelbase_m / u)
         one, zero = np.ones_like(g), np.zeros_like(g)
-        self._v1 = np.stack([one, g, d, g * d], axis=-1)              # (K, Q, F, 4)
+        self._v1 = np.stack([one, g, d, g * d], axis=-1)  # (K, Q, F, 4)
         comp = np.sqrt(np.clip(1 - np.abs(g) ** 2, 0, None))
         self._v2 = np.stack([zero, comp, zero, comp * d], axis=-1)
         self.n_vehicle = len(params)
@@ -81,7 +83,7 @@ class WhittleModel:
 
     # ------------------------------------------------------------------ model
     def vehicle(self, theta: np.ndarray) -> Vehicle:
-        return scaled_vehicle(self.book, log_scales(theta[:self.n_vehicle], self.params))
+        return scaled_vehicle(self.book, log_scales(theta[: self.n_vehicle], self.params))
 
     def road_spectra(self, vehicle: Vehicle, gd_n0_m3: float = 1.0) -> np.ndarray:
         """Road-induced channel spectra (K, F, p, p) of ``vehicle`` at level ``gd_n0_m3``."""
@@ -89,10 +91,15 @@ class WhittleModel:
         Y = channel_frf(self.data.layout, body_frf(vehicle, f), f)
         r1 = np.einsum("fpj,kqfj->kqfp", Y, self._v1)
         r2 = np.einsum("fpj,kqfj->kqfp", Y, self._v2)
-        outer = (r1[..., :, None] * np.conj(r1[..., None, :])
-                 + r2[..., :, None] * np.conj(r2[..., None, :]))
-        fine = np.einsum("kqfab,q->kfab", self._road_unit[..., None, None] * outer,
-                         self._node_weights) * gd_n0_m3
+        outer = r1[..., :, None] * np.conj(r1[..., None, :]) + r2[..., :, None] * np.conj(
+            r2[..., None, :]
+        )
+        fine = (
+            np.einsum(
+                "kqfab,q->kfab", self._road_unit[..., None, None] * outer, self._node_weights
+            )
+            * gd_n0_m3
+        )
         fine = fine.reshape(fine.shape[0], *self._shape, *fine.shape[-2:])
         return np.einsum("kfjab,j->kfab", fine, self.data.kernel_weights)
 
@@ -100,7 +107,7 @@ class WhittleModel:
         """Model channel spectra (K, F, p, p) including the measurement noise."""
         nv = self.n_vehicle
         S = self.road_spectra(self.vehicle(theta), float(np.exp(theta[nv])))
-        noise = np.exp(theta[nv + 1:])
+        noise = np.exp(theta[nv + 1 :])
         idx = np.arange(self.n_channels)
         S[..., idx, idx] += noise
         return S
@@ -115,8 +122,9 @@ class WhittleModel:
         if np.any(sign.real <= 0):
             return float("inf")
         Sinv = np.linalg.inv(S)
-        per_segment = np.sum(logdet + np.einsum("...ij,...ji->...", Sinv,
-                                                self.data.periodogram).real, axis=1)
+        per_segment = np.sum(
+            logdet + np.einsum("...ij,...ji->...", Sinv, self.data.periodogram).real, axis=1
+        )
         return float(self._w @ per_segment)
 
     def evaluate(self, theta: np.ndarray) -> Evaluation:
@@ -130,26 +138,34 @@ class WhittleModel:
             if i < nv:
                 step = np.zeros_like(theta)
                 step[i] = FD_STEP
-                dS.append((self.spectra(theta + step) - self.spectra(theta - step))
-                          / (2 * FD_STEP))
+                dS.append(
+                    (self.spectra(theta + step) - self.spectra(theta - step)) / (2 * FD_STEP)
+                )
             elif i == nv:  # d S / d log Gd is the road part itself
                 road = S.copy()
                 idx = np.arange(self.n_channels)
-                road[..., idx, idx] -= np.exp(theta[nv + 1:])
+                road[..., idx, idx] -= np.exp(theta[nv + 1 :])
                 dS.append(road)
             else:
                 c = i - nv - 1
                 d = np.zeros_like(S)
                 d[..., c, c] = np.exp(theta[i])
                 dS.append(d)
-        A = np.stack([Sinv @ d for d in dS])                          # (P, K, F, p, p)
-        B = Sinv @ self.data.periodogram                              # S^-1 P
+        A = np.stack([Sinv @ d for d in dS])  # (P, K, F, p, p)
+        B = Sinv @ self.data.periodogram  # S^-1 P
         w = self._w
-        grad = np.array([w @ np.sum(np.einsum("...ii->...", a)
-                                    - np.einsum("...ij,...ji->...", a, B), axis=1).real
-                         for a in A])
+        grad = np.array(
+            [
+                w
+                @ np.sum(
+                    np.einsum("...ii->...", a) - np.einsum("...ij,...ji->...", a, B), axis=1
+                ).real
+                for a in A
+            ]
+        )
         per_segment = np.einsum("akfij,bkfji->kab", A, A).real
         fisher = np.einsum("k,kab->ab", w, per_segment)
         fisher2 = np.einsum("k,kab->ab", w**2, per_segment)
-        return Evaluation(self._nll(S), grad, 0.5 * (fisher + fisher.T),
-                          0.5 * (fisher2 + fisher2.T))
+        return Evaluation(
+            self._nll(S), grad, 0.5 * (fisher + fisher.T), 0.5 * (fisher2 + fisher2.T)
+        )

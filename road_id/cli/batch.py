@@ -1,4 +1,5 @@
 """``road-id batch``: many drives on Dask distributed into one segment database."""
+
 from __future__ import annotations
 
 import argparse
@@ -18,42 +19,73 @@ from road_id.io.route import read_route
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("batch", help="identify many drives on a Dask cluster into a database",
-                       description="Identify drives (CSVs with lat_deg, lon_deg or bags) in "
-                                   "parallel on Dask distributed, rate every 100 m station of "
-                                   "the route they drive, and merge the passes of all vehicles "
-                                   "into OUT/segments.duckdb (docs/fleet.md). A rerun skips "
-                                   "drives already done.")
+    p = sub.add_parser(
+        "batch",
+        help="identify many drives on a Dask cluster into a database",
+        description="Identify drives (CSVs with lat_deg, lon_deg or bags) in "
+        "parallel on Dask distributed, rate every 100 m station of "
+        "the route they drive, and merge the passes of all vehicles "
+        "into OUT/segments.duckdb (docs/fleet.md). A rerun skips "
+        "drives already done.",
+    )
     p.add_argument("inputs", nargs="*", metavar="INPUT", help="drive CSVs or bag directories")
-    p.add_argument("--manifest", metavar="FLEET.yaml",
-                   help="drives with their vehicles: 'vehicles: {LABEL: {model: YAML, "
-                        "payload_known: BOOL}}' and 'drives: [{path: P, vehicle: LABEL}]'")
+    p.add_argument(
+        "--manifest",
+        metavar="FLEET.yaml",
+        help="drives with their vehicles: 'vehicles: {LABEL: {model: YAML, "
+        "payload_known: BOOL}}' and 'drives: [{path: P, vehicle: LABEL}]'",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder of the database")
-    p.add_argument("--route", default="default", metavar="ROUTE.geojson|default",
-                   help="the route the drives follow (default: the packaged 5 km route)")
-    p.add_argument("--network", metavar="CENTRELINES.geojson",
-                   help="rate the segments of this centreline network (LineStrings with segment "
-                        "ids) that lie along the route, instead of 100 m stations")
+    p.add_argument(
+        "--route",
+        default="default",
+        metavar="ROUTE.geojson|default",
+        help="the route the drives follow (default: the packaged 5 km route)",
+    )
+    p.add_argument(
+        "--network",
+        metavar="CENTRELINES.geojson",
+        help="rate the segments of this centreline network (LineStrings with segment "
+        "ids) that lie along the route, instead of 100 m stations",
+    )
     p.add_argument("--vehicle", help="vehicle YAML of every INPUT (default: the micro car)")
-    p.add_argument("--vehicle-label", default=None,
-                   help="which car drove the INPUTs (default: the vehicle YAML's name)")
-    p.add_argument("--method", choices=registry.names(), default=None,
-                   help=f"identifier (default {registry.DEFAULT})")
+    p.add_argument(
+        "--vehicle-label",
+        default=None,
+        help="which car drove the INPUTs (default: the vehicle YAML's name)",
+    )
+    p.add_argument(
+        "--method",
+        choices=registry.names(),
+        default=None,
+        help=f"identifier (default {registry.DEFAULT})",
+    )
     p.add_argument("--model", help="model file from 'road-id train'")
-    p.add_argument("--trim-m", type=float, default=DEFAULT_TRIM_M,
-                   help=f"privacy: metres dropped at each trip's start and end "
-                        f"(default {DEFAULT_TRIM_M:g})")
+    p.add_argument(
+        "--trim-m",
+        type=float,
+        default=DEFAULT_TRIM_M,
+        help=f"privacy: metres dropped at each trip's start and end (default {DEFAULT_TRIM_M:g})",
+    )
     p.add_argument("--key-file", help="pseudonym key (default OUT/pseudonym.key, created)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="a running Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT")
-    where.add_argument("--workers", type=int, default=2,
-                       help="workers of the local cluster (default 2)")
-    p.add_argument("--connect-timeout-s", type=float, default=CONNECT_TIMEOUT_S,
-                   help=f"give up on the scheduler after this long (default "
-                        f"{CONNECT_TIMEOUT_S:g})")
-    p.add_argument("--insecure", action="store_true",
-                   help="allow plain TCP to a scheduler on another host")
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT",
+    )
+    where.add_argument(
+        "--workers", type=int, default=2, help="workers of the local cluster (default 2)"
+    )
+    p.add_argument(
+        "--connect-timeout-s",
+        type=float,
+        default=CONNECT_TIMEOUT_S,
+        help=f"give up on the scheduler after this long (default {CONNECT_TIMEOUT_S:g})",
+    )
+    p.add_argument(
+        "--insecure", action="store_true", help="allow plain TCP to a scheduler on another host"
+    )
     p.add_argument("--tls-ca-file", help="TLS: the CA certificate of the cluster (PEM)")
     p.add_argument("--tls-cert", help="TLS: this client's certificate (PEM)")
     p.add_argument("--tls-key", help="TLS: this client's private key (PEM)")
@@ -83,10 +115,14 @@ def read_manifest(path: str) -> list[DriveJob]:
         if label not in vehicles and vehicles:
             raise UserError(f"{path}: drive {i + 1} names vehicle {label!r}, not in 'vehicles'")
         model = spec.get("model")
-        jobs.append(DriveJob(path=str(base / entry["path"]),
-                             vehicle_path=str(base / model) if model else None,
-                             vehicle_label=label,
-                             payload_known=bool(spec.get("payload_known", True))))
+        jobs.append(
+            DriveJob(
+                path=str(base / entry["path"]),
+                vehicle_path=str(base / model) if model else None,
+                vehicle_label=label,
+                payload_known=bool(spec.get("payload_known", True)),
+            )
+        )
     return jobs
 
 
@@ -108,8 +144,9 @@ def run(args: argparse.Namespace) -> int:
         if not args.inputs:
             raise UserError("no input: give drive CSVs or bags, or --manifest")
         label = args.vehicle_label or (Path(args.vehicle).stem if args.vehicle else "micro_car")
-        jobs = [DriveJob(path=p, vehicle_path=args.vehicle, vehicle_label=label)
-                for p in args.inputs]
+        jobs = [
+            DriveJob(path=p, vehicle_path=args.vehicle, vehicle_label=label) for p in args.inputs
+        ]
     route = read_route(args.route)
     network = None
     if args.network:
@@ -124,25 +161,40 @@ def run(args: argparse.Namespace) -> int:
     cluster = None if args.scheduler else client.cluster
     try:
         with progress_bar(len(jobs), "batch", "drives") as bar:
+
             def on_result(path: str, status: str, message: str) -> None:
                 bar.update(1)
                 bar.clear()
                 if status == "failed":
-                    print(f"road-id batch: warning: {path} failed: {message}", file=sys.stderr,
-                          flush=True)
+                    print(
+                        f"road-id batch: warning: {path} failed: {message}",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 else:
                     print(f"{status} {path}: {message}", flush=True)
                 bar.refresh()
 
-            summary = run_batch(jobs, args.out, route, client, method=args.method,
-                                model_path=args.model, trim_m=args.trim_m,
-                                key_file=args.key_file, on_result=on_result, load=load_drive,
-                                network=network)
+            summary = run_batch(
+                jobs,
+                args.out,
+                route,
+                client,
+                method=args.method,
+                model_path=args.model,
+                trim_m=args.trim_m,
+                key_file=args.key_file,
+                on_result=on_result,
+                load=load_drive,
+                network=network,
+            )
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    print(f"{len(summary.done)} drives done, {len(summary.skipped)} skipped (already done), "
-          f"{len(summary.failed)} failed; {summary.n_stations} stations merged -> "
-          f"{summary.database}")
+    print(
+        f"{len(summary.done)} drives done, {len(summary.skipped)} skipped (already done), "
+        f"{len(summary.failed)} failed; {summary.n_stations} stations merged -> "
+        f"{summary.database}"
+    )
     return 0

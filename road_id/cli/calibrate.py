@@ -1,4 +1,5 @@
 """``road-id calibrate``: fit the car (payload, dampers, springs, tyres) to a drive."""
+
 from __future__ import annotations
 
 import argparse
@@ -21,23 +22,33 @@ from road_id.signals import ImuChannels, Measurements
 
 def add_params(p: argparse.ArgumentParser) -> None:
     """The ``--params`` option."""
-    p.add_argument("--params", default=",".join(DEFAULT_GROUPS),
-                   help=f"what to estimate, comma-separated from {','.join(GROUPS)} "
-                        f"(default: {','.join(DEFAULT_GROUPS)})")
+    p.add_argument(
+        "--params",
+        default=",".join(DEFAULT_GROUPS),
+        help=f"what to estimate, comma-separated from {','.join(GROUPS)} "
+        f"(default: {','.join(DEFAULT_GROUPS)})",
+    )
 
 
 def add(sub: argparse._SubParsersAction) -> None:
     """Register ``road-id calibrate``."""
-    p = sub.add_parser("calibrate", help="fit the car's mass, dampers and tyres to a drive",
-                       description="Estimate the sprung mass (inertias in proportion), the damper "
-                                   "and spring rates per axle and the tyre stiffness from a "
-                                   "drive's body or IMU signals and speed alone, on an unknown "
-                                   "road; write the fitted vehicle YAML (docs/calibration.md).")
+    p = sub.add_parser(
+        "calibrate",
+        help="fit the car's mass, dampers and tyres to a drive",
+        description="Estimate the sprung mass (inertias in proportion), the damper "
+        "and spring rates per axle and the tyre stiffness from a "
+        "drive's body or IMU signals and speed alone, on an unknown "
+        "road; write the fitted vehicle YAML (docs/calibration.md).",
+    )
     p.add_argument("input", help="drive CSV or rosbag2 directory")
     add_vehicle(p)
     add_params(p)
-    p.add_argument("--no-roll", dest="roll", action="store_false",
-                   help="ignore the roll channel even when the drive has one")
+    p.add_argument(
+        "--no-roll",
+        dest="roll",
+        action="store_false",
+        help="ignore the roll channel even when the drive has one",
+    )
     p.add_argument("--out", required=True, help="fitted vehicle YAML")
     p.set_defaults(handler=run)
 
@@ -67,24 +78,31 @@ def drive_measurements(path: str, use_roll: bool, vehicle: Vehicle) -> Measureme
 
 def summary(cal: Calibration) -> list[str]:
     """The estimates, their 95 % intervals and change from the book, one line each."""
-    lines = [f"calibrated {cal.book.name} on {cal.distance_m:.0f} m ({cal.n_segments} segments; "
-             f"channels {', '.join(cal.channels)}; {cal.iterations} iterations)"]
+    lines = [
+        f"calibrated {cal.book.name} on {cal.distance_m:.0f} m ({cal.n_segments} segments; "
+        f"channels {', '.join(cal.channels)}; {cal.iterations} iterations)"
+    ]
     for e in cal.estimates:
         path = e.parameter.yaml_paths[0]
         book = field_value(cal.book, path)
-        lines.append(f"  {e.parameter.label:38s} x{e.scale:.3f} [{e.low:.3f}, {e.high:.3f}] "
-                     f"{e.change_pct:+6.1f} %  ({path} {book:g} -> {book * e.scale:.6g})")
+        lines.append(
+            f"  {e.parameter.label:38s} x{e.scale:.3f} [{e.low:.3f}, {e.high:.3f}] "
+            f"{e.change_pct:+6.1f} %  ({path} {book:g} -> {book * e.scale:.6g})"
+        )
     lo, hi = cal.gd_interval_95
-    lines.append(f"  {'road level Gd(n0)':38s} {cal.gd_n0_m3 * 1e6:.1f}e-6 m^3 "
-                 f"[{lo * 1e6:.1f}e-6, {hi * 1e6:.1f}e-6] (ISO 8608 class "
-                 f"{classify_gd_n0(cal.gd_n0_m3)})")
+    lines.append(
+        f"  {'road level Gd(n0)':38s} {cal.gd_n0_m3 * 1e6:.1f}e-6 m^3 "
+        f"[{lo * 1e6:.1f}e-6, {hi * 1e6:.1f}e-6] (ISO 8608 class "
+        f"{classify_gd_n0(cal.gd_n0_m3)})"
+    )
     for c in cal.unidentified:
         lines.append(f"  not separable by this drive (book kept along it): {c.describe()}")
     return lines
 
 
-def calibrate_drive(path: str, vehicle: Vehicle, params: str,
-                    use_roll: bool = True) -> Calibration:
+def calibrate_drive(
+    path: str, vehicle: Vehicle, params: str, use_roll: bool = True
+) -> Calibration:
     """Calibrate ``vehicle`` on the drive at ``path`` (raises CalibrationError, NotConverged)."""
     groups = tuple(g.strip() for g in params.split(",") if g.strip())
     return calibrate(vehicle, drive_measurements(path, use_roll, vehicle), groups)
@@ -93,8 +111,10 @@ def calibrate_drive(path: str, vehicle: Vehicle, params: str,
 def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicle:
     """``identify --calibrate``: the car fitted to the drive, the book car if the fit fails."""
     if has_model_file:
-        raise UserError("--calibrate cannot use --model: a model file belongs to the book car; "
-                        "the default model is trained for the fitted car instead")
+        raise UserError(
+            "--calibrate cannot use --model: a model file belongs to the book car; "
+            "the default model is trained for the fitted car instead"
+        )
     try:
         cal = calibrate_drive(path, book, ",".join(DEFAULT_GROUPS))
     except NotConverged as exc:

@@ -92,9 +92,10 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     # The identifier node reads the simulator's 1 kHz IMU: the default model for that input is
     # trained here, before any node starts (the simulator waits only so long for subscribers).
     imu = {"source": "imu", "input_rate_hz": 1000.0}
-    if registry.entry(cfg.method).learned and not default_model_path(
-        vehicle, cfg.method, False, **imu
-    ).is_file():
+    if (
+        registry.entry(cfg.method).learned
+        and not default_model_path(vehicle, cfg.method, False, **imu).is_file()
+    ):
         say(f"training the default {cfg.method} model (first use; cached afterwards) ...")
         spec = TrainingSpec(method=cfg.method, source="imu", input_rate_hz=1000.0)
         with training_bar(spec) as progress:

@@ -44,9 +44,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         "input; the default roll model is trained on first use)",
     )
     roll.add_argument("--no-roll", dest="roll", action="store_false", help="ignore roll")
-    p.add_argument("--calibrate", action="store_true",
-                   help="fit the car to this drive first (road-id calibrate) and identify on the "
-                        "fitted car; a learned default model is trained for it on first use")
+    p.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="fit the car to this drive first (road-id calibrate) and identify on the "
+        "fitted car; a learned default model is trained for it on first use",
+    )
     p.add_argument("--out", required=True, help="estimate CSV")
     p.set_defaults(handler=run)
 

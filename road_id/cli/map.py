@@ -1,4 +1,5 @@
 """``road-id map``: GeoJSON, GeoParquet and an offline HTML map of a segment database."""
+
 from __future__ import annotations
 
 import argparse
@@ -9,10 +10,13 @@ from road_id.fleet.store import SegmentStore
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("map", help="GeoJSON, GeoParquet and an HTML map of merged stations",
-                       description="Export the merged stations of a 'road-id batch' database "
-                                   "(never raw positions): segments.geojson, segments.parquet "
-                                   "(GeoParquet) and index.html (Leaflet, works offline).")
+    p = sub.add_parser(
+        "map",
+        help="GeoJSON, GeoParquet and an HTML map of merged stations",
+        description="Export the merged stations of a 'road-id batch' database "
+        "(never raw positions): segments.geojson, segments.parquet "
+        "(GeoParquet) and index.html (Leaflet, works offline).",
+    )
     p.add_argument("database", metavar="DB", help="segments.duckdb from 'road-id batch'")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the exports")
     p.add_argument("--title", help="map title (default: the database's route)")

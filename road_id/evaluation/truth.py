@@ -1,4 +1,5 @@
 """Scoring an identified profile of a recorded drive that carries its true road."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,8 +11,9 @@ from road_id.identification.profile import ProfileEstimate
 from road_id.signals import Measurements
 
 
-def score_against_truth(est: ProfileEstimate, m: Measurements, truth_front: np.ndarray,
-                        band_m: tuple[float, float]) -> tuple[np.ndarray, dict[str, Score]]:
+def score_against_truth(
+    est: ProfileEstimate, m: Measurements, truth_front: np.ndarray, band_m: tuple[float, float]
+) -> tuple[np.ndarray, dict[str, Score]]:
     """Band-limited truth at the estimate's points (len(est), 3) and the scores per track.
 
     ``truth_front`` (n, 2) holds the left and right road heights (m) under the front tyres at the

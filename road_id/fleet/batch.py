@@ -9,6 +9,7 @@ onto the stations at the end. A drive that fails (unreadable, not on the route, 
 died) is recorded with its reason and the rest go on. At most ``2 x workers`` drives are in
 flight, so memory stays bounded whatever the number of inputs.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -19,15 +20,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from road_id.errors import UserError
-from road_id.fleet.drive_segments import (DEFAULT_STATION_M, DEFAULT_TRIM_M, DriveResult,
-                                          drive_segments)
+from road_id.fleet.drive_segments import (
+    DEFAULT_STATION_M,
+    DEFAULT_TRIM_M,
+    DriveResult,
+    drive_segments,
+)
 from road_id.fleet.stations import Stretch, fixed_stations, network_stretches
 from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
 from road_id.io.drives import DriveInput, read_drive_csv
 from road_id.io.route import route_from_geojson, route_to_geojson
 from road_id.model.route import Route
 from road_id.model.vehicle import load_vehicle
-
 
 Loader = Callable[[Path], DriveInput]
 
@@ -37,9 +41,9 @@ class DriveJob:
     """One input: a drive CSV or bag directory, its vehicle model and its vehicle's label."""
 
     path: str
-    vehicle_path: str | None = None      # vehicle YAML (None: the default micro car)
-    vehicle_label: str = "vehicle"       # which physical car (pseudonymised before storing)
-    payload_known: bool = True           # whether the vehicle YAML holds its actual load
+    vehicle_path: str | None = None  # vehicle YAML (None: the default micro car)
+    vehicle_label: str = "vehicle"  # which physical car (pseudonymised before storing)
+    payload_known: bool = True  # whether the vehicle YAML holds its actual load
 
 
 @dataclass
@@ -47,8 +51,8 @@ class BatchSummary:
     """What a batch did."""
 
     done: list[str] = field(default_factory=list)
-    cpu_s: float = 0.0            # summed worker CPU time of the done drives (s)
-    driving_s: float = 0.0        # summed duration of the done drives (s)
+    cpu_s: float = 0.0  # summed worker CPU time of the done drives (s)
+    driving_s: float = 0.0  # summed duration of the done drives (s)
     skipped: list[str] = field(default_factory=list)
     failed: list[tuple[str, str]] = field(default_factory=list)
     n_stations: int = 0
@@ -79,9 +83,16 @@ def pack_input(path: str | Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes()}
 
 
-def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifier,
-                   route_geojson: str, trim_m: float, stretches: list[Stretch],
-                   name: str = "drive") -> tuple[str, DriveResult | str]:
+def process_packed(
+    files: dict[str, bytes],
+    is_dir: bool,
+    load: Loader,
+    identifier,
+    route_geojson: str,
+    trim_m: float,
+    stretches: list[Stretch],
+    name: str = "drive",
+) -> tuple[str, DriveResult | str]:
     """Worker side: ``("done", DriveResult)`` or ``("failed", reason)``, never an exception.
 
     ``load`` reads the unpacked drive (a CSV or bag path); ``name`` replaces the worker's
@@ -99,8 +110,7 @@ def process_packed(files: dict[str, bytes], is_dir: bool, load: Loader, identifi
                 target.parent.mkdir(parents=True, exist_ok=True)
                 target.write_bytes(data)
             drive = load(root if is_dir else root / next(iter(files)))
-            result = drive_segments(drive, identifier, route, trim_m=trim_m,
-                                    stretches=stretches)
+            result = drive_segments(drive, identifier, route, trim_m=trim_m, stretches=stretches)
             result.cpu_s = time.process_time() - cpu0
             return "done", result
     except UserError as exc:
@@ -120,17 +130,28 @@ def _identifiers(jobs: Sequence[DriveJob], method: str | None, model_path: str |
             vehicles[job.vehicle_path] = load_vehicle(job.vehicle_path)
         digest = vehicles[job.vehicle_path].digest()
         if digest not in identifiers:
-            identifiers[digest] = build_identifier(vehicles[job.vehicle_path], method=method,
-                                                   model_path=model_path)
+            identifiers[digest] = build_identifier(
+                vehicles[job.vehicle_path], method=method, model_path=model_path
+            )
     return vehicles, identifiers
 
 
-def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, client, *,
-              method: str | None = None, model_path: str | None = None,
-              trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
-              key_file: str | Path | None = None, max_in_flight: int | None = None,
-              load: Loader = read_drive_csv, network: tuple[str, str] | None = None,
-              on_result: Callable[[str, str, str], None] | None = None) -> BatchSummary:
+def run_batch(
+    jobs: Sequence[DriveJob],
+    out_dir: str | Path,
+    route: Route,
+    client,
+    *,
+    method: str | None = None,
+    model_path: str | None = None,
+    trim_m: float = DEFAULT_TRIM_M,
+    station_m: float = DEFAULT_STATION_M,
+    key_file: str | Path | None = None,
+    max_in_flight: int | None = None,
+    load: Loader = read_drive_csv,
+    network: tuple[str, str] | None = None,
+    on_result: Callable[[str, str, str], None] | None = None,
+) -> BatchSummary:
     """Process ``jobs`` on ``client`` into ``out_dir/segments.duckdb`` (see module docstring).
 
     ``on_result(input, status, message)`` is called as each drive finishes (status ``done``,
@@ -160,8 +181,14 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
         stretches = network_stretches(network[0], route, network[1])
         reference = f"network {hashlib.sha256(network[0].encode()).hexdigest()[:16]}"
     with SegmentStore(out / DB_NAME) as store:
-        store.check_meta({"route": route.name, "route_length_m": f"{route.length_m:.1f}",
-                          "reference": reference, "trim_m": f"{trim_m:g}"})
+        store.check_meta(
+            {
+                "route": route.name,
+                "route_length_m": f"{route.length_m:.1f}",
+                "reference": reference,
+                "trim_m": f"{trim_m:g}",
+            }
+        )
         pending, seen = [], {}
         for job in jobs:
             if not Path(job.path).exists():
@@ -190,10 +217,20 @@ def run_batch(jobs: Sequence[DriveJob], out_dir: str | Path, route: Route, clien
             job, drive_id = queue.pop(0)
             digest = vehicles[job.vehicle_path].digest()
             data = client.scatter([pack_input(job.path)], hash=False)[0]
-            future = client.submit(process_packed, data, Path(job.path).is_dir(), load,
-                                   scattered[digest], route_text, trim_m, stretches,
-                                   Path(job.path).name, key=f"drive-{drive_id}", pure=False,
-                                   retries=0)
+            future = client.submit(
+                process_packed,
+                data,
+                Path(job.path).is_dir(),
+                load,
+                scattered[digest],
+                route_text,
+                trim_m,
+                stretches,
+                Path(job.path).name,
+                key=f"drive-{drive_id}",
+                pure=False,
+                retries=0,
+            )
             running[future.key] = (job, drive_id, digest, data)
             futures.add(future)
 

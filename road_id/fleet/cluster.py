@@ -6,6 +6,7 @@ host's own addresses) unless the caller says ``insecure``. TLS uses dask's own s
 configuration (:class:`distributed.Security`), from a CA file and this client's certificate
 and key; the scheduler and workers are started with theirs (docs/fleet.md section 4).
 """
+
 from __future__ import annotations
 
 import ipaddress
@@ -39,8 +40,12 @@ def security(tls: TlsFiles | None):
                 pass
         except OSError as exc:
             raise UserError(f"cannot read the TLS {name} file {path}: {exc.strerror}") from None
-    return Security(tls_ca_file=tls.ca_file, tls_client_cert=tls.cert, tls_client_key=tls.key,
-                    require_encryption=True)
+    return Security(
+        tls_ca_file=tls.ca_file,
+        tls_client_cert=tls.cert,
+        tls_client_key=tls.key,
+        require_encryption=True,
+    )
 
 
 def _local_addresses() -> set[str]:
@@ -81,21 +86,29 @@ def check_address(address: str, tls: TlsFiles | None, insecure: bool) -> str:
     except (ValueError, TypeError) as exc:
         raise UserError(f"bad scheduler address {address!r}: {exc}") from None
     if scheme == "tls" and tls is None:
-        raise UserError(f"{address} is a TLS scheduler: give --tls-ca-file, --tls-cert and "
-                        "--tls-key")
+        raise UserError(
+            f"{address} is a TLS scheduler: give --tls-ca-file, --tls-cert and --tls-key"
+        )
     if scheme == "tcp" and tls is not None:
         raise UserError(f"TLS files were given but {address} is plain TCP; use tls://")
     if scheme not in ("tcp", "tls"):
         raise UserError(f"scheduler protocol {scheme!r} is not supported; use tcp:// or tls://")
     if scheme == "tcp" and not insecure and not is_this_host(host):
-        raise UserError(f"refusing to send drives over plain TCP to {host}, which is not this "
-                        "host: use a TLS scheduler (tls:// with --tls-ca-file, --tls-cert, "
-                        "--tls-key) or accept it with --insecure")
+        raise UserError(
+            f"refusing to send drives over plain TCP to {host}, which is not this "
+            "host: use a TLS scheduler (tls:// with --tls-ca-file, --tls-cert, "
+            "--tls-key) or accept it with --insecure"
+        )
     return f"{scheme}://{location}"
 
 
-def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure: bool,
-            timeout_s: float = CONNECT_TIMEOUT_S):
+def connect(
+    scheduler: str | None,
+    workers: int,
+    tls: TlsFiles | None,
+    insecure: bool,
+    timeout_s: float = CONNECT_TIMEOUT_S,
+):
     """A ``distributed.Client``: to ``scheduler``, else to a new local cluster of ``workers``.
 
     UserError when the scheduler cannot be reached. The caller closes the client (and its
@@ -107,17 +120,23 @@ def connect(scheduler: str | None, workers: int, tls: TlsFiles | None, insecure:
     if scheduler is not None:
         address = check_address(scheduler, tls, insecure)
         try:
-            return Client(address, security=sec, timeout=timeout_s,
-                          set_as_default=False)
+            return Client(address, security=sec, timeout=timeout_s, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise UserError(f"cannot reach the Dask scheduler at {address}: "
-                            f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") \
-                from None
+            raise UserError(
+                f"cannot reach the Dask scheduler at {address}: "
+                f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+            ) from None
     if workers < 1:
         raise UserError("--workers must be at least 1")
     kwargs = {"protocol": "tls://", "security": sec} if sec is not None else {}
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           worker_dashboard_address=None,
-                           silence_logs=logging.ERROR, **kwargs)
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+        silence_logs=logging.ERROR,
+        **kwargs,
+    )
     return Client(cluster, security=sec, set_as_default=False)

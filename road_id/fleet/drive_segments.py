@@ -15,6 +15,7 @@ estimate's own 1-sigma relative to the profile it estimates (a small relative er
 profile scales the quarter car's rectified slope, hence the HRI, by the same factor).
 Nothing of the GPS fixes is kept beyond the placement.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -25,19 +26,19 @@ import numpy as np
 
 from road_id.errors import UserError
 from road_id.fleet.placement import Placement, place_by_distance, place_on_route
+from road_id.fleet.stations import Stretch, fixed_stations, rate_stretches
 from road_id.identification.identify import gap_warnings, identify_measurements
 from road_id.identification.protocol import Identifier
 from road_id.io.drives import DriveInput
 from road_id.model.route import Route
-from road_id.fleet.stations import Stretch, fixed_stations, rate_stretches
 from road_id.roughness import RoughnessWarning
 from road_id.series import trapezoid_distance
 
 DEFAULT_TRIM_M = 200.0
 DEFAULT_STATION_M = 100.0
-SIGMA_FLOOR = 0.005     # relative: the estimate's sigma never claims better than 0.5 %
-GRID_DX_M = 0.05    # divides the IRI's 250 mm moving average exactly (0.1 m is 2.5 samples)
-PLACEMENT_GUARD_SIGMAS = 3.0   # trimmed stretch widened by 3 x the placement's residual RMS
+SIGMA_FLOOR = 0.005  # relative: the estimate's sigma never claims better than 0.5 %
+GRID_DX_M = 0.05  # divides the IRI's 250 mm moving average exactly (0.1 m is 2.5 samples)
+PLACEMENT_GUARD_SIGMAS = 3.0  # trimmed stretch widened by 3 x the placement's residual RMS
 MIN_GUARD_M = 5.0
 
 
@@ -48,7 +49,7 @@ class StationSegment:
     station: int
     start_m: float
     end_m: float
-    t_start_s: float        # drive time (s from its first sample) at the station's start
+    t_start_s: float  # drive time (s from its first sample) at the station's start
     t_end_s: float
     start_lat_deg: float
     start_lon_deg: float
@@ -74,7 +75,7 @@ class DriveResult:
     placement: Placement
     segments: list[StationSegment]
     warnings: list[str] = field(default_factory=list)
-    cpu_s: float = 0.0      # worker CPU time of the task (s): reading, identifying, rating
+    cpu_s: float = 0.0  # worker CPU time of the task (s): reading, identifying, rating
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -85,10 +86,16 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
 
 
-def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
-                   trim_m: float = DEFAULT_TRIM_M, station_m: float = DEFAULT_STATION_M,
-                   start_m: float = 0.0, stretches: Sequence[Stretch] | None = None
-                   ) -> DriveResult:
+def drive_segments(
+    drive: DriveInput,
+    identifier: Identifier,
+    route: Route,
+    *,
+    trim_m: float = DEFAULT_TRIM_M,
+    station_m: float = DEFAULT_STATION_M,
+    start_m: float = 0.0,
+    stretches: Sequence[Stretch] | None = None,
+) -> DriveResult:
     """Identify ``drive`` and rate every whole station of ``route`` it covers after trimming.
 
     ``stretches`` (:mod:`road_id.fleet.stations`) replace the fixed ``station_m`` stations,
@@ -103,46 +110,60 @@ def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
         place = place_on_route(drive.fixes, m.time_s, odo, route)
     else:
         place = place_by_distance(start_m)
-        notes.append(f"no GPS position: placed by distance only, from {start_m:g} m of route "
-                     f"{route.name}")
+        notes.append(
+            f"no GPS position: placed by distance only, from {start_m:g} m of route {route.name}"
+        )
     est = identify_measurements(identifier, m)
     notes += gap_warnings(m, est)
     s_first, s_last = place.route_m(odo[0]), place.route_m(odo[-1])
     # The trimmed stretch grows by the placement's uncertainty, so it holds wherever the trip
     # really started.
-    guard = trim_m + (max(PLACEMENT_GUARD_SIGMAS * place.residual_rms_m, MIN_GUARD_M)
-                      if place.by_gps and trim_m > 0 else 0.0)
+    guard = trim_m + (
+        max(PLACEMENT_GUARD_SIGMAS * place.residual_rms_m, MIN_GUARD_M)
+        if place.by_gps and trim_m > 0
+        else 0.0
+    )
     s_est = place.route_m(est.distance_m)
     lo = max(s_first + guard, s_est[0], 0.0) - 1e-9
     hi = min(s_last - guard, s_est[-1], route.length_m) + 1e-9
-    covered = [st for st in (stretches if stretches is not None
-                             else fixed_stations(route, station_m))
-               if st.start_m >= lo and st.end_m <= hi]
+    covered = [
+        st
+        for st in (stretches if stretches is not None else fixed_stations(route, station_m))
+        if st.start_m >= lo and st.end_m <= hi
+    ]
     if not covered:
         what = "stretch of the network" if stretches is not None else f"{station_m:g} m station"
-        raise UserError(f"no whole {what} left after trimming {trim_m:g} m at each end of a "
-                        f"{s_last - s_first:.0f} m drive")
+        raise UserError(
+            f"no whole {what} left after trimming {trim_m:g} m at each end of a "
+            f"{s_last - s_first:.0f} m drive"
+        )
     first = min(st.start_m for st in covered)
     grid = first + GRID_DX_M * np.arange(
-        int(np.floor((max(st.end_m for st in covered) - first) / GRID_DX_M + 1e-6)) + 1)
+        int(np.floor((max(st.end_m for st in covered) - first) / GRID_DX_M + 1e-6)) + 1
+    )
     inside = np.ones(grid.size, dtype=bool)
-    for a, b in est.gaps:   # no road is invented across a gap of the estimate
+    for a, b in est.gaps:  # no road is invented across a gap of the estimate
         inside &= ~((grid > place.route_m(a)) & (grid < place.route_m(b)))
 
     def on_grid(values: np.ndarray) -> np.ndarray:
         return np.where(inside, np.interp(grid, s_est, values), np.nan)
 
-    tracks = ({"left": on_grid(est.left_m), "right": on_grid(est.right_m),
-               "avg": on_grid(est.avg_m)} if est.tracks_separable
-              else {"single": on_grid(est.avg_m)})
+    tracks = (
+        {"left": on_grid(est.left_m), "right": on_grid(est.right_m), "avg": on_grid(est.avg_m)}
+        if est.tracks_separable
+        else {"single": on_grid(est.avg_m)}
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RoughnessWarning)
         rated = rate_stretches(grid, tracks, covered)
     notes += [str(w.message) for w in caught]
     avg, sig = on_grid(est.avg_m), on_grid(est.sigma_avg_m)
     t_est = est.time_s
-    by_station = {st.index: {"start": st.start_m, "end": st.end_m, **rated[st.index]}
-                  for st in covered if st.index in rated}
+    by_station = {
+        st.index: {"start": st.start_m, "end": st.end_m, **rated[st.index]}
+        for st in covered
+        if st.index in rated
+    }
     segments = []
     for k, e in sorted(by_station.items()):
         main = e.get("hri") or e.get("single")
@@ -153,19 +174,34 @@ def drive_segments(drive: DriveInput, identifier: Identifier, route: Route, *,
         (lat0, lat1), (lon0, lon1) = route.position_at(np.array([e["start"], e["end"]]))
         d0, d1 = (np.array([e["start"], e["end"]]) - place.offset_m) / place.scale
         left, right = e.get("left"), e.get("right")
-        segments.append(StationSegment(
-            station=k, start_m=float(e["start"]), end_m=float(e["end"]),
-            t_start_s=float(np.interp(d0, est.distance_m, t_est) - m.time_s[0]),
-            t_end_s=float(np.interp(d1, est.distance_m, t_est) - m.time_s[0]),
-            start_lat_deg=float(lat0), start_lon_deg=float(lon0),
-            end_lat_deg=float(lat1), end_lon_deg=float(lon1),
-            hri_m_per_km=main.iri_m_per_km, sigma_hri_m_per_km=main.iri_m_per_km * rel,
-            iri_left_m_per_km=left.iri_m_per_km if left else None,
-            iri_right_m_per_km=right.iri_m_per_km if right else None,
-            gd_n0_m3=main.gd_n0_m3, iso_class=main.iso_class,
-            valid_fraction=main.valid_fraction))
+        segments.append(
+            StationSegment(
+                station=k,
+                start_m=float(e["start"]),
+                end_m=float(e["end"]),
+                t_start_s=float(np.interp(d0, est.distance_m, t_est) - m.time_s[0]),
+                t_end_s=float(np.interp(d1, est.distance_m, t_est) - m.time_s[0]),
+                start_lat_deg=float(lat0),
+                start_lon_deg=float(lon0),
+                end_lat_deg=float(lat1),
+                end_lon_deg=float(lon1),
+                hri_m_per_km=main.iri_m_per_km,
+                sigma_hri_m_per_km=main.iri_m_per_km * rel,
+                iri_left_m_per_km=left.iri_m_per_km if left else None,
+                iri_right_m_per_km=right.iri_m_per_km if right else None,
+                gd_n0_m3=main.gd_n0_m3,
+                iso_class=main.iso_class,
+                valid_fraction=main.valid_fraction,
+            )
+        )
     if not segments:
         raise UserError("no station had enough valid estimate to rate")
-    return DriveResult(n_samples=len(m.time_s), duration_s=float(m.time_s[-1] - m.time_s[0]),
-                       length_m=float(odo[-1]), method=identifier.name, placement=place,
-                       segments=segments, warnings=list(dict.fromkeys(notes)))
+    return DriveResult(
+        n_samples=len(m.time_s),
+        duration_s=float(m.time_s[-1] - m.time_s[0]),
+        length_m=float(odo[-1]),
+        method=identifier.name,
+        placement=place,
+        segments=segments,
+        warnings=list(dict.fromkeys(notes)),
+    )

@@ -18,6 +18,7 @@ Every pass (one drive over one station) brings an HRI with its 1-sigma. Per stat
 Per-track IRI (when separated) is merged the same way with the HRI's weights; Gd(n0) as the
 weighted geometric mean, and the ISO class from it.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
@@ -91,10 +92,14 @@ def vehicle_gains(passes: list[Pass], payload_known: dict[str, bool]) -> list[Ve
         reference[k] = float(np.sum(w * h) / np.sum(w))
     out = []
     for vid in unknown_ids:
-        ratios = [reference[p.station] / p.hri for p in passes
-                  if p.vehicle_id == vid and p.station in reference and p.hri > 0]
-        stations_shared = len({p.station for p in passes
-                               if p.vehicle_id == vid and p.station in reference})
+        ratios = [
+            reference[p.station] / p.hri
+            for p in passes
+            if p.vehicle_id == vid and p.station in reference and p.hri > 0
+        ]
+        stations_shared = len(
+            {p.station for p in passes if p.vehicle_id == vid and p.station in reference}
+        )
         if stations_shared >= MIN_GAIN_STATIONS:
             out.append(VehicleGain(vid, float(np.median(ratios)), stations_shared, True))
         else:
@@ -102,8 +107,9 @@ def vehicle_gains(passes: list[Pass], payload_known: dict[str, bool]) -> list[Ve
     return out
 
 
-def merge_passes(passes: list[Pass], payload_known: dict[str, bool]
-                 ) -> tuple[list[MergedStation], list[VehicleGain]]:
+def merge_passes(
+    passes: list[Pass], payload_known: dict[str, bool]
+) -> tuple[list[MergedStation], list[VehicleGain]]:
     """Merged stations (in station order) and the vehicle gains that were applied."""
     gains = vehicle_gains(passes, payload_known)
     factor = {g.vehicle_id: g.gain for g in gains}
@@ -124,8 +130,11 @@ def merge_passes(passes: list[Pass], payload_known: dict[str, bool]
             rep_cv = rep / mean if mean > 0 else None
 
         def track(name: str) -> float | None:
-            vals = [(getattr(p, name) * factor.get(p.vehicle_id, 1.0), wi)
-                    for p, wi in zip(group, w) if getattr(p, name) is not None]
+            vals = [
+                (getattr(p, name) * factor.get(p.vehicle_id, 1.0), wi)
+                for p, wi in zip(group, w)
+                if getattr(p, name) is not None
+            ]
             if not vals:
                 return None
             v, wv = np.array(vals).T
@@ -133,10 +142,19 @@ def merge_passes(passes: list[Pass], payload_known: dict[str, bool]
 
         gd = np.array([p.gd_n0_m3 * factor.get(p.vehicle_id, 1.0) ** 2 for p in group])
         gd_mean = float(np.exp(np.sum(w * np.log(np.maximum(gd, 1e-30))) / np.sum(w)))
-        merged.append(MergedStation(
-            station=k, hri_m_per_km=mean, sigma_hri_m_per_km=sigma,
-            iri_left_m_per_km=track("iri_left"), iri_right_m_per_km=track("iri_right"),
-            gd_n0_m3=gd_mean, iso_class=classify_gd_n0(gd_mean), n_passes=n,
-            n_vehicles=len({p.vehicle_id for p in group}), repeatability_m_per_km=rep,
-            repeatability_cv=rep_cv))
+        merged.append(
+            MergedStation(
+                station=k,
+                hri_m_per_km=mean,
+                sigma_hri_m_per_km=sigma,
+                iri_left_m_per_km=track("iri_left"),
+                iri_right_m_per_km=track("iri_right"),
+                gd_n0_m3=gd_mean,
+                iso_class=classify_gd_n0(gd_mean),
+                n_passes=n,
+                n_vehicles=len({p.vehicle_id for p in group}),
+                repeatability_m_per_km=rep,
+                repeatability_cv=rep_cv,
+            )
+        )
     return merged, gains

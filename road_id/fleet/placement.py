@@ -10,6 +10,7 @@ times in the drive: over 200 s drives its RMS error along the drive is about two
 fix's along-route error (1.6 m against 2.5 m, 40 simulated drives; ``test/fleet/test_route.py``
 asserts less than 0.8), larger at the drive's two ends.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,10 +21,10 @@ from road_id.errors import UserError
 from road_id.io.drives import Fixes
 from road_id.model.route import Route
 
-MAX_OFF_ROUTE_M = 30.0    # a fix this far from the route is not on it (another road, multipath)
+MAX_OFF_ROUTE_M = 30.0  # a fix this far from the route is not on it (another road, multipath)
 MIN_ON_ROUTE_FRACTION = 0.8
 MIN_FIXES = 10
-MAX_SCALE_ERROR = 0.05    # odometer scale outside 1 +- 5 %: the speed signal is wrong
+MAX_SCALE_ERROR = 0.05  # odometer scale outside 1 +- 5 %: the speed signal is wrong
 
 
 @dataclass(frozen=True)
@@ -43,12 +44,14 @@ class Placement:
 
 def place_by_distance(start_m: float = 0.0) -> Placement:
     """A drive without position, assumed to start at route distance ``start_m``."""
-    return Placement(scale=1.0, offset_m=float(start_m), residual_rms_m=float("nan"), n_fixes=0,
-                     by_gps=False)
+    return Placement(
+        scale=1.0, offset_m=float(start_m), residual_rms_m=float("nan"), n_fixes=0, by_gps=False
+    )
 
 
-def place_on_route(fixes: Fixes, time_s: np.ndarray, odometry_m: np.ndarray,
-                   route: Route) -> Placement:
+def place_on_route(
+    fixes: Fixes, time_s: np.ndarray, odometry_m: np.ndarray, route: Route
+) -> Placement:
     """Fit the drive's placement on ``route`` to its GPS fixes; UserError when it is not on it.
 
     ``time_s`` and ``odometry_m`` are the measurement samples' times (s) and front-axle odometry
@@ -57,15 +60,18 @@ def place_on_route(fixes: Fixes, time_s: np.ndarray, odometry_m: np.ndarray,
     t = np.asarray(time_s, dtype=float)
     inside = (fixes.time_s >= t[0]) & (fixes.time_s <= t[-1])
     if np.count_nonzero(inside) < MIN_FIXES:
-        raise UserError(f"only {np.count_nonzero(inside)} GPS fixes during the drive "
-                        f"(need {MIN_FIXES})")
+        raise UserError(
+            f"only {np.count_nonzero(inside)} GPS fixes during the drive (need {MIN_FIXES})"
+        )
     s_fix, off = route.locate(fixes.lat_deg[inside], fixes.lon_deg[inside])
     d_fix = np.interp(fixes.time_s[inside], t, np.asarray(odometry_m, dtype=float))
     on = off <= MAX_OFF_ROUTE_M
     if np.mean(on) < MIN_ON_ROUTE_FRACTION:
-        raise UserError(f"the drive is not on route {route.name}: {100 * (1 - np.mean(on)):.0f} % "
-                        f"of its GPS fixes are more than {MAX_OFF_ROUTE_M:g} m from it "
-                        f"(median {np.median(off):.0f} m)")
+        raise UserError(
+            f"the drive is not on route {route.name}: {100 * (1 - np.mean(on)):.0f} % "
+            f"of its GPS fixes are more than {MAX_OFF_ROUTE_M:g} m from it "
+            f"(median {np.median(off):.0f} m)"
+        )
     keep = on.copy()
     for _ in range(3):
         scale, offset = np.polyfit(d_fix[keep], s_fix[keep], 1)
@@ -76,10 +82,19 @@ def place_on_route(fixes: Fixes, time_s: np.ndarray, odometry_m: np.ndarray,
             break
         keep = new
     if scale < 0:
-        raise UserError(f"the drive goes against the direction of route {route.name} "
-                        "(reverse passes are not supported yet)")
+        raise UserError(
+            f"the drive goes against the direction of route {route.name} "
+            "(reverse passes are not supported yet)"
+        )
     if abs(scale - 1.0) > MAX_SCALE_ERROR:
-        raise UserError(f"odometry and GPS disagree by {100 * abs(scale - 1):.1f} % in distance "
-                        "(check the speed signal's units)")
-    return Placement(scale=float(scale), offset_m=float(offset), residual_rms_m=sigma,
-                     n_fixes=int(np.count_nonzero(keep)), by_gps=True)
+        raise UserError(
+            f"odometry and GPS disagree by {100 * abs(scale - 1):.1f} % in distance "
+            "(check the speed signal's units)"
+        )
+    return Placement(
+        scale=float(scale),
+        offset_m=float(offset),
+        residual_rms_m=sigma,
+        n_fixes=int(np.count_nonzero(keep)),
+        by_gps=True,
+    )

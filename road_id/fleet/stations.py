@@ -14,6 +14,7 @@ Roughness of a stretch comes from :func:`rate_stretches`: the golden quarter car
 through the drive's profile and each stretch's IRI is the mean of the steps centred in it, as
 :func:`road_id.roughness.segment_roughness` does for equal segments.
 """
+
 from __future__ import annotations
 
 import json
@@ -42,7 +43,7 @@ class Stretch:
     segment_id: str
     start_m: float
     end_m: float
-    coordinates: tuple[tuple[float, float], ...]   # [longitude, latitude] pairs (deg)
+    coordinates: tuple[tuple[float, float], ...]  # [longitude, latitude] pairs (deg)
 
 
 def fixed_stations(route: Route, spacing_m: float = 100.0) -> list[Stretch]:
@@ -53,9 +54,15 @@ def fixed_stations(route: Route, spacing_m: float = 100.0) -> list[Stretch]:
     for k in range(int(np.floor(route.length_m / spacing_m + 1e-9))):
         start, end = k * spacing_m, (k + 1) * spacing_m
         lat, lon = route.stretch(start, end)
-        out.append(Stretch(k, str(k), start, end,
-                           tuple((round(float(b), 7), round(float(a), 7))
-                                 for a, b in zip(lat, lon))))
+        out.append(
+            Stretch(
+                k,
+                str(k),
+                start,
+                end,
+                tuple((round(float(b), 7), round(float(a), 7)) for a, b in zip(lat, lon)),
+            )
+        )
     return out
 
 
@@ -64,12 +71,14 @@ def _feature_id(feature: Mapping, i: int) -> str:
     for value in (feature.get("id"), props.get("segment_id"), props.get("id")):
         if value is not None and str(value).strip():
             return str(value)
-    raise UserError(f"network feature {i + 1} has no segment id (feature 'id' or a "
-                    f"'segment_id' property)")
+    raise UserError(
+        f"network feature {i + 1} has no segment id (feature 'id' or a 'segment_id' property)"
+    )
 
 
-def network_stretches(text: str, route: Route, where: str = "network",
-                      tolerance_m: float = NETWORK_TOLERANCE_M) -> list[Stretch]:
+def network_stretches(
+    text: str, route: Route, where: str = "network", tolerance_m: float = NETWORK_TOLERANCE_M
+) -> list[Stretch]:
     """The features of a centreline network that lie along ``route`` (see module docstring)."""
     try:
         tree = json.loads(text)
@@ -100,16 +109,19 @@ def network_stretches(text: str, route: Route, where: str = "network",
             continue
         found.append((start, end, sid, tuple((float(a), float(b)) for a, b in coords)))
     if not found:
-        raise UserError(f"{where}: no feature lies along route {route.name} (within "
-                        f"{tolerance_m:g} m)")
+        raise UserError(
+            f"{where}: no feature lies along route {route.name} (within {tolerance_m:g} m)"
+        )
     found.sort()
     return [Stretch(i, sid, a, b, shape) for i, (a, b, sid, shape) in enumerate(found)]
 
 
-def rate_stretches(grid: np.ndarray, tracks: Mapping[str, np.ndarray],
-                   stretches: Sequence[Stretch],
-                   band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M
-                   ) -> dict[int, dict[str, SegmentRoughness]]:
+def rate_stretches(
+    grid: np.ndarray,
+    tracks: Mapping[str, np.ndarray],
+    stretches: Sequence[Stretch],
+    band_wavelength_m: tuple[float, float] = DEFAULT_BAND_WAVELENGTH_M,
+) -> dict[int, dict[str, SegmentRoughness]]:
     """Roughness rows per stretch index and track over one profile (route distance ``grid`` m).
 
     ``tracks`` as for :func:`road_id.roughness.segment_roughness`. Stretches without enough
@@ -128,8 +140,9 @@ def rate_stretches(grid: np.ndarray, tracks: Mapping[str, np.ndarray],
     for st in stretches:
         last = st.end_m >= prof.x[-1] - 1e-9 * prof.dx
         with warnings.catch_warnings():
-            rows, lost = segment_rows(st.start_m, st.end_m, last, prof.x, prof.dx, centre,
-                                      prof.tracks, steps, band)
+            rows, lost = segment_rows(
+                st.start_m, st.end_m, last, prof.x, prof.dx, centre, prof.tracks, steps, band
+            )
         dropped += lost
         if rows:
             out[st.index] = {r.track: r for r in rows}

@@ -22,6 +22,7 @@ Every write is one transaction: a drive and its segments appear together or not 
 merged tables are replaced in one go, so a batch killed at any point leaves a consistent
 database that a rerun completes.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -64,14 +65,41 @@ CREATE TABLE IF NOT EXISTS merged (
 CREATE TABLE IF NOT EXISTS vehicle_gains (
     vehicle_id TEXT PRIMARY KEY, gain DOUBLE, n_stations INTEGER, estimated BOOLEAN);
 """
-SEGMENT_COLUMNS = ("station", "start_m", "end_m", "t_start_s", "t_end_s", "start_lat_deg",
-                   "start_lon_deg", "end_lat_deg", "end_lon_deg", "hri_m_per_km",
-                   "sigma_hri_m_per_km", "iri_left_m_per_km", "iri_right_m_per_km", "gd_n0_m3",
-                   "iso_class", "valid_fraction")
-MERGED_COLUMNS = ("station", "segment_id", "start_m", "end_m", "geometry_json", "hri_m_per_km",
-                  "sigma_hri_m_per_km", "iri_left_m_per_km", "iri_right_m_per_km", "gd_n0_m3",
-                  "iso_class", "n_passes", "n_vehicles", "repeatability_m_per_km",
-                  "repeatability_cv")
+SEGMENT_COLUMNS = (
+    "station",
+    "start_m",
+    "end_m",
+    "t_start_s",
+    "t_end_s",
+    "start_lat_deg",
+    "start_lon_deg",
+    "end_lat_deg",
+    "end_lon_deg",
+    "hri_m_per_km",
+    "sigma_hri_m_per_km",
+    "iri_left_m_per_km",
+    "iri_right_m_per_km",
+    "gd_n0_m3",
+    "iso_class",
+    "valid_fraction",
+)
+MERGED_COLUMNS = (
+    "station",
+    "segment_id",
+    "start_m",
+    "end_m",
+    "geometry_json",
+    "hri_m_per_km",
+    "sigma_hri_m_per_km",
+    "iri_left_m_per_km",
+    "iri_right_m_per_km",
+    "gd_n0_m3",
+    "iso_class",
+    "n_passes",
+    "n_vehicles",
+    "repeatability_m_per_km",
+    "repeatability_cv",
+)
 DB_NAME = "segments.duckdb"
 KEY_NAME = "pseudonym.key"
 
@@ -146,8 +174,9 @@ class SegmentStore:
             clash = {k: (have[k], v) for k, v in values.items() if k in have and have[k] != v}
             if clash:
                 k, (old, new) = next(iter(clash.items()))
-                raise UserError(f"{self.path} was built with {k} = {old}, not {new}; use another "
-                                "--out folder")
+                raise UserError(
+                    f"{self.path} was built with {k} = {old}, not {new}; use another --out folder"
+                )
             for k, v in values.items():
                 if k not in have:
                     con.execute("INSERT INTO meta VALUES (?, ?)", [k, v])
@@ -157,53 +186,73 @@ class SegmentStore:
 
     # ------------------------------------------------------------------ drives
     def drive_status(self, drive_id: str) -> str | None:
-        row = self.con.execute("SELECT status FROM drives WHERE drive_id = ?",
-                               [drive_id]).fetchone()
+        row = self.con.execute(
+            "SELECT status FROM drives WHERE drive_id = ?", [drive_id]
+        ).fetchone()
         return row[0] if row else None
 
     def _vehicle(self, con, vehicle_id: str, digest: str, payload_known: bool) -> None:
-        con.execute("INSERT INTO vehicles VALUES (?, ?, ?) ON CONFLICT (vehicle_id) DO UPDATE SET "
-                    "model_digest = excluded.model_digest, payload_known = excluded.payload_known",
-                    [vehicle_id, digest, payload_known])
+        con.execute(
+            "INSERT INTO vehicles VALUES (?, ?, ?) ON CONFLICT (vehicle_id) DO UPDATE SET "
+            "model_digest = excluded.model_digest, payload_known = excluded.payload_known",
+            [vehicle_id, digest, payload_known],
+        )
 
-    def write_drive(self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool,
-                    result: DriveResult) -> None:
+    def write_drive(
+        self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, result: DriveResult
+    ) -> None:
         """A finished drive and all its segments, in one transaction (replacing a failed try)."""
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
             p = result.placement
-            con.execute("INSERT INTO drives VALUES (?, ?, 'done', NULL, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        [drive_id, vehicle_id, result.method, result.n_samples, result.duration_s,
-                         result.length_m, p.by_gps,
-                         p.residual_rms_m if p.by_gps else None, len(result.segments),
-                         json.dumps(result.warnings)])
-            rows = [[drive_id, vehicle_id, *(asdict(s)[c] for c in SEGMENT_COLUMNS)]
-                    for s in result.segments]
+            con.execute(
+                "INSERT INTO drives VALUES (?, ?, 'done', NULL, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [
+                    drive_id,
+                    vehicle_id,
+                    result.method,
+                    result.n_samples,
+                    result.duration_s,
+                    result.length_m,
+                    p.by_gps,
+                    p.residual_rms_m if p.by_gps else None,
+                    len(result.segments),
+                    json.dumps(result.warnings),
+                ],
+            )
+            rows = [
+                [drive_id, vehicle_id, *(asdict(s)[c] for c in SEGMENT_COLUMNS)]
+                for s in result.segments
+            ]
             marks = ", ".join("?" * (len(SEGMENT_COLUMNS) + 2))
             con.executemany(f"INSERT INTO segments VALUES ({marks})", rows)
 
-    def write_failure(self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool,
-                      reason: str) -> None:
+    def write_failure(
+        self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, reason: str
+    ) -> None:
         """A drive that could not be processed, with the reason (retried by the next run)."""
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
-            con.execute("INSERT INTO drives (drive_id, vehicle_id, status, reason) "
-                        "VALUES (?, ?, 'failed', ?)", [drive_id, vehicle_id, reason])
+            con.execute(
+                "INSERT INTO drives (drive_id, vehicle_id, status, reason) "
+                "VALUES (?, ?, 'failed', ?)",
+                [drive_id, vehicle_id, reason],
+            )
 
     # ------------------------------------------------------------------ merging
     def passes(self) -> tuple[list[Pass], dict[str, bool]]:
         rows = self.con.execute(
             "SELECT station, vehicle_id, hri_m_per_km, sigma_hri_m_per_km, iri_left_m_per_km, "
-            "iri_right_m_per_km, gd_n0_m3 FROM segments ORDER BY station, drive_id").fetchall()
+            "iri_right_m_per_km, gd_n0_m3 FROM segments ORDER BY station, drive_id"
+        ).fetchall()
         known = dict(self.con.execute("SELECT vehicle_id, payload_known FROM vehicles").fetchall())
         return [Pass(*r) for r in rows], known
 
-    def merge(self, stretches: Sequence[Stretch]
-              ) -> tuple[list[MergedStation], list[VehicleGain]]:
+    def merge(self, stretches: Sequence[Stretch]) -> tuple[list[MergedStation], list[VehicleGain]]:
         """Recompute the merged stations and vehicle gains from all segments (one transaction).
 
         ``stretches`` are the network the segments were rated on (their index is ``station``).
@@ -218,15 +267,21 @@ class SegmentStore:
             for m in merged:
                 st = by_index[m.station]
                 d = asdict(m)
-                d.update(segment_id=st.segment_id, start_m=st.start_m, end_m=st.end_m,
-                         geometry_json=json.dumps([list(c) for c in st.coordinates]))
+                d.update(
+                    segment_id=st.segment_id,
+                    start_m=st.start_m,
+                    end_m=st.end_m,
+                    geometry_json=json.dumps([list(c) for c in st.coordinates]),
+                )
                 rows.append([d[c] for c in MERGED_COLUMNS])
             if rows:
                 marks = ", ".join("?" * len(MERGED_COLUMNS))
                 con.executemany(f"INSERT INTO merged VALUES ({marks})", rows)
             if gains:
-                con.executemany("INSERT INTO vehicle_gains VALUES (?, ?, ?, ?)",
-                                [[g.vehicle_id, g.gain, g.n_stations, g.estimated] for g in gains])
+                con.executemany(
+                    "INSERT INTO vehicle_gains VALUES (?, ?, ?, ?)",
+                    [[g.vehicle_id, g.gain, g.n_stations, g.estimated] for g in gains],
+                )
         return merged, gains
 
     def merged_rows(self) -> list[dict]:
@@ -236,7 +291,12 @@ class SegmentStore:
 
     def table(self, name: str) -> list[tuple]:
         """Every row of a table in a fixed order (for comparisons and exports)."""
-        order = {"meta": "key", "vehicles": "vehicle_id", "drives": "drive_id",
-                 "segments": "drive_id, station", "merged": "station",
-                 "vehicle_gains": "vehicle_id"}[name]
+        order = {
+            "meta": "key",
+            "vehicles": "vehicle_id",
+            "drives": "drive_id",
+            "segments": "drive_id, station",
+            "merged": "station",
+            "vehicle_gains": "vehicle_id",
+        }[name]
         return self.con.execute(f"SELECT * FROM {name} ORDER BY {order}").fetchall()

@@ -4,6 +4,7 @@ Accepted: a bare LineString geometry, a Feature holding one, or a FeatureCollect
 LineString feature is the route. ``default`` names the route shipped with the package
 (``config/routes/default.geojson``, a made-up 5 km road).
 """
+
 from __future__ import annotations
 
 import json
@@ -52,8 +53,9 @@ def route_from_geojson(text: str, where: str = "route", name: str = "route") -> 
     try:
         arr = np.asarray(coords, dtype=float)
     except (TypeError, ValueError):
-        raise UserError(f"{where}: LineString coordinates must be [longitude, latitude] numbers") \
-            from None
+        raise UserError(
+            f"{where}: LineString coordinates must be [longitude, latitude] numbers"
+        ) from None
     if arr.ndim != 2 or arr.shape[1] < 2 or arr.shape[0] < 2:
         raise UserError(f"{where}: a route needs at least two [longitude, latitude] positions")
     try:
@@ -74,7 +76,14 @@ def read_route(name: str | Path) -> Route:
 
 def route_to_geojson(route: Route) -> str:
     """The route as a GeoJSON Feature (coordinates rounded to 1e-7 deg, about 1 cm)."""
-    coords = [[round(float(lon), 7), round(float(lat), 7)]
-              for lat, lon in zip(route.lat_deg, route.lon_deg)]
-    return json.dumps({"type": "Feature", "properties": {"name": route.name},
-                       "geometry": {"type": "LineString", "coordinates": coords}})
+    coords = [
+        [round(float(lon), 7), round(float(lat), 7)]
+        for lat, lon in zip(route.lat_deg, route.lon_deg)
+    ]
+    return json.dumps(
+        {
+            "type": "Feature",
+            "properties": {"name": route.name},
+            "geometry": {"type": "LineString", "coordinates": coords},
+        }
+    )

@@ -9,6 +9,7 @@ a GPS receiver's error; longer routes should be split (docs/fleet.md section 1).
 Distances along the route (m) run from 0 at its first vertex to :attr:`Route.length_m` at the
 last one. A vehicle driving the route forward has its odometry distance grow with route distance.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -68,8 +69,9 @@ class Route:
         """Latitude and longitude (deg) of tangent-plane points (m)."""
         lat0, lon0 = self.origin_deg
         lat = lat0 + np.degrees(np.asarray(north_m, dtype=float) / EARTH_RADIUS_M)
-        lon = lon0 + np.degrees(np.asarray(east_m, dtype=float)
-                                / (EARTH_RADIUS_M * np.cos(np.radians(lat0))))
+        lon = lon0 + np.degrees(
+            np.asarray(east_m, dtype=float) / (EARTH_RADIUS_M * np.cos(np.radians(lat0)))
+        )
         return lat, lon
 
     # ------------------------------------------------------------------ along the route
@@ -96,8 +98,11 @@ class Route:
     def heading_at(self, distance_m: np.ndarray) -> np.ndarray:
         """Direction of travel (rad, ENU: 0 east, counter-clockwise) at route distances (m)."""
         east, north = self._plane
-        seg = np.clip(np.searchsorted(self._s, np.asarray(distance_m, dtype=float), "right") - 1,
-                      0, self._s.size - 2)
+        seg = np.clip(
+            np.searchsorted(self._s, np.asarray(distance_m, dtype=float), "right") - 1,
+            0,
+            self._s.size - 2,
+        )
         return np.arctan2(north[seg + 1] - north[seg], east[seg + 1] - east[seg])
 
     def locate(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,13 +119,13 @@ class Route:
         best_d = np.full(pe.size, np.inf)
         # Chunked over positions so memory stays (chunk x vertices).
         for lo in range(0, pe.size, 2048):
-            px, py = pe[lo:lo + 2048, None], pn[lo:lo + 2048, None]
+            px, py = pe[lo : lo + 2048, None], pn[lo : lo + 2048, None]
             t = np.clip(((px - ax) * dx + (py - ay) * dy) / seg_len2, 0.0, 1.0)
             d2 = (ax + t * dx - px) ** 2 + (ay + t * dy - py) ** 2
             k = np.argmin(d2, axis=1)
             rows = np.arange(k.size)
-            best_d[lo:lo + 2048] = np.sqrt(d2[rows, k])
-            best_s[lo:lo + 2048] = self._s[k] + t[rows, k] * np.sqrt(seg_len2[k])
+            best_d[lo : lo + 2048] = np.sqrt(d2[rows, k])
+            best_s[lo : lo + 2048] = self._s[k] + t[rows, k] * np.sqrt(seg_len2[k])
         return best_s, best_d
 
     def stretch(self, start_m: float, end_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -164,8 +169,9 @@ class GpsModel:
         return float(np.sqrt(2.0 * (self.sigma_m**2 + self.white_m**2)))
 
 
-def gps_fixes(route: Route, time_s: np.ndarray, distance_m: np.ndarray, model: GpsModel,
-              seed: int | None = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def gps_fixes(
+    route: Route, time_s: np.ndarray, distance_m: np.ndarray, model: GpsModel, seed: int | None = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noisy fixes of a vehicle at route distance ``distance_m`` (m) at times ``time_s`` (s).
 
     Returns the fix times (s, every ``1 / rate_hz`` from the first time) and their latitude and

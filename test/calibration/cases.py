@@ -1,4 +1,5 @@
 """Held-out drives of cars the calibration is not told about (the book car is the micro car)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -29,10 +30,17 @@ class CarCase:
 CASES = {
     "book": CarCase("book", {}, 78.0, 300e-6, 2600.0, SEED_BASE + 1),
     "payload": CarCase("payload", {"mass": 1.22}, 68.0, 220e-6, 2700.0, SEED_BASE + 2),
-    "dampers": CarCase("dampers", {"damping_front": 0.7, "damping_rear": 0.7}, 86.0, 330e-6,
-                       3000.0, SEED_BASE + 3),
-    "mix": CarCase("mix", {"mass": 1.13, "damping_front": 0.8, "damping_rear": 0.8,
-                           "tyre": 0.9}, 62.0, 260e-6, 2500.0, SEED_BASE + 4),
+    "dampers": CarCase(
+        "dampers", {"damping_front": 0.7, "damping_rear": 0.7}, 86.0, 330e-6, 3000.0, SEED_BASE + 3
+    ),
+    "mix": CarCase(
+        "mix",
+        {"mass": 1.13, "damping_front": 0.8, "damping_rear": 0.8, "tyre": 0.9},
+        62.0,
+        260e-6,
+        2500.0,
+        SEED_BASE + 4,
+    ),
 }
 
 
@@ -46,8 +54,16 @@ def case_drive(name: str, rate_hz: float = 500.0) -> Drive:
     case = CASES[name]
     u = case.speed_kmh / 3.6
     road = make_profile(case.gd_n0_m3, case.length_m + 20.0, seed=case.seed, x0_m=-10.0)
-    return simulate_drive(true_car(case), road, u, duration_s=case.length_m / u, rate_hz=rate_hz,
-                          noise=0.03, seed=case.seed, start_m=0.0)
+    return simulate_drive(
+        true_car(case),
+        road,
+        u,
+        duration_s=case.length_m / u,
+        rate_hz=rate_hz,
+        noise=0.03,
+        seed=case.seed,
+        start_m=0.0,
+    )
 
 
 def case_measurements(name: str, rate_hz: float = 500.0, use_roll: bool = False) -> Measurements:

@@ -1,4 +1,5 @@
 """Drives that cannot calibrate the car say so; the command writes nothing and exits 2 (or 1)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,8 +21,16 @@ BOOK = load_vehicle()
 
 def _drive(car, length_m: float, speed_mps: float = 20.0, seed: int = 930_001):
     road = make_profile(256e-6, length_m + 20.0, seed=seed, x0_m=-10.0)
-    return simulate_drive(car, road, speed_mps, duration_s=length_m / speed_mps, rate_hz=250.0,
-                          noise=0.03, seed=seed, start_m=0.0)
+    return simulate_drive(
+        car,
+        road,
+        speed_mps,
+        duration_s=length_m / speed_mps,
+        rate_hz=250.0,
+        noise=0.03,
+        seed=seed,
+        start_m=0.0,
+    )
 
 
 def test_a_drive_under_300_m_is_refused_and_nothing_written(tmp_path, capsys):
@@ -36,8 +45,9 @@ def test_a_drive_under_300_m_is_refused_and_nothing_written(tmp_path, capsys):
 def test_a_car_at_rest_is_refused():
     t = np.arange(0.0, 120.0, 1 / 250)
     rng = np.random.default_rng(1)
-    m = from_body(t, np.zeros(t.size), 0.01 * rng.standard_normal(t.size),
-                  0.01 * rng.standard_normal(t.size))
+    m = from_body(
+        t, np.zeros(t.size), 0.01 * rng.standard_normal(t.size), 0.01 * rng.standard_normal(t.size)
+    )
     with pytest.raises(CalibrationError, match="too little usable driving"):
         calibrate(BOOK, m)
 
@@ -45,8 +55,12 @@ def test_a_car_at_rest_is_refused():
 def test_a_road_too_smooth_for_the_sensor_noise_is_refused():
     t = np.arange(0.0, 150.0, 1 / 250)
     rng = np.random.default_rng(2)
-    m = from_body(t, np.full(t.size, 20.0), 0.01 * rng.standard_normal(t.size),
-                  0.01 * rng.standard_normal(t.size))
+    m = from_body(
+        t,
+        np.full(t.size, 20.0),
+        0.01 * rng.standard_normal(t.size),
+        0.01 * rng.standard_normal(t.size),
+    )
     with pytest.raises(CalibrationError, match="too smooth"):
         calibrate(BOOK, m)
 
@@ -65,14 +79,19 @@ def test_a_fit_that_does_not_converge_says_so_and_keeps_the_book_values(tmp_path
 
 def test_a_short_drive_reports_what_it_cannot_separate():
     """On 350 m, scaling mass, dampers and springs together is seen only through the wheel hop."""
-    cal = calibrate(BOOK, from_drive(_drive(BOOK, 350.0), use_roll=False),
-                    ("mass", "damping", "springs", "tyre"))
+    cal = calibrate(
+        BOOK,
+        from_drive(_drive(BOOK, 350.0), use_roll=False),
+        ("mass", "damping", "springs", "tyre"),
+    )
     assert cal.unidentified
     weights = cal.unidentified[0].weights
-    together = [weights[n] for n in ("mass", "damping_front", "damping_rear", "springs_front",
-                                     "springs_rear")]
+    together = [
+        weights[n]
+        for n in ("mass", "damping_front", "damping_rear", "springs_front", "springs_rear")
+    ]
     assert min(together) > 0.3  # the common scale of body mass, dampers and springs
-    for e in cal.estimates:   # no guess: the book value stands within the wide interval
+    for e in cal.estimates:  # no guess: the book value stands within the wide interval
         assert e.low <= 1.0 <= e.high
 
 
@@ -90,9 +109,15 @@ def test_the_fitted_file_is_a_complete_vehicle_file(tmp_path, capsys):
     assert (fitted.a_m, fitted.b_m, fitted.track_m) == (BOOK.a_m, BOOK.b_m, BOOK.track_m)
     tree = yaml.safe_load(out.read_text())
     fields = tree["calibration"]["fields"]
-    assert set(fields) == {"body.mass_kg", "body.roll_inertia_kgm2", "body.pitch_inertia_kgm2",
-                           *(f"corners.{c}.damper_ns_per_m" for c in
-                             ("front_left", "front_right", "rear_left", "rear_right"))}
+    assert set(fields) == {
+        "body.mass_kg",
+        "body.roll_inertia_kgm2",
+        "body.pitch_inertia_kgm2",
+        *(
+            f"corners.{c}.damper_ns_per_m"
+            for c in ("front_left", "front_right", "rear_left", "rear_right")
+        ),
+    }
     low, high = fields["body.mass_kg"]["interval_95"]
     assert low < fields["body.mass_kg"]["value"] == fitted.mass_kg < high
     assert "not_separable" in tree["calibration"]
@@ -107,9 +132,9 @@ def test_identify_calibrate_identifies_on_the_fitted_car(tmp_path, capsys):
     csv = tmp_path / "drive.csv"
     write_drive_csv(csv, _drive(car, 1200.0, seed=930_003))
     est = tmp_path / "est.csv"
-    assert main(["identify", str(csv), "--method", "kalman", "--calibrate",
-                 "--out", str(est)]) == 0
+    assert (
+        main(["identify", str(csv), "--method", "kalman", "--calibrate", "--out", str(est)]) == 0
+    )
     printed = capsys.readouterr().out
     assert "calibrated micro_car" in printed and "sprung mass" in printed and est.exists()
-    assert main(["identify", str(csv), "--calibrate", "--model", "m.npz",
-                 "--out", str(est)]) == 2
+    assert main(["identify", str(csv), "--calibrate", "--model", "m.npz", "--out", str(est)]) == 2

@@ -4,6 +4,7 @@ The drive is calibrated (book car + measurements only) and then identified on th
 scored against its true road in the 0.5-30 m band (axle average) and by the HRI of 100 m segments.
 Drives at 1 kHz, the identifiers' input rate.
 """
+
 from __future__ import annotations
 
 import pytest

@@ -3,6 +3,7 @@
 The measurements carry the IMU's own channels (``Measurements.imu``); the fit models the lever arm
 (``z5'' + y z6'' - x z7''``) and uses the rates themselves, not their smoothed derivative.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,12 +11,12 @@ import pytest
 
 from road_id.calibration import CalibrationError, calibrate
 from road_id.calibration.compare import response_error
+from road_id.calibration.parameters import field_value
 from road_id.model.road import make_profile
 from road_id.model.simulation import ImuModel, simulate_drive
 from road_id.model.vehicle import load_vehicle
 from road_id.signals import ImuChannels, from_drive
 from test.calibration.cases import CASES, case_drive, true_car
-from road_id.calibration.parameters import field_value
 from test.calibration.test_offline import _check_fields_cover_truth
 
 BOOK = load_vehicle()
@@ -26,9 +27,17 @@ def _imu_measurements(name: str, use_roll: bool, position=POSITION):
     case = CASES[name]
     u = case.speed_kmh / 3.6
     road = make_profile(case.gd_n0_m3, case.length_m + 20.0, seed=case.seed, x0_m=-10.0)
-    drive = simulate_drive(true_car(case), road, u, duration_s=case.length_m / u, rate_hz=500.0,
-                           noise=0.03, seed=case.seed, start_m=0.0,
-                           imu=ImuModel(position_m=POSITION))
+    drive = simulate_drive(
+        true_car(case),
+        road,
+        u,
+        duration_s=case.length_m / u,
+        rate_hz=500.0,
+        noise=0.03,
+        seed=case.seed,
+        start_m=0.0,
+        imu=ImuModel(position_m=POSITION),
+    )
     m = from_drive(drive, source="imu", use_roll=use_roll)
     gyro = drive.gyro.copy()
     if not use_roll:
@@ -48,7 +57,8 @@ def test_the_mix_from_an_imu_off_the_centroid():
     for e in cal.estimates:
         sd = np.log(e.high / e.low) / (2 * 1.959964)
         true_scale = field_value(truth, e.parameter.yaml_paths[0]) / field_value(
-            BOOK, e.parameter.yaml_paths[0])
+            BOOK, e.parameter.yaml_paths[0]
+        )
         assert abs(np.log(e.scale / true_scale)) <= 2.576 * sd, e.parameter.name
     mass = cal.estimate("mass")
     assert (mass.high - mass.low) / 2 <= 0.10 * mass.scale
@@ -71,10 +81,22 @@ def test_an_imu_layout_csv_is_fitted_on_the_gyro_rates(tmp_path):
 
     drive = case_drive("mix", 1000.0)
     csv = tmp_path / "imu.csv"
-    np.savetxt(csv, np.column_stack([drive.time_s, drive.speed_mps, drive.specific_force[:, 2],
-                                     drive.gyro[:, 0], drive.gyro[:, 1]]), delimiter=",",
-               header="time_s,speed_mps,accel_z_mps2,gyro_x_radps,gyro_y_radps", comments="",
-               fmt="%.9g")
+    np.savetxt(
+        csv,
+        np.column_stack(
+            [
+                drive.time_s,
+                drive.speed_mps,
+                drive.specific_force[:, 2],
+                drive.gyro[:, 0],
+                drive.gyro[:, 1],
+            ]
+        ),
+        delimiter=",",
+        header="time_s,speed_mps,accel_z_mps2,gyro_x_radps,gyro_y_radps",
+        comments="",
+        fmt="%.9g",
+    )
     truth = true_car(CASES["mix"])
     cal = calibrate_drive(str(csv), BOOK, "mass,damping,tyre")
     assert cal.channels == ("f_z", "gyro_x", "gyro_y")

@@ -3,6 +3,7 @@
 Each drive: 2.5-3 km of class C road at 60-90 km/h, 3 % noise, body layout at 500 Hz (enough for
 the 0.5-20 Hz band). The calibration gets the book car (the micro car) and the measurements only.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,8 +26,9 @@ def _check_fields_cover_truth(cal, truth) -> None:
         assert low <= true_value <= high, f"{path}: {true_value:g} outside [{low:g}, {high:g}]"
 
 
-@pytest.mark.parametrize("name, use_roll", [("payload", False), ("dampers", False),
-                                            ("mix", False), ("mix", True)])
+@pytest.mark.parametrize(
+    "name, use_roll", [("payload", False), ("dampers", False), ("mix", False), ("mix", True)]
+)
 def test_the_fitted_car_responds_like_the_true_one(name, use_roll):
     truth = true_car(CASES[name])
     cal = calibrate(BOOK, case_measurements(name, use_roll=use_roll))
@@ -60,8 +62,16 @@ def test_the_intervals_are_honest_across_drives():
     for k in range(6):
         u = (60.0 + 6 * k) / 3.6
         road = make_profile(256e-6, 2520.0, seed=920_000 + k, x0_m=-10.0)
-        drive = simulate_drive(truth, road, u, duration_s=2500.0 / u, rate_hz=250.0, noise=0.03,
-                               seed=920_000 + k, start_m=0.0)
+        drive = simulate_drive(
+            truth,
+            road,
+            u,
+            duration_s=2500.0 / u,
+            rate_hz=250.0,
+            noise=0.03,
+            seed=920_000 + k,
+            start_m=0.0,
+        )
         cal = calibrate(BOOK, from_drive(drive, use_roll=False))
         for e in cal.estimates:
             true_scale = CASES["payload"].scales.get(e.parameter.name, 1.0)
@@ -87,8 +97,16 @@ def test_a_drive_whose_speed_keeps_changing_is_used_whole():
 
     truth = true_car(CASES["payload"])
     road = make_profile(256e-6, 3300.0, seed=940_001, x0_m=-10.0)
-    drive = simulate_drive(truth, road, lambda t: (75.0 + 15.0 * np.sin(2 * np.pi * t / 60)) / 3.6,
-                           duration_s=140.0, rate_hz=500.0, noise=0.03, seed=940_001, start_m=0.0)
+    drive = simulate_drive(
+        truth,
+        road,
+        lambda t: (75.0 + 15.0 * np.sin(2 * np.pi * t / 60)) / 3.6,
+        duration_s=140.0,
+        rate_hz=500.0,
+        noise=0.03,
+        seed=940_001,
+        start_m=0.0,
+    )
     cal = calibrate(BOOK, from_drive(drive, use_roll=False))
     assert cal.distance_m > 0.9 * drive.distance_m[-1]
     assert response_error(cal.fitted, truth) <= 0.05

@@ -1,4 +1,5 @@
 """The online tracker: fed 0.1 s chunks it reaches the offline fit, and forgets on a stop."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,8 +20,11 @@ def _stream(tracker: OnlineCalibrator, drive, stop: int | None = None) -> float 
     """Push a drive; returns the distance at which the tracker first reported convergence."""
     first = None
     for i in range(0, len(drive) if stop is None else stop, CHUNK):
-        status = tracker.push(drive.time_s[i:i + CHUNK], drive.speed_mps[i:i + CHUNK],
-                              drive.body_acc[i:i + CHUNK])
+        status = tracker.push(
+            drive.time_s[i : i + CHUNK],
+            drive.speed_mps[i : i + CHUNK],
+            drive.body_acc[i : i + CHUNK],
+        )
         if status.converged and first is None:
             first = float(drive.distance_m[min(i + CHUNK, len(drive)) - 1])
     return first
@@ -51,8 +55,11 @@ def test_a_long_standstill_forgets_the_load_and_the_next_drive_is_fitted_afresh(
     t = t0 + np.arange(1, int(70 * RATE_HZ)) / RATE_HZ
     rng = np.random.default_rng(3)
     for i in range(0, t.size, CHUNK):
-        tracker.push(t[i:i + CHUNK], np.zeros(t[i:i + CHUNK].size),
-                     0.01 * rng.standard_normal((t[i:i + CHUNK].size, 3)))
+        tracker.push(
+            t[i : i + CHUNK],
+            np.zeros(t[i : i + CHUNK].size),
+            0.01 * rng.standard_normal((t[i : i + CHUNK].size, 3)),
+        )
     assert tracker.status.state == "collecting" and "standstill" in tracker.status.message
     assert tracker.window_distance_m == 0.0
     book_drive = case_drive("book", RATE_HZ)
@@ -65,8 +72,9 @@ def test_a_long_standstill_forgets_the_load_and_the_next_drive_is_fitted_afresh(
 def test_a_forgetting_factor_widens_the_intervals_honestly():
     drive = case_drive("dampers", RATE_HZ)
     plain = OnlineCalibrator(BOOK, RATE_HZ, refit_every_m=1e9, min_distance_m=1e9)
-    faded = OnlineCalibrator(BOOK, RATE_HZ, forgetting_per_km=0.5, refit_every_m=1e9,
-                             min_distance_m=1e9)
+    faded = OnlineCalibrator(
+        BOOK, RATE_HZ, forgetting_per_km=0.5, refit_every_m=1e9, min_distance_m=1e9
+    )
     for tracker in (plain, faded):
         _stream(tracker, drive)
         tracker.min_distance_m = 0.0

@@ -12,6 +12,7 @@ but not the best one (the slowest passes of known payload have the smallest bias
 ``ROAD_ID_FLEET_METHOD=kalman`` runs the same acceptance with the model-based smoother (about
 20 minutes on a busy 2-core machine at today's ~14x real time; not for CI).
 """
+
 from __future__ import annotations
 
 import os
@@ -33,20 +34,34 @@ def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, cap
     manifest, road = write_fleet(tmp_path / "drives", route, micro_car, scenario)
     out = tmp_path / "out"
     method = os.environ.get("ROAD_ID_FLEET_METHOD", "grnn")
-    assert main(["batch", "--manifest", manifest, "--out", str(out), "--workers", "2",
-                 "--method", method]) == 0
+    assert (
+        main(
+            [
+                "batch",
+                "--manifest",
+                manifest,
+                "--out",
+                str(out),
+                "--workers",
+                "2",
+                "--method",
+                method,
+            ]
+        )
+        == 0
+    )
     assert "20 drives done, 0 skipped (already done), 0 failed" in capsys.readouterr().out
     truth = true_station_hri(road, route)
     with SegmentStore(out / "segments.duckdb", read_only=True) as store:
         merged = store.merged_rows()
-        passes = store.con.execute("SELECT d.drive_id, s.station, s.hri_m_per_km, "
-                                   "v.payload_known FROM segments s JOIN drives d USING "
-                                   "(drive_id) JOIN vehicles v ON v.vehicle_id = d.vehicle_id"
-                                   ).fetchall()
+        passes = store.con.execute(
+            "SELECT d.drive_id, s.station, s.hri_m_per_km, "
+            "v.payload_known FROM segments s JOIN drives d USING "
+            "(drive_id) JOIN vehicles v ON v.vehicle_id = d.vehicle_id"
+        ).fetchall()
         gains = store.table("vehicle_gains")
     # Every station between the trimmed ends of the route is rated by all 20 passes.
-    assert len(merged) >= 40 and all(m["n_passes"] == 20 and m["n_vehicles"] == 5
-                                     for m in merged)
+    assert len(merged) >= 40 and all(m["n_passes"] == 20 and m["n_vehicles"] == 5 for m in merged)
     err = np.array([m["hri_m_per_km"] / truth[m["station"]] - 1 for m in merged])
     within = float(np.mean(np.abs(err) <= 0.05))
     per_pass = defaultdict(list)
@@ -58,14 +73,16 @@ def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, cap
     pass_within = {d: float(np.mean(np.abs(e) <= 0.05)) for d, e in per_pass.items()}
     pass_rms = {d: float(np.sqrt(np.mean(np.square(e)))) for d, e in per_pass.items()}
     rms = float(np.sqrt(np.mean(err**2)))
-    print(f"{method}: merged HRI within 5 %: {within:.3f} of {len(merged)} stations, "
-          f"RMS error {rms:.4f} (mean {err.mean():+.4f}); "
-          f"single passes within 5 %: {min(pass_within.values()):.2f}-"
-          f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
-          f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}")
+    print(
+        f"{method}: merged HRI within 5 %: {within:.3f} of {len(merged)} stations, "
+        f"RMS error {rms:.4f} (mean {err.mean():+.4f}); "
+        f"single passes within 5 %: {min(pass_within.values()):.2f}-"
+        f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
+        f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}"
+    )
     assert within >= 0.95
-    assert within >= max(pass_within.values())          # never worse than the best pass
-    assert rms < np.median(list(pass_rms.values()))     # better than the typical pass
+    assert within >= max(pass_within.values())  # never worse than the best pass
+    assert rms < np.median(list(pass_rms.values()))  # better than the typical pass
     assert rms < min(pass_rms[d] for d in unknown) / 3  # the payload error is removed
     # The two payload vehicles' gains were estimated (a heavier car reads low: gain > 1).
     assert len(gains) == 2 and all(g[3] and 1.05 < g[1] < 1.5 for g in gains)

@@ -1,4 +1,5 @@
 """road-id map: GeoJSON and GeoParquet that GIS tools read, an offline HTML map, privacy."""
+
 from __future__ import annotations
 
 import json
@@ -22,7 +23,6 @@ from road_id.fleet.store import SegmentStore
 from road_id.identification.identify import build_identifier
 from road_id.io.route import read_route
 from road_id.model.vehicle import load_vehicle
-
 from test.fleet.conftest import simulate
 
 CHROMIUM = "/usr/bin/chromium"
@@ -64,7 +64,7 @@ def test_geojson_and_geoparquet_hold_every_station_on_the_route(exported):
         p = f["properties"]
         assert p["hri_m_per_km"] > 0 and p["n_passes"] >= 1 and p["iso_class"] in "ABCDEFGH"
         s, off = _on_route_distance(np.array(f["geometry"]["coordinates"]))
-        assert off.max() < 0.05                       # the route itself, not a GPS trace
+        assert off.max() < 0.05  # the route itself, not a GPS trace
         assert s[0] == pytest.approx(p["start_m"], abs=0.05)
         assert s[-1] == pytest.approx(p["end_m"], abs=0.05)
     table = pq.read_table(folder / "segments.parquet")
@@ -91,12 +91,24 @@ def test_html_map_shows_every_station_in_headless_chromium(exported, tmp_path):
             pytest.fail(message)
         pytest.skip(message)
     folder, n = exported
-    cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", f"--user-data-dir={tmp_path / 'profile'}",
-           "--virtual-time-budget=5000", "--dump-dom", (folder / "index.html").resolve().as_uri()]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
-                            stdin=subprocess.DEVNULL)
+    cmd = [
+        browser,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--virtual-time-budget=5000",
+        "--dump-dom",
+        (folder / "index.html").resolve().as_uri(),
+    ]
+    result = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL
+    )
     dom = result.stdout
     drawn = re.findall(r'<path class="leaflet-interactive"[^>]* d="M[^"]+"', dom)
     assert len(drawn) == n, f"{len(drawn)} of {n} stations drawn: {result.stderr[-1500:]}"
@@ -118,19 +130,25 @@ def test_no_position_from_the_trimmed_stretches_in_database_or_exports(tmp_path)
     assert main(["map", str(db), "--out", str(tmp_path / "map")]) == 0
     points = []
     with SegmentStore(db, read_only=True) as store:
-        for row in store.con.execute("SELECT start_lon_deg, start_lat_deg, end_lon_deg, "
-                                     "end_lat_deg FROM segments").fetchall():
+        for row in store.con.execute(
+            "SELECT start_lon_deg, start_lat_deg, end_lon_deg, end_lat_deg FROM segments"
+        ).fetchall():
             points += [row[:2], row[2:]]
         for (g,) in store.con.execute("SELECT geometry_json FROM merged").fetchall():
             points += json.loads(g)
-        columns = {c[0] for c in store.con.execute(
-            "SELECT column_name FROM information_schema.columns").fetchall()}
-    assert not {"lat_deg", "lon_deg", "fix_time_s"} & columns   # no raw track is stored
+        columns = {
+            c[0]
+            for c in store.con.execute(
+                "SELECT column_name FROM information_schema.columns"
+            ).fetchall()
+        }
+    assert not {"lat_deg", "lon_deg", "fix_time_s"} & columns  # no raw track is stored
     collection = json.loads((tmp_path / "map" / "segments.geojson").read_text())
     for f in collection["features"]:
         points += f["geometry"]["coordinates"]
-    for g in shapely.from_wkb(pq.read_table(tmp_path / "map" / "segments.parquet")
-                              .column("geometry").to_pylist()):
+    for g in shapely.from_wkb(
+        pq.read_table(tmp_path / "map" / "segments.parquet").column("geometry").to_pylist()
+    ):
         points += list(g.coords)
     s, off = _on_route_distance(np.array(points, dtype=float))
     assert len(points) > 10 and off.max() < 0.05

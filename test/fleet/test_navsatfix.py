@@ -1,4 +1,5 @@
 """sensor_msgs/NavSatFix <-> numpy."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,10 @@ from msg_adapters.navsatfix import fix_to_msg, fixes_from_msgs  # noqa: E402
 
 
 def test_round_trip_sorted_and_invalid_fixes_dropped():
-    msgs = [fix_to_msg(2_000_000_000, 47.5, 8.5, horizontal_sigma_m=3.0),
-            fix_to_msg(1_000_000_000, 47.4, 8.4, alt_m=410.0)]
+    msgs = [
+        fix_to_msg(2_000_000_000, 47.5, 8.5, horizontal_sigma_m=3.0),
+        fix_to_msg(1_000_000_000, 47.4, 8.4, alt_m=410.0),
+    ]
     lost = fix_to_msg(3_000_000_000, 47.6, 8.6)
     lost.status.status = NavSatStatus.STATUS_NO_FIX
     batch = fixes_from_msgs(msgs + [lost])

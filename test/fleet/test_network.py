@@ -1,4 +1,5 @@
 """The reference network: centreline features along the route, and merging passes onto it."""
+
 from __future__ import annotations
 
 import json
@@ -21,15 +22,28 @@ def _centrelines(route, cuts_m, offset_m=3.0, extra=True) -> str:
         s = np.linspace(a, b, 7)
         east, north = route.plane_at(s)
         heading = route.heading_at(s)
-        lat, lon = route.from_plane(east + offset_m * np.sin(heading),
-                                    north - offset_m * np.cos(heading))
-        features.append({"type": "Feature", "id": f"R7-{i:03d}", "properties": {},
-                         "geometry": {"type": "LineString",
-                                      "coordinates": [[x, y] for x, y in zip(lon, lat)]}})
-    if extra:   # a road of the network that the route does not take
-        features.append({"type": "Feature", "properties": {"segment_id": "side-road"},
-                         "geometry": {"type": "LineString",
-                                      "coordinates": [[8.60, 47.40], [8.61, 47.41]]}})
+        lat, lon = route.from_plane(
+            east + offset_m * np.sin(heading), north - offset_m * np.cos(heading)
+        )
+        features.append(
+            {
+                "type": "Feature",
+                "id": f"R7-{i:03d}",
+                "properties": {},
+                "geometry": {
+                    "type": "LineString",
+                    "coordinates": [[x, y] for x, y in zip(lon, lat)],
+                },
+            }
+        )
+    if extra:  # a road of the network that the route does not take
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"segment_id": "side-road"},
+                "geometry": {"type": "LineString", "coordinates": [[8.60, 47.40], [8.61, 47.41]]},
+            }
+        )
     return json.dumps({"type": "FeatureCollection", "features": features})
 
 
@@ -50,14 +64,32 @@ def test_network_features_along_the_route_become_stretches():
 
 
 @pytest.mark.slow
-def test_batch_rates_the_network_segments_and_map_exports_their_ids(short_drives, tmp_path,
-                                                                    capsys):
+def test_batch_rates_the_network_segments_and_map_exports_their_ids(
+    short_drives, tmp_path, capsys
+):
     route = read_route("default")
     network = tmp_path / "centrelines.geojson"
     network.write_text(_centrelines(route, [0, 90, 230, 300, 480, 600]))
     out = tmp_path / "out"
-    assert main(["batch", *map(str, short_drives[:2]), "--network", str(network), "--out",
-                 str(out), "--method", "kalman", "--trim-m", "80", "--workers", "1"]) == 0
+    assert (
+        main(
+            [
+                "batch",
+                *map(str, short_drives[:2]),
+                "--network",
+                str(network),
+                "--out",
+                str(out),
+                "--method",
+                "kalman",
+                "--trim-m",
+                "80",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert "2 drives done" in capsys.readouterr().out
     with SegmentStore(out / "segments.duckdb", read_only=True) as store:
         merged = store.merged_rows()
@@ -66,18 +98,23 @@ def test_batch_rates_the_network_segments_and_map_exports_their_ids(short_drives
     assert all(m["n_passes"] == 2 and m["hri_m_per_km"] > 0 for m in merged)
     assert main(["map", str(out / "segments.duckdb"), "--out", str(tmp_path / "map")]) == 0
     collection = json.loads((tmp_path / "map" / "segments.geojson").read_text())
-    assert [f["properties"]["segment_id"] for f in collection["features"]] == \
-        ["R7-001", "R7-002", "R7-003"]
+    assert [f["properties"]["segment_id"] for f in collection["features"]] == [
+        "R7-001",
+        "R7-002",
+        "R7-003",
+    ]
     shape = json.loads(network.read_text())["features"][1]["geometry"]["coordinates"]
-    assert collection["features"][0]["geometry"]["coordinates"] == shape   # the network's own
+    assert collection["features"][0]["geometry"]["coordinates"] == shape  # the network's own
 
 
 def test_merge_weights_gains_and_repeatability():
     passes = []
     for k in range(6):
-        passes += [Pass(k, "a", 2.0, 0.1, None, None, 1e-4),
-                   Pass(k, "b", 2.2, 0.2, None, None, 1e-4),
-                   Pass(k, "heavy", 1.6, 0.1, None, None, 0.64e-4)]
+        passes += [
+            Pass(k, "a", 2.0, 0.1, None, None, 1e-4),
+            Pass(k, "b", 2.2, 0.2, None, None, 1e-4),
+            Pass(k, "heavy", 1.6, 0.1, None, None, 0.64e-4),
+        ]
     merged, gains = merge_passes(passes, {"a": True, "b": True, "heavy": False})
     assert len(gains) == 1 and gains[0].estimated
     ref = (2.0 / 0.01 + 2.2 / 0.04) / (1 / 0.01 + 1 / 0.04)

@@ -1,4 +1,5 @@
 """Routes: GeoJSON reading, distance along <-> latitude/longitude, GPS fixes and placement."""
+
 from __future__ import annotations
 
 import json
@@ -18,15 +19,18 @@ from road_id.series import trapezoid_distance
 
 def _haversine_m(lat1, lon1, lat2, lon2):
     p1, p2 = np.radians(lat1), np.radians(lat2)
-    a = (np.sin((p2 - p1) / 2) ** 2
-         + np.cos(p1) * np.cos(p2) * np.sin(np.radians(lon2 - lon1) / 2) ** 2)
+    a = (
+        np.sin((p2 - p1) / 2) ** 2
+        + np.cos(p1) * np.cos(p2) * np.sin(np.radians(lon2 - lon1) / 2) ** 2
+    )
     return 2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(a))
 
 
 def test_default_route_is_5_km_and_its_length_is_geodesic():
     route = read_route("default")
-    geodesic = _haversine_m(route.lat_deg[:-1], route.lon_deg[:-1], route.lat_deg[1:],
-                            route.lon_deg[1:]).sum()
+    geodesic = _haversine_m(
+        route.lat_deg[:-1], route.lon_deg[:-1], route.lat_deg[1:], route.lon_deg[1:]
+    ).sum()
     assert 4900 < route.length_m < 5100
     assert abs(route.length_m - geodesic) < 1e-4 * geodesic
     assert stations(route).size == int(route.length_m // 100)
@@ -96,9 +100,28 @@ def test_placement_refuses_a_drive_elsewhere():
 
 def test_simulate_route_writes_positions_on_the_route(tmp_path, capsys):
     out = tmp_path / "d.csv"
-    assert main(["simulate", "--route", "default", "--road-seed", "4", "--seed", "1",
-                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--route",
+                "default",
+                "--road-seed",
+                "4",
+                "--seed",
+                "1",
+                "--rate-hz",
+                "200",
+                "--length-m",
+                "600",
+                "--noise",
+                "0.03",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     drive = load_drive(out)
     route = read_route("default")
     assert drive.fixes is not None and drive.fixes.time_s.size == 10 * 27 + 1
@@ -109,14 +132,32 @@ def test_simulate_route_writes_positions_on_the_route(tmp_path, capsys):
     assert abs(np.median(along)) < 5.0
     # Same road seed, other noise seed: the same road under the wheels.
     out2 = tmp_path / "d2.csv"
-    assert main(["simulate", "--route", "default", "--road-seed", "4", "--seed", "2",
-                 "--rate-hz", "200", "--length-m", "600", "--noise", "0.03",
-                 "--out", str(out2)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--route",
+                "default",
+                "--road-seed",
+                "4",
+                "--seed",
+                "2",
+                "--rate-hz",
+                "200",
+                "--length-m",
+                "600",
+                "--noise",
+                "0.03",
+                "--out",
+                str(out2),
+            ]
+        )
+        == 0
+    )
     a, b = load_drive(out), load_drive(out2)
     assert np.array_equal(a.truth_front, b.truth_front)
     assert not np.array_equal(a.measurements.body_acc, b.measurements.body_acc)
-    assert main(["simulate", "--route", "default", "--length-m", "6000", "--out",
-                 str(out2)]) == 2
+    assert main(["simulate", "--route", "default", "--length-m", "6000", "--out", str(out2)]) == 2
     assert "route is" in capsys.readouterr().err
 
 
@@ -126,16 +167,35 @@ def test_a_drive_without_position_is_placed_by_distance_with_a_warning(tmp_path,
     from road_id.io.drives import read_drive_csv
 
     out = tmp_path / "d.csv"
-    assert main(["simulate", "--route", "default", "--road-seed", "4", "--rate-hz", "200",
-                 "--length-m", "500", "--noise", "0.03", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--route",
+                "default",
+                "--road-seed",
+                "4",
+                "--rate-hz",
+                "200",
+                "--length-m",
+                "500",
+                "--noise",
+                "0.03",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     plain = tmp_path / "plain.csv"
     lines = out.read_text().splitlines()
     plain.write_text("\n".join(",".join(r.split(",")[:-2]) for r in lines) + "\n")
     drive = read_drive_csv(plain)
     assert drive.fixes is None
-    result = drive_segments(drive, build_identifier(micro_car, method="kalman"),
-                            read_route("default"), trim_m=100.0)
+    result = drive_segments(
+        drive, build_identifier(micro_car, method="kalman"), read_route("default"), trim_m=100.0
+    )
     assert not result.placement.by_gps
     assert any("no GPS position: placed by distance only" in w for w in result.warnings)
-    stations = [s.station for s in result.segments]   # the estimate ends before the drive does
+    stations = [s.station for s in result.segments]  # the estimate ends before the drive does
     assert stations in ([1, 2], [1, 2, 3])

@@ -1,4 +1,5 @@
 """The identifier registry: one list, and adding an identifier is one module and one entry."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -37,8 +38,9 @@ class ShortRidge(SpeedRidge):
 
 @pytest.fixture
 def with_short_ridge(monkeypatch):
-    entry = registry.Entry("ridge-short", "linear window filter (+-0.5 s) per training speed",
-                           estimator=ShortRidge)
+    entry = registry.Entry(
+        "ridge-short", "linear window filter (+-0.5 s) per training speed", estimator=ShortRidge
+    )
     monkeypatch.setattr(registry, "ENTRIES", (*registry.ENTRIES, entry))
     return entry
 
@@ -47,8 +49,13 @@ def test_every_consumer_reads_the_one_list():
     assert registry.names()[0] == registry.DEFAULT == "grnn"
     assert set(registry.names()) == {"grnn", "ridge", "kalman", "grnn-window", "grnn-paper"}
     assert "kalman" not in registry.learned_names()
-    choices = {a.dest: a.choices for sp in build_parser()._subparsers._group_actions
-               for name, p in sp.choices.items() if name == "identify" for a in p._actions}
+    choices = {
+        a.dest: a.choices
+        for sp in build_parser()._subparsers._group_actions
+        for name, p in sp.choices.items()
+        if name == "identify"
+        for a in p._actions
+    }
     assert tuple(choices["method"]) == registry.names()
     assert SPECS["method"].choices == registry.names()
     assert check_value("method", SPECS["method"], "kalman") is None
@@ -67,22 +74,36 @@ def test_a_sixth_identifier_is_one_class_and_one_entry(with_short_ridge, micro_c
     path = save_model(model, tmp_path / "short.npz")
     assert type(load_model(path, micro_car).estimator) is ShortRidge
     road = make_profile(class_gd_n0("C"), 520.0, seed=500_321, x0_m=-10.0)
-    drive = simulate_drive(micro_car, road, 80 / 3.6, duration_s=500 / (80 / 3.6), noise=0.05,
-                           seed=500_321, start_m=0.0)
+    drive = simulate_drive(
+        micro_car,
+        road,
+        80 / 3.6,
+        duration_s=500 / (80 / 3.6),
+        noise=0.05,
+        seed=500_321,
+        start_m=0.0,
+    )
     m = from_drive(drive, use_roll=False)
     identifier = build_identifier(micro_car, model_path=path)
     est = identify_measurements(identifier, m)
     assert est.method == "ridge-short" and len(est) > 3000
     # Streaming works without any code for it, and equals offline.
     online = OnlineIdentifier(identifier, m.rate_hz)
-    parts = [p for s in range(0, len(m), 500)
-             for p in online.push(m.time_s[s:s + 500], m.speed_mps[s:s + 500],
-                                  m.body_acc[s:s + 500], valid=m.valid[s:s + 500])]
+    parts = [
+        p
+        for s in range(0, len(m), 500)
+        for p in online.push(
+            m.time_s[s : s + 500],
+            m.speed_mps[s : s + 500],
+            m.body_acc[s : s + 500],
+            valid=m.valid[s : s + 500],
+        )
+    ]
     d = np.concatenate([p.distance_m for p in parts])
     avg = np.concatenate([p.avg_m for p in parts])
     ref = np.interp(d, est.distance_m, est.avg_m)
     assert d.size > 2000
-    assert np.sqrt(np.mean((avg - ref) ** 2)) < 1e-6 * max(np.sqrt(np.mean(ref ** 2)), 1e-9) + 1e-9
+    assert np.sqrt(np.mean((avg - ref) ** 2)) < 1e-6 * max(np.sqrt(np.mean(ref**2)), 1e-9) + 1e-9
 
 
 def test_a_model_file_chooses_its_own_method(micro_car, tmp_path):

@@ -3,6 +3,7 @@
 Input robustness is tested by calling the subscription callbacks directly with crafted messages
 (deterministic, no DDS timing); the publish path is tested through a real executor.
 """
+
 from __future__ import annotations
 
 import threading
@@ -18,10 +19,16 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from msg_adapters import OdometrySample, body_accel_msg, cloud_to_profile, make_imu_msg, odometry_to_msg  # noqa: E402
+from msg_adapters import (
+    OdometrySample,
+    body_accel_msg,
+    cloud_to_profile,
+    make_imu_msg,
+    odometry_to_msg,
+)  # noqa: E402
 from road_id.errors import UserError  # noqa: E402
-from road_id.nodes.road_identifier import RoadIdentifier  # noqa: E402
 from road_id.model.simulation import DriveStream  # noqa: E402
+from road_id.nodes.road_identifier import RoadIdentifier  # noqa: E402
 
 pytestmark = pytest.mark.ros
 U = 80 / 3.6
@@ -35,7 +42,10 @@ def ros():
 
 
 def _node(method: str = "ridge", **params) -> RoadIdentifier:
-    overrides = [Parameter("method", value=method), *(Parameter(k, value=v) for k, v in params.items())]
+    overrides = [
+        Parameter("method", value=method),
+        *(Parameter(k, value=v) for k, v in params.items()),
+    ]
     return RoadIdentifier(parameter_overrides=overrides)
 
 
@@ -44,7 +54,9 @@ def ridge_model_file(tmp_path_factory, micro_car):
     from road_id.identification.model_file import save_model
     from road_id.identification.training import TrainingSpec, train
 
-    model = train(micro_car, TrainingSpec(method="ridge", speeds_kmh=(80.0,), classes=("C",), length_m=600.0))
+    model = train(
+        micro_car, TrainingSpec(method="ridge", speeds_kmh=(80.0,), classes=("C",), length_m=600.0)
+    )
     return str(save_model(model, tmp_path_factory.mktemp("m") / "ridge.npz"))
 
 
@@ -59,9 +71,16 @@ def _feed_imu(node: RoadIdentifier, c, rows, t0_ns: int = 1_000_000_000_000) -> 
         node._on_imu(make_imu_msg(stamp, c.specific_force[i], c.gyro[i], check_finite=False))
 
 
-def _odom(node: RoadIdentifier, t0_ns: int, t_s: float, distance_m: float, speed_mps: float = U) -> None:
-    node._on_odom(odometry_to_msg(OdometrySample(stamp_ns=t0_ns + int(round(t_s * 1e9)), distance_m=distance_m,
-                                                 speed_mps=speed_mps)))
+def _odom(
+    node: RoadIdentifier, t0_ns: int, t_s: float, distance_m: float, speed_mps: float = U
+) -> None:
+    node._on_odom(
+        odometry_to_msg(
+            OdometrySample(
+                stamp_ns=t0_ns + int(round(t_s * 1e9)), distance_m=distance_m, speed_mps=speed_mps
+            )
+        )
+    )
 
 
 def _collect(node: RoadIdentifier) -> list:
@@ -85,7 +104,9 @@ def test_bad_parameters_are_refused_with_a_reason(ros):
 
 
 def test_imu_pose_parameters_override_the_yaml_and_are_checked(ros):
-    node = _node("kalman", imu_position_m=[0.6, 0.3, 0.25], imu_orientation_rpy_rad=[0.0, 0.0, 0.1])
+    node = _node(
+        "kalman", imu_position_m=[0.6, 0.3, 0.25], imu_orientation_rpy_rad=[0.0, 0.0, 0.1]
+    )
     assert node.vehicle.imu_pose.position_m == (0.6, 0.3, 0.25)
     assert node.converter.pose.orientation_rpy_rad == (0.0, 0.0, 0.1)
     result = node.set_parameters([Parameter("imu_position_m", value=[0.0, 0.0, 0.0])])[0]
@@ -136,9 +157,11 @@ def test_out_of_order_backward_jump_and_gap(ros, micro_car, ridge_model_file):
     _collect(node)
     c = _drive(micro_car, 120.0)
     _feed_imu(node, c, range(0, 2000))
-    _feed_imu(node, c, [1500])                       # a stale sample
+    _feed_imu(node, c, [1500])  # a stale sample
     assert node.counts["out_of_order"] == 1
-    _feed_imu(node, c, range(2000, 2003), t0_ns=1_000_000_000_000 - 5_000_000_000)  # clock jumped back 5 s
+    _feed_imu(
+        node, c, range(2000, 2003), t0_ns=1_000_000_000_000 - 5_000_000_000
+    )  # clock jumped back 5 s
     assert node.counts["resets"] == 1
     _feed_imu(node, c, range(2003, 2100), t0_ns=1_000_000_000_000 + 10_000_000_000)  # 10 s gap
     assert node.counts["resets"] == 2
@@ -176,15 +199,23 @@ def test_standstill_holds_without_new_road(ros, micro_car, ridge_model_file):
 
 def test_accel_input_through_dds_publishes_profile_clouds(ros, micro_car, ridge_model_file):
     # A reader history for the whole burst: on a loaded machine the executor falls behind 2 kHz.
-    node = _node(model_file=ridge_model_file, speed_kmh=80.0, input="accel", qos_reliability="reliable",
-                 qos_depth=20_000)
+    node = _node(
+        model_file=ridge_model_file,
+        speed_kmh=80.0,
+        input="accel",
+        qos_reliability="reliable",
+        qos_depth=20_000,
+    )
     feeder = Node("feeder")
     from geometry_msgs.msg import AccelStamped
+
     from road_id.nodes.vehicle_simulator import sensor_qos
 
     pub = feeder.create_publisher(AccelStamped, "body/accel", sensor_qos(5000, "reliable"))
     clouds = []
-    feeder.create_subscription(PointCloud2, "road/profile", lambda m: clouds.append(cloud_to_profile(m)), 100)
+    feeder.create_subscription(
+        PointCloud2, "road/profile", lambda m: clouds.append(cloud_to_profile(m)), 100
+    )
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     ex.add_node(feeder)
@@ -195,7 +226,9 @@ def test_accel_input_through_dds_publishes_profile_clouds(ros, micro_car, ridge_
         time.sleep(0.05)
     c = _drive(micro_car, 200.0)
     for i in range(len(c)):
-        pub.publish(body_accel_msg(1_000_000_000_000 + int(round(c.time_s[i] * 1e9)), *c.body_acc[i]))
+        pub.publish(
+            body_accel_msg(1_000_000_000_000 + int(round(c.time_s[i] * 1e9)), *c.body_acc[i])
+        )
         if i % 100 == 99:
             time.sleep(0.05)  # ~2 kHz: the rate a faster-than-real-time simulator would use
     deadline = time.monotonic() + 20
@@ -205,6 +238,8 @@ def test_accel_input_through_dds_publishes_profile_clouds(ros, micro_car, ridge_
     ex.shutdown(timeout_sec=2)
     assert node.counts["received"] == len(c)
     assert clouds and all(np.all(np.isfinite(p.left_m)) for p in clouds)
-    assert abs(clouds[0].half_track_m - micro_car.track_m / 2) < 1e-6 and clouds[0].frame_id == "odom"
+    assert (
+        abs(clouds[0].half_track_m - micro_car.track_m / 2) < 1e-6 and clouds[0].frame_id == "odom"
+    )
     node.destroy_node()
     feeder.destroy_node()

@@ -18,6 +18,7 @@ Modules, by responsibility:
 * :mod:`.smoother`: the Kalman filter and the block fixed-lag smoother;
 * :mod:`.estimator`: the streaming front end :class:`KalmanRoadEstimator`.
 """
+
 from road_id.identification.kalman.antialias import Decimator, antialias_analog, foh
 from road_id.identification.kalman.config import (
     AA_CUTOFF_FRACTION,

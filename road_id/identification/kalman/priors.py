@@ -1,4 +1,5 @@
 """Priors of the model-based road estimator, read from the data: sensor noise and road level."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,7 +10,7 @@ from road_id.identification.kalman.measurement import measured_frf
 from road_id.model.road import coherence_tf_distance, fwn_psd
 from road_id.model.vehicle import Vehicle, body_acceleration_frf
 
-_NOISE_BAND = (0.6, 0.95)    # band (fractions of the input Nyquist) where the noise floor is read
+_NOISE_BAND = (0.6, 0.95)  # band (fractions of the input Nyquist) where the noise floor is read
 _NOISE_FLOOR_FRACTION = 2e-3  # smallest noise std assumed, as a fraction of the channel's RMS
 
 
@@ -39,8 +40,13 @@ def estimate_noise_std(body_acc: np.ndarray, rate_hz: float) -> np.ndarray:
     return out
 
 
-def predicted_psd(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float, freq_hz: np.ndarray,
-                  imu_position_m: tuple[float, float, float] | None = None) -> np.ndarray:
+def predicted_psd(
+    vehicle: Vehicle,
+    speed_mps: float,
+    gd_n0_m3: float,
+    freq_hz: np.ndarray,
+    imu_position_m: tuple[float, float, float] | None = None,
+) -> np.ndarray:
     """One-sided PSD (F, 3) of the measured channels on a filtered-white-noise road (no noise).
 
     The channels are [z5'', z6'', z7''], or with ``imu_position_m`` the IMU layout of
@@ -52,22 +58,28 @@ def predicted_psd(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float, freq_hz: 
     f = np.asarray(freq_hz, dtype=float)
     H = measured_frf(body_acceleration_frf(vehicle, f), f, imu_position_m)  # (F, 3, 4)
     n = f / speed_mps
-    S = fwn_psd(n, gd_n0_m3) / speed_mps                       # one-sided PSD in time, per track
+    S = fwn_psd(n, gd_n0_m3) / speed_mps  # one-sided PSD in time, per track
     num, den = coherence_tf_distance()
     G = np.polyval(num, 2j * np.pi * n) / np.polyval(den, 2j * np.pi * n)
     e = np.exp(-2j * np.pi * f * vehicle.wheelbase_m / speed_mps)
     # Wheel inputs q = B [left, right] with B = [[1, 0], [0, 1], [e, 0], [0, e]].
-    Hlr = np.stack([H[:, :, 0] + H[:, :, 2] * e[:, None],
-                    H[:, :, 1] + H[:, :, 3] * e[:, None]], axis=2)
-    cross = np.stack([np.stack([np.ones_like(G), np.conj(G)], -1),
-                      np.stack([G, np.ones_like(G)], -1)], -2)
+    Hlr = np.stack(
+        [H[:, :, 0] + H[:, :, 2] * e[:, None], H[:, :, 1] + H[:, :, 3] * e[:, None]], axis=2
+    )
+    cross = np.stack(
+        [np.stack([np.ones_like(G), np.conj(G)], -1), np.stack([G, np.ones_like(G)], -1)], -2
+    )
     return np.real(np.einsum("fcl,flm,fcm->fc", Hlr, cross, np.conj(Hlr))) * S[:, None]
 
 
-def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: float,
-                                cutoff_hz: float | None, max_hz: float,
-                                imu_position_m: tuple[float, float, float] | None = None
-                                ) -> np.ndarray:
+def predicted_body_acc_variance(
+    vehicle: Vehicle,
+    speed_mps: float,
+    gd_n0_m3: float,
+    cutoff_hz: float | None,
+    max_hz: float,
+    imu_position_m: tuple[float, float, float] | None = None,
+) -> np.ndarray:
     """Variance (3,) of the measured channels (:func:`predicted_psd`), low-passed as used.
 
     ``cutoff_hz``: the anti-alias Butterworth's cut-off (None: no filter); integrated to
@@ -80,9 +92,16 @@ def predicted_body_acc_variance(vehicle: Vehicle, speed_mps: float, gd_n0_m3: fl
     return np.trapezoid(Sacc, f, axis=0)
 
 
-def estimate_gd_n0(vehicle: Vehicle, speed_mps: np.ndarray, body_acc: np.ndarray, rate_hz: float,
-                   noise_std: np.ndarray, channels: np.ndarray, cutoff_hz: float | None,
-                   imu_position_m: tuple[float, float, float] | None = None) -> float | None:
+def estimate_gd_n0(
+    vehicle: Vehicle,
+    speed_mps: np.ndarray,
+    body_acc: np.ndarray,
+    rate_hz: float,
+    noise_std: np.ndarray,
+    channels: np.ndarray,
+    cutoff_hz: float | None,
+    imu_position_m: tuple[float, float, float] | None = None,
+) -> float | None:
     """Road level Gd(n0) (m^3): the body's measured acceleration variance matched to the model's.
 
     ``body_acc`` holds the input channels of the layout ``imu_position_m`` (see
@@ -100,8 +119,9 @@ def estimate_gd_n0(vehicle: Vehicle, speed_mps: np.ndarray, body_acc: np.ndarray
     if moving.mean() < 0.5 or acc.shape[0] < 64:
         return None
     finite = np.isfinite(acc)
-    means = np.array([acc[finite[:, j], j].mean() if finite[:, j].any() else 0.0
-                      for j in range(acc.shape[1])])
+    means = np.array(
+        [acc[finite[:, j], j].mean() if finite[:, j].any() else 0.0 for j in range(acc.shape[1])]
+    )
     acc = np.where(finite, acc, means) - means  # missing samples count as the mean
     gain2 = np.ones(len(channels))
     if cutoff_hz is not None:
@@ -112,8 +132,9 @@ def estimate_gd_n0(vehicle: Vehicle, speed_mps: np.ndarray, body_acc: np.ndarray
         acc = acc[skip:]
     measured = np.var(acc, axis=0) - noise_std[channels] ** 2 * gain2
     reference = 256e-6
-    model = predicted_body_acc_variance(vehicle, float(np.median(u[moving])), reference, cutoff_hz,
-                                        rate_hz / 2.0, imu_position_m)[channels]
+    model = predicted_body_acc_variance(
+        vehicle, float(np.median(u[moving])), reference, cutoff_hz, rate_hz / 2.0, imu_position_m
+    )[channels]
     ratio = measured / model
     if not np.all(np.isfinite(ratio)) or np.mean(ratio) <= 0:
         return None

@@ -4,6 +4,7 @@ Written and read through the public APIs of ``mcap`` (MCAP files, chunk CRCs che
 read) and ``rosbags`` (message definitions, QoS, sqlite3 bags). Only :func:`deserialize`
 and :func:`read_topic_arrays` touch rclpy (its serialization module, imported when called).
 """
+
 from road_id.io.bags.chunks import ChunkDamage
 from road_id.io.bags.drive import read_topic_arrays
 from road_id.io.bags.metadata import FileStats, TopicSpec
@@ -20,9 +21,23 @@ from road_id.io.bags.recover import FileReport, RecoveryReport, recover_bag
 from road_id.io.bags.writer import BagWriteError, BagWriter, WriteSummary
 
 __all__ = [
-    "BagInfo", "BagWriteError", "BagWriter", "ChunkDamage", "FileReport", "FileStats",
-    "RecoveryReport", "TopicInfo", "TopicSpec", "WriteSummary", "bag_info", "deserialize",
-    "log_damage", "message_definition",
-    "normalize_msgtype", "read_messages", "read_topic_arrays", "recover_bag",
+    "BagInfo",
+    "BagWriteError",
+    "BagWriter",
+    "ChunkDamage",
+    "FileReport",
+    "FileStats",
+    "RecoveryReport",
+    "TopicInfo",
+    "TopicSpec",
+    "WriteSummary",
+    "bag_info",
+    "deserialize",
+    "log_damage",
+    "message_definition",
+    "normalize_msgtype",
+    "read_messages",
+    "read_topic_arrays",
+    "recover_bag",
     "resolve_msg_class",
 ]

@@ -8,6 +8,7 @@ wall time), and every chunk then carries a CRC. Used to bring a bag written by a
 writer (rosbag2 without chunk CRCs, older rosbags-written files) under checked reading:
 ``road-id bag copy SRC DST``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
@@ -21,8 +22,9 @@ from road_id.io.bags.reader import bag_info, read_messages
 from road_id.io.bags.writer import BagWriter, WriteSummary
 
 
-def copy_bag(src: str | Path, dst: str | Path, *, compression: str | None = None,
-             chunk_s: float = 1.0) -> WriteSummary:
+def copy_bag(
+    src: str | Path, dst: str | Path, *, compression: str | None = None, chunk_s: float = 1.0
+) -> WriteSummary:
     """Write a copy of bag ``src`` at ``dst`` (which must not exist); see the module docstring.
 
     ``compression`` is ``'none'`` or ``'zstd'``; by default the source's (zstd if any of
@@ -39,20 +41,29 @@ def copy_bag(src: str | Path, dst: str | Path, *, compression: str | None = None
     chunk_ns = int(chunk_s * 1e9)
 
     def damaged(d: ChunkDamage) -> None:
-        raise UserError(f"cannot copy bag {src}: {d.describe()}; recover it first "
-                        f"('road-id bag recover {src}')")
+        raise UserError(
+            f"cannot copy bag {src}: {d.describe()}; recover it first "
+            f"('road-id bag recover {src}')"
+        )
 
-    writer = BagWriter(dst, compression=compression, chunk_interval_s=0,
-                       custom_data=custom)
+    writer = BagWriter(dst, compression=compression, chunk_interval_s=0, custom_data=custom)
     with writer:
         declared = {t.name: t for t in info.topics}
         order = [n for n in layout.topic_types if n in declared]  # metadata.yaml's order
         for topic in [declared[n] for n in order] + [
-                t for t in info.topics if t.name not in order]:
-            writer.add_topic(topic.name, topic.msgtype, list(topic.offered_qos_profiles),
-                             topic.type_description_hash or None)
-        sources = [_file_messages(src / f.name, damaged) for f in layout.files] \
-            if layout.storage == "mcap" else [read_messages(src)]
+            t for t in info.topics if t.name not in order
+        ]:
+            writer.add_topic(
+                topic.name,
+                topic.msgtype,
+                list(topic.offered_qos_profiles),
+                topic.type_description_hash or None,
+            )
+        sources = (
+            [_file_messages(src / f.name, damaged) for f in layout.files]
+            if layout.storage == "mcap"
+            else [read_messages(src)]
+        )
         for k, messages in enumerate(sources):
             if k:
                 writer.split()
@@ -67,8 +78,9 @@ def copy_bag(src: str | Path, dst: str | Path, *, compression: str | None = None
     return writer.close()
 
 
-def _file_messages(path: Path, on_damage: Callable[[ChunkDamage], None]
-                   ) -> Iterator[tuple[str, str, int, bytes]]:
+def _file_messages(
+    path: Path, on_damage: Callable[[ChunkDamage], None]
+) -> Iterator[tuple[str, str, int, bytes]]:
     """Messages of one MCAP file, in log-time order."""
     with McapFile(path) as mfile:
         for channel, schema, message in iter_messages(mfile, on_damage):
