@@ -25,6 +25,7 @@ SEED = 970_001  # a road no test or setting was chosen on
 
 
 def main() -> None:
+    """Time the offline fit and the online tracker on one record and print the results."""
     book = load_vehicle()
     truth = scaled_vehicle(book, {"mass": 1.22})
     u = SPEED_KMH / 3.6

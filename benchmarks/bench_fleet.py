@@ -62,6 +62,7 @@ def _timed(jobs: list[DriveJob], workers: int, method: str, out: Path) -> tuple[
 
 
 def main() -> None:
+    """Time the batch on 1 and 2 workers for each identifier and print the results."""
     with tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp:
         folder = Path(tmp)
         jobs, driving_s = _drives(folder)

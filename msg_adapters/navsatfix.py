@@ -25,8 +25,10 @@ __all__ = ["DEFAULT_GPS_FRAME", "FixBatch", "fix_to_msg", "fixes_from_msgs"]
 
 @dataclass(frozen=True)
 class FixBatch:
-    """Fixes as arrays: stamps (int ns), latitude, longitude (deg), altitude (m), horizontal
-    1-sigma (m, NaN when the covariance is unknown).
+    """Fixes as arrays.
+
+    Stamps (int ns), latitude, longitude (deg), altitude (m), horizontal 1-sigma (m, NaN when
+    the covariance is unknown).
     """
 
     stamp_ns: np.ndarray
@@ -48,7 +50,7 @@ def fix_to_msg(
     horizontal_sigma_m: float | None = None,
     frame_id: str = DEFAULT_GPS_FRAME,
 ) -> NavSatFix:
-    """A ``sensor_msgs/NavSatFix`` (status FIX, GPS service) for one position.
+    """Return a ``sensor_msgs/NavSatFix`` (status FIX, GPS service) for one position.
 
     ``horizontal_sigma_m`` fills a diagonal covariance (``COVARIANCE_TYPE_APPROXIMATED``);
     None leaves it unknown.
@@ -72,7 +74,7 @@ def fix_to_msg(
 
 
 def fixes_from_msgs(msgs: Iterable[NavSatFix]) -> FixBatch:
-    """The valid fixes of ``msgs`` as arrays, in stamp order (see module docstring)."""
+    """Return the valid fixes of ``msgs`` as arrays, in stamp order (see module docstring)."""
     rows = []
     for m in msgs:
         if m.status.status == NavSatStatus.STATUS_NO_FIX:

@@ -70,13 +70,16 @@ class ImuStreamConverter:
 
     @property
     def gaps(self) -> GapReport:
+        """Gaps bridged or refused in the input so far."""
         return self.resampler.gaps
 
     @property
     def latency_s(self) -> float:
+        """Least delay (s) from a grid time to its emission, derivative window included."""
         return self.resampler.latency_s + self.half / self.rate_hz
 
     def reset(self) -> None:
+        """Forget all input (a new record)."""
         self.resampler.reset()
         self._grid = np.empty((0, 9))  # time, speed, force (3), gyro (3), valid
         self._started = False  # the record's first grid points were emitted
@@ -167,19 +170,22 @@ class BodyStreamConverter:
 
     @property
     def gaps(self) -> GapReport:
+        """Gaps bridged or refused in the input so far."""
         return self.resampler.gaps
 
     @property
     def latency_s(self) -> float:
+        """Least delay (s) from a grid time to its emission."""
         return self.resampler.latency_s
 
     def reset(self) -> None:
+        """Forget all input (a new record)."""
         self.resampler.reset()
 
     def push(
         self, time_s: np.ndarray, speed_mps: np.ndarray | float, body_acc: np.ndarray
     ) -> MeasurementChunk:
-        """Samples of ``[z5'', z6'', z7'']`` (n, 3); returns the grid samples now complete."""
+        """Add samples of ``[z5'', z6'', z7'']`` (n, 3); return the grid samples now complete."""
         t = np.asarray(time_s, dtype=float).ravel()
         u = np.broadcast_to(np.asarray(speed_mps, dtype=float), t.shape)
         acc = np.asarray(body_acc, dtype=float).reshape(t.size, 3)
@@ -210,6 +216,7 @@ class StreamingImuConverter:
         self.rate_hz = self._conv.rate_hz
 
     def reset(self) -> None:
+        """Forget all input (a new record)."""
         self._conv.reset()
 
     def push(
@@ -220,6 +227,7 @@ class StreamingImuConverter:
         gyro_x: np.ndarray,
         gyro_y: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Add samples; return ``(t, speed, body_acc)`` on the grid, invalid rows NaN."""
         t = np.asarray(time_s, dtype=float).ravel()
         nan = np.full(t.size, np.nan)
         force = np.column_stack([nan, nan, fz])

@@ -68,6 +68,8 @@ def calibration_cases(quick: bool = False) -> list[CalibrationCase]:
 
 @dataclass
 class CalibrationResult:
+    """One case: response errors of the book and fitted car, fitted scales, method scores."""
+
     case: CalibrationCase
     response_error_book: float
     response_error_fitted: float | None
@@ -76,6 +78,7 @@ class CalibrationResult:
     note: str = ""
 
     def as_dict(self) -> dict:
+        """Return the result as nested plain dicts."""
         return asdict(self)
 
 

@@ -40,6 +40,7 @@ class Estimate:
 
     @property
     def change_pct(self) -> float:
+        """Change from the book (%)."""
         return 100.0 * (self.scale - 1.0)
 
 
@@ -51,6 +52,7 @@ class Combination:
     half_width_95: float
 
     def describe(self) -> str:
+        """Return the combination as text: its weighted log scales and 95 % half-width."""
         terms = " ".join(
             f"{w:+.2f} log {name}" for name, w in self.weights.items() if abs(w) >= 0.1
         )
@@ -76,6 +78,7 @@ class Calibration:
     theta: np.ndarray | None = None
 
     def estimate(self, name: str) -> Estimate:
+        """Return the estimate of the parameter called ``name``."""
         return next(e for e in self.estimates if e.parameter.name == name)
 
 

@@ -45,6 +45,7 @@ class OnlineStatus:
 
     @property
     def converged(self) -> bool:
+        """Whether the latest fit converged."""
         return self.state == "converged"
 
     def diagnostic_values(self) -> dict[str, float | str]:
@@ -112,10 +113,12 @@ class OnlineCalibrator:
 
     @property
     def status(self) -> OnlineStatus:
+        """What the tracker knows now."""
         return self._status
 
     @property
     def window_distance_m(self) -> float:
+        """Road covered by the segments in the window (m), taper-weighted."""
         w = self.transform.node_weights
         return float(sum(u @ w for _, u, _ in self._segments) * self.transform.segment_s)
 

@@ -78,7 +78,10 @@ DEFAULT_GROUPS = ("mass", "damping", "tyre")  # springs do not wear: fitting the
 
 
 def parameters_for(groups: tuple[str, ...] | list[str]) -> tuple[Parameter, ...]:
-    """The parameters of the named groups in the canonical order; a UserError for unknown names."""
+    """Return the parameters of the named groups in the canonical order.
+
+    A UserError for unknown names.
+    """
     wanted = [g.strip() for g in groups if g.strip()]
     unknown = [g for g in wanted if g not in GROUPS]
     if unknown:
@@ -101,7 +104,7 @@ def _corner(c: Corner, *, damper: float = 1.0, spring: float = 1.0, tyre: float 
 
 
 def scaled_vehicle(book: Vehicle, scales: dict[str, float]) -> Vehicle:
-    """The book car with the named scale factors applied (missing names are 1)."""
+    """Return the book car with the named scale factors applied (missing names are 1)."""
     s = {p.name: 1.0 for p in PARAMETERS}
     unknown = set(scales) - set(s)
     if unknown:
@@ -126,7 +129,7 @@ def scaled_vehicle(book: Vehicle, scales: dict[str, float]) -> Vehicle:
 
 
 def field_value(vehicle: Vehicle, yaml_path: str) -> float:
-    """A vehicle field by its YAML path, e.g. ``corners.front_left.damper_ns_per_m``."""
+    """Return a vehicle field by its YAML path, e.g. ``corners.front_left.damper_ns_per_m``."""
     parts = yaml_path.split(".")
     if parts[0] == "body":
         return float(

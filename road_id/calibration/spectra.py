@@ -50,6 +50,7 @@ class ChannelLayout:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Names of the measured channels, in column order."""
         if self.source == "body":
             return ("z5''", "z6''", "z7''") if self.has_roll else ("z5''", "z7''")
         return ("f_z", "gyro_x", "gyro_y") if self.has_roll else ("f_z", "gyro_y")
@@ -84,10 +85,12 @@ class SpectralData:
 
     @property
     def segment_weights(self) -> np.ndarray:
+        """Weight (K,) of each segment (1 when no weights are set)."""
         return np.ones(self.n_segments) if self.weights is None else self.weights
 
     @property
     def n_segments(self) -> int:
+        """Number of segments K."""
         return int(self.speed_mps.size)
 
     @property
@@ -96,6 +99,7 @@ class SpectralData:
         return float(np.sum(self.speed_mps) * self.segment_s)
 
     def subset(self, keep: np.ndarray) -> "SpectralData":
+        """Return the data of the segments selected by ``keep`` (index or mask over K)."""
         return SpectralData(
             self.layout,
             self.freq_hz,
@@ -111,7 +115,7 @@ class SpectralData:
 
 
 def _channels(m: Measurements) -> tuple[ChannelLayout, np.ndarray, np.ndarray]:
-    """The layout, the (n, p) signals and their per-sample validity."""
+    """Return the layout, the (n, p) signals and their per-sample validity."""
     if m.imu is not None:
         gyro = m.imu.gyro_radps
         roll = bool(m.has_roll and np.any(np.isfinite(gyro[:, 0])))
@@ -192,7 +196,7 @@ class SegmentTransform:
         self.node_weights = energy / energy.sum()
 
     def speed_nodes(self, speed_mps: np.ndarray) -> np.ndarray:
-        """The mean speed (Q,) of each part of one segment's speed samples (n,)."""
+        """Return the mean speed (Q,) of each part of one segment's speed samples (n,)."""
         return np.array([np.mean(speed_mps[p]) for p in self._parts])
 
     def periodogram(self, segment: np.ndarray) -> np.ndarray:

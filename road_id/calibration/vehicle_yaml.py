@@ -24,7 +24,7 @@ from road_id.resources import default_vehicle_file
 
 
 def read_tree(path: str | Path | None) -> dict:
-    """The book vehicle file's YAML tree (the packaged micro car when ``path`` is None)."""
+    """Return the book vehicle file's YAML tree (the packaged micro car when ``path`` is None)."""
     file = Path(path) if path is not None else default_vehicle_file()
     try:
         tree = yaml.safe_load(file.read_text())
@@ -62,7 +62,7 @@ _Dumper.add_representer(
 
 
 def calibration_section(cal: Calibration, drive: str = "") -> dict:
-    """The ``calibration:`` section of the fitted file."""
+    """Return the ``calibration:`` section of the fitted file."""
     fields: dict[str, dict] = {}
     for e in cal.estimates:
         for path in e.parameter.yaml_paths:
@@ -102,7 +102,7 @@ def calibration_section(cal: Calibration, drive: str = "") -> dict:
 
 
 def fitted_tree(book_tree: dict, cal: Calibration, drive: str = "") -> dict:
-    """The book tree with the fitted values and the calibration section."""
+    """Return the book tree with the fitted values and the calibration section."""
     tree = copy.deepcopy(book_tree)
     tree.pop("calibration", None)
     section = calibration_section(cal, drive)

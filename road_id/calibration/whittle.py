@@ -83,6 +83,7 @@ class WhittleModel:
 
     # ------------------------------------------------------------------ model
     def vehicle(self, theta: np.ndarray) -> Vehicle:
+        """Return the book car scaled by the vehicle part of ``theta`` (log scales)."""
         return scaled_vehicle(self.book, log_scales(theta[: self.n_vehicle], self.params))
 
     def road_spectra(self, vehicle: Vehicle, gd_n0_m3: float = 1.0) -> np.ndarray:
@@ -114,6 +115,7 @@ class WhittleModel:
 
     # ------------------------------------------------------------------ likelihood
     def nll(self, theta: np.ndarray) -> float:
+        """Return the Whittle negative log-likelihood of the data at ``theta``."""
         S = self.spectra(theta)
         return self._nll(S)
 

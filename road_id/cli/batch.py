@@ -19,6 +19,7 @@ from road_id.io.route import read_route
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Add the ``batch`` subcommand and its options."""
     p = sub.add_parser(
         "batch",
         help="identify many drives on a Dask cluster into a database",
@@ -93,7 +94,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def read_manifest(path: str) -> list[DriveJob]:
-    """The drives of a fleet manifest (paths relative to its folder)."""
+    """Return the drives of a fleet manifest (paths relative to its folder)."""
     base = Path(path).resolve().parent
     try:
         tree = yaml.safe_load(Path(path).read_text())
@@ -136,6 +137,7 @@ def _tls(args: argparse.Namespace) -> TlsFiles | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``road-id batch``; return the exit status."""
     if args.manifest and args.inputs:
         raise UserError("give INPUTs or --manifest, not both")
     if args.manifest:

@@ -21,7 +21,7 @@ from road_id.signals import ImuChannels, Measurements
 
 
 def add_params(p: argparse.ArgumentParser) -> None:
-    """The ``--params`` option."""
+    """Add the ``--params`` option."""
     p.add_argument(
         "--params",
         default=",".join(DEFAULT_GROUPS),
@@ -54,7 +54,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def drive_measurements(path: str, use_roll: bool, vehicle: Vehicle) -> Measurements:
-    """A drive's measurements, without roll when asked.
+    """Return a drive's measurements, without roll when asked.
 
     An IMU-layout drive CSV also brings its IMU channels (specific force, gyro rates, and the
     vehicle file's IMU position), so the fit uses the rates as measured instead of their
@@ -77,7 +77,7 @@ def drive_measurements(path: str, use_roll: bool, vehicle: Vehicle) -> Measureme
 
 
 def summary(cal: Calibration) -> list[str]:
-    """The estimates, their 95 % intervals and change from the book, one line each."""
+    """Return the estimates, their 95 % intervals and change from the book, one line each."""
     lines = [
         f"calibrated {cal.book.name} on {cal.distance_m:.0f} m ({cal.n_segments} segments; "
         f"channels {', '.join(cal.channels)}; {cal.iterations} iterations)"

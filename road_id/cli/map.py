@@ -10,6 +10,7 @@ from road_id.fleet.store import SegmentStore
 
 
 def add(sub: argparse._SubParsersAction) -> None:
+    """Add the ``map`` subcommand and its options."""
     p = sub.add_parser(
         "map",
         help="GeoJSON, GeoParquet and an HTML map of merged stations",
@@ -24,6 +25,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``road-id map``; return the exit status."""
     with SegmentStore(args.database, read_only=True) as store:
         rows = store.merged_rows()
         meta = store.meta()

@@ -76,7 +76,7 @@ def input_digest(path: str | Path) -> str:
 
 
 def pack_input(path: str | Path) -> dict[str, bytes]:
-    """The input's files as ``{relative name: bytes}`` (one entry for a file)."""
+    """Return the input's files as ``{relative name: bytes}`` (one entry for a file)."""
     p = Path(path)
     if p.is_dir():
         return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}

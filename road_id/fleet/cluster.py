@@ -29,7 +29,7 @@ class TlsFiles:
 
 
 def security(tls: TlsFiles | None):
-    """A :class:`distributed.Security` requiring encryption, or None without TLS files."""
+    """Return a :class:`distributed.Security` requiring encryption, or None without TLS files."""
     if tls is None:
         return None
     from distributed import Security
@@ -77,7 +77,10 @@ def is_this_host(host: str) -> bool:
 
 
 def check_address(address: str, tls: TlsFiles | None, insecure: bool) -> str:
-    """The scheduler address, refused when data would leave this host in clear (see module)."""
+    """Return the scheduler address, refused when data would leave this host in clear.
+
+    See the module docstring.
+    """
     from distributed.comm.addressing import parse_address, parse_host_port
 
     try:
@@ -109,7 +112,7 @@ def connect(
     insecure: bool,
     timeout_s: float = CONNECT_TIMEOUT_S,
 ):
-    """A ``distributed.Client``: to ``scheduler``, else to a new local cluster of ``workers``.
+    """Return a ``distributed.Client`` to ``scheduler``, else to a local cluster of ``workers``.
 
     UserError when the scheduler cannot be reached. The caller closes the client (and its
     cluster, ``client.cluster`` for a local one).

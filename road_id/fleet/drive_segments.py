@@ -78,6 +78,7 @@ class DriveResult:
     cpu_s: float = 0.0  # worker CPU time of the task (s): reading, identifying, rating
 
     def as_dict(self) -> dict:
+        """Return the result as nested plain dicts."""
         return asdict(self)
 
 

@@ -50,7 +50,7 @@ CLASS_COLOURS = {
 
 
 def feature_collection(rows: list[dict]) -> dict:
-    """The merged stations (rows of the ``merged`` table) as a GeoJSON FeatureCollection."""
+    """Return the merged stations (rows of ``merged``) as a GeoJSON FeatureCollection."""
     features = []
     for r in rows:
         coords = json.loads(r["geometry_json"])
@@ -66,6 +66,7 @@ def feature_collection(rows: list[dict]) -> dict:
 
 
 def write_geojson(path: Path, collection: dict) -> Path:
+    """Write ``collection`` to ``path`` as GeoJSON; return ``path``."""
     path.write_text(json.dumps(collection, indent=1))
     return path
 
@@ -155,7 +156,7 @@ def _fmt(value, spec: str, unit: str = "") -> str:
 
 
 def popup_html(p: dict) -> str:
-    """The popup of one station: value, class, passes and repeatability."""
+    """Return the popup of one station: value, class, passes and repeatability."""
     cv = None if p["repeatability_cv"] is None else 100 * p["repeatability_cv"]
     rows = [
         (
@@ -183,7 +184,7 @@ def popup_html(p: dict) -> str:
 
 
 def _popup_element(content: str):
-    """A Leaflet popup bound to its parent layer (folium's own Popup needs jQuery)."""
+    """Return a Leaflet popup bound to its parent layer (folium's own Popup needs jQuery)."""
     from branca.element import MacroElement
     from jinja2 import Template
 
@@ -199,7 +200,7 @@ def _popup_element(content: str):
 
 
 def write_html_map(path: Path, collection: dict, title: str) -> Path:
-    """A self-contained Leaflet map of the stations (see module docstring)."""
+    """Write a self-contained Leaflet map of the stations (see module docstring)."""
     import folium
 
     feats = collection["features"]

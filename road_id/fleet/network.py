@@ -110,7 +110,7 @@ def vehicle_gains(passes: list[Pass], payload_known: dict[str, bool]) -> list[Ve
 def merge_passes(
     passes: list[Pass], payload_known: dict[str, bool]
 ) -> tuple[list[MergedStation], list[VehicleGain]]:
-    """Merged stations (in station order) and the vehicle gains that were applied."""
+    """Return merged stations (in station order) and the vehicle gains that were applied."""
     gains = vehicle_gains(passes, payload_known)
     factor = {g.vehicle_id: g.gain for g in gains}
     by_station: dict[int, list[Pass]] = defaultdict(list)

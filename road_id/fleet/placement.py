@@ -43,7 +43,7 @@ class Placement:
 
 
 def place_by_distance(start_m: float = 0.0) -> Placement:
-    """A drive without position, assumed to start at route distance ``start_m``."""
+    """Place a drive without position, assumed to start at route distance ``start_m``."""
     return Placement(
         scale=1.0, offset_m=float(start_m), residual_rms_m=float("nan"), n_fixes=0, by_gps=False
     )

@@ -35,7 +35,7 @@ class RouteDrive:
 def route_road(
     route: Route, gd_n0_m3: float, road_seed: int, wheelbase_m: float, method: str = "fwn"
 ) -> TrackProfile:
-    """The road along ``route`` for ``road_seed``: x is the route distance (m)."""
+    """Return the road along ``route`` for ``road_seed``: x is the route distance (m)."""
     margin = wheelbase_m + ROAD_MARGIN_M
     return make_profile(
         gd_n0_m3, route.length_m + 2 * margin, method=method, seed=road_seed, x0_m=-margin

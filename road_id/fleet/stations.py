@@ -79,7 +79,10 @@ def _feature_id(feature: Mapping, i: int) -> str:
 def network_stretches(
     text: str, route: Route, where: str = "network", tolerance_m: float = NETWORK_TOLERANCE_M
 ) -> list[Stretch]:
-    """The features of a centreline network that lie along ``route`` (see module docstring)."""
+    """Return the features of a centreline network that lie along ``route``.
+
+    See the module docstring.
+    """
     try:
         tree = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -105,7 +105,7 @@ KEY_NAME = "pseudonym.key"
 
 
 def load_key(path: str | Path) -> bytes:
-    """The pseudonym key in ``path``, created (random, owner-only) when missing."""
+    """Return the pseudonym key in ``path``, created (random, owner-only) when missing."""
     p = Path(path)
     if not p.exists():
         try:
@@ -127,7 +127,10 @@ def load_key(path: str | Path) -> bytes:
 
 
 def pseudonym(key: bytes, kind: str, value: str, length: int = 16) -> str:
-    """A stable pseudonymous id of ``value`` (a file digest, a vehicle label) under ``key``."""
+    """Return a stable pseudonymous id of ``value`` (a file digest, a vehicle label).
+
+    The id is keyed by ``key``.
+    """
     return hmac.new(key, f"{kind}:{value}".encode(), hashlib.sha256).hexdigest()[:length]
 
 
@@ -147,6 +150,7 @@ class SegmentStore:
                 self.con.execute(SCHEMA)
 
     def close(self) -> None:
+        """Close the database connection."""
         self.con.close()
 
     def __enter__(self) -> "SegmentStore":
@@ -182,10 +186,12 @@ class SegmentStore:
                     con.execute("INSERT INTO meta VALUES (?, ?)", [k, v])
 
     def meta(self) -> dict[str, str]:
+        """Return the ``meta`` table as a dict."""
         return dict(self.con.execute("SELECT key, value FROM meta").fetchall())
 
     # ------------------------------------------------------------------ drives
     def drive_status(self, drive_id: str) -> str | None:
+        """Return the status of drive ``drive_id`` (``done``, ``failed``), None if unknown."""
         row = self.con.execute(
             "SELECT status FROM drives WHERE drive_id = ?", [drive_id]
         ).fetchone()
@@ -201,7 +207,10 @@ class SegmentStore:
     def write_drive(
         self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, result: DriveResult
     ) -> None:
-        """A finished drive and all its segments, in one transaction (replacing a failed try)."""
+        """Record a finished drive and all its segments, in one transaction.
+
+        Replaces a failed try.
+        """
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
@@ -232,7 +241,10 @@ class SegmentStore:
     def write_failure(
         self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, reason: str
     ) -> None:
-        """A drive that could not be processed, with the reason (retried by the next run)."""
+        """Record a drive that could not be processed, with the reason.
+
+        The next run retries it.
+        """
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
@@ -245,6 +257,7 @@ class SegmentStore:
 
     # ------------------------------------------------------------------ merging
     def passes(self) -> tuple[list[Pass], dict[str, bool]]:
+        """Return all segment passes (by station, drive) and each vehicle's ``payload_known``."""
         rows = self.con.execute(
             "SELECT station, vehicle_id, hri_m_per_km, sigma_hri_m_per_km, iri_left_m_per_km, "
             "iri_right_m_per_km, gd_n0_m3 FROM segments ORDER BY station, drive_id"
@@ -285,7 +298,7 @@ class SegmentStore:
         return merged, gains
 
     def merged_rows(self) -> list[dict]:
-        """The merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
+        """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
         cur = self.con.execute(f"SELECT {', '.join(MERGED_COLUMNS)} FROM merged ORDER BY station")
         return [dict(zip(MERGED_COLUMNS, r)) for r in cur.fetchall()]
 

@@ -20,7 +20,7 @@ DEFAULT_ROUTE = "config/routes/default.geojson"
 
 
 def route_file(name: str | Path) -> Path:
-    """The file of a route argument: ``default`` or a path."""
+    """Return the file of a route argument: ``default`` or a path."""
     if str(name) == "default":
         return share_file(DEFAULT_ROUTE)
     return Path(name)
@@ -44,7 +44,10 @@ def _line_coordinates(tree: object, where: str) -> list:
 
 
 def route_from_geojson(text: str, where: str = "route", name: str = "route") -> Route:
-    """A route from GeoJSON text; UserError naming ``where`` on anything that is not a line."""
+    """Return a route from GeoJSON text.
+
+    UserError naming ``where`` on anything that is not a line.
+    """
     try:
         tree = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -65,7 +68,7 @@ def route_from_geojson(text: str, where: str = "route", name: str = "route") -> 
 
 
 def read_route(name: str | Path) -> Route:
-    """The route in a GeoJSON file, or the packaged one for ``default``."""
+    """Return the route in a GeoJSON file, or the packaged one for ``default``."""
     path = route_file(name)
     try:
         text = path.read_text(encoding="utf-8")
@@ -75,7 +78,7 @@ def read_route(name: str | Path) -> Route:
 
 
 def route_to_geojson(route: Route) -> str:
-    """The route as a GeoJSON Feature (coordinates rounded to 1e-7 deg, about 1 cm)."""
+    """Return the route as a GeoJSON Feature (coordinates rounded to 1e-7 deg, about 1 cm)."""
     coords = [
         [round(float(lon), 7), round(float(lat), 7)]
         for lat, lon in zip(route.lat_deg, route.lon_deg)

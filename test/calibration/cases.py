@@ -50,7 +50,10 @@ def true_car(case: CarCase) -> Vehicle:
 
 @lru_cache(maxsize=8)
 def case_drive(name: str, rate_hz: float = 500.0) -> Drive:
-    """The case's drive over a class C road (filtered white noise), 3 % noise on every channel."""
+    """Return the case's drive over a class C road (filtered white noise).
+
+    3 % noise on every channel.
+    """
     case = CASES[name]
     u = case.speed_kmh / 3.6
     road = make_profile(case.gd_n0_m3, case.length_m + 20.0, seed=case.seed, x0_m=-10.0)

@@ -73,7 +73,9 @@ def short_drives(tmp_path_factory) -> list[Path]:
 def write_route_bag(
     bag: Path, vehicle, *, start_m: float, length_m: float, seed: int = 2, road_seed: int = 5
 ):
-    """A bag of a drive along the default route: /imu/data_raw, /odom (50 Hz) and /fix (10 Hz).
+    """Write a bag of a drive along the default route.
+
+    Topics: /imu/data_raw, /odom (50 Hz) and /fix (10 Hz).
 
     Returns the simulated :class:`~road_id.fleet.simulate.RouteDrive`.
     """
@@ -128,7 +130,7 @@ def write_route_bag(
 
 
 def openssl_certificates(folder: Path) -> dict[str, Path]:
-    """A test CA and one certificate for 127.0.0.1/localhost signed by it (PEM files)."""
+    """Make a test CA and one certificate for 127.0.0.1/localhost signed by it (PEM files)."""
     folder.mkdir(parents=True, exist_ok=True)
     ca_key, ca, key, csr, cert = (
         folder / n for n in ("ca.key", "ca.pem", "node.key", "node.csr", "node.pem")
@@ -283,7 +285,7 @@ class Cluster:
 
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
-    """A plain-TCP scheduler and two workers on 127.0.0.1."""
+    """Start a plain-TCP scheduler and two workers on 127.0.0.1."""
     cluster = Cluster(tmp_path_factory.mktemp("cluster"), 2)
     yield cluster
     cluster.stop()

@@ -19,13 +19,13 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from msg_adapters import (
+from msg_adapters import (  # noqa: E402
     OdometrySample,
     body_accel_msg,
     cloud_to_profile,
     make_imu_msg,
     odometry_to_msg,
-)  # noqa: E402
+)
 from road_id.errors import UserError  # noqa: E402
 from road_id.model.simulation import DriveStream  # noqa: E402
 from road_id.nodes.road_identifier import RoadIdentifier  # noqa: E402
