@@ -29,14 +29,14 @@ $(DEPS_STAMP): requirements.txt
 demo: install
 	road-id demo
 
-test: install
+test: install lint
 	@bash tools/ensure_chromium.sh
 	$(VPY) -m pytest
 
 bench: install
 	$(VPY) -m benchmarks
 
-# Style gate (ruff.toml): not yet a prerequisite of `test` until the whole tree passes.
+# Style gate (ruff.toml: 99 columns, pep257 docstrings, import order), run before the tests.
 LINT_PATHS := road_id msg_adapters test benchmarks
 lint: $(DEPS_STAMP)
 	@status=0; \
