@@ -229,6 +229,9 @@ def test_imu_streaming_equals_offline():
     ch = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
     ch[~m.valid] = np.nan
     ch[5000:5050] = np.nan
+    # The resampler bridges the stream's own drops upstream; single missing samples here are
+    # bridged inside the estimator.
+    ch[np.arange(1000, 4000, 50)] = np.nan
     config = KalmanConfig(
         use_roll=True,
         imu_position_m=(-1.2, 0.4, 0.3),
