@@ -277,9 +277,12 @@ def resample(
     f_out = float(rate_hz) if rate_hz else grid_rate_hz(1.0 / period)
     kernel = Kernel.for_rates(1.0 / period, f_out)
     long_idx, report = _gap_intervals(t, period)
+    # Times from the first stamp: epoch stamps (~1.7e9 s) resolve only ~0.2 us.
+    origin = float(t[0])
+    t = t - origin
     report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())
-    n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
+    n_out = int(np.floor(t[-1] * f_out + 1e-9)) + 1
     pad = kernel.half_taps
     hv = np.where(np.isfinite(hv), hv, 0.0)
     y = np.empty((n_out, x.shape[1]))
@@ -289,11 +292,11 @@ def resample(
         m1 = min(n_out, m0 + _BLOCK)
         lat_index = np.arange(kernel.step * m0 - pad, kernel.step * (m1 - 1) + pad + 1)
         lat, lat_ok, lat_held = _read_lattice(
-            t, x, ok, hv, long_idx, t[0] + lat_index / kernel.lattice_hz
+            t, x, ok, hv, long_idx, lat_index / kernel.lattice_hz
         )
         y[m0:m1], good[m0:m1] = _filter(lat, lat_ok, kernel, pad, m1 - m0)
         h[m0:m1] = lat_held[pad + kernel.step * np.arange(m1 - m0)]
-    grid = t[0] + np.arange(n_out) / f_out
+    grid = origin + np.arange(n_out) / f_out
     return Resampled(
         time_s=grid,
         values=y,
@@ -336,6 +339,7 @@ class StreamingResampler:
         self._h = np.empty((0, self._j))
         self._ok = np.empty(0, dtype=bool)
         self._t0: float | None = None
+        self._origin: float | None = None  # first stamp: kept times are relative to it
         self._next = 0
 
     @property
@@ -369,8 +373,13 @@ class StreamingResampler:
             np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0),
             ok[stamped],
         )
-        _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
-        _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
+        if self._origin is None and t.size:
+            # Epoch stamps (~1.7e9 s) resolve only ~0.2 us: work from the first stamp.
+            self._origin = float(t[0])
+        origin = self._origin or 0.0
+        _check_increasing(np.concatenate([self._t[-1:] + origin, t]), self.what)
+        _, report = _gap_intervals(np.concatenate([self._t[-1:] + origin, t]), self.period)
+        t = t - origin
         report.invalid_samples = int((~ok).sum())
         self.gaps.merge(report)
         self._t, self._x = np.concatenate([self._t, t]), np.vstack([self._x, x])
@@ -395,7 +404,7 @@ class StreamingResampler:
             self._t, self._x, self._ok, self._h, long_idx, self._t0 + lat_index / kern.lattice_hz
         )
         y, good = _filter(lat, lat_ok, kern, kern.half_taps, count)
-        grid = self._t0 + np.arange(self._next, last + 1) / self.rate_hz
+        grid = origin + (self._t0 + np.arange(self._next, last + 1) / self.rate_hz)
         h = lat_held[kern.half_taps + kern.step * np.arange(count)]
         self._next = last + 1
         self._trim()

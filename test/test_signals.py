@@ -322,3 +322,22 @@ def test_long_records_are_resampled_in_blocks_with_the_same_numbers(monkeypatch)
     blocks = resample(t, _signal(t))
     np.testing.assert_array_equal(blocks.valid, whole.valid)
     np.testing.assert_array_equal(blocks.values, whole.values)
+
+
+def test_streaming_resampler_works_on_epoch_stamps():
+    """ROS stamps are ~1.8e9 s (0.2 us resolution): 1 kHz chunks stay valid and equal offline."""
+    from road_id.resampling import StreamingResampler, resample
+
+    t = 1_797_346_820.0 + np.arange(3000) * 1e-3  # what a 1 kHz driver stamps, as float s
+    x = np.sin(2 * np.pi * 3.0 * (t - t[0]))[:, None]
+    offline = resample(t, x, input_rate_hz=1000.0)
+    stream = StreamingResampler(1000.0, 1)
+    parts = [stream.push(t[i : i + 20], x[i : i + 20]) for i in range(0, t.size, 20)]
+    grid = np.concatenate([p.time_s for p in parts])
+    valid = np.concatenate([p.valid for p in parts])
+    values = np.concatenate([p.values for p in parts])
+    k = np.rint((grid - offline.time_s[0]) * 1000.0).astype(int)
+    assert grid.size > 2900 and np.all(np.diff(k) == 1) and k[0] == 0
+    assert valid[20:].all()  # all but the filter's start-up, where offline is invalid too
+    np.testing.assert_array_equal(valid, offline.valid[k])
+    np.testing.assert_allclose(values[valid], offline.values[k][valid], rtol=0, atol=1e-9)
