@@ -336,16 +336,19 @@ def resample(
     long_idx, report = _gap_intervals(t, period)
     report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())
-    n_out = int(np.floor((t[-1] - t[0]) * f_out + 1e-9)) + 1
+    # Times from the first stamp: epoch stamps (~1.7e9 s) resolve only ~0.2 us.
+    origin = float(t[0])
+    t = t - origin
+    n_out = int(np.floor(t[-1] * f_out + 1e-9)) + 1
     hv = np.where(np.isfinite(hv), hv, 0.0)
     y = np.empty((n_out, x.shape[1]))
     good = np.empty(n_out, dtype=bool)
     for m0 in range(0, n_out, _BLOCK):  # in blocks: an hour at 4 kHz stays small in memory
         m = np.arange(m0, min(n_out, m0 + _BLOCK))
-        y[m], good[m] = _interpolate(t, x, ok, long_idx, t[0], kernel, m)
-    grid = t[0] + np.arange(n_out) / f_out
+        y[m], good[m] = _interpolate(t, x, ok, long_idx, 0.0, kernel, m)
+    grid = np.arange(n_out) / f_out
     return Resampled(
-        time_s=grid,
+        time_s=origin + grid,
         values=y,
         held=_linear(t, hv, grid),
         valid=good,
@@ -386,6 +389,7 @@ class StreamingResampler:
         self._h = np.empty((0, self._j))
         self._ok = np.empty(0, dtype=bool)
         self._t0: float | None = None
+        self._origin: float | None = None  # the first stamp: kept times are relative to it
         self._next = 0
 
     @property
@@ -419,6 +423,10 @@ class StreamingResampler:
             np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0),
             ok[stamped],
         )
+        if self._origin is None and t.size:
+            # Epoch stamps (~1.7e9 s) resolve only ~0.2 us: work from the first stamp.
+            self._origin = float(t[0])
+        t = t - (self._origin or 0.0)
         _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
         _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
         report.invalid_samples = int((~ok).sum())
@@ -444,7 +452,7 @@ class StreamingResampler:
         self._next = int(m[-1]) + 1
         self._trim()
         return Resampled(
-            time_s=grid,
+            time_s=self._origin + grid,
             values=y,
             held=h,
             valid=good,
