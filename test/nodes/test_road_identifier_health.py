@@ -36,7 +36,15 @@ def ridge_model_file(tmp_path_factory, micro_car):
     from road_id.identification.training import TrainingSpec, train
 
     model = train(
-        micro_car, TrainingSpec(method="ridge", speeds_kmh=(80.0,), classes=("C",), length_m=600.0)
+        micro_car,
+        TrainingSpec(
+            method="ridge",
+            speeds_kmh=(80.0,),
+            classes=("C",),
+            length_m=600.0,
+            # A short window: these drives are 250 m and mask stretches of them.
+            window_s=(-1.5, 1.5),
+        ),
     )
     return str(save_model(model, tmp_path_factory.mktemp("m") / "ridge.npz"))
 
