@@ -312,13 +312,11 @@ def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(
     rows = segments()
     first = min(e.distance_m[0] for e in out)
     assert rows and first > offset
-    for (
-        r
-    ) in rows:  # every segment is 100 m of odom x, on the grid that starts at the first estimate
+    # Every segment is 100 m of odom x on the odom frame's own grid (multiples of segment_m, so
+    # passes and resets share stations: road_id.roughness.streaming).
+    for r in rows:
         assert r.end_m - r.start_m == pytest.approx(100.0, abs=0.2)
-        assert (r.start_m - first) / 100.0 == pytest.approx(
-            round((r.start_m - first) / 100.0), abs=1e-3
-        )
+        assert r.start_m / 100.0 == pytest.approx(round(r.start_m / 100.0), abs=1e-3)
     # The hole lies in the profile: a segment over it is flagged (or dropped), never spliced whole.
     hole = offset + drive.distance_m[12_000]
     over = [r for r in rows if r.start_m <= hole <= r.end_m]
