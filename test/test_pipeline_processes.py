@@ -41,7 +41,10 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     live = read_profile_topic(bag, PROFILE_TOPIC)
     steps = np.diff(live.distance_m)
     assert np.all(steps > 0) and steps.max() < 0.11  # the profile came continuously, no holes
-    assert live.distance_m[-1] - live.distance_m[0] > length - 80.0
+    # The profile covers the drive but the identifier's window at each end: the learned windows
+    # are +-3 s (67 m at 80 km/h each side), plus the anti-alias and derivative edges.
+    lookahead_m = 3.0 * speed / 3.6
+    assert live.distance_m[-1] - live.distance_m[0] > length - 2 * lookahead_m - 20.0
     assert figures["relative_rms_error"] <= 0.10 and figures["correlation"] >= 0.99
     assert figures["offline_vs_live"] <= 1e-3  # road-id identify BAG == the live node
     assert figures["hri_within_10pct"] >= 0.9
