@@ -42,9 +42,9 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     steps = np.diff(live.distance_m)
     assert np.all(steps > 0) and steps.max() < 0.11  # the profile came continuously, no holes
     # The profile covers the drive but the identifier's window at each end: the learned windows
-    # are +-3 s (67 m at 80 km/h each side), plus the anti-alias and derivative edges.
+    # are +-3 s (67 m at 80 km/h each side), plus the filter edges and the last update period.
     lookahead_m = 3.0 * speed / 3.6
-    assert live.distance_m[-1] - live.distance_m[0] > length - 2 * lookahead_m - 20.0
+    assert live.distance_m[-1] - live.distance_m[0] > length - 2 * lookahead_m - 40.0
     assert figures["relative_rms_error"] <= 0.10 and figures["correlation"] >= 0.99
     assert figures["offline_vs_live"] <= 1e-3  # road-id identify BAG == the live node
     assert figures["hri_within_10pct"] >= 0.9
