@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 from road_id.errors import UserError
+from road_id.model.iso8608 import CLASS_COLOURS
 
 PROPERTIES = (
     "station",
@@ -36,17 +37,6 @@ PROPERTIES = (
     "repeatability_m_per_km",
     "repeatability_cv",
 )
-# ISO 8608 class -> colour, smooth (green) to rough (red).
-CLASS_COLOURS = {
-    "A": "#1a9850",
-    "B": "#91cf60",
-    "C": "#fee08b",
-    "D": "#fc8d59",
-    "E": "#d73027",
-    "F": "#a50026",
-    "G": "#67001f",
-    "H": "#40004b",
-}
 
 
 def feature_collection(rows: list[dict]) -> dict:

@@ -30,6 +30,19 @@ CLASSES: dict[str, tuple[float, float, float]] = {
 }
 
 
+# One colour per class, smooth (green) to rough (red): the report's plots and the fleet map.
+CLASS_COLOURS: dict[str, str] = {
+    "A": "#1a9850",
+    "B": "#66bd63",
+    "C": "#a6d96a",
+    "D": "#fee08b",
+    "E": "#fdae61",
+    "F": "#f46d43",
+    "G": "#d73027",
+    "H": "#a50026",
+}
+
+
 def class_gd_n0(name: str) -> float:
     """Geometric-mean Gd(n0) (m^3) of a class name such as ``"C"`` (case-insensitive)."""
     key = str(name).strip().upper()

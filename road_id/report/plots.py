@@ -18,20 +18,10 @@ import numpy as np  # noqa: E402
 import scipy.signal  # noqa: E402
 
 from road_id.identification.identify import ProfileEstimate  # noqa: E402
-from road_id.model.iso8608 import CLASSES, displacement_psd  # noqa: E402
+from road_id.model.iso8608 import CLASS_COLOURS, CLASSES, displacement_psd  # noqa: E402
 from road_id.roughness import SegmentRoughness  # noqa: E402
 from road_id.roughness.profile import finite_runs  # noqa: E402
 
-CLASS_COLOURS = {
-    "A": "#1a9850",
-    "B": "#66bd63",
-    "C": "#a6d96a",
-    "D": "#fee08b",
-    "E": "#fdae61",
-    "F": "#f46d43",
-    "G": "#d73027",
-    "H": "#a50026",
-}
 TRACK_LABELS = {
     "left": "left track",
     "right": "right track",
