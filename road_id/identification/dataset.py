@@ -15,6 +15,7 @@ import numpy as np
 
 from road_id.identification.features import Decimated, FeatureConfig, decimate
 from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
+from road_id.series import trapezoid_distance
 from road_id.signals import Measurements
 
 TRUTH_GRID_DX_M = 0.05
@@ -22,8 +23,7 @@ TRUTH_GRID_DX_M = 0.05
 
 def front_axle_distance(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
     """Front-axle distance (m) from the first sample: the trapezoidal integral of speed."""
-    u = np.where(np.isfinite(speed_mps), speed_mps, 0.0)
-    return np.concatenate([[0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * np.diff(time_s))])
+    return trapezoid_distance(time_s, speed_mps)
 
 
 @dataclass
