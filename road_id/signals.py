@@ -24,6 +24,7 @@ from scipy import signal
 from road_id.errors import UserError
 from road_id.model.simulation import GRAVITY_MPS2, Drive
 from road_id.model.vehicle import ImuPose
+from road_id.plausibility import DEFAULT_RANGE, beyond_range, imu_beyond_range
 from road_id.resampling import GapReport, resample
 
 SG_WINDOW_S = 0.021
@@ -112,9 +113,13 @@ def from_body(
     t = np.asarray(time_s, dtype=float)
     u = _speed(speed_mps, t)
     cols = [accel_z, pitch_acc] + ([] if roll_acc is None else [roll_acc])
+    x = np.column_stack(cols).astype(float)
+    # A value beyond any sensor's full scale is a fault, not road: masked like a NaN sample.
+    limits = [DEFAULT_RANGE.accel_mps2] + [DEFAULT_RANGE.angular_accel_radps2] * (len(cols) - 1)
+    x[beyond_range(x, np.array(limits))] = np.nan
     r = resample(
         t,
-        np.column_stack(cols).astype(float),
+        x,
         held=u[:, None],
         valid=np.isfinite(u),
         input_rate_hz=input_rate_hz,
@@ -314,6 +319,12 @@ def from_imu(
     u = _speed(speed_mps, t)
     force = np.asarray(specific_force_mps2, dtype=float).reshape(t.size, 3)
     gyro = np.asarray(gyro_radps, dtype=float).reshape(t.size, 3)
+    # A reading beyond the IMU's full scale is a fault, not road: masked like a NaN sample.
+    faulty = imu_beyond_range(force, gyro)
+    if faulty.any():
+        force, gyro = force.copy(), gyro.copy()
+        force[faulty] = np.nan
+        gyro[faulty] = np.nan
     layout = _imu_layout(pose, force, gyro, bool(use_roll))
     roll = layout.gyro_body[0] if use_roll is None else bool(use_roll)
     force_b = layout.to_body(force, layout.sensor_force, layout.force_body)

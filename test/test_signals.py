@@ -369,3 +369,25 @@ def test_streaming_resampler_works_on_epoch_stamps():
     assert valid[20:].all()  # all but the filter's start-up, where offline is invalid too
     np.testing.assert_array_equal(valid, offline.valid[k])
     np.testing.assert_allclose(values[valid], offline.values[k][valid], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("value", [1e30, 1000.0])
+def test_readings_beyond_full_scale_are_masked_and_counted_offline(value):
+    """One accelerometer reading far beyond any IMU's range is a fault: masked, counted, no NaN."""
+    t = np.arange(4000) / 1000.0
+    force = np.zeros((t.size, 3))
+    force[:, 2] = 9.80665 + 0.5 * np.sin(2 * np.pi * 1.3 * t)
+    gyro = np.zeros((t.size, 3))
+    gyro[:, 1] = 0.05 * np.sin(2 * np.pi * 1.5 * t)
+    clean = from_imu(t, 20.0, force, gyro)
+    force[2000, 2] = value
+    m = from_imu(t, 20.0, force, gyro)
+    assert m.gaps.invalid_samples == 1
+    assert not m.valid[np.abs(m.time_s - 2.0) < 0.005].any()
+    assert np.all(np.isfinite(m.body_acc[m.valid][:, [0, 2]]))
+    far = m.valid & (np.abs(m.time_s - 2.0) > 0.1)
+    np.testing.assert_allclose(m.body_acc[far], clean.body_acc[far], atol=1e-9)
+    body = from_body(t, 20.0, force[:, 2] - 9.80665, gyro[:, 1])
+    assert (
+        body.gaps.invalid_samples == 1 and not body.valid[np.abs(body.time_s - 2.0) < 0.002].any()
+    )
