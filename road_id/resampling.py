@@ -17,7 +17,8 @@ first stamp; the rate a multiple of 200 Hz near the input's, :func:`grid_rate_hz
    gain near that edge (0.2 ms at 400 Hz: -4 % and 3 % of noise at 0.3 of the rate). So does
    a stream whose true rate is off the nominal one: its stamps then drift across the lattice
    and the cubic reads between samples (0.1 % off: -14 % at 0.3 of the rate). Offline, the
-   default nominal rate is the median stamp interval, which follows the stream's clock.
+   default nominal rate is the stamps' own (a line fitted through them), which follows the
+   stream's clock; the node measures it the same way over a stream's first 2 s.
 
 Gaps: an interval of more than ``GAP_FACTOR`` nominal periods misses ``round(dt / period) - 1``
 samples. Up to ``MAX_BRIDGED_SAMPLES`` of them are bridged and counted; a longer gap masks every
@@ -39,6 +40,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy import special
 
 from road_id.errors import UserError
+from road_id.series import stamp_period_s
 
 MIN_INPUT_RATE_HZ = 50.0
 GRID_BASE_HZ = 200.0  # the learned identifiers run at 200 Hz: grids are multiples of it
@@ -201,11 +203,12 @@ def _check_increasing(time_s: np.ndarray, what: str) -> None:
 def nominal_period_s(
     time_s: np.ndarray, input_rate_hz: float | None = None, what: str = "input"
 ) -> float:
-    """Return the nominal period (s): ``1 / input_rate_hz`` if given, else the median interval.
+    """Return the nominal period (s): ``1 / input_rate_hz`` if given, else the stamps' own.
 
-    Raises a UserError below ``MIN_INPUT_RATE_HZ``.
+    The stamps' period is :func:`road_id.series.stamp_period_s` (a fit through them, not
+    thrown off by jitter or dropped samples). Raises a UserError below ``MIN_INPUT_RATE_HZ``.
     """
-    period = 1.0 / input_rate_hz if input_rate_hz else float(np.median(np.diff(time_s)))
+    period = 1.0 / input_rate_hz if input_rate_hz else stamp_period_s(time_s)
     if not np.isfinite(period) or 1.0 / period < MIN_INPUT_RATE_HZ * (1.0 - 1e-6):
         raise UserError(
             f"{what}: sample rate {1.0 / period:.1f} Hz is below the {MIN_INPUT_RATE_HZ:g} Hz the "

@@ -31,3 +31,25 @@ def trapezoid_distance(
     u = np.where(np.isfinite(u), u, 0.0)
     steps = 0.5 * (u[1:] + u[:-1]) * np.diff(t)
     return start_m + np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def stamp_period_s(time_s: np.ndarray) -> float:
+    """Return a stream's sampling period (s) measured from its stamps.
+
+    The slope of a least-squares line through the stamps against their sample numbers. The
+    numbers count the samples missing in a gap (an interval of about k periods is k steps), so
+    dropped samples do not bias it, and the fit averages the stamps' jitter out where a median
+    interval keeps it (0.2 ms of jitter at 400 Hz: a median over 2 s is off by about 0.5 %, the
+    fit by 1e-5). NaN for fewer than two finite stamps; the stamps must increase.
+    """
+    t = np.asarray(time_s, dtype=float)
+    t = t[np.isfinite(t)]
+    if t.size < 2:
+        return float("nan")
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    for _ in range(2):  # the first fit sharpens the period that counts the missing samples
+        k = np.concatenate([[0.0], np.cumsum(np.maximum(1.0, np.rint(dt / period)))])
+        kc = k - k.mean()
+        period = float(kc @ (t - t.mean()) / (kc @ kc))
+    return period

@@ -4,7 +4,8 @@
 resampler, Savitzky-Golay rate derivative, lever arm) chunk by chunk, and
 :class:`BodyStreamConverter` what :func:`road_id.signals.from_body` does; with the same nominal
 input rate every emitted sample equals the whole-record conversion. :class:`StreamingImuConverter`
-keeps the node's former interface.
+keeps the node's former interface. :class:`RateProbe` measures a live stream's rate from its
+stamps, so that the converters take the sensor's own clock, not a configured number.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from scipy import signal
 
 from road_id.model.imu import GRAVITY_MPS2
 from road_id.model.vehicle import ImuPose
-from road_id.resampling import GapReport, Resampled, StreamingResampler
+from road_id.resampling import GapReport, Resampled, StreamingResampler, grid_rate_hz
+from road_id.series import stamp_period_s
 from road_id.signals import SG_ORDER, ImuChannels, _imu_layout, _sg_window, centroid_vertical_acc
 
 
@@ -33,6 +35,113 @@ class MeasurementChunk:
 
     def __len__(self) -> int:
         return self.time_s.size
+
+
+RATE_WINDOW_S = 2.0  # stamps a live stream's rate is measured over (s)
+RATE_MIN_INTERVALS = 32  # ... and at least this many intervals
+RATE_TOLERANCE = 0.05  # largest relative difference from the configured rate that is accepted
+
+
+class RateProbe:
+    """A live stream's sample rate (Hz), measured over its first stamps.
+
+    :meth:`push` stamps (s, increasing) until they span ``window_s`` and ``min_intervals``; it
+    then returns ``1 / stamp_period_s`` of them (as offline over a whole record) and keeps
+    returning that until :meth:`reset`.
+    """
+
+    def __init__(
+        self, window_s: float = RATE_WINDOW_S, min_intervals: int = RATE_MIN_INTERVALS
+    ) -> None:
+        self.window_s, self.min_intervals = float(window_s), int(min_intervals)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stamps and the rate (a new record)."""
+        self._stamps: list[np.ndarray] = []
+        self._n = 0
+        self.rate_hz: float | None = None
+
+    def push(self, time_s: np.ndarray) -> float | None:
+        """Add stamps; return the measured rate (Hz) once there are enough, else None."""
+        if self.rate_hz is not None:
+            return self.rate_hz
+        t = np.asarray(time_s, dtype=float).ravel()
+        t = t[np.isfinite(t)]
+        if t.size:
+            self._stamps.append(t)
+            self._n += t.size
+        if self._n <= self.min_intervals:
+            return None
+        t = np.concatenate(self._stamps)
+        self._stamps = [t]
+        if t[-1] - t[0] < self.window_s:
+            return None
+        self.rate_hz = 1.0 / stamp_period_s(t)
+        self._stamps = []
+        return self.rate_hz
+
+
+def rate_mismatch(measured_hz: float, configured_hz: float) -> str | None:
+    """Why a measured input rate cannot stand in for the configured one, or None if it can.
+
+    It can when it is within ``RATE_TOLERANCE`` and falls on the same grid (and the same share
+    of it): the identifier was built, and a learned one trained, for the configured rate.
+    """
+    grid_m, grid_c = grid_rate_hz(measured_hz), grid_rate_hz(configured_hz)
+    step_m = max(1, round(grid_m / measured_hz))
+    step_c = max(1, round(grid_c / configured_hz))
+    off = measured_hz / configured_hz - 1.0
+    if abs(off) <= RATE_TOLERANCE and grid_m == grid_c and step_m == step_c:
+        return None
+    return (
+        f"the input arrives at {measured_hz:.1f} Hz (measured from its stamps), "
+        f"{100 * off:+.1f} % off input_rate_hz = {configured_hz:g} Hz; set input_rate_hz to "
+        "the sensor's rate"
+    )
+
+
+class RateGate:
+    """A live record's rate, measured before its samples go on (:class:`RateProbe`).
+
+    :meth:`push` holds a record's first blocks until the rate is measured, then returns them
+    (and every later block at once). A rate that cannot stand in for ``configured_hz``
+    (:func:`rate_mismatch`) refuses the record: ``fault`` says why, nothing is returned, and
+    its samples are counted in ``n_refused`` (never reset) until :meth:`reset`.
+    """
+
+    def __init__(self, configured_hz: float) -> None:
+        self.configured_hz = float(configured_hz)
+        self.probe = RateProbe()
+        self.n_refused = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new record: its rate is measured again (a refused one is retried)."""
+        self.probe.reset()
+        self.rate_hz: float | None = None
+        self.fault = ""
+        self._held: list[tuple[int, object]] = []
+
+    def push(self, time_s: np.ndarray, block: object) -> list:
+        """Add a block of samples stamped ``time_s`` (s); return the blocks to process now."""
+        n = int(np.asarray(time_s).size)
+        if self.fault:
+            self.n_refused += n
+            return []
+        if self.rate_hz is not None:
+            return [block]
+        self._held.append((n, block))
+        rate = self.probe.push(time_s)
+        if rate is None:
+            return []
+        held, self._held = self._held, []
+        self.fault = rate_mismatch(rate, self.configured_hz) or ""
+        if self.fault:
+            self.n_refused += sum(k for k, _ in held)
+            return []
+        self.rate_hz = rate
+        return [b for _, b in held]
 
 
 class ImuStreamConverter:

@@ -391,3 +391,36 @@ def test_readings_beyond_full_scale_are_masked_and_counted_offline(value):
     assert (
         body.gaps.invalid_samples == 1 and not body.valid[np.abs(body.time_s - 2.0) < 0.002].any()
     )
+
+
+# --------------------------------------------------------------------------- the input's own rate
+def test_stamp_period_sees_through_jitter_drops_and_an_off_nominal_clock():
+    """A 401.3 Hz IMU running 0.7 % fast, 0.2 ms jitter, 1 % dropped and one 0.1 s gap."""
+    from road_id.model.imu import StreamTiming
+    from road_id.series import stamp_period_s
+
+    true_rate = 401.3 * 1.007
+    t = StreamTiming(true_rate, 2e-4, 0.01).stamps(20.0, np.random.default_rng(3))
+    t = np.concatenate([t[t < 8.0], t[t > 8.1]])
+    assert 1.0 / stamp_period_s(t) == pytest.approx(true_rate, rel=1e-5)
+    assert 1.0 / stamp_period_s(t[t < 2.0]) == pytest.approx(true_rate, rel=1e-4)
+    # The median interval, what the resampler took before, is off by 50 times more.
+    assert abs(1.0 / np.median(np.diff(t)) / true_rate - 1.0) > 1e-3
+    assert np.isnan(stamp_period_s(np.array([1.0])))
+
+
+def test_rate_probe_measures_the_first_two_seconds_and_mismatches_are_named():
+    from road_id.streaming import RateProbe, rate_mismatch
+
+    t = 5.0 + np.arange(3000) / 980.0
+    probe = RateProbe()
+    assert all(probe.push(t[i : i + 20]) is None for i in range(0, 1960, 20))
+    assert probe.push(t[1960:1980]) == pytest.approx(980.0, rel=1e-9)
+    assert probe.push(t[1980:2000]) == probe.rate_hz  # kept until reset
+    probe.reset()
+    assert probe.rate_hz is None and probe.push(t[:10]) is None
+    assert rate_mismatch(980.0, 1000.0) is None  # 2 % off: the same grid, taken
+    reason = rate_mismatch(400.0, 1000.0)
+    assert "400.0 Hz (measured from its stamps)" in reason and "-60.0 %" in reason
+    assert rate_mismatch(1060.0, 1000.0) is not None  # 6 % off: refused
+    assert rate_mismatch(100.0, 103.0) is None and rate_mismatch(100.0, 120.0) is not None
