@@ -20,7 +20,10 @@ latency, out-of-distribution share).
 
 Input handling: NaN/Inf samples are masked and counted (nothing NaN is published); finite values
 beyond the sensor's full scale (:mod:`road_id.plausibility`) are masked and counted the same way;
-out-of-order stamps are dropped and counted; a stamp gap up to ``max_gap_s`` goes to the
+out-of-order stamps are dropped and counted; the input's rate is measured from the stamps of
+each record's first 2 s and used in place of ``input_rate_hz`` (a sensor's clock is rarely
+exactly nominal), or, when it is off by more than a few per cent, the record is refused with an
+ERROR naming both rates; a stamp gap up to ``max_gap_s`` goes to the
 resampler (a few missing samples are bridged, more are masked, as offline), a longer gap or a
 backward time jump resets the identifier; standstill holds
 (no new road); IMU samples wait (up to ``odom_timeout_s``) for the first odometry, and for fresh
@@ -71,7 +74,7 @@ from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import beyond_range
 from road_id.roughness import StreamingRoughness
-from road_id.streaming import BodyStreamConverter, ImuStreamConverter
+from road_id.streaming import BodyStreamConverter, ImuStreamConverter, RateGate
 
 
 class RoadIdentifier(IdentifierOutputs, Node):
@@ -86,16 +89,15 @@ class RoadIdentifier(IdentifierOutputs, Node):
         live_parameters(self, SPECS, self.p, self._apply, self._refuse_live)
         self.vehicle = self._posed_vehicle(load_vehicle(self.p["vehicle_file"] or None))
         self.identifier = self._make_identifier()
-        rate = float(self.p["input_rate_hz"])
+        self.converter = self._make_converter(float(self.p["input_rate_hz"]))
         if self.p["input"] == "imu":
-            self.converter: ImuStreamConverter | BodyStreamConverter = ImuStreamConverter(
-                rate, pose=self.vehicle.imu_pose, use_roll=True
-            )
             layout = self.converter.layout
             self._used = np.concatenate([layout.sensor_force, layout.sensor_gyro])
         else:
-            self.converter = BodyStreamConverter(rate, use_roll=self.identifier.use_roll)
             self._used = np.array([True, self.identifier.use_roll, True])
+        # The input's own rate, measured from the stamps of each record's first 2 s: the
+        # converter takes it, as offline takes a record's own (resampling.nominal_period_s).
+        self.rate_gate = RateGate(float(self.p["input_rate_hz"]))
         self.roughness: StreamingRoughness | None = None  # made at the first published stretch
         qos = sensor_qos(int(self.p["qos_depth"]), str(self.p["qos_reliability"]))
         if self.p["input"] == "imu":
@@ -128,6 +130,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
             "published": 0,
             "errors": 0,
             "segments_dropped": 0,
+            "refused": 0,
         }
         self.last_error = ""
         self.last_reset = ""
@@ -184,6 +187,11 @@ class RoadIdentifier(IdentifierOutputs, Node):
         except (ConfigError, UserError) as exc:
             raise UserError(f"{label}: parameter {' / '.join(pose)}: {exc}") from None
         return dataclasses.replace(vehicle, **pose)
+
+    def _make_converter(self, rate_hz: float) -> ImuStreamConverter | BodyStreamConverter:
+        if self.p["input"] == "imu":
+            return ImuStreamConverter(rate_hz, pose=self.vehicle.imu_pose, use_roll=True)
+        return BodyStreamConverter(rate_hz, use_roll=self.identifier.use_roll)
 
     def _make_identifier(self) -> OnlineIdentifier:
         model_file = self.p["model_file"] or None
@@ -356,6 +364,25 @@ class RoadIdentifier(IdentifierOutputs, Node):
         return raw
 
     def _identify(self, arr: np.ndarray, odom: tuple[float, float] | None) -> None:
+        """Convert and identify a block of samples, once the input's rate is measured.
+
+        Until then the blocks are held. A rate off ``input_rate_hz`` by more than the identifier
+        allows (:func:`road_id.streaming.rate_mismatch`) refuses the record: ERROR with the
+        reason, nothing identified, the samples counted as refused.
+        """
+        gate = self.rate_gate
+        refused, known, fault = gate.n_refused, gate.rate_hz is not None, gate.fault
+        ready = gate.push(arr[:, 0], (arr, odom))
+        self.counts["refused"] += gate.n_refused - refused
+        if gate.fault and not fault:
+            self.get_logger().error(f"not identifying: {gate.fault}")
+        if ready and not known:
+            self.get_logger().info(f"input measured at {gate.rate_hz:.3f} Hz from its stamps")
+            self.converter = self._make_converter(gate.rate_hz)
+        for block, block_odom in ready:
+            self._convert_and_identify(block, block_odom)
+
+    def _convert_and_identify(self, arr: np.ndarray, odom: tuple[float, float] | None) -> None:
         """Convert and identify a block of samples; per-sample numpy calls cost more."""
         raw = self._reject(arr[:, 2:])
         if self.p["input"] == "imu":
@@ -363,7 +390,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
         else:
             chunk = self.converter.push(arr[:, 0], arr[:, 1], raw)
         # missing samples the resampler filled: bridged (short gaps) or masked (longer ones)
-        rate = float(self.p["input_rate_hz"])
+        rate = self.rate_gate.rate_hz
         self.counts["bridged"] += chunk.gaps.bridged_samples + sum(
             max(0, int(round((b - a) * rate)) - 1) for a, b in chunk.gaps.long_gaps
         )
@@ -402,6 +429,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
     def _reset_state(self) -> None:
         self.identifier.reset()
         self.converter.reset()
+        self.rate_gate.reset()
 
     # ------------------------------------------------------------------ worker
     def start_worker(self) -> None:

@@ -119,6 +119,7 @@ class IdentifierOutputs:
             out_of_distribution=float(self.identifier.stats.out_of_distribution),
             last_error=self.last_error,
             last_reset=self.last_reset,
+            rate_fault=self.rate_gate.fault,
         )
         return h, delta
 
@@ -138,6 +139,7 @@ class IdentifierOutputs:
         values = {
             **self.counts,
             "input_rate_hz": delta["received"] / h.window_s,
+            "measured_input_rate_hz": self.rate_gate.rate_hz or "n/a",
             "method": self.identifier.method,
             "callback_p50_ms": 1e3 * float(np.percentile(cb, 50)),
             "callback_p99_ms": 1e3 * float(np.percentile(cb, 99)),

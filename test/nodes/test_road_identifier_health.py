@@ -124,6 +124,9 @@ def test_identification_errors_are_warned_then_an_error_with_the_reason(
     ros, drive, ridge_model_file
 ):
     node = _node(ridge_model_file, speed_kmh=80.0)
+    _feed(node, drive, range(2020))  # the input's rate is measured over its first 2 s
+    node._flush_batch()
+    _diagnose(node)
 
     def broken(*args, **kwargs):
         raise FloatingPointError("singular matrix")
@@ -131,7 +134,7 @@ def test_identification_errors_are_warned_then_an_error_with_the_reason(
     node.identifier.push = broken
     node.start_worker()
     _feed(
-        node, drive, range(200)
+        node, drive, range(2020, 2220)
     )  # ten 20-sample blocks; each one that reaches the identifier fails
     node.stop_worker()
     errors = node.counts["errors"]
@@ -143,7 +146,7 @@ def test_identification_errors_are_warned_then_an_error_with_the_reason(
         and "singular matrix" in message
     )
     node.start_worker()
-    _feed(node, drive, range(200, 220))  # one more failure in the next period: a WARN
+    _feed(node, drive, range(2220, 2240))  # one more failure in the next period: a WARN
     node.stop_worker()
     level, message, _ = _diagnose(node)
     assert level == "WARN" and "1 identification error(s)" in message
@@ -153,12 +156,12 @@ def test_identification_errors_are_warned_then_an_error_with_the_reason(
 def test_invalid_samples_above_a_share_warn(ros, drive, ridge_model_file):
     node = _node(ridge_model_file, speed_kmh=80.0)
     force = drive.specific_force.copy()
-    force[1000:1030, 2] = np.nan  # 30 of 2000 received: 1.5 %
-    _feed(node, drive, range(2000), force)
+    force[1000:1030, 2] = np.nan  # 30 of 2100 received: 1.4 %
+    _feed(node, drive, range(2100), force)  # the rate is measured over the first 2 s
     node._flush_batch()
     level, message, values = _diagnose(node)
     assert node.counts["invalid"] == 30
-    assert level == "WARN" and "30 of 2000 samples rejected (30 NaN/Inf" in message
+    assert level == "WARN" and "30 of 2100 samples rejected (30 NaN/Inf" in message
     node.destroy_node()
 
 
@@ -211,12 +214,12 @@ def test_no_output_for_longer_than_latency_plus_margin_is_an_error(ros, drive, r
 
 def test_resets_and_gaps_warn_with_the_reason(ros, drive, ridge_model_file):
     node = _node(ridge_model_file, speed_kmh=80.0)
-    _feed(node, drive, range(1000))
+    _feed(node, drive, range(2100))  # the rate is measured over the first 2 s
     _diagnose(node)
-    _feed(node, drive, range(1000, 1100))
-    _feed(node, drive, [1500])  # 0.401 s gap: bridged with 400 masked samples
+    _feed(node, drive, range(2100, 2200))
+    _feed(node, drive, [2600])  # 0.401 s gap: bridged with 400 masked samples
     node._on_imu(
-        make_imu_msg(T0_NS + int(2.5e9), drive.specific_force[0], drive.gyro[0])
+        make_imu_msg(T0_NS + int(3.6e9), drive.specific_force[0], drive.gyro[0])
     )  # 1 s gap
     level, message, _ = _diagnose(node)
     assert node.counts["resets"] == 1 and node.counts["bridged"] == 400
@@ -325,4 +328,48 @@ def test_roughness_segments_lie_in_the_odom_frame_and_never_span_a_hole(
     assert all(r.level == "WARN" and "missing" in r.note for r in over)
     assert over or node.counts["segments_dropped"] > 0
     assert any(r.level == "OK" for r in rows if r.end_m < hole)
+    node.destroy_node()
+
+
+def test_an_off_nominal_clock_is_measured_and_used(ros, micro_car, ridge_model_file):
+    """A sensor at 980 Hz on a node told 1000 Hz: resampled at 980 Hz, as offline.
+
+    It publishes what a node told the true rate publishes. Taking the parameter instead (the
+    resampler's lattice drifting across the stamps) moved this profile by up to 1.5e-4 of its
+    RMS, and a rate far off it is refused (below).
+    """
+    rate = 980.0
+    s = DriveStream(micro_car, U, rate_hz=rate, noise=0.05, seed=13, length_m=250.0)
+    c = s.next_chunk(s.total_samples)
+    told, right = (
+        _node(ridge_model_file, speed_kmh=80.0),
+        _node(ridge_model_file, speed_kmh=80.0, input_rate_hz=rate),
+    )
+    out_told, out_right = _collect(told), _collect(right)
+    for node in (told, right):
+        _feed(node, c, range(len(c)))
+        node._flush_batch()
+    assert told.rate_gate.rate_hz == pytest.approx(rate, rel=1e-6)
+    assert told.converter.resampler.rate_hz == right.converter.resampler.rate_hz
+    level, message, values = _diagnose(told)
+    assert level == "OK" and float(values["measured_input_rate_hz"]) == pytest.approx(rate)
+    a = {round(d, 3): z for e in out_told for d, z in zip(e.distance_m, e.avg_m)}
+    b = {round(d, 3): z for e in out_right for d, z in zip(e.distance_m, e.avg_m)}
+    both = sorted(set(a) & set(b))
+    assert len(both) > 1500
+    diff = np.array([a[d] - b[d] for d in both])
+    assert np.max(np.abs(diff)) <= 1e-6 * np.std([b[d] for d in both])
+    told.destroy_node()
+    right.destroy_node()
+
+
+def test_a_rate_far_off_the_parameter_is_refused_with_both_rates(ros, drive, ridge_model_file):
+    node = _node(ridge_model_file, speed_kmh=80.0, input_rate_hz=400.0)  # the sensor: 1 kHz
+    out = _collect(node)
+    _feed(node, drive, range(len(drive)))
+    node._flush_batch()
+    level, message, _ = _diagnose(node)
+    assert level == "ERROR" and "1000.0 Hz (measured from its stamps)" in message
+    assert "input_rate_hz = 400 Hz" in message
+    assert not out and node.counts["refused"] == len(drive)
     node.destroy_node()

@@ -72,6 +72,7 @@ class IdentifierHealth:
     out_of_distribution: float = 0.0
     last_error: str = ""
     last_reset: str = ""
+    rate_fault: str = ""  # why the input's measured rate was refused ("": it was not)
 
 
 def _worst(reasons: list[tuple[str, str]]) -> tuple[str, str]:
@@ -102,6 +103,8 @@ def identifier_status(
                 f"{h.output_limit_s:.1f} s)",
             )
         )
+    if h.rate_fault:
+        reasons.append(("ERROR", f"not identifying: {h.rate_fault}"))
     if h.waiting_for_odometry:
         reasons.append(("WARN", "waiting for odometry; no road output"))
     elif h.odometry_age_s is not None and h.odometry_age_s > h.odometry_stale_s:
