@@ -157,14 +157,13 @@ def _kalman_differences(vehicle, drive, rate_hz) -> tuple[float, float, float]:
 def test_kalman_live_equals_offline(offset_car, lossy_drive):
     """The smoother gets the IMU's channels at its lever arm, live as offline.
 
-    With the same priors (sensor noise, road level) live equals offline; with priors estimated
-    from the data they differ by what the first ``init_window_s`` of a stream tells about them
-    compared with the whole record (see ``KalmanConfig``), a small part of the estimate.
+    With the same priors (sensor noise, road level) given, and with priors estimated from the
+    data (both read them from the record's first ``init_window_s``, see ``KalmanConfig``).
     """
     given, estimated, covered = _kalman_differences(offset_car, lossy_drive, RATE_HZ)
     assert covered > 0.5  # the last lag + band margin of a record is final only offline
     assert given < 1e-3
-    assert estimated < 5e-3
+    assert estimated < 1e-3
 
 
 def test_kalman_live_takes_a_slow_imu_at_its_own_rate_as_offline(micro_car):
@@ -176,4 +175,4 @@ def test_kalman_live_takes_a_slow_imu_at_its_own_rate_as_offline(micro_car):
     given, estimated, covered = _kalman_differences(micro_car, drive, 100.0)
     assert covered > 0.5
     assert given < 1e-3
-    assert estimated < 5e-3
+    assert estimated < 1e-3

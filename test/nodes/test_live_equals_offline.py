@@ -230,7 +230,6 @@ def test_a_bag_played_into_road_identifier_gives_the_offline_profile(posed, bag,
         )
         assert n > 1500
     assert rel["ridge"] <= 1e-3
-    # kalman: its priors (noise, road level) come from the first init_window_s live and from the
-    # whole record offline, a known difference (measured 6.3e-3 on this bag); with the same priors
-    # live equals offline to 2e-4 (test/identification/test_online_imu.py).
-    assert rel["kalman"] <= 1e-2
+    # kalman: its priors (noise, road level) come from the record's first init_window_s, live as
+    # offline (2.4e-4 measured on this bag; 6.3e-3 when offline read them from the whole record).
+    assert rel["kalman"] <= 1e-3

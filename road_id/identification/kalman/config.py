@@ -42,15 +42,15 @@ class KalmanConfig:
         (lag + block) / block for its variance.
     use_roll: measure roll too (``z6''`` or the roll rate; separates the left and right tracks).
     noise_std: white-noise std of the three input channels' samples at the input rate (their
-        units); None estimates it from the high-frequency floor of the input
-        (the whole record offline; the first ``init_window_s`` seconds when streaming).
+        units); None estimates it from the high-frequency floor of the input's first
+        ``init_window_s`` seconds (offline as streaming, so both give the same numbers).
     gd_n0_m3: road prior level Gd(n0) (m^3); the default is ISO class C's geometric mean.
-    estimate_gd: estimate the prior level from the data instead (:func:`estimate_gd_n0`: the
-        whole record offline, the first ``init_window_s`` seconds when streaming); ``gd_n0_m3``
-        is then the fallback when that is impossible (the car hardly moves).
+    estimate_gd: estimate the prior level from the data instead (:func:`estimate_gd_n0` on the
+        first ``init_window_s`` seconds, offline as streaming); ``gd_n0_m3`` is then the
+        fallback when that is impossible (the car hardly moves).
     grid_dx_m: spacing in distance of the road states, and of the published estimates.
-    init_window_s: seconds buffered at the start of a stream to estimate the noise (when
-        ``noise_std`` is None) and the road level (when ``estimate_gd``).
+    init_window_s: the first seconds of a record the noise (when ``noise_std`` is None) and
+        the road level (when ``estimate_gd``) are read from; a stream buffers them.
     max_gap_s: the largest time-stamp gap filled with missing samples; a larger one is an error.
     imu_position_m: None: the input is the body layout ``[z5'', z6'', z7'']``. A lever arm
         (x, y, z) (m, body axes, from the centroid): the input is the IMU layout

@@ -121,10 +121,9 @@ class KalmanRoadEstimator:
             self._pending.append((t, u, acc))
             self._last_time = float(t[-1])
             t_all = np.concatenate([p[0] for p in self._pending])
-            need = INIT_SAMPLES
-            if (self._noise_std is None or self.config.estimate_gd) and t_all.size >= 2:
-                need = max(need, int(self.config.init_window_s / np.median(np.diff(t_all))))
-            if t_all.size < need:
+            if t_all.size < INIT_SAMPLES or (
+                self._estimates_priors and t_all[-1] - t_all[0] < self.config.init_window_s
+            ):
                 return None
             return self._start_pending()
         return self._feed(t, u, acc)
@@ -149,14 +148,17 @@ class KalmanRoadEstimator:
 
         Uses a fresh internal state, so it does not disturb a stream in progress. With
         ``noise_std=None`` the noise, and with ``estimate_gd`` the road level, are estimated from
-        the whole record (``self.noise_std`` and ``self.gd_n0_m3`` then report them).
+        the record's first ``init_window_s``, as a stream does (``last_noise_std`` and
+        ``last_gd_n0_m3`` then report them): the same record gives the same numbers offline and
+        streamed in chunks of any size.
         """
         t, u, acc = self._validate(time_s, speed_mps, channels, fresh=True)
         if t.size < 2:
             raise UserError("too few samples to estimate the road (need at least 2)")
         config = self.config
         given = None if config.noise_std is None else np.asarray(config.noise_std)
-        std, gd = self._priors(t, u, self._working(acc), given)
+        first = self._init_window(t)
+        std, gd = self._priors(t[first], u[first], self._working(acc[first]), given)
         config = replace(
             config, noise_std=tuple(float(v) for v in std), gd_n0_m3=gd, estimate_gd=False
         )
@@ -168,6 +170,16 @@ class KalmanRoadEstimator:
         return result
 
     # ---- internals
+    @property
+    def _estimates_priors(self) -> bool:
+        return self.config.noise_std is None or self.config.estimate_gd
+
+    def _init_window(self, t: np.ndarray) -> slice:
+        """Return the samples the priors are read from: the record's first ``init_window_s``."""
+        if not self._estimates_priors:
+            return slice(None)
+        return slice(0, int(np.searchsorted(t, t[0] + self.config.init_window_s, side="left")))
+
     def _validate(self, time_s, speed_mps, channels, fresh: bool = False):
         t = np.atleast_1d(np.asarray(time_s, dtype=float))
         if t.ndim != 1:
@@ -270,7 +282,10 @@ class KalmanRoadEstimator:
         if factor > 1:
             max_run = max(BRIDGE_MIN_SAMPLES, int(round(BRIDGE_MAX_S / dt)))
             self._bridge = GapBridge(max_run, 3, int(round(BRIDGE_STAT_S / dt)))
-        self._noise_std, self.gd_n0_m3 = self._priors(t, u, acc, self._noise_std)
+        first = self._init_window(t)
+        self._noise_std, self.gd_n0_m3 = self._priors(
+            t[first], u[first], acc[first], self._noise_std
+        )
         config = replace(self.config, gd_n0_m3=self.gd_n0_m3)
         self._filter = RoadKalman(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
         self._last_time = None
