@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 from road_id.model.vehicle import N_DOF, PITCH, ROLL, ImuPose
 
@@ -17,6 +18,7 @@ GRAVITY_MPS2 = 9.80665
 FINE_RATE_HZ = (
     4000.0  # irregular stamps are read off a simulation at least this fine (linear interpolation)
 )
+LOWPASS_ORDER = 4  # order of an IMU's own anti-alias low-pass (analog Butterworth)
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,12 @@ class ImuModel:
 
     Noise standard deviations are absolute (m/s^2 per axis, rad/s per axis, sensor axes); see
     :func:`road_id.model.simulation.noise_from_fraction` for the ``--noise`` convention.
+
+    ``lowpass_hz``: the cut-off of the IMU's own anti-alias low-pass (a real MEMS part filters
+    before it outputs at its rate), an analog Butterworth of order ``LOWPASS_ORDER`` applied to
+    every channel before sampling (:func:`imu_lowpass`); its white noise is added after it, at
+    the output rate. None: each sample is the signal at its instant (no filter: what lies above
+    the Nyquist frequency aliases in).
     """
 
     position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -36,6 +44,13 @@ class ImuModel:
     accel_bias_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_bias_radps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lowpass_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.lowpass_hz is not None and not (
+            np.isfinite(self.lowpass_hz) and self.lowpass_hz > 0
+        ):
+            raise ValueError(f"lowpass_hz must be None or > 0 Hz, got {self.lowpass_hz!r}")
 
     @property
     def pose(self) -> ImuPose:
@@ -77,6 +92,57 @@ def imu_signals(
     )
     rot = ImuPose(tuple(r), orientation_rpy_rad).rotation  # v_body = rot @ v_sensor
     return force @ rot, omega @ rot
+
+
+def imu_lowpass(values: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
+    """Low-pass uniform samples (n, k) at ``rate_hz`` as an IMU's anti-alias filter, from rest.
+
+    The analog Butterworth of order ``LOWPASS_ORDER`` and cut-off ``cutoff_hz``, discretised
+    exactly for an input linear between samples (first-order hold); it starts settled on the
+    first sample (the car starts at rest), so gravity passes without a transient.
+    """
+    b, a = signal.butter(LOWPASS_ORDER, 2.0 * np.pi * cutoff_hz, analog=True)
+    bd, ad, _ = signal.cont2discrete((b, a), 1.0 / rate_hz, method="foh")
+    sos = signal.tf2sos(np.ravel(bd), ad)
+    x = np.asarray(values, dtype=float)
+    zi = signal.sosfilt_zi(sos)[:, :, None] * x[0][None, None, :]
+    return signal.sosfilt(sos, x, axis=0, zi=zi)[0]
+
+
+def imu_readings(
+    imu: ImuModel,
+    states: np.ndarray,
+    body_acc: np.ndarray,
+    longitudinal_acc_mps2: np.ndarray,
+    lowpassed: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free specific force and gyro rates (n, 3) each of ``imu`` at these samples.
+
+    ``lowpassed``: its low-passed ``[force, gyro]`` (n, 6) read off the fine simulation
+    (:func:`lowpassed_imu_signals`), taken as they are; None: the signals at the samples.
+    """
+    if lowpassed is not None:
+        return lowpassed[:, :3], lowpassed[:, 3:]
+    return imu_signals(
+        states, body_acc, imu.position_m, longitudinal_acc_mps2, imu.orientation_rpy_rad
+    )
+
+
+def lowpassed_imu_signals(
+    imu: ImuModel,
+    states: np.ndarray,
+    body_acc: np.ndarray,
+    longitudinal_acc_mps2: np.ndarray,
+    rate_hz: float,
+) -> np.ndarray | None:
+    """Return an IMU's low-passed ``[force (3), gyro (3)]`` (n, 6) off uniform samples.
+
+    None when it has no low-pass (its readings are then the signals at its sample times).
+    """
+    if imu.lowpass_hz is None:
+        return None
+    fine = np.hstack(imu_readings(imu, states, body_acc, longitudinal_acc_mps2))
+    return imu_lowpass(fine, rate_hz, imu.lowpass_hz)
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, signal
 
+from road_id.model import imu as sensor
 from road_id.model.imu import GRAVITY_MPS2, ImuModel, StreamTiming, imu_signals, sample_at
 from road_id.model.road import TrackProfile, wheel_inputs
 from road_id.model.vehicle import (
@@ -270,11 +271,16 @@ def simulate_drive(
     body_acc = sim.body_acceleration(states)
     long_acc = np.gradient(u, dt) if n > 1 else np.zeros(n)
     rng = np.random.default_rng(None if seed is None else seed + 7_919)
+    imu = imu or ImuModel(
+        position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
+    )
+    filtered = sensor.lowpassed_imu_signals(imu, states, body_acc, long_acc, sim_rate)
     if timing.irregular:
         stamp_rng = np.random.default_rng(None if seed is None else seed + 104_729)
         stamps = timing.stamps(time[-1], stamp_rng)
-        states, body_acc, long_acc = (
-            sample_at(time, v, stamps) for v in (states, body_acc, long_acc)
+        states, body_acc, long_acc, filtered = (
+            None if v is None else sample_at(time, v, stamps)
+            for v in (states, body_acc, long_acc, filtered)
         )
         distance, u = sample_at(time, distance, stamps), sample_at(time, u, stamps)
         q = wheel_inputs(road, offset + distance, vehicle.wheelbase_m)
@@ -283,10 +289,8 @@ def simulate_drive(
         states, body_acc, long_acc, distance, u, q, time = (
             v[::every] for v in (states, body_acc, long_acc, distance, u, q, time)
         )
-    imu = imu or ImuModel(
-        position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
-    )
-    force, gyro = imu_signals(states, body_acc, imu.position_m, long_acc, imu.orientation_rpy_rad)
+        filtered = None if filtered is None else filtered[::every]
+    force, gyro = sensor.imu_readings(imu, states, body_acc, long_acc, filtered)
     body_rate = states[:, [N_DOF + ROLL, N_DOF + PITCH]]
     measured = {}
     for name, clean, extra, bias in (
