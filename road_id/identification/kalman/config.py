@@ -56,6 +56,12 @@ class KalmanConfig:
         (x, y, z) (m, body axes, from the centroid): the input is the IMU layout
         ``[f_z, p, q]`` (specific force along body z at that point, m/s^2 with +g; gyro roll
         and pitch rates, rad/s), used as measured (see :mod:`.measurement`).
+    sensor_lowpass_hz: the cut-off (Hz) of the sensor's own anti-alias low-pass, a Butterworth
+        of order ``AA_ORDER`` (what :class:`road_id.model.imu.ImuModel` simulates), with the
+        sensor's white noise after it. Modelled as states when the estimator does not decimate
+        (inputs up to about 300 Hz, where it matters); at decimated rates it is taken to lie
+        far above the estimator's own filter and is not modelled. None: each sample is the
+        signal at its instant (a sensor that does not low-pass before it outputs).
     """
 
     rate_hz: float = 200.0
@@ -71,6 +77,7 @@ class KalmanConfig:
     init_window_s: float = 10.0
     max_gap_s: float = 1.0
     imu_position_m: tuple[float, float, float] | None = None
+    sensor_lowpass_hz: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -104,6 +111,13 @@ class KalmanConfig:
                     "KalmanConfig.noise_std must be None or three finite numbers "
                     f">= 0 (one per input channel), got {self.noise_std!r}"
                 )
+        if self.sensor_lowpass_hz is not None and not (
+            _is_number(self.sensor_lowpass_hz) and self.sensor_lowpass_hz > 0
+        ):
+            raise ConfigError(
+                "KalmanConfig.sensor_lowpass_hz must be None or a finite number > 0, "
+                f"got {self.sensor_lowpass_hz!r}"
+            )
         if self.imu_position_m is not None:
             arm = np.asarray(self.imu_position_m, dtype=float)
             if (

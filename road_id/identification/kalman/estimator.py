@@ -260,6 +260,7 @@ class KalmanRoadEstimator:
                     used,
                     cutoff,
                     self.config.imu_position_m,
+                    self.config.sensor_lowpass_hz,
                 )
                 or gd
             )

@@ -70,7 +70,9 @@ class CarRoadModel:
     their typical size and the road's by the prior's std; the
     oldest grid state has grid index ``j0`` (front-axle distance ``j0 * h``). ``noise_std_in``
     is the sensor's white-noise std (3,) at the input step ``dt_in_s``; ``cutoff_hz`` the
-    anti-alias cut-off (None: the input is not decimated).
+    anti-alias cut-off (None: the input is not decimated). An input that is not decimated
+    models the sensor's own low-pass instead, when ``config.sensor_lowpass_hz`` gives one
+    (its noise then white after it).
     """
 
     def __init__(
@@ -93,7 +95,14 @@ class CarRoadModel:
             if config.imu_position_m is None
             else tuple(float(v) for v in config.imu_position_m)
         )
-        self._build_car(cutoff_hz, np.asarray(noise_std_in, dtype=float), dt_in_s, config.gd_n0_m3)
+        sensor_filter = cutoff_hz is None and config.sensor_lowpass_hz is not None
+        self._build_car(
+            config.sensor_lowpass_hz if sensor_filter else cutoff_hz,
+            np.asarray(noise_std_in, dtype=float),
+            dt_in_s,
+            config.gd_n0_m3,
+            noise_after_filter=sensor_filter,
+        )
         self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._shifts: dict[int, Shift] = {}
         self._grids: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -114,6 +123,7 @@ class CarRoadModel:
         noise_std_in: np.ndarray,
         dt_in_s: float,
         config_gd_n0_m3: float,
+        noise_after_filter: bool = False,
     ) -> None:
         """Continuous car model with, per measured channel, its anti-alias filter and noise.
 
@@ -121,7 +131,8 @@ class CarRoadModel:
         layout, one per used channel, entering where the sensor's signal does). Sets nv,
         A_car (nv, nv), Bq_car and Bqd_car (nv, 4), the measurement rows Hv (3, nv), the
         direct measurement noise variances R (3,) and Qn (nv, nv), the process noise per step
-        of the filter and bias states (None when there is none).
+        of the filter and bias states (None when there is none). ``noise_after_filter``: the
+        filter is the sensor's and its white noise is added after it (direct noise, R).
         """
         ss = state_space(self.vehicle)
         C_meas = measured_rows(ss.A, self.imu_position)  # measured = C_meas x
@@ -169,7 +180,8 @@ class CarRoadModel:
         # of PSD s^2 dt_in at the filter's input.
         self._scale_car(config_gd_n0_m3)
         Bn = Bn / self.scale[:, None]
-        Qc = Bn @ np.diag(noise_std_in**2 * dt_in_s) @ Bn.T
+        noise_psd = np.zeros(3) if noise_after_filter else noise_std_in**2 * dt_in_s
+        Qc = Bn @ np.diag(noise_psd) @ Bn.T
         if n_bias:
             Qc = Qc + np.diag(walk / self.scale**2)
         n = self.nv
@@ -191,6 +203,8 @@ class CarRoadModel:
         out_var = np.diag(self.Hv @ self.Qn @ self.Hv.T)  # about the filtered noise's variance
         # A tiny direct noise keeps S well conditioned.
         self.R = np.maximum(R_FRACTION * out_var, 1e-24)
+        if noise_after_filter:
+            self.R = self.R + (np.maximum(noise_std_in, 1e-12) / self.meas_scale) ** 2
 
     def _padded(self, B: np.ndarray) -> np.ndarray:
         """Pad the car's road-input matrix (14, 4) with zero rows for the other states."""

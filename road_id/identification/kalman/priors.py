@@ -101,6 +101,7 @@ def estimate_gd_n0(
     channels: np.ndarray,
     cutoff_hz: float | None,
     imu_position_m: tuple[float, float, float] | None = None,
+    sensor_lowpass_hz: float | None = None,
 ) -> float | None:
     """Road level Gd(n0) (m^3): the body's measured acceleration variance matched to the model's.
 
@@ -109,7 +110,9 @@ def estimate_gd_n0(
 
     The measured channels are low-passed (``cutoff_hz``, the estimator's anti-alias filter) and
     their white noise (``noise_std`` at ``rate_hz``) is subtracted; the model's variance is that
-    of :func:`predicted_body_acc_variance` at the median speed. Each channel gives a ratio; the
+    of :func:`predicted_body_acc_variance` at the median speed, behind the same filter (without
+    one, behind the sensor's own low-pass ``sensor_lowpass_hz`` when there is one: the data
+    went through it already). Each channel gives a ratio; the
     estimate is their mean, clipped to ISO classes A-H. None when the car stood still for most
     of the record or the signal is below the noise.
     """
@@ -132,8 +135,14 @@ def estimate_gd_n0(
         acc = acc[skip:]
     measured = np.var(acc, axis=0) - noise_std[channels] ** 2 * gain2
     reference = 256e-6
+    model_cutoff = cutoff_hz if cutoff_hz is not None else sensor_lowpass_hz
     model = predicted_body_acc_variance(
-        vehicle, float(np.median(u[moving])), reference, cutoff_hz, rate_hz / 2.0, imu_position_m
+        vehicle,
+        float(np.median(u[moving])),
+        reference,
+        model_cutoff,
+        rate_hz / 2.0,
+        imu_position_m,
     )[channels]
     ratio = measured / model
     if not np.all(np.isfinite(ratio)) or np.mean(ratio) <= 0:
