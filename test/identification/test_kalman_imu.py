@@ -7,7 +7,8 @@ The IMU streams are made the way a real one arrives: the simulator samples the I
 (jittered) time stamps with white noise of a fraction of each channel's RMS and some samples
 dropped; ``signals.from_imu`` resamples them onto a uniform grid with a validity mask.
 Accuracy: axle average, 0.5-30 m band, relative RMS error against the band-limited truth
-(``road_id.evaluation.scoring``), 30 m trimmed at each end.
+read off the road itself (``road_id.evaluation.scoring.road_truth``; at the drive's own samples
+a 100 Hz stream's truth was off by 4 %), 30 m trimmed at each end.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 from road_id.errors import ConfigError, UserError
-from road_id.evaluation.scoring import score_estimate
+from road_id.evaluation.scoring import road_truth, score_estimate
 from road_id.identification.kalman import (
     KalmanConfig,
     KalmanRoadEstimator,
@@ -26,7 +27,7 @@ from road_id.identification.kalman import (
     imu_input,
     vertical_specific_force,
 )
-from road_id.identification.kalman.antialias import GapBridge
+from road_id.identification.kalman.antialias import Decimator, GapBridge
 from road_id.identification.kalman.measurement import measured_rows
 from road_id.identification.model_based import KalmanIdentifier
 from road_id.model.iso8608 import class_gd_n0
@@ -42,7 +43,7 @@ BAND = (0.5, 30.0)
 @dataclasses.dataclass
 class ImuStream:
     measurements: Measurements  # uniform grid, with the IMU channels and the validity mask
-    distance_m: np.ndarray  # truth: front-axle distance and front-track heights (4 kHz)
+    distance_m: np.ndarray  # truth: front-axle distance and front-track heights (every 0.01 m)
     q_front: np.ndarray
 
 
@@ -59,6 +60,7 @@ def _stream(
     drop: float = 0.0,
     accel_bias=(0.0, 0.0, 0.0),
     gyro_bias=(0.0, 0.0, 0.0),
+    lowpass_hz: float | None = None,
 ) -> ImuStream:
     """Make an IMU stream the way a real one arrives, through the project's own path.
 
@@ -78,17 +80,22 @@ def _stream(
         seed=seed,
         start_m=0.0,
         imu=ImuModel(
-            position_m=tuple(position), accel_bias_mps2=accel_bias, gyro_bias_radps=gyro_bias
+            position_m=tuple(position),
+            accel_bias_mps2=accel_bias,
+            gyro_bias_radps=gyro_bias,
+            lowpass_hz=lowpass_hz,
         ),
         jitter_s=jitter_s,
         drop_fraction=drop,
     )
     m = from_drive(drive, source="imu", use_roll=True)
-    return ImuStream(m, drive.distance_m, drive.q[:, :2])
+    return ImuStream(m, *road_truth(drive))
 
 
-def _error(s: ImuStream, use_roll: bool = False) -> float:
-    est = KalmanIdentifier(VEHICLE, use_roll, BAND).estimate(s.measurements)
+def _error(s: ImuStream, use_roll: bool = False, sensor_lowpass_hz: float | None = None) -> float:
+    identifier = KalmanIdentifier(VEHICLE, use_roll, BAND)
+    identifier.config = dataclasses.replace(identifier.config, sensor_lowpass_hz=sensor_lowpass_hz)
+    est = identifier.estimate(s.measurements)
     return score_estimate(est, s.distance_m, s.q_front, BAND)["avg"].relative_rms_error
 
 
@@ -100,18 +107,23 @@ def test_1khz_imu_at_the_centroid(kmh, iso_class, seed):
     assert _error(_stream(kmh, iso_class, seed)) <= 0.03
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known shortfall: 100 Hz through the resampler gives ~0.05 against the 0.04 target "
-    "(docs/identifiers/kalman.md); strict, so the test fails once the target is met",
-)
 def test_100hz_imu():
+    """An IMU that samples without a low-pass (what lies above 50 Hz aliases in).
+
+    0.036 here; 0.032-0.041 on six other drives (docs/identifiers/kalman.md).
+    """
     assert _error(_stream(50.0, "D", 500021, rate_hz=100.0)) <= 0.04
 
 
-def test_100hz_imu_today():
-    """What 100 Hz gives today, so a regression shows (the 0.04 target is the xfail above)."""
-    assert _error(_stream(50.0, "D", 500021, rate_hz=100.0)) <= 0.06
+def test_100hz_imu_with_its_own_low_pass():
+    """A 100 Hz IMU that low-passes at 40 Hz before it outputs, as MEMS parts do.
+
+    Modelled (``KalmanConfig.sensor_lowpass_hz``) it meets the target; taken for instantaneous
+    samples, its lag wrecks the estimate (0.22).
+    """
+    s = _stream(50.0, "D", 500022, rate_hz=100.0, lowpass_hz=40.0)
+    assert _error(s, sensor_lowpass_hz=40.0) <= 0.04
+    assert _error(s) > 0.1
 
 
 def test_400hz_jittered_dropped_and_off_the_centroid():
@@ -170,6 +182,32 @@ def test_model_matches_the_simulated_imu_at_a_lever_arm():
     # the second-order tilt of gravity: both far below a sensor's noise.
     error = np.abs(predicted - measured).max(axis=0) / np.sqrt(np.mean(measured**2, axis=0))
     assert np.all(error < 0.01)
+
+
+def test_the_simulated_imu_low_pass_is_the_one_the_estimator_models():
+    """A 100 Hz IMU with its own 40 Hz low-pass against the estimator's filter of a 1 kHz drive.
+
+    Independent code paths: scipy's analog Butterworth discretised by ``cont2discrete`` in the
+    simulator, :func:`antialias_analog` by the estimator's own first-order hold.
+    """
+    road = make_profile(class_gd_n0("C"), 200.0, seed=500052, x0_m=-5.0)
+    kw = dict(duration_s=5.0, noise=0.0, start_m=0.0)
+    slow = simulate_drive(VEHICLE, road, 20.0, rate_hz=100.0, imu=ImuModel(lowpass_hz=40.0), **kw)
+    fast = simulate_drive(VEHICLE, road, 20.0, rate_hz=1000.0, **kw)
+    x = (
+        np.column_stack([fast.specific_force, fast.gyro])
+        - fast.specific_force[0, 2] * np.eye(6)[2]
+    )
+    _, filtered, _, _ = Decimator(10, 1e-3, 40.0, 6).push(x)
+    got = (
+        np.column_stack([slow.specific_force, slow.gyro])
+        - slow.specific_force[0, 2] * np.eye(6)[2]
+    )
+    # The simulator's filter starts settled on the first sample, the estimator's from zero.
+    settled = slice(50, None)
+    np.testing.assert_allclose(
+        got[settled], filtered[settled], rtol=0, atol=1e-9 * np.abs(filtered).max()
+    )
 
 
 def test_quadratic_lever_arm_terms():
@@ -317,6 +355,10 @@ def main() -> None:
         (
             "100 Hz, centroid, 50 km/h, class D",
             dict(kmh=50.0, iso_class="D", seed=500021, rate_hz=100.0),
+        ),
+        (
+            "100 Hz, its own 40 Hz low-pass (not modelled here), centroid, 50 km/h, class D",
+            dict(kmh=50.0, iso_class="D", seed=500022, rate_hz=100.0, lowpass_hz=40.0),
         ),
         (
             "401.3 Hz, 0.2 ms jitter, 1 % dropped, IMU at (0.6, 0.3, 0.25) m, 70 km/h, class C",
