@@ -18,8 +18,8 @@ import numpy as np
 
 from road_id.errors import UserError
 from road_id.evaluation.metrics import score
-from road_id.evaluation.scoring import score_estimate, truth_on_estimate
-from road_id.identification import dataset, registry
+from road_id.evaluation.scoring import road_truth, score_estimate, truth_on_estimate
+from road_id.identification import registry
 from road_id.identification.defaults import default_model
 from road_id.identification.estimators import PAPER_FEATURES, PaperGRNN
 from road_id.identification.grnn import GRNN
@@ -296,21 +296,19 @@ def run_case(
         identifier = entry.make(case.vehicle(vehicle), case.use_roll)
     est = identify_measurements(identifier, m)
     band = identifier.band_m
-    dist = dataset.front_axle_distance(
-        drive.time_s, drive.speed_mps
-    )  # truth at the drive's stamps
+    dist, q_front = road_truth(drive)  # the road itself, not its heights at the samples
     raw = entry.raw_target
-    scores = score_estimate(est, dist, drive.q[:, :2], band)
+    scores = score_estimate(est, dist, q_front, band)
     result = {k: v.as_dict() for k, v in scores.items()}
     if raw:
         result.update(
             {
                 f"raw_{k}": v.as_dict()
-                for k, v in score_estimate(est, dist, drive.q[:, :2], band, raw=True).items()
+                for k, v in score_estimate(est, dist, q_front, band, raw=True).items()
             }
         )
-    hri, left, n = _segment_agreement(est, dist, drive.q[:, :2], est.tracks_separable)
-    truth = truth_on_estimate(est, dist, drive.q[:, :2], band)
+    hri, left, n = _segment_agreement(est, dist, q_front, est.tracks_separable)
+    truth = truth_on_estimate(est, dist, q_front, band)
     return (
         CaseResult(
             case=case,

@@ -379,9 +379,13 @@ def main() -> None:
         derived = dataclasses.replace(
             s, measurements=dataclasses.replace(s.measurements, imu=None)
         )
+        modelled = ""
+        if kwargs.get("lowpass_hz"):
+            lp = kwargs["lowpass_hz"]
+            modelled = f", gyro as measured with the low-pass modelled {_error(s, False, lp):.4f}"
         print(
             f"{label}: gyro as measured {_error(s):.4f}, "
-            f"differentiated gyro {_error(derived):.4f}",
+            f"differentiated gyro {_error(derived):.4f}{modelled}",
             flush=True,
         )
 
