@@ -364,8 +364,9 @@ def resample(
 class StreamingResampler:
     """:func:`resample` chunk by chunk: the same grid and the same numbers, for a live stream.
 
-    The nominal input rate must be known (the node's ``input_rate_hz``) so that the grid, the
-    filter and the gap classification do not depend on how much of the stream has been seen.
+    The nominal input rate must be known before the first sample (the node measures it over
+    a record's first 2 s, :class:`road_id.streaming.RateGate`) so that the grid, the filter
+    and the gap classification do not depend on how much of the stream has been seen.
     """
 
     def __init__(
