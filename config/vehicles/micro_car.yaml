@@ -43,3 +43,7 @@ imu:
   # Mounting rotation of the sensor frame relative to the body (roll, pitch, yaw about the
   # body's fixed x, y, z axes, rad; REP 103): v_body = Rz(yaw) Ry(pitch) Rx(roll) v_sensor.
   orientation_rpy_rad: [0.0, 0.0, 0.0]
+  # Cut-off (Hz) of the IMU's own anti-alias low-pass, a 4th-order Butterworth (most MEMS parts
+  # filter before they output; the kalman smoother models it). Leave it out for an IMU that
+  # samples without one.
+  # lowpass_hz: 40.0

@@ -79,7 +79,10 @@ class KalmanIdentifier:
         self.vehicle = vehicle
         self.use_roll = bool(use_roll)
         self.band_m = band_m
-        self.config = KalmanConfig(use_roll=self.use_roll)
+        # The IMU's own low-pass (vehicle YAML imu.lowpass_hz) is modelled on its channels.
+        self.config = KalmanConfig(
+            use_roll=self.use_roll, sensor_lowpass_hz=vehicle.imu_lowpass_hz
+        )
 
     @property
     def tracks_separable(self) -> bool:

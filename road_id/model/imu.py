@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from road_id.model.vehicle import N_DOF, PITCH, ROLL, ImuPose
+from road_id.model.vehicle import N_DOF, PITCH, ROLL, ImuPose, Vehicle
 
 GRAVITY_MPS2 = 9.80665
 FINE_RATE_HZ = (
@@ -56,6 +56,15 @@ class ImuModel:
     def pose(self) -> ImuPose:
         """Lever arm and mounting rotation of the IMU."""
         return ImuPose(self.position_m, self.orientation_rpy_rad)
+
+    @classmethod
+    def of(cls, vehicle: Vehicle) -> ImuModel:
+        """Return the vehicle's IMU (pose and low-pass), noise-free and without bias."""
+        return cls(
+            position_m=vehicle.imu_position_m,
+            orientation_rpy_rad=vehicle.imu_orientation_rpy_rad,
+            lowpass_hz=vehicle.imu_lowpass_hz,
+        )
 
 
 def imu_signals(

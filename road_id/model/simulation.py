@@ -271,9 +271,7 @@ def simulate_drive(
     body_acc = sim.body_acceleration(states)
     long_acc = np.gradient(u, dt) if n > 1 else np.zeros(n)
     rng = np.random.default_rng(None if seed is None else seed + 7_919)
-    imu = imu or ImuModel(
-        position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
-    )
+    imu = imu or ImuModel.of(vehicle)
     filtered = sensor.lowpassed_imu_signals(imu, states, body_acc, long_acc, sim_rate)
     if timing.irregular:
         stamp_rng = np.random.default_rng(None if seed is None else seed + 104_729)
@@ -375,9 +373,11 @@ class DriveStream:
         self._gd = gd_n0_m3
         self._fixed_road = road
         self._rng = np.random.default_rng(seed + 7_919)
-        self._imu = ImuModel(
-            position_m=vehicle.imu_position_m, orientation_rpy_rad=vehicle.imu_orientation_rpy_rad
-        )
+        self._imu = ImuModel.of(vehicle)
+        if self._imu.lowpass_hz is not None:  # streamed samples are the signals at their times
+            raise ValueError(
+                "DriveStream does not simulate an IMU's own low-pass (imu.lowpass_hz)"
+            )
         self._noise_std = None
         if noise > 0:
             self._noise_std = self._calibrate(noise, calibration_s)

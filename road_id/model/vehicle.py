@@ -124,7 +124,11 @@ def check_imu_pose(position_m: object, orientation_rpy_rad: object, where: str =
 
 @dataclass(frozen=True)
 class Vehicle:
-    """Full-car parameters. Corners are ordered FL, FR, RL, RR."""
+    """Full-car parameters. Corners are ordered FL, FR, RL, RR.
+
+    ``imu_lowpass_hz``: the cut-off of the IMU's own anti-alias low-pass (a 4th-order
+    Butterworth; YAML ``imu.lowpass_hz``), None when it samples without one.
+    """
 
     name: str
     mass_kg: float
@@ -136,6 +140,7 @@ class Vehicle:
     corners: tuple[Corner, Corner, Corner, Corner]
     imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     imu_orientation_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    imu_lowpass_hz: float | None = None
 
     @property
     def wheelbase_m(self) -> float:
@@ -155,7 +160,10 @@ class Vehicle:
         """
         data = asdict(self)
         data.pop("name")
+        if self.imu_lowpass_hz is None:
+            data.pop("imu_lowpass_hz")  # digests from before the field existed stay valid
         if not include_imu:
+            data.pop("imu_lowpass_hz", None)
             data.pop("imu_position_m")
             data.pop("imu_orientation_rpy_rad")
         elif not any(self.imu_orientation_rpy_rad):
@@ -222,6 +230,7 @@ def vehicle_from_dict(tree: dict) -> Vehicle:
     position = imu.get("position_m", [0.0, 0.0, 0.0])
     orientation = imu.get("orientation_rpy_rad", [0.0, 0.0, 0.0])
     check_imu_pose(position, orientation)
+    lowpass = None if imu.get("lowpass_hz") is None else _number(imu, "lowpass_hz", "imu")
     return Vehicle(
         name=str(tree.get("name", "vehicle")),
         mass_kg=_number(body, "mass_kg", "body"),
@@ -233,6 +242,7 @@ def vehicle_from_dict(tree: dict) -> Vehicle:
         corners=tuple(corner_objs),  # type: ignore[arg-type]
         imu_position_m=tuple(float(v) for v in position),  # type: ignore[arg-type]
         imu_orientation_rpy_rad=tuple(float(v) for v in orientation),  # type: ignore[arg-type]
+        imu_lowpass_hz=lowpass,
     )
 
 

@@ -196,6 +196,11 @@ class VehicleSimulator(Node):
             if gd is None:
                 gd = class_gd_n0(str(p["road_class"]))
             length = float(p["length_m"]) or None
+        if self.vehicle.imu_lowpass_hz is not None:
+            raise UserError(
+                "vehicle_simulator: the vehicle YAML gives the IMU a low-pass (imu.lowpass_hz), "
+                "which the live simulator does not simulate; remove it for this node"
+            )
         return DriveStream(
             self.vehicle,
             float(p["speed_kmh"]) / 3.6,

@@ -28,7 +28,7 @@ from road_id.identification.kalman import (
     vertical_specific_force,
 )
 from road_id.identification.kalman.antialias import Decimator, GapBridge
-from road_id.identification.kalman.measurement import measured_rows
+from road_id.identification.kalman.measurement import estimator_input, measured_rows
 from road_id.identification.model_based import KalmanIdentifier
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -93,9 +93,9 @@ def _stream(
 
 
 def _error(s: ImuStream, use_roll: bool = False, sensor_lowpass_hz: float | None = None) -> float:
-    identifier = KalmanIdentifier(VEHICLE, use_roll, BAND)
-    identifier.config = dataclasses.replace(identifier.config, sensor_lowpass_hz=sensor_lowpass_hz)
-    est = identifier.estimate(s.measurements)
+    # The IMU's own low-pass is the vehicle's (YAML imu.lowpass_hz); the identifier models it.
+    car = dataclasses.replace(VEHICLE, imu_lowpass_hz=sensor_lowpass_hz)
+    est = KalmanIdentifier(car, use_roll, BAND).estimate(s.measurements)
     return score_estimate(est, s.distance_m, s.q_front, BAND)["avg"].relative_rms_error
 
 
@@ -118,8 +118,8 @@ def test_100hz_imu():
 def test_100hz_imu_with_its_own_low_pass():
     """A 100 Hz IMU that low-passes at 40 Hz before it outputs, as MEMS parts do.
 
-    Modelled (``KalmanConfig.sensor_lowpass_hz``) it meets the target; taken for instantaneous
-    samples, its lag wrecks the estimate (0.22).
+    Modelled (the vehicle's ``imu.lowpass_hz``, ``KalmanConfig.sensor_lowpass_hz``) it meets
+    the target; taken for instantaneous samples, its lag wrecks the estimate (0.25).
     """
     s = _stream(50.0, "D", 500022, rate_hz=100.0, lowpass_hz=40.0)
     assert _error(s, sensor_lowpass_hz=40.0) <= 0.04
@@ -208,6 +208,23 @@ def test_the_simulated_imu_low_pass_is_the_one_the_estimator_models():
     np.testing.assert_allclose(
         got[settled], filtered[settled], rtol=0, atol=1e-9 * np.abs(filtered).max()
     )
+
+
+def test_the_vehicle_yaml_low_pass_reaches_the_simulator_and_the_smoother():
+    car = dataclasses.replace(VEHICLE, imu_lowpass_hz=40.0)
+    road = make_profile(class_gd_n0("C"), 200.0, seed=500053, x0_m=-5.0)
+    kw = dict(duration_s=3.0, rate_hz=100.0, start_m=0.0)
+    own = simulate_drive(car, road, 20.0, **kw)
+    given = simulate_drive(VEHICLE, road, 20.0, imu=ImuModel(lowpass_hz=40.0), **kw)
+    np.testing.assert_array_equal(own.specific_force, given.specific_force)
+    assert not np.array_equal(own.gyro, simulate_drive(VEHICLE, road, 20.0, **kw).gyro)
+    identifier = KalmanIdentifier(car)
+    assert identifier.config.sensor_lowpass_hz == 40.0
+    m = from_drive(own, source="imu")
+    _, config, _ = estimator_input(m, False, identifier.config)
+    assert config.sensor_lowpass_hz == 40.0
+    body = dataclasses.replace(m, imu=None)  # body accelerations: not the IMU's samples
+    assert estimator_input(body, False, identifier.config)[1].sensor_lowpass_hz is None
 
 
 def test_quadratic_lever_arm_terms():

@@ -138,6 +138,8 @@ def _tree() -> dict:
         (lambda t: t["corners"].pop("front_left"), "corners.front_left"),
         (lambda t: t["body"].__setitem__("roll_inertia_kgm2", 0), "body.roll_inertia_kgm2"),
         (lambda t: t["imu"].__setitem__("position_m", [0, 1]), "imu.position_m"),
+        (lambda t: t["imu"].__setitem__("lowpass_hz", -40.0), "imu.lowpass_hz"),
+        (lambda t: t["imu"].__setitem__("lowpass_hz", "fast"), "imu.lowpass_hz"),
     ],
 )
 def test_bad_vehicle_files_name_the_field(tmp_path, mutate, message):
@@ -160,3 +162,16 @@ def test_digest_changes_with_physics_not_name():
     v = load_vehicle()
     assert v.digest() == replace(v, name="other").digest()
     assert v.digest() != replace(v, mass_kg=921.0).digest()
+
+
+def test_the_imu_low_pass_is_read_and_only_a_set_one_enters_the_digest(tmp_path):
+    v = load_vehicle()
+    assert v.imu_lowpass_hz is None
+    tree = _tree()
+    tree["imu"]["lowpass_hz"] = 40
+    filtered = load_vehicle(_write(tmp_path, tree))
+    assert filtered.imu_lowpass_hz == 40.0
+    assert filtered.digest() != v.digest()
+    # Body-acceleration models do not depend on the IMU; models from before the field stay valid.
+    assert filtered.digest(include_imu=False) == v.digest(include_imu=False)
+    assert replace(v, imu_lowpass_hz=None).digest() == v.digest()

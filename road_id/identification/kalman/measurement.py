@@ -109,16 +109,17 @@ def estimator_input(
     With the IMU's own channels (``m.imu``) the IMU layout at its lever arm, measuring the roll
     rate whenever the IMU has one (off the centre line the vertical channel holds roll too),
     and then, unless ``use_roll``, publishing the average only (``average only`` True: apply
-    :meth:`RoadEstimate.average_only`). Otherwise the body layout. Invalid samples are NaN.
+    :meth:`RoadEstimate.average_only`). Otherwise the body layout (and no sensor low-pass:
+    ``config.sensor_lowpass_hz`` is the IMU's). Invalid samples are NaN.
     """
     if m.imu is not None:
         channels = imu_input(m.imu.specific_force_mps2, m.imu.gyro_radps, m.imu.position_m)
         measure_roll = use_roll or bool(np.mean(np.isfinite(channels[:, 1])) > 0.5)
         arm = tuple(float(v) for v in m.imu.position_m)
         config = replace(config, use_roll=measure_roll, imu_position_m=arm)
-    else:
+    else:  # body accelerations: not the IMU's own samples, so not behind its low-pass
         channels = m.body_acc.copy()
         measure_roll = use_roll
-        config = replace(config, use_roll=use_roll, imu_position_m=None)
+        config = replace(config, use_roll=use_roll, imu_position_m=None, sensor_lowpass_hz=None)
     channels[~m.valid] = np.nan
     return channels, config, measure_roll and not use_roll
