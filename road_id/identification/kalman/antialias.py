@@ -63,11 +63,15 @@ class Decimator:
     linear between samples. Output j is the filter output at input sample ``j * factor``. A
     non-finite input is replaced by the last finite one, and the outputs of the next ``settle``
     input samples (and of the first ones, while the filter starts from rest) are marked invalid.
-    ``factor == 1``: no filter, each sample is its own output.
+    ``factor == 1``: no filter, each sample is its own output. ``every``: keep every that many
+    filtered samples instead (1: all of them, for :mod:`.grid_feed`).
     """
 
-    def __init__(self, factor: int, dt_in_s: float, cutoff_hz: float, channels: int) -> None:
+    def __init__(
+        self, factor: int, dt_in_s: float, cutoff_hz: float, channels: int, every: int = 0
+    ) -> None:
         self.factor = factor
+        self.every = every or factor
         self._channels = channels
         if factor > 1:
             A, B, C = antialias_analog(cutoff_hz)
@@ -126,7 +130,7 @@ class Decimator:
             self._last = held[-1].copy()
             self._since_bad = since[-1].copy()
         index = self._n + idx
-        keep = index % self.factor == 0
+        keep = index % self.every == 0
         self._n += n_in
         extra = None
         if fill_var is not None and (np.any(fill_var) or np.any(self._wzi)):
@@ -135,7 +139,7 @@ class Decimator:
             else:
                 spread = fill_var
             extra = spread[keep]
-        return index[keep] // self.factor, filtered[keep], since[keep] >= self.settle, extra
+        return index[keep] // self.every, filtered[keep], since[keep] >= self.settle, extra
 
 
 def interpolation_error_var(values: np.ndarray, max_run: int) -> np.ndarray:

@@ -56,6 +56,10 @@ class KalmanConfig:
         (x, y, z) (m, body axes, from the centroid): the input is the IMU layout
         ``[f_z, p, q]`` (specific force along body z at that point, m/s^2 with +g; gyro roll
         and pitch rates, rad/s), used as measured (see :mod:`.measurement`).
+    steady_state: step the filter in distance with steady-state gains per speed bin
+        (:mod:`.distance_smoother`) whenever the input is decimated; False: the time-stepped
+        filter at ``rate_hz`` with its full covariance (also used for inputs not faster than
+        ``rate_hz``).
     """
 
     rate_hz: float = 200.0
@@ -71,6 +75,7 @@ class KalmanConfig:
     init_window_s: float = 10.0
     max_gap_s: float = 1.0
     imu_position_m: tuple[float, float, float] | None = None
+    steady_state: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -92,7 +97,7 @@ class KalmanConfig:
                     f"KalmanConfig.{name} must be a finite number >= 0, "
                     f"got {getattr(self, name)!r}"
                 )
-        for name in ("use_roll", "estimate_gd"):
+        for name in ("use_roll", "estimate_gd", "steady_state"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(
                     f"KalmanConfig.{name} must be true or false, got {getattr(self, name)!r}"

@@ -24,6 +24,8 @@ from road_id.identification.kalman.config import (
     KalmanConfig,
     RoadEstimate,
 )
+from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
+from road_id.identification.kalman.grid_feed import GridCrossings
 from road_id.identification.kalman.measurement import channel_names, estimator_input
 from road_id.identification.kalman.priors import estimate_gd_n0, estimate_noise_std
 from road_id.identification.kalman.smoother import RoadKalman
@@ -57,6 +59,7 @@ class KalmanRoadEstimator:
         self._filter: RoadKalman | None = None
         self._decimator: Decimator | None = None
         self._bridge: GapBridge | None = None
+        self._crossings: GridCrossings | None = None  # the distance-stepped filter's feed
         self._noise_std: np.ndarray | None = (
             None
             if self.config.noise_std is None
@@ -139,7 +142,8 @@ class KalmanRoadEstimator:
                 raise UserError("too few samples to estimate the road (need at least 2)")
             first = self._start_pending()
         tail = None if self._bridge is None else self._drain(*self._bridge.flush())
-        return RoadEstimate.concatenate([first, tail, self._filter.finish()])
+        last = None if self._crossings is None else self._steps(self._crossings.flush())
+        return RoadEstimate.concatenate([first, tail, last, self._filter.finish()])
 
     # ---- offline
     def estimate(
@@ -236,8 +240,7 @@ class KalmanRoadEstimator:
         noise_std = np.where(np.isfinite(noise_std), noise_std, 0.0)
         gd = self.config.gd_n0_m3
         if self.config.estimate_gd:
-            factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
-            cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
+            factor, cutoff, _ = self._plan(u, dt)
             gd = (
                 estimate_gd_n0(
                     self.vehicle,
@@ -253,6 +256,22 @@ class KalmanRoadEstimator:
             )
         return noise_std, gd
 
+    def _plan(self, u: np.ndarray, dt: float) -> tuple[int, float | None, bool]:
+        """Return (decimation factor, anti-alias cut-off or None, distance-stepped or not).
+
+        The distance-stepped filter samples the anti-alias output once per grid cell, so its
+        cut-off is also held below AA_CUTOFF_FRACTION of the cell rate at the record's slow
+        speeds (:func:`.distance_smoother.steady_cutoff`); too slow a record is time-stepped.
+        """
+        factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
+        cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
+        if cutoff is None or not self.config.steady_state:
+            return factor, cutoff, False
+        slow = steady_cutoff(u, self.config.grid_dx_m)
+        if slow is None:
+            return factor, cutoff, False
+        return factor, min(cutoff, slow), True
+
     def _start_pending(self) -> RoadEstimate | None:
         t = np.concatenate([p[0] for p in self._pending])
         u = np.concatenate([p[1] for p in self._pending])
@@ -260,9 +279,8 @@ class KalmanRoadEstimator:
         self._pending = []
         dt = float(np.median(np.diff(t)))
         self._dt_in = dt
-        factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
-        cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
-        self._decimator = Decimator(factor, dt, cutoff or 1.0, 3)
+        factor, cutoff, steady = self._plan(u, dt)
+        self._decimator = Decimator(factor, dt, cutoff or 1.0, 3, every=1 if steady else 0)
         # Short runs of missing samples are bridged before the anti-alias filter (a missing
         # sample would otherwise void the outputs for the filter's whole memory); without
         # decimation a missing sample is simply a skipped measurement.
@@ -272,7 +290,9 @@ class KalmanRoadEstimator:
             self._bridge = GapBridge(max_run, 3, int(round(BRIDGE_STAT_S / dt)))
         self._noise_std, self.gd_n0_m3 = self._priors(t, u, acc, self._noise_std)
         config = replace(self.config, gd_n0_m3=self.gd_n0_m3)
-        self._filter = RoadKalman(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
+        kind = DistanceKalman if steady else RoadKalman
+        self._filter = kind(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
+        self._crossings = GridCrossings(config.grid_dx_m, 3) if steady else None
         self._last_time = None
         return self._feed(t, u, acc)
 
@@ -325,6 +345,10 @@ class KalmanRoadEstimator:
         dist = np.cumsum(np.concatenate([[self._distance], increments]))[1:]
         factor = self._decimator.factor
         index = self._n_in + np.arange(t.size)
+        early = None
+        if self._crossings is not None:  # distance steps: every sample's time and distance
+            early = self._steps(self._crossings.timeline(t, dist, speed_ok))
+            index = index[:0]
         for i in np.flatnonzero(index % factor == 0):  # an unknown speed skips the update
             self._queue.append(
                 (int(index[i] // factor), float(t[i]), float(dist[i]), bool(speed_ok[i]))
@@ -334,14 +358,16 @@ class KalmanRoadEstimator:
         self._last_time = float(t[-1])
         self._last_speed = float(u[-1])
         if self._bridge is None:
-            return self._drain(acc, None)
-        return self._drain(*self._bridge.push(acc))
+            return RoadEstimate.concatenate([early, self._drain(acc, None)])
+        return RoadEstimate.concatenate([early, self._drain(*self._bridge.push(acc))])
 
     def _drain(self, rows: np.ndarray, fill_var: np.ndarray | None) -> RoadEstimate | None:
         """Decimate input rows and run the filter over the steps that completes."""
         if not rows.shape[0]:
             return None
         steps, values, valid, extra = self._decimator.push(rows, fill_var)
+        if self._crossings is not None:
+            return self._steps(self._crossings.values(values, valid, extra))
         parts = []
         for i, (step, y, ok) in enumerate(zip(steps, values, valid)):
             number, time_s, distance, speed_good = self._queue.popleft()
@@ -351,6 +377,20 @@ class KalmanRoadEstimator:
                 self._filter.step(time_s, distance, y, valid, None if extra is None else extra[i])
             )
         return RoadEstimate.concatenate(parts)
+
+    def _steps(self, steps) -> RoadEstimate | None:
+        """Run the distance-stepped filter over the grid steps the feed completed."""
+        if steps is None:
+            return None
+        times, values, valid, extra = steps
+        return RoadEstimate.concatenate(
+            [
+                self._filter.step_at(
+                    float(times[i]), values[i], valid[i], None if extra is None else extra[i]
+                )
+                for i in range(times.size)
+            ]
+        )
 
 
 def estimate_road(

@@ -1,0 +1,276 @@
+"""The distance-stepped Kalman filter and block fixed-lag smoother with steady-state gains.
+
+The same model, blocks, lag and cross-fade as :class:`~.smoother.RoadKalman`, but one step per
+road grid cell (step k when the front axle reaches ``k h``; :mod:`.grid_feed`), so at a
+constant speed every step has the same transition and the filter runs on the steady-state gain
+of its speed bin (:mod:`.steady`): no covariance is propagated. Where the steady state does not
+hold the filter is the exact time-varying one (full covariance, Joseph update): from the start
+of the record, on a step with a missing or bridged measurement, or at a speed outside the
+nodes; it returns to the steady gain once its own gain is within ``RETURN_TOL`` of it. See
+``docs/identifiers/kalman.md`` (Throughput).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
+from road_id.identification.kalman.smoother import RoadKalman, _inverse
+from road_id.identification.kalman.steady import SpeedTable, StepModel
+from road_id.model.vehicle import Vehicle
+
+RETURN_TOL = 1e-3  # covariance difference (as a correlation) at which the filter turns steady
+DWELL_STEPS = 20  # steps in one speed bin before its steady state is solved
+SLOW_QUANTILE = 0.1  # the record's slow speed: this quantile of its moving samples' speeds
+MOVING_MPS = 0.5  # a sample at least this fast is moving
+MIN_SLOW_SPEED_MPS = 10.0  # a record slower than this is time-stepped (the exact filter)
+UNDERSAMPLED = 0.6  # a step whose cell rate is below cutoff / this is not measured
+
+
+@dataclass
+class _DStep:
+    """What the backward pass needs of one distance step."""
+
+    model: StepModel  # transition into this step (its steady state, if any)
+    steady: bool  # the update used the model's steady-state gain
+    idx: np.ndarray  # measured states used (empty: no update)
+    K: np.ndarray | None  # gain (n, m) (the model's when steady)
+    c: np.ndarray | None  # S^-1 nu (m,)
+    full: bool  # every channel measured, at the model's noise
+    missing: bool
+    time_s: float
+    distance_m: float
+    pred: np.ndarray  # predicted published states (2,)
+    gain: np.ndarray  # P_pred[:, cols]
+    cov: np.ndarray | None  # P_pred[cols][:, cols] (None when steady)
+
+
+class DistanceKalman(RoadKalman):
+    """Distance-stepped filter + block fixed-lag smoother (the model of :class:`RoadKalman`).
+
+    ``dt_s`` is only the nominal step the base model is scaled and initialised with; each step's
+    own duration is the time the axle took over the cell.
+    """
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: KalmanConfig,
+        dt_s: float,
+        noise_std_in: np.ndarray,
+        dt_in_s: float,
+        cutoff_hz: float | None,
+    ) -> None:
+        super().__init__(vehicle, config, dt_s, noise_std_in, dt_in_s, cutoff_hz)
+        if self.meas_state is None:
+            raise ValueError("the distance-stepped smoother needs the anti-alias states")
+        horizon = int(np.ceil((config.lag_m + config.block_m) / self.h)) + 2
+        self.table = SpeedTable(vehicle, config, self, noise_std_in, dt_in_s, cutoff_hz, horizon)
+        self.cols = self.table.cols
+        self.idx_all = self.meas_state[self.rows_all]
+        self.n_steady = 0  # steps on a steady-state gain (for the benchmarks)
+        self.min_rate_hz = cutoff_hz / UNDERSAMPLED  # slowest cell rate measured (1/s)
+        self._tv = True  # the filter holds its own covariance self.P (time-varying)
+        self._last: StepModel | None = None
+        self._bin: int | None = None
+        self._dwell = 0  # steps in the same speed bin
+
+    def step_at(
+        self, time_s: float, y: np.ndarray, valid: np.ndarray, extra_var: np.ndarray | None
+    ) -> RoadEstimate | None:
+        """Step to the next grid cell (front axle at ``(k + 1) h``), reached at ``time_s``.
+
+        ``y`` (3,) the filtered channels there, ``valid`` (3,) which are measured, ``extra_var``
+        their variance from bridged samples (input units). Returns the estimates that became
+        final, if any.
+        """
+        k = self.k + 1
+        distance = k * self.h
+        if k and (time_s - self.time) * self.min_rate_hz > 1.0:
+            valid = np.zeros(3, dtype=bool)  # too slow for the anti-alias band: not measured
+        rows = self.rows_all[valid[self.rows_all]]
+        bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
+        full = rows.size == self.rows_all.size and not bridged
+        b = None
+        if k == 0:
+            self._initialise(0.0)
+            model = StepModel(dt_s=0.0, A=np.eye(self.n), Q=np.zeros((self.n, self.n)))
+            x_pred, P_pred = self.x, self.P
+            self._tv = True
+        else:
+            dt = time_s - self.time
+            b = self.table.bin_of(dt)
+            self._dwell = self._dwell + 1 if b is not None and b == self._bin else 0
+            self._bin = b
+            model = self.table.exact(dt) if b is None else self.table.model(b)
+            x_pred = model.A @ self.x
+            P_pred = None
+            if not self._tv and (model.P is None or not full):
+                prev = self._last  # leave the steady state: its filtered covariance
+                self.P = prev.P - prev.K @ prev.P[self.idx_all]
+                self._tv = True
+            if self._tv:
+                P_pred = self._propagate(model, self.P)
+                if full and b is not None and self._dwell >= DWELL_STEPS:
+                    model = self.table.solve(b)
+        self.k, self.time = k, time_s
+        idx = self.meas_state[rows]
+        cols = self.cols
+        st = _DStep(
+            model=model,
+            steady=not self._tv,
+            idx=idx,
+            K=None,
+            c=None,
+            full=full,
+            missing=rows.size < self.rows_all.size,
+            time_s=time_s,
+            distance_m=distance,
+            pred=x_pred[cols],
+            gain=model.gain if P_pred is None else P_pred[:, cols],
+            cov=None if P_pred is None else P_pred[np.ix_(cols, cols)],  # steady: the table
+        )
+        if rows.size:
+            nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
+            if self._tv:
+                R = self.R[rows]
+                if extra_var is not None:
+                    R = R + extra_var[rows] / self.meas_scale[rows] ** 2
+                PHt = P_pred[:, idx]
+                S = PHt[idx] + np.diag(R)
+                S_inv = _inverse(S)
+                K = PHt @ S_inv
+                KPHt = K @ PHt.T
+                self.P = P_pred - KPHt - KPHt.T + K @ (S @ K.T)  # Joseph form
+                self.P = 0.5 * (self.P + self.P.T)
+                if full and model.P is not None and k % 8 == 0 and _close(P_pred, model.P):
+                    self._tv, self.P = False, None  # steady from the next step on
+            else:
+                S_inv, K = model.S_inv, model.K
+                self.n_steady += 1
+            st.K, st.c = K, S_inv @ nu
+            self.x = x_pred + K @ nu
+        else:
+            self.x = x_pred
+            if self._tv:
+                self.P = P_pred
+        if not self._tv:
+            self._last = model
+        self.store.append(st)
+        return self._close_blocks(time_s, distance)
+
+    def _propagate(self, model: StepModel, P: np.ndarray) -> np.ndarray:
+        """Return ``A P A' + Q`` (the road rows of A are a shift: gathered, not multiplied)."""
+        nv = self.nv
+        shift = self._shift(1)
+        X = np.empty_like(P)
+        X[:nv] = model.A[:nv] @ P
+        X[nv:] = shift.apply(P[nv:])
+        out = np.empty_like(P)
+        out[:nv] = model.A[:nv] @ X.T
+        out[nv:] = shift.apply(X.T[nv:])
+        out += model.Q
+        return 0.5 * (out + out.T)
+
+    def _close_blocks(self, time_s: float, distance_m: float) -> RoadEstimate | None:
+        """Close a block after block_m / block_s; publish the oldest closed one after its lag."""
+        if self.block_start is None:
+            self.block_start = (time_s, distance_m)
+        elif (
+            time_s - self.block_start[0] >= self.block_s
+            or distance_m - self.block_start[1] >= self.block_m
+        ):
+            self.closed.append((self.k, time_s, distance_m))
+            self.block_start = None
+        if self.closed:
+            end, t_end, d_end = self.closed[0]
+            if time_s - t_end >= self.lag_s or distance_m - d_end >= self.lag_m:
+                self.closed.popleft()
+                return self._publish(end)
+        return None
+
+    def _backward(self, start: int, cov_start: int, stop: int) -> dict[str, np.ndarray]:
+        """Backward pass (modified Bryson-Frazier) from the last step down to ``start``.
+
+        Returns the smoothed outputs of steps start .. stop - 1 as :meth:`RoadKalman._backward`
+        does. The covariance of a step comes from its speed bin's table for the number of fully
+        measured steps from it to the next gap or the pass's end (capped at the table's length):
+        exact on a steady stretch, an upper bound before a gap (later data is ignored). On a
+        time-varying step, the bin's steady reduction is taken off the step's own prior
+        covariance (the later gains taken as steady).
+        """
+        lam = np.zeros(self.n)
+        nxt: _DStep | None = None
+        run = 0
+        J = self.table.horizon
+        mean = np.empty((stop - start, 2))
+        cov = np.full((stop - start, 2, 2), np.nan)
+        for k in range(self.k, start - 1, -1):
+            st = self.store[k - self.first_stored]
+            if nxt is not None and st.steady and nxt.model is st.model:
+                lam = st.model.G @ lam
+                lam[st.idx] += st.c
+            else:
+                if nxt is not None:
+                    lam = nxt.model.A.T @ lam
+                if st.K is not None:
+                    lam[st.idx] += st.c - st.K.T @ lam
+            run = run + 1 if st.full else 0
+            if k < stop:
+                i = k - start
+                mean[i] = st.pred + st.gain.T @ lam
+                if k >= cov_start:
+                    table = st.model.table
+                    if table is None:
+                        cov[i] = st.cov
+                    elif st.steady:
+                        cov[i] = table[min(run, J)]
+                    else:
+                        cov[i] = st.cov - (table[0] - table[min(run, J)])
+            nxt = st
+        steps = [self.store[k - self.first_stored] for k in range(start, stop)]
+        rs = self.road_scale
+        d = rs**2 * np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None)
+        var_avg = np.clip(0.25 * (d[:, 0] + d[:, 1] + 2.0 * rs**2 * cov[:, 0, 1]), 0.0, None)
+        return {
+            "distance": np.array([s.distance_m for s in steps]),
+            "time": np.array([s.time_s for s in steps]),
+            "left": rs * mean[:, 0],
+            "right": rs * mean[:, 1],
+            "var_left": d[:, 0],
+            "var_right": d[:, 1],
+            "var_avg": var_avg,
+            "missing": np.array([s.missing for s in steps], dtype=bool),
+        }
+
+
+def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:
+    """Anti-alias cut-off (Hz) a record's slow speed allows the distance-stepped filter.
+
+    ``AA_CUTOFF_FRACTION`` of the cell rate ``u / h`` at the record's ``SLOW_QUANTILE`` speed
+    (of its moving samples); None when that speed is below ``MIN_SLOW_SPEED_MPS`` (or the car
+    hardly moves): the record is then time-stepped. A cut-off near the cell rate would leave
+    the filter sampling the anti-alias output below its bandwidth (at 15 km/h with a 60 Hz
+    cut-off the error grows from 0.048 to 0.85).
+    """
+    u = np.asarray(speed_mps, dtype=float)
+    moving = u[np.isfinite(u) & (u >= MOVING_MPS)]
+    if moving.size < 0.5 * u.size or moving.size == 0:
+        return None
+    slow = float(np.quantile(moving, SLOW_QUANTILE))
+    if slow < MIN_SLOW_SPEED_MPS:
+        return None
+    return AA_CUTOFF_FRACTION * slow / h
+
+
+def _close(P: np.ndarray, P_ss: np.ndarray) -> bool:
+    """Whether covariance P is within RETURN_TOL of the steady one, element by element.
+
+    Each element's difference is taken relative to the geometric mean of its two variances
+    (a difference of correlations), so the slow, barely observed modes count as much as the
+    others: the smoother's gains must match the filter's covariance in every direction.
+    """
+    d = np.sqrt(np.clip(np.diag(P_ss), 1e-300, None))
+    return bool(np.max(np.abs(P - P_ss) / np.outer(d, d)) <= RETURN_TOL)

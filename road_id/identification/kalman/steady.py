@@ -1,0 +1,239 @@
+"""Steady-state gains of the distance-stepped smoother, cached per speed.
+
+Stepped in distance (one step per road grid cell of ``h``), the car-plus-road model of
+:class:`~road_id.identification.kalman.model.CarRoadModel` has the same transition at every step
+at a constant speed: one grid shift, the car's dynamics over ``dt = h / u``. Its Kalman filter
+then converges to a steady state, the solution of the discrete algebraic Riccati equation
+(DARE), and so do the smoother's gains. :class:`SpeedTable` solves it exactly at *nodes*, speeds
+``NODE_RATIO`` apart (a geometric ladder), and interpolates every matrix linearly in ``dt``
+between two nodes into *bins* ``1 / BIN_SPLIT`` of a node interval wide (a model ``dt`` within
+0.04 % of the step's own). See ``docs/identifiers/kalman.md`` (Throughput).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+from road_id.identification.kalman.config import KalmanConfig
+from road_id.identification.kalman.model import CarRoadModel
+from road_id.model.vehicle import Vehicle
+
+NODE_RATIO = 1.01  # speed ratio between consecutive exact transitions
+BIN_RATIO = 1.0005  # speed ratio between bins (a step's model dt is within 0.025 % of its own)
+MIN_NODE_SPEED_MPS = 2.0  # slower steps (and faster than MAX_...) get an exact model each
+MAX_REST_S = 0.05  # a slower step stands still in pieces this long, then moves at the minimum
+MAX_NODE_SPEED_MPS = 80.0
+NEWTON_RANGE = 1.02  # a steady state is refined from a solved one within this speed ratio
+NEWTON_TOL = 1e-10  # relative change of the covariance at which a refinement stops
+NEWTON_MAX = 6
+RECENT_BINS = 16  # transitions of bins without a steady state kept (a varying speed)
+_FAR = 1000  # grid index of the step a node is built at (any whole number of cells)
+
+
+@dataclass
+class StepModel:
+    """One step of ``h`` at one speed: the transition and, where solved, the steady state.
+
+    Units are the estimator's scaled states. ``A`` (n, n) and ``Q`` (n, n): transition and
+    process noise of the step; ``idx`` the measured (filter) states, ``R`` their direct noise.
+    Steady state (None for an exact one-off model): ``P`` the a priori covariance, ``K`` (n, m)
+    and ``S_inv`` (m, m) the gain and inverse innovation covariance, ``G`` = ``(A (I - K H))'``
+    (the backward pass's step between two steps of this bin), ``gain`` = ``P[:, cols]`` for the
+    published road states ``cols`` (left, right) and ``table`` (J + 1, 2, 2) the smoothed
+    covariance of those states given j = 0..J measured steps from there on.
+    """
+
+    dt_s: float
+    A: np.ndarray
+    Q: np.ndarray
+    P: np.ndarray | None = None
+    K: np.ndarray | None = None
+    S_inv: np.ndarray | None = None
+    G: np.ndarray | None = None
+    gain: np.ndarray | None = None
+    table: np.ndarray | None = None
+
+
+class SpeedTable:
+    """Step models at the speeds a drive visits, and their steady states (built on demand).
+
+    ``base`` is the estimator's own :class:`CarRoadModel` (its scaling, grid and measurement
+    rows); the other arguments are those it was built with. ``horizon_steps`` is the longest
+    smoothing horizon (steps) a covariance is needed for.
+
+    A step's transition is exact at *nodes* ``NODE_RATIO`` apart in speed and interpolated
+    linearly in ``dt`` between them (the transition is smooth in ``dt``: the interpolation is
+    within about 1e-6 of exact), at the centre of its *bin* (``BIN_RATIO`` wide). The steady
+    state of a bin (:meth:`solve`) is the DARE's solution for that very transition, or the
+    solution of a bin nearby refined by Newton's method (Hewer's iteration: one Stein equation
+    a step): the smoother's gains must be those of the filter's own transition, or the slow
+    modes of the backward pass amplify the mismatch.
+    """
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: KalmanConfig,
+        base: CarRoadModel,
+        noise_std_in: np.ndarray,
+        dt_in_s: float,
+        cutoff_hz: float | None,
+        horizon_steps: int,
+    ) -> None:
+        self._args = (vehicle, config, noise_std_in, dt_in_s, cutoff_hz)
+        self.h = config.grid_dx_m
+        self.n, self.nv, self.M = base.n, base.nv, base.M
+        self.idx = base.meas_state[base.rows_all]
+        self.R = base.R[base.rows_all]
+        front = _FAR - base._grid_start(_FAR * self.h)  # the front tyre's grid column
+        self.cols = self.nv + np.array([front, front + self.M])
+        self.horizon = int(horizon_steps)
+        self._nodes: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        self._solved: dict[int, StepModel] = {}
+        self._recent: dict[int, StepModel] = {}
+        self.n_dare = 0  # steady states solved from scratch (for the benchmarks)
+        self.n_newton = 0  # ... and refined from a neighbour
+
+    # ---- public
+    def bin_of(self, dt_s: float) -> int | None:
+        """Return the bin of a step lasting ``dt_s`` (s), None outside the nodes' speeds."""
+        u = self.h / dt_s
+        if not MIN_NODE_SPEED_MPS <= u <= MAX_NODE_SPEED_MPS:
+            return None
+        return int(round(np.log(u / MIN_NODE_SPEED_MPS) / np.log(BIN_RATIO)))
+
+    def model(self, b: int) -> StepModel:
+        """Return bin ``b``'s model (with its steady state once :meth:`solve` d)."""
+        if b in self._solved:
+            return self._solved[b]
+        if b not in self._recent:
+            if len(self._recent) >= RECENT_BINS:
+                self._recent.pop(next(iter(self._recent)))
+            dt = self.h / (MIN_NODE_SPEED_MPS * BIN_RATIO**b)
+            p = np.log(BIN_RATIO**b) / np.log(NODE_RATIO)
+            i = int(np.floor(p + 1e-12))
+            lo, hi = self._node(i), self._node(i + 1)
+            w = (dt - lo[0]) / (hi[0] - lo[0])
+            self._recent[b] = StepModel(
+                dt, (1.0 - w) * lo[1] + w * hi[1], (1.0 - w) * lo[2] + w * hi[2]
+            )
+        return self._recent[b]
+
+    def solve(self, b: int) -> StepModel:
+        """Return bin ``b``'s model with its steady state, solved once."""
+        if b in self._solved:
+            return self._solved[b]
+        model = self.model(b)
+        near = [c for c in self._solved if BIN_RATIO ** abs(c - b) <= NEWTON_RANGE]
+        P = None
+        if near:
+            P = self._solved[min(near, key=lambda c: abs(c - b))].P
+            for _ in range(NEWTON_MAX):
+                P_new = self._newton(model.A, model.Q, P)
+                change = np.max(np.abs(P_new - P)) / np.max(np.abs(P_new))
+                P = P_new
+                if change < NEWTON_TOL:
+                    break
+            else:
+                P = None  # no convergence: solve from scratch
+            self.n_newton += P is not None
+        if P is None:
+            m = self.idx.size
+            H = np.zeros((m, self.n))
+            H[np.arange(m), self.idx] = 1.0
+            P = linalg.solve_discrete_are(model.A.T, H.T, model.Q, np.diag(self.R))
+            self.n_dare += 1
+        P = 0.5 * (P + P.T)
+        S_inv = np.linalg.inv(P[np.ix_(self.idx, self.idx)] + np.diag(self.R))
+        K = P[:, self.idx] @ S_inv
+        G = self._backward_step(model.A, K)
+        gain = P[:, self.cols]
+        table = self._table(P, G, S_inv, gain)
+        self._solved[b] = StepModel(model.dt_s, model.A, model.Q, P, K, S_inv, G, gain, table)
+        self._recent.pop(b, None)
+        return self._solved[b]
+
+    def exact(self, dt_s: float) -> StepModel:
+        """Return the exact transition for a step of ``dt_s`` (s), with no steady state.
+
+        A step slower than the slowest node is a stand-still (the road held under the tyres,
+        in pieces of at most ``MAX_REST_S``) followed by the move at that node's speed.
+        """
+        move = min(dt_s, self.h / MIN_NODE_SPEED_MPS)
+        A, Q = self._transition(move)
+        rest = dt_s - move
+        if rest > 1e-9:
+            pieces = int(np.ceil(rest / MAX_REST_S))
+            A_s, Q_s = self._transition(rest / pieces, cells=0)
+            A_r, Q_r = np.eye(self.n), np.zeros((self.n, self.n))
+            for _ in range(pieces):
+                A_r, Q_r = A_s @ A_r, A_s @ Q_r @ A_s.T + Q_s
+            A, Q = A @ A_r, A @ Q_r @ A.T + Q
+        return StepModel(dt_s=dt_s, A=A, Q=Q)
+
+    # ---- internals
+    def _node(self, i: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """(dt, A, Q) exact at node ``i`` (speed MIN * NODE_RATIO^i), built once."""
+        if i not in self._nodes:
+            dt = self.h / (MIN_NODE_SPEED_MPS * NODE_RATIO**i)
+            self._nodes[i] = (dt, *self._transition(dt))
+        return self._nodes[i]
+
+    def _transition(self, dt_s: float, cells: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Dense (A, Q) of a move by ``cells`` (1 or 0) lasting ``dt_s``, from the model."""
+        vehicle, config, noise, dt_in, cutoff = self._args
+        m = CarRoadModel(vehicle, config, dt_s, noise, dt_in, cutoff)
+        m.j0 = m._grid_start(_FAR * self.h)
+        m.distance = _FAR * self.h
+        Phi, T, shift, GL, L = m._transition((_FAR + cells) * self.h)
+        if shift.s != cells:
+            raise AssertionError("a distance step must shift the road grid by one cell")
+        n, nv = self.n, self.nv
+        A = np.zeros((n, n))
+        A[:nv, :nv] = Phi
+        A[:nv, nv:] = T
+        A[nv:, nv:] = shift.apply(np.eye(2 * self.M))
+        new = m._new_states(cells)
+        EL = np.zeros((n, L.shape[1]))
+        EL[:nv] = GL
+        EL[nv + new["rows"]] = L[new["cols"]]
+        Q = EL @ EL.T
+        if m.Qn is not None:
+            Q[:nv, :nv] += m.Qn
+        return A, Q
+
+    def _newton(self, A: np.ndarray, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """One Newton (Hewer) step of the filter DARE: the covariance of P's gain's filter."""
+        K = P[:, self.idx] @ np.linalg.inv(P[np.ix_(self.idx, self.idx)] + np.diag(self.R))
+        AK = A @ K
+        F = A.copy()
+        F[:, self.idx] -= AK
+        return linalg.solve_discrete_lyapunov(F, Q + (AK * self.R) @ AK.T)
+
+    def _backward_step(self, A: np.ndarray, K: np.ndarray) -> np.ndarray:
+        """Return ``(A (I - K H))'`` for H selecting the measured states."""
+        B = A.copy()
+        B[:, self.idx] -= A @ K
+        return B.T.copy()
+
+    def _table(self, P: np.ndarray, G: np.ndarray, S_inv: np.ndarray, gain: np.ndarray):
+        """Smoothed covariances (J + 1, 2, 2) of the published states, horizons 0..J steps.
+
+        With ``B = A (I - K H)`` and ``W = H' S^-1 H``, j measured steps give the backward
+        information ``Lam_j = sum_{i < j} B'^i W B^i``, so the reduction of the prior
+        covariance ``g' Lam_j g`` (g = P[:, cols]) accumulates along ``v_i = B^i g``.
+        """
+        B = G.T
+        out = np.empty((self.horizon + 1, 2, 2))
+        cov = P[np.ix_(self.cols, self.cols)].copy()
+        out[0] = cov
+        v = gain.copy()
+        for j in range(1, self.horizon + 1):
+            w = v[self.idx]
+            cov = cov - w.T @ S_inv @ w
+            out[j] = cov
+            v = B @ v
+        return out
