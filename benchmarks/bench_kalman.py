@@ -2,17 +2,22 @@
 
 Prints the estimator's cost per 1 kHz input sample (offline ``estimate`` and streaming ``push`` in
 0.1 s chunks, with and without roll), its real-time factor, the ratio to the simulator's cost for
-the same record (the baseline) and its accuracy on that held-out road (0.5-30 m band). Then the
-IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz: cost per
-input sample and per second of data, as ratios to the same baseline.
+the same record (the baseline) and its accuracy on that held-out road (0.5-30 m band), for both
+filters: the exact time-stepped one (``steady_state=False``) and the default distance-stepped one
+with steady-state gains, with the accuracy difference between them on the same drive. Then the
+IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz, a drive
+whose speed varies between 60 and 100 km/h, and a 5 km drive (the fixed cost of a record's start,
+where the filter runs time-varying until it reaches its steady state, spread over more road).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
+from benchmarks._timing import best_time
 from road_id.evaluation.metrics import score
 from road_id.identification.kalman import (
     KalmanConfig,
@@ -28,7 +33,9 @@ from road_id.model.vehicle import load_vehicle
 
 SPEED_KMH = 80.0
 LENGTH_M = 500.0
+LONG_M = 5000.0
 SEED = 40001  # a road never used to choose the estimator's settings
+EXACT = {"steady_state": False}
 
 
 def _error(est: RoadEstimate, drive, track: str) -> float:
@@ -38,6 +45,34 @@ def _error(est: RoadEstimate, drive, track: str) -> float:
     keep = slice(600, -600)
     result = score(bandpass_distance(values, 0.05)[keep], bandpass_distance(truth, 0.05)[keep])
     return result.relative_rms_error
+
+
+def _run(vehicle, config: KalmanConfig, drive, channels, repeat: int = 1):
+    """Return (seconds, estimate) of an offline estimate (best of ``repeat``)."""
+    out = {}
+
+    def call():
+        out["est"] = KalmanRoadEstimator(vehicle, config).estimate(
+            drive.time_s, drive.speed_mps, channels
+        )
+
+    return best_time(call, repeat=repeat, warmup=False), out["est"]
+
+
+def _compare(label: str, vehicle, config: KalmanConfig, drive, channels, tracks=("avg",)):
+    """Print the exact and the fast filter's real-time factors and errors on one drive."""
+    duration = drive.time_s[-1]
+    exact_s, exact = _run(vehicle, replace(config, **EXACT), drive, channels)
+    fast_s, fast = _run(vehicle, config, drive, channels, repeat=2)
+    errors = []
+    for track in tracks:
+        e0, e1 = _error(exact, drive, track), _error(fast, drive, track)
+        errors.append(f"{track} {e0:.4f} -> {e1:.4f} ({e1 - e0:+.4f})")
+    print(
+        f"{label}: exact {duration / exact_s:6.1f}x real time, fast {duration / fast_s:6.1f}x "
+        f"({exact_s / fast_s:4.1f} times faster); error exact -> fast: {', '.join(errors)}"
+    )
+    return fast_s
 
 
 def main() -> None:
@@ -56,63 +91,85 @@ def main() -> None:
     )
     print(f"baseline  exact simulator: {simulator_s / n * 1e6:7.2f} us/sample")
     for use_roll in (False, True):
-        config = KalmanConfig(use_roll=use_roll)
-        label = "roll   " if use_roll else "no roll"
-        start = time.perf_counter()
-        est = KalmanRoadEstimator(vehicle, config).estimate(
-            drive.time_s, drive.speed_mps, drive.body_acc
-        )
-        offline_s = time.perf_counter() - start
-        stream = KalmanRoadEstimator(vehicle, config)
-        chunk = 100
-        start = time.perf_counter()
-        for i in range(0, n, chunk):
-            sl = slice(i, i + chunk)
-            stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
-        stream.finish()
-        stream_s = time.perf_counter() - start
-        accuracy = f"axle average {_error(est, drive, 'avg'):.4f}"
-        if use_roll:
-            accuracy += f", front-left {_error(est, drive, 'left'):.4f}"
-        for name, seconds in (("estimate", offline_s), ("push 0.1 s", stream_s)):
-            print(
-                f"kalman {label} {name:10s}: {seconds / n * 1e6:7.2f} us/sample, "
-                f"{duration / seconds:5.1f}x real time, "
-                f"{seconds / simulator_s:6.1f}x the simulator"
-            )
-        print(f"kalman {label} accuracy (0.5-30 m band, relative RMS error): {accuracy}")
+        for kind, extra in (("exact", EXACT), ("fast ", {})):
+            config = KalmanConfig(use_roll=use_roll, **extra)
+            label = f"{kind} {'roll   ' if use_roll else 'no roll'}"
+            offline_s, est = _run(vehicle, config, drive, drive.body_acc)
+            stream = KalmanRoadEstimator(vehicle, config)
+            start = time.perf_counter()
+            for i in range(0, n, 100):
+                sl = slice(i, i + 100)
+                stream.push(drive.time_s[sl], drive.speed_mps[sl], drive.body_acc[sl])
+            stream.finish()
+            stream_s = time.perf_counter() - start
+            accuracy = f"axle average {_error(est, drive, 'avg'):.4f}"
+            if use_roll:
+                accuracy += f", front-left {_error(est, drive, 'left'):.4f}"
+            for name, seconds in (("estimate", offline_s), ("push 0.1 s", stream_s)):
+                print(
+                    f"kalman {label} {name:10s}: {seconds / n * 1e6:7.2f} us/sample, "
+                    f"{duration / seconds:6.1f}x real time, "
+                    f"{seconds / simulator_s:6.1f}x the simulator"
+                )
+            print(f"kalman {label} accuracy (0.5-30 m band, relative RMS error): {accuracy}")
     print(
         f"({len(est)} estimates, one per {config.grid_dx_m} m; latency at {SPEED_KMH:.0f} km/h: "
         f"{KalmanRoadEstimator(vehicle).latency_s(u):.1f} s)"
     )
-    baseline_us = simulator_s / n * 1e6
-    imu_rates(vehicle, road, baseline_us)
+    print("exact (time-stepped) against fast (distance-stepped, steady-state gains), offline:")
+    _compare(
+        "body 1 kHz, roll    ",
+        vehicle,
+        KalmanConfig(use_roll=True),
+        drive,
+        drive.body_acc,
+        ("avg", "left"),
+    )
+    imu_rates(vehicle, road)
+    varying_speed(vehicle)
+    long_drive(vehicle)
 
 
-def imu_rates(vehicle, road, baseline_us: float) -> None:
-    """Print the IMU layout's cost per input sample at 100, 400 and 1000 Hz (same road)."""
+def imu_rates(vehicle, road) -> None:
+    """Print the IMU layout's exact and fast filters at 100, 400 and 1000 Hz (same road)."""
     u = SPEED_KMH / 3.6
     config = KalmanConfig(use_roll=True, imu_position_m=(0.0, 0.0, 0.0))
-    print("IMU layout (roll rate measured), offline estimate:")
     for rate in (100.0, 400.0, 1000.0):
         drive = simulate_drive(
             vehicle, road, u, duration_s=LENGTH_M / u, rate_hz=rate, noise=0.05, seed=SEED
         )
         channels = imu_input(drive.specific_force, drive.gyro, np.zeros(3))
-        estimator = KalmanRoadEstimator(vehicle, config)
-        start = time.perf_counter()
-        estimator.estimate(drive.time_s, drive.speed_mps, channels)
-        seconds = time.perf_counter() - start
-        per_sample = seconds / len(drive) * 1e6
-        print(
-            f"kalman imu {rate:6.0f} Hz (internal {estimator_rate(rate, config):5.1f} Hz): "
-            f"{per_sample:7.2f} us/sample = {per_sample / baseline_us:6.1f}x the simulator's "
-            f"1 kHz sample, {drive.time_s[-1] / seconds:5.1f}x real time"
-        )
+        label = f"imu {rate:4.0f} Hz ({estimator_rate(rate, config):5.1f} Hz)"
+        _compare(label, vehicle, config, drive, channels)
+    print("  (at 100 Hz nothing is decimated: both runs are the time-stepped filter)")
+
+
+def varying_speed(vehicle) -> None:
+    """Print both filters on a drive whose speed swings between 60 and 100 km/h."""
+    length = 1500.0
+
+    def speed(t):
+        return (80.0 + 20.0 * np.sin(2.0 * np.pi * np.asarray(t) / 30.0)) / 3.6
+
+    road = make_profile(class_gd_n0("C"), length + 30.0, seed=SEED + 1)
+    drive = simulate_drive(
+        vehicle, road, speed, duration_s=length / (80 / 3.6), noise=0.05, seed=SEED + 1
+    )
+    _compare("body 1 kHz, 60-100 km/h", vehicle, KalmanConfig(), drive, drive.body_acc)
+
+
+def long_drive(vehicle) -> None:
+    """Print both filters on a 5 km drive (the start's fixed cost spread over more road)."""
+    u = SPEED_KMH / 3.6
+    road = make_profile(class_gd_n0("C"), LONG_M + 30.0, seed=SEED + 2)
+    drive = simulate_drive(vehicle, road, u, duration_s=LONG_M / u, noise=0.05, seed=SEED + 2)
+    _compare(
+        f"body 1 kHz, {LONG_M / 1000:.0f} km    ", vehicle, KalmanConfig(), drive, drive.body_acc
+    )
 
 
 def estimator_rate(rate_hz: float, config: KalmanConfig) -> float:
-    """Return the internal rate the estimator picks for an input rate."""
+    """Return the internal rate the exact estimator picks for an input rate."""
     return rate_hz / max(1, int(round(rate_hz / config.rate_hz)))
 
 

@@ -17,11 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
+from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
 from road_id.identification.kalman.steady import SpeedTable, StepModel
 from road_id.model.vehicle import Vehicle
 
-RETURN_TOL = 1e-3  # covariance difference (as a correlation) at which the filter turns steady
+RETURN_TOL = 0.03  # covariance difference (as a correlation) at which the filter turns steady
 DWELL_STEPS = 20  # steps in one speed bin before its steady state is solved
 SLOW_QUANTILE = 0.1  # the record's slow speed: this quantile of its moving samples' speeds
 MOVING_MPS = 0.5  # a sample at least this fast is moving
@@ -29,7 +30,7 @@ MIN_SLOW_SPEED_MPS = 10.0  # a record slower than this is time-stepped (the exac
 UNDERSAMPLED = 0.6  # a step whose cell rate is below cutoff / this is not measured
 
 
-@dataclass
+@dataclass(slots=True)
 class _DStep:
     """What the backward pass needs of one distance step."""
 
@@ -72,7 +73,10 @@ class DistanceKalman(RoadKalman):
         self.idx_all = self.meas_state[self.rows_all]
         self.n_steady = 0  # steps on a steady-state gain (for the benchmarks)
         self.min_rate_hz = cutoff_hz / UNDERSAMPLED  # slowest cell rate measured (1/s)
-        self._tv = True  # the filter holds its own covariance self.P (time-varying)
+        # "tv": the filter holds its full covariance self.P; "lr": a low-rank deviation from
+        # the steady state (self._lr); "ss": on the steady state of its bin (self._last).
+        self._mode = "tv"
+        self._lr: LowRankDeviation | None = None
         self._last: StepModel | None = None
         self._bin: int | None = None
         self._dwell = 0  # steps in the same speed bin
@@ -93,12 +97,11 @@ class DistanceKalman(RoadKalman):
         rows = self.rows_all[valid[self.rows_all]]
         bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
         full = rows.size == self.rows_all.size and not bridged
-        b = None
+        P_pred = None
         if k == 0:
             self._initialise(0.0)
             model = StepModel(dt_s=0.0, A=np.eye(self.n), Q=np.zeros((self.n, self.n)))
             x_pred, P_pred = self.x, self.P
-            self._tv = True
         else:
             dt = time_s - self.time
             b = self.table.bin_of(dt)
@@ -106,21 +109,26 @@ class DistanceKalman(RoadKalman):
             self._bin = b
             model = self.table.exact(dt) if b is None else self.table.model(b)
             x_pred = model.A @ self.x
-            P_pred = None
-            if not self._tv and (model.P is None or not full):
+            if self._mode == "lr" and (model is not self._lr.model or not full):
+                self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
+            elif self._mode == "ss" and (model.P is None or not full):
                 prev = self._last  # leave the steady state: its filtered covariance
-                self.P = prev.P - prev.K @ prev.P[self.idx_all]
-                self._tv = True
-            if self._tv:
+                self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
+            if self._mode == "tv":
                 P_pred = self._propagate(model, self.P)
-                if full and b is not None and self._dwell >= DWELL_STEPS:
+                if full and b is not None and self._dwell >= DWELL_STEPS and k % 8 == 0:
                     model = self.table.solve(b)
+                    self._lr = LowRankDeviation.of(
+                        P_pred, model, self.idx_all, self.cols, self.table.R
+                    )
+                    if self._lr is not None:
+                        self._mode, P_pred = "lr", None
         self.k, self.time = k, time_s
         idx = self.meas_state[rows]
         cols = self.cols
         st = _DStep(
             model=model,
-            steady=not self._tv,
+            steady=self._mode == "ss",
             idx=idx,
             K=None,
             c=None,
@@ -132,47 +140,62 @@ class DistanceKalman(RoadKalman):
             gain=model.gain if P_pred is None else P_pred[:, cols],
             cov=None if P_pred is None else P_pred[np.ix_(cols, cols)],  # steady: the table
         )
-        if rows.size:
-            nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
-            if self._tv:
-                R = self.R[rows]
-                if extra_var is not None:
-                    R = R + extra_var[rows] / self.meas_scale[rows] ** 2
-                PHt = P_pred[:, idx]
-                S = PHt[idx] + np.diag(R)
-                S_inv = _inverse(S)
-                K = PHt @ S_inv
-                KPHt = K @ PHt.T
-                self.P = P_pred - KPHt - KPHt.T + K @ (S @ K.T)  # Joseph form
-                self.P = 0.5 * (self.P + self.P.T)
-                if full and model.P is not None and k % 8 == 0 and _close(P_pred, model.P):
-                    self._tv, self.P = False, None  # steady from the next step on
-            else:
-                S_inv, K = model.S_inv, model.K
-                self.n_steady += 1
-            st.K, st.c = K, S_inv @ nu
-            self.x = x_pred + K @ nu
-        else:
+        if not rows.size:
             self.x = x_pred
-            if self._tv:
-                self.P = P_pred
-        if not self._tv:
+            if self._mode == "tv":
+                self.P = 0.5 * (P_pred + P_pred.T)
+        else:
+            nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
+            if self._mode == "tv":
+                K, st.c = self._update_full(P_pred, rows, idx, nu, extra_var)
+            elif self._mode == "lr":
+                K, st.c, st.gain, st.cov = self._lr.update(nu)
+                if k % 8 == 0 and self._lr.size() <= RETURN_TOL:
+                    self._mode, self._lr = "ss", None  # steady from the next step on
+            else:
+                K, st.c = model.K, model.S_inv @ nu
+                self.n_steady += 1
+            st.K = K
+            self.x = x_pred + K @ nu
+        if self._mode == "ss":
             self._last = model
         self.store.append(st)
         return self._close_blocks(time_s, distance)
 
+    def _update_full(self, P_pred, rows, idx, nu, extra_var):
+        """Update the full covariance (Joseph form); return the gain and ``S^-1 nu``."""
+        R = self.R[rows]
+        if extra_var is not None:
+            R = R + extra_var[rows] / self.meas_scale[rows] ** 2
+        PHt = P_pred[:, idx]
+        S = PHt[idx] + np.diag(R)
+        S_inv = _inverse(S)
+        K = PHt @ S_inv
+        KPHt = K @ PHt.T
+        P = P_pred - KPHt - KPHt.T + K @ (S @ K.T)
+        self.P = 0.5 * (P + P.T)
+        return K, S_inv @ nu
+
     def _propagate(self, model: StepModel, P: np.ndarray) -> np.ndarray:
-        """Return ``A P A' + Q`` (the road rows of A are a shift: gathered, not multiplied)."""
+        """Return ``A P A' + Q``; the road rows of A shift each track by one cell."""
         nv = self.nv
-        shift = self._shift(1)
         X = np.empty_like(P)
         X[:nv] = model.A[:nv] @ P
-        X[nv:] = shift.apply(P[nv:])
+        self._shift_rows(P[nv:], X[nv:])
         out = np.empty_like(P)
-        out[:nv] = model.A[:nv] @ X.T
-        out[nv:] = shift.apply(X.T[nv:])
-        out += model.Q
-        return 0.5 * (out + out.T)
+        Xt = X.T
+        out[:nv] = model.A[:nv] @ Xt
+        self._shift_rows(Xt[nv:], out[nv:])
+        out += model.Q  # symmetrised by the update's Joseph form
+        return out
+
+    def _shift_rows(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Set dst = F src for the road grid's shift F (each track moves a cell, AR(1) ahead)."""
+        M = self.M
+        dst[: M - 1] = src[1:M]
+        dst[M - 1] = self.rho * src[M - 1]
+        dst[M : 2 * M - 1] = src[M + 1 :]
+        dst[2 * M - 1] = self.rho * src[2 * M - 1]
 
     def _close_blocks(self, time_s: float, distance_m: float) -> RoadEstimate | None:
         """Close a block after block_m / block_s; publish the oldest closed one after its lag."""
@@ -205,10 +228,12 @@ class DistanceKalman(RoadKalman):
         nxt: _DStep | None = None
         run = 0
         J = self.table.horizon
-        mean = np.empty((stop - start, 2))
-        cov = np.full((stop - start, 2, 2), np.nan)
-        for k in range(self.k, start - 1, -1):
-            st = self.store[k - self.first_stored]
+        count = stop - start
+        lams = np.empty((count, self.n))
+        cov = np.full((count, 2, 2), np.nan)
+        all_steps = list(self.store)[start - self.first_stored : self.k + 1 - self.first_stored]
+        for i in range(self.k - start, -1, -1):
+            st = all_steps[i]
             if nxt is not None and st.steady and nxt.model is st.model:
                 lam = st.model.G @ lam
                 lam[st.idx] += st.c
@@ -218,10 +243,9 @@ class DistanceKalman(RoadKalman):
                 if st.K is not None:
                     lam[st.idx] += st.c - st.K.T @ lam
             run = run + 1 if st.full else 0
-            if k < stop:
-                i = k - start
-                mean[i] = st.pred + st.gain.T @ lam
-                if k >= cov_start:
+            if i < count:
+                lams[i] = lam
+                if i + start >= cov_start:
                     table = st.model.table
                     if table is None:
                         cov[i] = st.cov
@@ -230,7 +254,15 @@ class DistanceKalman(RoadKalman):
                     else:
                         cov[i] = st.cov - (table[0] - table[min(run, J)])
             nxt = st
-        steps = [self.store[k - self.first_stored] for k in range(start, stop)]
+        steps = all_steps[:count]
+        mean = np.empty((count, 2))
+        groups: dict[int, list[int]] = {}
+        for i, st in enumerate(steps):  # steady steps share their bin's gain
+            groups.setdefault(id(st.gain), []).append(i)
+        for rows in groups.values():
+            gain = steps[rows[0]].gain
+            sel = np.asarray(rows)
+            mean[sel] = np.array([steps[j].pred for j in rows]) + lams[sel] @ gain
         rs = self.road_scale
         d = rs**2 * np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None)
         var_avg = np.clip(0.25 * (d[:, 0] + d[:, 1] + 2.0 * rs**2 * cov[:, 0, 1]), 0.0, None)
@@ -263,14 +295,3 @@ def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:
     if slow < MIN_SLOW_SPEED_MPS:
         return None
     return AA_CUTOFF_FRACTION * slow / h
-
-
-def _close(P: np.ndarray, P_ss: np.ndarray) -> bool:
-    """Whether covariance P is within RETURN_TOL of the steady one, element by element.
-
-    Each element's difference is taken relative to the geometric mean of its two variances
-    (a difference of correlations), so the slow, barely observed modes count as much as the
-    others: the smoother's gains must match the filter's covariance in every direction.
-    """
-    d = np.sqrt(np.clip(np.diag(P_ss), 1e-300, None))
-    return bool(np.max(np.abs(P - P_ss) / np.outer(d, d)) <= RETURN_TOL)

@@ -12,6 +12,7 @@ between two nodes into *bins* ``1 / BIN_SPLIT`` of a node interval wide (a model
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,7 @@ NEWTON_RANGE = 1.02  # a steady state is refined from a solved one within this s
 NEWTON_TOL = 1e-10  # relative change of the covariance at which a refinement stops
 NEWTON_MAX = 6
 RECENT_BINS = 16  # transitions of bins without a steady state kept (a varying speed)
+_LOG_BIN = math.log(BIN_RATIO)
 _FAR = 1000  # grid index of the step a node is built at (any whole number of cells)
 
 
@@ -103,7 +105,7 @@ class SpeedTable:
         u = self.h / dt_s
         if not MIN_NODE_SPEED_MPS <= u <= MAX_NODE_SPEED_MPS:
             return None
-        return int(round(np.log(u / MIN_NODE_SPEED_MPS) / np.log(BIN_RATIO)))
+        return int(round(math.log(u / MIN_NODE_SPEED_MPS) / _LOG_BIN))
 
     def model(self, b: int) -> StepModel:
         """Return bin ``b``'s model (with its steady state once :meth:`solve` d)."""
