@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from road_id.identification.kalman.blocks import SteadyBlocks
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
 from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
@@ -224,37 +225,47 @@ class DistanceKalman(RoadKalman):
         time-varying step, the bin's steady reduction is taken off the step's own prior
         covariance (the later gains taken as steady).
         """
-        lam = np.zeros(self.n)
-        nxt: _DStep | None = None
-        run = 0
         J = self.table.horizon
         count = stop - start
-        lams = np.empty((count, self.n))
-        cov = np.full((count, 2, 2), np.nan)
-        all_steps = list(self.store)[start - self.first_stored : self.k + 1 - self.first_stored]
-        for i in range(self.k - start, -1, -1):
-            st = all_steps[i]
+        steps = list(self.store)[start - self.first_stored : self.k + 1 - self.first_stored]
+        N = len(steps)
+        lams = np.empty((N, self.n))
+        lam = np.zeros(self.n)
+        i = N - 1
+        while i >= 0:
+            st = steps[i]
+            nxt = steps[i + 1] if i + 1 < N else None
             if nxt is not None and st.steady and nxt.model is st.model:
-                lam = st.model.G @ lam
-                lam[st.idx] += st.c
-            else:
-                if nxt is not None:
-                    lam = nxt.model.A.T @ lam
-                if st.K is not None:
-                    lam[st.idx] += st.c - st.K.T @ lam
+                j = i  # a steady run j..i of one bin: blocks of steps at a time
+                while j > 0 and steps[j - 1].steady and steps[j - 1].model is st.model:
+                    j -= 1
+                if st.model.blocks is None:
+                    st.model.blocks = SteadyBlocks(st.model.G, self.idx_all)
+                c = np.array([steps[t].c for t in range(j, i + 1)])
+                lams[j : i + 1] = st.model.blocks.run(c, lam)
+                lam = lams[j]
+                i = j - 1
+                continue
+            if nxt is not None:
+                lam = nxt.model.A.T @ lam
+            if st.K is not None:
+                lam[st.idx] += st.c - st.K.T @ lam
+            lams[i] = lam
+            i -= 1
+        cov = np.full((count, 2, 2), np.nan)
+        run = 0
+        for i in range(N - 1, -1, -1):
+            st = steps[i]
             run = run + 1 if st.full else 0
-            if i < count:
-                lams[i] = lam
-                if i + start >= cov_start:
-                    table = st.model.table
-                    if table is None:
-                        cov[i] = st.cov
-                    elif st.steady:
-                        cov[i] = table[min(run, J)]
-                    else:
-                        cov[i] = st.cov - (table[0] - table[min(run, J)])
-            nxt = st
-        steps = all_steps[:count]
+            if i < count and i + start >= cov_start:
+                table = st.model.table
+                if table is None:
+                    cov[i] = st.cov
+                elif st.steady:
+                    cov[i] = table[min(run, J)]
+                else:
+                    cov[i] = st.cov - (table[0] - table[min(run, J)])
+        steps = steps[:count]
         mean = np.empty((count, 2))
         groups: dict[int, list[int]] = {}
         for i, st in enumerate(steps):  # steady steps share their bin's gain

@@ -57,6 +57,7 @@ class StepModel:
     G: np.ndarray | None = None
     gain: np.ndarray | None = None
     table: np.ndarray | None = None
+    blocks: object | None = None  # the backward pass's block matrices (:mod:`.blocks`)
 
 
 class SpeedTable:
