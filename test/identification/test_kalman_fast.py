@@ -1,0 +1,79 @@
+"""The distance-stepped smoother with steady-state gains (the default) against the exact one.
+
+Held-out roads (seeds 20101 and up, never used to choose settings); scored as in
+test_kalman.py (0.5-30 m band, 30 m discarded at each end).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
+from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
+from road_id.identification.kalman.smoother import RoadKalman
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_kalman import VEHICLE, _chunks, _drive, _error, _true_noise  # noqa: E402
+
+EXACT = KalmanConfig(steady_state=False)
+
+
+def _stream(config: KalmanConfig, drive, acc, seed: int):
+    stream = KalmanRoadEstimator(VEHICLE, config)
+    parts = [
+        stream.push(drive.time_s[sl], drive.speed_mps[sl], acc[sl])
+        for sl in _chunks(len(drive), np.random.default_rng(seed))
+    ]
+    return stream, RoadEstimate.concatenate(parts + [stream.finish()])
+
+
+def test_fast_matches_the_exact_smoother_within_0002():
+    drive = _drive(80, "C", seed=20101, length_m=300)
+    exact = KalmanRoadEstimator(VEHICLE, EXACT).estimate(
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
+    stream, fast = _stream(KalmanConfig(), drive, drive.body_acc, seed=7)
+    assert isinstance(stream._filter, DistanceKalman)
+    assert stream._filter.n_steady > 0.3 * stream._filter.k  # the steady gains were used
+    np.testing.assert_allclose(fast.distance_m, exact.distance_m, atol=1e-9)
+    assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
+    # On the steady stretch the sigma is the exact smoother's (the horizons differ a little).
+    steady = slice(len(fast) // 2, len(fast) - 700)
+    ratio = fast.sigma_avg_m[steady] / exact.sigma_avg_m[steady]
+    assert np.all(np.abs(ratio - 1.0) < 0.1)
+
+
+def test_fast_streaming_equals_offline_across_a_gap():
+    drive = _drive(90, "C", seed=20102, length_m=300)
+    acc = drive.body_acc.copy()
+    acc[6000:6100, 0] = np.nan  # 0.1 s of one channel: the filter leaves its steady state
+    config = KalmanConfig(noise_std=_true_noise(drive), estimate_gd=False)
+    offline = KalmanRoadEstimator(VEHICLE, config).estimate(drive.time_s, drive.speed_mps, acc)
+    stream, online = _stream(config, drive, acc, seed=8)
+    for field in ("distance_m", "time_s", "avg_m", "sigma_avg_m", "missing"):
+        np.testing.assert_allclose(getattr(online, field), getattr(offline, field), atol=1e-9)
+    gap = (offline.distance_m >= drive.distance_m[6000]) & (
+        offline.distance_m <= drive.distance_m[6099]
+    )
+    assert gap.any() and offline.missing[gap].all()
+    assert np.all(np.isfinite(offline.avg_m)) and np.all(np.isfinite(offline.sigma_avg_m))
+    filt = stream._filter
+    assert isinstance(filt, DistanceKalman)
+    clean, _ = _stream(config, drive, drive.body_acc, seed=8)
+    # The filter returns to its steady state after the gap (a few hundred steps at most).
+    assert clean._filter.n_steady - 600 < filt.n_steady < clean._filter.n_steady
+
+
+@pytest.mark.parametrize("kmh", [20.0])
+def test_a_slow_record_keeps_the_time_stepped_filter(kmh: float):
+    drive = _drive(kmh, "C", seed=20103, length_m=60)
+    assert steady_cutoff(drive.speed_mps, 0.1) is None
+    stream = KalmanRoadEstimator(VEHICLE)
+    stream.push(drive.time_s, drive.speed_mps, drive.body_acc)
+    assert type(stream._filter) is RoadKalman
+    fast = stream.finish()
+    assert fast is not None and np.all(np.isfinite(fast.avg_m))
