@@ -16,11 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from road_id.identification.kalman.blocks import SteadyBlocks
+from road_id.identification.kalman.blocks import ForwardBlocks, SteadyBlocks
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
 from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
-from road_id.identification.kalman.steady import SpeedTable, StepModel
+from road_id.identification.kalman.steady import (
+    BIN_RATIO,
+    MAX_NODE_SPEED_MPS,
+    MIN_NODE_SPEED_MPS,
+    SpeedTable,
+    StepModel,
+)
 from road_id.model.vehicle import Vehicle
 
 RETURN_TOL = 0.03  # covariance difference (as a correlation) at which the filter turns steady
@@ -81,6 +87,81 @@ class DistanceKalman(RoadKalman):
         self._last: StepModel | None = None
         self._bin: int | None = None
         self._dwell = 0  # steps in the same speed bin
+
+    def steps(
+        self,
+        times: np.ndarray,
+        values: np.ndarray,
+        valid: np.ndarray,
+        extra: np.ndarray | None,
+    ) -> RoadEstimate | None:
+        """Run :meth:`step_at` over a batch of steps; steady runs go a block at a time."""
+        parts = []
+        i, count = 0, times.size
+        while i < count:
+            run = self._steady_run(times[i:], valid[i:], None if extra is None else extra[i:])
+            if run > 1:
+                parts.extend(self._steady_steps(times[i : i + run], values[i : i + run]))
+                i += run
+                continue
+            parts.append(
+                self.step_at(times[i], values[i], valid[i], None if extra is None else extra[i])
+            )
+            i += 1
+        return RoadEstimate.concatenate(parts)
+
+    def _steady_run(self, times: np.ndarray, valid: np.ndarray, extra) -> int:
+        """Return how many of the next steps keep the steady state of the current bin."""
+        if self._mode != "ss" or self.k < 0:
+            return 0
+        dt = np.diff(np.r_[self.time, times])
+        u = self.h / dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bins = np.rint(np.log(u / MIN_NODE_SPEED_MPS) / np.log(BIN_RATIO))
+        ok = (bins == self._bin) & valid[:, self.rows_all].all(axis=1)
+        ok &= (u >= MIN_NODE_SPEED_MPS) & (u <= MAX_NODE_SPEED_MPS) & (dt * self.min_rate_hz <= 1)
+        if extra is not None:
+            ok &= ~(extra[:, self.rows_all] > 0).any(axis=1)
+        return int(ok.size if ok.all() else np.argmin(ok))
+
+    def _steady_steps(self, times: np.ndarray, values: np.ndarray) -> list:
+        """Take steps on the steady state of the current bin (``_steady_run`` said so)."""
+        model = self._last
+        if model.forward is None:
+            model.forward = ForwardBlocks(
+                model.A, model.K, model.G, np.r_[self.idx_all, self.cols]
+            )
+        m = self.idx_all.size
+        y = values[:, self.rows_all] / self.meas_scale[self.rows_all]
+        read, last = model.forward.run(model.A @ self.x, y)
+        nu = y - read[:, :m]
+        c = nu @ model.S_inv.T
+        self.x = last + model.K @ nu[-1]
+        out = []
+        for t in range(times.size):
+            self.k += 1
+            self.time = float(times[t])
+            distance = self.k * self.h
+            self.store.append(
+                _DStep(
+                    model,
+                    True,
+                    self.idx_all,
+                    model.K,
+                    c[t],
+                    True,
+                    False,
+                    self.time,
+                    distance,
+                    read[t, m:],
+                    model.gain,
+                    None,
+                )
+            )
+            out.append(self._close_blocks(self.time, distance))
+        self._dwell += times.size
+        self.n_steady += times.size
+        return out
 
     def step_at(
         self, time_s: float, y: np.ndarray, valid: np.ndarray, extra_var: np.ndarray | None
@@ -229,7 +310,7 @@ class DistanceKalman(RoadKalman):
         count = stop - start
         steps = list(self.store)[start - self.first_stored : self.k + 1 - self.first_stored]
         N = len(steps)
-        lams = np.empty((N, self.n))
+        outs = np.empty((N, 2))  # g' lam of each step: the published correction
         lam = np.zeros(self.n)
         i = N - 1
         while i >= 0:
@@ -239,18 +320,18 @@ class DistanceKalman(RoadKalman):
                 j = i  # a steady run j..i of one bin: blocks of steps at a time
                 while j > 0 and steps[j - 1].steady and steps[j - 1].model is st.model:
                     j -= 1
-                if st.model.blocks is None:
-                    st.model.blocks = SteadyBlocks(st.model.G, self.idx_all)
+                model = st.model
+                if model.blocks is None:
+                    model.blocks = SteadyBlocks(model.G, self.idx_all, model.gain)
                 c = np.array([steps[t].c for t in range(j, i + 1)])
-                lams[j : i + 1] = st.model.blocks.run(c, lam)
-                lam = lams[j]
+                outs[j : i + 1], lam = model.blocks.run(c, lam)  # lam: step j's
                 i = j - 1
                 continue
             if nxt is not None:
                 lam = nxt.model.A.T @ lam
             if st.K is not None:
                 lam[st.idx] += st.c - st.K.T @ lam
-            lams[i] = lam
+            outs[i] = st.gain.T @ lam
             i -= 1
         cov = np.full((count, 2, 2), np.nan)
         run = 0
@@ -266,14 +347,7 @@ class DistanceKalman(RoadKalman):
                 else:
                     cov[i] = st.cov - (table[0] - table[min(run, J)])
         steps = steps[:count]
-        mean = np.empty((count, 2))
-        groups: dict[int, list[int]] = {}
-        for i, st in enumerate(steps):  # steady steps share their bin's gain
-            groups.setdefault(id(st.gain), []).append(i)
-        for rows in groups.values():
-            gain = steps[rows[0]].gain
-            sel = np.asarray(rows)
-            mean[sel] = np.array([steps[j].pred for j in rows]) + lams[sel] @ gain
+        mean = np.array([st.pred for st in steps]).reshape(count, 2) + outs[:count]
         rs = self.road_scale
         d = rs**2 * np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None)
         var_avg = np.clip(0.25 * (d[:, 0] + d[:, 1] + 2.0 * rs**2 * cov[:, 0, 1]), 0.0, None)

@@ -382,15 +382,7 @@ class KalmanRoadEstimator:
         """Run the distance-stepped filter over the grid steps the feed completed."""
         if steps is None:
             return None
-        times, values, valid, extra = steps
-        return RoadEstimate.concatenate(
-            [
-                self._filter.step_at(
-                    float(times[i]), values[i], valid[i], None if extra is None else extra[i]
-                )
-                for i in range(times.size)
-            ]
-        )
+        return self._filter.steps(*steps)
 
 
 def estimate_road(

@@ -58,6 +58,7 @@ class StepModel:
     gain: np.ndarray | None = None
     table: np.ndarray | None = None
     blocks: object | None = None  # the backward pass's block matrices (:mod:`.blocks`)
+    forward: object | None = None  # ... and the filter's
 
 
 class SpeedTable:
