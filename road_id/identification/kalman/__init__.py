@@ -15,7 +15,11 @@ Modules, by responsibility:
 * :mod:`.measurement`: the input layouts (body, or an IMU at its lever arm);
 * :mod:`.antialias`: the anti-alias Butterworth, its exact discretisation and the decimator;
 * :mod:`.model`: the car-plus-road state-space model and its road grid;
-* :mod:`.smoother`: the Kalman filter and the block fixed-lag smoother;
+* :mod:`.smoother`: the Kalman filter and the block fixed-lag smoother (time-stepped);
+* :mod:`.distance_smoother`: the same stepped in distance with steady-state gains (the
+  default for decimated input), with :mod:`.grid_feed` (its measurements), :mod:`.steady`
+  (step models and steady states per speed bin), :mod:`.lowrank` (the return to the steady
+  state) and :mod:`.blocks` (steady runs a block of steps at a time);
 * :mod:`.estimator`: the streaming front end :class:`KalmanRoadEstimator`.
 """
 
