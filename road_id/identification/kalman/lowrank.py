@@ -40,6 +40,7 @@ class LowRankDeviation:
         self._P_idx = model.P[:, idx]
         self._P_cols = model.P[np.ix_(cols, cols)]
         self._K_ss = model.K
+        self._read = np.r_[idx, cols]
         self.Uf = U
         self._steps = 0
 
@@ -73,17 +74,17 @@ class LowRankDeviation:
 
         ``gain`` and ``cov`` are the a priori ``P[:, cols]`` and ``P[cols][:, cols]``.
         """
-        m, U, D = self.model, self.U, self.D
-        HU = U[self.idx]
-        DHU = D @ HU.T
-        S_inv = _inverse(self.S_ss + HU @ DHU)
-        K = (self._P_idx + U @ DHU) @ S_inv
-        Uc = U[self.cols]
-        DUc = D @ Uc.T
-        gain = m.gain + U @ DUc
-        cov = self._P_cols + Uc @ DUc
+        m, U, D, k = self.model, self.U, self.D, self.idx.size
+        Ur = U[self._read]  # rows of the measured, then the published states
+        DUr = D @ Ur.T
+        X = U @ DUr  # the deviation's columns of those states (n, m + 2)
+        S_inv = _inverse(self.S_ss + Ur[:k] @ DUr[:, :k])
+        K = (self._P_idx + X[:, :k]) @ S_inv
+        gain = m.gain + X[:, k:]
+        cov = self._P_cols + Ur[k:] @ DUr[:, k:]
+        DHU = DUr[:, :k]
         self.D = D - DHU @ S_inv @ DHU.T
-        self.Uf = U - self._K_ss @ HU  # P_filt = P_ss,filt + Uf D Uf'
+        self.Uf = U - self._K_ss @ Ur[:k]  # P_filt = P_ss,filt + Uf D Uf'
         self.U = m.A @ self.Uf
         self._steps += 1
         if self._steps % REFACTOR_STEPS == 0:
