@@ -7,6 +7,7 @@ test_kalman.py (0.5-30 m band, 30 m discarded at each end).
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -77,3 +78,19 @@ def test_a_slow_record_keeps_the_time_stepped_filter(kmh: float):
     assert type(stream._filter) is RoadKalman
     fast = stream.finish()
     assert fast is not None and np.all(np.isfinite(fast.avg_m))
+
+
+def test_a_jittery_speed_keeps_the_steady_state():
+    # An odometer's speed with 0.05 m/s of white noise at 1 kHz: the cells' durations jitter
+    # by about 0.1 %; the filter stays on its bin's steady state through it.
+    drive = _drive(80, "C", seed=20104, length_m=400)
+    speed = drive.speed_mps + np.random.default_rng(3).normal(0.0, 0.05, len(drive))
+    exact = KalmanRoadEstimator(VEHICLE, EXACT).estimate(drive.time_s, speed, drive.body_acc)
+    fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, speed, drive.body_acc)
+    config = KalmanConfig(noise_std=_true_noise(drive), estimate_gd=False)
+    offline = KalmanRoadEstimator(VEHICLE, config).estimate(drive.time_s, speed, drive.body_acc)
+    drive_jittery = replace(drive, speed_mps=speed)
+    stream, online = _stream(config, drive_jittery, drive.body_acc, seed=9)
+    assert stream._filter.n_steady > 0.3 * stream._filter.k
+    np.testing.assert_allclose(online.avg_m, offline.avg_m, atol=1e-9)
+    assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002

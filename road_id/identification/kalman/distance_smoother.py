@@ -21,9 +21,6 @@ from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfi
 from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
 from road_id.identification.kalman.steady import (
-    BIN_RATIO,
-    MAX_NODE_SPEED_MPS,
-    MIN_NODE_SPEED_MPS,
     SpeedTable,
     StepModel,
 )
@@ -31,6 +28,9 @@ from road_id.model.vehicle import Vehicle
 
 RETURN_TOL = 0.03  # covariance difference (as a correlation) at which the filter turns steady
 DWELL_STEPS = 20  # steps in one speed bin before its steady state is solved
+STAY_BINS = 2  # a step whose smoothed speed is within this many bins keeps the filter's bin
+JUMP_BINS = 10  # ... if its own speed is within this many (0.05 % each): jitter of the speed
+SMOOTH = 16.0  # steps of the smoothed step duration (an exponential average)
 SLOW_QUANTILE = 0.1  # the record's slow speed: this quantile of its moving samples' speeds
 MOVING_MPS = 0.5  # a sample at least this fast is moving
 MIN_SLOW_SPEED_MPS = 10.0  # a record slower than this is time-stepped (the exact filter)
@@ -87,6 +87,7 @@ class DistanceKalman(RoadKalman):
         self._last: StepModel | None = None
         self._bin: int | None = None
         self._dwell = 0  # steps in the same speed bin
+        self._dt_avg: float | None = None  # smoothed step duration (s)
 
     def steps(
         self,
@@ -115,14 +116,22 @@ class DistanceKalman(RoadKalman):
         if self._mode != "ss" or self.k < 0:
             return 0
         dt = np.diff(np.r_[self.time, times])
-        u = self.h / dt
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bins = np.rint(np.log(u / MIN_NODE_SPEED_MPS) / np.log(BIN_RATIO))
-        ok = (bins == self._bin) & valid[:, self.rows_all].all(axis=1)
-        ok &= (u >= MIN_NODE_SPEED_MPS) & (u <= MAX_NODE_SPEED_MPS) & (dt * self.min_rate_hz <= 1)
+        ok = valid[:, self.rows_all].all(axis=1) & (dt * self.min_rate_hz <= 1)
         if extra is not None:
             ok &= ~(extra[:, self.rows_all] > 0).any(axis=1)
-        return int(ok.size if ok.all() else np.argmin(ok))
+        avg = self._dt_avg
+        for i in range(dt.size):  # the same scalar recursion as step_at's
+            avg = avg + (float(dt[i]) - avg) / SMOOTH
+            if not (ok[i] and self._near(self.table.bin_of(dt[i]), self.table.bin_of(avg))):
+                return i
+            self._dt_avg = avg
+        return dt.size
+
+    def _near(self, b: int | None, b_avg: int | None) -> bool:
+        """Whether a step of bin ``b`` (its smoothed speed's bin ``b_avg``) keeps the bin."""
+        if b is None or b_avg is None or self._bin is None:
+            return False
+        return abs(b_avg - self._bin) <= STAY_BINS and abs(b - self._bin) <= JUMP_BINS
 
     def _steady_steps(self, times: np.ndarray, values: np.ndarray) -> list:
         """Take steps on the steady state of the current bin (``_steady_run`` said so)."""
@@ -187,9 +196,18 @@ class DistanceKalman(RoadKalman):
         else:
             dt = time_s - self.time
             b = self.table.bin_of(dt)
-            self._dwell = self._dwell + 1 if b is not None and b == self._bin else 0
-            self._bin = b
-            model = self.table.exact(dt) if b is None else self.table.model(b)
+            self._dt_avg = (
+                dt if self._dt_avg is None else self._dt_avg + (dt - self._dt_avg) / SMOOTH
+            )
+            near = self._near(b, self.table.bin_of(self._dt_avg))
+            if near:
+                self._dwell += 1
+            else:
+                self._bin, self._dwell = b, 0
+            if near and self._mode != "tv":  # jitter of the speed: stay on the bin's state
+                model = self.table.solve(self._bin)
+            else:
+                model = self.table.exact(dt) if b is None else self.table.model(b)
             x_pred = model.A @ self.x
             if self._mode == "lr" and (model is not self._lr.model or not full):
                 self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
@@ -198,8 +216,8 @@ class DistanceKalman(RoadKalman):
                 self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
             if self._mode == "tv":
                 P_pred = self._propagate(model, self.P)
-                if full and b is not None and self._dwell >= DWELL_STEPS and k % 8 == 0:
-                    model = self.table.solve(b)
+                if full and near and self._dwell >= DWELL_STEPS and k % 8 == 0:
+                    model = self.table.solve(self._bin)
                     self._lr = LowRankDeviation.of(
                         P_pred, model, self.idx_all, self.cols, self.table.R
                     )
