@@ -211,7 +211,7 @@ class DistanceKalman(RoadKalman):
             x_pred = model.A @ self.x
             if self._mode == "lr" and (model is not self._lr.model or not full):
                 self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
-            elif self._mode == "ss" and (model.P is None or not full):
+            elif self._mode == "ss" and (model is not self._last or not full):
                 prev = self._last  # leave the steady state: its filtered covariance
                 self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
             if self._mode == "tv":
