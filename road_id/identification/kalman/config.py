@@ -62,6 +62,10 @@ class KalmanConfig:
         (inputs up to about 300 Hz, where it matters); at decimated rates it is taken to lie
         far above the estimator's own filter and is not modelled. None: each sample is the
         signal at its instant (a sensor that does not low-pass before it outputs).
+    steady_state: step the filter in distance with steady-state gains per speed bin
+        (:mod:`.distance_smoother`) whenever the input is decimated; False: the time-stepped
+        filter at ``rate_hz`` with its full covariance (also used for inputs not faster than
+        ``rate_hz``).
     """
 
     rate_hz: float = 200.0
@@ -78,6 +82,7 @@ class KalmanConfig:
     max_gap_s: float = 1.0
     imu_position_m: tuple[float, float, float] | None = None
     sensor_lowpass_hz: float | None = None
+    steady_state: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -99,7 +104,7 @@ class KalmanConfig:
                     f"KalmanConfig.{name} must be a finite number >= 0, "
                     f"got {getattr(self, name)!r}"
                 )
-        for name in ("use_roll", "estimate_gd"):
+        for name in ("use_roll", "estimate_gd", "steady_state"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(
                     f"KalmanConfig.{name} must be true or false, got {getattr(self, name)!r}"
