@@ -97,7 +97,7 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
         and not default_model_path(vehicle, cfg.method, False, **imu).is_file()
     ):
         say(f"training the default {cfg.method} model (first use; cached afterwards) ...")
-        spec = TrainingSpec(method=cfg.method, source="imu", input_rate_hz=1000.0)
+        spec = TrainingSpec.for_method(cfg.method, source="imu", input_rate_hz=1000.0)
         with training_bar(spec) as progress:
             default_model(vehicle, cfg.method, False, progress=progress, **imu)
     name = cfg.name or "demo_" + datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")

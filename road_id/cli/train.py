@@ -16,7 +16,8 @@ from road_id.cli.common import (
 from road_id.errors import UserError
 from road_id.identification import registry
 from road_id.identification.model_file import save_model
-from road_id.identification.training import TrainingSpec
+from road_id.identification.training import ENGINES, TrainingSpec
+from road_id.model.multibody_mjcf import TYRE_MODELS
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +35,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--speeds-kmh",
         type=floats,
         default=None,
-        help="training speeds, e.g. 40,60,80,100,120 (default 40 to 120 every 10)",
+        help="training speeds, e.g. 40,60,80,100,120 (default 40 to 120 every 10; "
+        "grnn-smoother: 30 to 130 every 20)",
     )
     p.add_argument(
         "--classes", type=classes, default=None, help="ISO classes, e.g. B,C,D (default)"
@@ -50,7 +52,10 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--no-roll", dest="roll", action="store_false", help="bounce and pitch only (default)"
     )
     p.add_argument(
-        "--length-m", type=float, default=None, help="length of each training drive (default 1500)"
+        "--length-m",
+        type=float,
+        default=None,
+        help="length of each training drive (default 1500; grnn-smoother 600)",
     )
     p.add_argument(
         "--centres", type=int, default=None, help="clustered GRNN with this many k-means centres"
@@ -66,6 +71,20 @@ def add(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="rate of the simulated training streams (default 1000; match the IMU's)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="linear",
+        help="simulate the training drives with the 7-DOF 'linear' car (default) or the "
+        "MuJoCo 'multibody' car",
+    )
+    p.add_argument(
+        "--tyre-model",
+        choices=TYRE_MODELS,
+        default="point",
+        help="multibody tyre: 'point' (bilateral, default) or 'lift_off' (can leave the road; "
+        "lift-off happens on rough classes, D-E, at speed)",
     )
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(handler=run, roll=False)
@@ -92,7 +111,13 @@ def run(args: argparse.Namespace) -> int:
     }
     try:
         spec = replace(
-            TrainingSpec(method=args.method, use_roll=args.roll, source=args.source),
+            TrainingSpec.for_method(
+                args.method,
+                use_roll=args.roll,
+                source=args.source,
+                engine=args.engine,
+                tyre_model=args.tyre_model,
+            ),
             noise=args.noise,
             **changes,
         )
@@ -104,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         f"trained {spec.method} ({'with' if spec.use_roll else 'without'} roll) for "
         f"{vehicle.name} on {len(model.seeds)} drives: speeds "
         f"{', '.join(f'{s:g}' for s in spec.speeds_kmh)} km/h, classes "
-        f"{','.join(spec.classes)}, noise {spec.noise:g} -> {path}"
+        f"{','.join(spec.classes)}, noise {spec.noise:g}"
+        + ("" if spec.engine == "linear" else f", {spec.engine} car, {spec.tyre_model} tyre")
+        + f" -> {path}"
     )
     return 0

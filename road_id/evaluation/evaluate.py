@@ -23,8 +23,7 @@ from road_id.identification import dataset, registry
 from road_id.identification.defaults import default_model
 from road_id.identification.estimators import PAPER_FEATURES, PaperGRNN
 from road_id.identification.grnn import GRNN
-from road_id.identification.identify import identify_measurements
-from road_id.identification.learned import LearnedIdentifier
+from road_id.identification.identify import identifier_for_model, identify_measurements
 from road_id.identification.profile import ProfileEstimate
 from road_id.identification.protocol import Identifier
 from road_id.identification.training import (
@@ -291,7 +290,7 @@ def run_case(
     if entry.learned:
         model = models[case.model_key]
         check_held_out(model, [case.seed])
-        identifier = LearnedIdentifier(model)
+        identifier = identifier_for_model(model, case.vehicle(vehicle))
     else:
         identifier = entry.make(case.vehicle(vehicle), case.use_roll)
     est = identify_measurements(identifier, m)

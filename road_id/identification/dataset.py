@@ -15,6 +15,7 @@ import numpy as np
 
 from road_id.identification.features import Decimated, FeatureConfig, decimate
 from road_id.identification.targets import DEFAULT_BAND_M, bandpass_distance, to_distance_grid
+from road_id.model.vehicle import Vehicle
 from road_id.series import trapezoid_distance
 from road_id.signals import Measurements
 
@@ -39,6 +40,12 @@ class PreparedDrive:
     target_band: np.ndarray | None = None
     target_raw: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    # Kept only for identifiers that run their own first stage on the measurements: the
+    # measurements, the front-axle distance (m) of each of their samples and the front-track
+    # truth (n, 2) (m) there.
+    source: Measurements | None = None
+    truth_distance_m: np.ndarray | None = None
+    truth_front_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.distance_m.size
@@ -59,6 +66,7 @@ class TrainingDrives:
     more: Callable[[], list[PreparedDrive]]
     n_centres: int | None
     progress: Callable[[str], None]
+    vehicle: Vehicle | None = None  # the car the drives were simulated with
 
     @property
     def all_first(self) -> list[PreparedDrive]:
@@ -95,12 +103,14 @@ def prepare(
     band_m: tuple[float, float] = DEFAULT_BAND_M,
     meta: dict | None = None,
     distance_m: np.ndarray | None = None,
+    keep_source: bool = False,
 ) -> PreparedDrive:
     """Decimate measurements to ``rate_hz``; add targets when ``q_front`` is given.
 
     ``q_front`` (n, 2) is the front-track truth (m) at the input samples.
 
     ``distance_m`` (front-axle distance per input sample) defaults to the integral of speed from 0.
+    ``keep_source`` keeps the measurements and the full-rate truth in the result.
     """
     dist_full = (
         front_axle_distance(m.time_s, m.speed_mps)
@@ -123,4 +133,7 @@ def prepare(
         target_band=target_band,
         target_raw=target_raw,
         meta=dict(meta or {}),
+        source=m if keep_source else None,
+        truth_distance_m=dist_full if keep_source else None,
+        truth_front_m=q_front if keep_source else None,
     )

@@ -67,8 +67,8 @@ def default_model(
     path = default_model_path(vehicle, method, use_roll, source, input_rate_hz)
     if path.is_file():
         return load_model(path, vehicle)
-    spec = TrainingSpec(
-        method=method,
+    spec = TrainingSpec.for_method(
+        method,
         use_roll=use_roll,
         source=source,
         input_rate_hz=training_rate_hz(input_rate_hz),

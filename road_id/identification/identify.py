@@ -19,8 +19,20 @@ from road_id.identification.learned import LearnedIdentifier
 from road_id.identification.model_file import load_model
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
 from road_id.identification.protocol import Identifier
+from road_id.identification.smoother_identifier import SmootherGRNNIdentifier
+from road_id.identification.training import TrainedModel
 from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
+
+
+def identifier_for_model(model: TrainedModel, vehicle: Vehicle) -> Identifier:
+    """Return the identifier that applies a trained model to measurements of ``vehicle``.
+
+    A model whose estimator works on the smoother's profile gets the smoother of ``vehicle``.
+    """
+    if getattr(model.estimator, "profile_stage", False):
+        return SmootherGRNNIdentifier(model, vehicle)
+    return LearnedIdentifier(model)
 
 
 def build_identifier(
@@ -49,7 +61,7 @@ def build_identifier(
                 f"{model_path} was trained {'with' if model.config.use_roll else 'without'} "
                 f"roll; drop --roll/--no-roll or train another model"
             )
-        return LearnedIdentifier(model)
+        return identifier_for_model(model, vehicle)
     entry = registry.entry(method or registry.DEFAULT)
     roll = bool(use_roll)
     if entry.learned:
@@ -61,7 +73,7 @@ def build_identifier(
             source=source,
             input_rate_hz=input_rate_hz,
         )
-        return LearnedIdentifier(model)
+        return identifier_for_model(model, vehicle)
     return entry.make(vehicle, roll)
 
 

@@ -23,6 +23,7 @@ from road_id.errors import UserError
 from road_id.identification.estimators import PaperGRNN, ProjectedGRNN, SpeedRidge, WindowGRNN
 from road_id.identification.model_based import KalmanIdentifier
 from road_id.identification.protocol import Identifier
+from road_id.identification.smoother_grnn import SmootherGRNN
 from road_id.model.vehicle import Vehicle
 
 DEFAULT = "grnn"
@@ -64,6 +65,11 @@ ENTRIES: tuple[Entry, ...] = (
         "kalman",
         "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
         make=KalmanIdentifier,
+    ),
+    Entry(
+        "grnn-smoother",
+        "GRNN correction and learned sigma on the Kalman smoother's profile (any speed)",
+        estimator=SmootherGRNN,
     ),
     Entry(
         "grnn-window",

@@ -19,11 +19,13 @@ from road_id.identification.features import FeatureConfig
 from road_id.identification.registry import learned_entry, learned_names
 from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.iso8608 import class_gd_n0
-from road_id.model.road import make_profile
-from road_id.model.simulation import simulate_drive
+from road_id.model.multibody_mjcf import TYRE_MODELS
+from road_id.model.road import TrackProfile, make_profile
+from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle
 from road_id.signals import from_drive
 
+ENGINES = ("linear", "multibody")
 TRAIN_SEED_BASE = 10_000
 HELDOUT_SEED_BASE = 500_000
 Estimator = ProjectedGRNN | WindowGRNN | PaperGRNN | SpeedRidge
@@ -50,6 +52,10 @@ class TrainingSpec:
         2000  # clustered GRNN (k-means centres); None = every training pair a neuron
     )
     source: str = "body"  # 'body' accelerations, or 'imu' signals at the vehicle's IMU pose
+    # The car the drives are simulated with: the 7-DOF 'linear' model, or the MuJoCo
+    # 'multibody' car with a 'point' (bilateral) or 'lift_off' (push-only) tyre.
+    engine: str = "linear"
+    tyre_model: str = "point"
 
     def __post_init__(self) -> None:
         if self.method not in learned_names():
@@ -66,10 +72,34 @@ class TrainingSpec:
             raise ValueError(f"input rate must be 50 Hz to 20 kHz, got {self.input_rate_hz:g}")
         if self.source not in ("body", "imu"):
             raise ValueError(f"unknown source {self.source!r}; use 'body' or 'imu'")
+        if self.engine not in ENGINES:
+            raise ValueError(f"unknown engine {self.engine!r}; use {' or '.join(ENGINES)}")
+        if self.tyre_model not in TYRE_MODELS:
+            raise ValueError(
+                f"unknown tyre model {self.tyre_model!r}; use {' or '.join(TYRE_MODELS)}"
+            )
+        if self.engine == "linear" and self.tyre_model != "point":
+            raise ValueError("the linear car has a point tyre; lift-off needs engine 'multibody'")
+        if self.engine == "multibody" and self.source != "body":
+            raise ValueError("the multibody car gives body accelerations only (source 'body')")
 
     def as_dict(self) -> dict:
         """Return the spec as a plain dict."""
         return asdict(self)
+
+    @classmethod
+    def for_method(cls, method: str, **fields: object) -> "TrainingSpec":
+        """Return the spec of ``method`` with its estimator's own training defaults.
+
+        An estimator class may set ``training_defaults`` (a dict of spec fields, e.g. a
+        smoother-based one trains on shorter drives over the whole speed range); explicit
+        ``fields`` win.
+        """
+        if method not in learned_names():
+            names = ", ".join(learned_names())
+            raise ValueError(f"unknown method {method!r}; choose one of {names}")
+        own = getattr(learned_entry(method).estimator, "training_defaults", {})
+        return cls(method=method, **{**own, **fields})
 
 
 @dataclass
@@ -93,6 +123,31 @@ class TrainedModel:
         return self.estimator.config
 
 
+def _linear_drive(
+    vehicle: Vehicle,
+    road: TrackProfile,
+    u: float,
+    length_m: float,
+    rate_hz: float,
+    noise: float,
+    seed: int,
+    jitter_s: float,
+    drop_fraction: float,
+) -> Drive:
+    return simulate_drive(
+        vehicle,
+        road,
+        u,
+        duration_s=length_m / u,
+        rate_hz=rate_hz,
+        noise=noise,
+        seed=seed,
+        start_m=0.0,
+        jitter_s=jitter_s,
+        drop_fraction=drop_fraction,
+    )
+
+
 def simulate_prepared(
     vehicle: Vehicle,
     speed_kmh: float,
@@ -110,28 +165,43 @@ def simulate_prepared(
     gd_n0_m3: float | None = None,
     jitter_s: float = 0.0,
     drop_fraction: float = 0.0,
+    keep_source: bool = False,
+    engine: str = "linear",
+    tyre_model: str = "point",
 ) -> PreparedDrive:
     """One simulated drive at constant speed, prepared with band-limited front-track truth.
 
     ``source`` 'imu' simulates the vehicle's IMU (at its pose) and converts it as a real one is.
+    ``engine`` 'multibody' drives the MuJoCo car (``tyre_model`` 'point' or 'lift_off') over a
+    harmonic-sum road (smooth between samples, as its integrator needs).
     """
     u = speed_kmh / 3.6
     gd = class_gd_n0(road_class) if gd_n0_m3 is None else gd_n0_m3
     margin = vehicle.wheelbase_m + 5.0
+    if engine == "multibody":
+        road_method = "harmonic"
     road = make_profile(gd, length_m + 2 * margin, method=road_method, seed=seed, x0_m=-margin)
-    drive = simulate_drive(
-        vehicle,
-        road,
-        u,
-        duration_s=length_m / u,
-        rate_hz=input_rate_hz,
-        noise=noise,
-        seed=seed,
-        start_m=0.0,
-        jitter_s=jitter_s,
-        drop_fraction=drop_fraction,
-    )
-    m = from_drive(drive, source=source, use_roll=use_roll)
+    if engine == "multibody":
+        # MuJoCo is imported only by the runs that drive it
+        from road_id.model.multibody import simulate_multibody_drive
+
+        drive = simulate_multibody_drive(
+            vehicle,
+            road,
+            u,
+            duration_s=length_m / u,
+            rate_hz=input_rate_hz,
+            noise=noise,
+            seed=seed,
+            start_m=0.0,
+            tyre_model=tyre_model,
+        )
+        m = from_drive(drive, source="body", use_roll=use_roll)
+    else:
+        drive = _linear_drive(
+            vehicle, road, u, length_m, input_rate_hz, noise, seed, jitter_s, drop_fraction
+        )
+        m = from_drive(drive, source=source, use_roll=use_roll)
     # Truth at the measurement grid's samples (the stream's own stamps may differ from the grid).
     q_front = np.column_stack([np.interp(m.time_s, drive.time_s, drive.q[:, j]) for j in range(2)])
     return dataset.prepare(
@@ -146,6 +216,7 @@ def simulate_prepared(
             "noise": noise,
             "road_method": road_method,
         },
+        keep_source=keep_source,
     )
 
 
@@ -178,6 +249,7 @@ def train(
     """
     seeds = _Seeds(TRAIN_SEED_BASE)
     say = progress or (lambda _msg: None)
+    keep_source = getattr(learned_entry(spec.method).estimator, "profile_stage", False)
 
     def make(speed: float, cls: str) -> PreparedDrive:
         say(f"simulating {speed:g} km/h class {cls}")
@@ -193,6 +265,9 @@ def train(
             band_m=spec.band_m,
             use_roll=spec.use_roll,
             source=spec.source,
+            keep_source=keep_source,
+            engine=spec.engine,
+            tyre_model=spec.tyre_model,
         )
 
     config = FeatureConfig(rate_hz=spec.rate_hz, window_s=spec.window_s, use_roll=spec.use_roll)
@@ -203,6 +278,7 @@ def train(
         more=lambda: [make(u, c) for u in spec.speeds_kmh for c in spec.classes],
         n_centres=spec.n_centres,
         progress=say,
+        vehicle=vehicle,
     )
     say(f"fitting {spec.method}")
     estimator: Estimator = learned_entry(spec.method).estimator.fit(drives)
