@@ -11,12 +11,19 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from road_id.errors import UserError
+from road_id.evaluation.cases import (
+    VARYING_HIGH_KMH,
+    VARYING_LOW_KMH,
+    Case,
+    plan,
+    simulate_case,
+)
 from road_id.evaluation.metrics import score
 from road_id.evaluation.scoring import score_estimate, truth_on_estimate
 from road_id.identification import dataset, registry
@@ -32,63 +39,14 @@ from road_id.identification.training import (
     TrainedModel,
     simulate_prepared,
 )
-from road_id.model.iso8608 import class_gd_n0
-from road_id.model.multibody import simulate_multibody_drive
-from road_id.model.road import make_profile
-from road_id.model.simulation import Drive, simulate_drive
+from road_id.model.simulation import Drive
 from road_id.model.vehicle import Vehicle
 from road_id.report.plots import plot_estimate
 from road_id.roughness import segment_roughness
 from road_id.signals import from_drive
 
 ALL_METHODS = registry.names()
-
-
-@dataclass(frozen=True)
-class Case:
-    """One held-out drive for one method. ``engine`` 'multibody' drives the MuJoCo car."""
-
-    method: str
-    speed_kmh: float
-    road_class: str
-    noise: float
-    use_roll: bool
-    seed: int
-    engine: str = "linear"
-    length_m: float = 1000.0
-    label: str = ""
-    # The input: 'body' centroid accelerations, or an 'imu' stream (specific force and gyro) at
-    # rate_hz with jittered stamps and dropped samples, mounted at imu_position_m (body axes).
-    source: str = "body"
-    rate_hz: float = 1000.0
-    jitter_s: float = 0.0
-    drop_fraction: float = 0.0
-    imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    @property
-    def model_key(self) -> tuple:
-        """Key of the learned model this case needs: one per method, roll and input kind."""
-        if self.source == "body":
-            return (self.method, self.use_roll)
-        return (self.method, self.use_roll, self.source, self.rate_hz, self.imu_position_m)
-
-    def vehicle(self, book: Vehicle) -> Vehicle:
-        """Return the book car with the IMU where this case mounts it."""
-        return replace(book, imu_position_m=tuple(self.imu_position_m))
-
-    @property
-    def input_text(self) -> str:
-        """How the input was measured, for the table."""
-        if self.source == "body":
-            return "body"
-        parts = [f"IMU {self.rate_hz:g} Hz"]
-        if self.jitter_s:
-            parts.append(f"{1e3 * self.jitter_s:g} ms jitter")
-        if self.drop_fraction:
-            parts.append(f"{100 * self.drop_fraction:g} % dropped")
-        if any(self.imu_position_m):
-            parts.append("at (" + ", ".join(f"{v:g}" for v in self.imu_position_m) + ") m")
-        return ", ".join(parts)
+__all__ = ["Case", "plan", "simulate_case"]  # re-exported: callers import them from here
 
 
 @dataclass
@@ -119,113 +77,6 @@ class CaseResult:
             "out_of_distribution_fraction": self.out_of_distribution_fraction,
             "note": self.note,
         }
-
-
-def plan(methods: tuple[str, ...] = ALL_METHODS, quick: bool = False) -> list[Case]:
-    """List the evaluation cases: a base case and one-factor sweeps.
-
-    The sweeps vary speed, class, noise, roll and engine; ``quick`` is a smaller grid.
-    """
-    seeds = iter(range(HELDOUT_SEED_BASE + 1, HELDOUT_SEED_BASE + 100_000))
-    length = 600.0 if quick else 1000.0
-    speeds = (55.0, 105.0) if quick else (40.0, 55.0, 75.0, 105.0, 120.0)
-    classes = ("B", "E") if quick else ("B", "D", "E")
-    cases: list[Case] = []
-    for method in methods:
-
-        def add(
-            speed: float = 80.0,
-            cls: str = "C",
-            noise: float = 0.05,
-            roll: bool = False,
-            engine: str = "linear",
-            label: str = "",
-        ) -> None:
-            cases.append(Case(method, speed, cls, noise, roll, next(seeds), engine, length, label))
-
-        add(label="base")
-        for s in speeds:
-            add(speed=s, label="speed")
-        for c in classes:
-            add(cls=c, label="class")
-        for n in (0.10,) if quick else (0.0, 0.10):
-            add(noise=n, label="noise")
-        entry = registry.entry(method)
-        if entry.separates_tracks:
-            add(roll=True, label="roll")
-        if method == registry.DEFAULT or not entry.learned:
-            # Real IMUs: the IMU layout at 1 kHz, a slow IMU, an irregular one off-centre.
-            imu_cases = [((80.0, "C"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0))]
-            if not quick:
-                imu_cases = [
-                    ((65.0, "B"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
-                    ((80.0, "C"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
-                    ((105.0, "D"), 1000.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
-                    ((50.0, "D"), 100.0, 0.0, 0.0, (0.0, 0.0, 0.0)),
-                    ((70.0, "C"), 401.3, 2e-4, 0.01, (0.6, 0.3, 0.25)),
-                ]
-            for (speed, cls), rate, jitter, drop, arm in imu_cases:
-                cases.append(
-                    Case(
-                        method,
-                        speed,
-                        cls,
-                        0.03,
-                        False,
-                        next(seeds),
-                        "linear",
-                        length,
-                        "imu",
-                        "imu",
-                        rate,
-                        jitter,
-                        drop,
-                        arm,
-                    )
-                )
-        if not quick:
-            add(engine="multibody", label="multibody")
-            if not entry.learned:  # it knows the speed: the whole speed x class grid
-                for s in (40.0, 60.0, 80.0, 100.0, 120.0):
-                    for c in ("B", "C", "D", "E"):
-                        add(speed=s, cls=c, label="kalman-grid")
-    return cases
-
-
-def simulate_case(vehicle: Vehicle, case: Case) -> Drive:
-    """Simulate the held-out drive of a case (fresh road and noise seed)."""
-    u = case.speed_kmh / 3.6
-    margin = vehicle.wheelbase_m + 5.0
-    road_method = "harmonic" if case.engine == "multibody" else "fwn"
-    road = make_profile(
-        class_gd_n0(case.road_class),
-        case.length_m + 2 * margin,
-        method=road_method,
-        seed=case.seed,
-        x0_m=-margin,
-    )
-    if case.engine == "multibody":
-        return simulate_multibody_drive(
-            vehicle,
-            road,
-            u,
-            duration_s=case.length_m / u,
-            noise=case.noise,
-            seed=case.seed,
-            start_m=0.0,
-        )
-    return simulate_drive(
-        case.vehicle(vehicle),
-        road,
-        u,
-        duration_s=case.length_m / u,
-        rate_hz=case.rate_hz,
-        noise=case.noise,
-        seed=case.seed,
-        start_m=0.0,
-        jitter_s=case.jitter_s,
-        drop_fraction=case.drop_fraction,
-    )
 
 
 def check_held_out(model: TrainedModel, seeds: list[int]) -> None:
@@ -293,7 +144,15 @@ def run_case(
         identifier = identifier_for_model(model, case.vehicle(vehicle))
     else:
         identifier = entry.make(case.vehicle(vehicle), case.use_roll)
-    est = identify_measurements(identifier, m)
+    try:
+        est = identify_measurements(identifier, m)
+    except UserError as exc:  # e.g. a speed outside a learned model's range: no estimate at all
+        empty = ProfileEstimate(*(np.empty(0) for _ in range(8)), case.method, False)
+        return (
+            CaseResult(case=case, scores={}, note=f"no estimate: {exc}"),
+            empty,
+            np.empty((0, 3)),
+        )
     band = identifier.band_m
     dist = dataset.front_axle_distance(
         drive.time_s, drive.speed_mps
@@ -318,9 +177,42 @@ def run_case(
             iri_left_within_10pct=left,
             n_segments=n,
             out_of_distribution_fraction=est.out_of_distribution_fraction,
+            note=_lift_off_note(drive, est),
         ),
         est,
         truth,
+    )
+
+
+LIFT_OFF_STRETCH_M = 1.0  # road within this of an airborne front tyre counts as a lift-off stretch
+
+
+def lift_off_sigma_ratio(drive: Drive, est: ProfileEstimate) -> tuple[float, float]:
+    """Share of the time a front tyre is off the road, and sigma there over sigma elsewhere.
+
+    A lift-off stretch is road within :data:`LIFT_OFF_STRETCH_M` of where a front tyre was in
+    the air; (0, nan) for a drive without tyre forces or without lift-off.
+    """
+    contact = getattr(drive, "in_contact", None)
+    if contact is None or len(est) < 2:
+        return 0.0, float("nan")
+    airborne = ~contact[:, :2].all(axis=1)  # either front tyre in the air
+    at_points = np.interp(est.time_s, drive.time_s, airborne.astype(float)) > 0
+    k = int(round(LIFT_OFF_STRETCH_M / float(np.median(np.diff(est.distance_m)))))
+    stretch = np.convolve(at_points.astype(float), np.ones(2 * k + 1), "same") > 0
+    share = float(np.mean(airborne))
+    if not stretch.any() or stretch.all():
+        return share, float("nan")
+    return share, float(np.mean(est.sigma_avg_m[stretch]) / np.mean(est.sigma_avg_m[~stretch]))
+
+
+def _lift_off_note(drive: Drive, est: ProfileEstimate) -> str:
+    share, ratio = lift_off_sigma_ratio(drive, est)
+    if not share:
+        return ""
+    return (
+        f"a front tyre off the road {100 * share:.0f} % of the time; sigma on those "
+        f"stretches {ratio:.2f}x the rest"
     )
 
 
@@ -449,12 +341,29 @@ def markdown_table(ev: Evaluation) -> str:
         left = r.scores.get("left", {}) if c.use_roll else {}
         fmt = lambda s: f"{s['relative_rms_error']:.3f} / {s['correlation']:.3f}" if s else "-"  # noqa: E731
         pct = lambda v: "-" if v is None else f"{100 * v:.0f} % of {r.n_segments}"  # noqa: E731
+        speed = (
+            f"{VARYING_LOW_KMH:g}-{VARYING_HIGH_KMH:g} varying"
+            if c.speed_profile == "varying"
+            else f"{c.speed_kmh:g}"
+        )
+        engine = c.engine + (" (lift-off tyres)" if c.tyre_model == "lift_off" else "")
+        if r.note.startswith("no estimate"):
+            avg = left = {}
         lines.append(
-            f"| {c.method} | {c.label} | {c.speed_kmh:g} | {c.road_class} | {c.noise:g} | "
-            f"{'yes' if c.use_roll else 'no'} | {c.engine} | {c.input_text} | {fmt(avg)} | "
+            f"| {c.method} | {c.label} | {speed} | {c.road_class} | {c.noise:g} | "
+            f"{'yes' if c.use_roll else 'no'} | {engine} | {c.input_text} | {fmt(avg)} | "
             f"{fmt(left)} | "
             f"{pct(r.hri_within_10pct)} | {pct(r.iri_left_within_10pct)} |"
         )
+    notes = [r for r in ev.results if r.note]
+    if notes:
+        lines.append("")
+        for r in notes:
+            c = r.case
+            lines.append(
+                f"- {c.method}, {c.label}, class {c.road_class}, {c.engine}"
+                f"{' (lift-off tyres)' if c.tyre_model == 'lift_off' else ''}: {r.note}"
+            )
     if ev.training_road:
         t, h = ev.training_road["training_road"], ev.training_road["held_out_road"]
         lines.append("")

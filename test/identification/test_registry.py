@@ -47,7 +47,14 @@ def with_short_ridge(monkeypatch):
 
 def test_every_consumer_reads_the_one_list():
     assert registry.names()[0] == registry.DEFAULT == "grnn"
-    assert set(registry.names()) == {"grnn", "ridge", "kalman", "grnn-window", "grnn-paper"}
+    assert set(registry.names()) == {
+        "grnn",
+        "ridge",
+        "kalman",
+        "grnn-smoother",
+        "grnn-window",
+        "grnn-paper",
+    }
     assert "kalman" not in registry.learned_names()
     choices = {
         a.dest: a.choices
@@ -66,7 +73,7 @@ def test_every_consumer_reads_the_one_list():
         registry.learned_entry("kalman")
 
 
-def test_a_sixth_identifier_is_one_class_and_one_entry(with_short_ridge, micro_car, tmp_path):
+def test_one_more_identifier_is_one_class_and_one_entry(with_short_ridge, micro_car, tmp_path):
     assert "ridge-short" in registry.names() and "ridge-short" in registry.learned_names()
     spec = TrainingSpec(method="ridge-short", speeds_kmh=(80.0,), classes=("C",), length_m=500.0)
     model = train(micro_car, spec)
