@@ -222,6 +222,7 @@ class Evaluation:
 
     results: list[CaseResult] = field(default_factory=list)
     training_road: dict[str, dict[str, float]] = field(default_factory=dict)
+    latency_s: dict[str, float] = field(default_factory=dict)  # live, at LATENCY_SPEED_KMH
 
     def to_json(self) -> str:
         """Return the evaluation as indented JSON."""
@@ -229,6 +230,7 @@ class Evaluation:
             {
                 "results": [r.as_dict() for r in self.results],
                 "paper_grnn_on_its_training_road": self.training_road,
+                "latency_s_at_80_kmh": self.latency_s,
             },
             indent=2,
         )
@@ -276,10 +278,30 @@ def evaluate(
                 title=f"{case.method}: held-out road, {case.speed_kmh:g} km/h "
                 f"class {case.road_class}, {100 * case.noise:g} % noise",
             )
+    for method in dict.fromkeys(c.method for c in cases):
+        out.latency_s[method] = live_latency_s(vehicle, method, models.get((method, False)))
     paper = [key for key in models if key[0] == PaperGRNN.method and not key[1]]
     if paper:
         out.training_road = _paper_on_training_road(vehicle, models[paper[0]])
     return out
+
+
+LATENCY_SPEED_KMH = 80.0
+
+
+def live_latency_s(vehicle: Vehicle, method: str, model: TrainedModel | None) -> float:
+    """Seconds from the front axle passing a point to the node publishing it, at 80 km/h.
+
+    For a 1 kHz stream; learned methods need their ``model``.
+    """
+    entry = registry.entry(method)
+    if entry.learned:
+        if model is None:
+            return float("nan")
+        identifier = identifier_for_model(model, vehicle)
+    else:
+        identifier = entry.make(vehicle, False)
+    return float(identifier.stream(1000.0, 0.1, 0.5).latency_s(LATENCY_SPEED_KMH / 3.6))
 
 
 def _paper_on_training_road(vehicle: Vehicle, model: TrainedModel, spread: float = 0.02) -> dict:
@@ -354,6 +376,14 @@ def markdown_table(ev: Evaluation) -> str:
             f"{'yes' if c.use_roll else 'no'} | {engine} | {c.input_text} | {fmt(avg)} | "
             f"{fmt(left)} | "
             f"{pct(r.hri_within_10pct)} | {pct(r.iri_left_within_10pct)} |"
+        )
+    if ev.latency_s:
+        lines.append("")
+        lines.append(
+            f"Live latency at {LATENCY_SPEED_KMH:g} km/h (front axle over a point to its "
+            "estimate published): "
+            + ", ".join(f"{k} {v:.1f} s" for k, v in ev.latency_s.items())
+            + "."
         )
     notes = [r for r in ev.results if r.note]
     if notes:

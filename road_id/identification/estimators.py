@@ -68,7 +68,9 @@ class ProjectedGRNN:
         ridge = SpeedRidge.fit(drives)
         second = drives.more()
         drives.progress("fitting the GRNN correction")
-        return train_projected_grnn(ridge, second, drives.all_validation, drives.n_centres)
+        return train_projected_grnn(
+            ridge, second, drives.all_validation, drives.n_centres, estimator=cls
+        )
 
     @classmethod
     def from_arrays(cls, config: FeatureConfig, arrays: dict[str, np.ndarray]) -> "ProjectedGRNN":
@@ -163,14 +165,15 @@ def train_projected_grnn(
     spreads_u: tuple[float, ...] = (0.5, 1.0),
     step: int = 4,
     seed: int = 0,
+    estimator: type[ProjectedGRNN] = ProjectedGRNN,
 ) -> ProjectedGRNN:
-    """Fit the correction GRNN.
+    """Fit the correction GRNN (of the ``estimator`` class, a :class:`ProjectedGRNN`).
 
     The anisotropic spread (input units) is chosen on held-out drives with an exact GRNN on an even
     subsample; the final model uses every training pair (clustered if asked).
     """
     speed_unit = 5.0  # m/s: a spread of 1 in speed units is 18 km/h
-    model = ProjectedGRNN(ridge=ridge, grnn=GRNN(1.0), speed_unit_mps=speed_unit)
+    model = estimator(ridge=ridge, grnn=GRNN(1.0), speed_unit_mps=speed_unit)
     Z, R = model.training_pairs(train, step)
     Zv, Rv = model.training_pairs(validation, step)
     sub, vsub = _thin(len(Z), SEARCH_TRAIN_POINTS), _thin(len(Zv), SEARCH_QUERIES)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from road_id.errors import UserError
 from road_id.identification.estimators import PaperGRNN, ProjectedGRNN, SpeedRidge, WindowGRNN
+from road_id.identification.low_latency import LowLatencyGRNN
 from road_id.identification.model_based import KalmanIdentifier
 from road_id.identification.protocol import Identifier
 from road_id.identification.smoother_grnn import SmootherGRNN
@@ -70,6 +71,11 @@ ENTRIES: tuple[Entry, ...] = (
         "grnn-smoother",
         "GRNN correction and learned sigma on the Kalman smoother's profile (any speed)",
         estimator=SmootherGRNN,
+    ),
+    Entry(
+        "grnn-lowlatency",
+        "the default GRNN on a window reaching 1 s ahead (live use: ~1.1 s latency)",
+        estimator=LowLatencyGRNN,
     ),
     Entry(
         "grnn-window",

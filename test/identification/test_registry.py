@@ -52,6 +52,7 @@ def test_every_consumer_reads_the_one_list():
         "ridge",
         "kalman",
         "grnn-smoother",
+        "grnn-lowlatency",
         "grnn-window",
         "grnn-paper",
     }
