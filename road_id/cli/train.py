@@ -73,6 +73,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="rate of the simulated training streams (default 1000; match the IMU's)",
     )
     p.add_argument(
+        "--window-s",
+        type=floats,
+        default=None,
+        help="window of a window-based identifier, BEFORE,AFTER in s around each estimate "
+        "(e.g. -3,1; AFTER is the look-ahead, the live latency)",
+    )
+    p.add_argument(
         "--engine",
         choices=ENGINES,
         default="linear",
@@ -88,6 +95,14 @@ def add(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, help="model file (.npz)")
     p.set_defaults(handler=run, roll=False)
+
+
+def _window(values: tuple[float, ...] | None) -> tuple[float, float] | None:
+    if values is None:
+        return None
+    if len(values) != 2 or not all(abs(v) < 60.0 for v in values) or values[0] > values[1]:
+        raise UserError("--window-s takes BEFORE,AFTER in s, e.g. -3,1 (each within +-60 s)")
+    return (values[0], values[1])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -106,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
             ("length_m", args.length_m),
             ("n_centres", args.centres),
             ("input_rate_hz", args.input_rate_hz),
+            ("window_s", _window(args.window_s)),
         )
         if v is not None
     }

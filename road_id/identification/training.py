@@ -72,6 +72,12 @@ class TrainingSpec:
             raise ValueError(f"input rate must be 50 Hz to 20 kHz, got {self.input_rate_hz:g}")
         if self.source not in ("body", "imu"):
             raise ValueError(f"unknown source {self.source!r}; use 'body' or 'imu'")
+        lo, hi = self.window_s
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(
+                "window_s must be finite (before, after) with before <= after, "
+                f"got {self.window_s}"
+            )
         if self.engine not in ENGINES:
             raise ValueError(f"unknown engine {self.engine!r}; use {' or '.join(ENGINES)}")
         if self.tyre_model not in TYRE_MODELS:
