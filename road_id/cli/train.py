@@ -77,7 +77,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         type=floats,
         default=None,
         help="window of a window-based identifier, BEFORE,AFTER in s around each estimate "
-        "(e.g. -3,1; AFTER is the look-ahead, the live latency)",
+        "(e.g. --window-s=-3,1; AFTER is the look-ahead, the live latency)",
     )
     p.add_argument(
         "--engine",
@@ -101,7 +101,7 @@ def _window(values: tuple[float, ...] | None) -> tuple[float, float] | None:
     if values is None:
         return None
     if len(values) != 2 or not all(abs(v) < 60.0 for v in values) or values[0] > values[1]:
-        raise UserError("--window-s takes BEFORE,AFTER in s, e.g. -3,1 (each within +-60 s)")
+        raise UserError("--window-s takes BEFORE,AFTER in s, e.g. --window-s=-3,1 (each within +-60 s)")
     return (values[0], values[1])
 
 
