@@ -101,7 +101,9 @@ def _window(values: tuple[float, ...] | None) -> tuple[float, float] | None:
     if values is None:
         return None
     if len(values) != 2 or not all(abs(v) < 60.0 for v in values) or values[0] > values[1]:
-        raise UserError("--window-s takes BEFORE,AFTER in s, e.g. --window-s=-3,1 (each within +-60 s)")
+        raise UserError(
+            "--window-s takes BEFORE,AFTER in s, e.g. --window-s=-3,1 (each within +-60 s)"
+        )
     return (values[0], values[1])
 
 
