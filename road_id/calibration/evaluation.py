@@ -22,7 +22,7 @@ from road_id.calibration.fit import calibrate
 from road_id.calibration.parameters import scaled_vehicle
 from road_id.evaluation.evaluate import _segment_agreement
 from road_id.evaluation.scoring import score_estimate
-from road_id.identification import dataset
+from road_id.identification import dataset, registry
 from road_id.identification.identify import build_identifier, identify_measurements
 from road_id.identification.training import HELDOUT_SEED_BASE
 from road_id.model.iso8608 import class_gd_n0
@@ -124,7 +124,7 @@ def run_calibration_case(
 
 def evaluate_calibration(
     book: Vehicle,
-    methods: tuple[str, ...] = ("kalman", "grnn"),
+    methods: tuple[str, ...] = ("kalman", registry.DEFAULT),
     quick: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> list[CalibrationResult]:

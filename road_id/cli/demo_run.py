@@ -55,7 +55,7 @@ class DemoConfig:
     seed: int = 2026
     noise: float = 0.05
     time_scale: float = 2.0
-    method: str = "grnn"
+    method: str = registry.DEFAULT
     bags_dir: Path = Path("bags")
     name: str = ""
     compression: str = "none"  # the recorder's MCAP chunk compression: none or zstd

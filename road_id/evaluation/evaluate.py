@@ -207,6 +207,8 @@ def lift_off_sigma_ratio(drive: Drive, est: ProfileEstimate) -> tuple[float, flo
 
 
 def _lift_off_note(drive: Drive, est: ProfileEstimate) -> str:
+    if getattr(drive, "tyre_model", "point") != "lift_off":
+        return ""  # a point tyre never leaves the road (it may pull)
     share, ratio = lift_off_sigma_ratio(drive, est)
     if not share:
         return ""

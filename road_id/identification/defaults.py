@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from road_id.identification import registry
 from road_id.identification.model_file import SCHEMA, load_model, save_model
 from road_id.identification.training import TrainedModel, TrainingSpec, train
 from road_id.model.vehicle import Vehicle
@@ -35,7 +36,7 @@ def training_rate_hz(input_rate_hz: float | None) -> float:
 
 def default_model_path(
     vehicle: Vehicle,
-    method: str = "grnn",
+    method: str = registry.DEFAULT,
     use_roll: bool = False,
     source: str = "body",
     input_rate_hz: float | None = None,
@@ -51,7 +52,7 @@ def default_model_path(
 
 def default_model(
     vehicle: Vehicle,
-    method: str = "grnn",
+    method: str = registry.DEFAULT,
     use_roll: bool = False,
     progress: Callable[[str], None] | None = None,
     source: str = "body",

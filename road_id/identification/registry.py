@@ -27,7 +27,7 @@ from road_id.identification.protocol import Identifier
 from road_id.identification.smoother_grnn import SmootherGRNN
 from road_id.model.vehicle import Vehicle
 
-DEFAULT = "grnn"
+DEFAULT = "grnn-smoother"
 
 
 @dataclass(frozen=True)
@@ -53,8 +53,13 @@ class Entry:
 
 ENTRIES: tuple[Entry, ...] = (
     Entry(
+        "grnn-smoother",
+        "GRNN correction and learned sigma on the Kalman smoother's profile (default; any speed)",
+        estimator=SmootherGRNN,
+    ),
+    Entry(
         "grnn",
-        "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
+        "GRNN over speed-interpolated window filters (+-3 s; uncertainty, OOD flag)",
         estimator=ProjectedGRNN,
     ),
     Entry(
@@ -66,11 +71,6 @@ ENTRIES: tuple[Entry, ...] = (
         "kalman",
         "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
         make=KalmanIdentifier,
-    ),
-    Entry(
-        "grnn-smoother",
-        "GRNN correction and learned sigma on the Kalman smoother's profile (any speed)",
-        estimator=SmootherGRNN,
     ),
     Entry(
         "grnn-lowlatency",

@@ -10,7 +10,7 @@ SPECS: dict[str, ParamSpec] = {
     "input": ParamSpec(
         "imu", "'imu' (imu/data_raw) or 'accel' (body/accel)", choices=("imu", "accel")
     ),
-    "method": ParamSpec("grnn", "identification method", choices=registry.names()),
+    "method": ParamSpec(registry.DEFAULT, "identification method", choices=registry.names()),
     "model_file": ParamSpec(
         "", "trained model (.npz); '' = the packaged default model for the vehicle"
     ),

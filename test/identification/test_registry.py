@@ -46,7 +46,7 @@ def with_short_ridge(monkeypatch):
 
 
 def test_every_consumer_reads_the_one_list():
-    assert registry.names()[0] == registry.DEFAULT == "grnn"
+    assert registry.names()[0] == registry.DEFAULT == "grnn-smoother"
     assert set(registry.names()) == {
         "grnn",
         "ridge",
