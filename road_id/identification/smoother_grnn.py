@@ -38,7 +38,7 @@ from road_id.model.vehicle import Vehicle
 from road_id.signals import Measurements
 
 SHRINKS = (0.0, 0.5, 1.0)
-SPREADS = (0.25, 0.5, 1.0)  # kernel spread (feature units) of the first three features
+SPREADS = (0.25, 0.5, 1.0, 2.0)  # kernel spread (feature units) of the first three features
 SPEED_SPREAD = 1.0  # in SPEED_UNIT_MPS: 18 km/h
 SMOOTHER_STRETCH_M = 600.0  # of each training drive the smoother is run on (its cost)
 PAIR_STEP = 2  # every 2nd grid point (0.2 m) is a training pair
