@@ -12,7 +12,7 @@ import pytest
 from road_id.calibration import calibrate
 from road_id.evaluation.evaluate import _segment_agreement
 from road_id.evaluation.scoring import score_estimate
-from road_id.identification import dataset
+from road_id.identification import dataset, registry
 from road_id.identification.identify import build_identifier, identify_measurements
 from road_id.model.vehicle import load_vehicle
 from road_id.signals import from_drive
@@ -48,7 +48,8 @@ def test_the_default_method_on_the_fitted_car_does_as_well_as_on_the_true_car():
     """Trains the default model for the fitted and for the true car (about 2 min of CPU)."""
     drive = case_drive("mix", 1000.0)
     fitted = calibrate(BOOK, from_drive(drive, use_roll=False)).fitted
-    error, hri = _identify(fitted, drive, "grnn")
-    true_error, _ = _identify(true_car(CASES["mix"]), drive, "grnn")
-    assert error <= true_error + 0.01, f"grnn: fitted car {error:.3f}, true car {true_error:.3f}"
+    error, hri = _identify(fitted, drive, registry.DEFAULT)
+    true_error, _ = _identify(true_car(CASES["mix"]), drive, registry.DEFAULT)
+    assert error <= 0.06, f"{registry.DEFAULT} on the fitted car: {error:.3f}"
+    assert error <= true_error + 0.01, f"fitted car {error:.3f}, true car {true_error:.3f}"
     assert hri >= 0.9
