@@ -65,6 +65,7 @@ def test_playing_the_bag_into_a_live_identifier_reproduces_its_profile(default_g
     try:
         node = RoadIdentifier(
             parameter_overrides=[
+                Parameter("method", value="grnn"),  # what the bag was recorded with
                 Parameter("qos_reliability", value="reliable"),
                 Parameter("qos_depth", value=5000),
             ]
