@@ -55,7 +55,7 @@ class DemoConfig:
     seed: int = 2026
     noise: float = 0.05
     time_scale: float = 2.0
-    method: str = "grnn"
+    method: str = registry.DEFAULT
     bags_dir: Path = Path("bags")
     name: str = ""
     compression: str = "none"  # the recorder's MCAP chunk compression: none or zstd
@@ -97,7 +97,7 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
         and not default_model_path(vehicle, cfg.method, False, **imu).is_file()
     ):
         say(f"training the default {cfg.method} model (first use; cached afterwards) ...")
-        spec = TrainingSpec(method=cfg.method, source="imu", input_rate_hz=1000.0)
+        spec = TrainingSpec.for_method(cfg.method, source="imu", input_rate_hz=1000.0)
         with training_bar(spec) as progress:
             default_model(vehicle, cfg.method, False, progress=progress, **imu)
     name = cfg.name or "demo_" + datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")

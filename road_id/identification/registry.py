@@ -21,11 +21,13 @@ from dataclasses import dataclass
 
 from road_id.errors import UserError
 from road_id.identification.estimators import PaperGRNN, ProjectedGRNN, SpeedRidge, WindowGRNN
+from road_id.identification.low_latency import LowLatencyGRNN
 from road_id.identification.model_based import KalmanIdentifier
 from road_id.identification.protocol import Identifier
+from road_id.identification.smoother_grnn import SmootherGRNN
 from road_id.model.vehicle import Vehicle
 
-DEFAULT = "grnn"
+DEFAULT = "grnn-smoother"
 
 
 @dataclass(frozen=True)
@@ -51,8 +53,13 @@ class Entry:
 
 ENTRIES: tuple[Entry, ...] = (
     Entry(
+        "grnn-smoother",
+        "GRNN correction and learned sigma on the Kalman smoother's profile (default; any speed)",
+        estimator=SmootherGRNN,
+    ),
+    Entry(
         "grnn",
-        "GRNN over speed-interpolated window filters (default; uncertainty, OOD flag)",
+        "GRNN over speed-interpolated window filters (+-3 s; uncertainty, OOD flag)",
         estimator=ProjectedGRNN,
     ),
     Entry(
@@ -64,6 +71,11 @@ ENTRIES: tuple[Entry, ...] = (
         "kalman",
         "Kalman filter and fixed-lag smoother on the 7-DOF car (no training)",
         make=KalmanIdentifier,
+    ),
+    Entry(
+        "grnn-lowlatency",
+        "the default GRNN on a window reaching 1 s ahead (live use: ~1.1 s latency)",
+        estimator=LowLatencyGRNN,
     ),
     Entry(
         "grnn-window",
