@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from road_id.evaluation.metrics import Score, score
-from road_id.identification.dataset import band_truth, front_axle_distance
+from road_id.identification.dataset import band_truth
 from road_id.identification.profile import ProfileEstimate
 from road_id.model.simulation import Drive
 
@@ -14,22 +14,8 @@ TRUTH_DX_M = 0.01  # spacing (m) the true road is read at
 
 
 def road_truth(drive: Drive, dx_m: float = TRUTH_DX_M) -> tuple[np.ndarray, np.ndarray]:
-    """Return the true front tracks of a simulated drive: distance (n,) and [left, right] (n, 2).
-
-    Read off the drive's road profile every ``dx_m`` of front-axle distance (the trapezoidal
-    integral of the sampled speed, as the identifiers place their estimates), not taken at the
-    drive's samples: a slow stream's samples lie too far apart to carry the band's short waves
-    (100 Hz at 50 km/h: 0.14 m, and the 0.5-30 m band of the road interpolated between them is
-    off the true one by about 4 % of its RMS). The samples when the drive has no profile.
-    """
-    dist = front_axle_distance(drive.time_s, drive.speed_mps)
-    if drive.road is None:
-        return dist, drive.q[:, :2]
-    grid = np.arange(dist[0], dist[-1] + 1e-9, dx_m)
-    # The drive's own distance at its samples maps the trapezoid onto the road (same at a
-    # steady speed; the simulator integrates the speed more finely when it varies).
-    left, right = drive.road.at(drive.road_offset_m + np.interp(grid, dist, drive.distance_m))
-    return grid, np.column_stack([left, right])
+    """Return the true front tracks of a simulated drive (:meth:`Drive.front_tracks`)."""
+    return drive.front_tracks(dx_m)
 
 
 def truth_on_estimate(

@@ -104,13 +104,16 @@ def prepare(
     meta: dict | None = None,
     distance_m: np.ndarray | None = None,
     keep_source: bool = False,
+    truth_distance_m: np.ndarray | None = None,
 ) -> PreparedDrive:
     """Decimate measurements to ``rate_hz``; add targets when ``q_front`` is given.
 
     ``q_front`` (n, 2) is the front-track truth (m) at the input samples.
 
     ``distance_m`` (front-axle distance per input sample) defaults to the integral of speed from 0.
-    ``keep_source`` keeps the measurements and the full-rate truth in the result.
+    ``keep_source`` keeps the measurements and the truth in the result. ``truth_distance_m``:
+    ``q_front`` is given at these front-axle distances (m, the frame of ``distance_m``) instead
+    of at the input samples (the road itself on a fine grid).
     """
     dist_full = (
         front_axle_distance(m.time_s, m.speed_mps)
@@ -121,10 +124,15 @@ def prepare(
     r = max(1, int(round(m.rate_hz / rate_hz)))
     dist = dist_full[::r]
     target_band = target_raw = None
+    truth_at = dist_full if truth_distance_m is None else np.asarray(truth_distance_m, dtype=float)
     if q_front is not None:
         q_front = np.asarray(q_front, dtype=float)
-        target_band = band_truth(dist_full, q_front, dist, band_m)
-        raw = q_front[::r]
+        target_band = band_truth(truth_at, q_front, dist, band_m)
+        raw = (
+            q_front[::r]
+            if truth_distance_m is None
+            else np.column_stack([np.interp(dist, truth_at, q_front[:, j]) for j in range(2)])
+        )
         target_raw = np.column_stack([raw, raw.mean(axis=1)])
     return PreparedDrive(
         dec=dec,
@@ -134,6 +142,6 @@ def prepare(
         target_raw=target_raw,
         meta=dict(meta or {}),
         source=m if keep_source else None,
-        truth_distance_m=dist_full if keep_source else None,
+        truth_distance_m=truth_at if keep_source else None,
         truth_front_m=q_front if keep_source else None,
     )

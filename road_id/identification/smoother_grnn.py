@@ -35,6 +35,7 @@ from road_id.identification.smoother_features import (
     track_features,
 )
 from road_id.model.vehicle import Vehicle
+from road_id.series import trapezoid_distance
 from road_id.signals import Measurements
 
 SHRINKS = (0.0, 0.5, 1.0)
@@ -115,7 +116,8 @@ def drive_pairs(vehicle: Vehicle, d: PreparedDrive, use_roll: bool, step: int) -
     """Run the smoother over a training drive's measurements and pair it with the truth."""
     if d.source is None or d.truth_distance_m is None or d.truth_front_m is None:
         raise ValueError("grnn-smoother trains on drives prepared with their measurements")
-    m = _crop(d.source, d.truth_distance_m, SMOOTHER_STRETCH_M)
+    sample_distance = trapezoid_distance(d.source.time_s, d.source.speed_mps)
+    m = _crop(d.source, sample_distance, SMOOTHER_STRETCH_M)
     est = smoother_profile(vehicle, m, use_roll)
     truth = band_truth(d.truth_distance_m, d.truth_front_m, est.distance_m, d.band_m)
     speed = speed_at(est.time_s, m.time_s, m.speed_mps)

@@ -23,6 +23,7 @@ from road_id.model.multibody_mjcf import TYRE_MODELS
 from road_id.model.road import TrackProfile, make_profile
 from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle
+from road_id.series import trapezoid_distance
 from road_id.signals import from_drive
 
 ENGINES = ("linear", "multibody")
@@ -208,13 +209,16 @@ def simulate_prepared(
             vehicle, road, u, length_m, input_rate_hz, noise, seed, jitter_s, drop_fraction
         )
         m = from_drive(drive, source=source, use_roll=use_roll)
-    # Truth at the measurement grid's samples (the stream's own stamps may differ from the grid).
-    q_front = np.column_stack([np.interp(m.time_s, drive.time_s, drive.q[:, j]) for j in range(2)])
+    # The road itself every 0.01 m (a slow stream's samples are too sparse for the band's short
+    # waves), in the frame of the measurement grid, whose first sample may lie after the drive's.
+    truth_m, q_front = drive.front_tracks()
+    start = np.interp(m.time_s[0], drive.time_s, trapezoid_distance(drive.time_s, drive.speed_mps))
     return dataset.prepare(
         m,
         rate_hz,
         q_front,
         band_m,
+        truth_distance_m=truth_m - start,
         meta={
             "speed_kmh": speed_kmh,
             "road_class": road_class,
