@@ -7,15 +7,15 @@ import numpy as np
 from road_id.evaluation.metrics import Score, score
 from road_id.identification.dataset import band_truth
 from road_id.identification.profile import ProfileEstimate
+from road_id.model.road_truth import TRUTH_DX_M, front_tracks
 from road_id.model.simulation import Drive
 
 EDGE_TRIM_M = 30.0
-TRUTH_DX_M = 0.01  # spacing (m) the true road is read at
 
 
 def road_truth(drive: Drive, dx_m: float = TRUTH_DX_M) -> tuple[np.ndarray, np.ndarray]:
-    """Return the true front tracks of a simulated drive (:meth:`Drive.front_tracks`)."""
-    return drive.front_tracks(dx_m)
+    """Return the true front tracks of a simulated drive (:func:`.road_truth.front_tracks`)."""
+    return front_tracks(drive, dx_m)
 
 
 def truth_on_estimate(

@@ -21,6 +21,7 @@ from road_id.identification.targets import DEFAULT_BAND_M
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.multibody_mjcf import TYRE_MODELS
 from road_id.model.road import TrackProfile, make_profile
+from road_id.model.road_truth import front_tracks
 from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle
 from road_id.series import trapezoid_distance
@@ -211,7 +212,7 @@ def simulate_prepared(
         m = from_drive(drive, source=source, use_roll=use_roll)
     # The road itself every 0.01 m (a slow stream's samples are too sparse for the band's short
     # waves), in the frame of the measurement grid, whose first sample may lie after the drive's.
-    truth_m, q_front = drive.front_tracks()
+    truth_m, q_front = front_tracks(drive)
     start = np.interp(m.time_s[0], drive.time_s, trapezoid_distance(drive.time_s, drive.speed_mps))
     return dataset.prepare(
         m,

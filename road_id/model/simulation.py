@@ -39,7 +39,6 @@ from road_id.model.vehicle import (
     state_space,
     static_deflection,
 )
-from road_id.series import trapezoid_distance
 
 MIN_SIM_RATE_HZ = 1000.0  # slower outputs are read off a simulation at least this fine
 
@@ -192,24 +191,6 @@ class Drive:
 
     def __len__(self) -> int:
         return self.time_s.size
-
-    def front_tracks(self, dx_m: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-        """Return the true front tracks: distance (n,) (m) and [left, right] heights (n, 2) (m).
-
-        Read off the road profile every ``dx_m`` of front-axle distance, the trapezoidal
-        integral of the sampled speed (as the identifiers place their estimates), not taken at
-        the drive's samples: a slow stream's samples lie too far apart to carry the band's short
-        waves (100 Hz at 50 km/h: 0.14 m, and the 0.5-30 m band interpolated between them is
-        off by about 4 % of its RMS). At the samples when the drive has no profile.
-        """
-        dist = trapezoid_distance(self.time_s, self.speed_mps)
-        if self.road is None:
-            return dist, self.q[:, :2]
-        grid = np.arange(dist[0], dist[-1] + 1e-9, dx_m)
-        # The drive's own distance at its samples maps the trapezoid onto the road (the same at
-        # a steady speed; the simulator integrates a varying speed more finely).
-        left, right = self.road.at(self.road_offset_m + np.interp(grid, dist, self.distance_m))
-        return grid, np.column_stack([left, right])
 
 
 SpeedSpec = float | np.ndarray | Callable[[np.ndarray], np.ndarray]
