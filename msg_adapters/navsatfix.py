@@ -49,11 +49,13 @@ def fix_to_msg(
     alt_m: float = float("nan"),
     horizontal_sigma_m: float | None = None,
     frame_id: str = DEFAULT_GPS_FRAME,
+    covariance_known: bool = False,
 ) -> NavSatFix:
     """Return a ``sensor_msgs/NavSatFix`` (status FIX, GPS service) for one position.
 
-    ``horizontal_sigma_m`` fills a diagonal covariance (``COVARIANCE_TYPE_APPROXIMATED``);
-    None leaves it unknown.
+    ``horizontal_sigma_m`` (m, 1-sigma per horizontal axis) fills a diagonal covariance, up
+    twice as uncertain: ``COVARIANCE_TYPE_DIAGONAL_KNOWN`` when ``covariance_known`` (a
+    simulator knows its noise), else ``COVARIANCE_TYPE_APPROXIMATED``; None leaves it unknown.
     """
     lat = scalar(lat_deg, "lat_deg")
     lon = scalar(lon_deg, "lon_deg")
@@ -69,7 +71,11 @@ def fix_to_msg(
     else:
         var = scalar(horizontal_sigma_m, "horizontal_sigma_m") ** 2
         msg.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4.0 * var]
-        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_APPROXIMATED
+        msg.position_covariance_type = (
+            NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+            if covariance_known
+            else NavSatFix.COVARIANCE_TYPE_APPROXIMATED
+        )
     return msg
 
 

@@ -16,7 +16,10 @@ One message per completed segment, stamped when the segment completed, holding o
 * ``message``: ``"<start>-<end> m: IRI <x> m/km, class <C>"`` plus an optional note;
 * ``values``: ``start_m``, ``end_m`` (distance along the path, m), ``track``,
   ``iri_m_per_km`` (IRI, m/km = mm/m), ``gd_n0_m3`` (ISO 8608 Gd(n0) at n0 = 0.1 cycle/m, m^3),
-  ``iso_class`` (``A``-``H``). A quantity not computed (None) is left out, never sent as NaN.
+  ``iso_class`` (``A``-``H``), and where a GPS fix places the segment's ends on the Earth:
+  ``start_lat_deg``, ``start_lon_deg``, ``end_lat_deg``, ``end_lon_deg`` (WGS 84 degrees of
+  the start and the end, each end only when fixes cover it). A quantity not computed (None) is
+  left out, never sent as NaN.
 """
 
 from __future__ import annotations
@@ -35,11 +38,14 @@ from msg_adapters.time import to_ns
 ROUGHNESS_PREFIX = "road_id/roughness/"
 TRACKS = ("left", "right", "single", "hri")
 ISO_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
+#: Optional keys placing a segment's ends on the Earth (WGS 84 degrees).
+POSITION_KEYS = ("start_lat_deg", "start_lon_deg", "end_lat_deg", "end_lon_deg")
 
 __all__ = [
     "ROUGHNESS_PREFIX",
     "TRACKS",
     "ISO_CLASSES",
+    "POSITION_KEYS",
     "RoughnessSegment",
     "roughness_to_msg",
     "roughness_from_msg",
@@ -59,6 +65,9 @@ class RoughnessSegment:
         iso_class: ``'A'``-``'H'``, or None.
         level: ``'OK' | 'WARN' | 'ERROR' | 'STALE'``.
         note: free text appended to the status message (e.g. ``"12.5 m NaN excluded"``).
+        start_lat_deg, start_lon_deg: WGS 84 latitude/longitude of the start, deg, or None
+            (both or neither).
+        end_lat_deg, end_lon_deg: the same for the end.
     """
 
     start_m: float
@@ -69,6 +78,10 @@ class RoughnessSegment:
     iso_class: Optional[str] = None
     level: str = "OK"
     note: str = ""
+    start_lat_deg: Optional[float] = None
+    start_lon_deg: Optional[float] = None
+    end_lat_deg: Optional[float] = None
+    end_lon_deg: Optional[float] = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -93,6 +106,16 @@ class RoughnessSegment:
             raise ValueError(f"iso_class {self.iso_class!r} not one of {list(ISO_CLASSES)}")
         level_byte(self.level)
         text(self.note, "note")
+        for end in ("start", "end"):
+            lat, lon = getattr(self, f"{end}_lat_deg"), getattr(self, f"{end}_lon_deg")
+            if (lat is None) != (lon is None):
+                raise ValueError(f"{end}_lat_deg and {end}_lon_deg come together or not at all")
+            if lat is not None:
+                lat, lon = scalar(lat, f"{end}_lat_deg"), scalar(lon, f"{end}_lon_deg")
+                if abs(lat) > 90 or abs(lon) > 180:
+                    raise ValueError(f"{end} latitude {lat} / longitude {lon} out of range")
+                set_(self, f"{end}_lat_deg", lat)
+                set_(self, f"{end}_lon_deg", lon)
 
     def summary(self) -> str:
         """Return the status message ``"<start>-<end> m: IRI <x> m/km, class <C>"``.
@@ -122,6 +145,9 @@ def _status(segment: RoughnessSegment, hardware_id: str) -> StatusSpec:
         values["gd_n0_m3"] = segment.gd_n0_m3
     if segment.iso_class is not None:
         values["iso_class"] = segment.iso_class
+    for key in POSITION_KEYS:
+        if getattr(segment, key) is not None:
+            values[key] = getattr(segment, key)
     return StatusSpec(
         name=ROUGHNESS_PREFIX + segment.track,
         hardware_id=hardware_id,
@@ -194,6 +220,7 @@ def roughness_from_msg(msg: DiagnosticArray) -> tuple[int, list[RoughnessSegment
                 iso_class=values.get("iso_class"),
                 level=spec.level,
                 note=note,
+                **{k: _optional_float(values, k, spec.name) for k in POSITION_KEYS},
             )
         )
     return to_ns(msg.header.stamp), segments

@@ -34,3 +34,12 @@ def test_bad_positions_are_refused():
         fix_to_msg(0, 91.0, 8.0)
     with pytest.raises(ValueError):
         fix_to_msg(0, float("nan"), 8.0)
+
+
+def test_known_noise_is_a_known_diagonal_covariance():
+    from sensor_msgs.msg import NavSatFix
+
+    msg = fix_to_msg(0, 47.5, 8.5, horizontal_sigma_m=2.0, covariance_known=True)
+    assert msg.position_covariance_type == NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+    assert list(msg.position_covariance)[:5] == [4.0, 0.0, 0.0, 0.0, 4.0]
+    assert fixes_from_msgs([msg]).horizontal_sigma_m[0] == 2.0
