@@ -5,7 +5,8 @@ identifier) and :class:`road_id.roughness.StreamingRoughness`.
 
 Subscribes: ``imu/data_raw`` (sensor_msgs/Imu, REP 145; parameter ``input: imu``, the default) or
 ``body/accel`` (geometry_msgs/AccelStamped; ``input: accel``), and ``odom`` (nav_msgs/Odometry,
-forward speed = twist.linear.x) unless ``speed_kmh`` > 0 fixes the speed.
+forward speed = twist.linear.x) unless ``speed_kmh`` > 0 fixes the speed, and with odometry
+``fix`` (sensor_msgs/NavSatFix, optional: segment coordinates, :mod:`.road_identifier_position`).
 
 Conversion as offline (``road-id identify BAG``): all six IMU channels (sensor frame) go through
 :class:`road_id.streaming.ImuStreamConverter` at the vehicle's IMU pose (lever arm and mounting
@@ -70,6 +71,7 @@ from road_id.nodes.common.parameters import (
 )
 from road_id.nodes.road_identifier_outputs import IdentifierOutputs
 from road_id.nodes.road_identifier_params import POSE_SPECS, SPECS, check_combination
+from road_id.nodes.road_identifier_position import IdentifierPosition
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import beyond_range
@@ -77,7 +79,7 @@ from road_id.roughness import StreamingRoughness
 from road_id.streaming import BodyStreamConverter, ImuStreamConverter, RateGate
 
 
-class RoadIdentifier(IdentifierOutputs, Node):
+class RoadIdentifier(IdentifierOutputs, IdentifierPosition, Node):
     """Vibration in, road out; :meth:`start_worker` moves identification off the callbacks."""
 
     def __init__(self, **kwargs) -> None:
@@ -107,6 +109,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
         self.uses_odometry = float(self.p["speed_kmh"]) <= 0
         if self.uses_odometry:
             self.create_subscription(Odometry, "odom", self._on_odom, qos)
+        self._setup_position(qos)
         self.pub_profile = self.create_publisher(PointCloud2, "road/profile", 100)
         self.pub_roughness = self.create_publisher(DiagnosticArray, "road/roughness", 100)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -114,9 +117,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
             float(self.p["diagnostics_period_s"]), self._publish_diagnostics
         )
         self.speed: float | None = None if self.uses_odometry else float(self.p["speed_kmh"]) / 3.6
-        self.odom: tuple[float, float] | None = (
-            None  # (stamp s, distance m) of the latest odometry
-        )
+        self.odom: tuple[float, float] | None = None  # (stamp s, distance m), latest odometry
         self.pending: deque = deque()
         self.last_t: float | None = None
         self.counts = {
@@ -140,12 +141,8 @@ class RoadIdentifier(IdentifierOutputs, Node):
         self.published_points = 0
         self.newest_input_t: float | None = None  # stamp of the newest sample received (s)
         self.identified_t: float | None = None  # stamp of the newest sample identified (s)
-        self.last_output_wall: float | None = (
-            None  # monotonic time of the newest published profile
-        )
-        self.feeding_since_wall: float | None = (
-            None  # road output expected since (monotonic), or None
-        )
+        self.last_output_wall: float | None = None  # monotonic time of the newest profile
+        self.feeding_since_wall: float | None = None  # road output expected since (monotonic)
         self._batch: list = []
         self._work: queue.SimpleQueue | None = (
             None  # set by start_worker(); None = identify in the callback
@@ -249,6 +246,7 @@ class RoadIdentifier(IdentifierOutputs, Node):
         if np.isfinite(u) and u >= 0:
             self.speed = float(u)
             self.odom = (header_stamp_ns(msg.header) * 1e-9, float(msg.pose.pose.position.x))
+            self.fixes.add_odometry(*self.odom)
             self._drain_pending()
 
     def _on_imu(self, msg: Imu) -> None:

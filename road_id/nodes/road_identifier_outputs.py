@@ -60,6 +60,7 @@ class IdentifierOutputs:
                     note=""
                     if r.valid_fraction >= 0.999
                     else f"{100 * (1 - r.valid_fraction):.0f} % of the segment missing",
+                    **self.segment_position(r.start_m, r.end_m),
                 )
                 for r in rows
             ]
@@ -120,6 +121,8 @@ class IdentifierOutputs:
             last_error=self.last_error,
             last_reset=self.last_reset,
             rate_fault=self.rate_gate.fault,
+            fix_age_s=self.fix_age_s(),
+            fix_stale_s=float(self.p["fix_gap_s"]),
         )
         return h, delta
 
@@ -148,6 +151,8 @@ class IdentifierOutputs:
             "estimate_latency_s": float(np.median(self.latency_s)) if self.latency_s else 0.0,
             "backlog_s": h.backlog_s,
             "odometry_age_s": h.odometry_age_s if h.odometry_age_s is not None else "n/a",
+            "fixes": self.fixes.received,
+            "fix_age_s": h.fix_age_s if h.fix_age_s is not None else "n/a",
             "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
             "profile_points": self.published_points,
             "cpu_share": (time.process_time() - self._cpu0[0])

@@ -95,6 +95,13 @@ SPECS: dict[str, ParamSpec] = {
         choices=("best_effort", "reliable"),
     ),
     "frame_id": ParamSpec("odom", "frame_id of road/profile", live=True),
+    "fix_gap_s": ParamSpec(
+        3.0,
+        "fixes further apart than this are a GPS outage: no segment coordinates across it, "
+        "and /diagnostics WARNs when the newest fix is this much older than the input, s",
+        low=0.0,
+        low_open=True,
+    ),
 }
 
 

@@ -11,6 +11,7 @@ topic            type                          frame     content
 ``body/accel``   geometry_msgs/AccelStamped    base_link linear.z = z5'', angular.x/y = z6''/z7''
 ``odom``         nav_msgs/Odometry             odom      pose x = distance, twist x = speed
 ``road/truth``   sensor_msgs/PointCloud2       odom      true front-track profile just driven
+``fix``          sensor_msgs/NavSatFix         gps       GPS along ``route`` (only when set)
 ``/clock``       rosgraph_msgs/Clock                     simulated time (``publish_clock``)
 ``/diagnostics`` diagnostic_msgs/DiagnosticArray         real-time pace; WARN when behind
 ================ ============================= ========= ======================================
@@ -35,7 +36,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, PointCloud2
+from sensor_msgs.msg import Imu, NavSatFix, PointCloud2
 
 from msg_adapters import (
     OdometrySample,
@@ -49,11 +50,13 @@ from msg_adapters import (
     profile_to_cloud,
 )
 from road_id.errors import UserError
+from road_id.io.route import read_route
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.simulation import DriveStream
 from road_id.model.vehicle import load_vehicle
 from road_id.nodes.common.health import simulator_status
 from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
+from road_id.nodes.simulator_gps import GPS_SPECS, FixPlan, check_gps, route_length_m
 from road_id.nodes.startup import StopRequest, run_node
 
 CHUNK_S = 0.02
@@ -121,6 +124,7 @@ SPECS: dict[str, ParamSpec] = {
     "imu_frame": ParamSpec("imu_link", "frame_id of imu/data_raw"),
     "base_frame": ParamSpec("base_link", "frame_id of body/accel, child frame of odom"),
     "odom_frame": ParamSpec("odom", "frame_id of odom and road/truth"),
+    **GPS_SPECS,
 }
 
 
@@ -143,7 +147,7 @@ def validate_parameters(p: dict[str, object]) -> str | None:
             class_gd_n0(str(p["road_class"]))
         except UserError as exc:
             return str(exc)
-    return None
+    return check_gps(p)
 
 
 class VehicleSimulator(Node):
@@ -157,13 +161,20 @@ class VehicleSimulator(Node):
             raise UserError(f"vehicle_simulator: {reason}")
         live_parameters(self, SPECS, self.p, self._apply)
         self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
+        self.route = read_route(str(self.p["route"])) if self.p["route"] else None
         self.stream = self._make_stream()
+        self.fix_plan = (
+            FixPlan(self.p, self.route, self.stream.speed_mps, self.stream.length_m)
+            if self.route is not None
+            else None
+        )
         self._covariances = self._sensor_covariances()
         qos = sensor_qos(int(self.p["qos_depth"]), str(self.p["qos_reliability"]))
         self.pub_imu = self.create_publisher(Imu, "imu/data_raw", qos)
         self.pub_accel = self.create_publisher(AccelStamped, "body/accel", qos)
         self.pub_odom = self.create_publisher(Odometry, "odom", qos)
         self.pub_truth = self.create_publisher(PointCloud2, "road/truth", qos)
+        self.pub_fix = self.create_publisher(NavSatFix, "fix", qos) if self.fix_plan else None
         self.pub_clock = (
             self.create_publisher(Clock, "/clock", 10) if self.p["publish_clock"] else None
         )
@@ -181,21 +192,24 @@ class VehicleSimulator(Node):
         p = self.p
         road = None
         gd = float(p["gd_n0_m3"]) or None
+        want = float(p["length_m"])
+        if self.route is not None:
+            want = route_length_m(self.route, want)
         if p["road_csv"]:
             from road_id.io.road_csv import read_road_csv
 
             road = read_road_csv(str(p["road_csv"]))
             available = road.end_m - road.x0_m - self.vehicle.wheelbase_m
-            if float(p["length_m"]) > available + 1e-9 or available <= 0:
+            if want > available + 1e-9 or available <= 0:
                 raise UserError(
                     f"vehicle_simulator: {p['road_csv']} holds {available:.1f} m after the "
-                    f"first wheelbase; length_m asks for {float(p['length_m']):.1f} m"
+                    f"first wheelbase; length_m (or the route) asks for {want:.1f} m"
                 )
-            length = float(p["length_m"]) or available
+            length = want or available
         else:
             if gd is None:
                 gd = class_gd_n0(str(p["road_class"]))
-            length = float(p["length_m"]) or None
+            length = want or None
         if self.vehicle.imu_lowpass_hz is not None:
             raise UserError(
                 "vehicle_simulator: the vehicle YAML gives the IMU a low-pass (imu.lowpass_hz), "
@@ -285,6 +299,9 @@ class VehicleSimulator(Node):
                     break
                 stamp = epoch_ns + int(round(t * 1e9))
                 self._publish_sample(chunk, i, stamp, k, odom_every)
+                if self.fix_plan is not None:
+                    for msg in self.fix_plan.due(t, epoch_ns):
+                        self.pub_fix.publish(msg)
                 k += 1
             if self._stop.is_set():
                 break

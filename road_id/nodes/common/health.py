@@ -73,6 +73,8 @@ class IdentifierHealth:
     last_error: str = ""
     last_reset: str = ""
     rate_fault: str = ""  # why the input's measured rate was refused ("": it was not)
+    fix_age_s: float | None = None  # newest GPS fix vs newest input (s); None: no fix ever
+    fix_stale_s: float = 3.0
 
 
 def _worst(reasons: list[tuple[str, str]]) -> tuple[str, str]:
@@ -113,6 +115,14 @@ def identifier_status(
                 "WARN",
                 f"odometry stale: newest is {h.odometry_age_s:.2f} s older than the IMU "
                 f"(limit {h.odometry_stale_s:.2f} s); no road output until it resumes",
+            )
+        )
+    if h.fix_age_s is not None and h.fix_age_s > h.fix_stale_s:
+        reasons.append(
+            (
+                "WARN",
+                f"GPS fixes stale: newest is {h.fix_age_s:.1f} s older than the input (limit "
+                f"{h.fix_stale_s:.1f} s); road/roughness segments carry no coordinates meanwhile",
             )
         )
     if received == 0:
