@@ -62,7 +62,7 @@ class FixTrack:
             history.popleft()
 
     def _fix_distances(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Fixes in stamp order with their odometry distance (NaN where not covered)."""
+        """Return the fixes in stamp order with their odometry distance (NaN: not covered)."""
         with self._lock:
             fixes = np.array(sorted(self._fixes)).reshape(-1, 3)
             odom = np.array(sorted(self._odom)).reshape(-1, 2)

@@ -77,7 +77,7 @@ class FixPlan:
 
 
 def route_length_m(route: Route, wanted_m: float) -> float:
-    """The drive length with a route: ``wanted_m`` (0 = the whole route), refused if too long."""
+    """Return the drive length on a route: ``wanted_m`` (0 = all of it); refuse a longer one."""
     if wanted_m > route.length_m + 1e-9:
         raise UserError(
             f"vehicle_simulator: route {route.name} is {route.length_m:.1f} m long; "
