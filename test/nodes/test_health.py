@@ -62,3 +62,13 @@ def test_simulator_lag():
         "9.00 s behind schedule at the end",
     )
     assert simulator_status(1.0, 1.0, 0.01, finished=True)[0] == "OK"
+
+
+def test_stale_gps_fixes_warn_only_once_fixes_came():
+    base = dict(window_s=1.0, counts={"received": 1000}, since_output_s=1.0, output_limit_s=4.0)
+    level, message = identifier_status(IdentifierHealth(**base, fix_age_s=4.2, fix_stale_s=3.0))
+    assert level == "WARN" and message.startswith("GPS fixes stale: newest is 4.2 s older")
+    fresh = IdentifierHealth(**base, fix_age_s=0.1, fix_stale_s=3.0)
+    assert identifier_status(fresh) == ("OK", "identifying")
+    never = IdentifierHealth(**base, fix_age_s=None)  # no fix ever: none expected
+    assert identifier_status(never) == ("OK", "identifying")
