@@ -15,6 +15,8 @@ vehicle_simulator:
     wait_for_subscribers: 2   # identifier + recorder
     qos_reliability: "reliable"  # 'best_effort' is plain sensor-data QoS; reliable lets the recorder keep every sample
     diagnostics_period_s: 1.0 # /diagnostics: WARN when publishing falls behind the schedule
+    route: "default"          # the packaged 5 km route (or a GeoJSON file; "" = no GPS): publishes fix
+    gps_rate_hz: 10.0
 road_identifier:
   ros__parameters:
     input: "imu"              # 'imu' (imu/data_raw) or 'accel' (body/accel)
@@ -25,6 +27,7 @@ road_identifier:
     input_rate_hz: 1000.0
     segment_m: 100.0
     odom_stale_s: 0.5         # odometry older than this (vs the IMU) is stale: no road on an old speed
+    fix_gap_s: 3.0            # fixes further apart are a GPS outage: no segment coordinates across it
     diagnostics_period_s: 1.0
     qos_reliability: "reliable"  # matches the simulator above; use best_effort for a sensor-data IMU driver
 bag_recorder:

@@ -15,7 +15,7 @@ Parameters (read-only once recording):
 
 ===================== ============== ==========================================================
 ``topics``            string[]       topics to record (relative names resolve in the node's
-                                     namespace); default the pipeline's seven topics
+                                     namespace); default the pipeline's eight topics
 ``output``            string         bag directory to create; '' = ``bags/road_id_<UTC time>``
 ``max_duration_s``    double         start a new file after this long (s); 0 = never
 ``max_size_mb``       double         start a new file at this size (MB = 10^6 bytes); 0 = never
@@ -80,6 +80,7 @@ DEFAULT_TOPICS = [
     "body/accel",
     "odom",
     "road/truth",
+    "fix",
     "road/profile",
     "road/roughness",
     "/diagnostics",
