@@ -7,12 +7,15 @@ test_road_identifier.py): deterministic, no DDS timing.
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import NavSatFix  # noqa: E402
 
@@ -220,3 +223,44 @@ def test_no_coordinates_without_fixes_nor_across_an_outage(ros, ridge_model_file
     assert by_start[450.0].start_lat_deg is None and by_start[450.0].end_lat_deg is None
     stale = diags[0]
     assert stale.level == "WARN" and "GPS fixes stale: newest is 3.6 s older" in stale.message
+
+
+def test_identifier_ties_the_simulators_fixes_to_its_odometry_over_dds(
+    ros, ridge_model_file, route
+):
+    ident = RoadIdentifier(
+        parameter_overrides=[
+            Parameter("model_file", value=ridge_model_file),
+            Parameter("qos_reliability", value="reliable"),
+        ]
+    )
+    fixed = RoadIdentifier(  # a fixed speed: no odometry distance to tie fixes to
+        parameter_overrides=[
+            Parameter("model_file", value=ridge_model_file),
+            Parameter("speed_kmh", value=80.0),
+        ]
+    )
+    assert "/fix" not in [sub.topic_name for sub in fixed.subscriptions]
+    assert "/fix" in [sub.topic_name for sub in ident.subscriptions]
+    fixed.destroy_node()
+    sim = _simulator(
+        length_m=60.0, time_scale=5.0, qos_reliability="reliable", wait_for_subscribers=1
+    )
+    ex = SingleThreadedExecutor()
+    ex.add_node(ident)
+    spinner = threading.Thread(target=ex.spin, daemon=True)
+    spinner.start()
+    sim.run()
+    deadline = time.monotonic() + 10
+    while ident.fixes.received < sim.fix_plan.published and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ex.shutdown(timeout_sec=2)
+    info = ident.get_subscriptions_info_by_topic("/fix")
+    assert len(info) == 1 and info[0].topic_type == "sensor_msgs/msg/NavSatFix"
+    assert sim.fix_plan.published == math.floor(60.0 / U * 10 + 1e-9) + 1
+    assert ident.fixes.received == sim.fix_plan.published
+    lat, lon = ident.fixes.position_at([10.0, 50.0])  # odometry distance = route distance
+    for i, d in enumerate((10.0, 50.0)):
+        _check_on_route(route, lat[i], lon[i], d)
+    sim.destroy_node()
+    ident.destroy_node()
