@@ -386,6 +386,8 @@ class VehicleSimulator(Node):
             "imu_rate_hz": float(self.p["imu_rate_hz"]),
             "subscribers": self.pub_imu.get_subscription_count(),
         }
+        if self.fix_plan is not None:
+            values["fixes_published"] = self.fix_plan.published
         self.pub_diag.publish(
             diagnostic_array(
                 self.get_clock().now().nanoseconds,

@@ -84,7 +84,10 @@ def _odometry_at(odom: list, stamps_ns: np.ndarray) -> np.ndarray:
 def test_simulator_fixes_lie_on_the_route_within_the_noise_at_the_gps_rate(ros, route):
     sim = _simulator(length_m=100.0)  # 4.5 s at 80 km/h
     assert sim.pub_fix.topic_name == "/fix"
+    diags: list = []
+    sim.pub_diag.publish = diags.append
     fixes, odom = _run(sim)
+    assert dict(diagnostic_statuses(diags[-1])[0].values)["fixes_published"] == str(len(fixes))
     duration = sim.stream.length_m / U
     assert len(fixes) == math.floor(duration * 10.0 + 1e-9) + 1  # 10 Hz, first fix at t = 0
     stamps = np.array([header_stamp_ns(m.header) for m in fixes])
