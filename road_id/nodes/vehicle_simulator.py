@@ -161,7 +161,10 @@ class VehicleSimulator(Node):
             raise UserError(f"vehicle_simulator: {reason}")
         live_parameters(self, SPECS, self.p, self._apply)
         self.vehicle = load_vehicle(self.p["vehicle_file"] or None)
-        self.route = read_route(str(self.p["route"])) if self.p["route"] else None
+        try:
+            self.route = read_route(str(self.p["route"])) if self.p["route"] else None
+        except UserError as exc:
+            raise UserError(f"vehicle_simulator: parameter route: {exc}") from None
         self.stream = self._make_stream()
         self.fix_plan = (
             FixPlan(self.p, self.route, self.stream.speed_mps, self.stream.length_m)

@@ -118,7 +118,7 @@ def test_noiseless_fixes_sit_exactly_at_the_odometry_distance(ros, route):
 def test_simulator_refuses_a_short_route_and_bad_gps_parameters(ros, tmp_path):
     with pytest.raises(UserError, match="route default is 4999.5 m long; length_m asks for 6000"):
         _simulator(length_m=6000.0)
-    with pytest.raises(UserError, match="cannot read route"):
+    with pytest.raises(UserError, match="vehicle_simulator: parameter route: cannot read route"):
         _simulator(route=str(tmp_path / "missing.geojson"))
     with pytest.raises(UserError, match="gps_rate_hz must be at most imu_rate_hz"):
         _simulator(imu_rate_hz=5.0, gps_rate_hz=10.0)
