@@ -8,7 +8,8 @@ The fixes are planned at start-up with :func:`road_id.model.route.gps_fixes` (th
 ``frame_id`` ``gps_frame``, altitude unknown (NaN), covariance ``COVARIANCE_TYPE_DIAGONAL_KNOWN``
 with the model's per-axis horizontal variance ``gps_sigma_m^2 + gps_white_m^2``) when the
 simulated time reaches their stamps. ``length_m`` 0 drives the whole route; a route shorter than
-``length_m`` is refused at start-up.
+``length_m`` is refused at start-up. ``road_seed`` >= 0 drives the route's own road (the one
+``road-id simulate --route R --road-seed N`` drives), so repeated live passes see the same road.
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ GPS_SPECS: dict[str, ParamSpec] = {
     "gps_tau_s": ParamSpec(30.0, "correlation time of the wandering error, s", low=0.0),
     "gps_white_m": ParamSpec(0.5, "white GPS error per fix and axis, 1-sigma, m", low=0.0),
     "gps_frame": ParamSpec("gps", "frame_id of fix (the antenna)"),
+    "road_seed": ParamSpec(
+        -1,
+        ">= 0 (with a route): the route's road of 'road-id simulate --route R --road-seed N', "
+        "the same on every pass; -1 = a road from seed",
+        low=-1,
+    ),
 }
 
 
@@ -90,4 +97,26 @@ def check_gps(p: dict[str, object]) -> str | None:
     """Why the GPS parameters do not fit the others, or None."""
     if p["route"] and float(p["gps_rate_hz"]) > float(p["imu_rate_hz"]):
         return "gps_rate_hz must be at most imu_rate_hz (fixes go out with IMU samples)"
+    if int(p["road_seed"]) >= 0 and (not p["route"] or p["road_csv"]):
+        return "road_seed needs a route and no road_csv (it fixes the road along the route)"
     return None
+
+
+def route_track(route: Route, gd_n0_m3: float, road_seed: int, wheelbase_m: float):
+    """Return the road along ``route`` for ``road_seed``, from the rear axle's start position.
+
+    The profile of :func:`road_id.fleet.simulate.route_road` (what ``road-id simulate --route``
+    drives), cut to start at x = -wheelbase: a fixed road's drive starts with the rear axle at
+    the profile's start, so odometry distance 0 is route distance 0.
+    """
+    from road_id.fleet.simulate import route_road
+    from road_id.model.road import TrackProfile
+
+    road = route_road(route, gd_n0_m3, road_seed, wheelbase_m)
+    i0 = int(round((-wheelbase_m - road.x0_m) / road.dx_m))
+    return TrackProfile(
+        x0_m=road.x0_m + i0 * road.dx_m,
+        dx_m=road.dx_m,
+        left_m=road.left_m[i0:],
+        right_m=road.right_m[i0:],
+    )

@@ -56,7 +56,13 @@ from road_id.model.simulation import DriveStream
 from road_id.model.vehicle import load_vehicle
 from road_id.nodes.common.health import simulator_status
 from road_id.nodes.common.parameters import ParamSpec, declare_all, live_parameters
-from road_id.nodes.simulator_gps import GPS_SPECS, FixPlan, check_gps, route_length_m
+from road_id.nodes.simulator_gps import (
+    GPS_SPECS,
+    FixPlan,
+    check_gps,
+    route_length_m,
+    route_track,
+)
 from road_id.nodes.startup import StopRequest, run_node
 
 CHUNK_S = 0.02
@@ -213,6 +219,8 @@ class VehicleSimulator(Node):
             if gd is None:
                 gd = class_gd_n0(str(p["road_class"]))
             length = want or None
+            if int(p["road_seed"]) >= 0:
+                road = route_track(self.route, gd, int(p["road_seed"]), self.vehicle.wheelbase_m)
         if self.vehicle.imu_lowpass_hz is not None:
             raise UserError(
                 "vehicle_simulator: the vehicle YAML gives the IMU a low-pass (imu.lowpass_hz), "

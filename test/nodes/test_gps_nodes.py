@@ -267,3 +267,26 @@ def test_identifier_ties_the_simulators_fixes_to_its_odometry_over_dds(
         _check_on_route(route, lat[i], lon[i], d)
     sim.destroy_node()
     ident.destroy_node()
+
+
+def test_road_seed_drives_the_routes_own_road_whatever_the_noise_seed(ros, route):
+    from msg_adapters import cloud_to_profile
+    from road_id.fleet.simulate import route_road
+    from road_id.model.iso8608 import class_gd_n0
+
+    sim = _simulator(length_m=20.0, road_seed=7, seed=3)
+    truth = []
+    sim.pub_truth.publish = lambda m: truth.append(cloud_to_profile(m))
+    _run(sim)
+    d = np.concatenate([p.distance_m for p in truth])
+    left = np.concatenate([p.left_m for p in truth])
+    right = np.concatenate([p.right_m for p in truth])
+    assert d[0] == 0.0 and d[-1] == pytest.approx(20.0, abs=0.03)
+    road = route_road(route, class_gd_n0("C"), 7, sim.vehicle.wheelbase_m)  # simulate --route's
+    want_left, want_right = road.at(d)
+    np.testing.assert_allclose(left, want_left, atol=1e-6)  # float32 cloud
+    np.testing.assert_allclose(right, want_right, atol=1e-6)
+    assert np.std(left) > 1e-3  # a real road, not a flat one
+    sim.destroy_node()
+    with pytest.raises(UserError, match="road_seed needs a route"):
+        VehicleSimulator(parameter_overrides=[Parameter("road_seed", value=7)])
