@@ -1,4 +1,8 @@
-"""Run the benchmarks: ``python -m benchmarks [simulator grnn ...]``."""
+"""Run the benchmarks: ``python -m benchmarks [simulator grnn ...]``.
+
+Without names every benchmark runs but the opt-in ones (:data:`OPT_IN`: the 10-minute soak),
+which run only when named: ``python -m benchmarks soak``.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,9 @@ import time
 
 import benchmarks
 
+#: Benchmarks that run only when named (long, or loading the machine for minutes).
+OPT_IN = frozenset({"soak"})
+
 
 def main(argv: list[str]) -> int:
     """Run the named benchmarks (all when ``argv`` is empty); return the exit status."""
@@ -17,7 +24,7 @@ def main(argv: list[str]) -> int:
         for m in pkgutil.iter_modules(benchmarks.__path__)
         if m.name.startswith("bench_")
     )
-    wanted = argv or names
+    wanted = argv or [n for n in names if n not in OPT_IN]
     unknown = [n for n in wanted if n not in names]
     if unknown:
         print(f"unknown benchmark(s) {unknown}; available: {names}", file=sys.stderr)
