@@ -146,3 +146,24 @@ def test_a_signal_during_start_up_ends_the_node_with_exit_0():
     assert time.monotonic() - start < 4.0 and not built
     assert signal.getsignal(signal.SIGTERM) is before  # handlers restored
     assert not rclpy.ok()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_node_is_still_importing_ends_it_with_exit_0(sig):
+    # Importing rclpy, numpy, scipy and the core takes about a second before run_node installs
+    # its handlers; a Ctrl-C then used to print a KeyboardInterrupt traceback from an import.
+    proc = _start("road_identifier")
+    time.sleep(0.3)
+    code, text = _stop(proc, sig)
+    assert code == 0, text[-3000:]
+    assert "while starting up" in text and not [s for s in BAD_SIGNS if s in text], text[-3000:]
+
+
+def test_only_a_node_process_guards_its_imports():
+    from road_id.nodes.import_guard import node_of_command
+
+    assert node_of_command("/opt/ws/lib/road_id/road_identifier", []) == "road_identifier"
+    argv = ["python3", "-X", "dev", "-m", "road_id.nodes.bag_recorder", "--ros-args"]
+    assert node_of_command("-m", argv) == "bag_recorder"
+    assert node_of_command("/usr/bin/pytest", ["python", "-m", "pytest"]) is None
+    assert node_of_command("-m", ["python", "-m", "road_id.nodes.startup"]) is None
