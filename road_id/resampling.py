@@ -39,6 +39,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy import special
 
 from road_id.errors import UserError
+from road_id.series import bridge_nonfinite, nonfinite_runs_s
 
 MIN_INPUT_RATE_HZ = 50.0
 GRID_BASE_HZ = 200.0  # the learned identifiers run at 200 Hz: grids are multiples of it
@@ -133,6 +134,9 @@ class GapReport:
     )  # (last stamp before, first after)
     dropped_stamps: int = 0  # samples without a finite stamp (left out)
     invalid_samples: int = 0  # stamped samples with a non-finite or invalid value (masked)
+    # Stamped samples whose held channel (the speed) was non-finite: bridged, not taken as 0.
+    held_nonfinite: int = 0
+    held_longest_s: float = 0.0  # the longest such run (s)
 
     def merge(self, other: "GapReport") -> None:
         """Add another report's counts and gaps to this one."""
@@ -141,6 +145,8 @@ class GapReport:
         self.long_gaps += other.long_gaps
         self.dropped_stamps += other.dropped_stamps
         self.invalid_samples += other.invalid_samples
+        self.held_nonfinite += other.held_nonfinite
+        self.held_longest_s = max(self.held_longest_s, other.held_longest_s)
 
     def warnings(self, what: str = "input") -> list[str]:
         """Human-readable lines for the CLI and diagnostics (empty when nothing happened)."""
@@ -157,6 +163,13 @@ class GapReport:
             )
         for a, b in self.long_gaps:
             out.append(f"{what} gap of {b - a:.3f} s from t = {a:.3f} s: no estimate across it")
+        if self.held_nonfinite:
+            run = f" (longest run {self.held_longest_s:.3f} s)" if self.held_longest_s else ""
+            out.append(
+                f"{self.held_nonfinite} {what} sample(s) had a NaN/Inf speed{run}: masked, and "
+                "the distance across them bridged at the speed interpolated in time (later "
+                "distances are off by whatever the speed really did meanwhile)"
+            )
         return out
 
 
@@ -340,7 +353,12 @@ def resample(
     origin = float(t[0])
     t = t - origin
     n_out = int(np.floor(t[-1] * f_out + 1e-9)) + 1
-    hv = np.where(np.isfinite(hv), hv, 0.0)
+    # A NaN speed is unknown, not standstill: as 0 it would shift every later distance.
+    bad_held = ~np.all(np.isfinite(hv), axis=1)
+    if bad_held.any():
+        report.held_nonfinite = int(bad_held.sum())
+        report.held_longest_s = nonfinite_runs_s(t, np.where(bad_held, np.nan, 0.0))[1]
+        hv = np.column_stack([bridge_nonfinite(t, c) for c in hv.T])
     y = np.empty((n_out, x.shape[1]))
     good = np.empty(n_out, dtype=bool)
     for m0 in range(0, n_out, _BLOCK):  # in blocks: an hour at 4 kHz stays small in memory
@@ -387,6 +405,7 @@ class StreamingResampler:
         self._t = np.empty(0)
         self._x = np.empty((0, self._k))
         self._h = np.empty((0, self._j))
+        self._held_nonfinite = 0  # in the samples being pushed (for their GapReport)
         self._ok = np.empty(0, dtype=bool)
         self._t0: float | None = None
         self._origin: float | None = None  # the first stamp: kept times are relative to it
@@ -417,12 +436,7 @@ class StreamingResampler:
             ok &= np.asarray(valid, dtype=bool)
         stamped = np.isfinite(t)
         self.gaps.dropped_stamps += int((~stamped).sum())
-        t, x, hv, ok = (
-            t[stamped],
-            x[stamped],
-            np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0),
-            ok[stamped],
-        )
+        t, x, hv, ok = t[stamped], x[stamped], self._hold_last_finite(hv[stamped]), ok[stamped]
         if self._origin is None and t.size:
             # Epoch stamps (~1.7e9 s) resolve only ~0.2 us: work from the first stamp.
             self._origin = float(t[0])
@@ -430,6 +444,7 @@ class StreamingResampler:
         _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
         _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
         report.invalid_samples = int((~ok).sum())
+        report.held_nonfinite, self._held_nonfinite = self._held_nonfinite, 0
         self.gaps.merge(report)
         self._t, self._x = np.concatenate([self._t, t]), np.vstack([self._x, x])
         self._h, self._ok = np.vstack([self._h, hv]), np.concatenate([self._ok, ok])
@@ -460,6 +475,26 @@ class StreamingResampler:
             input_rate_hz=self.input_rate_hz,
             gaps=report,
         )
+
+    def _hold_last_finite(self, hv: np.ndarray) -> np.ndarray:
+        """Non-finite held values (a NaN speed) as the last finite one before them (causal).
+
+        Offline the speed is interpolated across them; live the next finite value is not known
+        yet, and 0 would read as standstill and shift every later distance.
+        """
+        bad = ~np.isfinite(hv)
+        if not bad.any():
+            return hv
+        self._held_nonfinite = int(bad.any(axis=1).sum())
+        out = hv.copy()
+        for j in range(out.shape[1]):
+            col = out[:, j]
+            prev = self._h[-1, j] if len(self._h) else np.nan
+            filled = np.concatenate([[prev], col])
+            ok = np.isfinite(filled)
+            last = np.maximum.accumulate(np.where(ok, np.arange(filled.size), 0))
+            col[:] = np.where(ok[last], filled[last], 0.0)[1:]
+        return out
 
     def _trim(self) -> None:
         """Keep the stamps the next grid point's taps (and their cubics) need."""

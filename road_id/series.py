@@ -19,15 +19,41 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
+def bridge_nonfinite(time_s: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` with non-finite entries replaced by linear interpolation in time.
+
+    Before the first and after the last finite value the nearest finite one is held; with no
+    finite value at all the result is all zeros.
+    """
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(values, dtype=float)
+    ok = np.isfinite(v) & np.isfinite(t)
+    if ok.all():
+        return v
+    if not ok.any():
+        return np.zeros_like(v)
+    return np.where(ok, v, np.interp(t, t[ok], v[ok]))
+
+
+def nonfinite_runs_s(time_s: np.ndarray, values: np.ndarray) -> tuple[int, float, float]:
+    """Non-finite ``values``: (count, longest run in s of ``time_s``, start time of that run s)."""
+    t = np.asarray(time_s, dtype=float)
+    bad = ~np.isfinite(np.asarray(values, dtype=float))
+    spans = [(float(t[min(b, t.size - 1)] - t[max(a - 1, 0)]), float(t[a])) for a, b in runs(bad)]
+    longest = max(spans, default=(0.0, 0.0))
+    return int(bad.sum()), longest[0], longest[1]
+
+
 def trapezoid_distance(
     time_s: np.ndarray, speed_mps: np.ndarray, start_m: float = 0.0
 ) -> np.ndarray:
     """Distance travelled (m) at each sample by the trapezoidal rule, ``start_m`` at the first one.
 
-    Non-finite speeds count as no motion (the caller marks those samples invalid).
+    Non-finite speeds are bridged by interpolating the speed in time (:func:`bridge_nonfinite`):
+    counting them as no motion would shift every later distance by what was driven meanwhile.
+    The caller marks those samples invalid and warns (:func:`nonfinite_runs_s`).
     """
     t = np.asarray(time_s, dtype=float)
-    u = np.asarray(speed_mps, dtype=float)
-    u = np.where(np.isfinite(u), u, 0.0)
+    u = bridge_nonfinite(t, speed_mps)
     steps = 0.5 * (u[1:] + u[:-1]) * np.diff(t)
     return start_m + np.concatenate([[0.0], np.cumsum(steps)])

@@ -117,6 +117,40 @@ def test_a_long_gap_is_masked_never_filled():
     assert any("no estimate across it" in w for w in r.gaps.warnings())
 
 
+def test_nan_speeds_are_a_warned_hole_and_do_not_shift_later_distances():
+    # Issue 11: NaN speeds were integrated as 0, so every later distance lost what the car drove
+    # meanwhile (33 m after 2 s at 60 km/h), with no warning naming the speed.
+    from road_id.series import trapezoid_distance
+
+    t = _stamps(1000.0, 10.0)
+    u = 15.0 + 0.2 * t  # gently accelerating
+    holed = np.where((t > 4.0) & (t < 6.0), np.nan, u)
+    acc = _signal(t)
+    m = from_body(t, holed, acc[:, 0], acc[:, 0])
+    clean = from_body(t, u, acc[:, 0], acc[:, 0])
+    assert np.all(np.isfinite(m.speed_mps))
+    np.testing.assert_allclose(m.speed_mps, clean.speed_mps, atol=1e-9)  # linear: exact
+    d = trapezoid_distance(m.time_s, m.speed_mps)
+    assert abs(d[-1] - trapezoid_distance(clean.time_s, clean.speed_mps)[-1]) < 1e-6
+    stood = np.where((m.time_s > 4.0) & (m.time_s < 6.0), 0.0, clean.speed_mps)
+    assert d[-1] - trapezoid_distance(m.time_s, stood)[-1] > 30.0  # the 2 s were driven
+    inside = (m.time_s > 4.01) & (m.time_s < 5.99)
+    assert not m.valid[inside].any()  # masked: no road is invented there
+    assert m.valid[(m.time_s > 1.0) & (m.time_s < 3.5)].all()
+    assert m.gaps.held_nonfinite == int(np.isnan(holed).sum())
+    warned = [w for w in m.gaps.warnings() if "NaN/Inf speed" in w]
+    assert warned and "longest run 2.0" in warned[0]
+    # Live: the last finite speed is held (the next one is not known yet), never 0.
+    stream = StreamingResampler(1000.0, 1, n_held=1)
+    held = np.concatenate(
+        [
+            stream.push(c, _signal(c)[:, :1], held=h[:, None]).held[:, 0]
+            for c, h in zip(np.array_split(t, 7), np.array_split(holed, 7))
+        ]
+    )
+    assert np.all(held > 14.9) and stream.gaps.held_nonfinite == int(np.isnan(holed).sum())
+
+
 def test_a_bad_value_masks_only_the_kernel_around_it():
     t = _stamps(1000.0, 3.0)
     x = _signal(t)

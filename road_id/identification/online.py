@@ -118,7 +118,9 @@ class OnlineIdentifier:
         d = trapezoid_distance(
             np.concatenate([[prev_t], t]), np.concatenate([[prev_u], u]), prev_d
         )[1:]
-        self._last = (float(t[-1]), float(u[-1]), float(d[-1]))
+        finite = u[np.isfinite(u)]
+        # The speed held over a non-finite stretch is the last finite one (trapezoid_distance).
+        self._last = (float(t[-1]), float(finite[-1]) if finite.size else prev_u, float(d[-1]))
         if imu is not None and imu.specific_force_mps2.shape != (t.size, 3):
             raise ValueError("imu channels must be (n, 3) on the pushed samples")
         return self._count(self._stream.push(t, u, a, ok, d, imu))
