@@ -25,6 +25,7 @@ dropped rows are resampled, see :mod:`road_id.resampling`):
 from __future__ import annotations
 
 import csv
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -153,34 +154,46 @@ def read_numeric_csv(path: str | Path) -> CsvTable:
     """
     file = Path(path)
     try:
-        handle = file.open(newline="")
+        handle = file.open(newline="", encoding="utf-8-sig")  # -sig: a spreadsheet's BOM
     except OSError as exc:
         raise UserError(f"cannot read {file}: {exc.strerror or exc}") from None
-    with handle:
-        reader = csv.reader(handle)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise UserError(f"{file}: empty file") from None
-        if len(set(header)) != len(header) or not all(header):
-            raise UserError(f"{file}: line 1: header must hold unique, non-empty column names")
-        rows: list[list[float]] = []
-        for line_no, row in enumerate(reader, start=2):
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if len(row) != len(header):
-                raise UserError(
-                    f"{file}: line {line_no}: expected {len(header)} values, found {len(row)}"
-                )
-            try:
-                rows.append([float(cell) if cell.strip() else np.nan for cell in row])
-            except ValueError:
-                bad = next(c for c in row if _not_number(c))
-                raise UserError(f"{file}: line {line_no}: {bad!r} is not a number") from None
+    reader = csv.reader(handle)
+    try:
+        with handle:
+            rows = _numeric_rows(file, reader)
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise UserError(
+            f"{file}: line {reader.line_num + 1}: not a readable CSV line ({exc})"
+        ) from None
+    header, rows = rows[0], rows[1:]
     if not rows:
         raise UserError(f"{file}: no data rows")
     data = np.array(rows, dtype=float)
     return CsvTable(columns={name: data[:, j] for j, name in enumerate(header)}, path=file)
+
+
+def _numeric_rows(file: Path, reader: Iterator[list[str]]) -> list:
+    """Return the header (a list of names), then one list of floats per data row."""
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise UserError(f"{file}: empty file") from None
+    if len(set(header)) != len(header) or not all(header):
+        raise UserError(f"{file}: line 1: header must hold unique, non-empty column names")
+    rows: list = [header]
+    for line_no, row in enumerate(reader, start=2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise UserError(
+                f"{file}: line {line_no}: expected {len(header)} values, found {len(row)}"
+            )
+        try:
+            rows.append([float(cell) if cell.strip() else np.nan for cell in row])
+        except ValueError:
+            bad = next(c for c in row if _not_number(c))
+            raise UserError(f"{file}: line {line_no}: {bad!r} is not a number") from None
+    return rows
 
 
 def imu_columns(table: CsvTable) -> tuple[np.ndarray, np.ndarray]:

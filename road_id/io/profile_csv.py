@@ -144,7 +144,7 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
     """Read a profile CSV (layout in the module docstring); errors name the file and line."""
     p = Path(path)
     try:
-        handle = p.open(newline="", encoding="utf-8")
+        handle = p.open(newline="", encoding="utf-8-sig")  # -sig: a spreadsheet's BOM
     except OSError as exc:
         raise UserError(f"cannot read profile {p}: {exc.strerror or exc}") from None
     with handle:
@@ -167,7 +167,7 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
                 rows.append((reader.line_num, fields))
         except (csv.Error, UnicodeDecodeError) as exc:
             raise UserError(
-                f"{p} line {reader.line_num}: not a readable CSV line ({exc})"
+                f"{p} line {reader.line_num + 1}: not a readable CSV line ({exc})"
             ) from None
     if header is None:
         raise UserError(f"{p}: empty file, expected a header line with '{DISTANCE_COLUMN}'")
