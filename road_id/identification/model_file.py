@@ -9,7 +9,6 @@ was trained for it; any failure is a :class:`~road_id.errors.UserError` that say
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -69,13 +68,21 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
             arrays = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise UserError(f"model file {path} does not exist") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except IsADirectoryError:
+        raise UserError(f"{path} is a folder, not a model file") from None
+    # Damaged bytes fail anywhere in zipfile, zlib or numpy's header parser (zlib.error,
+    # tokenize.TokenError, SyntaxError, ...): every failure to decode the file means the same.
+    except Exception as exc:
         raise UserError(
-            f"{path} is not a readable road_id model file (corrupt or truncated?): {exc}"
+            f"{path} is not a readable road_id model file (corrupt or truncated?): "
+            f"{type(exc).__name__}: {exc}"
         ) from None
     if "schema" not in arrays or "meta_json" not in arrays:
         raise UserError(f"{path} is not a road_id model file (no schema/meta_json)")
-    schema = int(arrays.pop("schema"))
+    try:
+        schema = int(arrays.pop("schema"))
+    except (TypeError, ValueError, OverflowError):
+        raise UserError(f"{path}: the model schema is not an integer") from None
     if schema != SCHEMA:
         raise UserError(
             f"{path}: model schema {schema} is not supported "
@@ -87,13 +94,14 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
         method = meta["method"]
         spec = _spec_from(meta["spec"])
         f = meta["features"]
+        digest, name = str(meta["vehicle_digest"]), str(meta["vehicle_name"])
         config = FeatureConfig(
             rate_hz=float(f["rate_hz"]),
             window_s=tuple(f["window_s"]),
             tap_step=int(f["tap_step"]),
             use_roll=bool(f["use_roll"]),
         )
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, json.JSONDecodeError) as exc:
         raise UserError(f"{path}: model metadata is invalid: {exc}") from None
     if method not in learned_names():
         raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(learned_names())})")
@@ -102,11 +110,11 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
     accepted = {vehicle.digest(include_imu=True)} if vehicle is not None else set()
     if vehicle is not None and spec.source != "imu":
         accepted.add(vehicle.digest(include_imu=False))
-    if vehicle is not None and meta["vehicle_digest"] not in accepted:
+    if vehicle is not None and digest not in accepted:
         ours = vehicle.digest(include_imu=spec.source == "imu")
         raise UserError(
-            f"{path} was trained for vehicle '{meta['vehicle_name']}' "
-            f"({meta['vehicle_digest']}), not for '{vehicle.name}' ({ours})"
+            f"{path} was trained for vehicle '{name}' ({digest}), "
+            f"not for '{vehicle.name}' ({ours})"
             + (
                 "; an IMU model is also tied to imu.position_m and imu.orientation_rpy_rad"
                 if spec.source == "imu"
@@ -114,16 +122,21 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
             )
             + "; retrain with 'road-id train --vehicle ...'"
         )
+    # A trained model holds only finite numbers: a NaN weight would make every estimate NaN.
+    for key, array in arrays.items():
+        if array.dtype.kind in "fc" and not np.all(np.isfinite(array)):
+            raise UserError(f"{path}: model array {key} holds NaN/Inf (corrupt file?)")
     try:
+        seeds = [int(x) for x in meta.get("seeds", [])]
         estimator = learned_entry(method).estimator.from_arrays(config, arrays)
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
         raise UserError(f"{path}: model arrays are invalid for method {method}: {exc}") from None
     return TrainedModel(
         spec=spec,
         estimator=estimator,
-        vehicle_digest=meta["vehicle_digest"],
-        vehicle_name=meta["vehicle_name"],
-        seeds=list(meta.get("seeds", [])),
+        vehicle_digest=digest,
+        vehicle_name=name,
+        seeds=seeds,
     )
 
 
