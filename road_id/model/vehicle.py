@@ -240,9 +240,11 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     """Load a vehicle YAML; ``None`` loads the paper's micro car (the default)."""
     file = Path(path) if path is not None else default_vehicle_file()
     try:
-        text = file.read_text()
+        text = file.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read vehicle file {file}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"vehicle file {file} is not UTF-8 text: {exc}") from None
     try:
         tree = yaml.safe_load(text)
     except yaml.YAMLError as exc:
