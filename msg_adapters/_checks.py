@@ -56,7 +56,12 @@ def integer(value: Any, name: str) -> int:
 
 
 def text(value: Any, name: str) -> str:
-    """``value`` as a str; ValueError naming ``name`` otherwise."""
+    """``value`` as a str; ValueError naming ``name`` otherwise.
+
+    A NUL character is refused too: a ROS string is cut at it in serialization.
+    """
     if not isinstance(value, str):
         raise ValueError(f"{name}: expected a string, got {type(value).__name__}")
+    if "\x00" in value:
+        raise ValueError(f"{name}: a ROS string cannot hold NUL (it would be cut there)")
     return value

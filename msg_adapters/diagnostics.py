@@ -67,7 +67,7 @@ def format_value(value: Value, key: str = "value") -> str:
             )
         return repr(number)
     if isinstance(value, str):
-        return value
+        return text(value, f"diagnostic value {key!r}")
     raise ValueError(
         f"diagnostic value {key!r}: unsupported type {type(value).__name__} "
         "(use bool, int, float or str)"
