@@ -22,10 +22,11 @@ import numpy as np
 from scipy import signal
 
 from road_id.errors import UserError
+from road_id.gap_report import GapReport
 from road_id.model.simulation import GRAVITY_MPS2, Drive
 from road_id.model.vehicle import ImuPose
 from road_id.plausibility import DEFAULT_RANGE, beyond_range, imu_beyond_range
-from road_id.resampling import GapReport, resample
+from road_id.resampling import resample
 
 SG_WINDOW_S = 0.021
 SG_ORDER = 2

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from road_id.gap_report import GapReport
 from road_id.model.imu import GRAVITY_MPS2
 from road_id.model.vehicle import ImuPose
-from road_id.resampling import GapReport, Resampled, StreamingResampler
+from road_id.resampling import Resampled, StreamingResampler
 from road_id.signals import SG_ORDER, ImuChannels, _imu_layout, _sg_window, centroid_vertical_acc
 
 
