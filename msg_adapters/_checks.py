@@ -58,10 +58,16 @@ def integer(value: Any, name: str) -> int:
 def text(value: Any, name: str) -> str:
     """``value`` as a str; ValueError naming ``name`` otherwise.
 
-    A NUL character is refused too: a ROS string is cut at it in serialization.
+    A NUL character is refused too (a ROS string is cut at it in serialization), and so is a
+    string that has no UTF-8 form (a lone surrogate), which serialization cannot encode.
     """
     if not isinstance(value, str):
         raise ValueError(f"{name}: expected a string, got {type(value).__name__}")
     if "\x00" in value:
         raise ValueError(f"{name}: a ROS string cannot hold NUL (it would be cut there)")
+    if not value.isascii():
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            raise ValueError(f"{name}: not encodable as UTF-8 ({exc.reason})") from None
     return value

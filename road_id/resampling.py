@@ -49,6 +49,9 @@ KERNEL_ZEROS = 12  # zero crossings of the sinc on each side
 KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
+# Grid points a record may have beyond twice its samples (masked gaps cost memory too): a stamp
+# off by years would otherwise allocate the grid across it (2.8 h of gap at a 1 kHz grid).
+MAX_EMPTY_GRID_POINTS = 10_000_000
 _BLOCK = 50_000  # grid points resampled at a time
 _TAP_BLOCK = 4096  # grid points weighed at a time
 _DIAG = np.arange(4)
@@ -229,6 +232,18 @@ def _read_lattice(
     return values, valid
 
 
+def _check_span(t: np.ndarray, f_out: float, what: str) -> None:
+    """UserError when the stamps (s from the first) span far more grid than there are samples."""
+    if t[-1] * f_out <= 2 * t.size + MAX_EMPTY_GRID_POINTS:
+        return
+    i = int(np.argmax(np.diff(t)))
+    raise UserError(
+        f"{what}: {t.size} samples span {t[-1]:.6g} s; the gap of {t[i + 1] - t[i]:.6g} s after "
+        f"sample {i + 1} is too long to lay on one grid (a wrong time stamp? or split the record "
+        "there)"
+    )
+
+
 def _linear(t: np.ndarray, hv: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Held channels at ``times``: linear between the stamps either side (clamped at the ends)."""
     lo = np.clip(np.searchsorted(t, times, side="right") - 1, 0, t.size - 2)
@@ -297,6 +312,7 @@ def resample(
     period = nominal_period_s(t, input_rate_hz, what)
     f_out = float(rate_hz) if rate_hz else grid_rate_hz(1.0 / period)
     kernel = Kernel.for_rates(1.0 / period, f_out)
+    _check_span(t - t[0], f_out, what)
     long_idx, report = _gap_intervals(t, period)
     report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())

@@ -151,6 +151,19 @@ def test_nan_speeds_are_a_warned_hole_and_do_not_shift_later_distances():
     assert np.all(held > 14.9) and stream.gaps.held_nonfinite == int(np.isnan(holed).sum())
 
 
+@pytest.mark.parametrize("last", [1e300, 1e7])
+def test_a_stamp_off_by_years_is_a_clear_error_not_a_giant_grid(last):
+    # Found by test/io/test_loader_properties.py: one stamp of 1e300 s made resample allocate
+    # the grid across it (6 GB and counting) instead of saying which stamp is wrong.
+    t = np.arange(400) / 200.0
+    t[-1] = last
+    with pytest.raises(UserError, match="after sample 399 is too long to lay on one grid"):
+        resample(t, _signal(t))
+    t = np.concatenate([t[:200], t[200:399] + 600.0])  # a 10 min pause is a masked gap
+    r = resample(t, _signal(t))
+    assert len(r.gaps.long_gaps) == 1 and not r.valid[(r.time_s > 2.0) & (r.time_s < 600)].any()
+
+
 def test_a_bad_value_masks_only_the_kernel_around_it():
     t = _stamps(1000.0, 3.0)
     x = _signal(t)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from road_id.errors import ConfigError
 from road_id.signals import Measurements
 
 ANTI_ALIAS_TAPS_PER_RATIO = 20
@@ -30,6 +31,17 @@ class FeatureConfig:
     window_s: tuple[float, float] = (-1.0, 1.0)
     tap_step: int = 2
     use_roll: bool = False
+
+    def __post_init__(self) -> None:
+        # A model file carries these: a forged one must fail here, not as a ZeroDivisionError.
+        if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(f"features: rate_hz must be a finite number > 0, got {self.rate_hz}")
+        w = self.window_s
+        if len(w) != 2 or not all(np.isfinite(w)) or w[0] > w[1]:
+            raise ConfigError(f"features: window_s must be (before <= after) in s, got {w}")
+        step = self.tap_step
+        if isinstance(step, bool) or int(step) != step or step < 1:
+            raise ConfigError(f"features: tap_step must be an integer >= 1, got {self.tap_step}")
 
     @property
     def offsets(self) -> np.ndarray:

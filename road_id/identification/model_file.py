@@ -101,7 +101,7 @@ def load_model(path: str | Path, vehicle: Vehicle | None = None) -> TrainedModel
             tap_step=int(f["tap_step"]),
             use_roll=bool(f["use_roll"]),
         )
-    except (KeyError, TypeError, ValueError, AttributeError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, UserError) as exc:
         raise UserError(f"{path}: model metadata is invalid: {exc}") from None
     if method not in learned_names():
         raise UserError(f"{path}: unknown method {method!r} (known: {', '.join(learned_names())})")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from road_id.errors import UserError
+from road_id.errors import UserError, shown
 from road_id.model.simulation import Drive
 
 IMU_FORCE_COLUMNS = ("imu_accel_x_mps2", "imu_accel_y_mps2", "imu_accel_z_mps2")
@@ -142,7 +142,7 @@ class CsvTable:
         """Return a column; a UserError naming the file and the columns when it is missing."""
         if name not in self.columns:
             raise UserError(
-                f"{self.path}: missing column '{name}' (columns: {', '.join(self.columns)})"
+                f"{self.path}: missing column '{name}' (columns: {shown(self.columns)})"
             )
         return self.columns[name]
 

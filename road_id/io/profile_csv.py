@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id.axis import check_increasing_axis
-from road_id.errors import UserError
+from road_id.errors import UserError, shown
 from road_id.model.iso8608 import CLASSES
 from road_id.roughness import TRACK_NAMES, SegmentRoughness
 
@@ -93,7 +93,7 @@ class ProfileTable:
         if not found:
             raise UserError(
                 f"{self.path}: no profile columns; need 'elevation_m' or 'left_m,right_m' "
-                f"(optionally 'avg_m'); found {', '.join(self.columns) or 'none'}"
+                f"(optionally 'avg_m'); found {shown(self.columns) or 'none'}"
             )
         return found
 
@@ -173,10 +173,10 @@ def read_profile_csv(path: str | Path) -> ProfileTable:
         raise UserError(f"{p}: empty file, expected a header line with '{DISTANCE_COLUMN}'")
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
-        raise UserError(f"{p} line {header_line}: duplicate column name(s) {', '.join(dup)}")
+        raise UserError(f"{p} line {header_line}: duplicate column name(s) {shown(dup)}")
     if DISTANCE_COLUMN not in header:
         raise UserError(
-            f"{p} line {header_line}: no '{DISTANCE_COLUMN}' column (header: {', '.join(header)})"
+            f"{p} line {header_line}: no '{DISTANCE_COLUMN}' column (header: {shown(header)})"
         )
     if len(rows) < 2:
         raise UserError(f"{p}: needs at least 2 data rows, found {len(rows)}")

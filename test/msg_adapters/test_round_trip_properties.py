@@ -46,7 +46,8 @@ stamps = st.integers(-(2**31) * 10**9, (2**31 - 1) * 10**9 + 999_999_999)
 frames = st.text(st.characters(codec="ascii", exclude_categories=["Cc"]), max_size=12)
 
 
-ros_text = st.text(st.characters(exclude_characters="\x00"), max_size=8)
+# What a ROS string can carry: UTF-8 without NUL (no lone surrogates, category Cs).
+ros_text = st.text(st.characters(exclude_characters="\x00", exclude_categories=["Cs"]), max_size=8)
 
 
 def cdr(msg):
@@ -174,13 +175,15 @@ def test_diagnostic_values_round_trip(values, ns):
 
 
 @FAST
-@given(st.text(max_size=4), st.text(max_size=4))
-def test_a_nul_in_a_string_is_refused_not_cut(before, after):
+@given(ros_text, ros_text)
+def test_a_nul_or_a_lone_surrogate_in_a_string_is_refused(before, after):
     bad = before + "\x00" + after  # CDR would end the string at the NUL
     with pytest.raises(ValueError, match="NUL"):
         diagnostic_array(0, [StatusSpec(name="road_id: test", values={"key": bad})])
     with pytest.raises(ValueError, match="NUL"):
         imu_to_msg(ImuSample(0, bad, [0.0, 0.0, 9.8], [0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="UTF-8"):  # a lone surrogate has no UTF-8 form
+        diagnostic_array(0, [StatusSpec(name="x", values={"k": before + "\ud800" + after})])
 
 
 @FAST
