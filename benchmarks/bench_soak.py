@@ -12,7 +12,9 @@ the bag is read back for:
 - the identifier's output latency over time: for every ``/road/profile`` message, the recorder's
   receive time minus the receive time of the IMU message it was computed up to (wall seconds,
   one clock), first minute vs last minute (ratio last/first); and its callback p99 from
-  ``/diagnostics``, first vs last minute.
+  ``/diagnostics``, first vs last minute;
+- a timeline, minute by minute: latency, callback p99, each RSS and the machine's load average
+  (other jobs on a shared machine show there, not as a trend of the pipeline).
 
 The duration is ``ROAD_ID_SOAK_S`` seconds of driving (default 600). The machine it runs on is
 loaded for that long: two of the three processes are busy at 1 kHz.
@@ -117,15 +119,14 @@ def run_pipeline(duration_s: float, workdir: Path) -> dict:
         },
         logs / "vehicle_simulator.log",
     )
-    samples: list[tuple[float, dict[str, int | None]]] = []
+    samples: list[tuple[float, dict[str, int | None], float]] = []  # (s, RSS B, load average)
     start = time.monotonic()
     sim = procs["vehicle_simulator"]
     try:
         deadline = start + NODE_START_TIMEOUT_S + 2.0 * duration_s + 60.0
         while sim.poll() is None and time.monotonic() < deadline:
-            samples.append(
-                (time.monotonic() - start, {n: rss_bytes(p.pid) for n, p in procs.items()})
-            )
+            rss = {n: rss_bytes(p.pid) for n, p in procs.items()}
+            samples.append((time.monotonic() - start, rss, os.getloadavg()[0]))
             time.sleep(SAMPLE_PERIOD_S)
         if sim.poll() is None:
             raise RuntimeError(f"the simulator did not finish; see {logs}")
@@ -225,7 +226,35 @@ def summarise(run: dict, data: dict) -> dict:
         )
         first, last_min = _first_last(times, values, drive_end - drive_len, drive_end)
         rss[node] = (float(np.nanmedian(first)), float(np.nanmedian(last_min)))
+    timeline = []  # per minute of the drive: latency p50/p99, callback p99, RSS, load
+    load = np.array([s[2] for s in run["samples"]])
+    rss_all = {
+        node: np.array(
+            [np.nan if s[1][node] is None else s[1][node] / 2**20 for s in run["samples"]]
+        )
+        for node in NODES
+    }
+    for k in range(int(np.ceil(drive_len / WINDOW_S))):
+        a, b = t0 + k * WINDOW_S, min(t0 + (k + 1) * WINDOW_S, t1)
+        lat = latency[(recv_t >= a) & (recv_t < b)]
+        cbk = cb[(cb[:, 0] >= a) & (cb[:, 0] < b), 1]
+        sa = drive_end - drive_len + k * WINDOW_S
+        here = (times >= sa) & (times < sa + WINDOW_S)
+        timeline.append(
+            (
+                k,
+                float(np.median(lat)) if lat.size else np.nan,
+                float(np.percentile(lat, 99)) if lat.size else np.nan,
+                float(np.median(cbk)) if cbk.size else np.nan,
+                {
+                    n: float(np.nanmedian(v[here])) if here.any() else np.nan
+                    for n, v in rss_all.items()
+                },
+                float(np.median(load[here])) if here.any() else np.nan,
+            )
+        )
     return {
+        "timeline": timeline,
         "duration_s": drive_len,
         "imu_published": imu_published,
         "counts": counts,
@@ -269,6 +298,10 @@ def report(f: dict) -> None:
             f"   identifier callback p99 ms: first min {np.median(cf):.3f}, last min "
             f"{np.median(cl):.3f} (ratio {np.median(cl) / np.median(cf):.3f})"
         )
+    print("   minute  latency p50 s  p99 s  callback p99 ms  RSS MB sim / ident / rec  load avg")
+    for k, p50, p99, cbk, rss, load in f["timeline"]:
+        mb = " / ".join(f"{rss[n]:.1f}" for n in NODES)
+        print(f"   {k:6d}  {p50:13.3f}  {p99:5.3f}  {cbk:15.3f}  {mb:>24s}  {load:8.2f}")
 
 
 def main() -> None:
