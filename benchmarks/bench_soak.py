@@ -234,7 +234,7 @@ def summarise(run: dict, data: dict) -> dict:
         )
         for node in NODES
     }
-    for k in range(int(np.ceil(drive_len / WINDOW_S))):
+    for k in range(int(np.ceil(drive_len / WINDOW_S - 0.01))):  # not a last sliver of a minute
         a, b = t0 + k * WINDOW_S, min(t0 + (k + 1) * WINDOW_S, t1)
         lat = latency[(recv_t >= a) & (recv_t < b)]
         cbk = cb[(cb[:, 0] >= a) & (cb[:, 0] < b), 1]
