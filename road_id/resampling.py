@@ -33,14 +33,15 @@ arrived (latency: the filter half-width plus about two samples).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import special
 
 from road_id.errors import UserError
-from road_id.series import stamp_period_s
+from road_id.gap_report import GapReport
+from road_id.series import bridge_nonfinite, nonfinite_runs_s, stamp_period_s
 
 MIN_INPUT_RATE_HZ = 50.0
 GRID_BASE_HZ = 200.0  # the learned identifiers run at 200 Hz: grids are multiples of it
@@ -49,6 +50,9 @@ KERNEL_ZEROS = 12  # zero crossings of the sinc on each side
 KAISER_BETA = 8.0
 GAP_FACTOR = 1.5  # an interval longer than this many periods has missing samples
 MAX_BRIDGED_SAMPLES = 4  # missing samples bridged per gap; more mask and reset
+# Grid points a record may have beyond twice its samples (masked gaps cost memory too): a stamp
+# off by years would otherwise allocate the grid across it (2.8 h of gap at a 1 kHz grid).
+MAX_EMPTY_GRID_POINTS = 10_000_000
 _BLOCK = 50_000  # grid points resampled at a time
 _TAP_BLOCK = 4096  # grid points weighed at a time
 _DIAG = np.arange(4)
@@ -122,44 +126,6 @@ class Kernel:
         for j in range(self.n_taps):  # fixed summation order: chunked runs agree exactly
             total += w[:, j]
         return base - self.half_taps, (w / total[:, None])[which.ravel()]
-
-
-@dataclass
-class GapReport:
-    """What the resampler did about missing samples. Times are stamps (s)."""
-
-    bridged_gaps: int = 0
-    bridged_samples: int = 0  # missing samples bridged inside short gaps
-    long_gaps: list[tuple[float, float]] = field(
-        default_factory=list
-    )  # (last stamp before, first after)
-    dropped_stamps: int = 0  # samples without a finite stamp (left out)
-    invalid_samples: int = 0  # stamped samples with a non-finite or invalid value (masked)
-
-    def merge(self, other: "GapReport") -> None:
-        """Add another report's counts and gaps to this one."""
-        self.bridged_gaps += other.bridged_gaps
-        self.bridged_samples += other.bridged_samples
-        self.long_gaps += other.long_gaps
-        self.dropped_stamps += other.dropped_stamps
-        self.invalid_samples += other.invalid_samples
-
-    def warnings(self, what: str = "input") -> list[str]:
-        """Human-readable lines for the CLI and diagnostics (empty when nothing happened)."""
-        out = []
-        if self.dropped_stamps:
-            out.append(
-                f"{self.dropped_stamps} {what} sample(s) without a finite time stamp were left out"
-            )
-        if self.bridged_gaps:
-            out.append(
-                f"{self.bridged_samples} missing {what} sample(s) in {self.bridged_gaps} "
-                f"short gap(s) "
-                f"were bridged"
-            )
-        for a, b in self.long_gaps:
-            out.append(f"{what} gap of {b - a:.3f} s from t = {a:.3f} s: no estimate across it")
-        return out
 
 
 @dataclass
@@ -268,6 +234,18 @@ def _read_lattice(
     return values, valid
 
 
+def _check_span(t: np.ndarray, f_out: float, what: str) -> None:
+    """UserError when the stamps (s from the first) span far more grid than there are samples."""
+    if t[-1] * f_out <= 2 * t.size + MAX_EMPTY_GRID_POINTS:
+        return
+    i = int(np.argmax(np.diff(t)))
+    raise UserError(
+        f"{what}: {t.size} samples span {t[-1]:.6g} s; the gap of {t[i + 1] - t[i]:.6g} s after "
+        f"sample {i + 1} is too long to lay on one grid (a wrong time stamp? or split the record "
+        "there)"
+    )
+
+
 def _linear(t: np.ndarray, hv: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Held channels at ``times``: linear between the stamps either side (clamped at the ends)."""
     lo = np.clip(np.searchsorted(t, times, side="right") - 1, 0, t.size - 2)
@@ -336,6 +314,7 @@ def resample(
     period = nominal_period_s(t, input_rate_hz, what)
     f_out = float(rate_hz) if rate_hz else grid_rate_hz(1.0 / period)
     kernel = Kernel.for_rates(1.0 / period, f_out)
+    _check_span(t - t[0], f_out, what)
     long_idx, report = _gap_intervals(t, period)
     report.dropped_stamps = int((~stamped).sum())
     report.invalid_samples = int((~ok).sum())
@@ -343,7 +322,12 @@ def resample(
     origin = float(t[0])
     t = t - origin
     n_out = int(np.floor(t[-1] * f_out + 1e-9)) + 1
-    hv = np.where(np.isfinite(hv), hv, 0.0)
+    # A NaN speed is unknown, not standstill: as 0 it would shift every later distance.
+    bad_held = ~np.all(np.isfinite(hv), axis=1)
+    if bad_held.any():
+        report.held_nonfinite = int(bad_held.sum())
+        report.held_longest_s = nonfinite_runs_s(t, np.where(bad_held, np.nan, 0.0))[1]
+        hv = np.column_stack([bridge_nonfinite(t, c) for c in hv.T])
     y = np.empty((n_out, x.shape[1]))
     good = np.empty(n_out, dtype=bool)
     for m0 in range(0, n_out, _BLOCK):  # in blocks: an hour at 4 kHz stays small in memory
@@ -391,6 +375,7 @@ class StreamingResampler:
         self._t = np.empty(0)
         self._x = np.empty((0, self._k))
         self._h = np.empty((0, self._j))
+        self._held_nonfinite = 0  # in the samples being pushed (for their GapReport)
         self._ok = np.empty(0, dtype=bool)
         self._t0: float | None = None
         self._origin: float | None = None  # the first stamp: kept times are relative to it
@@ -421,12 +406,7 @@ class StreamingResampler:
             ok &= np.asarray(valid, dtype=bool)
         stamped = np.isfinite(t)
         self.gaps.dropped_stamps += int((~stamped).sum())
-        t, x, hv, ok = (
-            t[stamped],
-            x[stamped],
-            np.where(np.isfinite(hv[stamped]), hv[stamped], 0.0),
-            ok[stamped],
-        )
+        t, x, hv, ok = t[stamped], x[stamped], self._hold_last_finite(hv[stamped]), ok[stamped]
         if self._origin is None and t.size:
             # Epoch stamps (~1.7e9 s) resolve only ~0.2 us: work from the first stamp.
             self._origin = float(t[0])
@@ -434,6 +414,7 @@ class StreamingResampler:
         _check_increasing(np.concatenate([self._t[-1:], t]), self.what)
         _, report = _gap_intervals(np.concatenate([self._t[-1:], t]), self.period)
         report.invalid_samples = int((~ok).sum())
+        report.held_nonfinite, self._held_nonfinite = self._held_nonfinite, 0
         self.gaps.merge(report)
         self._t, self._x = np.concatenate([self._t, t]), np.vstack([self._x, x])
         self._h, self._ok = np.vstack([self._h, hv]), np.concatenate([self._ok, ok])
@@ -464,6 +445,26 @@ class StreamingResampler:
             input_rate_hz=self.input_rate_hz,
             gaps=report,
         )
+
+    def _hold_last_finite(self, hv: np.ndarray) -> np.ndarray:
+        """Non-finite held values (a NaN speed) as the last finite one before them (causal).
+
+        Offline the speed is interpolated across them; live the next finite value is not known
+        yet, and 0 would read as standstill and shift every later distance.
+        """
+        bad = ~np.isfinite(hv)
+        if not bad.any():
+            return hv
+        self._held_nonfinite = int(bad.any(axis=1).sum())
+        out = hv.copy()
+        for j in range(out.shape[1]):
+            col = out[:, j]
+            prev = self._h[-1, j] if len(self._h) else np.nan
+            filled = np.concatenate([[prev], col])
+            ok = np.isfinite(filled)
+            last = np.maximum.accumulate(np.where(ok, np.arange(filled.size), 0))
+            col[:] = np.where(ok[last], filled[last], 0.0)[1:]
+        return out
 
     def _trim(self) -> None:
         """Keep the stamps the next grid point's taps (and their cubics) need."""
