@@ -15,6 +15,17 @@ from road_id.identification.targets import bandpass_distance
 from road_id.series import runs
 
 DEFAULT_OUTPUT_DX_M = 0.1
+# The per-point arrays of a ProfileEstimate, in its field order.
+PROFILE_ARRAYS = (
+    "distance_m",
+    "time_s",
+    "left_m",
+    "right_m",
+    "avg_m",
+    "sigma_left_m",
+    "sigma_right_m",
+    "sigma_avg_m",
+)
 
 
 @dataclass
@@ -50,6 +61,16 @@ class ProfileEstimate:
 
     def __len__(self) -> int:
         return self.distance_m.size
+
+    @classmethod
+    def concatenate(cls, parts: list["ProfileEstimate"]) -> "ProfileEstimate":
+        """Join consecutive stretches of one identifier (gaps are not carried over)."""
+        first = parts[0]
+        return cls(
+            *(np.concatenate([getattr(p, k) for p in parts]) for k in PROFILE_ARRAYS),
+            method=first.method,
+            tracks_separable=first.tracks_separable,
+        )
 
     def subset(self, keep: np.ndarray) -> "ProfileEstimate":
         """Return the points where ``keep`` is True (gaps are not carried over)."""

@@ -24,25 +24,6 @@ from road_id.signals import ImuChannels, Measurements
 SPEED_HISTORY_S = 120.0  # speed samples kept to read the speed at a profile point's time
 
 
-def _concat(parts: list[ProfileEstimate]) -> ProfileEstimate:
-    first = parts[0]
-    keys = (
-        "distance_m",
-        "time_s",
-        "left_m",
-        "right_m",
-        "avg_m",
-        "sigma_left_m",
-        "sigma_right_m",
-        "sigma_avg_m",
-    )
-    return ProfileEstimate(
-        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in keys},
-        method=first.method,
-        tracks_separable=first.tracks_separable,
-    )
-
-
 class SmootherGRNNIdentifier:
     """The smoother and its learned correction for one car (an :class:`Identifier`)."""
 
@@ -129,7 +110,9 @@ class SmootherGRNNStream:
         self._t, self._u = self._t[keep], self._u[keep]
         new = self._smoother.push(time_s, speed_mps, body_acc, valid, distance_m, imu)
         for part in new:
-            self._buffer = part if self._buffer is None else _concat([self._buffer, part])
+            self._buffer = (
+                part if self._buffer is None else ProfileEstimate.concatenate([self._buffer, part])
+            )
         return self._emit(final=False)
 
     def flush(self) -> list[ProfileEstimate]:

@@ -6,20 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from road_id.identification.profile import ProfileEstimate
+from road_id.identification.profile import PROFILE_ARRAYS, ProfileEstimate
 from road_id.io.profile_csv import SEPARABLE_COLUMN
 
-ESTIMATE_COLUMNS = (
-    "distance_m",
-    "time_s",
-    "left_m",
-    "right_m",
-    "avg_m",
-    "sigma_left_m",
-    "sigma_right_m",
-    "sigma_avg_m",
-    SEPARABLE_COLUMN,
-)
+ESTIMATE_COLUMNS = (*PROFILE_ARRAYS, SEPARABLE_COLUMN)
 TRUTH_COLUMNS = ("truth_left_m", "truth_right_m", "truth_avg_m")
 
 

@@ -96,13 +96,7 @@ def test_streaming_corrects_what_the_smoother_streams_exactly_as_offline(micro_c
     v = np.concatenate([p.avg_m for p in parts])
     assert np.all(np.diff(d) > 0) and d.size > 2000  # every point once, in order
     # The same smoother output, corrected as a whole: the streamed correction is exact.
-    ks = smoother_parts[0]
-    for p in smoother_parts[1:]:
-        ks = ProfileEstimate(
-            *(np.concatenate([getattr(ks, f), getattr(p, f)]) for f in _ARRAYS),
-            method=ks.method,
-            tracks_separable=False,
-        )
+    ks = ProfileEstimate.concatenate(smoother_parts)
     speed = np.interp(ks.time_s, m.time_s, m.speed_mps)
     whole = small_model.estimator.correct(ks, speed)
     np.testing.assert_allclose(d, whole.distance_m[: d.size], atol=1e-9)
@@ -112,18 +106,6 @@ def test_streaming_corrects_what_the_smoother_streams_exactly_as_offline(micro_c
     ref = np.interp(d, offline.distance_m, offline.avg_m)
     assert np.sqrt(np.mean((v - ref) ** 2)) < 0.1 * np.std(offline.avg_m)
     assert np.all(np.isfinite(np.concatenate([p.sigma_avg_m for p in parts])))
-
-
-_ARRAYS = (
-    "distance_m",
-    "time_s",
-    "left_m",
-    "right_m",
-    "avg_m",
-    "sigma_left_m",
-    "sigma_right_m",
-    "sigma_avg_m",
-)
 
 
 def test_the_model_file_round_trips_and_names_the_smoother_stage(micro_car, small_model, tmp_path):
