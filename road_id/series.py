@@ -59,6 +59,9 @@ def trapezoid_distance(
     return start_m + np.concatenate([[0.0], np.cumsum(steps)])
 
 
+LONG_GAP_PERIODS = 1000.0  # an interval this many periods long splits the stamps for the fit
+
+
 def stamp_period_s(time_s: np.ndarray) -> float:
     """Return a stream's sampling period (s) measured from its stamps.
 
@@ -74,6 +77,12 @@ def stamp_period_s(time_s: np.ndarray) -> float:
         return float("nan")
     dt = np.diff(t)
     period = float(np.median(dt))
+    long = dt > LONG_GAP_PERIODS * period
+    if long.any() and period > 0:
+        # A gap of years (a wrong stamp) would swamp the fit: fit the longest run without one.
+        edges = np.concatenate([[0], np.flatnonzero(long) + 1, [t.size]])
+        a, b = max(zip(edges[:-1], edges[1:]), key=lambda e: e[1] - e[0])
+        return stamp_period_s(t[a:b])
     for _ in range(2):  # the first fit sharpens the period that counts the missing samples
         k = np.concatenate([[0.0], np.cumsum(np.maximum(1.0, np.rint(dt / period)))])
         kc = k - k.mean()
