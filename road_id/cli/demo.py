@@ -7,6 +7,7 @@ from pathlib import Path
 
 from road_id.cli.demo_run import DemoConfig, run_demo
 from road_id.errors import UserError
+from road_id.identification import registry
 from road_id.model.iso8608 import class_gd_n0
 
 
@@ -33,6 +34,12 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--compression", choices=("none", "zstd"), default="none", help="MCAP chunk compression"
     )
+    p.add_argument(
+        "--method",
+        choices=registry.names(),
+        default=registry.DEFAULT,
+        help=f"the live identifier's method (default {registry.DEFAULT})",
+    )
     p.set_defaults(handler=run)
 
 
@@ -51,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
             bags_dir=Path(args.bags_dir),
             name=args.name,
             compression=args.compression,
+            method=args.method,
         )
     )
     return 0
