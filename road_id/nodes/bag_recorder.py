@@ -11,7 +11,7 @@ A topic is subscribed once it has a publisher: its type is taken from the graph
 reliable only when all publishers are reliable, otherwise best effort; transient local
 only when all are. History keep-last of ``qos_depth``.
 
-Parameters (read-only once recording):
+Parameters (all read-only):
 
 ===================== ============== ==========================================================
 ``topics``            string[]       topics to record (relative names resolve in the node's
@@ -26,7 +26,19 @@ Parameters (read-only once recording):
                                      (a timer); bounds what a crash loses. 0 = by size only
 ``executor``          string         ``events`` (rclpy's experimental EventsExecutor, about 4x
                                      less CPU per message) or ``single`` (SingleThreadedExecutor)
+``autostart``         bool           configure and activate at start (default true); false:
+                                     wait in ``unconfigured`` for ``ros2 lifecycle set``
 ===================== ============== ==========================================================
+
+A managed (lifecycle) node: ``configure`` opens a new bag (directory, first file,
+metadata.yaml), ``activate`` subscribes (discovery and the flush timer start),
+``deactivate`` unsubscribes and writes the open chunk out (the bag stays open: a later
+``activate`` appends to it), ``cleanup`` closes the bag, ``shutdown`` closes it from any
+state. A transition that meets a bad path or a file-system error logs one line and fails:
+``configure`` returns FAILURE (the node stays ``unconfigured``); a write error during
+``deactivate`` or ``cleanup`` returns ERROR and the node releases the bag and goes back
+to ``unconfigured``. Each ``configure`` needs a new directory: an explicit ``output`` is
+used once (it is never overwritten), '' takes a new UTC time name.
 
 SIGINT and SIGTERM close the bag cleanly (summary, footer, metadata.yaml) and the node
 logs the message count per topic. A file-system error (a full disk) ends the recording:
@@ -40,223 +52,62 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
-from datetime import datetime, timezone
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.topic_endpoint_info import TopicEndpointInfo
 
-from road_id.errors import ConfigError, UserError
+from road_id.errors import UserError
 from road_id.io.bags import BagWriteError, BagWriter, WriteSummary, resolve_msg_class
-from road_id.io.bags.qos import qos_from_rmw
+from road_id.nodes.bag_recorder_params import (
+    DEFAULT_TOPICS,
+    EXECUTORS,
+    PARAMETERS,
+    RecorderConfig,
+    bag_directory,
+    declare_parameters,
+    default_output,
+    offered_qos,
+    subscription_qos,
+    validate_config,
+)
+
+__all__ = [
+    "DEFAULT_TOPICS",
+    "EXECUTORS",
+    "BagRecorder",
+    "RecorderConfig",
+    "bag_directory",
+    "default_output",
+    "main",
+    "offered_qos",
+    "subscription_qos",
+    "validate_config",
+]
 
 NODE_NAME = "bag_recorder"
 DRAIN_S = 0.2  #: after a stop signal, keep taking queued messages this long (s)
 FLUSH_CHECKS = 4  #: flush-timer ticks per chunk_interval_s (loss <= 1.25 intervals)
-_PARAMETERS = (
-    "topics",
-    "output",
-    "max_duration_s",
-    "max_size_mb",
-    "compression",
-    "qos_depth",
-    "discovery_period_s",
-    "chunk_interval_s",
-    "executor",
-)
-EXECUTORS = ("events", "single")
-DEFAULT_TOPICS = [
-    "imu/data_raw",
-    "body/accel",
-    "odom",
-    "road/truth",
-    "fix",
-    "road/profile",
-    "road/roughness",
-    "/diagnostics",
-]
+SUCCESS = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
+ERROR = TransitionCallbackReturn.ERROR
 
 
-@dataclass(frozen=True)
-class RecorderConfig:
-    """Validated recorder parameters."""
-
-    topics: tuple[str, ...]
-    output: Path
-    max_duration_s: float
-    max_size_mb: float
-    compression: str
-    qos_depth: int
-    discovery_period_s: float
-    chunk_interval_s: float
-    executor: str = "events"
-
-
-def default_output(now: datetime | None = None) -> Path:
-    """``bags/road_id_<UTC YYYY_MM_DD-HH_MM_SS>`` (rosbag2's naming style)."""
-    now = now or datetime.now(timezone.utc)
-    return Path("bags") / f"road_id_{now.strftime('%Y_%m_%d-%H_%M_%S')}"
-
-
-def validate_config(
-    topics: Sequence[str],
-    output: str,
-    max_duration_s: float,
-    max_size_mb: float,
-    compression: str,
-    qos_depth: int,
-    discovery_period_s: float = 0.25,
-    chunk_interval_s: float = 1.0,
-    executor: str = "events",
-) -> RecorderConfig:
-    """Check every parameter; ConfigError names the parameter and the reason."""
-    names = [t.strip() for t in topics]
-    if not names or any(not t for t in names):
-        raise ConfigError("parameter 'topics': need at least one non-empty topic name")
-    if len(set(names)) != len(names):
-        raise ConfigError(f"parameter 'topics': duplicate names in {names}")
-    if not max_duration_s >= 0:
-        raise ConfigError(
-            f"parameter 'max_duration_s' must be >= 0 (0 = no split), got {max_duration_s}"
-        )
-    if not max_size_mb >= 0:
-        raise ConfigError(
-            f"parameter 'max_size_mb' must be >= 0 (0 = no split), got {max_size_mb}"
-        )
-    if compression not in ("none", "zstd"):
-        raise ConfigError(f"parameter 'compression' must be 'none' or 'zstd', got {compression!r}")
-    if qos_depth < 1:
-        raise ConfigError(f"parameter 'qos_depth' must be >= 1, got {qos_depth}")
-    if not discovery_period_s > 0:
-        raise ConfigError(f"parameter 'discovery_period_s' must be > 0, got {discovery_period_s}")
-    if not chunk_interval_s >= 0:
-        raise ConfigError(f"parameter 'chunk_interval_s' must be >= 0, got {chunk_interval_s}")
-    if executor not in EXECUTORS:
-        raise ConfigError(
-            f"parameter 'executor' must be one of {', '.join(EXECUTORS)}, got {executor!r}"
-        )
-    out = Path(output) if output.strip() else default_output()
-    if out.exists():
-        raise ConfigError(f"parameter 'output': {out} exists already; refusing to overwrite")
-    return RecorderConfig(
-        tuple(names),
-        out,
-        float(max_duration_s),
-        float(max_size_mb),
-        compression,
-        int(qos_depth),
-        float(discovery_period_s),
-        float(chunk_interval_s),
-        executor,
-    )
-
-
-def subscription_qos(publishers: Sequence[TopicEndpointInfo], depth: int) -> QoSProfile:
-    """Build a QoS that matches every publisher (see the module docstring)."""
-    profiles = [p.qos_profile for p in publishers]
-    reliable = bool(profiles) and all(
-        q.reliability == ReliabilityPolicy.RELIABLE for q in profiles
-    )
-    latched = bool(profiles) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles
-    )
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
-
-
-def offered_qos(publishers: Sequence[TopicEndpointInfo]) -> list[Any]:
-    """Return the publishers' QoS as rosbags Qos tuples, for ``offered_qos_profiles``."""
-    out = []
-    for info in publishers:
-        q = info.qos_profile
-        out.append(
-            qos_from_rmw(
-                history=int(q.history),
-                depth=int(q.depth),
-                reliability=int(q.reliability),
-                durability=int(q.durability),
-                deadline_ns=q.deadline.nanoseconds,
-                lifespan_ns=q.lifespan.nanoseconds,
-                liveliness=int(q.liveliness),
-                liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
-                avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
-            )
-        )
-    return out
-
-
-class BagRecorder(Node):
-    """Records the configured topics; call :meth:`close` (or let :func:`main` do it)."""
+class BagRecorder(LifecycleNode):
+    """Records the configured topics as a managed node; :meth:`close` ends it (see the module)."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
-        ro = {"read_only": True}
-        self.declare_parameter(
-            "topics",
-            list(DEFAULT_TOPICS),
-            ParameterDescriptor(description="topics to record", **ro),
-        )
-        self.declare_parameter(
-            "output",
-            "",
-            ParameterDescriptor(
-                description="bag directory to create ('' = bags/road_id_<UTC time>)", **ro
-            ),
-        )
-        self.declare_parameter(
-            "max_duration_s",
-            0.0,
-            ParameterDescriptor(description="split after this many seconds (0 = never)", **ro),
-        )
-        self.declare_parameter(
-            "max_size_mb",
-            0.0,
-            ParameterDescriptor(description="split at this many MB (10^6 bytes; 0 = never)", **ro),
-        )
-        self.declare_parameter(
-            "compression",
-            "none",
-            ParameterDescriptor(description="'none' or 'zstd' chunk compression", **ro),
-        )
-        self.declare_parameter(
-            "qos_depth", 1000, ParameterDescriptor(description="subscription history depth", **ro)
-        )
-        self.declare_parameter(
-            "discovery_period_s",
-            0.25,
-            ParameterDescriptor(
-                description="period of the search for topics not yet found (s)", **ro
-            ),
-        )
-        self.declare_parameter(
-            "chunk_interval_s",
-            1.0,
-            ParameterDescriptor(description="write the open MCAP chunk out this often (s)", **ro),
-        )
-        self.declare_parameter(
-            "executor",
-            "events",
-            ParameterDescriptor(
-                description="'events' (experimental EventsExecutor) or 'single'", **ro
-            ),
-        )
+        declare_parameters(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         get = self.get_parameter
-        self.config = validate_config(
+        self.config: RecorderConfig = validate_config(
             list(get("topics").value or []),
             str(get("output").value),
             float(get("max_duration_s").value),
@@ -267,34 +118,155 @@ class BagRecorder(Node):
             float(get("chunk_interval_s").value),
             str(get("executor").value),
         )
-        self.writer = BagWriter(
-            self.config.output,
-            max_duration_s=self.config.max_duration_s,
-            max_size_bytes=int(self.config.max_size_mb * 1e6),
-            compression=self.config.compression,
-            chunk_interval_s=self.config.chunk_interval_s,
-            custom_data={"recorder": f"road_id {NODE_NAME}"},
-        )
-        self.writer.open()
-        self._pending = {self.resolve_topic_name(t) for t in self.config.topics}
-        self._recording_subs: dict[str, Any] = {}
-        self._closed = False
+        self.writer: BagWriter | None = None  #: the open bag (configured and later)
+        self.summary: WriteSummary | None = None  #: what the last closed bag holds
         self.failure: BagWriteError | None = None  #: set when the file system failed
+        self.transition_error: UserError | None = None  #: why the last transition failed
+        self.finished = False  #: shut down (finalized): nothing left to do
+        self._recording = False
+        self._pending: set[str] = set()
+        self._recording_subs: dict[str, Any] = {}
+        self._timer: Any = None
+        self._flush_timer: Any = None
         self._lock = threading.Lock()
-        self.get_logger().info(f"recording {sorted(self._pending)} into {self.config.output}")
+        if bool(get("autostart").value):
+            for trigger in (self.trigger_configure, self.trigger_activate):
+                if trigger() != SUCCESS:
+                    error = self.transition_error or UserError("bag_recorder failed to start")
+                    self.destroy_node()
+                    raise error
+
+    # ------------------------------------------------------------------ transitions
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Open a new bag: its directory, first file and metadata.yaml."""
+        try:
+            out = bag_directory(self.config)
+            writer = BagWriter(
+                out,
+                max_duration_s=self.config.max_duration_s,
+                max_size_bytes=int(self.config.max_size_mb * 1e6),
+                compression=self.config.compression,
+                chunk_interval_s=self.config.chunk_interval_s,
+                custom_data={"recorder": f"road_id {NODE_NAME}"},
+            )
+            writer.open()
+        except UserError as exc:
+            return self._refuse("configure", exc, FAILURE)
+        with self._lock:
+            self.writer, self.failure, self.summary = writer, None, None
+            self._pending = {self.resolve_topic_name(t) for t in self.config.topics}
+        self.get_logger().info(f"opened bag {out} for {sorted(self._pending)}")
+        return SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Start recording: subscribe to the topics found, look for the others."""
+        with self._lock:
+            if self.writer is None or self.failure is not None:
+                return self._refuse("activate", UserError("no open bag to record into"), FAILURE)
+            self._recording = True
         self._timer = self.create_timer(self.config.discovery_period_s, self._discover)
         # An idle recorder must also write its open chunk out, or a crash loses it.
-        self._flush_timer = (
-            self.create_timer(max(self.config.chunk_interval_s / FLUSH_CHECKS, 0.01), self._flush)
-            if self.config.chunk_interval_s
-            else None
-        )
+        if self.config.chunk_interval_s:
+            period = max(self.config.chunk_interval_s / FLUSH_CHECKS, 0.01)
+            self._flush_timer = self.create_timer(period, self._flush)
+        self.get_logger().info(f"recording into {self.writer.path}")
         self._discover()
+        return SUCCESS
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Stop recording and write the open chunk out; the bag stays open."""
+        self._stop_recording()
+        writer = self.writer
+        if writer is None:
+            return SUCCESS
+        try:
+            writer.flush()
+        except BagWriteError as exc:
+            with self._lock:
+                self._fail(exc)
+            return self._refuse("deactivate", exc, ERROR)
+        self.get_logger().info(
+            f"paused; {writer.message_count} messages in {writer.path} so far, all on disk"
+        )
+        return SUCCESS
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Close the bag (summary, footer, metadata.yaml)."""
+        return self._close_bag("cleanup", ERROR)
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """Close the bag from any state; the node has nothing left to do."""
+        self.finished = True
+        return self._close_bag("shutdown", FAILURE)
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        """Release what a failed transition left (back to unconfigured)."""
+        self._close_bag("error processing", SUCCESS)
+        return SUCCESS
+
+    def _refuse(
+        self, transition: str, exc: Exception, result: TransitionCallbackReturn
+    ) -> TransitionCallbackReturn:
+        """Log why a transition failed (one line) and return ``result``."""
+        self.transition_error = exc if isinstance(exc, UserError) else UserError(str(exc))
+        self.get_logger().error(f"{transition} failed: {exc}")
+        return result
+
+    def _stop_recording(self) -> None:
+        """Unsubscribe and stop the timers; recorded topics become pending again."""
+        with self._lock:
+            self._recording = False
+            subs = list(self._recording_subs.items())
+            self._recording_subs.clear()
+            self._pending.update(topic for topic, _ in subs)
+        for _, sub in subs:
+            self.destroy_subscription(sub)
+        for timer in (self._timer, self._flush_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._timer = self._flush_timer = None
+
+    def _close_bag(
+        self, transition: str, on_write_error: TransitionCallbackReturn
+    ) -> TransitionCallbackReturn:
+        self._stop_recording()
+        with self._lock:
+            writer, self.writer = self.writer, None
+        if writer is None:
+            return SUCCESS
+        result = SUCCESS
+        try:
+            summary = writer.close()
+        except BagWriteError as exc:
+            with self._lock:
+                self._fail(exc)
+            result = self._refuse(transition, exc, on_write_error)
+            summary = writer.close()  # after the failure: what was completed
+        self.summary = summary
+        self._log_summary(summary)
+        return result
+
+    def _log_summary(self, summary: WriteSummary) -> None:
+        log = self.get_logger()
+        if self.failure is not None:
+            log.error(
+                f"recording ended by a write failure; {summary.message_count} "
+                f"messages in {len(summary.files)} complete file(s)"
+            )
+        else:
+            log.info(
+                f"closed bag {summary.path}: {summary.message_count} messages in "
+                f"{len(summary.files)} file(s)"
+            )
+        for topic, n in sorted(summary.topic_counts.items()):
+            log.info(f"  {topic}: {n}")
+        for topic in sorted(self._pending - set(summary.topic_counts)):
+            log.warning(f"  {topic}: never published, not recorded")
 
     # ------------------------------------------------------------------ discovery
     def _discover(self) -> None:
         with self._lock:
-            if self._closed or not self._pending:
+            if not self._recording or self.writer is None or not self._pending:
                 return
             graph = dict(self.get_topic_names_and_types())
             for topic in sorted(self._pending):
@@ -315,6 +287,7 @@ class BagRecorder(Node):
                         for p in publishers
                         if p.topic_type == msgtype and p.topic_type_hash.version > 0
                     }
+                    # The same topic again (after a deactivate) keeps its first spec.
                     self.writer.add_topic(
                         topic,
                         msgtype,
@@ -334,13 +307,13 @@ class BagRecorder(Node):
                 self.get_logger().info(
                     f"subscribed to {topic} [{msgtype}], {qos.reliability.name.lower()}"
                 )
-            if not self._pending:
+            if not self._pending and self._timer is not None:
                 self._timer.cancel()
 
     def _on_message(self, topic: str, data: bytes) -> None:
         stamp = self.get_clock().now().nanoseconds
         with self._lock:
-            if self._closed or self.failure is not None:
+            if not self._recording or self.writer is None or self.failure is not None:
                 return
             try:
                 self.writer.write(topic, stamp, data)
@@ -349,7 +322,7 @@ class BagRecorder(Node):
 
     def _flush(self) -> None:
         with self._lock:
-            if self._closed or self.failure is not None:
+            if not self._recording or self.writer is None or self.failure is not None:
                 return
             try:
                 self.writer.flush_if_due()
@@ -363,14 +336,14 @@ class BagRecorder(Node):
             self.get_logger().error(str(exc))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        fixed = [p.name for p in params if p.name in _PARAMETERS]
+        fixed = [p.name for p in params if p.name in PARAMETERS]
         if not fixed:
             return SetParametersResult(successful=True)
         names = ", ".join(fixed)
         return SetParametersResult(
             successful=False,
-            reason=f"bag_recorder parameters are fixed while recording "
-            f"({names}); restart the node to change them",
+            reason=f"bag_recorder parameters are read-only ({names}); "
+            "restart the node to change them",
         )
 
     # ------------------------------------------------------------------ state
@@ -384,40 +357,14 @@ class BagRecorder(Node):
         """Configured topics not yet seen with a publisher."""
         return sorted(self._pending)
 
-    def close(self) -> WriteSummary:
-        """Stop recording, close the bag and log the count per topic. Idempotent."""
-        with self._lock:
-            first = not self._closed
-            self._closed = True
-        if first:
-            for sub in self._recording_subs.values():
-                self.destroy_subscription(sub)
-            self._timer.cancel()
-            if self._flush_timer is not None:
-                self._flush_timer.cancel()
-        try:
-            summary = self.writer.close()
-        except BagWriteError as exc:
-            with self._lock:
-                self._fail(exc)
-            summary = self.writer.close()  # after the failure: what was completed
-        if first:
-            log = self.get_logger()
-            if self.failure is not None:
-                log.error(
-                    f"recording ended by a write failure; {summary.message_count} "
-                    f"messages in {len(summary.files)} complete file(s)"
-                )
-            else:
-                log.info(
-                    f"closed bag {summary.path}: {summary.message_count} messages in "
-                    f"{len(summary.files)} file(s)"
-                )
-            for topic, n in sorted(summary.topic_counts.items()):
-                log.info(f"  {topic}: {n}")
-            for topic in sorted(self._pending):
-                log.warning(f"  {topic}: never published, not recorded")
-        return summary
+    def close(self) -> WriteSummary | None:
+        """Shut the node down (closing the bag) from any state; idempotent.
+
+        Returns what the last closed bag holds (None if none was opened).
+        """
+        if not self.finished:
+            self.trigger_shutdown()
+        return self.summary
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -438,11 +385,17 @@ def main(args: Sequence[str] | None = None) -> int:
             EventsExecutor() if node.config.executor == "events" else SingleThreadedExecutor()
         )
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok() and node.failure is None:
+        # Ends on a signal, a write failure, or 'ros2 lifecycle set bag_recorder shutdown'.
+        while not stop.is_set() and rclpy.ok() and node.failure is None and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         # Take what arrived before the signal but is still queued in the middleware.
         deadline = time.monotonic() + DRAIN_S
-        while rclpy.ok() and time.monotonic() < deadline and node.failure is None:
+        while (
+            rclpy.ok()
+            and time.monotonic() < deadline
+            and node.failure is None
+            and not node.finished
+        ):
             executor.spin_once(timeout_sec=0.01)
         node.close()
         return 1 if node.failure is not None else 0
