@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -41,23 +42,36 @@ def on_disk(out: Path) -> int:
         return sum(1 for _ in iter_messages(mfile, lambda d: None))
 
 
-def call(node: Node, srv_type: type, name: str, request: object, timeout: float = 10.0):
-    client = node.create_client(srv_type, name)
-    assert client.wait_for_service(timeout_sec=timeout), f"no service {name}"
-    future = client.call_async(request)
-    assert wait_for(future.done, timeout), f"no answer from {name}"
-    node.destroy_client(client)
-    return future.result()
+class Lifecycle:
+    """Clients of the recorder's ChangeState and GetState services, made once and kept.
 
+    A service may be discovered before its reply path is: GetState (idempotent) is retried.
+    """
 
-def change_state(node: Node, transition: int) -> bool:
-    request = ChangeState.Request()
-    request.transition.id = transition
-    return call(node, ChangeState, "/bag_recorder/change_state", request).success
+    def __init__(self, node: Node) -> None:
+        self.change = node.create_client(ChangeState, "/bag_recorder/change_state")
+        self.get = node.create_client(GetState, "/bag_recorder/get_state")
 
+    def _call(self, client: Any, request: object, timeout: float) -> Any:
+        assert client.wait_for_service(timeout_sec=10), f"no service {client.srv_name}"
+        future = client.call_async(request)
+        if not wait_for(future.done, timeout):
+            client.remove_pending_request(future)
+            return None
+        return future.result()
 
-def state(node: Node) -> str:
-    return call(node, GetState, "/bag_recorder/get_state", GetState.Request()).current_state.label
+    def set(self, transition: int) -> bool:
+        request = ChangeState.Request()
+        request.transition.id = transition
+        response = self._call(self.change, request, 10.0)
+        assert response is not None, "no answer from change_state"
+        return response.success
+
+    def state(self) -> str:
+        for _ in range(10):
+            if (response := self._call(self.get, GetState.Request(), 1.0)) is not None:
+                return response.current_state.label
+        raise AssertionError("no answer from get_state")
 
 
 def reliable_source(ctx: Context, n: int) -> tuple[Node, object]:
@@ -72,22 +86,23 @@ def test_without_autostart_nothing_is_recorded_until_configure_and_activate(
     n = 50
     out = tmp_path / "bag"
     source, pub = reliable_source(ctx, n)
+    lc = Lifecycle(source)
     rec = recorder(ctx, out, topics=["imu/data_raw"], autostart=False)
     spin(source, rec)
-    assert state(source) == "unconfigured"
+    assert lc.state() == "unconfigured"
     for i in range(10):  # published before activate: not recorded
         pub.publish(make_imu(1000 + i))
     time.sleep(0.3)
     assert not out.exists() and rec.writer is None and pub.get_subscription_count() == 0
 
-    assert change_state(source, Transition.TRANSITION_CONFIGURE)
-    assert state(source) == "inactive"
+    assert lc.set(Transition.TRANSITION_CONFIGURE)
+    assert lc.state() == "inactive"
     assert (out / "metadata.yaml").is_file() and (out / "bag_0.mcap").is_file()
     time.sleep(0.3)
     assert pub.get_subscription_count() == 0  # inactive: the bag is open, nothing subscribed
 
-    assert change_state(source, Transition.TRANSITION_ACTIVATE)
-    assert state(source) == "active"
+    assert lc.set(Transition.TRANSITION_ACTIVATE)
+    assert lc.state() == "active"
     assert wait_for(lambda: pub.get_subscription_count() == 1)
     for i in range(n):
         pub.publish(make_imu(i))
@@ -105,6 +120,7 @@ def test_deactivate_writes_the_open_chunk_and_cleanup_closes_the_bag(
     n, m = 30, 20
     out = tmp_path / "bag"
     source, pub = reliable_source(ctx, n)
+    lc = Lifecycle(source)
     # chunk_interval_s 0: no idle flush, so only the deactivate can write the chunk out
     rec = recorder(ctx, out, topics=["imu/data_raw"], chunk_interval_s=0.0)
     spin(source, rec)
@@ -136,7 +152,7 @@ def test_deactivate_writes_the_open_chunk_and_cleanup_closes_the_bag(
     # A second configure would overwrite the explicit output: refused, still unconfigured.
     assert rec.trigger_configure() == TransitionCallbackReturn.FAILURE
     assert "exists already" in str(rec.transition_error)
-    assert state(source) == "unconfigured"
+    assert lc.state() == "unconfigured"
     assert bag_info(out).message_count == n + m
 
 
@@ -146,13 +162,48 @@ def test_a_configure_into_an_unwritable_directory_fails_the_transition(
     (tmp_path / "file").write_text("not a directory\n")
     out = tmp_path / "file" / "bag"  # unwritable also for root: its parent is a file
     source = Node("client", context=ctx)
+    lc = Lifecycle(source)
     rec = recorder(ctx, out, topics=["imu/data_raw"], autostart=False)
     spin(source, rec)
-    assert not change_state(source, Transition.TRANSITION_CONFIGURE)
-    assert state(source) == "unconfigured" and rec.writer is None
+    assert not lc.set(Transition.TRANSITION_CONFIGURE)
+    assert lc.state() == "unconfigured" and rec.writer is None
     assert "cannot create bag directory" in str(rec.transition_error)
     err = capfd.readouterr().err
     assert "configure failed: cannot create bag directory" in err and "Traceback" not in err
     # With autostart (ros2 run): the same reason as a UserError, which main prints in one line.
     with pytest.raises(UserError, match="cannot create bag directory"):
         recorder(ctx, out, topics=["imu/data_raw"])
+
+
+@pytest.mark.slow
+def test_the_real_executable_without_autostart_is_driven_by_the_lifecycle_services(
+    ctx: Context, spin: Callable[..., None], tmp_path: Path
+) -> None:
+    n = 100
+    out = tmp_path / "bag"
+    source, pub = reliable_source(ctx, n)
+    lc = Lifecycle(source)  # made before the process starts: discovered by the time it runs
+    spin(source)
+    proc = base._start_recorder(out, "autostart:=false")
+    try:
+        assert lc.state() == "unconfigured"
+        assert not out.exists()
+        assert lc.set(Transition.TRANSITION_CONFIGURE)
+        assert lc.set(Transition.TRANSITION_ACTIVATE)
+        assert wait_for(lambda: pub.get_subscription_count() == 1)
+        for i in range(n):
+            pub.publish(make_imu(i))
+        assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+        time.sleep(0.3)  # let the recorder's executor take the acknowledged samples
+        # 'ros2 lifecycle set /bag_recorder shutdown' from active: the bag closes, exit 0
+        assert lc.set(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+        output, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, output
+    assert f"{TOPIC}: {n}" in output and "Traceback" not in output
+    assert bag_info(out).message_count == n
+    assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
+        make_imu(i) for i in range(n)
+    ]
