@@ -36,9 +36,11 @@ metadata.yaml), ``activate`` subscribes (discovery and the flush timer start),
 ``activate`` appends to it), ``cleanup`` closes the bag, ``shutdown`` closes it from any
 state. A transition that meets a bad path or a file-system error logs one line and fails:
 ``configure`` returns FAILURE (the node stays ``unconfigured``); a write error during
-``deactivate`` or ``cleanup`` returns ERROR and the node releases the bag and goes back
-to ``unconfigured``. Each ``configure`` needs a new directory: an explicit ``output`` is
-used once (it is never overwritten), '' takes a new UTC time name.
+``deactivate`` or ``cleanup`` returns ERROR, the node releases the bag, goes back to
+``unconfigured`` and, as after any file-system error, :func:`main` exits 1. The
+``shutdown`` transition also ends :func:`main` (exit 0). Each ``configure`` needs a new
+directory: an explicit ``output`` is used once (it is never overwritten), '' takes a new
+UTC time name.
 
 SIGINT and SIGTERM close the bag cleanly (summary, footer, metadata.yaml) and the node
 logs the message count per topic. A file-system error (a full disk) ends the recording:

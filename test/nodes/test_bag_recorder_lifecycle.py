@@ -7,6 +7,8 @@ and a configure that cannot create the bag fails the transition with one log lin
 
 from __future__ import annotations
 
+import errno
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -207,3 +209,33 @@ def test_the_real_executable_without_autostart_is_driven_by_the_lifecycle_servic
     assert [deserialize(raw, t) for _, t, _, raw in read_messages(out)] == [
         make_imu(i) for i in range(n)
     ]
+
+
+def test_a_full_disk_at_deactivate_fails_the_transition_and_releases_the_bag(
+    ctx: Context,
+    spin: Callable[..., None],
+    tmp_path: Path,
+    capfd: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    n = 20
+    out = tmp_path / "bag"
+    source, pub = reliable_source(ctx, n)
+    lc = Lifecycle(source)
+    rec = recorder(ctx, out, topics=["imu/data_raw"], chunk_interval_s=0.0)
+    spin(source, rec)
+    assert wait_for(lambda: pub.get_subscription_count() == 1)
+    for i in range(n):
+        pub.publish(make_imu(i))
+    assert wait_for(lambda: rec.writer.topic_counts[TOPIC] == n)
+
+    def full_disk() -> None:  # what the file write raises on a full disk
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(rec.writer._current, "flush", full_disk)
+    assert rec.trigger_deactivate() == TransitionCallbackReturn.ERROR
+    assert lc.state() == "unconfigured" and rec.writer is None  # released by on_error
+    assert rec.failure is not None  # main() ends the process with exit 1
+    err = capfd.readouterr().err
+    assert "deactivate failed: cannot write bag" in err and "No space left on device" in err
+    assert "Traceback" not in err
