@@ -17,8 +17,10 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     from mcap_ros2.decoder import DecoderFactory
 
     from road_id.cli.demo_run import DemoConfig, run_demo
+    from road_id.identification.identify import build_identifier
     from road_id.io.bag_drive import PROFILE_TOPIC, read_profile_topic
     from road_id.io.bags import bag_info
+    from road_id.model.vehicle import load_vehicle
 
     speed = 80.0
     length = 60.0 * speed / 3.6  # 60 s of driving
@@ -41,10 +43,15 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     live = read_profile_topic(bag, PROFILE_TOPIC)
     steps = np.diff(live.distance_m)
     assert np.all(steps > 0) and steps.max() < 0.11  # the profile came continuously, no holes
-    # The profile covers the drive but the identifier's window at each end: the learned windows
-    # are +-3 s (67 m at 80 km/h each side), plus the filter edges and the last update period.
-    lookahead_m = 3.0 * speed / 3.6
-    assert live.distance_m[-1] - live.distance_m[0] > length - 2 * lookahead_m - 40.0
+    # The profile covers the drive but its ends: the last point is published the default
+    # identifier's latency after the front axle passed it (12.3 s, 272 m at 80 km/h, for the
+    # smoother-based default; the drive ends there), the first no later than a learned window's
+    # 3 s past, plus the filter edges and the last update period.
+    u = speed / 3.6
+    identifier = build_identifier(load_vehicle(), source="imu", input_rate_hz=1000.0)
+    latency_m = identifier.stream(1000.0, 0.1, 0.5).latency_s(u) * u
+    assert live.distance_m[-1] > length - latency_m - 40.0
+    assert live.distance_m[0] < 3.0 * u + 20.0
     assert figures["relative_rms_error"] <= 0.10 and figures["correlation"] >= 0.99
     assert figures["offline_vs_live"] <= 1e-3  # road-id identify BAG == the live node
     assert figures["hri_within_10pct"] >= 0.9
