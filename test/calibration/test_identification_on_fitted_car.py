@@ -13,7 +13,12 @@ from road_id.calibration import calibrate
 from road_id.evaluation.evaluate import _segment_agreement
 from road_id.evaluation.scoring import score_estimate
 from road_id.identification import dataset, registry
-from road_id.identification.identify import build_identifier, identify_measurements
+from road_id.identification.identify import (
+    build_identifier,
+    identifier_for_model,
+    identify_measurements,
+)
+from road_id.identification.training import TrainingSpec, train
 from road_id.model.vehicle import load_vehicle
 from road_id.signals import from_drive
 from test.calibration.cases import CASES, case_drive, true_car
@@ -21,9 +26,11 @@ from test.calibration.cases import CASES, case_drive, true_car
 BOOK = load_vehicle()
 
 
-def _identify(car, drive, method: str) -> tuple[float, float]:
+def _identify(car, drive, method: str, model=None) -> tuple[float, float]:
     m = from_drive(drive, use_roll=False)
-    identifier = build_identifier(car, method=method)
+    identifier = (
+        build_identifier(car, method=method) if model is None else identifier_for_model(model, car)
+    )
     est = identify_measurements(identifier, m)
     distance = dataset.front_axle_distance(m.time_s, m.speed_mps)
     scores = score_estimate(est, distance, drive.q[:, :2], identifier.band_m)
@@ -45,11 +52,19 @@ def test_kalman_on_the_fitted_car(name):
 
 @pytest.mark.slow
 def test_the_default_method_on_the_fitted_car_does_as_well_as_on_the_true_car():
-    """Trains the default model for the fitted and for the true car (about 2 min of CPU)."""
+    """Trains the default method for the fitted and for the true car.
+
+    On a smaller spec than the default model's (speeds 55-95 km/h around the drive's 75, class
+    C) to keep the suite short; the learned stage is the same.
+    """
     drive = case_drive("mix", 1000.0)
     fitted = calibrate(BOOK, from_drive(drive, use_roll=False)).fitted
-    error, hri = _identify(fitted, drive, registry.DEFAULT)
-    true_error, _ = _identify(true_car(CASES["mix"]), drive, registry.DEFAULT)
+    spec = TrainingSpec.for_method(
+        registry.DEFAULT, speeds_kmh=(55.0, 75.0, 95.0), classes=("C",), length_m=500.0
+    )
+    true = true_car(CASES["mix"])
+    error, hri = _identify(fitted, drive, registry.DEFAULT, train(fitted, spec))
+    true_error, _ = _identify(true, drive, registry.DEFAULT, train(true, spec))
     assert error <= 0.06, f"{registry.DEFAULT} on the fitted car: {error:.3f}"
     assert error <= true_error + 0.01, f"fitted car {error:.3f}, true car {true_error:.3f}"
     assert hri >= 0.9

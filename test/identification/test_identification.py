@@ -170,10 +170,12 @@ def test_online_identifier_equals_offline_away_from_the_edges(micro_car, small_r
 
 
 @pytest.mark.slow
-def test_default_grnn_with_roll_separates_the_tracks(micro_car):
-    from road_id.identification.defaults import default_model
-
-    model = default_model(micro_car, "grnn", True)
+def test_grnn_with_roll_separates_the_tracks(micro_car):
+    # A smaller spec than the default model's (training speeds around the drive's 80 km/h).
+    spec = TrainingSpec.for_method(
+        "grnn", use_roll=True, speeds_kmh=(70.0, 80.0, 90.0), classes=("C", "D"), length_m=1000.0
+    )
+    model = train(micro_car, spec)
     result, est, _ = run_case(
         micro_car, _case("grnn", 7, roll=True, length=1000.0), {("grnn", True): model}
     )
