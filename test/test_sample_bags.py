@@ -1,9 +1,10 @@
 """The sample bags in bags/ (recorded by the pipeline): offline identification and live replay.
 
 ``bags/sample_c80``: 400 m of class C at 80 km/h, 5 % noise, zstd chunks, recorded by
-``road-id demo --length-m 400 --seed 808 --time-scale 1 --name sample_c80 --compression zstd --method grnn
---bags-dir /tmp/newbags`` with an empty model cache (the recorder writes chunk CRCs; the live
-identifier converts the IMU as ``road-id identify`` does, so its profile must equal offline).
+``road-id demo --length-m 400 --seed 808 --time-scale 1 --name sample_c80 --compression zstd
+--method grnn --bags-dir /tmp/newbags`` with an empty model cache (the recorder writes chunk
+CRCs; the live identifier converts the IMU as ``road-id identify`` does, so its profile must
+equal offline).
 """
 
 from __future__ import annotations
