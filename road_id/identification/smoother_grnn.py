@@ -184,16 +184,25 @@ class SmootherGRNN:
         """Not used: this estimator works on the smoother's profile (:meth:`correct`)."""
         raise NotImplementedError("grnn-smoother corrects a smoother profile: use correct()")
 
-    def correct(self, est: ProfileEstimate, speed_mps: np.ndarray) -> ProfileEstimate:
+    def correct(
+        self, est: ProfileEstimate, speed_mps: np.ndarray, keep: np.ndarray | None = None
+    ) -> ProfileEstimate:
         """Return the smoother profile ``est`` corrected, with the learned sigma and OOD share.
 
-        ``speed_mps`` is the speed at each of its points.
+        ``speed_mps`` is the speed at each of its points. With ``keep`` (a mask of its points)
+        only those are corrected and returned; their features still see the whole of ``est``.
         """
+        use_roll = self.config.use_roll
+        keep = np.ones(len(est), dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+        p = profile_pairs(est, speed_mps, None, use_roll)
+        est = est.subset(keep) if not keep.all() else est
         if len(est) == 0:
             return replace(est, method=self.method)
-        use_roll = self.config.use_roll
-        p = profile_pairs(est, speed_mps, None, use_roll)
-        full = self.grnn.predict_full(p.z)
+        rows = np.concatenate(
+            [i * keep.size + np.flatnonzero(keep) for i in range(len(p.z) // keep.size)]
+        )
+        full = self.grnn.predict_full(p.z[rows])
+        p = Pairs(p.z[rows], p.r[rows], p.estimate_m[rows], p.truth_m[rows], p.scale_m[rows])
         mean = np.asarray(full.mean).ravel() * p.scale_m
         corr = self.shrink * mean
         # the learned spread around the learned mean, plus the part of the mean not applied

@@ -123,16 +123,16 @@ class SmootherGRNNStream:
         buf = self._buffer
         if buf is None or len(buf) == 0:
             return []
-        out = self.identifier.estimator.correct(buf, speed_at(buf.time_s, self._t, self._u))
         limit = np.inf if final else buf.distance_m[-1] - LOOKAHEAD_M + 1e-9
-        ready = (out.distance_m > self._emitted_to_m + 1e-9) & (out.distance_m <= limit)
-        # Keep the history the trailing scale needs behind the first point not yet emitted.
-        first_open = self._emitted_to_m if not ready.any() else out.distance_m[ready][-1]
-        cut = int(np.searchsorted(buf.distance_m, first_open - HISTORY_M - self.dx_m))
-        self._buffer = buf.subset(np.arange(len(buf)) >= cut)
+        ready = (buf.distance_m > self._emitted_to_m + 1e-9) & (buf.distance_m <= limit)
         if not ready.any():
             return []
-        emitted = out.subset(ready)
+        # Only the ready points go through the GRNN; their features see the whole buffer.
+        speed = speed_at(buf.time_s, self._t, self._u)
+        emitted = self.identifier.estimator.correct(buf, speed, ready)
+        # Keep the history the trailing scale needs behind the first point not yet emitted.
+        cut = int(np.searchsorted(buf.distance_m, emitted.distance_m[-1] - HISTORY_M - self.dx_m))
+        self._buffer = buf.subset(np.arange(len(buf)) >= cut)
         self._emitted_to_m = float(emitted.distance_m[-1])
         self._out_of_distribution = emitted.out_of_distribution_fraction
         return [emitted]
