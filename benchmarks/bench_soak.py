@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from road_id.identification import registry
+
 DEFAULT_DURATION_S = 600.0
 SPEED_KMH = 80.0
 NODE_START_TIMEOUT_S = 60.0
@@ -99,7 +101,12 @@ def run_pipeline(duration_s: float, workdir: Path) -> dict:
         "bag_recorder": _node("bag_recorder", {"output": str(bag)}, logs / "bag_recorder.log"),
         "road_identifier": _node(
             "road_identifier",
-            {"method": "grnn", "input": "imu", "qos_reliability": "reliable", "qos_depth": 5000},
+            {
+                "method": registry.DEFAULT,
+                "input": "imu",
+                "qos_reliability": "reliable",
+                "qos_depth": 5000,
+            },
             logs / "road_identifier.log",
         ),
     }

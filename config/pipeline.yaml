@@ -20,7 +20,7 @@ vehicle_simulator:
 road_identifier:
   ros__parameters:
     input: "imu"              # 'imu' (imu/data_raw) or 'accel' (body/accel)
-    method: "grnn"            # grnn | ridge | kalman | grnn-window | grnn-paper
+    method: "grnn-smoother"   # grnn-smoother (default) | grnn | grnn-lowlatency | ridge | kalman | grnn-window | grnn-paper
     model_file: ""            # '' = packaged default model (trained on first use)
     use_roll: false
     speed_kmh: 0.0            # > 0: fixed speed instead of odom
