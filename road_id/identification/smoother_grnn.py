@@ -202,11 +202,11 @@ class SmootherGRNN:
             [i * keep.size + np.flatnonzero(keep) for i in range(len(p.z) // keep.size)]
         )
         full = self.grnn.predict_full(p.z[rows])
-        p = Pairs(p.z[rows], p.r[rows], p.estimate_m[rows], p.truth_m[rows], p.scale_m[rows])
-        mean = np.asarray(full.mean).ravel() * p.scale_m
+        scale = p.scale_m[rows]
+        mean = np.asarray(full.mean).ravel() * scale
         corr = self.shrink * mean
         # the learned spread around the learned mean, plus the part of the mean not applied
-        sigma = np.hypot(np.asarray(full.std).ravel() * p.scale_m, (1.0 - self.shrink) * mean)
+        sigma = np.hypot(np.asarray(full.std).ravel() * scale, (1.0 - self.shrink) * mean)
         ood = np.asarray(full.out_of_distribution, dtype=bool)
         n = len(est)
         out = {}
