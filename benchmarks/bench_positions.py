@@ -44,9 +44,7 @@ def _errors(route, latency_s: float) -> dict[str, np.ndarray]:
     odom = np.column_stack([odom_t, SPEED_MPS * odom_t])
     ends = np.arange(100.0, route.length_m - 100.0, 100.0)
     for seed in SEEDS:
-        t, lat, lon = gps_fixes(
-            route, odom_t, SPEED_MPS * odom_t, GpsModel(), seed=1000 + seed
-        )
+        t, lat, lon = gps_fixes(route, odom_t, SPEED_MPS * odom_t, GpsModel(), seed=1000 + seed)
         fixes = np.column_stack([t, lat, lon])
         for end in ends:
             now = end / SPEED_MPS + latency_s
@@ -87,14 +85,16 @@ def main() -> None:
         errors = _errors(route, latency)
         print(f"  segment ends placed {latency:g} s after the vehicle passed them:")
         for name, e in errors.items():
+            rms, p95 = np.sqrt(np.mean(e**2)), np.percentile(e, 95)
             print(
-                f"    {name:12s} RMS {np.sqrt(np.mean(e**2)):.2f} m, 95 % {np.percentile(e, 95):.2f}"
-                f" m, max {e.max():.2f} m  ({e.size} ends)"
+                f"    {name:12s} RMS {rms:.2f} m, 95 % {p95:.2f} m, max {e.max():.2f} m  "
+                f"({e.size} ends)"
             )
     cost = _stretch_cost_ms(route)
-    print("  CPU per live stretch of 55 points, 300 s of fixes kept (ms): " + ", ".join(
-        f"{k} {v:.2f}" for k, v in cost.items()
-    ))
+    print(
+        "  CPU per live stretch of 55 points, 300 s of fixes kept (ms): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in cost.items())
+    )
 
 
 if __name__ == "__main__":

@@ -22,6 +22,24 @@ magnitude (0.12 mm at 2 km, 7.8 mm at 100 km): fine for display and for IRI at
 0.25 m spacing; consumers that need exact sample positions should keep their own
 float64 distance grid.
 
+Optional fields, after ``sigma`` in this order when present (``point_step`` grows by 8 each):
+
+=======  ========  ===========================================================================
+field    datatype  meaning
+=======  ========  ===========================================================================
+lat_deg  FLOAT64   WGS 84 latitude of the path at distance x, deg (with ``lon_deg``)
+lon_deg  FLOAT64   WGS 84 longitude, deg
+route_m  FLOAT64   distance along the route (m from its first vertex), when a route is known
+=======  ========  ===========================================================================
+
+Coordinates are those of the path point at distance x, the same for both tracks (the +-L/2
+offset is below the GPS error and needs a heading). They are float64: float32 keeps a latitude
+only to about 0.5 m. A message carries them for every point or leaves the fields out: a
+``PointCloud2`` field is per point, consumers (``sensor_msgs_py.point_cloud2.read_points``,
+Foxglove's colour-by-field, PCL) read every field of every point, and ``is_dense = True``
+promises that all of them are valid, so there is no NaN or placeholder for "no fix here". The
+publisher splits a stretch where GPS coverage begins or ends (road_id.nodes).
+
 Non-finite values and negative sigmas are refused on encode (ValueError): the
 nodes must never publish NaN. An empty profile is refused too.
 """
@@ -29,7 +47,7 @@ nodes must never publish NaN. An empty profile is refused too.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
@@ -39,7 +57,9 @@ from msg_adapters.time import make_header, to_ns
 
 DEFAULT_PROFILE_FRAME = "odom"
 FIELD_NAMES = ("x", "y", "z", "sigma")
-POINT_STEP = 16
+POINT_STEP = 16  # without the optional fields
+#: Optional FLOAT64 fields, in layout order (module docstring).
+GEO_FIELD_NAMES = ("lat_deg", "lon_deg", "route_m")
 PROFILE_DTYPE = np.dtype(
     {
         "names": list(FIELD_NAMES),
@@ -52,6 +72,7 @@ PROFILE_DTYPE = np.dtype(
 __all__ = [
     "DEFAULT_PROFILE_FRAME",
     "FIELD_NAMES",
+    "GEO_FIELD_NAMES",
     "POINT_STEP",
     "PROFILE_DTYPE",
     "ProfileSegment",
@@ -84,6 +105,9 @@ class ProfileSegment:
         half_track_m: half the track width L/2, m (the |y| of every point).
         stamp_ns: header stamp, int ns.
         frame_id: header frame, ``odom``.
+        lat_deg, lon_deg: (N,) float64 WGS 84 latitude/longitude of each distance, deg, or
+            None (both or neither).
+        route_m: (N,) float64 distance along the route, m, or None.
     """
 
     distance_m: np.ndarray
@@ -94,17 +118,29 @@ class ProfileSegment:
     half_track_m: float
     stamp_ns: int
     frame_id: str = DEFAULT_PROFILE_FRAME
+    lat_deg: Optional[np.ndarray] = None
+    lon_deg: Optional[np.ndarray] = None
+    route_m: Optional[np.ndarray] = None
 
     def __len__(self) -> int:
         return int(self.distance_m.shape[0])
 
 
-def profile_fields() -> list[PointField]:
-    """Return the layout's four ``PointField`` descriptors (x, y, z, sigma; FLOAT32, count 1)."""
-    return [
+def profile_fields(geo: tuple[str, ...] = ()) -> list[PointField]:
+    """Return the layout's ``PointField`` descriptors: x, y, z, sigma (FLOAT32), then ``geo``.
+
+    ``geo`` names optional fields of :data:`GEO_FIELD_NAMES` (FLOAT64, in that order).
+    """
+    fields = [
         PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)
         for i, name in enumerate(FIELD_NAMES)
     ]
+    present = [name for name in GEO_FIELD_NAMES if name in geo]
+    fields += [
+        PointField(name=name, offset=POINT_STEP + 8 * i, datatype=PointField.FLOAT64, count=1)
+        for i, name in enumerate(present)
+    ]
+    return fields
 
 
 def _track(value: Any, n: int, name: str) -> np.ndarray:
@@ -123,6 +159,39 @@ def _track(value: Any, n: int, name: str) -> np.ndarray:
     return array
 
 
+def _geo_columns(n: int, lat_deg: Any, lon_deg: Any, route_m: Any) -> dict[str, np.ndarray]:
+    """Return the optional float64 columns given, checked (finite, in range, lat with lon)."""
+    if (lat_deg is None) != (lon_deg is None):
+        raise ValueError("lat_deg and lon_deg come together or not at all")
+    out: dict[str, np.ndarray] = {}
+    for name, value in (("lat_deg", lat_deg), ("lon_deg", lon_deg), ("route_m", route_m)):
+        if value is None:
+            continue
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: not a numeric array ({exc})") from None
+        if array.shape != (n,):
+            raise ValueError(f"{name}: expected shape ({n},), got {array.shape}")
+        _check_geo(name, array)
+        out[name] = array
+    return out
+
+
+def _check_geo(name: str, array: np.ndarray) -> None:
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        raise ValueError(
+            f"{name}: {bad.size} non-finite value(s), first at index {bad[0]}: "
+            f"{array[bad[0]]!r}; leave the field out where there is no position"
+        )
+    limit = {"lat_deg": 90.0, "lon_deg": 180.0}.get(name)
+    if limit is not None and np.any(np.abs(array) > limit):
+        raise ValueError(
+            f"{name}: must be within +-{limit:g} deg, got {array[np.argmax(np.abs(array))]!r}"
+        )
+
+
 def profile_to_cloud(
     stamp_ns: int,
     distance_m: Any,
@@ -132,6 +201,9 @@ def profile_to_cloud(
     sigma_left: Any = None,
     sigma_right: Any = None,
     frame_id: str = DEFAULT_PROFILE_FRAME,
+    lat_deg: Any = None,
+    lon_deg: Any = None,
+    route_m: Any = None,
 ) -> PointCloud2:
     """Encode a two-track profile as ``PointCloud2`` (layout in the module docstring).
 
@@ -144,10 +216,14 @@ def profile_to_cloud(
             points.
         sigma_left, sigma_right: (N,) 1-sigma of the elevations, m, >= 0; None -> zeros.
         frame_id: header frame (default ``odom``).
+        lat_deg, lon_deg: (N,) WGS 84 latitude/longitude of each distance, deg, or None
+            (both or neither): the optional FLOAT64 fields.
+        route_m: (N,) distance along the route, m, or None.
 
     Raises:
         ValueError: shapes differ, N = 0, a value is NaN/Inf (or overflows float32),
-            a sigma is negative, or half_track_m <= 0.
+            a sigma is negative, half_track_m <= 0, only one of lat_deg/lon_deg, or a
+            coordinate out of range.
     """
     shape = np.shape(distance_m)
     if len(shape) != 1 or shape[0] == 0:
@@ -164,8 +240,11 @@ def profile_to_cloud(
     half = scalar(half_track_m, "half_track_m")
     if half <= 0:
         raise ValueError(f"half_track_m: must be > 0 (m), got {half!r}")
+    geo = _geo_columns(n, lat_deg, lon_deg, route_m)
+    fields = profile_fields(tuple(geo))
+    dtype = _dtype(fields, POINT_STEP + 8 * len(geo), "<")
 
-    points = np.empty(2 * n, dtype=PROFILE_DTYPE)
+    points = np.zeros(2 * n, dtype=dtype)
     points["x"][:n] = distance
     points["x"][n:] = distance
     points["y"][:n] = half
@@ -174,14 +253,17 @@ def profile_to_cloud(
     points["z"][n:] = right
     points["sigma"][:n] = sig_l
     points["sigma"][n:] = sig_r
+    for name, column in geo.items():
+        points[name][:n] = column
+        points[name][n:] = column
 
     msg = PointCloud2(header=make_header(stamp_ns, frame_id))
     msg.height = 1
     msg.width = 2 * n
-    msg.fields = profile_fields()
+    msg.fields = fields
     msg.is_bigendian = False
-    msg.point_step = POINT_STEP
-    msg.row_step = POINT_STEP * msg.width
+    msg.point_step = dtype.itemsize
+    msg.row_step = msg.point_step * msg.width
     msg.data = points.tobytes()
     msg.is_dense = True
     return msg
@@ -198,6 +280,21 @@ def segment_to_cloud(segment: ProfileSegment) -> PointCloud2:
         segment.sigma_left,
         segment.sigma_right,
         segment.frame_id,
+        segment.lat_deg,
+        segment.lon_deg,
+        segment.route_m,
+    )
+
+
+def _dtype(fields: list[PointField], point_step: int, endian: str) -> np.dtype:
+    kinds = {PointField.FLOAT32: "f4", PointField.FLOAT64: "f8"}
+    return np.dtype(
+        {
+            "names": [f.name for f in fields],
+            "formats": [endian + kinds[f.datatype] for f in fields],
+            "offsets": [int(f.offset) for f in fields],
+            "itemsize": int(point_step),
+        }
     )
 
 
@@ -213,30 +310,26 @@ def _point_dtype(msg: PointCloud2) -> np.dtype:
             f"PointCloud2: missing field(s) {missing}; a road profile needs {list(FIELD_NAMES)} "
             f"(has {list(by_name)})"
         )
-    endian = ">" if msg.is_bigendian else "<"
-    offsets = []
-    for name in FIELD_NAMES:
+    if ("lat_deg" in by_name) != ("lon_deg" in by_name):
+        raise ValueError("PointCloud2: fields lat_deg and lon_deg come together or not at all")
+    wanted = [(name, PointField.FLOAT32, 4) for name in FIELD_NAMES] + [
+        (name, PointField.FLOAT64, 8) for name in GEO_FIELD_NAMES if name in by_name
+    ]
+    for name, datatype, size in wanted:
         f = by_name[name]
-        if f.datatype != PointField.FLOAT32 or f.count != 1:
+        if f.datatype != datatype or f.count != 1:
             kind = _DATATYPE_NAMES.get(f.datatype, f"unknown datatype {f.datatype}")
             raise ValueError(
-                f"PointCloud2: field {name!r} must be FLOAT32 with count 1, "
+                f"PointCloud2: field {name!r} must be {_DATATYPE_NAMES[datatype]} with count 1, "
                 f"got {kind} count {f.count}"
             )
-        if f.offset + 4 > msg.point_step:
+        if f.offset + size > msg.point_step:
             raise ValueError(
                 f"PointCloud2: field {name!r} at offset {f.offset} does not fit "
                 f"point_step {msg.point_step}"
             )
-        offsets.append(int(f.offset))
-    return np.dtype(
-        {
-            "names": list(FIELD_NAMES),
-            "formats": [endian + "f4"] * 4,
-            "offsets": offsets,
-            "itemsize": int(msg.point_step),
-        }
-    )
+    fields = [by_name[name] for name, _, _ in wanted]
+    return _dtype(fields, int(msg.point_step), ">" if msg.is_bigendian else "<")
 
 
 def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
@@ -246,12 +339,15 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
     long as x, y, z, sigma are FLOAT32 count 1. Points with y > 0 form the left track
     and y < 0 the right one, each in message order; both tracks must have the same x
     sequence and every |y| must be the same half-track. z and sigma are returned verbatim.
+    The optional lat_deg/lon_deg/route_m fields (FLOAT64 count 1), when present, must be
+    finite and the same on both tracks; absent ones are None.
 
     Raises:
         ValueError: naming the problem, for a missing/duplicate/wrongly typed field, a
             data length that disagrees with height*row_step, row_step < point_step*width,
             no points, a point with y = 0 or non-finite y, unequal track lengths,
-            mismatched x, or unequal |y|.
+            mismatched x, unequal |y|, or an optional field that is non-finite, out of range,
+            or differs between the tracks.
     """
     dtype = _point_dtype(msg)
     height, width, point_step, row_step = (
@@ -297,8 +393,20 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
     if not (np.all(y[is_left] == half) and np.all(y[~is_left] == -half)):
         raise ValueError(f"PointCloud2: track offsets |y| differ (expected all +-{half} m)")
 
+    geo: dict[str, np.ndarray] = {}
+    for name in GEO_FIELD_NAMES:
+        if name not in dtype.names:
+            continue
+        column = points[name].astype(np.float64)
+        if not np.array_equal(column[is_left], column[~is_left], equal_nan=True):
+            raise ValueError(f"PointCloud2: field {name!r} differs between the tracks")
+        try:
+            _check_geo(name, column[is_left])
+        except ValueError as exc:
+            raise ValueError(f"PointCloud2: {exc}") from None
+        geo[name] = column[is_left]
     arrays = [x[is_left], z[is_left], z[~is_left], sigma[is_left], sigma[~is_left]]
-    for a in arrays:
+    for a in (*arrays, *geo.values()):
         a.setflags(write=False)
     return ProfileSegment(
         distance_m=arrays[0],
@@ -309,4 +417,5 @@ def cloud_to_profile(msg: PointCloud2) -> ProfileSegment:
         half_track_m=half,
         stamp_ns=to_ns(msg.header.stamp),
         frame_id=msg.header.frame_id,
+        **geo,
     )

@@ -190,3 +190,61 @@ def test_decode_accepts_reordered_padded_big_endian_cloud():
         np.float32(-0.03)
     ]
     assert seg.sigma_right.tolist() == [np.float32(0.002)] and seg.half_track_m == np.float32(0.7)
+
+
+def test_coordinates_are_float64_fields_after_sigma_and_round_trip_exactly():
+    constants = _pointfield_constants()
+    distance, left, right, sl, sr = _profile(n=30, seed=4)
+    lat = 47.3 + 1e-7 * np.arange(30) / 3  # steps of 1 cm: beyond float32
+    lon = 8.5 - 1e-7 * np.arange(30) / 7
+    route_m = 1234.5678901 + 0.25 * np.arange(30)
+    msg = cdr(profile_to_cloud(0, distance, left, right, 0.6, sl, sr, "odom", lat, lon, route_m))
+    assert [(f.name, f.offset, f.datatype, f.count) for f in msg.fields][4:] == [
+        ("lat_deg", 16, constants["FLOAT64"], 1),
+        ("lon_deg", 24, constants["FLOAT64"], 1),
+        ("route_m", 32, constants["FLOAT64"], 1),
+    ]
+    assert msg.point_step == 40 and msg.row_step == 40 * 60 and msg.is_dense is True
+    raw = bytes(msg.data)
+    assert struct.unpack_from("<3d", raw, 16) == (lat[0], lon[0], route_m[0])
+    assert struct.unpack_from("<3d", raw, 40 * 30 + 16) == (lat[0], lon[0], route_m[0])  # right
+    seg = cloud_to_profile(msg)
+    np.testing.assert_array_equal(seg.lat_deg, lat)
+    np.testing.assert_array_equal(seg.lon_deg, lon)
+    np.testing.assert_array_equal(seg.route_m, route_m)
+    again = cloud_to_profile(segment_to_cloud(seg))
+    np.testing.assert_array_equal(again.lon_deg, lon)
+    only_route = cloud_to_profile(profile_to_cloud(0, [0.0], [0.0], [0.0], 0.6, route_m=[5.0]))
+    assert only_route.lat_deg is None and only_route.route_m.tolist() == [5.0]
+    assert [f.offset for f in profile_to_cloud(0, [0.0], [0.0], [0.0], 0.6, route_m=[5.0]).fields][
+        4
+    ] == 16
+    plain = cloud_to_profile(profile_to_cloud(0, [0.0], [0.0], [0.0], 0.6))
+    assert plain.lat_deg is None and plain.lon_deg is None and plain.route_m is None
+
+
+def test_coordinates_refused_without_a_position_or_out_of_range():
+    one = dict(stamp_ns=0, distance_m=[0.0, 1.0], left_m=[0.0] * 2, right_m=[0.0] * 2)
+    with pytest.raises(ValueError, match="lat_deg: 1 non-finite.*leave the field out"):
+        profile_to_cloud(**one, half_track_m=0.6, lat_deg=[47.0, np.nan], lon_deg=[8.0, 8.0])
+    with pytest.raises(ValueError, match="together"):
+        profile_to_cloud(**one, half_track_m=0.6, lat_deg=[47.0, 47.0])
+    with pytest.raises(ValueError, match=r"lon_deg: must be within \+-180"):
+        profile_to_cloud(**one, half_track_m=0.6, lat_deg=[47.0] * 2, lon_deg=[8.0, 181.0])
+    with pytest.raises(ValueError, match=r"route_m: expected shape \(2,\)"):
+        profile_to_cloud(**one, half_track_m=0.6, route_m=[1.0])
+    good = profile_to_cloud(**one, half_track_m=0.6, lat_deg=[47.0] * 2, lon_deg=[8.0] * 2)
+    lat_only = [f for f in good.fields if f.name != "lon_deg"]
+    with pytest.raises(ValueError, match="lat_deg and lon_deg come together"):
+        cloud_to_profile(_cloud_with_fields(lat_only, 32, bytes(good.data), 4))
+    fields = list(good.fields)
+    fields[4] = PointField(name="lat_deg", offset=16, datatype=PointField.FLOAT32, count=1)
+    with pytest.raises(ValueError, match="'lat_deg' must be FLOAT64 with count 1, got FLOAT32"):
+        cloud_to_profile(_cloud_with_fields(fields, 32, bytes(good.data), 4))
+    points = np.frombuffer(bytes(good.data), dtype=np.uint8).reshape(4, 32).copy()
+    points[3, 16:24] = np.frombuffer(np.float64(46.0).tobytes(), dtype=np.uint8)
+    with pytest.raises(ValueError, match="'lat_deg' differs between the tracks"):
+        cloud_to_profile(_cloud_with_fields(list(good.fields), 32, points.tobytes(), 4))
+    points[1, 16:24] = points[3, 16:24] = np.frombuffer(np.float64(np.nan).tobytes(), np.uint8)
+    with pytest.raises(ValueError, match="PointCloud2: lat_deg: 1 non-finite"):
+        cloud_to_profile(_cloud_with_fields(list(good.fields), 32, points.tobytes(), 4))

@@ -121,6 +121,55 @@ def test_profile_cloud_round_trip_is_float32_exact(rows, half):
     np.testing.assert_array_equal(seg.distance_m, d.astype(np.float32))
 
 
+latitudes = st.floats(-90, 90, allow_nan=False)
+longitudes = st.floats(-180, 180, allow_nan=False)
+
+
+@FAST
+@given(
+    st.lists(st.tuples(latitudes, longitudes, finite), min_size=1, max_size=40),
+    st.booleans(),
+    st.booleans(),
+)
+def test_profile_cloud_coordinates_round_trip_bit_for_bit(rows, with_lat_lon, with_route):
+    lat, lon, route_m = (np.array(c, dtype=float) for c in zip(*rows))
+    d = np.cumsum(np.full(len(rows), 0.25))
+    z = np.zeros(len(rows))
+    msg = profile_to_cloud(
+        5,
+        d,
+        z,
+        z,
+        0.6,
+        lat_deg=lat if with_lat_lon else None,
+        lon_deg=lon if with_lat_lon else None,
+        route_m=route_m if with_route else None,
+    )
+    assert msg.point_step == 16 + 8 * (2 * with_lat_lon + with_route)
+    seg = cloud_to_profile(cdr(msg))
+    for got, sent, present in (
+        (seg.lat_deg, lat, with_lat_lon),
+        (seg.lon_deg, lon, with_lat_lon),
+        (seg.route_m, route_m, with_route),
+    ):
+        if present:
+            assert got.tobytes() == sent.tobytes()  # float64, exact (-0.0 included)
+        else:
+            assert got is None
+
+
+@FAST
+@given(st.integers(1, 20), st.integers(0, 19), non_finite, st.sampled_from(["lat", "route"]))
+def test_profile_cloud_refuses_a_non_finite_coordinate(n, at, bad, which):
+    column = np.full(n, 45.0)
+    column[at % n] = bad
+    kwargs = (
+        {"lat_deg": column, "lon_deg": np.full(n, 7.0)} if which == "lat" else {"route_m": column}
+    )
+    with pytest.raises(ValueError, match="non-finite"):
+        profile_to_cloud(0, np.arange(n, dtype=float), np.zeros(n), np.zeros(n), 0.6, **kwargs)
+
+
 @FAST
 @given(st.integers(1, 20), st.integers(0, 19), st.one_of(non_finite, st.just(1e39)))
 def test_profile_cloud_refuses_what_float32_cannot_hold(n, at, bad):
@@ -139,7 +188,9 @@ def test_profile_cloud_refuses_what_float32_cannot_hold(n, at, bad):
     st.integers(0, 400),
 )
 def test_a_garbled_cloud_decodes_or_is_a_value_error(data, width, height, point_step, row_step):
-    msg = profile_to_cloud(0, [0.0, 0.25], [0.01, 0.02], [0.0, 0.01], 0.6)
+    msg = profile_to_cloud(
+        0, [0.0, 0.25], [0.01, 0.02], [0.0, 0.01], 0.6, lat_deg=[1.0, 2.0], lon_deg=[3.0, 4.0]
+    )
     msg.data, msg.width, msg.height = data, width, height
     msg.point_step, msg.row_step = point_step, row_step
     try:
