@@ -65,12 +65,26 @@ def place_on_route(
         )
     s_fix, off = route.locate(fixes.lat_deg[inside], fixes.lon_deg[inside])
     d_fix = np.interp(fixes.time_s[inside], t, np.asarray(odometry_m, dtype=float))
-    on = off <= MAX_OFF_ROUTE_M
+    return fit_placement(d_fix, s_fix, off, route.name)
+
+
+def fit_placement(
+    d_fix: np.ndarray, s_fix: np.ndarray, off_m: np.ndarray, route_name: str
+) -> Placement:
+    """Fit ``s = scale d + offset`` to fixes already projected onto the route (module docstring).
+
+    ``d_fix``: the fixes' odometry distances (m); ``s_fix``, ``off_m``: their distance along the
+    route and offset from it (m, :meth:`road_id.model.route.Route.locate`). UserError when the
+    fixes are too few, mostly off the route, against its direction or disagree in scale.
+    """
+    if d_fix.size < MIN_FIXES:
+        raise UserError(f"only {d_fix.size} GPS fixes during the drive (need {MIN_FIXES})")
+    on = off_m <= MAX_OFF_ROUTE_M
     if np.mean(on) < MIN_ON_ROUTE_FRACTION:
         raise UserError(
-            f"the drive is not on route {route.name}: {100 * (1 - np.mean(on)):.0f} % "
+            f"the drive is not on route {route_name}: {100 * (1 - np.mean(on)):.0f} % "
             f"of its GPS fixes are more than {MAX_OFF_ROUTE_M:g} m from it "
-            f"(median {np.median(off):.0f} m)"
+            f"(median {np.median(off_m):.0f} m)"
         )
     keep = on.copy()
     for _ in range(3):
@@ -83,7 +97,7 @@ def place_on_route(
         keep = new
     if scale < 0:
         raise UserError(
-            f"the drive goes against the direction of route {route.name} "
+            f"the drive goes against the direction of route {route_name} "
             "(reverse passes are not supported yet)"
         )
     if abs(scale - 1.0) > MAX_SCALE_ERROR:

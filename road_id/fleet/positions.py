@@ -16,7 +16,7 @@ distance is placed by one of :data:`METHODS`:
 ``route``
     the fixes projected onto a known route polyline, their route distance fitted against the
     odometry distance by ``s_route = scale d + offset`` over the fixes within ``route_window_m``
-    (:func:`road_id.fleet.placement.place_on_route`), the distance placed at that route
+    (:func:`road_id.fleet.placement.fit_placement`), the distance placed at that route
     distance on the polyline: no cross-track error (the vehicle drives the polyline), and the
     along-track error averaged over the window's correlation times. Where the fit is refused
     (too few fixes on the route, off it, beyond its ends) the point falls back to ``local``
@@ -40,8 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from road_id.errors import UserError
-from road_id.fleet.placement import place_on_route
-from road_id.io.drives import Fixes
+from road_id.fleet.placement import fit_placement
 from road_id.model.route import EARTH_RADIUS_M, Route
 
 METHODS = ("raw", "local", "route")
@@ -54,12 +53,18 @@ _MIN_LOCAL_FIXES = 4  # a quadratic needs 3; one more so that it averages someth
 
 @dataclass(frozen=True)
 class TiedFixes:
-    """Fixes in stamp order with their odometry distance (m; NaN where odometry does not cover)."""
+    """Fixes in stamp order with their odometry distance (m; NaN where odometry does not cover).
+
+    ``along_m``, ``off_m``: each fix projected onto the route (distance along it and offset
+    from it, m), when a caller has them already (the node locates each fix once); else None.
+    """
 
     time_s: np.ndarray
     distance_m: np.ndarray
     lat_deg: np.ndarray
     lon_deg: np.ndarray
+    along_m: np.ndarray | None = None
+    off_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -76,14 +81,18 @@ class Positions:
         return np.isfinite(self.lat_deg) & np.isfinite(self.lon_deg)
 
 
-def tie_fixes(fixes: np.ndarray, odometry: np.ndarray, gap_s: float) -> TiedFixes:
+def tie_fixes(
+    fixes: np.ndarray, odometry: np.ndarray, gap_s: float, located: np.ndarray | None = None
+) -> TiedFixes:
     """Tie fixes ``(n, 3)`` [stamp s, lat, lon] to odometry ``(m, 2)`` [stamp s, distance m].
 
     Both in any order; a fix gets the odometry interpolated at its stamp when odometry within
-    ``gap_s`` lies on both sides of it, else NaN.
+    ``gap_s`` lies on both sides of it, else NaN. ``located`` ``(n, 2)`` [along m, offset m]
+    is the fixes' projection onto the route, row for row, if known.
     """
     fixes = np.asarray(fixes, dtype=float).reshape(-1, 3)
-    fixes = fixes[np.argsort(fixes[:, 0], kind="stable")]
+    order = np.argsort(fixes[:, 0], kind="stable")
+    fixes = fixes[order]
     odom = np.asarray(odometry, dtype=float).reshape(-1, 2)
     odom = odom[np.argsort(odom[:, 0], kind="stable")]
     t = fixes[:, 0]
@@ -94,7 +103,10 @@ def tie_fixes(fixes: np.ndarray, odometry: np.ndarray, gap_s: float) -> TiedFixe
         lo = np.clip(np.searchsorted(ot, t, "right") - 1, 0, ot.size - 1)
         covered = (ot[lo] <= t) & (ot[hi] >= t) & (ot[hi] - ot[lo] <= gap_s)
         s[covered] = np.interp(t[covered], ot, od)
-    return TiedFixes(t, s, fixes[:, 1], fixes[:, 2])
+    if located is None:
+        return TiedFixes(t, s, fixes[:, 1], fixes[:, 2])
+    located = np.asarray(located, dtype=float).reshape(-1, 2)[order]
+    return TiedFixes(t, s, fixes[:, 1], fixes[:, 2], located[:, 0], located[:, 1])
 
 
 def _runs(tied: TiedFixes, gap_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -195,11 +207,8 @@ def _route_fit(
     s = tied.distance_m
     near = members & (s >= x.min() - window_m) & (s <= x.max() + window_m)
     out = np.full(x.size, np.nan)
-    if np.count_nonzero(near) < 2:
-        return out
-    t = tied.time_s[near]
-    try:  # the fixes are their own odometry samples: d at a fix's stamp is its distance
-        place = place_on_route(Fixes(t, tied.lat_deg[near], tied.lon_deg[near]), t, s[near], route)
+    try:
+        place = fit_placement(s[near], tied.along_m[near], tied.off_m[near], route.name)
     except UserError:
         return out
     route_m = place.route_m(x)
@@ -235,6 +244,9 @@ def positions_at(
     lat, lon, route_m = (np.full(x.size, np.nan) for _ in range(3))
     if tied.time_s.size < 2 or x.size == 0:
         return Positions(lat, lon, route_m)
+    if method == "route" and tied.along_m is None:
+        along, off = route.locate(tied.lat_deg, tied.lon_deg)
+        tied = TiedFixes(tied.time_s, tied.distance_m, tied.lat_deg, tied.lon_deg, along, off)
     usable, run = _runs(tied, gap_s)
     order = np.argsort(x, kind="stable")  # chunks of nearby distances share their fixes
     for lo in range(0, x.size, _CHUNK):

@@ -4,12 +4,12 @@ The ``road_identifier`` node keeps the fixes of the last :data:`KEEP_S` seconds 
 latitude and longitude in WGS 84 degrees) and the odometry of the same span (stamp s, distance
 along the path in the odom frame, m). A fix's distance is the odometry interpolated at its
 stamp, worked out when a position is asked for, so fixes and odometry may arrive in any order.
-
-A distance is placed between the two consecutive fixes whose distances bracket it, linearly
-(a few metres apart at 10 Hz: the Earth's curvature is far below the fixes' noise). Never across
-a GPS outage: two fixes more than ``gap_s`` apart, or a fix whose stamp the odometry does not
-cover (no odometry within ``gap_s`` on both sides), place nothing. A pair whose distances differ
-by more than :data:`MAX_SPEED_MPS` times their time apart (odometry reset) places nothing either.
+Distances are then placed by :func:`road_id.fleet.positions.positions_at`: ``raw`` (between the
+two fixes around it), ``local`` (a local fit over the fixes within ``window_m``: the fixes'
+white error removed) or ``route`` (snapped onto a known route, its route distance fitted to the
+odometry). Never across a GPS outage: two fixes more than ``gap_s`` apart, a fix the odometry
+does not cover, or an odometry jump place nothing in between, and the fits use no fix beyond
+such a break. With a route, each fix is projected onto it once, when it arrives.
 """
 
 from __future__ import annotations
@@ -19,19 +19,42 @@ from collections import deque
 
 import numpy as np
 
+from road_id.fleet.positions import (
+    DEFAULT_WINDOW_M,
+    MAX_SPEED_MPS,
+    Positions,
+    positions_at,
+    tie_fixes,
+)
+from road_id.model.route import Route
+
 #: How long fixes and odometry are kept (s): a segment's start must still be covered at its end.
 KEEP_S = 300.0
-#: Faster than this between two fixes (m/s) is a jump of the odometry, not driving.
-MAX_SPEED_MPS = 100.0
+
+__all__ = ["KEEP_S", "MAX_SPEED_MPS", "FixTrack"]
 
 
 class FixTrack:
-    """Recent fixes and odometry; :meth:`position_at` turns odometry distances into lat/lon."""
+    """Recent fixes and odometry; :meth:`place` turns odometry distances into positions."""
 
-    def __init__(self, gap_s: float = 3.0, keep_s: float = KEEP_S) -> None:
+    def __init__(
+        self,
+        gap_s: float = 3.0,
+        keep_s: float = KEEP_S,
+        *,
+        method: str = "local",
+        window_m: float = DEFAULT_WINDOW_M,
+        route: Route | None = None,
+    ) -> None:
         self.gap_s = float(gap_s)
         self.keep_s = float(keep_s)
-        self._fixes: deque[tuple[float, float, float]] = deque()
+        self.method = method
+        self.window_m = float(window_m)
+        self.route = route
+        positions_at(
+            [], tie_fixes([], [], 1.0), gap_s=1.0, method=method, window_m=window_m, route=route
+        )  # refuses a bad method or window now, not at the first fix
+        self._fixes: deque[tuple[float, ...]] = deque()
         self._odom: deque[tuple[float, float]] = deque()
         self.received = 0
         self._lock = threading.Lock()  # fixes arrive on the executor, lookups on the worker
@@ -45,9 +68,13 @@ class FixTrack:
         """Keep a fix (stamp s, WGS 84 deg); non-finite ones are ignored."""
         if not (np.isfinite(t_s) and np.isfinite(lat_deg) and np.isfinite(lon_deg)):
             return
+        row: tuple[float, ...] = (float(t_s), float(lat_deg), float(lon_deg))
+        if self.route is not None:
+            along, off = self.route.locate(lat_deg, lon_deg)
+            row += (float(along[0]), float(off[0]))
         with self._lock:
             self.received += 1
-            self._fixes.append((float(t_s), float(lat_deg), float(lon_deg)))
+            self._fixes.append(row)
             self._prune(self._fixes, t_s)
 
     def add_odometry(self, t_s: float, distance_m: float) -> None:
@@ -61,41 +88,28 @@ class FixTrack:
         while history and history[0][0] < newest_s - self.keep_s:
             history.popleft()
 
-    def _fix_distances(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return the fixes in stamp order with their odometry distance (NaN: not covered)."""
-        with self._lock:
-            fixes = np.array(sorted(self._fixes)).reshape(-1, 3)
-            odom = np.array(sorted(self._odom)).reshape(-1, 2)
-        t = fixes[:, 0]
-        s = np.full(t.size, np.nan)
-        if len(odom) >= 1:
-            ot, od = odom[:, 0], odom[:, 1]
-            hi = np.clip(np.searchsorted(ot, t, "left"), 0, ot.size - 1)
-            lo = np.clip(np.searchsorted(ot, t, "right") - 1, 0, ot.size - 1)
-            covered = (ot[lo] <= t) & (ot[hi] >= t) & (ot[hi] - ot[lo] <= self.gap_s)
-            s[covered] = np.interp(t[covered], ot, od)
-        return t, s, fixes[:, 1], fixes[:, 2]
-
-    def position_at(self, distance_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Latitude and longitude (deg) at odometry distances (m); NaN where fixes do not cover.
+    def place(self, distance_m: np.ndarray) -> Positions:
+        """Positions (WGS 84 deg, route distance m) of odometry distances (m); NaN: not placed.
 
         Where the vehicle passed a distance more than once, the latest pass places it.
         """
-        d = np.atleast_1d(np.asarray(distance_m, dtype=float))
-        lat = np.full(d.size, np.nan)
-        lon = np.full(d.size, np.nan)
-        if len(self._fixes) < 2:
-            return lat, lon
-        t, s, flat, flon = self._fix_distances()
-        dt, ds = np.diff(t), np.diff(s)
-        usable = (dt <= self.gap_s) & np.isfinite(ds) & (np.abs(ds) <= MAX_SPEED_MPS * dt)
-        a, b = s[:-1], s[1:]
-        for i, x in enumerate(d):
-            pairs = np.flatnonzero(usable & (np.fmin(a, b) <= x) & (x <= np.fmax(a, b)))
-            if pairs.size == 0:
-                continue
-            k = pairs[-1]
-            w = (x - a[k]) / ds[k] if ds[k] != 0 else 1.0
-            lat[i] = flat[k] + w * (flat[k + 1] - flat[k])
-            lon[i] = flon[k] + w * (flon[k + 1] - flon[k])
-        return lat, lon
+        with self._lock:
+            width = 5 if self.route is not None else 3
+            fixes = np.array(self._fixes, dtype=float).reshape(-1, width)
+            odom = np.array(self._odom, dtype=float).reshape(-1, 2)
+        tied = tie_fixes(
+            fixes[:, :3], odom, self.gap_s, fixes[:, 3:] if self.route is not None else None
+        )
+        return positions_at(
+            distance_m,
+            tied,
+            gap_s=self.gap_s,
+            method=self.method,
+            window_m=self.window_m,
+            route=self.route,
+        )
+
+    def position_at(self, distance_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Latitude and longitude (deg) at odometry distances (m); NaN where fixes do not cover."""
+        placed = self.place(distance_m)
+        return placed.lat_deg, placed.lon_deg
