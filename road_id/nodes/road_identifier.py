@@ -88,6 +88,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierPosition, Node):
         reason = check_combination(self.p)
         if reason:
             raise UserError(f"road_identifier: {reason}")
+        self._load_route()
         live_parameters(self, SPECS, self.p, self._apply, self._refuse_live)
         self.vehicle = self._posed_vehicle(load_vehicle(self.p["vehicle_file"] or None))
         self.identifier = self._make_identifier()

@@ -30,18 +30,21 @@ class IdentifierOutputs:
             return
         stamp = int(round(latest_t * 1e9))
         half = self.vehicle.track_m / 2
-        self.pub_profile.publish(
-            profile_to_cloud(
-                stamp,
-                est.distance_m,
-                est.left_m,
-                est.right_m,
-                half,
-                np.maximum(est.sigma_left_m, 0),
-                np.maximum(est.sigma_right_m, 0),
-                frame_id=self.p["frame_id"],
+        # One message per run of points placed alike (module road_identifier_position).
+        for points, columns in self.profile_positions(est.distance_m):
+            self.pub_profile.publish(
+                profile_to_cloud(
+                    stamp,
+                    est.distance_m[points],
+                    est.left_m[points],
+                    est.right_m[points],
+                    half,
+                    np.maximum(est.sigma_left_m[points], 0),
+                    np.maximum(est.sigma_right_m[points], 0),
+                    frame_id=self.p["frame_id"],
+                    **columns,
+                )
             )
-        )
         self.counts["published"] += 1
         self.last_output_wall = time.monotonic()
         self.published_points += len(est)

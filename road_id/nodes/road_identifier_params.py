@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from road_id.fleet.positions import DEFAULT_WINDOW_M
 from road_id.identification import registry
 from road_id.nodes.common.parameters import ParamSpec
 from road_id.plausibility import DEFAULT_RANGE
@@ -102,6 +103,24 @@ SPECS: dict[str, ParamSpec] = {
         low=0.0,
         low_open=True,
     ),
+    "route": ParamSpec(
+        "",
+        "route driven, for road/profile's route_m and snapping the position onto it: 'default' "
+        "(the packaged route) or a GeoJSON LineString file; '' = no route",
+    ),
+    "position_method": ParamSpec(
+        "auto",
+        "how fixes and odometry place the road: 'raw' (between two fixes), 'local' (local fit "
+        "over position_window_m: the fixes' white error removed), 'route' (snapped onto the "
+        "route), 'auto' (route with a route, else local)",
+        choices=("auto", "raw", "local", "route"),
+    ),
+    "position_window_m": ParamSpec(
+        DEFAULT_WINDOW_M,
+        "half-width of the 'local' fit of position against odometry distance, m",
+        low=0.0,
+        low_open=True,
+    ),
 }
 
 
@@ -121,4 +140,6 @@ def check_combination(p: dict[str, object]) -> str | None:
     band = p["iso_fit_band_m"]
     if len(band) != 2 or not band[0] < band[1]:
         return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
+    if p["position_method"] == "route" and not p["route"]:
+        return "position_method 'route' needs a route"
     return None

@@ -21,6 +21,7 @@ from sensor_msgs.msg import NavSatFix  # noqa: E402
 
 from msg_adapters import (  # noqa: E402
     OdometrySample,
+    cloud_to_profile,
     diagnostic_statuses,
     header_stamp_ns,
     make_imu_msg,
@@ -62,7 +63,7 @@ def _simulator(**params) -> VehicleSimulator:
         parameter_overrides=[
             Parameter("route", value="default"),
             Parameter("time_scale", value=50.0),
-            *(Parameter(k, value=v) for k, v in params.items()),
+            *(Parameter(k, value=v) for k, v in (params or {}).items()),
         ]
     )
 
@@ -150,20 +151,25 @@ def drive(micro_car):
     return s.next_chunk(s.total_samples)
 
 
-def _identify(model_file: str, c, route, fix_kept=None, diagnose_at_s=None) -> tuple[list, list]:
+def _identify(
+    model_file: str, c, route, fix_kept=None, diagnose_at_s=None, params=None
+) -> tuple[list, list, list]:
     """Feed the drive (odometry 50 Hz, fixes 10 Hz where ``fix_kept(t)``); return segments.
 
-    Also the /diagnostics statuses published at ``diagnose_at_s`` (simulated s) and the end.
+    Also the /diagnostics statuses published at ``diagnose_at_s`` (simulated s) and the end,
+    and the decoded road/profile messages.
     """
     node = RoadIdentifier(
         parameter_overrides=[
             Parameter("model_file", value=model_file),
             Parameter("segment_m", value=50.0),
+            *(Parameter(k, value=v) for k, v in (params or {}).items()),
         ]
     )
-    rough, diags = [], []
+    rough, diags, profiles = [], [], []
     node.pub_roughness.publish = rough.append
     node.pub_diag.publish = diags.append
+    node.pub_profile.publish = lambda m: profiles.append(cloud_to_profile(m))
     fix_t, lat, lon = gps_fixes(route, c.time_s, ROUTE_START_M + c.distance_m, GPS, seed=5)
     j = 0
     for start in range(0, len(c), 20):
@@ -186,10 +192,11 @@ def _identify(model_file: str, c, route, fix_kept=None, diagnose_at_s=None) -> t
             node._publish_diagnostics()
     node._flush_batch()
     node._publish_diagnostics()
+    assert sum(len(p) for p in profiles) == node.published_points  # split runs lose nothing
     node.destroy_node()
     segments = [s for m in rough for s in roughness_from_msg(m)[1]]
     assert len(segments) >= 3  # 350-400, 400-450, 450-500 m (the first is cut by the start)
-    return segments, [diagnostic_statuses(m)[0] for m in diags]
+    return segments, [diagnostic_statuses(m)[0] for m in diags], profiles
 
 
 def _check_on_route(route, lat: float | None, lon: float | None, distance_m: float) -> None:
@@ -201,25 +208,45 @@ def _check_on_route(route, lat: float | None, lon: float | None, distance_m: flo
 def test_segments_carry_coordinates_on_the_route_near_their_distance(
     ros, ridge_model_file, drive, route
 ):
-    segments, diags = _identify(ridge_model_file, drive, route, fix_kept=lambda t: True)
+    segments, diags, profiles = _identify(ridge_model_file, drive, route, fix_kept=lambda t: True)
     for s in segments:
         _check_on_route(route, s.start_lat_deg, s.start_lon_deg, s.start_m)
         _check_on_route(route, s.end_lat_deg, s.end_lon_deg, s.end_m)
     assert diags[-1].level == "OK" and dict(diags[-1].values)["fixes"] == "113"
+    # Every profile point is placed (fixes from t = 0 cover the whole drive), on the route
+    # near its distance; no route given: no route_m.
+    assert all(p.lat_deg is not None and p.route_m is None for p in profiles)
+    d = np.concatenate([p.distance_m for p in profiles])
+    along, offset = route.locate(
+        np.concatenate([p.lat_deg for p in profiles]),
+        np.concatenate([p.lon_deg for p in profiles]),
+    )
+    assert np.all(np.abs(along - d) < TOLERANCE_M) and np.all(offset < TOLERANCE_M)
 
 
 def test_no_coordinates_without_fixes_nor_across_an_outage(ros, ridge_model_file, drive, route):
-    segments, diags = _identify(ridge_model_file, drive, route)
+    segments, diags, profiles = _identify(ridge_model_file, drive, route)
     assert all(s.start_lat_deg is None and s.end_lat_deg is None for s in segments)
+    assert all(p.lat_deg is None for p in profiles)
     assert "GPS" not in diags[-1].message  # no fix ever came: none is expected
     # GPS lost from 5.5 s to 9.5 s (route 422-511 m): ends in it are left out, not interpolated.
-    segments, diags = _identify(
+    segments, diags, profiles = _identify(
         ridge_model_file,
         drive,
         route,
         fix_kept=lambda t: not 5.5 <= t < 9.5,
         diagnose_at_s=9.0,
     )
+    # Profile points: placed up to the last fix before the outage (5.4 s) and from the first
+    # after it (9.5 s), never in between; a stretch is split where its coverage changes.
+    last_before, first_after = ROUTE_START_M + U * 5.4, ROUTE_START_M + U * 9.5
+    placed = [p for p in profiles if p.lat_deg is not None]
+    bare = [p for p in profiles if p.lat_deg is None]
+    for p in placed:
+        assert np.all((p.distance_m <= last_before + 0.01) | (p.distance_m >= first_after - 0.01))
+    d_bare = np.concatenate([p.distance_m for p in bare])
+    assert d_bare.min() < last_before + 0.2 and d_bare.max() > first_after - 0.2
+    assert np.all((d_bare > last_before - 0.01) & (d_bare < first_after + 0.01))
     by_start = {s.start_m: s for s in segments}
     _check_on_route(route, by_start[400.0].start_lat_deg, by_start[400.0].start_lon_deg, 400.0)
     assert by_start[400.0].end_lat_deg is None  # 450 m at 6.75 s
@@ -290,3 +317,28 @@ def test_road_seed_drives_the_routes_own_road_whatever_the_noise_seed(ros, route
     sim.destroy_node()
     with pytest.raises(UserError, match="road_seed needs a route"):
         VehicleSimulator(parameter_overrides=[Parameter("road_seed", value=7)])
+
+
+def test_with_a_route_profile_points_are_snapped_onto_it_with_their_route_distance(
+    ros, ridge_model_file, drive, route, tmp_path
+):
+    segments, _, profiles = _identify(
+        ridge_model_file, drive, route, fix_kept=lambda t: True, params={"route": "default"}
+    )
+    for s in segments:
+        _check_on_route(route, s.start_lat_deg, s.start_lon_deg, s.start_m)
+    assert profiles and all(p.route_m is not None for p in profiles)
+    d = np.concatenate([p.distance_m for p in profiles])
+    route_m = np.concatenate([p.route_m for p in profiles])
+    assert np.all(np.abs(route_m - d) < TOLERANCE_M)  # odometry distance = route distance here
+    lat = np.concatenate([p.lat_deg for p in profiles])
+    lon = np.concatenate([p.lon_deg for p in profiles])
+    along, offset = route.locate(lat, lon)
+    np.testing.assert_allclose(along, route_m, atol=1e-3)  # on the polyline at route_m
+    assert np.all(offset < 1e-3)
+    with pytest.raises(UserError, match="road_identifier: parameter route: cannot read route"):
+        RoadIdentifier(
+            parameter_overrides=[Parameter("route", value=str(tmp_path / "no.geojson"))]
+        )
+    with pytest.raises(UserError, match="position_method 'route' needs a route"):
+        RoadIdentifier(parameter_overrides=[Parameter("position_method", value="route")])
