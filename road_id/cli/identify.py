@@ -11,6 +11,7 @@ from road_id.cli.inputs import identify_file
 from road_id.errors import UserError
 from road_id.identification import registry
 from road_id.io.estimate_csv import write_estimate_csv
+from road_id.io.route import read_route
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -50,6 +51,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="fit the car to this drive first (road-id calibrate) and identify on the "
         "fitted car; a learned default model is trained for it on first use",
     )
+    p.add_argument(
+        "--route",
+        metavar="ROUTE.geojson|default",
+        help="the route the drive follows: positions from the drive's GPS fixes are snapped onto "
+        "it and a route_m column is written (without it: a local fit of the fixes)",
+    )
     p.add_argument("--out", required=True, help="estimate CSV")
     p.set_defaults(handler=run)
 
@@ -60,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--dx-m must be > 0 and at most 1 m")
     out = output_path(args.out)
     vehicle = vehicle_arg(args.vehicle)
+    route = read_route(args.route) if args.route else None
     if args.calibrate:
         vehicle = calibrated_vehicle(args.input, vehicle, args.model is not None)
     with progress_bar(0, "training the default model (first use)", "steps") as bar:
@@ -76,9 +84,10 @@ def run(args: argparse.Namespace) -> int:
             use_roll=args.roll,
             dx_m=args.dx_m,
             progress=progress,
+            route=route,
         )
     est = result.estimate
-    write_estimate_csv(out, est, result.truth)
+    write_estimate_csv(out, est, result.truth, result.positions)
     layout = (
         "left/right separated"
         if est.tracks_separable
@@ -88,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
         f"{est.method}: {len(est)} points over "
         f"{est.distance_m[-1] - est.distance_m[0]:.1f} m ({layout}) -> {out}"
     )
+    if result.positions is not None:
+        placed = int(result.positions.placed.sum())
+        how = f"snapped onto route {route.name}" if route is not None else "local fit"
+        print(f"  position: {placed} of {len(est)} points placed from GPS fixes ({how})")
     warn("identify", result.warnings)
     for track, sc in result.scores.items():
         print(

@@ -10,11 +10,14 @@ import numpy as np
 
 from road_id.evaluation.metrics import Score
 from road_id.evaluation.truth import score_against_truth
+from road_id.fleet.positions import Positions, drive_positions
 from road_id.identification.identify import build_identifier, gap_warnings, identify_measurements
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
 from road_id.io.bag_drive import drive_from_bag
 from road_id.io.drives import DriveInput, read_drive_csv
+from road_id.model.route import Route
 from road_id.model.vehicle import ImuPose, Vehicle
+from road_id.series import trapezoid_distance
 
 
 def load_drive(path: str | Path, pose: ImuPose = ImuPose()) -> DriveInput:
@@ -34,6 +37,8 @@ class IdentifyResult:
     scores: dict[str, Score] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     distance_offset_m: float = 0.0  # add to estimate.distance_m for the odom frame (bags)
+    # where the drive's GPS fixes place each estimate point (NaN where they do not), or None
+    positions: Positions | None = None
 
 
 def identify_file(
@@ -45,8 +50,13 @@ def identify_file(
     use_roll: bool | None = None,
     dx_m: float = DEFAULT_OUTPUT_DX_M,
     progress: Callable[[str], None] | None = None,
+    route: Route | None = None,
 ) -> IdentifyResult:
-    """Load a drive, identify it, and score it when it carries its true road."""
+    """Load a drive, identify it, and score it when it carries its true road.
+
+    A drive with GPS fixes gets the position of every estimate point
+    (:func:`road_id.fleet.positions.drive_positions`: snapped onto ``route`` if given).
+    """
     drive = load_drive(path, vehicle.imu_pose)
     m = drive.measurements
     identifier = build_identifier(
@@ -65,6 +75,20 @@ def identify_file(
         warnings=drive.warnings + gap_warnings(m, est),
         distance_offset_m=drive.distance_offset_m,
     )
+    if drive.fixes is not None and drive.fixes.time_s.size >= 2 and len(est):
+        odometry = trapezoid_distance(m.time_s, m.speed_mps)  # the estimate's distance frame
+        f = drive.fixes
+        result.positions = drive_positions(
+            f.time_s, f.lat_deg, f.lon_deg, m.time_s, odometry, est.distance_m, route=route
+        )
+        missing = int(np.count_nonzero(~result.positions.placed))
+        if missing:
+            result.warnings.append(
+                f"GPS fixes do not cover {missing} of {len(est)} profile points "
+                "(outages, or before the first / after the last fix): no position there"
+            )
+    elif route is not None:
+        result.warnings.append("the drive has no GPS fixes: no position on the route")
     if drive.truth_front is not None:
         result.truth, result.scores = score_against_truth(
             est, m, drive.truth_front, identifier.band_m

@@ -48,6 +48,7 @@ METHODS = ("raw", "local", "route")
 MAX_SPEED_MPS = 100.0
 DEFAULT_WINDOW_M = 50.0  # half-width of the local fit, m (docs/fleet.md: measured choice)
 DEFAULT_ROUTE_WINDOW_M = 5000.0  # fixes this far along (m) enter the route fit
+DEFAULT_GAP_S = 3.0  # fixes further apart are an outage (as the node's fix_gap_s default)
 _MIN_LOCAL_FIXES = 4  # a quadratic needs 3; one more so that it averages something
 
 
@@ -274,3 +275,27 @@ def positions_at(
         snapped = np.isfinite(route_m)
         lat[snapped], lon[snapped] = route.position_at(route_m[snapped])
     return Positions(lat, lon, route_m)
+
+
+def drive_positions(
+    fix_time_s: np.ndarray,
+    fix_lat_deg: np.ndarray,
+    fix_lon_deg: np.ndarray,
+    time_s: np.ndarray,
+    odometry_m: np.ndarray,
+    distance_m: np.ndarray,
+    *,
+    route: Route | None = None,
+    gap_s: float = DEFAULT_GAP_S,
+) -> Positions:
+    """Place a recorded drive's profile distances (m) from its fixes, offline.
+
+    ``time_s``, ``odometry_m``: the measurement samples' times (s, the fixes' clock) and
+    odometry distances (m, the frame of ``distance_m``). Every fix is known, so the fits see
+    both sides of each distance: ``route`` when a route is given, else ``local``.
+    """
+    fixes = np.column_stack([fix_time_s, fix_lat_deg, fix_lon_deg])
+    tied = tie_fixes(fixes, np.column_stack([time_s, odometry_m]), gap_s)
+    return positions_at(
+        distance_m, tied, gap_s=gap_s, method="local" if route is None else "route", route=route
+    )

@@ -102,3 +102,24 @@ def test_off_route_fixes_fall_back_to_the_local_fit_without_route_distance(route
         positions_at(odo, tied, gap_s=GAP_S, method="route")
     with pytest.raises(ValueError, match="not one of"):
         positions_at(odo, tied, gap_s=GAP_S, method="kalman")
+
+
+def test_identify_writes_the_position_of_every_point_of_a_drive_with_fixes(
+    short_drives, tmp_path, route
+):
+    from road_id.cli import main
+    from road_id.io.drive_csv import read_numeric_csv
+
+    out = tmp_path / "est.csv"
+    args = ["identify", str(short_drives[0]), "--method", "kalman", "--route", "default"]
+    assert main([*args, "--out", str(out)]) == 0
+    table = read_numeric_csv(out)
+    d, route_m = table.get("distance_m"), table.get("route_m")
+    lat, lon = table.get("lat_deg"), table.get("lon_deg")
+    assert np.all(np.isfinite(lat)) and np.all(np.isfinite(route_m))  # fixes cover the drive
+    tolerance = 5 * np.hypot(GpsModel().sigma_m, GpsModel().white_m)
+    np.testing.assert_allclose(route_m, d, atol=tolerance)  # the drive starts at route 0
+    along, offset = route.locate(lat, lon)
+    np.testing.assert_allclose(along, route_m, atol=1e-3)
+    assert np.all(offset < 1e-3)
+    assert np.all(np.diff(route_m) > 0)  # one linear fit: route distance grows with distance

@@ -20,6 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from road_id.errors import UserError
+from road_id.fleet.positions import Positions
 from road_id.identification.profile import ProfileEstimate
 from road_id.io.drive_csv import read_numeric_csv
 from road_id.io.drives import drive_from_table
@@ -140,8 +141,9 @@ def test_a_drive_with_random_bad_values_is_read_with_every_fault_counted(bad):
         max_size=30,
     ),
     st.booleans(),
+    st.lists(st.tuples(st.floats(-90, 90), st.floats(-180, 180), st.booleans()), min_size=30),
 )
-def test_an_estimate_csv_reads_back_as_the_profile_it_holds(rows, separable):
+def test_an_estimate_csv_reads_back_as_the_profile_it_holds(rows, separable, places):
     z = np.array(rows, dtype=float)
     n = len(z)
     distance = 10.0 + 0.1 * np.arange(n)
@@ -159,12 +161,22 @@ def test_an_estimate_csv_reads_back_as_the_profile_it_holds(rows, separable):
         method="test",
         tracks_separable=separable,
     )
+    lat, lon, known = (np.array(c[:n]) for c in zip(*places))
+    positions = Positions(
+        np.where(known, lat, np.nan), np.where(known, lon, np.nan), np.full(n, np.nan)
+    )
     path = _file("")
-    write_estimate_csv(path, est)
+    write_estimate_csv(path, est, positions=positions)
     table = read_profile_csv(path)
     np.testing.assert_allclose(table.distance_m, distance, rtol=1e-8)
     np.testing.assert_allclose(table.columns["left_m"], left, rtol=1e-8, atol=1e-300)
     assert table.tracks_separable == separable
+    if known.any():  # lat_deg/lon_deg to 1e-9 deg; empty cells (NaN) where not placed
+        np.testing.assert_allclose(table.columns["lat_deg"], positions.lat_deg, atol=1e-9)
+        np.testing.assert_allclose(table.columns["lon_deg"], positions.lon_deg, atol=1e-9)
+        assert "nan" not in path.read_text() and "route_m" not in table.columns
+    else:
+        assert "lat_deg" not in table.columns
 
 
 def test_a_spreadsheets_byte_order_mark_is_not_part_of_the_first_name():
