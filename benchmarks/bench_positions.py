@@ -3,9 +3,10 @@
 Drives of the whole default route (5.0 km at 80 km/h, odometry 50 Hz, exact) with the simulator's
 default GPS (``GpsModel()``: 10 Hz, 2.5 m wandering over 30 s plus 0.5 m white per axis), one
 noise seed per drive. Every 100 m segment end is placed as the ``road_identifier`` node places
-it: when the segment completes, that is with the fixes up to ``latency`` after the vehicle passed
-the end (the default identifier's latency is about 12 s, ``grnn-lowlatency``'s about 1 s) and
-the last 300 s of them (road_id.nodes.fix_track.KEEP_S). Error: horizontal distance (m) from the
+it, with its :class:`road_id.nodes.fix_track.FixTrack` (fed the fixes and odometry as they come,
+keeping the last 300 s): when the segment completes, that is with the fixes up to ``latency``
+after the vehicle passed the end (the default identifier's latency is about 12 s,
+``grnn-lowlatency``'s about 1 s). Error: horizontal distance (m) from the
 placed position to the route's position at the end's distance. Also the CPU cost (ms) of placing
 one 5.5 m live stretch (55 points), which the node pays every 0.25 s.
 
@@ -18,10 +19,9 @@ import time
 
 import numpy as np
 
-from road_id.fleet.positions import positions_at, tie_fixes
 from road_id.io.route import read_route
 from road_id.model.route import GpsModel, gps_fixes
-from road_id.nodes.fix_track import KEEP_S
+from road_id.nodes.fix_track import KEEP_S, FixTrack
 
 SPEED_MPS = 80 / 3.6
 SEEDS = range(20)
@@ -37,39 +37,52 @@ GAP_S = 3.0
 
 
 def _errors(route, latency_s: float) -> dict[str, np.ndarray]:
-    """Horizontal errors (m) of every segment end of every seed, per case."""
+    """Horizontal errors (m) of every segment end of every seed, per case.
+
+    Each case is the node's own :class:`FixTrack`, fed fixes and odometry as the drive goes on
+    and asked for a segment end ``latency_s`` after the vehicle passed it.
+    """
     out: dict[str, list[float]] = {name: [] for name, _ in CASES}
     duration = route.length_m / SPEED_MPS
     odom_t = np.arange(0.0, duration, 0.02)
-    odom = np.column_stack([odom_t, SPEED_MPS * odom_t])
     ends = np.arange(100.0, route.length_m - 100.0, 100.0)
     for seed in SEEDS:
         t, lat, lon = gps_fixes(route, odom_t, SPEED_MPS * odom_t, GpsModel(), seed=1000 + seed)
-        fixes = np.column_stack([t, lat, lon])
+        tracks = {
+            name: FixTrack(GAP_S, route=route if kwargs["method"] == "route" else None, **kwargs)
+            for name, kwargs in CASES
+        }
+        i = j = 0
         for end in ends:
             now = end / SPEED_MPS + latency_s
-            keep = (t <= now) & (t >= now - KEEP_S)
-            tied = tie_fixes(fixes[keep], odom[odom_t <= now], GAP_S)
+            for track in tracks.values():
+                for k in range(i, np.searchsorted(odom_t, now, "right")):
+                    track.add_odometry(odom_t[k], SPEED_MPS * odom_t[k])
+                for k in range(j, np.searchsorted(t, now, "right")):
+                    track.add_fix(t[k], lat[k], lon[k])
+            i, j = np.searchsorted(odom_t, now, "right"), np.searchsorted(t, now, "right")
             true_e, true_n = route.plane_at(end)
-            for name, kwargs in CASES:
-                place = positions_at([end], tied, gap_s=GAP_S, route=route, **kwargs)
-                e, n = route.to_plane(place.lat_deg, place.lon_deg)
+            for name, track in tracks.items():
+                e, n = route.to_plane(*track.position_at([end]))
                 out[name].append(float(np.hypot(e[0] - true_e, n[0] - true_n)))
     return {k: np.array(v) for k, v in out.items()}
 
 
 def _stretch_cost_ms(route) -> dict[str, float]:
-    """CPU (ms) to place one live stretch of 55 points with 300 s of fixes kept."""
+    """CPU (ms) of the node's FixTrack placing one live stretch of 55 points (300 s of fixes)."""
     odom_t = np.arange(0.0, KEEP_S, 0.02)
-    odom = np.column_stack([odom_t, SPEED_MPS * odom_t])
     t, lat, lon = gps_fixes(route, odom_t, SPEED_MPS * odom_t, GpsModel(), seed=1)
-    tied = tie_fixes(np.column_stack([t, lat, lon]), odom, GAP_S)
     x = SPEED_MPS * (KEEP_S - 12.0) + np.arange(55) * 0.1
     cost = {}
     for name, kwargs in CASES:
+        track = FixTrack(GAP_S, route=route if kwargs["method"] == "route" else None, **kwargs)
+        for k in range(odom_t.size):
+            track.add_odometry(odom_t[k], SPEED_MPS * odom_t[k])
+        for k in range(t.size):
+            track.add_fix(t[k], lat[k], lon[k])
         start = time.process_time()
         for _ in range(20):
-            positions_at(x, tied, gap_s=GAP_S, route=route, **kwargs)
+            track.place(x)
         cost[name] = 1e3 * (time.process_time() - start) / 20
     return cost
 

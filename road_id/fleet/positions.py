@@ -119,16 +119,14 @@ def _runs(tied: TiedFixes, gap_s: float) -> tuple[np.ndarray, np.ndarray]:
     dt, ds = np.diff(t), np.diff(s)
     usable = (dt <= gap_s) & np.isfinite(ds) & (np.abs(ds) <= MAX_SPEED_MPS * dt)
     direction = np.sign(np.where(usable, ds, 0.0))
-    run = np.zeros(t.size, dtype=int)
-    current, heading = 0, 0.0
-    for k in range(dt.size):  # a few thousand fixes: cheap next to the fits
-        d = direction[k]
-        if not usable[k] or (d != 0 and heading != 0 and d != heading):
-            current += 1
-            heading = d
-        elif d != 0:
-            heading = d
-        run[k + 1] = current
+    # The direction each pair continues: that of the last moving pair since the last break
+    # (0 right after a break; a standstill pair, ds 0, keeps the one before it).
+    marks = np.where(~usable, 0.0, np.where(direction != 0, direction, np.nan))
+    idx = np.where(np.isnan(marks), 0, np.arange(marks.size))
+    filled = np.nan_to_num(marks[np.maximum.accumulate(idx)]) if marks.size else marks
+    before = np.concatenate([[0.0], filled[:-1]])
+    reversal = usable & (direction != 0) & (before != 0) & (direction != before)
+    run = np.concatenate([[0], np.cumsum(~usable | reversal)])
     return usable, run
 
 

@@ -15,7 +15,6 @@ such a break. With a route, each fix is projected onto it once, when it arrives.
 from __future__ import annotations
 
 import threading
-from collections import deque
 
 import numpy as np
 
@@ -54,15 +53,14 @@ class FixTrack:
         positions_at(
             [], tie_fixes([], [], 1.0), gap_s=1.0, method=method, window_m=window_m, route=route
         )  # refuses a bad method or window now, not at the first fix
-        self._fixes: deque[tuple[float, ...]] = deque()
-        self._odom: deque[tuple[float, float]] = deque()
+        # Rows arrive one by one (lists, cheap to append) and join the arrays at each lookup,
+        # so a lookup converts only what came since the last one.
+        width = 5 if route is not None else 3  # [stamp, lat, lon(, along, offset)]
+        self._fixes = _History(width, self.keep_s)
+        self._odom = _History(2, self.keep_s)
         self.received = 0
+        self.newest_fix_s: float | None = None  # stamp (s) of the newest fix, None before any
         self._lock = threading.Lock()  # fixes arrive on the executor, lookups on the worker
-
-    @property
-    def newest_fix_s(self) -> float | None:
-        """Stamp (s) of the newest fix, or None before the first."""
-        return self._fixes[-1][0] if self._fixes else None
 
     def add_fix(self, t_s: float, lat_deg: float, lon_deg: float) -> None:
         """Keep a fix (stamp s, WGS 84 deg); non-finite ones are ignored."""
@@ -75,18 +73,13 @@ class FixTrack:
         with self._lock:
             self.received += 1
             self._fixes.append(row)
-            self._prune(self._fixes, t_s)
+            self.newest_fix_s = float(t_s)
 
     def add_odometry(self, t_s: float, distance_m: float) -> None:
         """Keep an odometry sample (stamp s, distance m)."""
         if np.isfinite(t_s) and np.isfinite(distance_m):
             with self._lock:
                 self._odom.append((float(t_s), float(distance_m)))
-                self._prune(self._odom, t_s)
-
-    def _prune(self, history: deque, newest_s: float) -> None:
-        while history and history[0][0] < newest_s - self.keep_s:
-            history.popleft()
 
     def place(self, distance_m: np.ndarray) -> Positions:
         """Positions (WGS 84 deg, route distance m) of odometry distances (m); NaN: not placed.
@@ -94,9 +87,7 @@ class FixTrack:
         Where the vehicle passed a distance more than once, the latest pass places it.
         """
         with self._lock:
-            width = 5 if self.route is not None else 3
-            fixes = np.array(self._fixes, dtype=float).reshape(-1, width)
-            odom = np.array(self._odom, dtype=float).reshape(-1, 2)
+            fixes, odom = self._fixes.rows(), self._odom.rows()
         tied = tie_fixes(
             fixes[:, :3], odom, self.gap_s, fixes[:, 3:] if self.route is not None else None
         )
@@ -113,3 +104,27 @@ class FixTrack:
         """Latitude and longitude (deg) at odometry distances (m); NaN where fixes do not cover."""
         placed = self.place(distance_m)
         return placed.lat_deg, placed.lon_deg
+
+
+class _History:
+    """Rows [stamp s, ...] of the last ``keep_s`` seconds: an array plus the rows since."""
+
+    def __init__(self, width: int, keep_s: float) -> None:
+        self.keep_s = keep_s
+        self.array = np.empty((0, width))
+        self.pending: list[tuple[float, ...]] = []
+
+    def append(self, row: tuple[float, ...]) -> None:
+        """Keep a row; fold the pending rows in now and then, so memory stays bounded."""
+        self.pending.append(row)
+        if len(self.pending) >= 4096:  # no lookup for a while (e.g. standing still)
+            self.rows()
+
+    def rows(self) -> np.ndarray:
+        """Return every row kept (arrival order), the older than ``keep_s`` dropped first."""
+        if self.pending:
+            self.array = np.concatenate([self.array, np.array(self.pending, dtype=float)])
+            self.pending = []
+            newest = float(np.max(self.array[:, 0]))
+            self.array = self.array[self.array[:, 0] >= newest - self.keep_s]
+        return self.array

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from road_id.nodes.fix_track import FixTrack
 
@@ -64,3 +65,15 @@ def test_an_odometry_jump_is_not_driving_and_the_latest_pass_wins():
     for t in np.arange(0.0, 2.0 + 1e-9, 0.1):
         again.add_fix(t, float(t), 8.0)
     np.testing.assert_allclose(again.position_at(10.0)[0], [1.5], atol=1e-9)
+
+
+def test_history_is_bounded_to_keep_s_without_lookups():
+    track = FixTrack(keep_s=10.0)
+    for t in np.arange(0.0, 1000.0, 0.02):  # 50 000 odometry samples, 10 000 fixes, no lookup
+        track.add_odometry(t, U * t)
+        if abs(t * 10 - round(t * 10)) < 1e-6:
+            track.add_fix(t, 47.0, 8.0)
+    assert len(track._odom.array) + len(track._odom.pending) < 4096 + 10 * 50 + 1
+    assert track.newest_fix_s == pytest.approx(999.9) and track.received == 10_000
+    lat, _ = track.position_at([U * 995.0, U * 900.0])  # 900 s: older than keep_s, dropped
+    assert np.isfinite(lat[0]) and np.isnan(lat[1])
