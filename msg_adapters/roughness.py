@@ -18,8 +18,9 @@ One message per completed segment, stamped when the segment completed, holding o
   ``iri_m_per_km`` (IRI, m/km = mm/m), ``gd_n0_m3`` (ISO 8608 Gd(n0) at n0 = 0.1 cycle/m, m^3),
   ``iso_class`` (``A``-``H``), and where a GPS fix places the segment's ends on the Earth:
   ``start_lat_deg``, ``start_lon_deg``, ``end_lat_deg``, ``end_lon_deg`` (WGS 84 degrees of
-  the start and the end, each end only when fixes cover it). A quantity not computed (None) is
-  left out, never sent as NaN.
+  the start and the end, each end only when fixes cover it) and, when the publisher knows the
+  route driven, ``start_route_m``, ``end_route_m`` (distance of each end along the route, m). A
+  quantity not computed (None) is left out, never sent as NaN.
 """
 
 from __future__ import annotations
@@ -40,12 +41,15 @@ TRACKS = ("left", "right", "single", "hri")
 ISO_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
 #: Optional keys placing a segment's ends on the Earth (WGS 84 degrees).
 POSITION_KEYS = ("start_lat_deg", "start_lon_deg", "end_lat_deg", "end_lon_deg")
+#: Optional keys placing a segment's ends along a known route (m).
+ROUTE_KEYS = ("start_route_m", "end_route_m")
 
 __all__ = [
     "ROUGHNESS_PREFIX",
     "TRACKS",
     "ISO_CLASSES",
     "POSITION_KEYS",
+    "ROUTE_KEYS",
     "RoughnessSegment",
     "roughness_to_msg",
     "roughness_from_msg",
@@ -68,6 +72,7 @@ class RoughnessSegment:
         start_lat_deg, start_lon_deg: WGS 84 latitude/longitude of the start, deg, or None
             (both or neither).
         end_lat_deg, end_lon_deg: the same for the end.
+        start_route_m, end_route_m: distance of the start / end along the route, m, or None.
     """
 
     start_m: float
@@ -82,6 +87,8 @@ class RoughnessSegment:
     start_lon_deg: Optional[float] = None
     end_lat_deg: Optional[float] = None
     end_lon_deg: Optional[float] = None
+    start_route_m: Optional[float] = None
+    end_route_m: Optional[float] = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -116,6 +123,9 @@ class RoughnessSegment:
                     raise ValueError(f"{end} latitude {lat} / longitude {lon} out of range")
                 set_(self, f"{end}_lat_deg", lat)
                 set_(self, f"{end}_lon_deg", lon)
+        for key in ROUTE_KEYS:
+            if getattr(self, key) is not None:
+                set_(self, key, scalar(getattr(self, key), key))
 
     def summary(self) -> str:
         """Return the status message ``"<start>-<end> m: IRI <x> m/km, class <C>"``.
@@ -145,7 +155,7 @@ def _status(segment: RoughnessSegment, hardware_id: str) -> StatusSpec:
         values["gd_n0_m3"] = segment.gd_n0_m3
     if segment.iso_class is not None:
         values["iso_class"] = segment.iso_class
-    for key in POSITION_KEYS:
+    for key in (*POSITION_KEYS, *ROUTE_KEYS):
         if getattr(segment, key) is not None:
             values[key] = getattr(segment, key)
     return StatusSpec(
@@ -220,7 +230,9 @@ def roughness_from_msg(msg: DiagnosticArray) -> tuple[int, list[RoughnessSegment
                 iso_class=values.get("iso_class"),
                 level=spec.level,
                 note=note,
-                **{k: _optional_float(values, k, spec.name) for k in POSITION_KEYS},
+                **{
+                    k: _optional_float(values, k, spec.name) for k in (*POSITION_KEYS, *ROUTE_KEYS)
+                },
             )
         )
     return to_ns(msg.header.stamp), segments

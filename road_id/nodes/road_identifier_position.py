@@ -7,9 +7,9 @@ A mixin of :class:`road_id.nodes.road_identifier.RoadIdentifier`. With odometry 
 over ``position_window_m`` by default, snapped onto ``route`` when one is given). Each
 ``road/profile`` point gets ``lat_deg``/``lon_deg`` (and ``route_m`` with a route) where fixes
 cover it, and each ``road/roughness`` segment ``start_lat_deg``/``start_lon_deg`` and
-``end_lat_deg``/``end_lon_deg`` where fixes cover that end: never across an outage of more than
-``fix_gap_s``. With a fixed speed there is no odometry distance to tie fixes to, and no
-subscription.
+``end_lat_deg``/``end_lon_deg`` (and ``start_route_m``/``end_route_m`` with a route) where fixes
+cover that end: never across an outage of more than ``fix_gap_s``. With a fixed speed there is
+no odometry distance to tie fixes to, and no subscription.
 """
 
 from __future__ import annotations
@@ -64,12 +64,18 @@ class IdentifierPosition:
         return self.newest_input_t - newest
 
     def segment_position(self, start_m: float, end_m: float) -> dict[str, float]:
-        """``start_lat_deg`` ... ``end_lon_deg`` of the ends that fixes cover (may be empty)."""
-        lat, lon = self.fixes.position_at([start_m, end_m])
+        """``start_lat_deg`` ... ``end_lon_deg`` of the ends that fixes cover (may be empty).
+
+        With a route also ``start_route_m`` / ``end_route_m`` where the route places that end.
+        """
+        placed = self.fixes.place([start_m, end_m])
         out: dict[str, float] = {}
         for i, end in enumerate(("start", "end")):
-            if math.isfinite(lat[i]) and math.isfinite(lon[i]):
-                out[f"{end}_lat_deg"], out[f"{end}_lon_deg"] = float(lat[i]), float(lon[i])
+            lat, lon, along = placed.lat_deg[i], placed.lon_deg[i], placed.route_m[i]
+            if math.isfinite(lat) and math.isfinite(lon):
+                out[f"{end}_lat_deg"], out[f"{end}_lon_deg"] = float(lat), float(lon)
+                if math.isfinite(along):
+                    out[f"{end}_route_m"] = float(along)
         return out
 
     def profile_positions(self, distance_m: np.ndarray) -> list[tuple[slice, dict]]:

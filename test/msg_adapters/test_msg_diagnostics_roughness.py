@@ -183,12 +183,16 @@ def test_roughness_coordinates_round_trip_and_are_left_out_when_unknown():
         start_lon_deg=8.5417123456789,
         end_lat_deg=47.3778,
         end_lon_deg=8.5431,
+        start_route_m=1234.5678,
+        end_route_m=1334.5678,
     )
     half = RoughnessSegment(100.0, 200.0, "right", end_lat_deg=47.38, end_lon_deg=8.545)
     msg = cdr(roughness_to_msg(1_000, [placed, half]))
     keys = [{kv.key for kv in s.values} for s in msg.status]
     assert {"start_lat_deg", "start_lon_deg", "end_lat_deg", "end_lon_deg"} <= keys[0]
+    assert {"start_route_m", "end_route_m"} <= keys[0]
     assert "start_lat_deg" not in keys[1] and "end_lon_deg" in keys[1]
+    assert "end_route_m" not in keys[1]
     _, back = roughness_from_msg(msg)
     assert back == [placed, half]  # exact: the shortest round-trip repr of each degree
     bare = cdr(roughness_to_msg(1_000, [RoughnessSegment(0.0, 100.0, "single")]))
@@ -202,3 +206,5 @@ def test_roughness_coordinates_refused_when_half_given_or_out_of_range():
         RoughnessSegment(0, 100, "left", end_lat_deg=91.0, end_lon_deg=8.0)
     with pytest.raises(ValueError, match="end_lon_deg"):
         RoughnessSegment(0, 100, "left", end_lat_deg=47.0, end_lon_deg=float("nan"))
+    with pytest.raises(ValueError, match="start_route_m"):
+        RoughnessSegment(0, 100, "left", start_route_m=float("inf"))

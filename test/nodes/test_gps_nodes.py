@@ -212,6 +212,7 @@ def test_segments_carry_coordinates_on_the_route_near_their_distance(
     for s in segments:
         _check_on_route(route, s.start_lat_deg, s.start_lon_deg, s.start_m)
         _check_on_route(route, s.end_lat_deg, s.end_lon_deg, s.end_m)
+        assert s.start_route_m is None and s.end_route_m is None  # no route given
     assert diags[-1].level == "OK" and dict(diags[-1].values)["fixes"] == "113"
     # Every profile point is placed (fixes from t = 0 cover the whole drive), on the route
     # near its distance; no route given: no route_m.
@@ -327,6 +328,8 @@ def test_with_a_route_profile_points_are_snapped_onto_it_with_their_route_distan
     )
     for s in segments:
         _check_on_route(route, s.start_lat_deg, s.start_lon_deg, s.start_m)
+        assert abs(s.start_route_m - s.start_m) < TOLERANCE_M
+        assert abs(s.end_route_m - s.end_m) < TOLERANCE_M
     assert profiles and all(p.route_m is not None for p in profiles)
     d = np.concatenate([p.distance_m for p in profiles])
     route_m = np.concatenate([p.route_m for p in profiles])
