@@ -28,6 +28,7 @@ road_identifier:
     segment_m: 100.0
     odom_stale_s: 0.5         # odometry older than this (vs the IMU) is stale: no road on an old speed
     fix_gap_s: 3.0            # fixes further apart are a GPS outage: no segment coordinates across it
+    route: "default"          # the route the simulator drives: positions snapped onto it, with route_m
     diagnostics_period_s: 1.0
     qos_reliability: "reliable"  # matches the simulator above; use best_effort for a sensor-data IMU driver
 bag_recorder:

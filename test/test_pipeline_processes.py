@@ -55,6 +55,10 @@ def test_sixty_seconds_at_1khz_through_three_processes(tmp_path, default_grnn):
     assert figures["relative_rms_error"] <= 0.10 and figures["correlation"] >= 0.99
     assert figures["offline_vs_live"] <= 1e-3  # road-id identify BAG == the live node
     assert figures["hri_within_10pct"] >= 0.9
+    # The drive follows the default route with GPS: segment ends snapped onto it, within the
+    # fixes' error (3.6 m RMS per fix; docs/fleet.md section 1 measures 2.5 m RMS).
+    assert counts["/fix"] == int(60.0 * 10) + 1
+    assert figures["positioned_ends"] >= 10 and figures["position_rms_m"] < 6.0
     # The bag opens with the mcap library's ROS 2 decoder too (what Foxglove uses).
     mcap_file = next(bag.glob("*.mcap"))
     with mcap_file.open("rb") as handle:

@@ -6,7 +6,8 @@
    time), waiting for its subscribers first so nothing is lost;
 4. the bag is closed and read back: the live profile is scored against the recorded truth,
    ``road-id identify`` on the bag is compared with the live node, and a report (PNG plots, IRI
-   per segment, HTML) is written next to the bag.
+   per segment, HTML) is written next to the bag. A drive that fits on the packaged route
+   follows it with GPS, and the live segment ends are checked against it (demo_position).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from road_id.cli.common import training_bar
+from road_id.cli.demo_position import demo_route, position_figures
 from road_id.cli.inputs import identify_file
 from road_id.errors import UserError
 from road_id.evaluation.metrics import score
@@ -106,6 +108,7 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
         raise UserError(f"{bag} exists already; choose another --name")
     logs = cfg.bags_dir / f"{name}_logs"
     logs.mkdir(parents=True, exist_ok=True)
+    route = demo_route(cfg.length_m)
     say(f"starting bag_recorder and road_identifier (logs in {logs}) ...")
     recorder = _node(
         "bag_recorder",
@@ -114,7 +117,13 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
     )
     identifier = _node(
         "road_identifier",
-        {"method": cfg.method, "input": "imu", "qos_reliability": "reliable", "qos_depth": 5000},
+        {
+            "method": cfg.method,
+            "input": "imu",
+            "qos_reliability": "reliable",
+            "qos_depth": 5000,
+            **({"route": route} if route else {}),
+        },
         logs / "road_identifier.log",
     )
     simulator = None
@@ -137,6 +146,7 @@ def run_demo(cfg: DemoConfig = DemoConfig(), say=print) -> dict:
                 "qos_reliability": "reliable",
                 "qos_depth": 5000,
                 "wait_timeout_s": NODE_START_TIMEOUT_S,
+                **({"route": route} if route else {}),
             },
             logs / "vehicle_simulator.log",
         )
@@ -226,6 +236,10 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
         if n
         else "",
     ]
+    figures: dict = {}
+    if "/fix" in counts:
+        rows, figures = position_figures(bag)
+        lines += rows
     say("\n".join(line for line in lines if line))
     report_dir = bag.parent / f"{bag.name}_report"
     # The cloud carries float32 distances; lay them on an exact uniform grid for the report.
@@ -249,6 +263,7 @@ def analyse(bag: Path, vehicle, cfg: DemoConfig, say=print) -> dict:
     )
     say(f"report: {report_dir / 'index.html'} (plots: {report_dir})")
     return {
+        **figures,
         "relative_rms_error": s_live.relative_rms_error,
         "correlation": s_live.correlation,
         "offline_vs_live": diff,
