@@ -106,6 +106,10 @@ def test_simulate_from_a_measured_profile_and_the_multibody_engine(tmp_path):
         (["simulate", "--length-m", "1e9", "--out", "x.csv"], "too long to simulate at once"),
         (["identify", "missing.csv", "--out", "e.csv"], "cannot read missing.csv"),
         (["identify", "missing.csv", "--dx-m", "0", "--out", "e.csv"], "--dx-m must be > 0"),
+        (
+            ["identify", "missing.csv", "--route", "nowhere.geojson", "--out", "e.csv"],
+            "cannot read route nowhere.geojson",
+        ),
         (["train", "--centres", "0", "--out", "m.npz"], "--centres must be at least 1"),
         (["train", "--length-m", "0", "--out", "m.npz"], "--length-m must be a finite number > 0"),
         (["evaluate", "--methods", "magic"], "unknown identifier 'magic'"),
