@@ -16,6 +16,9 @@ import pytest
 from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
 from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
 from road_id.identification.kalman.smoother import RoadKalman
+from road_id.model.iso8608 import class_gd_n0
+from road_id.model.road import make_profile
+from road_id.model.simulation import simulate_drive
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_kalman import VEHICLE, _chunks, _drive, _error, _true_noise  # noqa: E402
@@ -96,3 +99,24 @@ def test_a_jittery_speed_keeps_the_steady_state():
     assert stream._filter.n_steady > 0.3 * stream._filter.k
     np.testing.assert_allclose(online.avg_m, offline.avg_m, atol=1e-9)
     assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
+
+
+def test_a_200hz_record_is_distance_stepped_within_0002():
+    # Not decimated: filtered at its own rate and read through the pre-emphasis (grid_feed).
+    # Measured on seed 40001 (500 m): 0.0202 -> 0.0215 at 80 km/h, 0.0221 -> 0.0225 at 60 km/h;
+    # without the pre-emphasis +0.0056 and +0.0018.
+    u = 80.0 / 3.6
+    road = make_profile(class_gd_n0("C"), 300.0 + 2 * VEHICLE.wheelbase_m + 40.0, seed=20105)
+    drive = simulate_drive(
+        VEHICLE, road, u, duration_s=300.0 / u, rate_hz=200.0, noise=0.05, seed=20105
+    )
+    exact = KalmanRoadEstimator(VEHICLE, EXACT).estimate(
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
+    fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
+    assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
+    stream, online = _stream(KalmanConfig(), drive, drive.body_acc, seed=10)
+    assert isinstance(stream._filter, DistanceKalman)
+    assert stream._filter.n_steady > 0.3 * stream._filter.k
+    for field in ("distance_m", "avg_m", "sigma_avg_m", "missing"):
+        np.testing.assert_allclose(getattr(online, field), getattr(fast, field), atol=1e-9)

@@ -63,17 +63,25 @@ class Decimator:
     linear between samples. Output j is the filter output at input sample ``j * factor``. A
     non-finite input is replaced by the last finite one, and the outputs of the next ``settle``
     input samples (and of the first ones, while the filter starts from rest) are marked invalid.
-    ``factor == 1``: no filter, each sample is its own output. ``every``: keep every that many
-    filtered samples instead (1: all of them, for :mod:`.grid_feed`).
+    ``cutoff_hz`` None: no filter, each sample is its own output (``factor`` must be 1).
+    ``every``: keep every that many filtered samples instead (1: all of them, for
+    :mod:`.grid_feed`).
     """
 
     def __init__(
-        self, factor: int, dt_in_s: float, cutoff_hz: float, channels: int, every: int = 0
+        self,
+        factor: int,
+        dt_in_s: float,
+        cutoff_hz: float | None,
+        channels: int,
+        every: int = 0,
     ) -> None:
+        if cutoff_hz is None and factor > 1:
+            raise ValueError("decimation needs the anti-alias filter's cut-off")
         self.factor = factor
         self.every = every or factor
         self._channels = channels
-        if factor > 1:
+        if cutoff_hz is not None:
             A, B, C = antialias_analog(cutoff_hz)
             Phi, G0, G1 = foh(A, B[:, None], dt_in_s)
             Bd1 = G1[:, 0] / dt_in_s

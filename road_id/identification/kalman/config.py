@@ -11,6 +11,11 @@ from road_id.errors import ConfigError
 CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")  # columns of body_acc
 AA_ORDER = 4  # order of the anti-alias Butterworth low-pass (even)
 AA_CUTOFF_FRACTION = 0.3  # its cut-off as a fraction of the estimator's rate (60 Hz at 200 Hz)
+# Inputs not decimated (up to about 1.5 rate_hz) are distance-stepped behind an anti-alias
+# filter of their own at this fraction of the input rate, if at least this fast
+FILTERED_CUTOFF_FRACTION = 0.2
+FILTERED_MIN_RATE_HZ = 150.0
+FILTERED_EMPHASIS = 1.0 / 12.0  # ... read through this pre-emphasis (grid_feed.GridCrossings)
 INIT_SAMPLES = 16  # samples buffered before the sampling interval is fixed
 MAX_SUBSTEPS = 64  # cap on the sub-steps of one step (a speed glitch must not stall it)
 R_FRACTION = 1e-4  # direct measurement noise, as a fraction of the filtered noise

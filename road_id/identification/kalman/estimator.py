@@ -20,6 +20,9 @@ from road_id.identification.kalman.config import (
     BRIDGE_MAX_S,
     BRIDGE_MIN_SAMPLES,
     BRIDGE_STAT_S,
+    FILTERED_CUTOFF_FRACTION,
+    FILTERED_EMPHASIS,
+    FILTERED_MIN_RATE_HZ,
     INIT_SAMPLES,
     KalmanConfig,
     RoadEstimate,
@@ -253,6 +256,8 @@ class KalmanRoadEstimator:
         gd = self.config.gd_n0_m3
         if self.config.estimate_gd:
             factor, cutoff, _ = self._plan(u, dt)
+            if factor == 1:  # the samples themselves, as the time-stepped filter reads them
+                cutoff = None
             gd = (
                 estimate_gd_n0(
                     self.vehicle,
@@ -278,12 +283,18 @@ class KalmanRoadEstimator:
         """
         factor = max(1, int(round(1.0 / (dt * self.config.rate_hz))))
         cutoff = AA_CUTOFF_FRACTION / (dt * factor) if factor > 1 else None
-        if cutoff is None or not self.config.steady_state:
+        if not self.config.steady_state:
             return factor, cutoff, False
+        if cutoff is None:  # not decimated: distance-stepped only behind a filter of its own
+            if 1.0 / dt < FILTERED_MIN_RATE_HZ or self.config.sensor_lowpass_hz is not None:
+                return factor, None, False
+            own = FILTERED_CUTOFF_FRACTION / dt
+        else:
+            own = cutoff
         slow = steady_cutoff(u, self.config.grid_dx_m)
         if slow is None:
             return factor, cutoff, False
-        return factor, min(cutoff, slow), True
+        return factor, min(own, slow), True
 
     def _start_pending(self) -> RoadEstimate | None:
         t = np.concatenate([p[0] for p in self._pending])
@@ -293,12 +304,12 @@ class KalmanRoadEstimator:
         dt = float(np.median(np.diff(t)))
         self._dt_in = dt
         factor, cutoff, steady = self._plan(u, dt)
-        self._decimator = Decimator(factor, dt, cutoff or 1.0, 3, every=1 if steady else 0)
+        self._decimator = Decimator(factor, dt, cutoff, 3, every=1 if steady else 0)
         # Short runs of missing samples are bridged before the anti-alias filter (a missing
         # sample would otherwise void the outputs for the filter's whole memory); without
         # decimation a missing sample is simply a skipped measurement.
         self._bridge = None
-        if factor > 1:
+        if cutoff is not None:
             max_run = max(BRIDGE_MIN_SAMPLES, int(round(BRIDGE_MAX_S / dt)))
             self._bridge = GapBridge(max_run, 3, int(round(BRIDGE_STAT_S / dt)))
         first = self._init_window(t)
@@ -308,7 +319,10 @@ class KalmanRoadEstimator:
         config = replace(self.config, gd_n0_m3=self.gd_n0_m3)
         kind = DistanceKalman if steady else RoadKalman
         self._filter = kind(self.vehicle, config, dt * factor, self._noise_std, dt, cutoff)
-        self._crossings = GridCrossings(config.grid_dx_m, 3) if steady else None
+        self._crossings = None
+        if steady:
+            emphasis = FILTERED_EMPHASIS if factor == 1 else 0.0
+            self._crossings = GridCrossings(config.grid_dx_m, 3, emphasis)
         self._last_time = None
         return self._feed(t, u, acc)
 

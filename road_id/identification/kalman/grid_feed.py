@@ -8,6 +8,13 @@ output is band-limited to a fraction of the input rate, so the cubic is close to
 1e-5 of the signal at 30 Hz from 1 kHz samples); a step whose four samples are not all valid is
 a missing measurement. :class:`GridCrossings` works chunk by chunk with the same numbers as on
 the whole record.
+
+Inputs that are not decimated (about 200 Hz) are filtered at their own rate, where the
+filter's discretisation (exact for an input linear between samples) is measurably off the
+analog filter of the model: linear interpolation attenuates a frequency f by
+``sinc^2(f T)`` (1.4 % at the wheel hop's 13 Hz from 200 Hz samples). ``emphasis`` a applies
+the symmetric FIR ``[-a, 1 + 2a, -a]`` to the samples, whose gain ``1 + a (2 pi f T)^2 + ...``
+undoes that to second order for a = 1/12; it is folded into the interpolation (six samples).
 """
 
 from __future__ import annotations
@@ -38,9 +45,11 @@ class GridCrossings:
     record at distance ``j h``.
     """
 
-    def __init__(self, h: float, channels: int) -> None:
+    def __init__(self, h: float, channels: int, emphasis: float = 0.0) -> None:
         self.h = h
         self._c = channels
+        self._emphasis = float(emphasis)
+        self._reach = 1 if emphasis else 0  # extra samples read on each side
         self._t = np.zeros(0)
         self._d = np.zeros(0)
         self._ok = np.zeros(0, dtype=bool)
@@ -75,7 +84,8 @@ class GridCrossings:
 
     def _emit(self, final: bool):
         n = min(self._t.size, self._y.shape[0])
-        last = n - 2 if final else n - 3  # the last pair (s, s + 1) that can be read now
+        r = self._reach
+        last = n - 2 if final else n - 3 - r  # the last pair (s, s + 1) that can be read now
         pairs = np.arange(self._first, last + 1)
         if not pairs.size:
             return None
@@ -93,15 +103,22 @@ class GridCrossings:
             span = np.where(d1 > d0, d1 - d0, 1.0)
             tau = np.clip(np.where(d1 > d0, (k * h - d0) / span, 0.0), 0.0, 1.0)
             t0, t1 = self._t[pair], self._t[pair + 1]
-            nb = pair[:, None] + np.arange(-1, 3)[None, :]
+            nb = pair[:, None] + np.arange(-1 - r, 3 + r)[None, :]
             inside = (nb >= 0).all(axis=1)  # the record's first pair has no left neighbour
             nb = np.clip(nb, 0, n - 1)  # at the end the last sample stands in for the next
-            y = np.einsum("kj,kjc->kc", _lagrange_weights(tau), self._y[nb])
+            weights = _lagrange_weights(tau)
+            if r:
+                a = self._emphasis
+                zero = np.zeros((weights.shape[0], 2))
+                weights = (1.0 + 2.0 * a) * np.hstack([zero[:, :1], weights, zero[:, :1]]) - a * (
+                    np.hstack([weights, zero]) + np.hstack([zero, weights])
+                )
+            y = np.einsum("kj,kjc->kc", weights, self._y[nb])
             valid = self._valid[nb].all(axis=1) & inside[:, None]
             valid &= (self._ok[pair] & self._ok[pair + 1])[:, None]
             extra = self._extra[nb].max(axis=1) if self._any_extra else None
             out = (t0 + tau * (t1 - t0), y, valid, extra)
-        keep = self._first - 1  # rows before the next pair's left neighbour are done
+        keep = self._first - 1 - r  # rows before the next pair's left neighbours are done
         if keep > 0:
             for name in ("_t", "_d", "_ok", "_y", "_valid", "_extra"):
                 setattr(self, name, getattr(self, name)[keep:])
