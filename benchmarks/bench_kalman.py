@@ -5,9 +5,11 @@ Prints the estimator's cost per 1 kHz input sample (offline ``estimate`` and str
 the same record (the baseline) and its accuracy on that held-out road (0.5-30 m band), for both
 filters: the exact time-stepped one (``steady_state=False``) and the default distance-stepped one
 with steady-state gains, with the accuracy difference between them on the same drive. Then the
-IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz, a drive
-whose speed varies between 60 and 100 km/h, and a 5 km drive (the fixed cost of a record's start,
-where the filter runs time-varying until it reaches its steady state, spread over more road).
+IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz, the body
+layout at 200 Hz (the fleet's drives: not decimated, filtered at its own rate), drives whose
+speed varies (60-100 km/h with a 30 s period, and the evaluation's varying drive, 50-90 km/h at
+up to 2 m/s^2), and 5 km drives at 1 kHz and 200 Hz (the fixed cost of a record's start, where the
+filter runs time-varying until it reaches its steady state, spread over more road).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 from benchmarks._timing import best_time
+from road_id.evaluation.cases import VARYING_DURATION_S, varying_speed_mps
 from road_id.evaluation.metrics import score
 from road_id.identification.kalman import (
     KalmanConfig,
@@ -126,6 +129,7 @@ def main() -> None:
         ("avg", "left"),
     )
     imu_rates(vehicle, road)
+    body_200hz(vehicle, road)
     varying_speed(vehicle)
     long_drive(vehicle)
 
@@ -144,8 +148,18 @@ def imu_rates(vehicle, road) -> None:
     print("  (at 100 Hz nothing is decimated: both runs are the time-stepped filter)")
 
 
+def body_200hz(vehicle, road) -> None:
+    """Print both filters on the body layout at 200 Hz, 80 and 50 km/h (same road)."""
+    for kmh in (80.0, 50.0):
+        u = kmh / 3.6
+        drive = simulate_drive(
+            vehicle, road, u, duration_s=LENGTH_M / u, rate_hz=200.0, noise=0.05, seed=SEED
+        )
+        _compare(f"body 200 Hz, {kmh:.0f} km/h", vehicle, KalmanConfig(), drive, drive.body_acc)
+
+
 def varying_speed(vehicle) -> None:
-    """Print both filters on a drive whose speed swings between 60 and 100 km/h."""
+    """Print both filters on drives whose speed varies (60-100 km/h; the evaluation's drive)."""
     length = 1500.0
 
     def speed(t):
@@ -156,16 +170,23 @@ def varying_speed(vehicle) -> None:
         vehicle, road, speed, duration_s=length / (80 / 3.6), noise=0.05, seed=SEED + 1
     )
     _compare("body 1 kHz, 60-100 km/h", vehicle, KalmanConfig(), drive, drive.body_acc)
+    road = make_profile(class_gd_n0("C"), 1000.0, seed=SEED + 3)
+    drive = simulate_drive(
+        vehicle, road, varying_speed_mps, duration_s=VARYING_DURATION_S, noise=0.05, seed=SEED + 3
+    )
+    _compare("body 1 kHz, 50-90 km/h, 2 m/s^2", vehicle, KalmanConfig(), drive, drive.body_acc)
 
 
 def long_drive(vehicle) -> None:
-    """Print both filters on a 5 km drive (the start's fixed cost spread over more road)."""
+    """Print both filters on 5 km drives (the start's fixed cost spread over more road)."""
     u = SPEED_KMH / 3.6
     road = make_profile(class_gd_n0("C"), LONG_M + 30.0, seed=SEED + 2)
-    drive = simulate_drive(vehicle, road, u, duration_s=LONG_M / u, noise=0.05, seed=SEED + 2)
-    _compare(
-        f"body 1 kHz, {LONG_M / 1000:.0f} km    ", vehicle, KalmanConfig(), drive, drive.body_acc
-    )
+    for rate in (1000.0, 200.0):
+        drive = simulate_drive(
+            vehicle, road, u, duration_s=LONG_M / u, rate_hz=rate, noise=0.05, seed=SEED + 2
+        )
+        label = f"body {rate:4.0f} Hz, {LONG_M / 1000:.0f} km"
+        _compare(label, vehicle, KalmanConfig(), drive, drive.body_acc)
 
 
 def estimator_rate(rate_hz: float, config: KalmanConfig) -> float:
