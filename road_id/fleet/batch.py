@@ -28,6 +28,7 @@ from road_id.fleet.drive_segments import (
 )
 from road_id.fleet.stations import Stretch, fixed_stations, network_stretches
 from road_id.fleet.store import DB_NAME, KEY_NAME, SegmentStore, load_key, pseudonym
+from road_id.io.drive_csv import peek_rate_hz
 from road_id.io.drives import DriveInput, read_drive_csv
 from road_id.io.route import route_from_geojson, route_to_geojson
 from road_id.model.route import Route
@@ -122,18 +123,33 @@ def process_packed(
 
 
 def _identifiers(jobs: Sequence[DriveJob], method: str | None, model_path: str | None):
+    """Return the vehicles by YAML path, the identifiers by key and each job's key.
+
+    Without a model file a learned method's default model is the one trained at the rate
+    picked for the drive's own (a drive CSV's first time stamps; a bag: 1 kHz), as
+    ``road-id identify`` picks it: a model trained at 1 kHz read the 200 Hz fleet drives'
+    HRI 0.3 % lower (docs/fleet.md).
+    """
+    from road_id.identification.defaults import training_rate_hz
     from road_id.identification.identify import build_identifier
 
-    vehicles, identifiers = {}, {}
+    vehicles, identifiers, keys = {}, {}, {}
     for job in jobs:
         if job.vehicle_path not in vehicles:
             vehicles[job.vehicle_path] = load_vehicle(job.vehicle_path)
-        digest = vehicles[job.vehicle_path].digest()
-        if digest not in identifiers:
-            identifiers[digest] = build_identifier(
-                vehicles[job.vehicle_path], method=method, model_path=model_path
+        rate = None
+        if model_path is None and not Path(job.path).is_dir():
+            rate = peek_rate_hz(job.path)
+        key = (vehicles[job.vehicle_path].digest(), training_rate_hz(rate))
+        if key not in identifiers:
+            identifiers[key] = build_identifier(
+                vehicles[job.vehicle_path],
+                method=method,
+                model_path=model_path,
+                input_rate_hz=rate,
             )
-    return vehicles, identifiers
+        keys[job.path] = key
+    return vehicles, identifiers, keys
 
 
 def run_batch(
@@ -172,7 +188,7 @@ def run_batch(
     key = load_key(key_file or out / KEY_NAME)
     notify = on_result or (lambda *_: None)
     summary = BatchSummary(database=out / DB_NAME)
-    vehicles, identifiers = _identifiers(jobs, method, model_path)
+    vehicles, identifiers, keys = _identifiers(jobs, method, model_path)
     route_text = route_to_geojson(route)
     if network is None:
         stretches = fixed_stations(route, station_m)
@@ -207,7 +223,7 @@ def run_batch(
                 notify(job.path, "skipped", "already in the database")
                 continue
             pending.append((job, drive_id))
-        scattered = {d: client.scatter(i, broadcast=True) for d, i in identifiers.items()}
+        scattered = {k: client.scatter(i, broadcast=True) for k, i in identifiers.items()}
         limit = max_in_flight or max(2, 2 * len(client.scheduler_info().get("workers", {})))
         futures = as_completed(loop=client.loop)
         queue = list(pending)
@@ -222,7 +238,7 @@ def run_batch(
                 data,
                 Path(job.path).is_dir(),
                 load,
-                scattered[digest],
+                scattered[keys[job.path]],
                 route_text,
                 trim_m,
                 stretches,

@@ -172,6 +172,30 @@ def read_numeric_csv(path: str | Path) -> CsvTable:
     return CsvTable(columns={name: data[:, j] for j, name in enumerate(header)}, path=file)
 
 
+def peek_rate_hz(path: str | Path, rows: int = 64) -> float | None:
+    """Nominal sample rate (Hz) of a drive CSV from the ``time_s`` of its first ``rows`` rows.
+
+    None when that cannot be told (no such file or column, too few or non-numeric stamps): the
+    full read reports what is wrong.
+    """
+    try:
+        with Path(path).open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle)
+            header = [h.strip() for h in next(reader)]
+            column = header.index("time_s")
+            stamps = []
+            for row in reader:
+                if len(stamps) >= rows:
+                    break
+                if len(row) == len(header) and row[column].strip():
+                    stamps.append(float(row[column]))
+    except (OSError, StopIteration, ValueError, csv.Error, UnicodeDecodeError):
+        return None
+    steps = np.diff(np.asarray(stamps))
+    steps = steps[np.isfinite(steps) & (steps > 0)]
+    return float(1.0 / np.median(steps)) if steps.size >= 2 else None
+
+
 def _numeric_rows(file: Path, reader: Iterator[list[str]]) -> list:
     """Return the header (a list of names), then one list of floats per data row."""
     try:
