@@ -9,9 +9,18 @@ Every pass (one drive over one station) brings an HRI with its 1-sigma. Per stat
   shared stations, else the vehicle is left unscaled and flagged);
 * the merged HRI is the inverse-variance weighted mean of the passes. Its 1-sigma is the
   standard error from the passes' own scatter, ``std / sqrt(n)``, when there are two passes or
-  more; a single pass keeps its own sigma. (An identifier's sigma is a pointwise profile error:
-  it ranks the passes well, but for the model-based smoother it includes long waves the IRI
-  ignores, so it overstates the HRI's error; the passes' scatter does not.);
+  more; a single pass keeps its own sigma;
+* the variance of a pass is its drive's, measured from the passes themselves when the drives
+  are known and there are enough of them (``MIN_DRIVES`` drives of ``MIN_SCATTER_STATIONS``
+  stations): the mean square of each pass's relative deviation from the weighted mean of the
+  other drives' passes over the same station (gains applied), over all the drive's stations
+  (``SCATTER_ROUNDS`` rounds: the first with equal weights, each next weighting the reference
+  by the variances of the one before). A drive with
+  fewer stations keeps its identifier's sigma scaled by the median ratio of measured to
+  identifier sigma. The identifier's sigma is a pointwise profile error dominated by long
+  waves the IRI hardly reads: on the fleet acceptance it was larger for the slow passes
+  (7.9 % at 50 km/h, 5.2 % at 90 km/h, grnn-smoother) whose HRI error is the smallest
+  (0.3-0.4 % scatter against 1.2-1.6 %), so weighting by it favoured the worst passes;
 * repeatability is the sample standard deviation of the passes' HRI (m/km) and its ratio to the
   merged HRI (coefficient of variation), with the number of passes and of vehicles.
 
@@ -22,13 +31,17 @@ weighted geometric mean, and the ISO class from it.
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from road_id.model.iso8608 import classify_gd_n0
 
 MIN_GAIN_STATIONS = 5
+MIN_DRIVES = 3  # drives needed to measure each drive's scatter against the others
+MIN_SCATTER_STATIONS = 5  # stations a drive needs for its own scatter to be measured
+SCATTER_ROUNDS = 3
+MIN_RELATIVE_SIGMA = 1e-3  # a measured drive never claims better than 0.1 %
 
 
 @dataclass(frozen=True)
@@ -42,6 +55,7 @@ class Pass:
     iri_left: float | None
     iri_right: float | None
     gd_n0_m3: float
+    drive_id: str = ""  # which drive (pass) it came from; empty: unknown
 
 
 @dataclass(frozen=True)
@@ -107,10 +121,58 @@ def vehicle_gains(passes: list[Pass], payload_known: dict[str, bool]) -> list[Ve
     return out
 
 
+def drive_scatter_sigmas(passes: list[Pass], payload_known: dict[str, bool]) -> list[Pass]:
+    """Return the passes with each drive's sigma measured from the passes (see module).
+
+    Unchanged when the drives are not known or too few have enough stations.
+    """
+    drives = np.array([p.drive_id for p in passes])
+    counts = defaultdict(int)
+    for d in drives:
+        counts[d] += 1
+    measured = {d for d, c in counts.items() if d and c >= MIN_SCATTER_STATIONS}
+    if len(measured) < MIN_DRIVES:
+        return passes
+    station = np.array([p.station for p in passes])
+    hri = np.array([p.hri for p in passes])
+    current = [replace(p, sigma=max(p.hri, 1e-12)) for p in passes]  # equal relative weights
+    for _ in range(SCATTER_ROUNDS):
+        gain = {g.vehicle_id: g.gain for g in vehicle_gains(current, payload_known)}
+        g = np.array([gain.get(p.vehicle_id, 1.0) for p in current])
+        h = hri * g
+        w = 1.0 / np.maximum(np.array([p.sigma for p in current]) * g, 1e-12) ** 2
+        index = {k: i for i, k in enumerate(np.unique(station))}
+        k = np.array([index[s] for s in station])
+        total_w = np.bincount(k, w)
+        total_h = np.bincount(k, w * h)
+        rel = {}
+        for d in measured:  # the other drives' passes over the same stations
+            mine = drives == d
+            others_w = total_w[k[mine]] - np.bincount(k[mine], w[mine], total_w.size)[k[mine]]
+            others_h = (
+                total_h[k[mine]] - np.bincount(k[mine], (w * h)[mine], total_w.size)[k[mine]]
+            )
+            ok = others_w > 0
+            if ok.sum() >= MIN_SCATTER_STATIONS:
+                dev = h[mine][ok] / (others_h[ok] / others_w[ok]) - 1.0
+                rel[d] = max(float(np.sqrt(np.mean(dev**2))), MIN_RELATIVE_SIGMA)
+        if len(rel) < MIN_DRIVES:
+            return passes
+        ratio = float(
+            np.median([rel[p.drive_id] * p.hri / p.sigma for p in passes if p.drive_id in rel])
+        )
+        current = [
+            replace(p, sigma=rel[p.drive_id] * p.hri if p.drive_id in rel else p.sigma * ratio)
+            for p in passes
+        ]
+    return current
+
+
 def merge_passes(
     passes: list[Pass], payload_known: dict[str, bool]
 ) -> tuple[list[MergedStation], list[VehicleGain]]:
     """Return merged stations (in station order) and the vehicle gains that were applied."""
+    passes = drive_scatter_sigmas(passes, payload_known)
     gains = vehicle_gains(passes, payload_known)
     factor = {g.vehicle_id: g.gain for g in gains}
     by_station: dict[int, list[Pass]] = defaultdict(list)

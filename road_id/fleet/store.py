@@ -260,7 +260,7 @@ class SegmentStore:
         """Return all segment passes (by station, drive) and each vehicle's ``payload_known``."""
         rows = self.con.execute(
             "SELECT station, vehicle_id, hri_m_per_km, sigma_hri_m_per_km, iri_left_m_per_km, "
-            "iri_right_m_per_km, gd_n0_m3 FROM segments ORDER BY station, drive_id"
+            "iri_right_m_per_km, gd_n0_m3, drive_id FROM segments ORDER BY station, drive_id"
         ).fetchall()
         known = dict(self.con.execute("SELECT vehicle_id, payload_known FROM vehicles").fetchall())
         return [Pass(*r) for r in rows], known

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from road_id.cli import main
 from road_id.errors import UserError
-from road_id.fleet.network import Pass, merge_passes
+from road_id.fleet.network import Pass, drive_scatter_sigmas, merge_passes
 from road_id.fleet.stations import fixed_stations, network_stretches
 from road_id.fleet.store import SegmentStore
 from road_id.io.route import read_route
@@ -129,3 +130,27 @@ def test_merge_weights_gains_and_repeatability():
     # Too few shared stations: no gain is estimated, the vehicle is left as it is.
     merged, gains = merge_passes(passes[:6], {"a": True, "b": True, "heavy": False})
     assert not gains[0].estimated and gains[0].gain == 1.0
+
+
+def test_each_drive_is_weighted_by_its_own_measured_scatter():
+    # Four drives over 30 stations with relative errors of 0.5, 1, 2 and 4 %, whose identifier
+    # sigmas claim the opposite order: the drives' scatter against each other sets the weights.
+    rng = np.random.default_rng(5)
+    truth = rng.uniform(1.0, 3.0, 30)
+    spread = {"d0": 0.005, "d1": 0.01, "d2": 0.02, "d3": 0.04}
+    claimed = {"d0": 0.08, "d1": 0.06, "d2": 0.04, "d3": 0.02}
+    passes = [
+        Pass(k, f"v{d}", t * (1 + rng.normal(0, s)), t * claimed[d], None, None, 1e-4, d)
+        for d, s in spread.items()
+        for k, t in enumerate(truth)
+    ]
+    known = {f"v{d}": True for d in spread}
+    measured = drive_scatter_sigmas(passes, known)
+    rel = {p.drive_id: p.sigma / p.hri for p in measured}
+    assert sorted(rel, key=rel.get) == ["d0", "d1", "d2", "d3"]
+    merged, _ = merge_passes(passes, known)
+    err = np.array([m.hri_m_per_km for m in merged]) / truth - 1
+    anonymous = [replace(p, drive_id="") for p in passes]  # no drive: the identifier's sigma
+    plain, _ = merge_passes(anonymous, known)
+    err_plain = np.array([m.hri_m_per_km for m in plain]) / truth - 1
+    assert np.sqrt(np.mean(err**2)) < 0.006 < np.sqrt(np.mean(err_plain**2))
