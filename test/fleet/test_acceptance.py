@@ -2,15 +2,16 @@
 
 Two of the five vehicles carry a payload their vehicle model does not know (150 and 250 kg);
 4 passes each at 3 % noise, 200 Hz body layout, speeds at the posted limits 50-90 km/h. The
-drives go through the real CLI (``road-id batch --manifest`` on a local 2-worker cluster) and
+drives go through the real CLI (``road-id batch --manifest`` on a local 2-worker cluster) with
+the default identifier (``grnn-smoother``, its model trained at 200 Hz, the drives' rate) and
 the merged HRI per 100 m station is compared with the HRI of the true road's axle average.
-The GRNN's error depends on speed (it reads 1-3 % low at its training speeds, up to 6 % low
-between them: docs/fleet.md section 6), which merging cannot remove; the merge removes the
-payload vehicles' gain error and the passes' scatter, so the merged map beats the typical pass
-but not the best one (the slowest passes of known payload have the smallest bias).
+The merge removes the payload vehicles' gain error and weights each drive by its measured
+scatter; what it cannot remove is the error all passes share: the identifiers' 0.5-30 m band
+misses the long waves the IRI reads (0.3 % of HRI on this road) and the passes' errors over
+one station are correlated (the same road), so the slowest passes of known payload, the
+best, still have a lower RMS error than the merged map (docs/fleet.md section 6).
 
-``ROAD_ID_FLEET_METHOD=kalman`` runs the same acceptance with the model-based smoother (about
-20 minutes on a busy 2-core machine at today's ~14x real time; not for CI).
+``ROAD_ID_FLEET_METHOD=grnn`` or ``kalman`` runs the same acceptance with another identifier.
 """
 
 from __future__ import annotations
@@ -28,12 +29,12 @@ from road_id.io.route import read_route
 
 
 @pytest.mark.slow
-def test_fleet_merge_meets_the_acceptance(default_grnn, micro_car, tmp_path, capsys):
+def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
     route = read_route("default")
     scenario = FleetScenario()
     manifest, road = write_fleet(tmp_path / "drives", route, micro_car, scenario)
     out = tmp_path / "out"
-    method = os.environ.get("ROAD_ID_FLEET_METHOD", "grnn")
+    method = os.environ.get("ROAD_ID_FLEET_METHOD", "grnn-smoother")
     assert (
         main(
             [
