@@ -115,8 +115,24 @@ def test_a_200hz_record_is_distance_stepped_within_0002():
     )
     fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
     assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
-    stream, online = _stream(KalmanConfig(), drive, drive.body_acc, seed=10)
+    # A gap of 0.2 s (40 samples) is no measurement (flagged), and streaming equals offline.
+    acc = drive.body_acc.copy()
+    acc[2000:2040] = np.nan
+    offline = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, acc)
+    stream, online = _stream(KalmanConfig(), drive, acc, seed=11)
     assert isinstance(stream._filter, DistanceKalman)
     assert stream._filter.n_steady > 0.3 * stream._filter.k
     for field in ("distance_m", "avg_m", "sigma_avg_m", "missing"):
-        np.testing.assert_allclose(getattr(online, field), getattr(fast, field), atol=1e-9)
+        np.testing.assert_allclose(getattr(online, field), getattr(offline, field), atol=1e-9)
+    gap = (offline.distance_m > drive.distance_m[2000]) & (
+        offline.distance_m < drive.distance_m[2039]
+    )
+    assert gap.any() and offline.missing[gap].all()
+    # ... and so is what the anti-alias filter's memory holds of it (1.8 m after it), as at the
+    # record's start, where the filter starts from rest (1.7 m): nothing else.
+    near = (offline.distance_m < 2.0) | (
+        (offline.distance_m > drive.distance_m[2000] - 0.5)
+        & (offline.distance_m < drive.distance_m[2039] + 2.0)
+    )
+    assert not offline.missing[~near].any()
+    assert np.all(np.isfinite(offline.avg_m)) and np.all(np.isfinite(offline.sigma_avg_m))
