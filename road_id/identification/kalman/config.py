@@ -68,9 +68,10 @@ class KalmanConfig:
         far above the estimator's own filter and is not modelled. None: each sample is the
         signal at its instant (a sensor that does not low-pass before it outputs).
     steady_state: step the filter in distance with steady-state gains per speed bin
-        (:mod:`.distance_smoother`) whenever the input is decimated; False: the time-stepped
-        filter at ``rate_hz`` with its full covariance (also used for inputs not faster than
-        ``rate_hz``).
+        (:mod:`.distance_smoother`) whenever the input is decimated, or is not but is at least
+        ``FILTERED_MIN_RATE_HZ`` fast without a sensor low-pass to model (then behind an
+        anti-alias filter of its own); False: the time-stepped filter at ``rate_hz`` with its
+        full covariance (also used for slower inputs and slow records).
     """
 
     rate_hz: float = 200.0
