@@ -82,6 +82,9 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
         f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}"
     )
     assert within >= 0.95
+    # The merged map's bias (measured: grnn-smoother -0.34 %, kalman +0.04 %, grnn -1.06 %; the
+    # default read -1.4 % before the spline onto the rating grid and the drives' own-rate model).
+    assert abs(err.mean()) < 0.012
     assert within >= max(pass_within.values())  # never worse than the best pass
     assert rms < np.median(list(pass_rms.values()))  # better than the typical pass
     assert rms < min(pass_rms[d] for d in unknown) / 3  # the payload error is removed
