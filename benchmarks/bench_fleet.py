@@ -27,7 +27,7 @@ from road_id.model.vehicle import load_vehicle
 
 N_DRIVES, LENGTH_M = 8, 1500.0
 SPEEDS_KMH = (50.0, 60.0, 70.0, 80.0, 90.0)
-METHODS = ("kalman", "grnn")
+METHODS = ("grnn-smoother", "kalman", "grnn")
 
 
 def _drives(folder: Path) -> tuple[list[DriveJob], float]:
@@ -75,12 +75,12 @@ def main() -> None:
             hours = driving_s / 3600
             for n, (t, cpu) in runs.items():
                 print(
-                    f"   {method:7s} {n} worker(s): wall {t:7.1f} s ({driving_s / t:5.0f}x real "
+                    f"   {method:13s} {n} worker(s): wall {t:7.1f} s ({driving_s / t:5.0f}x real "
                     f"time), {hours / (t * n / 60):6.2f} h of driving per core-minute of wall "
                     f"time, {hours / (cpu / 60):6.2f} per core-minute of task CPU"
                 )
             print(
-                f"   {method:7s} speed-up 1 -> 2 workers: {runs[1][0] / runs[2][0]:.2f}x "
+                f"   {method:13s} speed-up 1 -> 2 workers: {runs[1][0] / runs[2][0]:.2f}x "
                 f"(load average now {os.getloadavg()[0]:.1f})"
             )
 
