@@ -40,7 +40,7 @@ def _drives(folder: Path) -> tuple[list[DriveJob], float]:
             vehicle, route, road, speed, rate_hz=200.0, noise=0.03, seed=i, length_m=LENGTH_M
         )
         path = folder / f"d{i}.csv"
-        write_drive_csv(path, run.drive, (run.fix_time_s, run.lat_deg, run.lon_deg))
+        write_drive_csv(path, run.drive, fixes=(run.fix_time_s, run.lat_deg, run.lon_deg))
         jobs.append(DriveJob(str(path)))
         seconds += run.drive.time_s[-1]
     return jobs, seconds
