@@ -11,6 +11,11 @@ from road_id.errors import ConfigError
 CHANNELS = ("z5_ddot_mps2", "z6_ddot_radps2", "z7_ddot_radps2")  # columns of body_acc
 AA_ORDER = 4  # order of the anti-alias Butterworth low-pass (even)
 AA_CUTOFF_FRACTION = 0.3  # its cut-off as a fraction of the estimator's rate (60 Hz at 200 Hz)
+# Inputs not decimated (up to about 1.5 rate_hz) are distance-stepped behind an anti-alias
+# filter of their own at this fraction of the input rate, if at least this fast
+FILTERED_CUTOFF_FRACTION = 0.2
+FILTERED_MIN_RATE_HZ = 150.0
+FILTERED_EMPHASIS = 1.0 / 12.0  # ... read through this pre-emphasis (grid_feed.GridCrossings)
 INIT_SAMPLES = 16  # samples buffered before the sampling interval is fixed
 MAX_SUBSTEPS = 64  # cap on the sub-steps of one step (a speed glitch must not stall it)
 R_FRACTION = 1e-4  # direct measurement noise, as a fraction of the filtered noise
@@ -63,9 +68,10 @@ class KalmanConfig:
         far above the estimator's own filter and is not modelled. None: each sample is the
         signal at its instant (a sensor that does not low-pass before it outputs).
     steady_state: step the filter in distance with steady-state gains per speed bin
-        (:mod:`.distance_smoother`) whenever the input is decimated; False: the time-stepped
-        filter at ``rate_hz`` with its full covariance (also used for inputs not faster than
-        ``rate_hz``).
+        (:mod:`.distance_smoother`) whenever the input is decimated, or is not but is at least
+        ``FILTERED_MIN_RATE_HZ`` fast without a sensor low-pass to model (then behind an
+        anti-alias filter of its own); False: the time-stepped filter at ``rate_hz`` with its
+        full covariance (also used for slower inputs and slow records).
     """
 
     rate_hz: float = 200.0
