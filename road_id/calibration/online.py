@@ -9,6 +9,13 @@ than ``window_m`` are dropped, and older ones count less with the forgetting fac
 ``F^-1 F2 F^-1``). A standstill longer than ``reset_standstill_s`` forgets everything: the load
 may have changed (passengers, luggage) before the next drive.
 
+Channels as offline (:mod:`road_id.calibration.spectra`): the body accelerations, or with
+``imu_position_m`` set the IMU's own vertical specific force and gyro rates (``push(imu=...)``).
+A refit may take a few hundred milliseconds: with ``executor`` (a
+:class:`concurrent.futures.Executor`) it runs there on a snapshot of the window while ``push``
+goes on cutting segments; its result is taken by the next ``push`` after it finishes, and
+dropped if the tracker was reset meanwhile.
+
 The estimate is *converged* when the last refit succeeded on at least ``min_distance_m`` of road,
 every scale's 95 % interval is narrower than +-``converged_half_width`` (log scale) and no
 combination is unseparated. Pure numpy; no ROS.
@@ -17,6 +24,7 @@ combination is unseparated. Pure numpy; no ROS.
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +40,7 @@ from road_id.calibration.spectra import (
     segment_starts,
 )
 from road_id.model.vehicle import Vehicle
+from road_id.signals import ImuChannels
 
 
 @dataclass(frozen=True)
@@ -84,12 +93,19 @@ class OnlineCalibrator:
         converged_half_width: float = 0.10,
         reset_standstill_s: float = 60.0,
         segment_s: float = SEGMENT_S,
+        imu_position_m: tuple[float, float, float] | None = None,
+        executor: Executor | None = None,
     ) -> None:
         if not 0 < forgetting_per_km <= 1:
             raise ValueError(f"forgetting factor must be in (0, 1], got {forgetting_per_km}")
         self.book = book
         self.params = parameters_for(groups)
-        self.layout = ChannelLayout("body", bool(use_roll))
+        if imu_position_m is None:
+            self.layout = ChannelLayout("body", bool(use_roll))
+        else:
+            pos = tuple(float(v) for v in imu_position_m)
+            self.layout = ChannelLayout("imu", bool(use_roll), pos)  # type: ignore[arg-type]
+        self.executor = executor
         self.transform = SegmentTransform(rate_hz, segment_s)
         self.window_m, self.forgetting = float(window_m), float(forgetting_per_km)
         self.refit_every_m, self.min_distance_m = float(refit_every_m), float(min_distance_m)
@@ -109,7 +125,13 @@ class OnlineCalibrator:
         self._last_moving_t: float | None = None
         self._theta: np.ndarray | None = None
         self._status = OnlineStatus("collecting", 0.0, None, "no road yet")
+        self._running: Future | None = None  # a refit in the executor
         self.n_resets = getattr(self, "n_resets", -1) + 1
+
+    def drop_partial(self) -> None:
+        """Forget the samples not yet in a segment (the input broke: a gap, a time jump)."""
+        self._buf = self._buf[:0]
+        self._buf_ok = self._buf_ok[:0]
 
     @property
     def status(self) -> OnlineStatus:
@@ -129,11 +151,24 @@ class OnlineCalibrator:
         speed_mps: np.ndarray,
         body_acc: np.ndarray,
         valid: np.ndarray | None = None,
+        imu: ImuChannels | None = None,
     ) -> OnlineStatus:
-        """Add samples ([z5'', z6'', z7''] in m/s^2, rad/s^2); refits when enough road is new."""
+        """Add samples ([z5'', z6'', z7''] in m/s^2, rad/s^2); refits when enough road is new.
+
+        With the IMU layout (``imu_position_m`` given) the channels come from ``imu`` (required):
+        the vertical specific force (m/s^2) and the gyro rates (rad/s), body axes.
+        """
+        self._collect()
         t = np.asarray(time_s, dtype=float)
         u = np.asarray(speed_mps, dtype=float)
-        x = np.asarray(body_acc, dtype=float)[:, self._columns]
+        if self.layout.source == "imu":
+            if imu is None:
+                raise ValueError("this tracker fits the IMU's channels: pass imu=")
+            gyro = np.asarray(imu.gyro_radps, dtype=float)
+            cols = [np.asarray(imu.specific_force_mps2, dtype=float)[:, 2]]
+            x = np.column_stack(cols + [gyro[:, 0]] * self.layout.has_roll + [gyro[:, 1]])
+        else:
+            x = np.asarray(body_acc, dtype=float)[:, self._columns]
         ok = np.isfinite(t) & np.isfinite(u) & np.all(np.isfinite(x), axis=1)
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool)
@@ -145,7 +180,28 @@ class OnlineCalibrator:
         self._cut_segments()
         new = self._distance_m - self._last_fit_m
         if self.window_distance_m >= self.min_distance_m and new >= self.refit_every_m:
-            self.refit()
+            if self.executor is None:
+                self.refit()
+            elif self._running is None:
+                self._last_fit_m = self._distance_m
+                self._running = self.executor.submit(self._fit_job(), self.n_resets)
+        return self._status
+
+    def _collect(self) -> None:
+        """Take the result of a finished background refit (not one from before a reset)."""
+        job = self._running
+        if job is None or not job.done():
+            return
+        self._running = None
+        status, theta, generation = job.result()
+        if generation == self.n_resets:
+            self._status, self._theta = status, theta
+
+    def wait(self) -> OnlineStatus:
+        """Wait for a background refit to finish and take its result (tests, end of a drive)."""
+        if self._running is not None:
+            self._running.result()
+            self._collect()
         return self._status
 
     def _watch_standstill(self, t: np.ndarray, u: np.ndarray) -> None:
@@ -189,6 +245,15 @@ class OnlineCalibrator:
     def refit(self) -> OnlineStatus:
         """Refit now on the segments in the window (also called by push every refit_every_m)."""
         self._last_fit_m = self._distance_m
+        self._status, self._theta, _ = self._fit_job()(self.n_resets)
+        return self._status
+
+    def _fit_job(self):
+        """Return the refit of the window as it is now: a callable of the reset generation.
+
+        The callable returns (status, warm start for the next fit, generation); it reads only
+        what was copied here, so it may run in another thread while ``push`` goes on.
+        """
         ends = np.array([d for d, _, _ in self._segments])
         age_km = (self._distance_m - ends) / 1000.0
         weights = None if self.forgetting == 1.0 else self.forgetting**age_km
@@ -199,22 +264,24 @@ class OnlineCalibrator:
             weights,
         )
         distance = self.window_distance_m
-        try:
-            cal = fit_spectra(self.book, data, self.params, self._theta)
-        except CalibrationError as exc:
-            self._status = OnlineStatus("failed", distance, None, str(exc))
-            return self._status
-        except NotConverged as exc:
-            self._theta = None
-            self._status = OnlineStatus("not converged", distance, None, str(exc))
-            return self._status
-        self._theta = cal.theta
-        widths = [np.log(e.high / e.low) / 2 for e in cal.estimates]
-        converged = max(widths) <= self.converged_half_width and not cal.unidentified
-        self._status = OnlineStatus(
-            "converged" if converged else "converging",
-            distance,
-            cal,
-            f"fitted on {distance:.0f} m; widest 95 % half-width {100 * max(widths):.1f} %",
-        )
-        return self._status
+        book, params, theta0 = self.book, self.params, self._theta
+        limit = self.converged_half_width
+
+        def job(generation: int) -> tuple[OnlineStatus, np.ndarray | None, int]:
+            try:
+                cal = fit_spectra(book, data, params, theta0)
+            except CalibrationError as exc:
+                return OnlineStatus("failed", distance, None, str(exc)), theta0, generation
+            except NotConverged as exc:
+                return OnlineStatus("not converged", distance, None, str(exc)), None, generation
+            widths = [np.log(e.high / e.low) / 2 for e in cal.estimates]
+            converged = max(widths) <= limit and not cal.unidentified
+            status = OnlineStatus(
+                "converged" if converged else "converging",
+                distance,
+                cal,
+                f"fitted on {distance:.0f} m; widest 95 % half-width {100 * max(widths):.1f} %",
+            )
+            return status, cal.theta, generation
+
+        return job

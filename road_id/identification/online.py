@@ -52,6 +52,11 @@ class OnlineIdentifier:
         self.reset()
 
     @property
+    def stream(self):
+        """The identifier's :class:`~road_id.identification.protocol.ProfileStream`."""
+        return self._stream
+
+    @property
     def update_s(self) -> float:
         """Return the update period (s); a stream that emits once final does not use it."""
         return self._update_s
