@@ -17,7 +17,8 @@ Publishes: ``road/profile`` (sensor_msgs/PointCloud2 in ``odom``: each newly ide
 x = distance, y = +-track/2, z = elevation, sigma), ``road/roughness`` (diagnostic_msgs/
 DiagnosticArray, one status per track for each completed segment: IRI, Gd(n0), ISO class) and
 ``/diagnostics`` (input rate, invalid/out-of-order/dropped counts, resets, processing time,
-latency, out-of-distribution share).
+latency, out-of-distribution share; with ``calibrate:=true`` a second status, the online
+calibration's: :mod:`.road_identifier_calibration`).
 
 Input handling: NaN/Inf samples are masked and counted (nothing NaN is published); finite values
 beyond the sensor's full scale (:mod:`road_id.plausibility`) are masked and counted the same way;
@@ -69,6 +70,7 @@ from road_id.nodes.common.parameters import (
     descriptor,
     live_parameters,
 )
+from road_id.nodes.road_identifier_calibration import IdentifierCalibration
 from road_id.nodes.road_identifier_outputs import IdentifierOutputs
 from road_id.nodes.road_identifier_params import POSE_SPECS, SPECS, check_combination
 from road_id.nodes.road_identifier_position import IdentifierPosition
@@ -79,7 +81,7 @@ from road_id.roughness import StreamingRoughness
 from road_id.streaming import BodyStreamConverter, ImuStreamConverter, RateGate
 
 
-class RoadIdentifier(IdentifierOutputs, IdentifierPosition, Node):
+class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPosition, Node):
     """Vibration in, road out; :meth:`start_worker` moves identification off the callbacks."""
 
     def __init__(self, **kwargs) -> None:
@@ -205,7 +207,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierPosition, Node):
             input_rate_hz=float(self.p["input_rate_hz"]),
         )
         return OnlineIdentifier(
-            identifier,
+            self._calibrating(identifier),  # as it is unless calibrate:=true
             float(self.p["input_rate_hz"]),
             update_s=float(self.p["update_period_s"]),
         )
@@ -448,6 +450,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierPosition, Node):
             self._work.put(("stop", None, None))
             self._worker.join(timeout_s)
             self._work = None
+        self.stop_calibration()
 
     def _run_worker(self) -> None:
         while True:

@@ -168,7 +168,8 @@ class IdentifierOutputs:
                         level=level,
                         message=message,
                         values=values,
-                    )
+                    ),
+                    *self.calibration_statuses(),
                 ],
             )
         )

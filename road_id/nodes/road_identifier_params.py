@@ -102,6 +102,25 @@ SPECS: dict[str, ParamSpec] = {
         low=0.0,
         low_open=True,
     ),
+    # Online calibration (docs/calibration.md section 7); read at start-up.
+    "calibrate": ParamSpec(
+        False,
+        "re-estimate the car (mass, dampers, tyres) while identifying and switch to the fitted "
+        "car once converged (kalman, grnn-smoother)",
+    ),
+    "calibration_window_m": ParamSpec(
+        4000.0, "road the online calibration fits on (sliding window), m", low=1000.0
+    ),
+    "calibration_refit_m": ParamSpec(
+        250.0, "new road between two refits of the online calibration, m", low=0.0, low_open=True
+    ),
+    "calibration_standstill_s": ParamSpec(
+        60.0,
+        "a standstill this long restarts the calibration (the load may have changed); the car "
+        "in use is kept until a new fit converges, s",
+        low=0.0,
+        low_open=True,
+    ),
 }
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import Executor, Future
+
 import numpy as np
 import pytest
 
@@ -82,3 +84,41 @@ def test_a_forgetting_factor_widens_the_intervals_honestly():
     for a, b in zip(plain.status.calibration.estimates, faded.status.calibration.estimates):
         assert np.log(b.high / b.low) > 1.1 * np.log(a.high / a.low)
         assert b.low <= CASES["dampers"].scales.get(b.parameter.name, 1.0) <= b.high
+
+
+class _ManualExecutor(Executor):
+    """Runs submitted refits only when told: a background refit, deterministically."""
+
+    def __init__(self) -> None:
+        self.jobs: list = []
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        self.jobs.append((future, fn, args))
+        return future
+
+    def run_all(self) -> None:
+        for future, fn, args in self.jobs:
+            future.set_result(fn(*args))
+        self.jobs.clear()
+
+
+def test_a_background_refit_is_taken_when_done_and_dropped_after_a_reset():
+    drive = case_drive("mix", RATE_HZ)
+    executor = _ManualExecutor()
+    tracker = OnlineCalibrator(BOOK, RATE_HZ, executor=executor)
+    _stream(tracker, drive)
+    assert len(executor.jobs) == 1  # one refit at a time; push went on cutting segments
+    assert tracker.status.state == "collecting"  # nothing fitted in push itself
+    executor.run_all()
+    status = tracker.wait()
+    assert status.calibration is not None and status.converged
+    truth = CASES["mix"].scales
+    assert all(e.low <= truth[e.parameter.name] <= e.high for e in status.calibration.estimates)
+    # A refit started before a reset belongs to the old load: its result is dropped.
+    tracker.refit_every_m = 0.0
+    tracker.push(drive.time_s[-CHUNK:] + 1e-3, drive.speed_mps[-CHUNK:], drive.body_acc[-CHUNK:])
+    assert len(executor.jobs) == 1
+    tracker.reset()
+    executor.run_all()
+    assert tracker.wait().state == "collecting" and tracker.status.calibration is None
