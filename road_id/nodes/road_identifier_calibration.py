@@ -35,14 +35,17 @@ class IdentifierCalibration:
         if not self.p["calibrate"]:
             return identifier
         book = self.vehicle
-        imu_position = book.imu_position_m if self.p["input"] == "imu" else None
+        imu = self.p["input"] == "imu"
+        # An IMU measures the roll rate whether or not it is identified: fitted on, as offline.
+        use_roll = identifier.use_roll or imu
+        imu_position = book.imu_position_m if imu else None
         refits = ThreadPoolExecutor(max_workers=1, thread_name_prefix="road_identifier-refit")
 
         def calibrator(rate_hz: float) -> OnlineCalibrator:
             return OnlineCalibrator(
                 book,
                 rate_hz,
-                use_roll=identifier.use_roll,
+                use_roll=use_roll,
                 window_m=float(self.p["calibration_window_m"]),
                 refit_every_m=float(self.p["calibration_refit_m"]),
                 reset_standstill_s=float(self.p["calibration_standstill_s"]),
