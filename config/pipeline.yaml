@@ -30,6 +30,10 @@ road_identifier:
     fix_gap_s: 3.0            # fixes further apart are a GPS outage: no segment coordinates across it
     diagnostics_period_s: 1.0
     qos_reliability: "reliable"  # matches the simulator above; use best_effort for a sensor-data IMU driver
+    calibrate: false          # true: fit the car (mass, dampers, tyres) while identifying, switch to it once converged
+    calibration_window_m: 4000.0    # road the online fit uses (sliding window), m
+    calibration_refit_m: 250.0      # new road between refits, m
+    calibration_standstill_s: 60.0  # a stop this long restarts the fit (the load may change); the car in use is kept
 bag_recorder:
   ros__parameters:
     output: ""                # '' = bags/road_id_<UTC time>

@@ -8,7 +8,8 @@ node batches them at 1 kHz) against ``road-id identify --calibrate`` on the same
 on the whole drive, the identifier built for the fitted car: a learned stage trained for it on
 first use). Reported: where the live car first switched, the live fit at 3 km (response off the
 true car, every true scale inside its interval), and the axle-average relative RMS error of both
-over the kilometre after 3 km.
+over the kilometre after 3 km; in brackets offline with the book car's learned stage on the
+fitted car's smoother, as live.
 
     python -m road_id.evaluation.online_calibration [--method kalman] [--rate 1000]
 """
@@ -28,7 +29,7 @@ from road_id.calibration.online import OnlineCalibrator
 from road_id.calibration.parameters import scaled_vehicle
 from road_id.evaluation.scoring import score_estimate
 from road_id.identification import dataset, registry
-from road_id.identification.calibrating_stream import CalibratingIdentifier
+from road_id.identification.calibrating_stream import CalibratingIdentifier, identifier_on_car
 from road_id.identification.identify import build_identifier, identify_measurements
 from road_id.identification.online import OnlineIdentifier
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
@@ -132,6 +133,8 @@ def live_case(
         score = score_estimate(part, distance, drive.q[:, :2], base.band_m)["avg"]
         return float(score.relative_rms_error)
 
+    # The learned stage of the book car on the fitted car's smoother (what the live path does).
+    book_stage = identify_measurements(identifier_on_car(base, offline_fit.fitted), m)
     status, car = at_3km
     cal = status.calibration
     d = live.distance_m
@@ -149,6 +152,7 @@ def live_case(
         "book_response_off": response_error(book, truth),
         "live_error": kilometre_error(live),
         "offline_error": kilometre_error(offline),
+        "offline_book_stage_error": kilometre_error(book_stage),
         "switches": stream.switches,
         "each_point_once": bool(np.allclose(np.diff(d), DEFAULT_OUTPUT_DX_M, rtol=0, atol=1e-6)),
         "live_cpu_s": cpu,
@@ -167,8 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{args.method}, IMU at {LEVER_ARM_M} m, {args.rate:g} Hz, 4 km, class C, 3 % noise\n\n"
         "| true car | km/h | first switch | live fit at 3 km (95 %) | response off: book / live "
-        "at 3 km / car in use / offline | error 3-4 km live / offline | live CPU / drive |\n"
-        "|---|---|---|---|---|---|---|"
+        "at 3 km / car in use / offline | error 3-4 km live / offline (book car's stage) | "
+        "live CPU / drive |\n|---|---|---|---|---|---|---|"
     )
     for i in (int(k) for k in args.cases.split(",")):
         label, scales, kmh, gd = CASES[i]
@@ -183,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{'' if r['truth_inside'] else ' (truth outside)'} | {r['book_response_off']:.3f} / "
             f"{r['live_fit_response_off'] or float('nan'):.3f} / "
             f"{r['car_in_use_response_off']:.3f} / {r['offline_response_off']:.3f} | "
-            f"{r['live_error']:.4f} / {r['offline_error']:.4f} | "
+            f"{r['live_error']:.4f} / {r['offline_error']:.4f} "
+            f"({r['offline_book_stage_error']:.4f}) | "
             f"{r['live_cpu_s']:.0f} s / {r['drive_s']:.0f} s |",
             flush=True,
         )
