@@ -6,10 +6,11 @@ worker pushes the same validated, resampled chunks into its
 :class:`road_id.calibration.online.OnlineCalibrator` (cutting a segment costs one FFT) and the
 stream switches to the fitted car with a clean handover (docs/calibration.md section 7).
 
-A refit (Fisher scoring on the window's spectra, 0.1-0.4 s) runs in a thread of its own: in the
-identification worker it would hold up the chunks behind it for that long, and on the executor
-(a timer) it would hold up every subscription (the node spins one EventsExecutor). numpy's
-linear algebra releases the GIL, so the refit and the identification share the cores.
+A refit (Fisher scoring on the window's spectra: about 0.3 s warm-started, a few seconds for the
+first) runs in a thread of its own: in the identification worker it would hold up the chunks
+behind it for that long, and on the executor (a timer) it would hold up every subscription (the
+node spins one EventsExecutor). numpy's linear algebra releases the GIL, so the refit and the
+identification share the cores.
 """
 
 from __future__ import annotations
