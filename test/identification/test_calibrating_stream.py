@@ -165,3 +165,13 @@ def test_only_identifiers_with_a_car_model_can_follow_the_car():
     assert moved.vehicle.mass_kg == pytest.approx(1.2 * BOOK.mass_kg)
     with pytest.raises(UserError, match="grnn is learned end to end"):
         CalibratingIdentifier(SimpleNamespace(name="grnn"), BOOK)
+
+
+def test_offline_it_calibrates_on_the_record_and_identifies_on_the_fitted_car(live):
+    n = int(1200.0 / (62.0 / 3.6) * RATE_HZ)
+    lm = live.m
+    m = Measurements(lm.time_s[:n], lm.speed_mps[:n], lm.body_acc[:n], False, lm.valid[:n])
+    est = CalibratingIdentifier(KalmanIdentifier(BOOK), BOOK).estimate(m)
+    fitted = calibrate(BOOK, m).fitted
+    assert fitted.mass_kg > 1.05 * BOOK.mass_kg  # the payload is seen
+    np.testing.assert_array_equal(est.avg_m, KalmanIdentifier(fitted).estimate(m).avg_m)
