@@ -30,6 +30,7 @@ class IdentifierCalibration:
     """Online calibration of the road identifier node (``calibrate``, ``calibration_*``)."""
 
     _refits: ThreadPoolExecutor | None = None
+    _switches_logged = 0
 
     def _calibrating(self, identifier: Identifier) -> Identifier:
         """Return ``identifier``, wrapped to calibrate the car while it identifies when asked."""
@@ -60,6 +61,7 @@ class IdentifierCalibration:
             refits.shutdown()
             raise UserError(f"{self.get_name()}: calibrate:=true: {exc}") from None
         self._refits = refits
+        self.get_logger().info("calibrating the car online (docs/calibration.md section 7)")
         return wrapped
 
     def stop_calibration(self) -> None:
@@ -77,6 +79,11 @@ class IdentifierCalibration:
         if not isinstance(stream, CalibratingStream):
             return []
         status = stream.status
+        if stream.switches > self._switches_logged:
+            self._switches_logged = stream.switches
+            scales = ", ".join(f"{k} x{v:.3f}" for k, v in stream.scales.items()) or "the book car"
+            where = f" from {stream.handovers_m[-1]:.0f} m" if stream.handovers_m else ""
+            self.get_logger().info(f"identifying on the car fitted online ({scales}){where}")
         car = "the book car" if not stream.scales else "the fitted car"
         if stream.handovers_m:
             car += f" (since {stream.handovers_m[-1]:.0f} m)"
