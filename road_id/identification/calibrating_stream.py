@@ -191,7 +191,8 @@ class CalibratingStream:
 
     def _release(self) -> list[ProfileEstimate]:
         """Return the new stream's held points after the handover; the new stream takes over."""
-        held = [p.subset(p.distance_m > self._handover_m + 1e-9) for p in self._held]
+        handover = np.inf if self._handover_m is None else self._handover_m
+        held = [p.subset(p.distance_m > handover + 1e-9) for p in self._held]
         self._adopt_next()
         return self._once(held)
 
