@@ -4,7 +4,10 @@ Baseline: the exact simulator producing the same record, measured in the same ru
 a held-out drive of the micro car with a +22 % payload (80 km/h, class C, 3 % noise); the fit
 gets the book car. Prints the offline fit's time (spectra + likelihood fit) with and without
 roll, the online tracker's cost per second of 1 kHz driving (0.1 s chunks, a refit every 250 m)
-and the fitted mass against the true 1.22.
+and the fitted mass against the true 1.22. Then the node's identification path with
+``calibrate:=true`` (``kalman`` in a :class:`CalibratingIdentifier`, 20-sample chunks as the
+node batches them, the switch to the fitted car and its handover included) against the same
+path without calibration, in the same run.
 """
 
 from __future__ import annotations
@@ -13,6 +16,9 @@ import time
 
 from road_id.calibration import calibrate, scaled_vehicle
 from road_id.calibration.online import OnlineCalibrator
+from road_id.identification.calibrating_stream import CalibratingIdentifier
+from road_id.identification.model_based import KalmanIdentifier
+from road_id.identification.online import OnlineIdentifier
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
 from road_id.model.simulation import simulate_drive
@@ -69,6 +75,30 @@ def main() -> None:
         f"of one core; {online_s / simulator_s:5.1f}x the simulator; {status.state}, mass "
         f"x{status.calibration.estimate('mass').scale:.3f}"
     )
+
+    m = from_drive(drive, use_roll=False)
+    plain_s, _ = _identify(OnlineIdentifier(KalmanIdentifier(book), drive.rate_hz), m)
+    calibrating = OnlineIdentifier(
+        CalibratingIdentifier(KalmanIdentifier(book), book), drive.rate_hz
+    )
+    calibrating_s, points = _identify(calibrating, m)
+    print(
+        f"identification path, kalman, 20-sample chunks: {plain_s:6.2f} s without calibration "
+        f"({100 * plain_s / duration:.1f} % of one core), {calibrating_s:6.2f} s with it "
+        f"({100 * calibrating_s / duration:.1f} %, {calibrating_s / plain_s:4.2f}x; "
+        f"{calibrating.stream.switches} switch(es), {points} points)"
+    )
+
+
+def _identify(online: OnlineIdentifier, m) -> tuple[float, int]:
+    """CPU seconds to identify ``m`` in 20-sample chunks, and the points published."""
+    points, chunk = 0, 20
+    start = time.process_time()
+    for i in range(0, len(m), chunk):
+        s = slice(i, i + chunk)
+        out = online.push(m.time_s[s], m.speed_mps[s], m.body_acc[s], valid=m.valid[s])
+        points += sum(len(e) for e in out)
+    return time.process_time() - start, points
 
 
 if __name__ == "__main__":
