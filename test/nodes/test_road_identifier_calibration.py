@@ -82,7 +82,11 @@ def test_with_calibrate_the_profile_is_unchanged_until_a_fit_and_the_status_says
     c = s.next_chunk(s.total_samples)
     plain = _node()
     calibrating = _node(calibrate=True)
+    calibrating.start_worker()  # as the executable runs: identification off the callbacks
     out_plain, out_cal = _run(plain, c), _run(calibrating, c)
+    calibrating.stop_worker(timeout_s=120.0)  # identifies what is queued, ends the refit thread
+    with pytest.raises(RuntimeError, match="shutdown"):
+        calibrating._refits.submit(int)  # the refit thread is gone
     a = np.concatenate([e.avg_m for e in out_plain])
     b = np.concatenate([e.avg_m for e in out_cal])
     assert a.size > 500 and np.array_equal(a, b)  # the book car's profile, point for point
@@ -98,5 +102,4 @@ def test_with_calibrate_the_profile_is_unchanged_until_a_fit_and_the_status_says
     status = _diagnostics(calibrating)[STATUS_NAME]
     assert status.level == LEVELS["ERROR"] and "too smooth" in status.message
     for node in (plain, calibrating):
-        node.stop_worker()
         node.destroy_node()
