@@ -37,6 +37,7 @@ from road_id.resampling import grid_rate_hz
 from road_id.signals import ImuChannels, Measurements
 
 HANDOVER_M = 150.0  # the new stream's start-up, measured in test_calibrating_stream.py
+FOLLOW_THE_CAR = ("kalman", "grnn-smoother")  # the registry's methods with a model of the car
 
 
 def identifier_on_car(identifier: Identifier, vehicle: Vehicle) -> Identifier:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from road_id.identification import registry
+from road_id.identification.calibrating_stream import FOLLOW_THE_CAR
 from road_id.nodes.common.parameters import ParamSpec
 from road_id.plausibility import DEFAULT_RANGE
 
@@ -140,4 +141,10 @@ def check_combination(p: dict[str, object]) -> str | None:
     band = p["iso_fit_band_m"]
     if len(band) != 2 or not band[0] < band[1]:
         return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
+    if p["calibrate"] and not p["model_file"] and p["method"] not in FOLLOW_THE_CAR:
+        methods = ", ".join(FOLLOW_THE_CAR)
+        return (
+            f"calibrate:=true needs a method with a model of the car ({methods}); "
+            f"{p['method']} is learned end to end and cannot follow the car"
+        )
     return None

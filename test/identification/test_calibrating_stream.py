@@ -18,8 +18,9 @@ from road_id.calibration.compare import response_error
 from road_id.calibration.parameters import scaled_vehicle
 from road_id.errors import UserError
 from road_id.evaluation.scoring import score_estimate
-from road_id.identification import dataset
+from road_id.identification import dataset, registry
 from road_id.identification.calibrating_stream import (
+    FOLLOW_THE_CAR,
     HANDOVER_M,
     CalibratingIdentifier,
     identifier_on_car,
@@ -165,6 +166,7 @@ def test_only_identifiers_with_a_car_model_can_follow_the_car():
     assert moved.vehicle.mass_kg == pytest.approx(1.2 * BOOK.mass_kg)
     with pytest.raises(UserError, match="grnn is learned end to end"):
         CalibratingIdentifier(SimpleNamespace(name="grnn"), BOOK)
+    assert set(FOLLOW_THE_CAR) <= set(registry.names())  # what the node lets calibrate
 
 
 def test_offline_it_calibrates_on_the_record_and_identifies_on_the_fitted_car(live):

@@ -35,9 +35,8 @@ def ros():
 
 
 def _node(**params) -> RoadIdentifier:
-    overrides = [Parameter("method", value="kalman"), Parameter("speed_kmh", value=80.0)]
-    overrides += [Parameter(k, value=v) for k, v in params.items()]
-    return RoadIdentifier(parameter_overrides=overrides)
+    params = {"method": "kalman", "speed_kmh": 80.0, **params}
+    return RoadIdentifier(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 
 def _run(node: RoadIdentifier, c) -> list:
@@ -67,6 +66,8 @@ def test_calibrate_is_a_read_only_parameter_with_its_tuning(ros):
     node.destroy_node()
     with pytest.raises(UserError, match="calibration_window_m"):
         _node(calibrate=True, calibration_window_m=200.0)
+    with pytest.raises(UserError, match="ridge is learned end to end and cannot follow the car"):
+        _node(calibrate=True, method="ridge")  # refused before any model is loaded or trained
     tuned = _node(calibrate=True, calibration_refit_m=500.0, calibration_standstill_s=30.0)
     calibrator = tuned.identifier.stream.calibrator
     assert calibrator.refit_every_m == 500.0 and calibrator.reset_standstill_s == 30.0
