@@ -24,6 +24,7 @@ combination is unseparated. Pure numpy; no ROS.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
@@ -248,7 +249,7 @@ class OnlineCalibrator:
         self._status, self._theta, _ = self._fit_job()(self.n_resets)
         return self._status
 
-    def _fit_job(self):
+    def _fit_job(self) -> Callable[[int], tuple[OnlineStatus, np.ndarray | None, int]]:
         """Return the refit of the window as it is now: a callable of the reset generation.
 
         The callable returns (status, warm start for the next fit, generation); it reads only
