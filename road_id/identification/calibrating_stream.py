@@ -123,11 +123,15 @@ class CalibratingStream:
         return self._current.latency_s(speed_mps)
 
     def reset(self) -> None:
-        """Forget the buffered samples; a handover under way completes at once (no old road)."""
+        """Forget the buffered samples; a handover under way completes at once (no old road).
+
+        Distances may start again anywhere (the caller's frame after a reset), as for any stream.
+        """
         if self._next is not None:
             self._adopt_next()
         self._current.reset()
         self.calibrator.drop_partial()
+        self._emitted_to_m = -np.inf
 
     def push(
         self,

@@ -177,3 +177,25 @@ def test_offline_it_calibrates_on_the_record_and_identifies_on_the_fitted_car(li
     fitted = calibrate(BOOK, m).fitted
     assert fitted.mass_kg > 1.05 * BOOK.mass_kg  # the payload is seen
     np.testing.assert_array_equal(est.avg_m, KalmanIdentifier(fitted).estimate(m).avg_m)
+
+
+def test_a_reset_during_a_handover_completes_it_and_nothing_is_published_twice(live):
+    m = live.m
+    online = OnlineIdentifier(CalibratingIdentifier(KalmanIdentifier(BOOK), BOOK), RATE_HZ)
+    n = int(500.0 / (62.0 / 3.6) * RATE_HZ) // CHUNK * CHUNK
+    runs: list[list] = [[], []]
+    for i in range(0, 2 * n, CHUNK):
+        s = slice(i, i + CHUNK)
+        if i == n // 2:
+            online.stream.switch_to(scaled_vehicle(BOOK, MIX), {"mass": 1.13})
+        if i == n:  # a long gap in the input: the identifier is reset
+            assert online.stream.in_handover
+            online.reset()
+            assert not online.stream.in_handover and online.stream.scales == {"mass": 1.13}
+        out = online.push(m.time_s[s], m.speed_mps[s], m.body_acc[s], valid=m.valid[s])
+        runs[i >= n] += out
+    # Distance restarts after a reset (no odometry here): each run is published once, in full.
+    for run in runs:
+        d = np.concatenate([p.distance_m for p in run])
+        assert np.allclose(np.diff(d), DEFAULT_OUTPUT_DX_M, atol=1e-6) and d[0] < 10.0
+        assert d[-1] > 250.0
