@@ -171,7 +171,8 @@ class IdentifierOutputs:
                         level=level,
                         message=message,
                         values=values,
-                    )
+                    ),
+                    *self.calibration_statuses(),
                 ],
             )
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from road_id.fleet.positions import DEFAULT_WINDOW_M
 from road_id.identification import registry
+from road_id.identification.calibrating_stream import FOLLOW_THE_CAR
 from road_id.nodes.common.parameters import ParamSpec
 from road_id.plausibility import DEFAULT_RANGE
 
@@ -121,6 +122,25 @@ SPECS: dict[str, ParamSpec] = {
         low=0.0,
         low_open=True,
     ),
+    # Online calibration (docs/calibration.md section 7); read at start-up.
+    "calibrate": ParamSpec(
+        False,
+        "re-estimate the car (mass, dampers, tyres) while identifying and switch to the fitted "
+        "car once converged (kalman, grnn-smoother)",
+    ),
+    "calibration_window_m": ParamSpec(
+        4000.0, "road the online calibration fits on (sliding window), m", low=1000.0
+    ),
+    "calibration_refit_m": ParamSpec(
+        250.0, "new road between two refits of the online calibration, m", low=0.0, low_open=True
+    ),
+    "calibration_standstill_s": ParamSpec(
+        60.0,
+        "a standstill this long restarts the calibration (the load may have changed); the car "
+        "in use is kept until a new fit converges, s",
+        low=0.0,
+        low_open=True,
+    ),
 }
 
 
@@ -142,4 +162,10 @@ def check_combination(p: dict[str, object]) -> str | None:
         return "iso_fit_band_m must be [shortest, longest] wavelength in m, 0 < shortest < longest"
     if p["position_method"] == "route" and not p["route"]:
         return "position_method 'route' needs a route"
+    if p["calibrate"] and not p["model_file"] and p["method"] not in FOLLOW_THE_CAR:
+        methods = ", ".join(FOLLOW_THE_CAR)
+        return (
+            f"calibrate:=true needs a method with a model of the car ({methods}); "
+            f"{p['method']} is learned end to end and cannot follow the car"
+        )
     return None
