@@ -175,44 +175,62 @@ def run_case(
             iri_left_within_10pct=left,
             n_segments=n,
             out_of_distribution_fraction=est.out_of_distribution_fraction,
-            note=_lift_off_note(drive, est),
+            note=_lift_off_note(drive, est, truth),
         ),
         est,
         truth,
     )
 
 
-LIFT_OFF_STRETCH_M = 1.0  # road within this of an airborne front tyre counts as a lift-off stretch
+LIFT_OFF_STRETCH_M = 0.0  # margin (m) around the road passed while a front tyre was airborne
+
+
+def lift_off_stretches(drive: Drive, est: ProfileEstimate) -> tuple[float, np.ndarray | None]:
+    """Share of the time a front tyre is off the road, and the lift-off stretch mask of ``est``.
+
+    A lift-off stretch is the road the front axle passed while a front tyre was in the air
+    (widened by :data:`LIFT_OFF_STRETCH_M` each side); (0, None) for a drive without tyre
+    forces.
+    """
+    contact = getattr(drive, "in_contact", None)
+    if contact is None or len(est) < 2:
+        return 0.0, None
+    airborne = ~contact[:, :2].all(axis=1)  # either front tyre in the air
+    at_points = np.interp(est.time_s, drive.time_s, airborne.astype(float)) > 0
+    k = int(round(LIFT_OFF_STRETCH_M / float(np.median(np.diff(est.distance_m)))))
+    stretch = np.convolve(at_points.astype(float), np.ones(2 * k + 1), "same") > 0
+    return float(np.mean(airborne)), stretch
+
+
+def _ratio(values: np.ndarray, stretch: np.ndarray | None, rms: bool = False) -> float:
+    if stretch is None or not stretch.any() or stretch.all():
+        return float("nan")
+    f = (lambda v: np.sqrt(np.mean(v**2))) if rms else np.mean
+    return float(f(values[stretch]) / f(values[~stretch]))
 
 
 def lift_off_sigma_ratio(drive: Drive, est: ProfileEstimate) -> tuple[float, float]:
     """Share of the time a front tyre is off the road, and sigma there over sigma elsewhere.
 
-    A lift-off stretch is road within :data:`LIFT_OFF_STRETCH_M` of where a front tyre was in
-    the air; (0, nan) for a drive without tyre forces or without lift-off.
+    (0, nan) for a drive without tyre forces or without lift-off (see :func:`lift_off_stretches`).
     """
-    contact = getattr(drive, "in_contact", None)
-    if contact is None or len(est) < 2:
-        return 0.0, float("nan")
-    airborne = ~contact[:, :2].all(axis=1)  # either front tyre in the air
-    at_points = np.interp(est.time_s, drive.time_s, airborne.astype(float)) > 0
-    k = int(round(LIFT_OFF_STRETCH_M / float(np.median(np.diff(est.distance_m)))))
-    stretch = np.convolve(at_points.astype(float), np.ones(2 * k + 1), "same") > 0
-    share = float(np.mean(airborne))
-    if not stretch.any() or stretch.all():
-        return share, float("nan")
-    return share, float(np.mean(est.sigma_avg_m[stretch]) / np.mean(est.sigma_avg_m[~stretch]))
+    share, stretch = lift_off_stretches(drive, est)
+    return share, _ratio(est.sigma_avg_m, stretch)
 
 
-def _lift_off_note(drive: Drive, est: ProfileEstimate) -> str:
+def _lift_off_note(drive: Drive, est: ProfileEstimate, truth: np.ndarray) -> str:
     if getattr(drive, "tyre_model", "point") != "lift_off":
         return ""  # a point tyre never leaves the road (it may pull)
-    share, ratio = lift_off_sigma_ratio(drive, est)
-    if not share:
+    share, stretch = lift_off_stretches(drive, est)
+    if not share or stretch is None:
         return ""
+    sigma = _ratio(est.sigma_avg_m, stretch)
+    error = _ratio(est.avg_m - truth[:, 2], stretch, rms=True)
     return (
-        f"a front tyre off the road {100 * share:.0f} % of the time; sigma on those "
-        f"stretches {ratio:.2f}x the rest"
+        f"a front tyre off the road {100 * share:.0f} % of the time "
+        f"({100 * np.mean(stretch):.0f} % of the road); there sigma is {sigma:.2f}x and the "
+        f"RMS error {error:.2f}x the rest; flagged as a tyre probably in the air: "
+        f"{100 * est.lift_off_fraction:.0f} % of the points"
     )
 
 

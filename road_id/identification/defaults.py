@@ -47,6 +47,9 @@ def default_model_path(
     tag = "" if source == "body" else f"-{source}"
     rate = training_rate_hz(input_rate_hz)
     tag += "" if rate == TRAINING_RATES_HZ[-1] else f"-r{rate:g}"
+    # An estimator whose features changed bumps its version: an older cache entry is not read.
+    version = getattr(registry.learned_entry(method).estimator, "model_version", 1)
+    tag += "" if version == 1 else f"-v{version}"
     return cache_dir() / "models" / f"{method}-{roll}{tag}-{digest}-s{SCHEMA}.npz"
 
 

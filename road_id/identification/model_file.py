@@ -54,6 +54,7 @@ def _spec_from(d: dict) -> TrainingSpec:
     d = dict(d)
     for key in ("speeds_kmh", "classes", "window_s", "band_m"):
         d[key] = tuple(d[key])
+    d["lift_off"] = tuple((float(u), str(c)) for u, c in d.get("lift_off", ()))
     return TrainingSpec(**d)
 
 

@@ -26,6 +26,7 @@ class OnlineStats:
     emitted_points: int = 0
     resets: int = 0
     out_of_distribution: float = 0.0
+    lift_off: float = 0.0  # share of the latest stretch with a tyre probably in the air
     gaps: list[tuple[float, float]] = field(default_factory=list)
 
 
@@ -132,4 +133,5 @@ class OnlineIdentifier:
     def _count(self, out: list[ProfileEstimate]) -> list[ProfileEstimate]:
         self.stats.emitted_points += sum(len(e) for e in out)
         self.stats.out_of_distribution = self._stream.out_of_distribution
+        self.stats.lift_off = float(getattr(self._stream, "lift_off", 0.0))
         return out

@@ -58,6 +58,9 @@ class ProfileEstimate:
     tracks_separable: bool
     gaps: list[tuple[float, float]] = field(default_factory=list)
     out_of_distribution_fraction: float = 0.0
+    # Share of the points where the linear car would need less than a tenth of its static tyre
+    # load (a tyre probably in the air); set by identifiers that compute tyre loads.
+    lift_off_fraction: float = 0.0
 
     def __len__(self) -> int:
         return self.distance_m.size
@@ -86,6 +89,7 @@ class ProfileEstimate:
             method=self.method,
             tracks_separable=self.tracks_separable,
             out_of_distribution_fraction=self.out_of_distribution_fraction,
+            lift_off_fraction=self.lift_off_fraction,
         )
 
 

@@ -9,10 +9,24 @@ it, per track, the learned stage sees four numbers:
   road at the speed ``u``, the curvature taken over +-:data:`CURVATURE_HALF_M`. Near or beyond
   1 g a tyre leaves the road, which the linear car model cannot describe;
 * the RMS of ``a`` over +-:data:`LOCAL_RMS_HALF_M` (how hard the stretch is);
-* the speed in units of :data:`SPEED_UNIT_MPS`.
+* the speed in units of :data:`SPEED_UNIT_MPS`;
+* the tyre load ratio (load over static load) that the linear car would need to follow the
+  estimated road (:mod:`road_id.identification.tyre_load`): of the front wheel at the point,
+  of the rear wheel when it is at the point, and the least of each over
+  +-:data:`LOAD_WINDOW_HALF_M`. Near or below 0 a real tyre leaves the road.
 
-Every window is trailing or reaches at most :data:`LOOKAHEAD_M` ahead, so a stream that holds
-:data:`HISTORY_M` of profile behind a point computes the same features as the whole record.
+Besides the features, each point gets the *lift-off regime*: how much of the last
+:data:`REGIME_WINDOW_M` of road had a tyre load below :data:`NEAR_ZERO_LOAD` (either wheel,
+least over +-:data:`LOAD_WINDOW_HALF_M`), as a weight that ramps from 0 at
+:data:`REGIME_FROM` of the window to 1 at :data:`REGIME_FULL`. Where it is 1 the road is
+rough enough for the tyres to leave it routinely, and the lift-off stage of ``grnn-smoother``
+takes over (docs/identifiers/grnn-smoother.md). ``low_load`` marks the points where the
+linear car would need less than :data:`LOW_LOAD` of the static load: a tyre is probably in
+the air there.
+
+Every window is trailing or reaches at most :func:`lookahead_m` ahead (the rear wheel's load
+needs a wheelbase of road beyond the point), so a stream that holds :func:`history_m` of
+profile behind a point computes the same features as the whole record.
 Features are computed per run of consecutive grid points; a hole starts a new run.
 """
 
@@ -23,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from road_id.identification.features import trailing_rms
+from road_id.identification.tyre_load import MEMORY_MAX_M, TyreLoad
 
 GRAVITY_MPS2 = 9.80665
 SCALE_WINDOW_M = 50.0
@@ -30,17 +45,40 @@ SCALE_FLOOR_M = 1e-4
 CURVATURE_HALF_M = 0.3
 LOCAL_RMS_HALF_M = 2.0
 SPEED_UNIT_MPS = 5.0
-LOOKAHEAD_M = CURVATURE_HALF_M + LOCAL_RMS_HALF_M
-HISTORY_M = SCALE_WINDOW_M + CURVATURE_HALF_M + LOCAL_RMS_HALF_M
-N_FEATURES = 4
+LOAD_WINDOW_HALF_M = 1.0
+N_FEATURES = 8
+N_PROFILE_FEATURES = 4  # the first four: the linear stage's inputs
+NEAR_ZERO_LOAD = 0.2
+LOW_LOAD = 0.1
+REGIME_WINDOW_M = 50.0
+REGIME_FROM = 0.4
+REGIME_FULL = 0.5
+
+
+def lookahead_m(wheelbase_m: float) -> float:
+    """How far (m) beyond a point the features of a car with ``wheelbase_m`` look."""
+    return max(CURVATURE_HALF_M + LOCAL_RMS_HALF_M, wheelbase_m + LOAD_WINDOW_HALF_M + 0.2)
+
+
+def history_m(wheelbase_m: float) -> float:
+    """How much profile (m) behind a point its features read."""
+    load = MEMORY_MAX_M + wheelbase_m + LOAD_WINDOW_HALF_M + 0.2
+    regime = REGIME_WINDOW_M + LOAD_WINDOW_HALF_M
+    return max(SCALE_WINDOW_M + CURVATURE_HALF_M + LOCAL_RMS_HALF_M, load, regime)
 
 
 @dataclass
 class TrackFeatures:
-    """Features (n, 4) of one track's profile and the scale (n,) its elevations were divided by."""
+    """Features of one track's profile and what goes with them.
+
+    ``z`` (n, 8) the features, ``scale_m`` (n,) the scale its elevations were divided by (m),
+    ``regime`` (n,) the lift-off regime weight in [0, 1], ``low_load`` (n,) the low-load flags.
+    """
 
     z: np.ndarray
     scale_m: np.ndarray
+    regime: np.ndarray
+    low_load: np.ndarray
 
 
 def grid_runs(distance_m: np.ndarray, dx_m: float) -> list[tuple[int, int]]:
@@ -62,8 +100,26 @@ def _centred_mean(x: np.ndarray, half: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)
 
 
+def _window_min(x: np.ndarray, half: int) -> np.ndarray:
+    """Least value over +-half samples, the window clipped at the run's ends."""
+    padded = np.pad(x, half, mode="edge")
+    return np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).min(axis=1)
+
+
+def _trailing_share(flags: np.ndarray, n: int) -> np.ndarray:
+    """Share of True over the last ``n`` samples (fewer at the run's start)."""
+    c = np.concatenate([[0.0], np.cumsum(flags.astype(float))])
+    i = np.arange(flags.size)
+    lo = np.clip(i - n + 1, 0, None)
+    return (c[i + 1] - c[lo]) / (i + 1 - lo)
+
+
 def track_features(
-    elevation_m: np.ndarray, speed_mps: np.ndarray, distance_m: np.ndarray, dx_m: float
+    elevation_m: np.ndarray,
+    speed_mps: np.ndarray,
+    distance_m: np.ndarray,
+    dx_m: float,
+    load: TyreLoad,
 ) -> TrackFeatures:
     """Features of one track's profile (m) on a grid of spacing ``dx_m`` (m), per run."""
     n = elevation_m.size
@@ -72,6 +128,11 @@ def track_features(
     k_curv = max(1, int(round(CURVATURE_HALF_M / dx_m)))
     k_rms = max(1, int(round(LOCAL_RMS_HALF_M / dx_m)))
     n_scale = max(1, int(round(SCALE_WINDOW_M / dx_m)))
+    k_load = max(1, int(round(LOAD_WINDOW_HALF_M / dx_m)))
+    k_base = int(round(load.wheelbase_m / dx_m))
+    n_regime = max(1, int(round(REGIME_WINDOW_M / dx_m)))
+    regime = np.zeros(n)
+    low = np.zeros(n, dtype=bool)
     for a, b in grid_runs(distance_m, dx_m):
         e = elevation_m[a:b]
         s = trailing_rms(e, np.ones(e.size, dtype=bool), n_scale, SCALE_FLOOR_M)
@@ -83,8 +144,18 @@ def track_features(
         z[a:b, 1] = acc_g
         z[a:b, 2] = np.sqrt(_centred_mean(acc_g**2, k_rms))
         z[a:b, 3] = u / SPEED_UNIT_MPS
+        ratio = load.ratios(e, u, distance_m[a:b])
+        rear_here = ratio[np.minimum(np.arange(b - a) + k_base, b - a - 1), 1]
+        z[a:b, 4] = ratio[:, 0]
+        z[a:b, 5] = rear_here
+        z[a:b, 6] = _window_min(ratio[:, 0], k_load)
+        z[a:b, 7] = _window_min(rear_here, k_load)
+        least = np.minimum(z[a:b, 6], z[a:b, 7])
+        share = _trailing_share(least < NEAR_ZERO_LOAD, n_regime)
+        regime[a:b] = np.clip((share - REGIME_FROM) / (REGIME_FULL - REGIME_FROM), 0.0, 1.0)
+        low[a:b] = np.minimum(ratio[:, 0], rear_here) < LOW_LOAD
         scale[a:b] = s
-    return TrackFeatures(z=z, scale_m=scale)
+    return TrackFeatures(z=z, scale_m=scale, regime=regime, low_load=low)
 
 
 def profile_tracks(use_roll: bool) -> list[str]:
@@ -101,11 +172,11 @@ def speed_at(time_s: np.ndarray, sample_time_s: np.ndarray, speed_mps: np.ndarra
 
 
 __all__ = [
-    "HISTORY_M",
-    "LOOKAHEAD_M",
     "N_FEATURES",
     "TrackFeatures",
     "grid_runs",
+    "history_m",
+    "lookahead_m",
     "profile_tracks",
     "speed_at",
     "track_features",

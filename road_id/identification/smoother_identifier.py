@@ -4,8 +4,8 @@ Offline it smooths the whole record and corrects the profile
 (:class:`~road_id.identification.smoother_grnn.SmootherGRNN`). Live, a
 :class:`SmootherGRNNStream` feeds the smoother's stream
 (:class:`~road_id.identification.model_based.KalmanStream`) and corrects each point once
-:data:`~road_id.identification.smoother_features.LOOKAHEAD_M` of profile lies beyond it,
-keeping :data:`~road_id.identification.smoother_features.HISTORY_M` behind it, so what it emits
+:func:`~road_id.identification.smoother_features.lookahead_m` of profile lies beyond it,
+keeping :func:`~road_id.identification.smoother_features.history_m` behind it, so what it emits
 equals the offline estimate.
 """
 
@@ -15,9 +15,10 @@ import numpy as np
 
 from road_id.identification.model_based import KalmanIdentifier, KalmanStream
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
-from road_id.identification.smoother_features import HISTORY_M, LOOKAHEAD_M, speed_at
+from road_id.identification.smoother_features import history_m, lookahead_m, speed_at
 from road_id.identification.smoother_grnn import SmootherGRNN
 from road_id.identification.training import TrainedModel
+from road_id.identification.tyre_load import TyreLoad
 from road_id.model.vehicle import Vehicle
 from road_id.signals import ImuChannels, Measurements
 
@@ -37,6 +38,9 @@ class SmootherGRNNIdentifier:
         self.band_m = model.spec.band_m
         self.use_roll = model.config.use_roll
         self.smoother = KalmanIdentifier(vehicle, self.use_roll, self.band_m)
+        self.load = TyreLoad(vehicle)
+        self.lookahead_m = lookahead_m(vehicle.wheelbase_m)
+        self.history_m = history_m(vehicle.wheelbase_m)
 
     @property
     def tracks_separable(self) -> bool:
@@ -47,7 +51,7 @@ class SmootherGRNNIdentifier:
         """Smooth the whole record and correct it."""
         est = self.smoother.estimate(m, dx_m)
         speed = speed_at(est.time_s, m.time_s, m.speed_mps)
-        out = self.estimator.correct(est, speed)
+        out = self.estimator.correct(est, speed, self.load)
         out.gaps = list(est.gaps)
         return out
 
@@ -74,6 +78,7 @@ class SmootherGRNNStream:
         self.dx_m = dx_m
         self._smoother: KalmanStream = identifier.smoother.stream(input_rate_hz, dx_m, update_s)
         self._out_of_distribution = 0.0
+        self._lift_off = 0.0
         self.reset()
 
     @property
@@ -81,10 +86,15 @@ class SmootherGRNNStream:
         """Share of the latest emitted stretch outside the training data."""
         return self._out_of_distribution
 
+    @property
+    def lift_off(self) -> float:
+        """Share of the latest emitted stretch where a tyre was probably in the air."""
+        return self._lift_off
+
     def latency_s(self, speed_mps: float) -> float:
         """Return the smoother's latency plus the look-ahead of the features (s)."""
         u = speed_mps if speed_mps > 0 else 80 / 3.6
-        return self._smoother.latency_s(u) + LOOKAHEAD_M / u
+        return self._smoother.latency_s(u) + self.identifier.lookahead_m / u
 
     def reset(self) -> None:
         """Forget the smoother, the buffered profile and the speed history."""
@@ -123,16 +133,19 @@ class SmootherGRNNStream:
         buf = self._buffer
         if buf is None or len(buf) == 0:
             return []
-        limit = np.inf if final else buf.distance_m[-1] - LOOKAHEAD_M + 1e-9
+        ident = self.identifier
+        limit = np.inf if final else buf.distance_m[-1] - ident.lookahead_m + 1e-9
         ready = (buf.distance_m > self._emitted_to_m + 1e-9) & (buf.distance_m <= limit)
         if not ready.any():
             return []
         # Only the ready points go through the GRNN; their features see the whole buffer.
         speed = speed_at(buf.time_s, self._t, self._u)
-        emitted = self.identifier.estimator.correct(buf, speed, ready)
+        emitted = ident.estimator.correct(buf, speed, ident.load, ready)
         # Keep the history the trailing scale needs behind the first point not yet emitted.
-        cut = int(np.searchsorted(buf.distance_m, emitted.distance_m[-1] - HISTORY_M - self.dx_m))
+        behind = emitted.distance_m[-1] - ident.history_m - self.dx_m
+        cut = int(np.searchsorted(buf.distance_m, behind))
         self._buffer = buf.subset(np.arange(len(buf)) >= cut)
         self._emitted_to_m = float(emitted.distance_m[-1])
         self._out_of_distribution = emitted.out_of_distribution_fraction
+        self._lift_off = emitted.lift_off_fraction
         return [emitted]

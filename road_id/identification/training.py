@@ -58,6 +58,10 @@ class TrainingSpec:
     # 'multibody' car with a 'point' (bilateral) or 'lift_off' (push-only) tyre.
     engine: str = "linear"
     tyre_model: str = "point"
+    # Extra (speed km/h, class) drives of the MuJoCo car with lift-off tyres, for the learned
+    # stages that learn what the linear model gets wrong; with a validation drive per class
+    # at the middle of their speeds. Body accelerations only: an IMU-source spec skips them.
+    lift_off: tuple[tuple[float, str], ...] = ()
 
     def __post_init__(self) -> None:
         if self.method not in learned_names():
@@ -90,6 +94,19 @@ class TrainingSpec:
             raise ValueError("the linear car has a point tyre; lift-off needs engine 'multibody'")
         if self.engine == "multibody" and self.source != "body":
             raise ValueError("the multibody car gives body accelerations only (source 'body')")
+        for speed, cls in self.lift_off:
+            if not speed > 0:
+                raise ValueError(f"lift-off drive speeds must be positive km/h, got {speed}")
+            class_gd_n0(cls)
+
+    def lift_off_drives(self) -> tuple[list[tuple[float, str]], list[tuple[float, str]]]:
+        """Return the lift-off (speed, class) training drives and their validation drives."""
+        if self.source != "body" or not self.lift_off:
+            return [], []
+        pairs = [(float(u), c) for u, c in self.lift_off]
+        classes = sorted({c for _, c in pairs})
+        middle = float(np.median([u for u, _ in pairs]))
+        return pairs, [(middle, c) for c in classes]
 
     def as_dict(self) -> dict:
         """Return the spec as a plain dict."""
@@ -226,6 +243,8 @@ def simulate_prepared(
             "seed": seed,
             "noise": noise,
             "road_method": road_method,
+            "engine": engine,
+            "tyre_model": tyre_model if engine == "multibody" else "point",
         },
         keep_source=keep_source,
     )
@@ -245,6 +264,7 @@ class _Seeds:
 def planned_drives(spec: TrainingSpec) -> int:
     """How many drives :func:`train` simulates for ``spec`` (for a progress bar)."""
     n = len(spec.speeds_kmh) * (len(spec.classes) + 1)
+    n += sum(len(part) for part in spec.lift_off_drives())
     if learned_entry(spec.method).estimator.uses_more_drives:
         n += len(spec.speeds_kmh) * len(spec.classes)
     return n
@@ -262,8 +282,8 @@ def train(
     say = progress or (lambda _msg: None)
     keep_source = getattr(learned_entry(spec.method).estimator, "profile_stage", False)
 
-    def make(speed: float, cls: str) -> PreparedDrive:
-        say(f"simulating {speed:g} km/h class {cls}")
+    def make(speed: float, cls: str, lift_off: bool = False) -> PreparedDrive:
+        say(f"simulating {speed:g} km/h class {cls}" + (" (lift-off tyres)" if lift_off else ""))
         return simulate_prepared(
             vehicle,
             speed,
@@ -277,15 +297,21 @@ def train(
             use_roll=spec.use_roll,
             source=spec.source,
             keep_source=keep_source,
-            engine=spec.engine,
-            tyre_model=spec.tyre_model,
+            engine="multibody" if lift_off else spec.engine,
+            tyre_model="lift_off" if lift_off else spec.tyre_model,
         )
 
     config = FeatureConfig(rate_hz=spec.rate_hz, window_s=spec.window_s, use_roll=spec.use_roll)
+    first = {u / 3.6: [make(u, c) for c in spec.classes] for u in spec.speeds_kmh}
+    validation = {u / 3.6: [make(u, "C")] for u in spec.speeds_kmh}
+    lift_train, lift_valid = spec.lift_off_drives()
+    for group, pairs in ((first, lift_train), (validation, lift_valid)):
+        for u, c in pairs:
+            group.setdefault(u / 3.6, []).append(make(u, c, lift_off=True))
     drives = TrainingDrives(
         config=config,
-        first={u / 3.6: [make(u, c) for c in spec.classes] for u in spec.speeds_kmh},
-        validation={u / 3.6: [make(u, "C")] for u in spec.speeds_kmh},
+        first=first,
+        validation=validation,
         more=lambda: [make(u, c) for u in spec.speeds_kmh for c in spec.classes],
         n_centres=spec.n_centres,
         progress=say,

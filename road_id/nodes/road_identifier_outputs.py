@@ -118,6 +118,7 @@ class IdentifierOutputs:
             ),
             backlog_s=backlog,
             out_of_distribution=float(self.identifier.stats.out_of_distribution),
+            lift_off=float(self.identifier.stats.lift_off),
             last_error=self.last_error,
             last_reset=self.last_reset,
             rate_fault=self.rate_gate.fault,
@@ -154,6 +155,7 @@ class IdentifierOutputs:
             "fixes": self.fixes.received,
             "fix_age_s": h.fix_age_s if h.fix_age_s is not None else "n/a",
             "out_of_distribution_share": float(self.identifier.stats.out_of_distribution),
+            "lift_off_share": float(self.identifier.stats.lift_off),
             "profile_points": self.published_points,
             "cpu_share": (time.process_time() - self._cpu0[0])
             / max(1e-9, time.monotonic() - self._cpu0[1]),

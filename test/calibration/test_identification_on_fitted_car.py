@@ -55,12 +55,16 @@ def test_the_default_method_on_the_fitted_car_does_as_well_as_on_the_true_car():
     """Trains the default method for the fitted and for the true car.
 
     On a smaller spec than the default model's (speeds 55-95 km/h around the drive's 75, class
-    C) to keep the suite short; the learned stage is the same.
+    C, no lift-off drives) to keep the suite short; the learned stage is the same.
     """
     drive = case_drive("mix", 1000.0)
     fitted = calibrate(BOOK, from_drive(drive, use_roll=False)).fitted
     spec = TrainingSpec.for_method(
-        registry.DEFAULT, speeds_kmh=(55.0, 75.0, 95.0), classes=("C",), length_m=500.0
+        registry.DEFAULT,
+        speeds_kmh=(55.0, 75.0, 95.0),
+        classes=("C",),
+        length_m=500.0,
+        lift_off=(),
     )
     true = true_car(CASES["mix"])
     error, hri = _identify(fitted, drive, registry.DEFAULT, train(fitted, spec))

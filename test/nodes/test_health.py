@@ -72,3 +72,12 @@ def test_stale_gps_fixes_warn_only_once_fixes_came():
     assert identifier_status(fresh) == ("OK", "identifying")
     never = IdentifierHealth(**base, fix_age_s=None)  # no fix ever: none expected
     assert identifier_status(never) == ("OK", "identifying")
+
+
+def test_tyres_off_the_road_warn_and_a_smooth_road_is_ok():
+    calm = IdentifierHealth(window_s=1.0, counts={"received": 1000}, lift_off=0.01)
+    assert identifier_status(calm) == ("OK", "identifying")
+    rough = IdentifierHealth(window_s=1.0, counts={"received": 1000}, lift_off=0.3)
+    level, message = identifier_status(rough)
+    assert level == "WARN"
+    assert "a tyre probably off the road on 30 % of the latest stretch" in message

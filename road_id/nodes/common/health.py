@@ -70,6 +70,7 @@ class IdentifierHealth:
     output_limit_s: float = 5.0
     backlog_s: float = 0.0
     out_of_distribution: float = 0.0
+    lift_off: float = 0.0  # share of the latest stretch with a tyre probably in the air
     last_error: str = ""
     last_reset: str = ""
     rate_fault: str = ""  # why the input's measured rate was refused ("": it was not)
@@ -160,6 +161,14 @@ def identifier_status(
     if h.out_of_distribution > 0.05:
         reasons.append(
             ("WARN", f"{100 * h.out_of_distribution:.0f} % of the input outside the training data")
+        )
+    if h.lift_off > 0.05:
+        reasons.append(
+            (
+                "WARN",
+                f"a tyre probably off the road on {100 * h.lift_off:.0f} % of the latest stretch: "
+                "the linear car model does not hold there (sigma raised)",
+            )
         )
     return _worst(reasons)
 
