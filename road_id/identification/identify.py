@@ -98,7 +98,7 @@ def identify_measurements(
 
 
 def gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
-    """List what the user should know about an estimate: masked input, holes, OOD share."""
+    """List what the user should know about an estimate: masked input, holes, OOD, lift-off."""
     out = []
     bad = m.gaps.invalid_samples
     if bad:
@@ -109,5 +109,11 @@ def gap_warnings(m: Measurements, est: ProfileEstimate) -> list[str]:
         out.append(
             f"{100 * est.out_of_distribution_fraction:.1f} % of the estimate lies outside "
             "the training data (speed or signal level); treat it with care"
+        )
+    if est.lift_off_fraction > 0.01:
+        out.append(
+            f"a tyre was probably off the road at {100 * est.lift_off_fraction:.1f} % of the "
+            "points (the linear car would need less than a tenth of its static tyre load): "
+            "the road under an airborne tyre is estimated, not measured; sigma is raised there"
         )
     return out

@@ -61,3 +61,20 @@ def test_a_standstill_is_the_static_load(micro_car):
     e = np.sin(d)
     ratios = TyreLoad(micro_car).ratios(e, np.zeros(d.size), d)
     assert np.all(ratios == 1.0)
+
+
+def test_identify_warns_when_a_tyre_was_probably_in_the_air():
+    from types import SimpleNamespace
+
+    from road_id.identification.identify import gap_warnings
+    from road_id.identification.profile import ProfileEstimate
+
+    n = 10
+    est = ProfileEstimate(
+        *(np.zeros(n) for _ in range(8)), "grnn-smoother", False, lift_off_fraction=0.12
+    )
+    m = SimpleNamespace(gaps=SimpleNamespace(invalid_samples=0))
+    (warning,) = gap_warnings(m, est)
+    assert warning.startswith("a tyre was probably off the road at 12.0 % of the points")
+    calm = ProfileEstimate(*(np.zeros(n) for _ in range(8)), "grnn-smoother", False)
+    assert gap_warnings(m, calm) == []
