@@ -63,8 +63,9 @@ def lookahead_m(wheelbase_m: float) -> float:
 def history_m(wheelbase_m: float) -> float:
     """How much profile (m) behind a point its features read."""
     load = MEMORY_MAX_M + wheelbase_m + LOAD_WINDOW_HALF_M + 0.2
-    regime = REGIME_WINDOW_M + LOAD_WINDOW_HALF_M
-    return max(SCALE_WINDOW_M + CURVATURE_HALF_M + LOCAL_RMS_HALF_M, load, regime)
+    # The regime reads the loads of the last REGIME_WINDOW_M, each of which reads ``load``.
+    regime = REGIME_WINDOW_M + load
+    return max(SCALE_WINDOW_M + CURVATURE_HALF_M + LOCAL_RMS_HALF_M, regime)
 
 
 @dataclass

@@ -110,8 +110,9 @@ class TyreLoad:
         q_front, q_rear, slope, slope_rear = road
         lags = np.clip(at[:, None] - np.arange(taps.shape[0])[None, :], 0, None)  # (m, k)
         level = q_front[at]
-        rel = np.stack([q_front[lags], q_rear[lags]], axis=-1) - level[:, None, None]
-        states = np.einsum("mki,koi->mo", rel, taps)  # [zu_f, zu_r, zu_f', zu_r'] - level
+        # sum_k T_k (q[n-k] - level) as two matrix products (m, k) @ (k, 4), less the level
+        states = q_front[lags] @ taps[:, :, 0] + q_rear[lags] @ taps[:, :, 1]
+        states -= level[:, None] * taps.sum(axis=(0, 2))[None, :]
         here = np.column_stack([q_front[at], q_rear[at]]) - level[:, None]
         rate = u * np.column_stack([slope[at], slope_rear[at]])
         force = self.kt * (here - states[:, :2]) + self.ct * (rate - states[:, 2:])

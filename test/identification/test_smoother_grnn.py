@@ -115,6 +115,21 @@ def test_streaming_corrects_what_the_smoother_streams_exactly_as_offline(micro_c
     assert np.all(np.isfinite(np.concatenate([p.sigma_avg_m for p in parts])))
 
 
+def test_streaming_is_exact_where_the_lift_off_stage_works(micro_car, small_model):
+    m = from_drive(simulate_case(micro_car, _lift_off_case(3, length=450.0)), use_roll=False)
+    ident = identifier_for_model(small_model, micro_car)
+    parts = _pushed(ident, m)
+    ks = ProfileEstimate.concatenate(_pushed(ident.smoother, m))
+    speed = np.interp(ks.time_s, m.time_s, m.speed_mps)
+    whole = small_model.estimator.correct(ks, speed, TyreLoad(micro_car))
+    d = np.concatenate([p.distance_m for p in parts])
+    v = np.concatenate([p.avg_m for p in parts])
+    s = np.concatenate([p.sigma_avg_m for p in parts])
+    assert d.size > 1500 and whole.lift_off_fraction > 0.05
+    np.testing.assert_allclose(v, whole.avg_m[: d.size], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s, whole.sigma_avg_m[: d.size], rtol=0, atol=1e-12)
+
+
 def test_the_model_file_round_trips_and_names_the_smoother_stage(micro_car, small_model, tmp_path):
     path = save_model(small_model, tmp_path / "gs.npz")
     loaded = load_model(path, micro_car)
