@@ -94,6 +94,21 @@ def _initial_theta(model: WhittleModel) -> np.ndarray:
     return theta
 
 
+def _updated_damping(lam: float, gain_ratio: float) -> float:
+    """Levenberg-Marquardt damping after a downhill step, from its gain ratio.
+
+    ``gain_ratio`` is the actual decrease of the NLL over the one the Fisher model predicted.
+    The expected information is not the Hessian where the model misfits (the book car on another
+    car's drive, early in a fit): a full scoring step can then overshoot, the NLL still falling
+    a little, and the iterates zig-zag across the optimum for ever. A poor ratio damps more.
+    """
+    if gain_ratio < 0.25:
+        return lam * 4.0
+    if gain_ratio > 0.75:
+        return max(lam / 5.0, 1e-9)
+    return lam
+
+
 def _newton_decrement(ev, free: np.ndarray) -> float:
     g = ev.gradient[free]
     return float(g @ np.linalg.lstsq(ev.fisher[np.ix_(free, free)], g, rcond=1e-12)[0])
@@ -144,8 +159,10 @@ def _maximise(
             nll = model.nll(trial)
             if nll < ev.nll:
                 decrement = ev.nll - nll
+                taken = (trial - theta)[free]
+                predicted = -(ev.gradient[free] @ taken) - 0.5 * taken @ F @ taken
+                lam = _updated_damping(lam, decrement / predicted if predicted > 0 else 0.0)
                 theta = trial
-                lam = max(lam / 5, 1e-9)
                 break
             lam *= 5
         if decrement is None:

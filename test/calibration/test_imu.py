@@ -11,8 +11,6 @@ import pytest
 
 from road_id.calibration import CalibrationError, calibrate
 from road_id.calibration.compare import response_error
-from road_id.calibration.errors import NotConverged
-from road_id.calibration.parameters import field_value
 from road_id.model.road import make_profile
 from road_id.model.simulation import ImuModel, simulate_drive
 from road_id.model.vehicle import load_vehicle
@@ -57,28 +55,22 @@ def _imu_measurements(name: str, use_roll: bool, position=POSITION):
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=NotConverged,
-    reason="known regression since the IMU simulator of the real-IMU work (road_id/model/imu.py): "
-    "the fit no longer converges on this drive; it did before (issue 9 note)",
-)
 def test_the_mix_from_an_imu_off_the_centroid():
+    """The acceptance case of issue 9: +13 % mass, dampers 80 %, tyres 90 %, IMU off the centroid.
+
+    The book car's road-only pre-fit used to zig-zag across its optimum on this drive (the
+    expected information is not the Hessian where the book car misfits) until the damping was
+    driven by the gain ratio (``fit._updated_damping``).
+    """
     truth = true_car(CASES["mix"])
     cal = calibrate(BOOK, _imu_measurements("mix", use_roll=True))
     assert cal.channels == ("f_z", "gyro_x", "gyro_y")
+    assert response_error(BOOK, truth) > 0.2
     assert response_error(cal.fitted, truth) <= 0.05
-    # A 95 % interval misses one field in twenty. On this drive the tyre's does, by 2.3 sd
-    # (x0.923 [0.903, 0.944] for 0.900); on 20 km the tyre comes within 0.3 % (1 sd) and over
-    # eight 2.5 km drives its z-scores have RMS 1.0 (docs/calibration.md). So 99 % intervals here.
-    for e in cal.estimates:
-        sd = np.log(e.high / e.low) / (2 * 1.959964)
-        true_scale = field_value(truth, e.parameter.yaml_paths[0]) / field_value(
-            BOOK, e.parameter.yaml_paths[0]
-        )
-        assert abs(np.log(e.scale / true_scale)) <= 2.576 * sd, e.parameter.name
+    _check_fields_cover_truth(cal, truth)
     mass = cal.estimate("mass")
     assert (mass.high - mass.low) / 2 <= 0.10 * mass.scale
+    assert not cal.unidentified
 
 
 def test_without_the_roll_gyro_the_intervals_widen_but_still_hold_the_truth():
