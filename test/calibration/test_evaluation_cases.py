@@ -28,4 +28,5 @@ def test_the_cases_are_held_out_and_the_fit_closes_the_gap():
     low, high = result.fitted_scales["tyre"][1:]
     assert low <= 0.85 <= high
     table = calibration_table([result])
-    assert "| tyres at 85 % | 80 |" in table and "tyre 0.8" in table
+    assert "| tyres at 85 % | IMU at the centroid | 80 |" in table
+    assert "tyre 0.8" in table and "/ 0.85" in table
