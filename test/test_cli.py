@@ -84,6 +84,21 @@ def test_simulate_from_a_measured_profile_and_the_multibody_engine(tmp_path):
     )
 
 
+def test_simulate_the_multibody_car_with_tyres_that_leave_the_road(tmp_path, capsys):
+    out = tmp_path / "lift.csv"
+    args = ["simulate", "--engine", "multibody", "--tyre-model", "lift_off", "--road-class", "E"]
+    assert main([*args, "--length-m", "60", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "tyres in the air (FL, FR, RL, RR): " in printed
+    shares = [
+        float(x.split()[0]) for x in printed.split("tyres in the air")[1].split(":")[1].split(",")
+    ]
+    assert len(shares) == 4 and max(shares) > 5.0  # class E at 80 km/h: they do leave it
+    assert read_numeric_csv(out).get("distance_m")[-1] > 55.0
+    assert main(["simulate", "--tyre-model", "lift_off", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--tyre-model lift_off needs --engine multibody" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

@@ -100,6 +100,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         default="linear",
         help="the exact 7-DOF model (default) or the MuJoCo multibody virtual experiment",
     )
+    p.add_argument(
+        "--tyre-model",
+        choices=("point", "lift_off"),
+        default="point",
+        help="with --engine multibody: a bilateral point tyre (default) or a push-only one that "
+        "leaves the road (its share of time in the air is printed)",
+    )
     p.add_argument("--out", required=True, help="output CSV")
     p.set_defaults(handler=run)
 
@@ -122,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 0 <= args.drop_fraction < 0.5:
         raise UserError("--drop-fraction must be in [0, 0.5)")
+    if args.tyre_model != "point" and args.engine != "multibody":
+        raise UserError(
+            "--tyre-model lift_off needs --engine multibody (the linear car's tyre pulls)"
+        )
     if stream and args.engine == "multibody":
         raise UserError("--imu-rate-hz, --jitter-s and --drop-fraction need --engine linear")
     layout = args.layout or ("imu" if stream else "full")
@@ -149,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     n = int(round(plan.duration_s * rate_hz)) + 1
     # Timing faults are a property of the IMU stream, which only the linear engine simulates.
     timing = (
-        {}
+        {"tyre_model": args.tyre_model}
         if args.engine == "multibody"
         else {"jitter_s": args.jitter_s, "drop_fraction": args.drop_fraction}
     )
@@ -178,6 +189,14 @@ def run(args: argparse.Namespace) -> int:
         f"{args.speed_kmh:g} km/h ({args.engine}); body RMS z5'' {rms[0]:.3f} m/s^2, "
         f"roll {rms[1]:.3f} rad/s^2, pitch {rms[2]:.3f} rad/s^2 -> {out}"
     )
+    contact = getattr(drive, "in_contact", None)
+    if args.tyre_model == "lift_off" and contact is not None:
+        air = 100 * (~contact).mean(axis=0)
+        print(
+            "tyres in the air (FL, FR, RL, RR): "
+            + ", ".join(f"{a:.1f} %" for a in air)
+            + " of the time"
+        )
     return 0
 
 
