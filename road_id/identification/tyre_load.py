@@ -20,8 +20,6 @@ the tyre would just lift off, negative where it would have to pull.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
 from road_id.model.simulation import discretise
@@ -31,6 +29,7 @@ GRAVITY_MPS2 = 9.80665
 MEMORY_S = 1.0  # of road behind a point that the load response remembers
 MEMORY_MAX_M = 40.0  # the memory's cap in distance (a stream keeps more history than this)
 SPEED_BIN_MPS = 0.25  # the response is computed at the point's speed rounded to this
+CACHE_SIZE = 256  # speed bins whose taps are kept
 CHUNK = 1024  # points per batch (memory: CHUNK x taps x 2)
 MIN_SPEED_MPS = 1.0  # below this the car is taken to stand: load ratio 1
 
@@ -49,10 +48,19 @@ class TyreLoad:
         unsprung = np.array([c[FRONT].unsprung_mass_kg, c[REAR].unsprung_mass_kg])
         share = np.array([vehicle.b_m, vehicle.a_m]) / vehicle.wheelbase_m / 2.0
         self.static_n = (vehicle.mass_kg * share + unsprung) * GRAVITY_MPS2
-        self._taps = lru_cache(maxsize=256)(self._taps_uncached)
+        # A plain dict (not functools.lru_cache): the identifier is pickled to dask workers.
+        self._cache: dict[tuple[int, float], np.ndarray] = {}
 
-    def _taps_uncached(self, speed_bin: int, dx_m: float) -> np.ndarray:
+    def _taps(self, speed_bin: int, dx_m: float) -> np.ndarray:
         """Taps (K+1, 4, 2): [zu_f, zu_r, zu_f', zu_r'] from [front, rear] road at lag k."""
+        key = (speed_bin, dx_m)
+        if key not in self._cache:
+            if len(self._cache) >= CACHE_SIZE:
+                self._cache.clear()
+            self._cache[key] = self._compute_taps(speed_bin, dx_m)
+        return self._cache[key]
+
+    def _compute_taps(self, speed_bin: int, dx_m: float) -> np.ndarray:
         u = speed_bin * SPEED_BIN_MPS
         dt = dx_m / u
         k_max = max(1, int(min(MEMORY_S * u, MEMORY_MAX_M) / dx_m))

@@ -7,6 +7,7 @@ and on held-out lift-off drives; streaming equals offline; the model file round-
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -137,7 +138,8 @@ def test_the_model_file_round_trips_and_names_the_smoother_stage(micro_car, smal
     case = _case("grnn-smoother", 5, 90.0, length=300.0)
     m = from_drive(simulate_case(micro_car, case), use_roll=False)
     a = identifier_for_model(small_model, micro_car).estimate(m)
-    b = identifier_for_model(loaded, micro_car).estimate(m)
+    # what road-id batch sends to its dask workers
+    b = pickle.loads(pickle.dumps(identifier_for_model(loaded, micro_car))).estimate(m)
     assert a.method == "grnn-smoother"
     np.testing.assert_allclose(a.avg_m, b.avg_m, rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.sigma_avg_m, b.sigma_avg_m, rtol=0, atol=1e-12)

@@ -78,3 +78,14 @@ def test_identify_warns_when_a_tyre_was_probably_in_the_air():
     assert warning.startswith("a tyre was probably off the road at 12.0 % of the points")
     calm = ProfileEstimate(*(np.zeros(n) for _ in range(8)), "grnn-smoother", False)
     assert gap_warnings(m, calm) == []
+
+
+def test_it_pickles_for_the_batch_workers(micro_car):
+    import pickle
+
+    load = TyreLoad(micro_car)
+    d = np.arange(0.0, 30.0, DX)
+    e = 0.01 * np.sin(d)
+    before = load.ratios(e, np.full(d.size, 20.0), d)
+    again = pickle.loads(pickle.dumps(load))
+    np.testing.assert_array_equal(again.ratios(e, np.full(d.size, 20.0), d), before)
