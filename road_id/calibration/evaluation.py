@@ -123,7 +123,10 @@ def run_calibration_case(
     result = CalibrationResult(case, response_error(book, truth), None)
     try:  # the fit takes the roll rate too: the gyro measures it anyway
         cal = calibrate(book, from_drive(drive, source=case.source, use_roll=True))
-        fitted: Vehicle | None = cal.fitted
+        # as identify --calibrate and the node: the book car when the fit is consistent with it
+        fitted: Vehicle | None = cal.car_to_use
+        if cal.book_consistent:
+            result.note = "the book car lies inside every 95 % interval: identified on it"
         result.response_error_fitted = response_error(cal.fitted, truth)
         result.fitted_scales = {
             e.parameter.name: [round(e.scale, 4), round(e.low, 4), round(e.high, 4)]

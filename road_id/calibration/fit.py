@@ -81,6 +81,20 @@ class Calibration:
         """Return the estimate of the parameter called ``name``."""
         return next(e for e in self.estimates if e.parameter.name == name)
 
+    @property
+    def book_consistent(self) -> bool:
+        """Whether the book car (every scale 1) lies inside every 95 % interval."""
+        return all(e.low <= 1.0 <= e.high for e in self.estimates)
+
+    @property
+    def car_to_use(self) -> Vehicle:
+        """The car to identify on: the book car unless the drive shows it is not that car.
+
+        A fit consistent with the book changes nothing beyond its uncertainty; identifying on
+        its values anyway would only add their scatter (on the book car: 0.013 -> 0.016).
+        """
+        return self.book if self.book_consistent else self.fitted
+
 
 def _initial_theta(model: WhittleModel) -> np.ndarray:
     """Book car; the road level matched to the measured power; noise 1e-3 of each channel's PSD."""

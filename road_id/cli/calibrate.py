@@ -122,7 +122,9 @@ def calibrated_vehicle(path: str, book: Vehicle, has_model_file: bool) -> Vehicl
         return book
     for line in summary(cal):
         print(line)
-    return cal.fitted
+    if cal.book_consistent:
+        print("the book car lies inside every 95 % interval: identifying on the book car")
+    return cal.car_to_use
 
 
 def run(args: argparse.Namespace) -> int:

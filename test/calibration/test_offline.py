@@ -49,6 +49,13 @@ def test_on_the_book_car_calibration_changes_nothing_beyond_its_uncertainty():
     for e in cal.estimates:
         assert e.low <= 1.0 <= e.high, f"{e.parameter.name}: x{e.scale:.3f} [{e.low}, {e.high}]"
     assert response_error(cal.fitted, BOOK) <= 0.05
+    # so the identifiers keep the book car: calibration costs no accuracy there
+    assert cal.book_consistent and cal.car_to_use is BOOK
+
+
+def test_a_car_unlike_its_book_is_identified_on_the_fit():
+    cal = calibrate(BOOK, case_measurements("payload"))
+    assert not cal.book_consistent and cal.car_to_use is cal.fitted
 
 
 def test_the_intervals_are_honest_across_drives():
