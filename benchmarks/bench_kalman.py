@@ -8,8 +8,11 @@ with steady-state gains, with the accuracy difference between them on the same d
 IMU layout (gyro rates and specific force, roll rate measured) at 100, 400 and 1000 Hz, the body
 layout at 200 Hz (the fleet's drives: not decimated, filtered at its own rate), drives whose
 speed varies (60-100 km/h with a 30 s period, and the evaluation's varying drive, 50-90 km/h at
-up to 2 m/s^2), and 5 km drives at 1 kHz and 200 Hz (the fixed cost of a record's start, where the
-filter runs time-varying until it reaches its steady state, spread over more road).
+up to 2 m/s^2, and a drift of 75-85 km/h at up to 0.1 m/s^2), the error of gain scheduling
+(the steady state of the speed's scheduled bin, the acceleration criterion lifted) against the
+exact filter at peak accelerations of 0.1-3 m/s^2, and 5 km drives at 1 kHz and 200 Hz (the
+fixed cost of a record's start, where the filter runs time-varying until it reaches its steady
+state, spread over more road).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
+import road_id.identification.kalman.distance_smoother as distance_smoother
 from benchmarks._timing import best_time
 from road_id.evaluation.cases import VARYING_DURATION_S, varying_speed_mps
 from road_id.evaluation.metrics import score
@@ -131,6 +135,7 @@ def main() -> None:
     imu_rates(vehicle, road)
     body_200hz(vehicle, road)
     varying_speed(vehicle)
+    scheduling(vehicle)
     long_drive(vehicle)
 
 
@@ -175,6 +180,38 @@ def varying_speed(vehicle) -> None:
         vehicle, road, varying_speed_mps, duration_s=VARYING_DURATION_S, noise=0.05, seed=SEED + 3
     )
     _compare("body 1 kHz, 50-90 km/h, 2 m/s^2", vehicle, KalmanConfig(), drive, drive.body_acc)
+    drive = _cosine_drive(vehicle, 75.0, 85.0, 0.1, 40.0, SEED + 4)
+    _compare("body 1 kHz, 75-85 km/h, 0.1 m/s^2", vehicle, KalmanConfig(), drive, drive.body_acc)
+
+
+def _cosine_drive(vehicle, low_kmh, high_kmh, accel_mps2, duration_s, seed):
+    """Simulate a drive whose speed is a cosine from ``low_kmh`` towards ``high_kmh``."""
+    low, amplitude = low_kmh / 3.6, 0.5 * (high_kmh - low_kmh) / 3.6
+    omega = accel_mps2 / amplitude
+
+    def speed(t):
+        return low + amplitude * (1.0 - np.cos(omega * np.asarray(t, dtype=float)))
+
+    road = make_profile(class_gd_n0("C"), high_kmh / 3.6 * duration_s + 40.0, seed=seed)
+    return simulate_drive(vehicle, road, speed, duration_s=duration_s, noise=0.05, seed=seed)
+
+
+def scheduling(vehicle) -> None:
+    """Print the error of gain scheduling against the exact filter, by peak acceleration.
+
+    The fast filter with its acceleration criterion lifted (``MAX_SCHEDULED_ACCEL_MPS2``):
+    on the steady state of the scheduled bin nearest to the speed wherever the measurement is
+    complete, however fast the speed changes (50-90 km/h cosines, 30 s, one road each).
+    """
+    limit = distance_smoother.MAX_SCHEDULED_ACCEL_MPS2
+    for i, accel in enumerate((0.1, 0.25, 0.5, 1.0, 2.0, 3.0)):
+        drive = _cosine_drive(vehicle, 50.0, 90.0, accel, 30.0, SEED + 10 + i)
+        distance_smoother.MAX_SCHEDULED_ACCEL_MPS2 = np.inf
+        try:
+            label = f"scheduled at any acceleration, peak {accel:4.2f} m/s^2"
+            _compare(label, vehicle, KalmanConfig(), drive, drive.body_acc)
+        finally:
+            distance_smoother.MAX_SCHEDULED_ACCEL_MPS2 = limit
 
 
 def long_drive(vehicle) -> None:

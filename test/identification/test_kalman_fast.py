@@ -136,3 +136,33 @@ def test_a_200hz_record_is_distance_stepped_within_0002():
     )
     assert not offline.missing[~near].any()
     assert np.all(np.isfinite(offline.avg_m)) and np.all(np.isfinite(offline.sigma_avg_m))
+
+
+def _drift(time_s):
+    """75 km/h drifting up at a peak of 0.08 m/s^2 (a cosine of 5 km/h amplitude)."""
+    amplitude = 5.0 / 3.6
+    return 75.0 / 3.6 + amplitude * (1.0 - np.cos(0.08 / amplitude * np.asarray(time_s)))
+
+
+def test_a_drifting_speed_runs_on_scheduled_steady_states_within_0002():
+    # The speed drifts (75 -> 78 km/h in 20 s): the speed's own bin changes every 20-50 steps,
+    # too often to settle on it; the filter runs on the steady state of the scheduled bin
+    # (0.2 % of speed apart) nearest to the speed instead of the time-varying filter.
+    drive = _drive(77, "C", seed=20106, length_m=440, speed=_drift, duration_s=20.0)
+    exact = KalmanRoadEstimator(VEHICLE, EXACT).estimate(
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
+    config = KalmanConfig(noise_std=_true_noise(drive), estimate_gd=False)
+    offline_est = KalmanRoadEstimator(VEHICLE, config)
+    offline = RoadEstimate.concatenate(
+        [offline_est.push(drive.time_s, drive.speed_mps, drive.body_acc), offline_est.finish()]
+    )
+    filt = offline_est._filter
+    assert isinstance(filt, DistanceKalman)
+    assert filt.n_steady > 0.4 * filt.k
+    assert filt.table.n_dare + filt.table.n_newton <= 40  # about one per 0.2 % of speed
+    stream, online = _stream(config, drive, drive.body_acc, seed=12)
+    for field in ("distance_m", "avg_m", "sigma_avg_m", "missing"):
+        np.testing.assert_allclose(getattr(online, field), getattr(offline, field), atol=1e-9)
+    fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
+    assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002

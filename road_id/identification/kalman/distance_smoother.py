@@ -12,6 +12,7 @@ nodes; it returns to the steady gain once its own gain is within ``RETURN_TOL`` 
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,7 @@ from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfi
 from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
 from road_id.identification.kalman.steady import (
+    SCHEDULE_BINS,
     SpeedTable,
     StepModel,
 )
@@ -28,6 +30,7 @@ from road_id.model.vehicle import Vehicle
 
 RETURN_TOL = 0.03  # covariance difference (as a correlation) at which the filter turns steady
 DWELL_STEPS = 20  # steps in one speed bin before its steady state is solved
+SETTLE_STEPS = 500  # ... when the filter is on a scheduled bin (a speed that drifts slowly)
 STAY_BINS = 2  # a step whose smoothed speed is within this many bins keeps the filter's bin
 JUMP_BINS = 10  # ... if its own speed is within this many (0.05 % each): jitter of the speed
 SMOOTH = 16.0  # steps of the smoothed step duration (an exponential average)
@@ -35,6 +38,9 @@ SLOW_QUANTILE = 0.1  # the record's slow speed: this quantile of its moving samp
 MOVING_MPS = 0.5  # a sample at least this fast is moving
 MIN_SLOW_SPEED_MPS = 10.0  # a record slower than this is time-stepped (the exact filter)
 UNDERSAMPLED = 0.6  # a step whose cell rate is below cutoff / this is not measured
+BLOCKS_AFTER = 256  # steady steps on a bin before its vectorised blocks are built
+ACCEL_STEPS = 128  # steps over which the speed's change is measured (from the smoothed speed)
+MAX_SCHEDULED_ACCEL_MPS2 = 0.1  # a speed changing faster than this runs the exact filter
 
 
 @dataclass(slots=True)
@@ -85,9 +91,12 @@ class DistanceKalman(RoadKalman):
         self._mode = "tv"
         self._lr: LowRankDeviation | None = None
         self._last: StepModel | None = None
-        self._bin: int | None = None
+        self._bin: int | None = None  # the speed's bin (it stays while the speed is near it)
         self._dwell = 0  # steps in the same speed bin
+        self._on: int | None = None  # bin of the steady state the filter is on ("ss", "lr")
+        self._scheduled = False  # ... a scheduled bin (the speed varies), not the speed's own
         self._dt_avg: float | None = None  # smoothed step duration (s)
+        self._speeds: deque = deque(maxlen=ACCEL_STEPS)  # (time, smoothed speed) of steps
 
     def steps(
         self,
@@ -112,40 +121,85 @@ class DistanceKalman(RoadKalman):
         return RoadEstimate.concatenate(parts)
 
     def _steady_run(self, times: np.ndarray, valid: np.ndarray, extra) -> int:
-        """Return how many of the next steps keep the steady state of the current bin."""
+        """Return how many of the next steps keep the steady state the filter is on."""
         if self._mode != "ss" or self.k < 0:
             return 0
         dt = np.diff(np.r_[self.time, times])
         ok = valid[:, self.rows_all].all(axis=1) & (dt * self.min_rate_hz <= 1)
         if extra is not None:
             ok &= ~(extra[:, self.rows_all] > 0).any(axis=1)
-        avg = self._dt_avg
+        avg, bin_, dwell = self._dt_avg, self._bin, self._dwell
+        speeds = self._speeds.copy()
+        on = (self._on, self._scheduled)
+        count = 0
         for i in range(dt.size):  # the same scalar recursion as step_at's
-            avg = avg + (float(dt[i]) - avg) / SMOOTH
-            if not (ok[i] and self._near(self.table.bin_of(dt[i]), self.table.bin_of(avg))):
-                return i
-            self._dt_avg = avg
-        return dt.size
+            avg_i = avg + (float(dt[i]) - avg) / SMOOTH
+            b = self.table.bin_of(dt[i])
+            near = self._near_bin(bin_, b, self.table.bin_of(avg_i))
+            bin_i, dwell_i = (bin_, dwell + 1) if near else (b, 0)
+            calm = _calm(speeds, float(times[i]), self.h / avg_i)
+            if not ok[i] or self._target(b, near, bin_i, dwell_i, calm) != on:
+                break
+            avg, bin_, dwell = avg_i, bin_i, dwell_i
+            speeds.append((float(times[i]), self.h / avg_i))
+            count += 1
+        self._dt_avg, self._bin, self._dwell, self._speeds = avg, bin_, dwell, speeds
+        return count
 
-    def _near(self, b: int | None, b_avg: int | None) -> bool:
-        """Whether a step of bin ``b`` (its smoothed speed's bin ``b_avg``) keeps the bin."""
-        if b is None or b_avg is None or self._bin is None:
+    @staticmethod
+    def _near_bin(bin_: int | None, b: int | None, b_avg: int | None) -> bool:
+        """Whether a step of bin ``b`` (its smoothed speed's bin ``b_avg``) keeps ``bin_``."""
+        if b is None or b_avg is None or bin_ is None:
             return False
-        return abs(b_avg - self._bin) <= STAY_BINS and abs(b - self._bin) <= JUMP_BINS
+        return abs(b_avg - bin_) <= STAY_BINS and abs(b - bin_) <= JUMP_BINS
+
+    def _target(
+        self, b: int | None, near: bool, bin_: int | None, dwell: int, calm: bool
+    ) -> tuple[int | None, bool]:
+        """Return the steady state a fully measured step of bin ``b`` runs on: (bin, scheduled).
+
+        ``near``, ``bin_`` and ``dwell``: the speed's bin tracking after this step. The
+        speed's own bin once it has stayed there ``DWELL_STEPS`` (``SETTLE_STEPS`` from a
+        scheduled bin; or while the filter is on it); while the speed varies, the scheduled bin nearest to it (kept while within half
+        a scheduled bin and ``STAY_BINS``) if the speed is ``calm`` (changing by at most
+        ``MAX_SCHEDULED_ACCEL_MPS2``). (None, False): the exact time-varying filter.
+        """
+        if b is None:
+            return None, False
+        settle = SETTLE_STEPS if self._scheduled else DWELL_STEPS
+        if near and (dwell >= settle or (self._on == bin_ and not self._scheduled)):
+            return bin_, False
+        if not calm:
+            return None, False
+        if self._scheduled and abs(b - self._on) <= SCHEDULE_BINS // 2 + STAY_BINS:
+            return self._on, True
+        return self.table.scheduled(b), True
 
     def _steady_steps(self, times: np.ndarray, values: np.ndarray) -> list:
         """Take steps on the steady state of the current bin (``_steady_run`` said so)."""
         model = self._last
-        if model.forward is None:
+        model.steps += times.size
+        if model.forward is None and model.steps >= BLOCKS_AFTER:
             model.forward = ForwardBlocks(
                 model.A, model.K, model.G, np.r_[self.idx_all, self.cols]
             )
         m = self.idx_all.size
         y = values[:, self.rows_all] / self.meas_scale[self.rows_all]
-        read, last = model.forward.run(model.A @ self.x, y)
-        nu = y - read[:, :m]
+        if model.forward is not None:
+            read, last = model.forward.run(model.A @ self.x, y)
+            nu = y - read[:, :m]
+            self.x = last + model.K @ nu[-1]
+        else:  # a bin visited briefly (a varying speed): step by step
+            read = np.empty((times.size, m + self.cols.size))
+            rows = np.r_[self.idx_all, self.cols]
+            x = self.x
+            for t in range(times.size):
+                x_pred = model.A @ x
+                read[t] = x_pred[rows]
+                x = x_pred + model.K @ (y[t] - read[t, :m])
+            self.x = x
+            nu = y - read[:, :m]
         c = nu @ model.S_inv.T
-        self.x = last + model.K @ nu[-1]
         out = []
         for t in range(times.size):
             self.k += 1
@@ -168,7 +222,6 @@ class DistanceKalman(RoadKalman):
                 )
             )
             out.append(self._close_blocks(self.time, distance))
-        self._dwell += times.size
         self.n_steady += times.size
         return out
 
@@ -199,30 +252,46 @@ class DistanceKalman(RoadKalman):
             self._dt_avg = (
                 dt if self._dt_avg is None else self._dt_avg + (dt - self._dt_avg) / SMOOTH
             )
-            near = self._near(b, self.table.bin_of(self._dt_avg))
+            near = self._near_bin(self._bin, b, self.table.bin_of(self._dt_avg))
             if near:
                 self._dwell += 1
             else:
                 self._bin, self._dwell = b, 0
-            if near and self._mode != "tv":  # jitter of the speed: stay on the bin's state
+            calm = _calm(self._speeds, time_s, self.h / self._dt_avg)
+            self._speeds.append((time_s, self.h / self._dt_avg))
+            target, scheduled = self._target(b, near, self._bin, self._dwell, calm)
+            switch = self._mode != "tv" and full and target is not None
+            if switch:  # stay steady: on the speed's bin, or a scheduled one
+                model = self.table.solve(target)
+                self._on, self._scheduled = target, scheduled
+            elif near and self._mode != "tv":  # jitter of the speed: stay on the bin's state
                 model = self.table.solve(self._bin)
             else:
                 model = self.table.exact(dt) if b is None else self.table.model(b)
             x_pred = model.A @ self.x
             if self._mode == "lr" and (model is not self._lr.model or not full):
-                self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
-            elif self._mode == "ss" and (model is not self._last or not full):
+                if switch:
+                    self._lr.rebase(model)
+                else:
+                    self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
+                    self._on, self._scheduled = None, False
+            elif self._mode == "ss" and (model is not self._last or not full) and not switch:
                 prev = self._last  # leave the steady state: its filtered covariance
                 self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
+                self._on, self._scheduled = None, False
             if self._mode == "tv":
                 P_pred = self._propagate(model, self.P)
-                if full and near and self._dwell >= DWELL_STEPS and k % 8 == 0:
-                    model = self.table.solve(self._bin)
+                if full and target is not None and k % 8 == 0 and not (scheduled and near):
+                    steady = self.table.solve(target)
+                    if steady is not model:  # its transition, for the backward pass
+                        model, x_pred = steady, steady.A @ self.x
+                        P_pred = self._propagate(model, self.P)
                     self._lr = LowRankDeviation.of(
                         P_pred, model, self.idx_all, self.cols, self.table.R
                     )
                     if self._lr is not None:
                         self._mode, P_pred = "lr", None
+                        self._on, self._scheduled = target, scheduled
         self.k, self.time = k, time_s
         idx = self.meas_state[rows]
         cols = self.cols
@@ -255,6 +324,7 @@ class DistanceKalman(RoadKalman):
             else:
                 K, st.c = model.K, model.S_inv @ nu
                 self.n_steady += 1
+                model.steps += 1
             st.K = K
             self.x = x_pred + K @ nu
         if self._mode == "ss":
@@ -334,11 +404,16 @@ class DistanceKalman(RoadKalman):
         while i >= 0:
             st = steps[i]
             nxt = steps[i + 1] if i + 1 < N else None
-            if nxt is not None and st.steady and nxt.model is st.model:
+            model = st.model
+            if (
+                nxt is not None
+                and st.steady
+                and nxt.model is model
+                and (model.blocks is not None or model.steps >= BLOCKS_AFTER)
+            ):
                 j = i  # a steady run j..i of one bin: blocks of steps at a time
-                while j > 0 and steps[j - 1].steady and steps[j - 1].model is st.model:
+                while j > 0 and steps[j - 1].steady and steps[j - 1].model is model:
                     j -= 1
-                model = st.model
                 if model.blocks is None:
                     model.blocks = SteadyBlocks(model.G, self.idx_all, model.gain)
                 c = np.array([steps[t].c for t in range(j, i + 1)])
@@ -379,6 +454,18 @@ class DistanceKalman(RoadKalman):
             "var_avg": var_avg,
             "missing": np.array([s.missing for s in steps], dtype=bool),
         }
+
+
+def _calm(speeds: deque, time_s: float, speed_mps: float) -> bool:
+    """Whether the smoothed speed changes by at most ``MAX_SCHEDULED_ACCEL_MPS2``.
+
+    Measured since the oldest of the last ``ACCEL_STEPS`` steps ``speeds`` ((time s, speed
+    m/s)); False until there are that many.
+    """
+    if len(speeds) < ACCEL_STEPS:
+        return False
+    t0, u0 = speeds[0]
+    return abs(speed_mps - u0) <= MAX_SCHEDULED_ACCEL_MPS2 * (time_s - t0)
 
 
 def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:

@@ -33,16 +33,27 @@ class LowRankDeviation:
     """
 
     def __init__(self, model: StepModel, U: np.ndarray, D: np.ndarray, idx, cols, R) -> None:
-        self.model, self.U, self.D = model, U, D
+        self.U, self.D = U, D
         self.idx, self.cols, self.R = idx, cols, R
+        self._read = np.r_[idx, cols]
+        self.rebase(model)
+        self.Uf = U
+        self._steps = 0
+
+    def rebase(self, model: StepModel) -> None:
+        """Hold the same deviation from the steady state of ``model`` (a scheduled bin).
+
+        The change of the steady state itself between neighbouring scheduled bins (0.5 % of
+        speed apart) is not carried: the deviation is the filter's memory of its start or of
+        a gap, which decays through the closed loop of whichever bin it is on.
+        """
+        idx, cols = self.idx, self.cols
+        self.model = model
         self.w = np.sqrt(np.clip(np.diag(model.P), 1e-300, None))
-        self.S_ss = model.P[np.ix_(idx, idx)] + np.diag(R)
+        self.S_ss = model.P[np.ix_(idx, idx)] + np.diag(self.R)
         self._P_idx = model.P[:, idx]
         self._P_cols = model.P[np.ix_(cols, cols)]
         self._K_ss = model.K
-        self._read = np.r_[idx, cols]
-        self.Uf = U
-        self._steps = 0
 
     @classmethod
     def of(cls, P_pred: np.ndarray, model: StepModel, idx, cols, R) -> LowRankDeviation | None:

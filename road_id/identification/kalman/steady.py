@@ -28,9 +28,12 @@ MIN_NODE_SPEED_MPS = 2.0  # slower steps (and faster than MAX_...) get an exact 
 MAX_REST_S = 0.05  # a slower step stands still in pieces this long, then moves at the minimum
 MAX_NODE_SPEED_MPS = 80.0
 NEWTON_RANGE = 1.02  # a steady state is refined from a solved one within this speed ratio
-NEWTON_TOL = 1e-10  # relative change of the covariance at which a refinement stops
+NEWTON_TOL = 1e-8  # relative change at which a refinement stops (the next is at rounding:
+# Newton converges quadratically, measured 6e-6 -> 1.5e-9 -> 1e-11 from a neighbour)
 NEWTON_MAX = 6
 RECENT_BINS = 16  # transitions of bins without a steady state kept (a varying speed)
+SCHEDULE_BINS = 4  # bins per scheduled bin (0.2 % of speed): the steady states of a varying speed
+TABLE_CHUNK = 32  # horizons of the covariance table formed per matrix product
 _LOG_BIN = math.log(BIN_RATIO)
 _FAR = 1000  # grid index of the step a node is built at (any whole number of cells)
 
@@ -59,6 +62,7 @@ class StepModel:
     table: np.ndarray | None = None
     blocks: object | None = None  # the backward pass's block matrices (:mod:`.blocks`)
     forward: object | None = None  # ... and the filter's
+    steps: int = 0  # steady steps taken on it (its blocks are built once it is used enough)
 
 
 class SpeedTable:
@@ -109,6 +113,11 @@ class SpeedTable:
             return None
         return int(round(math.log(u / MIN_NODE_SPEED_MPS) / _LOG_BIN))
 
+    @staticmethod
+    def scheduled(b: int) -> int:
+        """Return the scheduled bin (a multiple of ``SCHEDULE_BINS``) nearest to bin ``b``."""
+        return SCHEDULE_BINS * int(round(b / SCHEDULE_BINS))
+
     def model(self, b: int) -> StepModel:
         """Return bin ``b``'s model (with its steady state once :meth:`solve` d)."""
         if b in self._solved:
@@ -131,10 +140,16 @@ class SpeedTable:
         if b in self._solved:
             return self._solved[b]
         model = self.model(b)
-        near = [c for c in self._solved if BIN_RATIO ** abs(c - b) <= NEWTON_RANGE]
+        near = sorted(
+            (c for c in self._solved if BIN_RATIO ** abs(c - b) <= NEWTON_RANGE),
+            key=lambda c: abs(c - b),
+        )
         P = None
         if near:
-            P = self._solved[min(near, key=lambda c: abs(c - b))].P
+            P = self._solved[near[0]].P
+            if len(near) > 1:  # linear in the bin from the two nearest: a closer start
+                c1, c2 = near[0], near[1]
+                P = P + (P - self._solved[c2].P) * ((b - c1) / (c1 - c2))
             for _ in range(NEWTON_MAX):
                 P_new = self._newton(model.A, model.Q, P)
                 change = np.max(np.abs(P_new - P)) / np.max(np.abs(P_new))
@@ -228,16 +243,24 @@ class SpeedTable:
 
         With ``B = A (I - K H)`` and ``W = H' S^-1 H``, j measured steps give the backward
         information ``Lam_j = sum_{i < j} B'^i W B^i``, so the reduction of the prior
-        covariance ``g' Lam_j g`` (g = P[:, cols]) accumulates along ``v_i = B^i g``.
+        covariance ``g' Lam_j g`` (g = P[:, cols]) accumulates along ``v_i = B^i g``; the
+        ``v_i`` are formed ``TABLE_CHUNK`` at a time (``B^C`` applied to the previous chunk).
         """
         B = G.T
-        out = np.empty((self.horizon + 1, 2, 2))
-        cov = P[np.ix_(self.cols, self.cols)].copy()
-        out[0] = cov
-        v = gain.copy()
-        for j in range(1, self.horizon + 1):
-            w = v[self.idx]
-            cov = cov - w.T @ S_inv @ w
-            out[j] = cov
-            v = B @ v
+        C, J = TABLE_CHUNK, self.horizon
+        first = [gain]
+        for _ in range(C - 1):
+            first.append(B @ first[-1])
+        V = np.hstack(first)  # (n, 2 C): v_0 .. v_(C-1)
+        BC = np.linalg.matrix_power(B, C)
+        chunks = []
+        for _ in range(-(-J // C)):
+            chunks.append(V[self.idx])
+            V = BC @ V
+        w = np.stack(chunks).reshape(-1, self.idx.size, C, 2).transpose(0, 2, 1, 3)
+        w = w.reshape(-1, self.idx.size, 2)[:J]  # (J, m, 2): v_i[idx]
+        reduction = np.einsum("jmk,ml,jlp->jkp", w, S_inv, w)
+        out = np.empty((J + 1, 2, 2))
+        out[0] = P[np.ix_(self.cols, self.cols)]
+        out[1:] = out[0] - np.cumsum(reduction, axis=0)
         return out
