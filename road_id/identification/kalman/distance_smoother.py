@@ -5,9 +5,11 @@ road grid cell (step k when the front axle reaches ``k h``; :mod:`.grid_feed`), 
 constant speed every step has the same transition and the filter runs on the steady-state gain
 of its speed bin (:mod:`.steady`): no covariance is propagated. Where the steady state does not
 hold the filter is the exact time-varying one (full covariance, Joseph update): from the start
-of the record, on a step with a missing or bridged measurement, or at a speed outside the
-nodes; it returns to the steady gain once its own gain is within ``RETURN_TOL`` of it. See
-``docs/identifiers/kalman.md`` (Throughput).
+of the record, on a step with a missing or bridged measurement, at a speed outside the
+nodes, or where the speed changes faster than ``MAX_SCHEDULED_ACCEL_MPS2``; it returns to the
+steady gain once its own gain is within ``RETURN_TOL`` of it. A speed that drifts slower than
+that runs on the steady states of scheduled bins (0.2 % of speed apart), jumping from one to
+the next. See ``docs/identifiers/kalman.md`` (Throughput).
 """
 
 from __future__ import annotations
@@ -160,9 +162,10 @@ class DistanceKalman(RoadKalman):
 
         ``near``, ``bin_`` and ``dwell``: the speed's bin tracking after this step. The
         speed's own bin once it has stayed there ``DWELL_STEPS`` (``SETTLE_STEPS`` from a
-        scheduled bin; or while the filter is on it); while the speed varies, the scheduled bin nearest to it (kept while within half
-        a scheduled bin and ``STAY_BINS``) if the speed is ``calm`` (changing by at most
-        ``MAX_SCHEDULED_ACCEL_MPS2``). (None, False): the exact time-varying filter.
+        scheduled bin; or while the filter is on it); while the speed varies, the scheduled
+        bin nearest to it (kept while within half a scheduled bin and ``STAY_BINS``) if the
+        speed is ``calm`` (changing by at most ``MAX_SCHEDULED_ACCEL_MPS2``). (None, False):
+        the exact time-varying filter.
         """
         if b is None:
             return None, False
