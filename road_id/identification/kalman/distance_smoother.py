@@ -310,7 +310,7 @@ class DistanceKalman(RoadKalman):
             distance_m=distance,
             pred=x_pred[cols],
             gain=model.gain if P_pred is None else P_pred[:, cols],
-            cov=None if P_pred is None else P_pred[np.ix_(cols, cols)],  # steady: the table
+            cov=None if P_pred is None else P_pred[cols][:, cols],  # steady: the table
         )
         if not rows.size:
             self.x = x_pred
@@ -336,7 +336,11 @@ class DistanceKalman(RoadKalman):
         return self._close_blocks(time_s, distance)
 
     def _update_full(self, P_pred, rows, idx, nu, extra_var):
-        """Update the full covariance (Joseph form); return the gain and ``S^-1 nu``."""
+        """Update the full covariance; return the gain and ``S^-1 nu``.
+
+        ``P_pred - K S K'`` (the optimal gain's short form of the Joseph update, the same to
+        rounding and half its cost), symmetrised.
+        """
         R = self.R[rows]
         if extra_var is not None:
             R = R + extra_var[rows] / self.meas_scale[rows] ** 2
@@ -344,9 +348,10 @@ class DistanceKalman(RoadKalman):
         S = PHt[idx] + np.diag(R)
         S_inv = _inverse(S)
         K = PHt @ S_inv
-        KPHt = K @ PHt.T
-        P = P_pred - KPHt - KPHt.T + K @ (S @ K.T)
-        self.P = 0.5 * (P + P.T)
+        P = P_pred - K @ PHt.T
+        P += P.T
+        P *= 0.5
+        self.P = P
         return K, S_inv @ nu
 
     def _propagate(self, model: StepModel, P: np.ndarray) -> np.ndarray:

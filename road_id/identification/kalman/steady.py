@@ -130,9 +130,11 @@ class SpeedTable:
             i = int(np.floor(p + 1e-12))
             lo, hi = self._node(i), self._node(i + 1)
             w = (dt - lo[0]) / (hi[0] - lo[0])
-            self._recent[b] = StepModel(
-                dt, (1.0 - w) * lo[1] + w * hi[1], (1.0 - w) * lo[2] + w * hi[2]
-            )
+            A = lo[1].copy()  # the road rows (a shift) are the same at every speed
+            nv = self.nv
+            A[:nv] *= 1.0 - w
+            A[:nv] += w * hi[1][:nv]
+            self._recent[b] = StepModel(dt, A, (1.0 - w) * lo[2] + w * hi[2])
         return self._recent[b]
 
     def solve(self, b: int) -> StepModel:
