@@ -7,6 +7,7 @@ test_kalman.py (0.5-30 m band, 30 m discarded at each end).
 from __future__ import annotations
 
 import sys
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,7 +15,12 @@ import numpy as np
 import pytest
 
 from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
-from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
+from road_id.identification.kalman.distance_smoother import (
+    ACCEL_STEPS,
+    DistanceKalman,
+    _calm,
+    steady_cutoff,
+)
 from road_id.identification.kalman.smoother import RoadKalman
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -166,3 +172,18 @@ def test_a_drifting_speed_runs_on_scheduled_steady_states_within_0002():
         np.testing.assert_allclose(getattr(online, field), getattr(offline, field), atol=1e-9)
     fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
     assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
+
+
+@pytest.mark.parametrize(
+    ("accel", "calm"), [(0.05, True), (0.09, True), (0.2, False), (2.0, False)]
+)
+def test_scheduling_needs_a_calm_speed(accel: float, calm: bool):
+    # The speed's change over the last ACCEL_STEPS steps (0.005 s each at 20 m/s): scheduled
+    # steady states below MAX_SCHEDULED_ACCEL_MPS2 (0.1 m/s^2), the exact filter above it.
+    speeds = deque(maxlen=ACCEL_STEPS)
+    for i in range(ACCEL_STEPS):
+        assert not _calm(speeds, 0.005 * i, 20.0 + accel * 0.005 * i)  # too few steps yet
+        speeds.append((0.005 * i, 20.0 + accel * 0.005 * i))
+    t = 0.005 * ACCEL_STEPS
+    assert _calm(speeds, t, 20.0 + accel * t) is calm
+    assert _calm(speeds, t, 20.0 - accel * t) is calm  # braking alike
