@@ -4,7 +4,7 @@ The same model, blocks, lag and cross-fade as :class:`~.smoother.RoadKalman`, bu
 road grid cell (step k when the front axle reaches ``k h``; :mod:`.grid_feed`), so at a
 constant speed every step has the same transition and the filter runs on the steady-state gain
 of its speed bin (:mod:`.steady`): no covariance is propagated. Where the steady state does not
-hold the filter is the exact time-varying one (full covariance, Joseph update): from the start
+hold the filter is the exact time-varying one (full covariance, exact update): from the start
 of the record, on a step with a missing or bridged measurement, at a speed outside the
 nodes, or where the speed changes faster than ``MAX_SCHEDULED_ACCEL_MPS2``; it returns to the
 steady gain once its own gain is within ``RETURN_TOL`` of it. A speed that drifts slower than
@@ -267,7 +267,7 @@ class DistanceKalman(RoadKalman):
             if switch:  # stay steady: on the speed's bin, or a scheduled one
                 model = self.table.solve(target)
                 self._on, self._scheduled = target, scheduled
-            elif near and self._mode != "tv":  # jitter of the speed: stay on the bin's state
+            elif near and self._mode != "tv" and not self._scheduled:  # a gap: the bin's A
                 model = self.table.solve(self._bin)
             else:
                 model = self.table.exact(dt) if b is None else self.table.model(b)
