@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
-import road_id.identification.kalman.distance_smoother as distance_smoother
+import road_id.identification.kalman.drift as drift
 from benchmarks._timing import best_time
 from road_id.evaluation.cases import VARYING_DURATION_S, varying_speed_mps
 from road_id.evaluation.metrics import score
@@ -203,15 +203,15 @@ def scheduling(vehicle) -> None:
     on the steady state of the scheduled bin nearest to the speed wherever the measurement is
     complete, however fast the speed changes (50-90 km/h cosines, 30 s, one road each).
     """
-    limit = distance_smoother.MAX_SCHEDULED_ACCEL_MPS2
+    limit = drift.MAX_SCHEDULED_ACCEL_MPS2
     for i, accel in enumerate((0.1, 0.25, 0.5, 1.0, 2.0, 3.0)):
         drive = _cosine_drive(vehicle, 50.0, 90.0, accel, 30.0, SEED + 10 + i)
-        distance_smoother.MAX_SCHEDULED_ACCEL_MPS2 = np.inf
+        drift.MAX_SCHEDULED_ACCEL_MPS2 = np.inf
         try:
             label = f"scheduled at any acceleration, peak {accel:4.2f} m/s^2"
             _compare(label, vehicle, KalmanConfig(), drive, drive.body_acc)
         finally:
-            distance_smoother.MAX_SCHEDULED_ACCEL_MPS2 = limit
+            drift.MAX_SCHEDULED_ACCEL_MPS2 = limit
 
 
 def long_drive(vehicle) -> None:

@@ -15,12 +15,8 @@ import numpy as np
 import pytest
 
 from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
-from road_id.identification.kalman.distance_smoother import (
-    ACCEL_STEPS,
-    DistanceKalman,
-    _calm,
-    steady_cutoff,
-)
+from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
+from road_id.identification.kalman.drift import ACCEL_STEPS, calm_speed
 from road_id.identification.kalman.smoother import RoadKalman
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -182,8 +178,8 @@ def test_scheduling_needs_a_calm_speed(accel: float, calm: bool):
     # steady states below MAX_SCHEDULED_ACCEL_MPS2 (0.1 m/s^2), the exact filter above it.
     speeds = deque(maxlen=ACCEL_STEPS)
     for i in range(ACCEL_STEPS):
-        assert not _calm(speeds, 0.005 * i, 20.0 + accel * 0.005 * i)  # too few steps yet
+        assert not calm_speed(speeds, 0.005 * i, 20.0 + accel * 0.005 * i)  # too few steps yet
         speeds.append((0.005 * i, 20.0 + accel * 0.005 * i))
     t = 0.005 * ACCEL_STEPS
-    assert _calm(speeds, t, 20.0 + accel * t) is calm
-    assert _calm(speeds, t, 20.0 - accel * t) is calm  # braking alike
+    assert calm_speed(speeds, t, 20.0 + accel * t) is calm
+    assert calm_speed(speeds, t, 20.0 - accel * t) is calm  # braking alike

@@ -6,8 +6,8 @@ constant speed every step has the same transition and the filter runs on the ste
 of its speed bin (:mod:`.steady`): no covariance is propagated. Where the steady state does not
 hold the filter is the exact time-varying one (full covariance, exact update): from the start
 of the record, on a step with a missing or bridged measurement, at a speed outside the
-nodes, or where the speed changes faster than ``MAX_SCHEDULED_ACCEL_MPS2``; it returns to the
-steady gain once its own gain is within ``RETURN_TOL`` of it. A speed that drifts slower than
+nodes, or where the speed changes faster than ``drift.MAX_SCHEDULED_ACCEL_MPS2``; it returns to
+the steady gain once its own gain is within ``RETURN_TOL`` of it. A speed that drifts slower than
 that runs on the steady states of scheduled bins (0.2 % of speed apart), jumping from one to
 the next. See ``docs/identifiers/kalman.md`` (Throughput).
 """
@@ -21,6 +21,7 @@ import numpy as np
 
 from road_id.identification.kalman.blocks import ForwardBlocks, SteadyBlocks
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
+from road_id.identification.kalman.drift import ACCEL_STEPS, calm_speed
 from road_id.identification.kalman.lowrank import LowRankDeviation
 from road_id.identification.kalman.smoother import RoadKalman, _inverse
 from road_id.identification.kalman.steady import (
@@ -41,8 +42,6 @@ MOVING_MPS = 0.5  # a sample at least this fast is moving
 MIN_SLOW_SPEED_MPS = 10.0  # a record slower than this is time-stepped (the exact filter)
 UNDERSAMPLED = 0.6  # a step whose cell rate is below cutoff / this is not measured
 BLOCKS_AFTER = 256  # steady steps on a bin before its vectorised blocks are built
-ACCEL_STEPS = 128  # steps over which the speed's change is measured (from the smoothed speed)
-MAX_SCHEDULED_ACCEL_MPS2 = 0.1  # a speed changing faster than this runs the exact filter
 
 
 @dataclass(slots=True)
@@ -139,7 +138,7 @@ class DistanceKalman(RoadKalman):
             b = self.table.bin_of(dt[i])
             near = self._near_bin(bin_, b, self.table.bin_of(avg_i))
             bin_i, dwell_i = (bin_, dwell + 1) if near else (b, 0)
-            calm = _calm(speeds, float(times[i]), self.h / avg_i)
+            calm = calm_speed(speeds, float(times[i]), self.h / avg_i)
             if not ok[i] or self._target(b, near, bin_i, dwell_i, calm) != on:
                 break
             avg, bin_, dwell = avg_i, bin_i, dwell_i
@@ -164,8 +163,8 @@ class DistanceKalman(RoadKalman):
         speed's own bin once it has stayed there ``DWELL_STEPS`` (``SETTLE_STEPS`` from a
         scheduled bin; or while the filter is on it); while the speed varies, the scheduled
         bin nearest to it (kept while within half a scheduled bin and ``STAY_BINS``) if the
-        speed is ``calm`` (changing by at most ``MAX_SCHEDULED_ACCEL_MPS2``). (None, False):
-        the exact time-varying filter.
+        speed is ``calm`` (:func:`.drift.calm_speed`). (None, False): the exact time-varying
+        filter.
         """
         if b is None:
             return None, False
@@ -260,7 +259,7 @@ class DistanceKalman(RoadKalman):
                 self._dwell += 1
             else:
                 self._bin, self._dwell = b, 0
-            calm = _calm(self._speeds, time_s, self.h / self._dt_avg)
+            calm = calm_speed(self._speeds, time_s, self.h / self._dt_avg)
             self._speeds.append((time_s, self.h / self._dt_avg))
             target, scheduled = self._target(b, near, self._bin, self._dwell, calm)
             switch = self._mode != "tv" and full and target is not None
@@ -462,18 +461,6 @@ class DistanceKalman(RoadKalman):
             "var_avg": var_avg,
             "missing": np.array([s.missing for s in steps], dtype=bool),
         }
-
-
-def _calm(speeds: deque, time_s: float, speed_mps: float) -> bool:
-    """Whether the smoothed speed changes by at most ``MAX_SCHEDULED_ACCEL_MPS2``.
-
-    Measured since the oldest of the last ``ACCEL_STEPS`` steps ``speeds`` ((time s, speed
-    m/s)); False until there are that many.
-    """
-    if len(speeds) < ACCEL_STEPS:
-        return False
-    t0, u0 = speeds[0]
-    return abs(speed_mps - u0) <= MAX_SCHEDULED_ACCEL_MPS2 * (time_s - t0)
 
 
 def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:
