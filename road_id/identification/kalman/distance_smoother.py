@@ -111,7 +111,7 @@ class DistanceKalman(RoadKalman):
         i, count = 0, times.size
         while i < count:
             run = self._steady_run(times[i:], valid[i:], None if extra is None else extra[i:])
-            if run > 1:
+            if run:  # (its state updates are made: step_at must not repeat them)
                 parts.extend(self._steady_steps(times[i : i + run], values[i : i + run]))
                 i += run
                 continue
