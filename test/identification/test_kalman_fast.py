@@ -7,6 +7,7 @@ test_kalman.py (0.5-30 m band, 30 m discarded at each end).
 from __future__ import annotations
 
 import sys
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 
 from road_id.identification.kalman import KalmanConfig, KalmanRoadEstimator, RoadEstimate
 from road_id.identification.kalman.distance_smoother import DistanceKalman, steady_cutoff
+from road_id.identification.kalman.drift import ACCEL_STEPS, calm_speed
 from road_id.identification.kalman.smoother import RoadKalman
 from road_id.model.iso8608 import class_gd_n0
 from road_id.model.road import make_profile
@@ -136,3 +138,48 @@ def test_a_200hz_record_is_distance_stepped_within_0002():
     )
     assert not offline.missing[~near].any()
     assert np.all(np.isfinite(offline.avg_m)) and np.all(np.isfinite(offline.sigma_avg_m))
+
+
+def _drift(time_s):
+    """75 km/h drifting up at a peak of 0.08 m/s^2 (a cosine of 5 km/h amplitude)."""
+    amplitude = 5.0 / 3.6
+    return 75.0 / 3.6 + amplitude * (1.0 - np.cos(0.08 / amplitude * np.asarray(time_s)))
+
+
+def test_a_drifting_speed_runs_on_scheduled_steady_states_within_0002():
+    # The speed drifts (75 -> 78 km/h in 20 s): the speed's own bin changes every 20-50 steps,
+    # too often to settle on it; the filter runs on the steady state of the scheduled bin
+    # (0.2 % of speed apart) nearest to the speed instead of the time-varying filter.
+    drive = _drive(77, "C", seed=20106, length_m=440, speed=_drift, duration_s=20.0)
+    exact = KalmanRoadEstimator(VEHICLE, EXACT).estimate(
+        drive.time_s, drive.speed_mps, drive.body_acc
+    )
+    config = KalmanConfig(noise_std=_true_noise(drive), estimate_gd=False)
+    offline_est = KalmanRoadEstimator(VEHICLE, config)
+    offline = RoadEstimate.concatenate(
+        [offline_est.push(drive.time_s, drive.speed_mps, drive.body_acc), offline_est.finish()]
+    )
+    filt = offline_est._filter
+    assert isinstance(filt, DistanceKalman)
+    assert filt.n_steady > 0.4 * filt.k
+    assert filt.table.n_dare + filt.table.n_newton <= 40  # about one per 0.2 % of speed
+    stream, online = _stream(config, drive, drive.body_acc, seed=12)
+    for field in ("distance_m", "avg_m", "sigma_avg_m", "missing"):
+        np.testing.assert_allclose(getattr(online, field), getattr(offline, field), atol=1e-9)
+    fast = KalmanRoadEstimator(VEHICLE).estimate(drive.time_s, drive.speed_mps, drive.body_acc)
+    assert abs(_error(fast, drive) - _error(exact, drive)) <= 0.002
+
+
+@pytest.mark.parametrize(
+    ("accel", "calm"), [(0.05, True), (0.09, True), (0.2, False), (2.0, False)]
+)
+def test_scheduling_needs_a_calm_speed(accel: float, calm: bool):
+    # The speed's change over the last ACCEL_STEPS steps (0.005 s each at 20 m/s): scheduled
+    # steady states below MAX_SCHEDULED_ACCEL_MPS2 (0.1 m/s^2), the exact filter above it.
+    speeds = deque(maxlen=ACCEL_STEPS)
+    for i in range(ACCEL_STEPS):
+        assert not calm_speed(speeds, 0.005 * i, 20.0 + accel * 0.005 * i)  # too few steps yet
+        speeds.append((0.005 * i, 20.0 + accel * 0.005 * i))
+    t = 0.005 * ACCEL_STEPS
+    assert calm_speed(speeds, t, 20.0 + accel * t) is calm
+    assert calm_speed(speeds, t, 20.0 - accel * t) is calm  # braking alike
