@@ -59,9 +59,9 @@ def drive_measurements(path: str, use_roll: bool, vehicle: Vehicle) -> Measureme
     An IMU-layout drive CSV also brings its IMU channels (specific force, gyro rates, and the
     vehicle file's IMU position), so the fit uses the rates as measured instead of their
     smoothed derivative (docs/calibration.md section 2). Readers that attach the IMU channels
-    themselves take precedence.
+    themselves take precedence; they convert the IMU at the vehicle file's pose, as identify does.
     """
-    m = load_drive(path).measurements
+    m = load_drive(path, vehicle.imu_pose).measurements
     if m.imu is None and not Path(path).is_dir():
         table = read_numeric_csv(path)
         if not table.has("pitch_acc_radps2") and table.has("gyro_y_radps"):

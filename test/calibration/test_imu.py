@@ -111,3 +111,26 @@ def test_an_imu_layout_csv_is_fitted_on_the_gyro_rates(tmp_path):
     assert cal.channels == ("f_z", "gyro_x", "gyro_y")
     assert response_error(cal.fitted, truth) <= 0.05
     _check_fields_cover_truth(cal, truth)
+
+
+def test_calibrate_converts_a_recorded_imu_at_the_vehicle_files_pose(tmp_path):
+    """``road-id calibrate`` (and ``identify --calibrate``) read the IMU where identify does.
+
+    An IMU-layout drive recorded 0.6 / -0.35 / 0.25 m off the centroid: the fit's measurements
+    carry that position and the centroid accelerations converted at it (a bag reads the same way).
+    """
+    import dataclasses
+
+    from road_id.cli.calibrate import drive_measurements
+    from road_id.cli.inputs import load_drive
+    from road_id.io.drive_csv import write_drive_csv
+
+    posed = dataclasses.replace(BOOK, imu_position_m=POSITION)
+    road = make_profile(300e-6, 80.0, seed=972_001, x0_m=-10.0)
+    drive = simulate_drive(posed, road, 20.0, duration_s=2.0, rate_hz=200.0, start_m=0.0)
+    csv = tmp_path / "imu.csv"
+    write_drive_csv(csv, drive, layout="imu")
+    m = drive_measurements(str(csv), True, posed)
+    assert m.imu is not None and np.allclose(m.imu.position_m, POSITION)
+    identify_reads = load_drive(csv, posed.imu_pose).measurements
+    assert np.allclose(m.body_acc, identify_reads.body_acc, equal_nan=True)
