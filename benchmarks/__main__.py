@@ -1,8 +1,8 @@
 """Run the benchmarks: ``python -m benchmarks [simulator grnn ...]``.
 
 Without names every benchmark runs but the opt-in ones (:data:`OPT_IN`: the 10-minute soak, the
-calibration intervals' coverage over 160 drives), which run only when named:
-``python -m benchmarks soak``.
+calibration intervals' coverage over 160 drives, the live calibration through the node), which
+run only when named: ``python -m benchmarks soak``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 import benchmarks
 
 #: Benchmarks that run only when named (long, or loading the machine for minutes).
-OPT_IN = frozenset({"soak", "calibration_coverage"})
+OPT_IN = frozenset({"soak", "calibration_coverage", "calibration_live"})
 
 
 def main(argv: list[str]) -> int:

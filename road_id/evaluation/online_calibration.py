@@ -35,7 +35,7 @@ from road_id.identification.online import OnlineIdentifier
 from road_id.identification.profile import DEFAULT_OUTPUT_DX_M, ProfileEstimate
 from road_id.identification.training import HELDOUT_SEED_BASE
 from road_id.model.road import make_profile
-from road_id.model.simulation import simulate_drive
+from road_id.model.simulation import Drive, simulate_drive
 from road_id.model.vehicle import Vehicle, load_vehicle
 from road_id.signals import from_imu
 from road_id.streaming import ImuStreamConverter
@@ -55,6 +55,32 @@ CASES = (  # label, scales on the book car, km/h, Gd(n0) m^3
 )
 
 
+def held_out_drive(
+    truth: Vehicle,
+    kmh: float,
+    gd_n0_m3: float,
+    seed: int,
+    rate_hz: float = 1000.0,
+    length_m: float = 4000.0,
+) -> Drive:
+    """Simulate one case's drive: ``length_m`` at ``kmh`` on a road of level ``gd_n0_m3``.
+
+    3 % noise; the front axle at road coordinate 0 at t = 0, so ``distance_m`` starts at 0 m.
+    """
+    u = kmh / 3.6
+    road = make_profile(gd_n0_m3, length_m + 20.0, seed=seed, x0_m=-10.0)
+    return simulate_drive(
+        truth,
+        road,
+        u,
+        duration_s=length_m / u,
+        rate_hz=rate_hz,
+        noise=0.03,
+        seed=seed,
+        start_m=0.0,
+    )
+
+
 def live_case(
     book: Vehicle,
     scales: dict,
@@ -68,17 +94,7 @@ def live_case(
     """Run one case live and offline; return the figures (see module docstring)."""
     truth = scaled_vehicle(book, scales)
     u = kmh / 3.6
-    road = make_profile(gd_n0_m3, length_m + 20.0, seed=seed, x0_m=-10.0)
-    drive = simulate_drive(
-        truth,
-        road,
-        u,
-        duration_s=length_m / u,
-        rate_hz=rate_hz,
-        noise=0.03,
-        seed=seed,
-        start_m=0.0,
-    )
+    drive = held_out_drive(truth, kmh, gd_n0_m3, seed, rate_hz, length_m)
     base = build_identifier(book, method=method, source="imu", input_rate_hz=rate_hz)
     pose = book.imu_pose
 
