@@ -30,7 +30,12 @@ Printed per case, from what the listener received:
 - the node's counts (received vs published, dropped, errors) and the status levels seen.
 
 Settings: ``ROAD_ID_LIVE_METHOD`` (default: the registry's default), ``ROAD_ID_LIVE_CASES``
-(indices into ``online_calibration.CASES``, default ``2,0``: ``mix``, then the payload).
+(indices into ``online_calibration.CASES``, default ``2,0``: ``mix``, then the payload),
+``ROAD_ID_LIVE_LENGTH_M`` (default 4000, the drives of ``online_calibration``). The node
+publishes a point only once it has the smoother's latency of road beyond it, and nothing is
+flushed when the input stops, so the live profile ends about ``latency x speed`` (some 200 m)
+before the drive: the error is over 3 km to the live profile's end; a longer drive (another
+seed's road: the generator's tracks depend on the length) covers the whole kilometre.
 Several minutes per case; opt-in (``benchmarks/__main__.py``).
 """
 
@@ -300,7 +305,7 @@ def _error(est: ProfileEstimate, drive: Drive, band: tuple, lo: float, hi: float
     return float(score.relative_rms_error)
 
 
-def run_case(index: int, method: str, rate: float, folder: Path) -> None:
+def run_case(index: int, method: str, rate: float, folder: Path, length_m: float) -> None:
     """Drive, play, listen, identify offline; print the case's figures."""
     from road_id.cli.calibrate import calibrated_vehicle
     from road_id.cli.inputs import identify_file
@@ -309,7 +314,7 @@ def run_case(index: int, method: str, rate: float, folder: Path) -> None:
     yaml_path = posed_book_yaml(folder)
     book = load_vehicle(yaml_path)
     truth = scaled_vehicle(book, scales)
-    drive = oc.held_out_drive(truth, kmh, gd, oc.SEED_BASE + index)
+    drive = oc.held_out_drive(truth, kmh, gd, oc.SEED_BASE + index, length_m=length_m)
     bag = folder / f"case{index}"
     start = time.perf_counter()
     n_imu = write_bag(drive, bag)
@@ -343,7 +348,8 @@ def run_case(index: int, method: str, rate: float, folder: Path) -> None:
         got = _scales(fit.values)
         inside = all(lo <= scales.get(k, 1.0) <= hi for k, (_, lo, hi) in got.items())
         fit_car = scaled_vehicle(book, {k: v for k, (v, _, _) in got.items()})
-        in_use = scaled_vehicle(book, {k: v for k, (v, _, _) in _scales(fit.values, "in_use_")})
+        in_use_scales = _scales(fit.values, "in_use_")
+        in_use = scaled_vehicle(book, {k: v for k, (v, _, _) in in_use_scales.items()})
         print(
             f"   fit on {fit.values['window_m']} m ({fit.values['state']}): "
             + ", ".join(
@@ -376,10 +382,11 @@ def main() -> None:
     method = os.environ.get("ROAD_ID_LIVE_METHOD", registry.DEFAULT)
     rate = float(os.environ.get("ROAD_ID_LIVE_RATE", "2"))
     cases = [int(k) for k in os.environ.get("ROAD_ID_LIVE_CASES", "2,0").split(",")]
+    length_m = float(os.environ.get("ROAD_ID_LIVE_LENGTH_M", "4000"))
     print(
         f"road_identifier calibrate:=true over DDS, {method}, IMU at {oc.LEVER_ARM_M} m, 1 kHz, "
         f"class C, 3 % noise, book YAML given"
     )
     with tempfile.TemporaryDirectory(prefix="road_id_calibration_live_") as tmp:
         for index in cases:
-            run_case(index, method, rate, Path(tmp))
+            run_case(index, method, rate, Path(tmp), length_m)
