@@ -32,10 +32,9 @@ Printed per case, from what the listener received:
 Settings: ``ROAD_ID_LIVE_METHOD`` (default: the registry's default), ``ROAD_ID_LIVE_CASES``
 (indices into ``online_calibration.CASES``, default ``2,0``: ``mix``, then the payload),
 ``ROAD_ID_LIVE_LENGTH_M`` (default 4000, the drives of ``online_calibration``). The node
-publishes a point only once it has the smoother's latency of road beyond it, and nothing is
-flushed when the input stops, so the live profile ends about ``latency x speed`` (some 200 m)
-before the drive: the error is over 3 km to the live profile's end; a longer drive (another
-seed's road: the generator's tracks depend on the length) covers the whole kilometre.
+publishes a point once it has the smoother's latency of road beyond it, and its last stretch
+when it stops (all but the band-pass margin, 90 m); the error is over 3 km to the live
+profile's end.
 Several minutes per case; opt-in (``benchmarks/__main__.py``).
 """
 

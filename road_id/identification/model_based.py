@@ -11,6 +11,7 @@ from dataclasses import fields, replace
 
 import numpy as np
 
+from road_id.errors import UserError
 from road_id.identification.kalman import (
     KalmanConfig,
     KalmanRoadEstimator,
@@ -216,5 +217,35 @@ class KalmanStream:
         return [out]
 
     def flush(self) -> list[ProfileEstimate]:
-        """Emit nothing more: road within :data:`BAND_MARGIN_M` of the end never becomes final."""
-        return []
+        """End of the record (a gap that resets the stream, or the end of a drive): emit the rest.
+
+        The smoother's last stretch (its lag, some 150 m at 80 km/h) is smoothed with the data
+        there is, as the offline estimate does at the end of a record, and band-limited over the
+        buffer. The last :data:`BAND_MARGIN_M` stay unpublished: there the band-pass edge sees
+        the buffer, not the record, and live would differ from offline (by 17 % RMS over the
+        last 50 m on a 600 m drive). The stream is spent afterwards (reset() comes next).
+        """
+        if self._kalman is None:
+            return []
+        ident = self.identifier
+        try:
+            new = self._kalman.finish()
+        except UserError:  # too few samples since the reset: nothing to estimate
+            new = None
+        if new is not None:
+            new = replace(new, distance_m=new.distance_m + self._distance0)
+            if self._average_only:
+                new = new.average_only()
+        buf = RoadEstimate.concatenate([self._raw, new])
+        self._kalman, self._raw = None, None
+        if buf is None or buf.distance_m.size < 2:
+            return []
+        est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
+        final = (est.distance_m > self._emitted_to_m + 1e-9) & (
+            est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M
+        )
+        if not final.any():
+            return []
+        out = est.subset(final)
+        self._emitted_to_m = float(out.distance_m[-1])
+        return [out]

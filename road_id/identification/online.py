@@ -77,6 +77,11 @@ class OnlineIdentifier:
         self._stream.reset()
 
     @property
+    def last_time_s(self) -> float | None:
+        """Time (s) of the newest sample pushed since the last reset; None before any."""
+        return None if self._last is None else self._last[0]
+
+    @property
     def latency_s(self) -> float:
         """Time from the front axle passing a point to its estimate being emitted (s)."""
         u = self._last[1] if self._last is not None and self._last[1] > 0 else 80 / 3.6

@@ -126,7 +126,11 @@ class SmootherGRNNStream:
         return self._emit(final=False)
 
     def flush(self) -> list[ProfileEstimate]:
-        """Correct what is buffered up to its end (the smoother itself emits nothing more)."""
+        """End of the record: take the smoother's last stretch, correct the buffer to its end."""
+        for part in self._smoother.flush():
+            self._buffer = (
+                part if self._buffer is None else ProfileEstimate.concatenate([self._buffer, part])
+            )
         return self._emit(final=True)
 
     def _emit(self, final: bool) -> list[ProfileEstimate]:

@@ -428,6 +428,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
             self._reset_state()
 
     def _reset_state(self) -> None:
+        self._publish_tail()  # the road before the gap is final: publish it, never drop it
         self.identifier.reset()
         self.converter.reset()
         self.rate_gate.reset()
@@ -451,6 +452,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
             self._work.put(("stop", None, None))
             self._worker.join(timeout_s)
             self._work = None
+        self._publish_tail()
         self.stop_calibration()
 
     def _run_worker(self) -> None:
@@ -463,9 +465,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
                     self._reset_state()
                 else:
                     self._identify(arr, odom)
-            except (
-                Exception
-            ) as exc:  # keep identifying; the failure is logged and diagnosed, never silent
+            except Exception as exc:  # keep identifying; logged and diagnosed, never silent
                 self.counts["errors"] += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
                 self.get_logger().error(

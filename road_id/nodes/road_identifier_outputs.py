@@ -25,6 +25,21 @@ from road_id.roughness import RoughnessWarning
 class IdentifierOutputs:
     """Publishing for the road identifier node (profile, ``road/roughness``, ``/diagnostics``)."""
 
+    def _publish_tail(self) -> None:
+        """Publish what the identifier still holds: before a reset and when the node stops."""
+        latest = self.identifier.last_time_s
+        if latest is None:
+            return
+        try:
+            tail = self.identifier.flush()
+        except Exception as exc:  # logged and diagnosed like any identification failure
+            self.counts["errors"] += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"could not publish the identifier's last stretch: {exc!r}")
+            return
+        for est in tail:
+            self._publish(est, latest)
+
     def _publish(self, est, latest_t: float) -> None:
         if len(est) == 0:
             return

@@ -17,7 +17,7 @@ import pytest
 from road_id.identification.identify import identify_measurements
 from road_id.identification.kalman import KalmanRoadEstimator, estimator_input
 from road_id.identification.learned import LearnedIdentifier
-from road_id.identification.model_based import KalmanIdentifier, native_rate
+from road_id.identification.model_based import BAND_MARGIN_M, KalmanIdentifier, native_rate
 from road_id.identification.online import OnlineIdentifier
 from road_id.identification.training import HELDOUT_SEED_BASE, TrainingSpec, train
 from road_id.model.iso8608 import class_gd_n0
@@ -102,15 +102,28 @@ def _live(identifier, drive, pose, rate_hz=RATE_HZ):
     )
 
 
+END_M = BAND_MARGIN_M  # the record's last stretch: its band-pass edge sees the window
+
+
 def _compare(identifier, drive, pose, rate_hz=RATE_HZ) -> tuple[float, float]:
-    """(relative RMS difference live vs offline, share of the offline profile covered live)."""
+    """(relative RMS difference live vs offline, share of the offline profile covered live).
+
+    The difference is taken up to :data:`END_M` before the record's end. The live stream
+    flushes that last stretch too, band-limited over its buffer rather than the whole record:
+    it is checked on its own, more loosely.
+    """
     offline = _offline(identifier, drive, pose, rate_hz)
     d, avg = _live(identifier, drive, pose, rate_hz)
     assert np.all(np.diff(d) > 0) and np.all(np.isfinite(avg))
     inside = (d >= offline.distance_m[0]) & (d <= offline.distance_m[-1])
     assert inside.mean() > 0.98
     ref = np.interp(d[inside], offline.distance_m, offline.avg_m)
-    rel = float(np.sqrt(np.mean((avg[inside] - ref) ** 2) / np.mean(ref**2)))
+    body = d[inside] <= offline.distance_m[-1] - END_M
+    diff = avg[inside] - ref
+    rel = float(np.sqrt(np.mean(diff[body] ** 2) / np.mean(ref[body] ** 2)))
+    if (~body).any():  # the flushed end: the same road, within its edge effect
+        end = float(np.sqrt(np.mean(diff[~body] ** 2) / np.mean(ref[~body] ** 2)))
+        assert end < 0.3, f"the last {END_M:g} m differ from offline by {end:.3f}"
     span = offline.distance_m[-1] - offline.distance_m[0]
     return rel, float((d[inside][-1] - d[inside][0]) / span)
 
@@ -161,7 +174,7 @@ def test_kalman_live_equals_offline(offset_car, lossy_drive):
     data (both read them from the record's first ``init_window_s``, see ``KalmanConfig``).
     """
     given, estimated, covered = _kalman_differences(offset_car, lossy_drive, RATE_HZ)
-    assert covered > 0.5  # the last lag + band margin of a record is final only offline
+    assert covered > 0.8  # the stream flushes the smoother's lag; the band margin stays
     assert given < 1e-3
     assert estimated < 1e-3
 
@@ -173,6 +186,6 @@ def test_kalman_live_takes_a_slow_imu_at_its_own_rate_as_offline(micro_car):
     """
     drive = _drive(micro_car, 50.0, "D", 100.0, HELDOUT_SEED_BASE + 87_100, 500.0)
     given, estimated, covered = _kalman_differences(micro_car, drive, 100.0)
-    assert covered > 0.5
+    assert covered > 0.8
     assert given < 1e-3
     assert estimated < 1e-3

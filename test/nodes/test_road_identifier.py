@@ -27,6 +27,7 @@ from msg_adapters import (  # noqa: E402
     odometry_to_msg,
 )
 from road_id.errors import UserError  # noqa: E402
+from road_id.identification.model_based import BAND_MARGIN_M  # noqa: E402
 from road_id.model.simulation import DriveStream  # noqa: E402
 from road_id.nodes.road_identifier import RoadIdentifier  # noqa: E402
 
@@ -173,6 +174,29 @@ def test_out_of_order_backward_jump_and_gap(ros, micro_car, ridge_model_file):
     assert node.counts["resets"] == 1
     _feed_imu(node, c, range(2003, 2100), t0_ns=1_000_000_000_000 + 10_000_000_000)  # 10 s gap
     assert node.counts["resets"] == 2
+    node.destroy_node()
+
+
+def test_the_road_before_a_gap_and_at_stop_is_published_not_dropped(ros, micro_car):
+    # kalman publishes ~12 s behind the input: before a gap, and when the node stops, that
+    # stretch is final and must go out (it used to be dropped with the reset)
+    node = _node("kalman", speed_kmh=80.0)
+    out = _collect(node)
+    c = _drive(micro_car, 300.0)
+    half = len(c) // 2
+    _feed_imu(node, c, range(half))
+    _feed_imu(node, c, range(half, half + 3), t0_ns=1_000_000_000_000 + 10_000_000_000)
+    assert node.counts["resets"] == 1
+    before_gap = np.concatenate([e.distance_m for e in out])
+    # all but the band-pass margin at the record's end (nothing at all was published before)
+    assert before_gap.max() > U * c.time_s[half - 1] - BAND_MARGIN_M - 5.0, before_gap.max()
+    _feed_imu(node, c, range(half + 3, len(c)), t0_ns=1_000_000_000_000 + 10_000_000_000)
+    n_before = len(out)
+    node.stop_worker()
+    after = np.concatenate([e.distance_m for e in out[n_before:]])
+    assert after.size > 200  # the last stretch, published at stop
+    for e in out:
+        assert np.all(np.isfinite(e.avg_m)) and np.all(np.diff(e.distance_m) > 0)
     node.destroy_node()
 
 

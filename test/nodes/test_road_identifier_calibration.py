@@ -85,6 +85,7 @@ def test_with_calibrate_the_profile_is_unchanged_until_a_fit_and_the_status_says
     calibrating = _node(calibrate=True)
     calibrating.start_worker()  # as the executable runs: identification off the callbacks
     out_plain, out_cal = _run(plain, c), _run(calibrating, c)
+    plain.stop_worker()  # both publish their last stretch when they stop
     calibrating.stop_worker(timeout_s=120.0)  # identifies what is queued, ends the refit thread
     with pytest.raises(RuntimeError, match="shutdown"):
         calibrating._refits.submit(int)  # the refit thread is gone
