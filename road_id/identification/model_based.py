@@ -193,22 +193,29 @@ class KalmanStream:
             self._distance0 = float(np.asarray(distance_m, dtype=float)[pick[0]])
         elif (config.imu_position_m is None) != (self._kalman.config.imu_position_m is None):
             raise ValueError("the input layout (IMU channels or not) changed without a reset")
-        new = self._kalman.push(m.time_s, m.speed_mps, channels)
+        buf = self._raw = self._buffered(self._kalman.push(m.time_s, m.speed_mps, channels))
+        if buf is None or buf.distance_m[-1] - buf.distance_m[0] < 2 * BAND_MARGIN_M:
+            return []
+        cut = int(np.searchsorted(buf.distance_m, buf.distance_m[-1] - BUFFER_M))
+        self._raw = RoadEstimate(
+            **{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)}
+        )
+        return self._final(buf)
+
+    def _buffered(self, new: RoadEstimate | None) -> RoadEstimate | None:
+        """Return the raw buffer with the smoother's new stretch (in the caller's frame)."""
         if new is not None:
             new = replace(new, distance_m=new.distance_m + self._distance0)
             if self._average_only:
                 new = new.average_only()
-        self._raw = RoadEstimate.concatenate([self._raw, new])
-        buf = self._raw
-        if buf is None or buf.distance_m[-1] - buf.distance_m[0] < 2 * BAND_MARGIN_M:
-            return []
+        return RoadEstimate.concatenate([self._raw, new])
+
+    def _final(self, buf: RoadEstimate) -> list[ProfileEstimate]:
+        """Band-limit ``buf``; emit its points not yet emitted and BAND_MARGIN_M from its end."""
+        ident = self.identifier
         est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
         final = (est.distance_m > self._emitted_to_m + 1e-9) & (
             est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M
-        )
-        cut = int(np.searchsorted(buf.distance_m, buf.distance_m[-1] - BUFFER_M))
-        self._raw = RoadEstimate(
-            **{f.name: getattr(buf, f.name)[cut:] for f in fields(RoadEstimate)}
         )
         if not final.any():
             return []
@@ -227,25 +234,12 @@ class KalmanStream:
         """
         if self._kalman is None:
             return []
-        ident = self.identifier
         try:
             new = self._kalman.finish()
         except UserError:  # too few samples since the reset: nothing to estimate
             new = None
-        if new is not None:
-            new = replace(new, distance_m=new.distance_m + self._distance0)
-            if self._average_only:
-                new = new.average_only()
-        buf = RoadEstimate.concatenate([self._raw, new])
+        buf = self._buffered(new)
         self._kalman, self._raw = None, None
         if buf is None or buf.distance_m.size < 2:
             return []
-        est = band_limit_raw(buf, ident.band_m, self.dx_m, ident.use_roll, ident.name)
-        final = (est.distance_m > self._emitted_to_m + 1e-9) & (
-            est.distance_m <= buf.distance_m[-1] - BAND_MARGIN_M
-        )
-        if not final.any():
-            return []
-        out = est.subset(final)
-        self._emitted_to_m = float(out.distance_m[-1])
-        return [out]
+        return self._final(buf)
