@@ -21,9 +21,10 @@ import numpy as np
 
 from road_id.identification.kalman.blocks import ForwardBlocks, SteadyBlocks
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
+from road_id.identification.kalman.covariance import GridCovariance
 from road_id.identification.kalman.drift import ACCEL_STEPS, calm_speed
 from road_id.identification.kalman.lowrank import LowRankDeviation
-from road_id.identification.kalman.smoother import RoadKalman, _inverse
+from road_id.identification.kalman.smoother import RoadKalman
 from road_id.identification.kalman.steady import (
     SCHEDULE_BINS,
     SpeedTable,
@@ -85,6 +86,7 @@ class DistanceKalman(RoadKalman):
         self.table = SpeedTable(vehicle, config, self, noise_std_in, dt_in_s, cutoff_hz, horizon)
         self.cols = self.table.cols
         self.idx_all = self.meas_state[self.rows_all]
+        self.cov = GridCovariance(self.nv, self.M, self.rho, self.idx_all, self.R[self.rows_all])
         self.n_steady = 0  # steps on a steady-state gain (for the benchmarks)
         self.min_rate_hz = cutoff_hz / UNDERSAMPLED  # slowest cell rate measured (1/s)
         # "tv": the filter holds its full covariance self.P; "lr": a low-rank deviation from
@@ -246,6 +248,7 @@ class DistanceKalman(RoadKalman):
         P_pred = None
         if k == 0:
             self._initialise(0.0)
+            self.P = 0.5 * (self.P + self.P.T)  # exactly symmetric, as the updates keep it
             model = StepModel(dt_s=0.0, A=np.eye(self.n), Q=np.zeros((self.n, self.n)))
             x_pred, P_pred = self.x, self.P
         else:
@@ -275,19 +278,19 @@ class DistanceKalman(RoadKalman):
                 if switch:
                     self._lr.rebase(model)
                 else:
-                    self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
+                    self.P, self._mode = _symmetric(self._lr.filtered()), "tv"  # the full one
                     self._on, self._scheduled = None, False
             elif self._mode == "ss" and (model is not self._last or not full) and not switch:
                 prev = self._last  # leave the steady state: its filtered covariance
-                self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
+                self.P, self._mode = _symmetric(prev.P - prev.K @ prev.P[self.idx_all]), "tv"
                 self._on, self._scheduled = None, False
             if self._mode == "tv":
-                P_pred = self._propagate(model, self.P)
+                P_pred = self.cov.propagate(model, self.P)
                 if full and target is not None and k % 8 == 0 and not (scheduled and near):
                     steady = self.table.solve(target)
                     if steady is not model:  # its transition, for the backward pass
                         model, x_pred = steady, steady.A @ self.x
-                        P_pred = self._propagate(model, self.P)
+                        P_pred = self.cov.propagate(model, self.P)
                     self._lr = LowRankDeviation.of(
                         P_pred, model, self.idx_all, self.cols, self.table.R
                     )
@@ -314,7 +317,7 @@ class DistanceKalman(RoadKalman):
         if not rows.size:
             self.x = x_pred
             if self._mode == "tv":
-                self.P = 0.5 * (P_pred + P_pred.T)
+                self.P = P_pred
         else:
             nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
             if self._mode == "tv":
@@ -335,44 +338,15 @@ class DistanceKalman(RoadKalman):
         return self._close_blocks(time_s, distance)
 
     def _update_full(self, P_pred, rows, idx, nu, extra_var):
-        """Update the full covariance; return the gain and ``S^-1 nu``.
-
-        ``P_pred - K S K'`` (the optimal gain's short form of the Joseph update, the same to
-        rounding and half its cost), symmetrised.
-        """
-        R = self.R[rows]
-        if extra_var is not None:
-            R = R + extra_var[rows] / self.meas_scale[rows] ** 2
-        PHt = P_pred[:, idx]
-        S = PHt[idx] + np.diag(R)
-        S_inv = _inverse(S)
-        K = PHt @ S_inv
-        P = P_pred - K @ PHt.T
-        P += P.T
-        P *= 0.5
-        self.P = P
+        """Update the full covariance (``P_pred`` in place); return the gain and ``S^-1 nu``."""
+        R = None
+        if rows.size < self.rows_all.size or extra_var is not None:
+            R = self.R[rows]
+            if extra_var is not None:
+                R = R + extra_var[rows] / self.meas_scale[rows] ** 2
+        K, S_inv = self.cov.update(P_pred, idx, R)
+        self.P = P_pred
         return K, S_inv @ nu
-
-    def _propagate(self, model: StepModel, P: np.ndarray) -> np.ndarray:
-        """Return ``A P A' + Q``; the road rows of A shift each track by one cell."""
-        nv = self.nv
-        X = np.empty_like(P)
-        X[:nv] = model.A[:nv] @ P
-        self._shift_rows(P[nv:], X[nv:])
-        out = np.empty_like(P)
-        Xt = X.T
-        out[:nv] = model.A[:nv] @ Xt
-        self._shift_rows(Xt[nv:], out[nv:])
-        out += model.Q  # symmetrised by the update's Joseph form
-        return out
-
-    def _shift_rows(self, src: np.ndarray, dst: np.ndarray) -> None:
-        """Set dst = F src for the road grid's shift F (each track moves a cell, AR(1) ahead)."""
-        M = self.M
-        dst[: M - 1] = src[1:M]
-        dst[M - 1] = self.rho * src[M - 1]
-        dst[M : 2 * M - 1] = src[M + 1 :]
-        dst[2 * M - 1] = self.rho * src[2 * M - 1]
 
     def _close_blocks(self, time_s: float, distance_m: float) -> RoadEstimate | None:
         """Close a block after block_m / block_s; publish the oldest closed one after its lag."""
@@ -480,3 +454,8 @@ def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:
     if slow < MIN_SLOW_SPEED_MPS:
         return None
     return AA_CUTOFF_FRACTION * slow / h
+
+
+def _symmetric(P: np.ndarray) -> np.ndarray:
+    """Return ``(P + P') / 2``."""
+    return 0.5 * (P + P.T)

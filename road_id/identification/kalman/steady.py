@@ -43,7 +43,8 @@ class StepModel:
     """One step of ``h`` at one speed: the transition and, where solved, the steady state.
 
     Units are the estimator's scaled states. ``A`` (n, n) and ``Q`` (n, n): transition and
-    process noise of the step; ``idx`` the measured (filter) states, ``R`` their direct noise.
+    process noise of the step (``Q`` only where it is needed whole: a steady state, an exact
+    model; it is zero but in ``Q_car`` and ``Q_new``, all the time-varying filter uses).
     Steady state (None for an exact one-off model): ``P`` the a priori covariance, ``K`` (n, m)
     and ``S_inv`` (m, m) the gain and inverse innovation covariance, ``G`` = ``(A (I - K H))'``
     (the backward pass's step between two steps of this bin), ``gain`` = ``P[:, cols]`` for the
@@ -63,6 +64,8 @@ class StepModel:
     blocks: object | None = None  # the backward pass's block matrices (:mod:`.blocks`)
     forward: object | None = None  # ... and the filter's
     steps: int = 0  # steady steps taken on it (its blocks are built once it is used enough)
+    Q_car: np.ndarray | None = None  # Q[:nv], the car's rows of Q (:mod:`.covariance`)
+    Q_new: np.ndarray | None = None  # (2, 2) Q of the two new road states (left, right)
 
 
 class SpeedTable:
@@ -99,7 +102,7 @@ class SpeedTable:
         front = _FAR - base._grid_start(_FAR * self.h)  # the front tyre's grid column
         self.cols = self.nv + np.array([front, front + self.M])
         self.horizon = int(horizon_steps)
-        self._nodes: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        self._nodes: dict[int, StepModel] = {}
         self._solved: dict[int, StepModel] = {}
         self._recent: dict[int, StepModel] = {}
         self.n_dare = 0  # steady states solved from scratch (for the benchmarks)
@@ -119,22 +122,23 @@ class SpeedTable:
         return SCHEDULE_BINS * int(round(b / SCHEDULE_BINS))
 
     def model(self, b: int) -> StepModel:
-        """Return bin ``b``'s model (with its steady state once :meth:`solve` d)."""
+        """Return bin ``b``'s model (with its steady state once :meth:`solve` d).
+
+        A bin without a steady state has no whole ``Q`` (its ``Q_car`` and ``Q_new``).
+        """
         if b in self._solved:
             return self._solved[b]
         if b not in self._recent:
             if len(self._recent) >= RECENT_BINS:
                 self._recent.pop(next(iter(self._recent)))
-            dt = self.h / (MIN_NODE_SPEED_MPS * BIN_RATIO**b)
-            p = np.log(BIN_RATIO**b) / np.log(NODE_RATIO)
-            i = int(np.floor(p + 1e-12))
-            lo, hi = self._node(i), self._node(i + 1)
-            w = (dt - lo[0]) / (hi[0] - lo[0])
-            A = lo[1].copy()  # the road rows (a shift) are the same at every speed
+            dt, lo, hi, w = self._between(b)
+            A = lo.A.copy()  # the road rows (a shift) are the same at every speed
             nv = self.nv
             A[:nv] *= 1.0 - w
-            A[:nv] += w * hi[1][:nv]
-            self._recent[b] = StepModel(dt, A, (1.0 - w) * lo[2] + w * hi[2])
+            A[:nv] += w * hi.A[:nv]
+            Q_car = (1.0 - w) * lo.Q_car + w * hi.Q_car
+            Q_new = (1.0 - w) * lo.Q_new + w * hi.Q_new
+            self._recent[b] = StepModel(dt, A, None, Q_car=Q_car, Q_new=Q_new)
         return self._recent[b]
 
     def solve(self, b: int) -> StepModel:
@@ -142,6 +146,9 @@ class SpeedTable:
         if b in self._solved:
             return self._solved[b]
         model = self.model(b)
+        if model.Q is None:
+            _, lo, hi, w = self._between(b)
+            model.Q = (1.0 - w) * lo.Q + w * hi.Q
         near = sorted(
             (c for c in self._solved if BIN_RATIO ** abs(c - b) <= NEWTON_RANGE),
             key=lambda c: abs(c - b),
@@ -173,7 +180,9 @@ class SpeedTable:
         G = self._backward_step(model.A, K)
         gain = P[:, self.cols]
         table = self._table(P, G, S_inv, gain)
-        self._solved[b] = StepModel(model.dt_s, model.A, model.Q, P, K, S_inv, G, gain, table)
+        self._solved[b] = StepModel(
+            model.dt_s, model.A, model.Q, P, K, S_inv, G, gain, table, **self._noise(model.Q)
+        )
         self._recent.pop(b, None)
         return self._solved[b]
 
@@ -193,15 +202,33 @@ class SpeedTable:
             for _ in range(pieces):
                 A_r, Q_r = A_s @ A_r, A_s @ Q_r @ A_s.T + Q_s
             A, Q = A @ A_r, A @ Q_r @ A.T + Q
-        return StepModel(dt_s=dt_s, A=A, Q=Q)
+        return StepModel(dt_s=dt_s, A=A, Q=Q, **self._noise(Q))
 
     # ---- internals
-    def _node(self, i: int) -> tuple[float, np.ndarray, np.ndarray]:
-        """(dt, A, Q) exact at node ``i`` (speed MIN * NODE_RATIO^i), built once."""
+    def _node(self, i: int) -> StepModel:
+        """Return the exact model at node ``i`` (speed MIN * NODE_RATIO^i), built once."""
         if i not in self._nodes:
             dt = self.h / (MIN_NODE_SPEED_MPS * NODE_RATIO**i)
-            self._nodes[i] = (dt, *self._transition(dt))
+            A, Q = self._transition(dt)
+            self._nodes[i] = StepModel(dt, A, Q, **self._noise(Q))
         return self._nodes[i]
+
+    def _between(self, b: int) -> tuple[float, StepModel, StepModel, float]:
+        """Return bin ``b``'s dt (s), the nodes around it and the weight of the faster one."""
+        dt = self.h / (MIN_NODE_SPEED_MPS * BIN_RATIO**b)
+        p = np.log(BIN_RATIO**b) / np.log(NODE_RATIO)
+        i = int(np.floor(p + 1e-12))
+        lo, hi = self._node(i), self._node(i + 1)
+        return dt, lo, hi, (dt - lo.dt_s) / (hi.dt_s - lo.dt_s)
+
+    def _noise(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Return ``Q_car`` and ``Q_new`` of a whole ``Q`` (checked: it is zero elsewhere)."""
+        nv, M = self.nv, self.M
+        new = np.array([nv + M - 1, nv + 2 * M - 1])
+        road = np.delete(Q[nv:], new - nv, axis=0)
+        if np.any(road):  # a bug, not user input
+            raise AssertionError("process noise on road states that are not new")
+        return {"Q_car": Q[:nv].copy(), "Q_new": Q[np.ix_(new, new)]}
 
     def _transition(self, dt_s: float, cells: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Dense (A, Q) of a move by ``cells`` (1 or 0) lasting ``dt_s``, from the model."""
