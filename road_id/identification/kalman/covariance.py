@@ -58,7 +58,7 @@ class GridCovariance:
         out[nv:, :nv] = out[:nv, nv:].T
         road = P.take(self._road).reshape(2 * M, 2 * M)  # F P F' on the road block
         road *= self._mult
-        (a, b), (c, d) = model.Q_new.tolist()
+        a, b, c, d = model.Q_new
         road[M - 1, M - 1] += a
         road[M - 1, 2 * M - 1] += b
         road[2 * M - 1, M - 1] += c

@@ -87,6 +87,7 @@ class DistanceKalman(RoadKalman):
         self.cols = self.table.cols
         self.idx_all = self.meas_state[self.rows_all]
         self.cov = GridCovariance(self.nv, self.M, self.rho, self.idx_all, self.R[self.rows_all])
+        self._cov_at = (self.cols[:, None] * self.n + self.cols[None, :]).ravel()  # cols x cols
         self.n_steady = 0  # steps on a steady-state gain (for the benchmarks)
         self.min_rate_hz = cutoff_hz / UNDERSAMPLED  # slowest cell rate measured (1/s)
         # "tv": the filter holds its full covariance self.P; "lr": a low-rank deviation from
@@ -111,15 +112,20 @@ class DistanceKalman(RoadKalman):
         """Run :meth:`step_at` over a batch of steps; steady runs go a block at a time."""
         parts = []
         i, count = 0, times.size
+        rows = self.rows_all
+        complete = valid[:, rows].all(axis=1).tolist()  # every channel measured
+        if extra is not None:  # ... and none bridged
+            complete = (np.array(complete) & ~(extra[:, rows] > 0).any(axis=1)).tolist()
+        scaled = values[:, rows] / self.meas_scale[rows]
         while i < count:
             run = self._steady_run(times[i:], valid[i:], None if extra is None else extra[i:])
             if run:  # (its state updates are made: step_at must not repeat them)
                 parts.extend(self._steady_steps(times[i : i + run], values[i : i + run]))
                 i += run
                 continue
-            parts.append(
-                self.step_at(times[i], values[i], valid[i], None if extra is None else extra[i])
-            )
+            e = None if extra is None else extra[i]
+            y = scaled[i] if complete[i] else None
+            parts.append(self.step_at(float(times[i]), values[i], valid[i], e, y))
             i += 1
         return RoadEstimate.concatenate(parts)
 
@@ -230,21 +236,31 @@ class DistanceKalman(RoadKalman):
         return out
 
     def step_at(
-        self, time_s: float, y: np.ndarray, valid: np.ndarray, extra_var: np.ndarray | None
+        self,
+        time_s: float,
+        y: np.ndarray,
+        valid: np.ndarray,
+        extra_var: np.ndarray | None,
+        y_full: np.ndarray | None = None,
     ) -> RoadEstimate | None:
         """Step to the next grid cell (front axle at ``(k + 1) h``), reached at ``time_s``.
 
         ``y`` (3,) the filtered channels there, ``valid`` (3,) which are measured, ``extra_var``
-        their variance from bridged samples (input units). Returns the estimates that became
-        final, if any.
+        their variance from bridged samples (input units); ``y_full``, when every channel is
+        measured and none bridged: ``y`` of the used channels in the scaled states' units.
+        Returns the estimates that became final, if any.
         """
         k = self.k + 1
         distance = k * self.h
         if k and (time_s - self.time) * self.min_rate_hz > 1.0:
             valid = np.zeros(3, dtype=bool)  # too slow for the anti-alias band: not measured
-        rows = self.rows_all[valid[self.rows_all]]
-        bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
-        full = rows.size == self.rows_all.size and not bridged
+            y_full = None
+        if y_full is not None:
+            rows, full = self.rows_all, True
+        else:
+            rows = self.rows_all[valid[self.rows_all]]
+            bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
+            full = rows.size == self.rows_all.size and not bridged
         P_pred = None
         if k == 0:
             self._initialise(0.0)
@@ -298,28 +314,30 @@ class DistanceKalman(RoadKalman):
                         self._mode, P_pred = "lr", None
                         self._on, self._scheduled = target, scheduled
         self.k, self.time = k, time_s
-        idx = self.meas_state[rows]
+        idx = self.idx_all if y_full is not None else self.meas_state[rows]
         cols = self.cols
         st = _DStep(
-            model=model,
-            steady=self._mode == "ss",
-            idx=idx,
-            K=None,
-            c=None,
-            full=full,
-            missing=rows.size < self.rows_all.size,
-            time_s=time_s,
-            distance_m=distance,
-            pred=x_pred[cols],
-            gain=model.gain if P_pred is None else P_pred[:, cols],
-            cov=None if P_pred is None else P_pred[cols][:, cols],  # steady: the table
+            model,
+            self._mode == "ss",
+            idx,
+            None,
+            None,
+            full,
+            rows.size < self.rows_all.size,
+            time_s,
+            distance,
+            x_pred[cols],
+            model.gain if P_pred is None else P_pred[:, cols],
+            None if P_pred is None else P_pred.take(self._cov_at).reshape(2, 2),  # steady: table
         )
         if not rows.size:
             self.x = x_pred
             if self._mode == "tv":
                 self.P = P_pred
         else:
-            nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
+            if y_full is None:
+                y_full = y[rows] / self.meas_scale[rows]
+            nu = y_full - x_pred[idx]
             if self._mode == "tv":
                 K, st.c = self._update_full(P_pred, rows, idx, nu, extra_var)
             elif self._mode == "lr":
@@ -382,13 +400,13 @@ class DistanceKalman(RoadKalman):
         outs = np.empty((N, 2))  # g' lam of each step: the published correction
         lam = np.zeros(self.n)
         i = N - 1
+        nxt = None
         while i >= 0:
             st = steps[i]
-            nxt = steps[i + 1] if i + 1 < N else None
             model = st.model
             if (
-                nxt is not None
-                and st.steady
+                st.steady
+                and nxt is not None
                 and nxt.model is model
                 and (model.blocks is not None or model.steps >= BLOCKS_AFTER)
             ):
@@ -399,14 +417,14 @@ class DistanceKalman(RoadKalman):
                     model.blocks = SteadyBlocks(model.G, self.idx_all, model.gain)
                 c = np.array([steps[t].c for t in range(j, i + 1)])
                 outs[j : i + 1], lam = model.blocks.run(c, lam)  # lam: step j's
-                i = j - 1
+                i, nxt = j - 1, steps[j]
                 continue
             if nxt is not None:
                 lam = nxt.model.A.T @ lam
             if st.K is not None:
                 lam[st.idx] += st.c - st.K.T @ lam
-            outs[i] = st.gain.T @ lam
-            i -= 1
+            np.dot(lam, st.gain, out=outs[i])
+            i, nxt = i - 1, st
         cov = np.full((count, 2, 2), np.nan)
         run = 0
         for i in range(N - 1, -1, -1):

@@ -116,6 +116,7 @@ class CarRoadModel:
         self._static = np.linalg.solve(matrices(vehicle).K, matrices(vehicle).Kt)  # Z at rest
         self.j0 = 0
         self.distance = 0.0
+        self._model_keys = (*self.__dict__, "_model_keys")  # the model's own (see at_step)
 
     def _build_car(
         self,
@@ -158,8 +159,8 @@ class CarRoadModel:
             self.R = np.maximum(noise_std_in, 1e-12) ** 2
             self.meas_state = None
             self.meas_scale = np.ones(3)
-            if n_bias:  # an exact random walk: its variance grows by intensity * dt per step
-                self.Qn = np.diag(walk * self.dt / self.scale**2)
+            self._walk, self._Qc = walk if n_bias else None, None
+            self._step_noise()
             return
         Af, Bf, Cf = antialias_analog(cutoff_hz)
         A = np.zeros((self.nv, self.nv))
@@ -184,14 +185,8 @@ class CarRoadModel:
         Qc = Bn @ np.diag(noise_psd) @ Bn.T
         if n_bias:
             Qc = Qc + np.diag(walk / self.scale**2)
-        n = self.nv
-        van = np.zeros((2 * n, 2 * n))  # Van Loan: the noise's share over one step
-        van[:n, :n] = -self.A_car
-        van[:n, n:] = Qc
-        van[n:, n:] = self.A_car.T
-        E = linalg.expm(van * self.dt)
-        self.Qn = E[n:, n:].T @ E[:n, n:]
-        self.Qn = 0.5 * (self.Qn + self.Qn.T)
+        self._walk, self._Qc = None, Qc
+        self._step_noise()
         # Each measured channel is one (scaled) filter state: y / scale is measured directly.
         self.meas_state = np.full(3, -1)
         self.meas_scale = np.ones(3)
@@ -205,6 +200,38 @@ class CarRoadModel:
         self.R = np.maximum(R_FRACTION * out_var, 1e-24)
         if noise_after_filter:
             self.R = self.R + (np.maximum(noise_std_in, 1e-12) / self.meas_scale) ** 2
+
+    def _step_noise(self) -> None:
+        """Set Qn, the car and filter states' process noise over one step of ``dt`` (or None).
+
+        Without the anti-alias states only the bias states (if any) have it, an exact random
+        walk whose variance grows by its intensity times dt.
+        """
+        if self._Qc is None:
+            self.Qn = None if self._walk is None else np.diag(self._walk * self.dt / self.scale**2)
+            return
+        n = self.nv
+        van = np.zeros((2 * n, 2 * n))  # Van Loan: the noise's share over one step
+        van[:n, :n] = -self.A_car
+        van[:n, n:] = self._Qc
+        van[n:, n:] = self.A_car.T
+        E = linalg.expm(van * self.dt)
+        self.Qn = E[n:, n:].T @ E[:n, n:]
+        self.Qn = 0.5 * (self.Qn + self.Qn.T)
+
+    def at_step(self, dt_s: float) -> CarRoadModel:
+        """Return this model (not its subclass's state) at another step ``dt_s`` (s).
+
+        What does not depend on the step (the continuous car, its scaling, the grid) is shared;
+        the step's noise and discretisations are its own: the same numbers as a model built at
+        ``dt_s``, for a fraction of the cost.
+        """
+        other = CarRoadModel.__new__(CarRoadModel)
+        other.__dict__.update({k: self.__dict__[k] for k in self._model_keys})
+        other.dt = dt_s
+        other._models = {}
+        other._step_noise()
+        return other
 
     def _padded(self, B: np.ndarray) -> np.ndarray:
         """Pad the car's road-input matrix (14, 4) with zero rows for the other states."""

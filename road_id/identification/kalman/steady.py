@@ -34,6 +34,7 @@ NEWTON_MAX = 6
 RECENT_BINS = 16  # transitions of bins without a steady state kept (a varying speed)
 SCHEDULE_BINS = 4  # bins per scheduled bin (0.2 % of speed): the steady states of a varying speed
 TABLE_CHUNK = 32  # horizons of the covariance table formed per matrix product
+STEIN_DOUBLINGS = 40  # a closed loop that needs more (spectral radius within 1e-11 of 1): scipy
 _LOG_BIN = math.log(BIN_RATIO)
 _FAR = 1000  # grid index of the step a node is built at (any whole number of cells)
 
@@ -65,7 +66,7 @@ class StepModel:
     forward: object | None = None  # ... and the filter's
     steps: int = 0  # steady steps taken on it (its blocks are built once it is used enough)
     Q_car: np.ndarray | None = None  # Q[:nv], the car's rows of Q (:mod:`.covariance`)
-    Q_new: np.ndarray | None = None  # (2, 2) Q of the two new road states (left, right)
+    Q_new: tuple | None = None  # Q of the two new road states (left, right), flat (4,)
 
 
 class SpeedTable:
@@ -94,7 +95,7 @@ class SpeedTable:
         cutoff_hz: float | None,
         horizon_steps: int,
     ) -> None:
-        self._args = (vehicle, config, noise_std_in, dt_in_s, cutoff_hz)
+        self._base = base
         self.h = config.grid_dx_m
         self.n, self.nv, self.M = base.n, base.nv, base.M
         self.idx = base.meas_state[base.rows_all]
@@ -137,7 +138,7 @@ class SpeedTable:
             A[:nv] *= 1.0 - w
             A[:nv] += w * hi.A[:nv]
             Q_car = (1.0 - w) * lo.Q_car + w * hi.Q_car
-            Q_new = (1.0 - w) * lo.Q_new + w * hi.Q_new
+            Q_new = tuple((1.0 - w) * a + w * b for a, b in zip(lo.Q_new, hi.Q_new))
             self._recent[b] = StepModel(dt, A, None, Q_car=Q_car, Q_new=Q_new)
         return self._recent[b]
 
@@ -216,8 +217,8 @@ class SpeedTable:
     def _between(self, b: int) -> tuple[float, StepModel, StepModel, float]:
         """Return bin ``b``'s dt (s), the nodes around it and the weight of the faster one."""
         dt = self.h / (MIN_NODE_SPEED_MPS * BIN_RATIO**b)
-        p = np.log(BIN_RATIO**b) / np.log(NODE_RATIO)
-        i = int(np.floor(p + 1e-12))
+        p = math.log(BIN_RATIO**b) / math.log(NODE_RATIO)
+        i = math.floor(p + 1e-12)
         lo, hi = self._node(i), self._node(i + 1)
         return dt, lo, hi, (dt - lo.dt_s) / (hi.dt_s - lo.dt_s)
 
@@ -228,12 +229,11 @@ class SpeedTable:
         road = np.delete(Q[nv:], new - nv, axis=0)
         if np.any(road):  # a bug, not user input
             raise AssertionError("process noise on road states that are not new")
-        return {"Q_car": Q[:nv].copy(), "Q_new": Q[np.ix_(new, new)]}
+        return {"Q_car": Q[:nv].copy(), "Q_new": tuple(Q[np.ix_(new, new)].ravel().tolist())}
 
     def _transition(self, dt_s: float, cells: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Dense (A, Q) of a move by ``cells`` (1 or 0) lasting ``dt_s``, from the model."""
-        vehicle, config, noise, dt_in, cutoff = self._args
-        m = CarRoadModel(vehicle, config, dt_s, noise, dt_in, cutoff)
+        m = self._base.at_step(dt_s)
         m.j0 = m._grid_start(_FAR * self.h)
         m.distance = _FAR * self.h
         Phi, T, shift, GL, L = m._transition((_FAR + cells) * self.h)
@@ -259,7 +259,7 @@ class SpeedTable:
         AK = A @ K
         F = A.copy()
         F[:, self.idx] -= AK
-        return linalg.solve_discrete_lyapunov(F, Q + (AK * self.R) @ AK.T)
+        return _stein(F, Q + (AK * self.R) @ AK.T)
 
     def _backward_step(self, A: np.ndarray, K: np.ndarray) -> np.ndarray:
         """Return ``(A (I - K H))'`` for H selecting the measured states."""
@@ -293,3 +293,25 @@ class SpeedTable:
         out[0] = P[np.ix_(self.cols, self.cols)]
         out[1:] = out[0] - np.cumsum(reduction, axis=0)
         return out
+
+
+def _stein(F: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Solve the Stein equation ``X = F X F' + C`` for a stable F by doubling (Smith's method).
+
+    ``X = sum_k F^k C F'^k``, summed in doublings ``X <- X + F^(2^j) X F'^(2^j)`` until
+    ``F^(2^j)`` is below 1e-10 (the tail then below 1e-17 of X): 14-18 doublings for the
+    closed loops here (spectral radius 0.9984-0.99984), 2-4 times faster than
+    ``scipy.linalg.solve_discrete_lyapunov`` (a Schur form) and with a smaller residual
+    (1e-16-5e-15 against 6e-15-4e-14, relative). A closed loop too slow for that falls back to
+    scipy.
+    """
+    X, Fk = C, F
+    for _ in range(STEIN_DOUBLINGS):
+        X = X + Fk @ X @ Fk.T
+        Fk = Fk @ Fk
+        size = np.max(np.abs(Fk))
+        if size < 1e-10:
+            return X
+        if not size < 1e10:  # not stable (a poor start of Newton's method): scipy says so
+            break
+    return linalg.solve_discrete_lyapunov(F, C)
