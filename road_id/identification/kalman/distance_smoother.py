@@ -303,7 +303,7 @@ class DistanceKalman(RoadKalman):
             if self._mode == "tv":
                 P_pred = self.cov.propagate(model, self.P)
                 if full and target is not None and k % 8 == 0 and not (scheduled and near):
-                    steady = self.table.solve(target)
+                    steady = self.table.solve(target, P_pred)
                     if steady is not model:  # its transition, for the backward pass
                         model, x_pred = steady, steady.A @ self.x
                         P_pred = self.cov.propagate(model, self.P)

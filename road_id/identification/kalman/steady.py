@@ -31,10 +31,11 @@ NEWTON_RANGE = 1.02  # a steady state is refined from a solved one within this s
 NEWTON_TOL = 1e-8  # relative change at which a refinement stops (the next is at rounding:
 # Newton converges quadratically, measured 6e-6 -> 1.5e-9 -> 1e-11 from a neighbour)
 NEWTON_MAX = 6
+NEWTON_MAX_GUESS = 16  # ... from the time-varying filter's covariance (further away)
 RECENT_BINS = 16  # transitions of bins without a steady state kept (a varying speed)
 SCHEDULE_BINS = 4  # bins per scheduled bin (0.2 % of speed): the steady states of a varying speed
 TABLE_CHUNK = 32  # horizons of the covariance table formed per matrix product
-STEIN_DOUBLINGS = 40  # a closed loop that needs more (spectral radius within 1e-11 of 1): scipy
+STEIN_DOUBLINGS = 40  # a closed loop that needs more (spectral radius within 1e-11 of 1) fails
 _LOG_BIN = math.log(BIN_RATIO)
 _FAR = 1000  # grid index of the step a node is built at (any whole number of cells)
 
@@ -142,8 +143,12 @@ class SpeedTable:
             self._recent[b] = StepModel(dt, A, None, Q_car=Q_car, Q_new=Q_new)
         return self._recent[b]
 
-    def solve(self, b: int) -> StepModel:
-        """Return bin ``b``'s model with its steady state, solved once."""
+    def solve(self, b: int, guess: np.ndarray | None = None) -> StepModel:
+        """Return bin ``b``'s model with its steady state, solved once.
+
+        ``guess``: a covariance near it (the time-varying filter's), Newton's start when no
+        bin nearby is solved (instead of the DARE from scratch: 5-10 ms against 30-40).
+        """
         if b in self._solved:
             return self._solved[b]
         model = self.model(b)
@@ -154,14 +159,18 @@ class SpeedTable:
             (c for c in self._solved if BIN_RATIO ** abs(c - b) <= NEWTON_RANGE),
             key=lambda c: abs(c - b),
         )
-        P = None
+        P, iterations = guess, NEWTON_MAX_GUESS
         if near:
-            P = self._solved[near[0]].P
+            P, iterations = self._solved[near[0]].P, NEWTON_MAX
             if len(near) > 1:  # linear in the bin from the two nearest: a closer start
                 c1, c2 = near[0], near[1]
                 P = P + (P - self._solved[c2].P) * ((b - c1) / (c1 - c2))
-            for _ in range(NEWTON_MAX):
+        if P is not None:
+            for _ in range(iterations):
                 P_new = self._newton(model.A, model.Q, P)
+                if P_new is None:  # its gain does not stabilise: solve from scratch
+                    P = None
+                    break
                 change = np.max(np.abs(P_new - P)) / np.max(np.abs(P_new))
                 P = P_new
                 if change < NEWTON_TOL:
@@ -253,8 +262,11 @@ class SpeedTable:
             Q[:nv, :nv] += m.Qn
         return A, Q
 
-    def _newton(self, A: np.ndarray, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """One Newton (Hewer) step of the filter DARE: the covariance of P's gain's filter."""
+    def _newton(self, A: np.ndarray, Q: np.ndarray, P: np.ndarray) -> np.ndarray | None:
+        """One Newton (Hewer) step of the filter DARE: the covariance of P's gain's filter.
+
+        None if that gain's closed loop is not stable (the step would not converge).
+        """
         K = P[:, self.idx] @ np.linalg.inv(P[np.ix_(self.idx, self.idx)] + np.diag(self.R))
         AK = A @ K
         F = A.copy()
@@ -295,15 +307,15 @@ class SpeedTable:
         return out
 
 
-def _stein(F: np.ndarray, C: np.ndarray) -> np.ndarray:
+def _stein(F: np.ndarray, C: np.ndarray) -> np.ndarray | None:
     """Solve the Stein equation ``X = F X F' + C`` for a stable F by doubling (Smith's method).
 
     ``X = sum_k F^k C F'^k``, summed in doublings ``X <- X + F^(2^j) X F'^(2^j)`` until
     ``F^(2^j)`` is below 1e-10 (the tail then below 1e-17 of X): 14-18 doublings for the
     closed loops here (spectral radius 0.9984-0.99984), 2-4 times faster than
     ``scipy.linalg.solve_discrete_lyapunov`` (a Schur form) and with a smaller residual
-    (1e-16-5e-15 against 6e-15-4e-14, relative). A closed loop too slow for that falls back to
-    scipy.
+    (1e-16-5e-15 against 6e-15-4e-14, relative). None when F is not stable (or too slow for
+    ``STEIN_DOUBLINGS``).
     """
     X, Fk = C, F
     for _ in range(STEIN_DOUBLINGS):
@@ -312,6 +324,6 @@ def _stein(F: np.ndarray, C: np.ndarray) -> np.ndarray:
         size = np.max(np.abs(Fk))
         if size < 1e-10:
             return X
-        if not size < 1e10:  # not stable (a poor start of Newton's method): scipy says so
-            break
-    return linalg.solve_discrete_lyapunov(F, C)
+        if not size < 1e10:  # growing: not stable
+            return None
+    return None
