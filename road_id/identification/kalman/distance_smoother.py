@@ -423,7 +423,8 @@ class DistanceKalman(RoadKalman):
                 lam = nxt.model.A.T @ lam
             if st.K is not None:
                 lam[st.idx] += st.c - st.K.T @ lam
-            np.dot(lam, st.gain, out=outs[i])
+            if i < count:  # (the lag's steps are not published from this pass)
+                np.dot(lam, st.gain, out=outs[i])
             i, nxt = i - 1, st
         cov = np.full((count, 2, 2), np.nan)
         run = 0
