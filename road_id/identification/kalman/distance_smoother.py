@@ -420,9 +420,9 @@ class DistanceKalman(RoadKalman):
                 i, nxt = j - 1, steps[j]
                 continue
             if nxt is not None:
-                lam = nxt.model.A.T @ lam
+                lam = np.dot(lam, nxt.model.A)  # A' lam (a vector-matrix product is faster)
             if st.K is not None:
-                lam[st.idx] += st.c - st.K.T @ lam
+                lam[st.idx] += st.c - np.dot(lam, st.K)
             if i < count:  # (the lag's steps are not published from this pass)
                 np.dot(lam, st.gain, out=outs[i])
             i, nxt = i - 1, st
