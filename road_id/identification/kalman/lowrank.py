@@ -59,7 +59,10 @@ class LowRankDeviation:
     def of(cls, P_pred: np.ndarray, model: StepModel, idx, cols, R) -> LowRankDeviation | None:
         """Return the deviation of ``P_pred`` from the steady state; None if not low rank."""
         w = np.sqrt(np.clip(np.diag(model.P), 1e-300, None))
-        lam, V = np.linalg.eigh((P_pred - model.P) / np.outer(w, w))
+        deviation = (P_pred - model.P) / np.outer(w, w)
+        if np.count_nonzero(np.abs(np.linalg.eigvalsh(deviation)) > DROP) > MAX_RANK:
+            return None  # (the eigenvalues alone: twice as fast, and most tries end here)
+        lam, V = np.linalg.eigh(deviation)
         keep = np.abs(lam) > DROP
         if np.count_nonzero(keep) > MAX_RANK:
             return None

@@ -107,6 +107,7 @@ class SpeedTable:
         self._nodes: dict[int, StepModel] = {}
         self._solved: dict[int, StepModel] = {}
         self._recent: dict[int, StepModel] = {}
+        self._slope: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per node (its dt): _slopes
         self.n_dare = 0  # steady states solved from scratch (for the benchmarks)
         self.n_newton = 0  # ... and refined from a neighbour
 
@@ -134,11 +135,10 @@ class SpeedTable:
             if len(self._recent) >= RECENT_BINS:
                 self._recent.pop(next(iter(self._recent)))
             dt, lo, hi, w = self._between(b)
+            dA, dQ = self._slopes(lo, hi)
             A = lo.A.copy()  # the road rows (a shift) are the same at every speed
-            nv = self.nv
-            A[:nv] *= 1.0 - w
-            A[:nv] += w * hi.A[:nv]
-            Q_car = (1.0 - w) * lo.Q_car + w * hi.Q_car
+            A[: self.nv] += w * dA
+            Q_car = lo.Q_car + w * dQ
             Q_new = tuple((1.0 - w) * a + w * b for a, b in zip(lo.Q_new, hi.Q_new))
             self._recent[b] = StepModel(dt, A, None, Q_car=Q_car, Q_new=Q_new)
         return self._recent[b]
@@ -231,6 +231,12 @@ class SpeedTable:
         lo, hi = self._node(i), self._node(i + 1)
         return dt, lo, hi, (dt - lo.dt_s) / (hi.dt_s - lo.dt_s)
 
+    def _slopes(self, lo: StepModel, hi: StepModel) -> tuple[np.ndarray, np.ndarray]:
+        """Return the car rows' ``hi.A - lo.A`` and ``hi.Q_car - lo.Q_car`` (cached per node)."""
+        if lo.dt_s not in self._slope:
+            self._slope[lo.dt_s] = (hi.A[: self.nv] - lo.A[: self.nv], hi.Q_car - lo.Q_car)
+        return self._slope[lo.dt_s]
+
     def _noise(self, Q: np.ndarray) -> dict[str, np.ndarray]:
         """Return ``Q_car`` and ``Q_new`` of a whole ``Q`` (checked: it is zero elsewhere)."""
         nv, M = self.nv, self.M
@@ -300,7 +306,7 @@ class SpeedTable:
             V = BC @ V
         w = np.stack(chunks).reshape(-1, self.idx.size, C, 2).transpose(0, 2, 1, 3)
         w = w.reshape(-1, self.idx.size, 2)[:J]  # (J, m, 2): v_i[idx]
-        reduction = np.einsum("jmk,ml,jlp->jkp", w, S_inv, w)
+        reduction = np.matmul(w.transpose(0, 2, 1), np.matmul(S_inv, w))  # w' S^-1 w
         out = np.empty((J + 1, 2, 2))
         out[0] = P[np.ix_(self.cols, self.cols)]
         out[1:] = out[0] - np.cumsum(reduction, axis=0)
