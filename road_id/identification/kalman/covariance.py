@@ -47,23 +47,21 @@ class GridCovariance:
         Y = A_car @ P  # the car rows of A P
         out = np.empty((n, n))
         V = Y @ A_car.T
-        V += V.T
-        V *= 0.5
-        out[:nv, :nv] = V
+        car = out[:nv, :nv]
+        np.add(V, V.T, out=car)
+        car *= 0.5
         out[:nv, nv:] = Y[:, self._src]  # (A P F')
         l1, l2 = self.new
         out[:nv, l1] *= self.rho
         out[:nv, l2] *= self.rho
         out[:nv] += model.Q_car
         out[nv:, :nv] = out[:nv, nv:].T
-        road = P.take(self._road).reshape(2 * M, 2 * M)  # F P F' on the road block
-        road *= self._mult
-        a, b, c, d = model.Q_new
-        road[M - 1, M - 1] += a
-        road[M - 1, 2 * M - 1] += b
-        road[2 * M - 1, M - 1] += c
-        road[2 * M - 1, 2 * M - 1] += d
-        out[nv:, nv:] = road
+        np.multiply(P.take(self._road).reshape(2 * M, 2 * M), self._mult, out=out[nv:, nv:])
+        a, b, c, d = model.Q_new  # F P F' on the road block, and the new states' noise
+        out[l1, l1] += a
+        out[l1, l2] += b
+        out[l2, l1] += c
+        out[l2, l2] += d
         return out
 
     def update(
