@@ -13,10 +13,14 @@ up to 2 m/s^2, and a drift of 75-85 km/h at up to 0.1 m/s^2), the error of gain 
 exact filter at peak accelerations of 0.1-3 m/s^2, and 5 km drives at 1 kHz and 200 Hz (the
 fixed cost of a record's start, where the filter runs time-varying until it reaches its steady
 state, spread over more road).
+
+``python -m benchmarks.bench_kalman varying`` (or ``imu``, ``200hz``, ``scheduling``, ``long``)
+runs only those rows, each against the exact filter in the same run.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 
@@ -82,11 +86,22 @@ def _compare(label: str, vehicle, config: KalmanConfig, drive, channels, tracks=
     return fast_s
 
 
-def main() -> None:
-    """Print the estimator's costs and accuracy against the simulator baseline."""
+def main(sections: list[str] | None = None) -> None:
+    """Print the estimator's costs and accuracy against the simulator baseline.
+
+    ``sections``: only these of :data:`SECTIONS` (``python -m benchmarks.bench_kalman varying``);
+    all by default.
+    """
     vehicle = load_vehicle()
+    if sections:
+        unknown = sorted(set(sections) - set(SECTIONS))
+        if unknown:
+            raise SystemExit(f"unknown section(s) {unknown}; available: {sorted(SECTIONS)}")
+        for name in sections:
+            SECTIONS[name](vehicle)
+        return
     u = SPEED_KMH / 3.6
-    road = make_profile(class_gd_n0("C"), LENGTH_M + 30.0, seed=SEED)
+    road = _held_out_road()
     start = time.perf_counter()
     drive = simulate_drive(vehicle, road, u, duration_s=LENGTH_M / u, noise=0.05, seed=SEED)
     simulator_s = time.perf_counter() - start
@@ -137,6 +152,11 @@ def main() -> None:
     varying_speed(vehicle)
     scheduling(vehicle)
     long_drive(vehicle)
+
+
+def _held_out_road():
+    """Return the held-out class C road of the 500 m records."""
+    return make_profile(class_gd_n0("C"), LENGTH_M + 30.0, seed=SEED)
 
 
 def imu_rates(vehicle, road) -> None:
@@ -231,5 +251,14 @@ def estimator_rate(rate_hz: float, config: KalmanConfig) -> float:
     return rate_hz / max(1, int(round(rate_hz / config.rate_hz)))
 
 
+SECTIONS = {
+    "imu": lambda vehicle: imu_rates(vehicle, _held_out_road()),
+    "200hz": lambda vehicle: body_200hz(vehicle, _held_out_road()),
+    "varying": varying_speed,
+    "scheduling": scheduling,
+    "long": long_drive,
+}
+
+
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
