@@ -80,10 +80,13 @@ class SpeedTable:
     A step's transition is exact at *nodes* ``NODE_RATIO`` apart in speed and interpolated
     linearly in ``dt`` between them (the transition is smooth in ``dt``: the interpolation is
     within about 1e-6 of exact), at the centre of its *bin* (``BIN_RATIO`` wide). The steady
-    state of a bin (:meth:`solve`) is the DARE's solution for that very transition, or the
-    solution of a bin nearby refined by Newton's method (Hewer's iteration: one Stein equation
-    a step): the smoother's gains must be those of the filter's own transition, or the slow
-    modes of the backward pass amplify the mismatch.
+    state of a bin (:meth:`solve`) is the DARE's solution for that very transition, found by
+    Newton's method (Hewer's iteration: one Stein equation a step, :func:`_stein`) from the
+    solution of a bin nearby or the time-varying filter's covariance, by
+    ``scipy.linalg.solve_discrete_are`` where that does not converge: the smoother's gains
+    must be those of the filter's own transition, or the slow modes of the backward pass
+    amplify the mismatch. Node transitions come from ``base`` at the node's step
+    (:meth:`CarRoadModel.at_step`).
     """
 
     def __init__(
