@@ -23,10 +23,11 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from road_id.errors import UserError
+from road_id.fleet.onto_grid import onto_grid
 from road_id.fleet.placement import Placement, place_by_distance, place_on_route
+from road_id.fleet.registration import PassProfile
 from road_id.fleet.stations import Stretch, fixed_stations, rate_stretches
 from road_id.identification.identify import gap_warnings, identify_measurements
 from road_id.identification.protocol import Identifier
@@ -41,7 +42,6 @@ SIGMA_FLOOR = 0.005  # relative: the estimate's sigma never claims better than 0
 GRID_DX_M = 0.05  # divides the IRI's 250 mm moving average exactly (0.1 m is 2.5 samples)
 PLACEMENT_GUARD_SIGMAS = 3.0  # trimmed stretch widened by 3 x the placement's residual RMS
 MIN_GUARD_M = 5.0
-MAX_STEP_RATIO = 1.5  # a step of the estimate longer than this many median steps is a hole
 
 
 @dataclass
@@ -76,38 +76,13 @@ class DriveResult:
     method: str
     placement: Placement
     segments: list[StationSegment]
+    profile: PassProfile | None = None  # the rated profile on the route, for registration
     warnings: list[str] = field(default_factory=list)
     cpu_s: float = 0.0  # worker CPU time of the task (s): reading, identifying, rating
 
     def as_dict(self) -> dict:
         """Return the result as nested plain dicts."""
         return asdict(self)
-
-
-def onto_grid(grid: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Put a profile sampled at increasing ``x`` (m) onto ``grid`` (m) by a cubic spline.
-
-    A spline per run of finite samples no more than ``MAX_STEP_RATIO`` median steps apart
-    (linear for a run of under four); grid points outside every run are NaN. Not linear
-    interpolation: halfway between samples 0.1 m apart it attenuates a 1 m wave by 3 % (the
-    sinc^2 of linear interpolation), a 2 m one by 1 %, the waves the IRI's quarter car reads
-    most; the fleet's HRI read 0.7 % low for it on an 80 km/h pass (0.1 % with the spline).
-    """
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    out = np.full(grid.shape, np.nan)
-    ok = np.isfinite(y)
-    if ok.sum() < 2:
-        return out
-    x, y = x[ok], y[ok]
-    step = np.diff(x)
-    breaks = np.flatnonzero(step > MAX_STEP_RATIO * np.median(step)) + 1
-    for xs, ys in zip(np.split(x, breaks), np.split(y, breaks)):
-        sel = (grid >= xs[0]) & (grid <= xs[-1])
-        if xs.size >= 4:
-            out[sel] = CubicSpline(xs, ys)(grid[sel])
-        elif xs.size >= 2:
-            out[sel] = np.interp(grid[sel], xs, ys)
-    return out
 
 
 def _rms(x: np.ndarray) -> float:
@@ -166,9 +141,10 @@ def drive_segments(
             f"no whole {what} left after trimming {trim_m:g} m at each end of a "
             f"{s_last - s_first:.0f} m drive"
         )
-    first = min(st.start_m for st in covered)
-    grid = first + GRID_DX_M * np.arange(
-        int(np.floor((max(st.end_m for st in covered) - first) / GRID_DX_M + 1e-6)) + 1
+    # The grid is the route's 0.05 m lattice over all of [lo, hi], not only the rated stations:
+    # the profile beyond them is what lets the merge rate a pass that registration moves.
+    grid = GRID_DX_M * np.arange(
+        np.ceil(lo / GRID_DX_M - 1e-6), np.floor(hi / GRID_DX_M + 1e-6) + 1
     )
     inside = np.ones(grid.size, dtype=bool)
     for a, b in est.gaps:  # no road is invented across a gap of the estimate
@@ -225,7 +201,14 @@ def drive_segments(
         )
     if not segments:
         raise UserError("no station had enough valid estimate to rate")
+    profile = PassProfile(
+        drive_id="",
+        start_m=float(grid[0]),
+        dx_m=GRID_DX_M,
+        tracks={k: v.astype(np.float32) for k, v in tracks.items()},
+    )
     return DriveResult(
+        profile=profile,
         n_samples=len(m.time_s),
         duration_s=float(m.time_s[-1] - m.time_s[0]),
         length_m=float(odo[-1]),

@@ -36,10 +36,13 @@ from dataclasses import asdict
 from pathlib import Path
 
 import duckdb
+import numpy as np
 
 from road_id.errors import UserError
 from road_id.fleet.drive_segments import DriveResult
 from road_id.fleet.network import MergedStation, Pass, VehicleGain, merge_passes
+from road_id.fleet.registered_passes import registered_passes
+from road_id.fleet.registration import PassProfile
 from road_id.fleet.stations import Stretch
 
 SCHEMA = """
@@ -62,6 +65,12 @@ CREATE TABLE IF NOT EXISTS merged (
     hri_m_per_km DOUBLE, sigma_hri_m_per_km DOUBLE, iri_left_m_per_km DOUBLE,
     iri_right_m_per_km DOUBLE, gd_n0_m3 DOUBLE, iso_class TEXT, n_passes INTEGER,
     n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE);
+CREATE TABLE IF NOT EXISTS profiles (
+    drive_id TEXT PRIMARY KEY, start_m DOUBLE NOT NULL, dx_m DOUBLE NOT NULL,
+    n_samples INTEGER NOT NULL, tracks TEXT NOT NULL, elevation_m BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS registration (
+    drive_id TEXT NOT NULL, station INTEGER NOT NULL, shift_m DOUBLE, registered BOOLEAN,
+    hri_m_per_km DOUBLE, PRIMARY KEY (drive_id, station));
 CREATE TABLE IF NOT EXISTS vehicle_gains (
     vehicle_id TEXT PRIMARY KEY, gain DOUBLE, n_stations INTEGER, estimated BOOLEAN);
 """
@@ -214,7 +223,10 @@ class SegmentStore:
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
+            con.execute("DELETE FROM profiles WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
+            if result.profile is not None:
+                self._profile(con, drive_id, result.profile)
             p = result.placement
             con.execute(
                 "INSERT INTO drives VALUES (?, ?, 'done', NULL, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -238,6 +250,34 @@ class SegmentStore:
             marks = ", ".join("?" * (len(SEGMENT_COLUMNS) + 2))
             con.executemany(f"INSERT INTO segments VALUES ({marks})", rows)
 
+    @staticmethod
+    def _profile(con, drive_id: str, profile: PassProfile) -> None:
+        names = list(profile.tracks)
+        data = np.stack([np.asarray(profile.tracks[k], dtype="<f4") for k in names])
+        con.execute(
+            "INSERT INTO profiles VALUES (?, ?, ?, ?, ?, ?)",
+            [
+                drive_id,
+                profile.start_m,
+                profile.dx_m,
+                profile.size,
+                ",".join(names),
+                data.tobytes(),
+            ],
+        )
+
+    def profiles(self) -> list[PassProfile]:
+        """Every done drive's rated profile (route distance as GPS placed it), by drive id."""
+        rows = self.con.execute(
+            "SELECT drive_id, start_m, dx_m, n_samples, tracks, elevation_m FROM profiles "
+            "ORDER BY drive_id"
+        ).fetchall()
+        out = []
+        for drive_id, start, dx, n, names, blob in rows:
+            data = np.frombuffer(blob, dtype="<f4").reshape(-1, n).astype(float)
+            out.append(PassProfile(drive_id, start, dx, dict(zip(names.split(","), data))))
+        return out
+
     def write_failure(
         self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, reason: str
     ) -> None:
@@ -248,6 +288,7 @@ class SegmentStore:
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
+            con.execute("DELETE FROM profiles WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
             con.execute(
                 "INSERT INTO drives (drive_id, vehicle_id, status, reason) "
@@ -272,10 +313,20 @@ class SegmentStore:
         """
         by_index = {st.index: st for st in stretches}
         passes, known = self.passes()
+        passes, registered = registered_passes(passes, self.profiles(), stretches)
         merged, gains = merge_passes(passes, known)
         with self.transaction() as con:
             con.execute("DELETE FROM merged")
             con.execute("DELETE FROM vehicle_gains")
+            con.execute("DELETE FROM registration")
+            if registered:
+                con.executemany(
+                    "INSERT INTO registration VALUES (?, ?, ?, ?, ?)",
+                    [
+                        [r.drive_id, r.station, r.shift_m, r.registered, r.hri_m_per_km]
+                        for r in registered
+                    ],
+                )
             rows = []
             for m in merged:
                 st = by_index[m.station]
@@ -311,5 +362,7 @@ class SegmentStore:
             "segments": "drive_id, station",
             "merged": "station",
             "vehicle_gains": "vehicle_id",
+            "profiles": "drive_id",
+            "registration": "drive_id, station",
         }[name]
         return self.con.execute(f"SELECT * FROM {name} ORDER BY {order}").fetchall()

@@ -61,6 +61,12 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
             "(drive_id) JOIN vehicles v ON v.vehicle_id = d.vehicle_id"
         ).fetchall()
         gains = store.table("vehicle_gains")
+        moved = store.con.execute(
+            "SELECT r.drive_id, r.station, r.shift_m, r.registered, r.hri_m_per_km, "
+            "s.start_m, s.end_m, s.t_start_s, s.t_end_s, d.length_m / d.duration_s "
+            "FROM registration r JOIN segments s USING (drive_id, station) "
+            "JOIN drives d USING (drive_id)"
+        ).fetchall()
     # Every station between the trimmed ends of the route is rated by all 20 passes.
     assert len(merged) >= 40 and all(m["n_passes"] == 20 and m["n_vehicles"] == 5 for m in merged)
     err = np.array([m["hri_m_per_km"] / truth[m["station"]] - 1 for m in merged])
@@ -81,6 +87,33 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
         f"{max(pass_within.values()):.2f}, RMS {min(pass_rms.values()):.4f}-"
         f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}"
     )
+    # Registration: every pass was moved to where the passes agree it was. The drives start at
+    # route 0 at a known constant speed, so where each really was is known: GPS had them 1-2 m
+    # off, registration puts them relative to each other to centimetres.
+    assert all(r[3] for r in moved) and len(moved) == len(passes)
+    true_offset = defaultdict(dict)
+    for drive_id, station, shift, _, _, a, b, ta, tb, speed in moved:
+        true_offset[station][drive_id] = (0.5 * (speed * (ta + tb) - a - b), shift)
+    rel = []
+    for by_drive in true_offset.values():
+        o, s = np.array(list(by_drive.values())).T
+        rel += list((o - o.mean()) - s)
+    gps = np.sqrt(np.mean([o**2 for v in true_offset.values() for o, _ in v.values()]))
+    frame = np.sqrt(
+        np.mean([np.mean([o for o, _ in v.values()]) ** 2 for v in true_offset.values()])
+    )
+    reg_rms = {}
+    for drive_id, station, _, _, hri, *_ in moved:
+        reg_rms.setdefault(drive_id, []).append(hri / truth[station] - 1)
+    reg_rms = {d: float(np.sqrt(np.mean(np.square(e)))) for d, e in reg_rms.items()}
+    rel_rms = float(np.sqrt(np.mean(np.square(rel))))
+    print(
+        f"placement: GPS {gps:.2f} m RMS, registered relative {rel_rms:.3f} m RMS, "
+        f"common frame {frame:.2f} m RMS; registered known passes RMS "
+        f"{min(reg_rms[d] for d in reg_rms if d not in unknown):.4f}-"
+        f"{max(reg_rms[d] for d in reg_rms if d not in unknown):.4f}"
+    )
+    assert rel_rms < 0.05 and gps > 1.0
     assert within >= 0.95
     # The merged map's bias (measured: grnn-smoother -0.34 %, kalman +0.04 %, grnn -1.06 %; the
     # default read -1.4 % before the spline onto the rating grid and the drives' own-rate model).

@@ -14,7 +14,16 @@ from road_id.fleet.store import SegmentStore
 from road_id.io.route import read_route
 from test.fleet.conftest import Cluster, openssl_certificates, process_env, write_route_bag
 
-TABLES = ("meta", "vehicles", "drives", "segments", "merged", "vehicle_gains")
+TABLES = (
+    "meta",
+    "vehicles",
+    "drives",
+    "segments",
+    "profiles",
+    "registration",
+    "merged",
+    "vehicle_gains",
+)
 BASE = ["--method", "kalman", "--trim-m", "100"]
 
 

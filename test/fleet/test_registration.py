@@ -1,0 +1,109 @@
+"""Registering passes by their profiles (road_id.fleet.registration): no ROS, no cluster."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from road_id.fleet.registration import PassProfile, Shift, register_passes, registered_tracks
+from road_id.model.road import make_profile
+
+DX = 0.05
+
+
+def _road(length_m: float = 2400.0, seed: int = 11):
+    road = make_profile(256e-6, length_m, seed=seed, x0_m=-50.0)
+    return road.distance_m, 0.5 * (road.left_m + road.right_m)
+
+
+def _pass(drive_id, x_road, z_road, start_m, end_m, offset, rng, noise=0.1):
+    """Return a pass GPS placed ``offset(x)`` m behind where it was (it reads x + offset)."""
+    x = DX * np.arange(round(start_m / DX), round(end_m / DX) + 1)
+    z = np.interp(x + offset(x), x_road, z_road)
+    z = z + noise * np.std(z) * rng.standard_normal(z.size)  # identification error
+    return PassProfile(drive_id, float(x[0]), DX, {"avg": z})
+
+
+def _offsets(rng, n):
+    """Per pass: a GPS offset that wanders slowly, 1-3 m, along the route."""
+    out = []
+    for _ in range(n):
+        a, b, phase = rng.normal(0, 2.0), rng.normal(0, 0.8), rng.uniform(0, 6)
+        out.append(lambda x, a=a, b=b, p=phase: a + b * np.sin(x / 700.0 + p))
+    return out
+
+
+def test_passes_are_registered_to_each_other_to_centimetres():
+    rng = np.random.default_rng(5)
+    xr, zr = _road()
+    offsets = _offsets(rng, 6)
+    spans = [(200, 2200), (250, 2000), (400, 2300), (200, 1500), (900, 2300), (300, 2250)]
+    profiles = [
+        _pass(f"d{i}", xr, zr, a, b, off, rng)
+        for i, ((a, b), off) in enumerate(zip(spans, offsets))
+    ]
+    shifts = register_passes(profiles)
+    assert all(s.registered for s in shifts.values())
+    errors = []
+    for c in np.arange(1000.0, 1400.0, 50.0):  # where every pass covers the road
+        true = np.array([off(c) for off in offsets])
+        got = np.array([shifts[f"d{i}"].at(c) for i in range(6)])
+        assert abs(got.sum()) < 1e-6  # the common frame is the passes' mean placement
+        errors += list((true - true.mean()) - got)
+    assert np.sqrt(np.mean(np.square(errors))) < 0.03  # GPS had them 1-3 m apart
+    # Pass against pass wherever both are, stretches only some passes cover included: to the same
+    # centimetres, except within 100 m of an end (fewer windows; the last one is held).
+    for i, j in [(0, 3), (2, 4), (1, 5)]:
+        a, b = shifts[f"d{i}"], shifts[f"d{j}"]
+        c = np.intersect1d(a.centre_m, b.centre_m)
+        rel = (offsets[i](c) - offsets[j](c)) - (a.at(c) - b.at(c))
+        inner = (c > c[0] + 100) & (c < c[-1] - 100)
+        assert inner.sum() >= 10 and np.sqrt(np.mean(rel[inner] ** 2)) < 0.03
+        assert np.max(np.abs(rel)) < 0.25
+
+
+def test_a_pass_of_another_road_is_not_registered_and_the_rest_are():
+    rng = np.random.default_rng(6)
+    xr, zr = _road()
+    xo, zo = _road(seed=99)
+    offsets = _offsets(rng, 4)
+    profiles = [_pass(f"d{i}", xr, zr, 200, 2200, offsets[i], rng) for i in range(3)]
+    profiles.append(_pass("stranger", xo, zo, 200, 2200, offsets[3], rng))
+    shifts = register_passes(profiles)
+    assert not shifts["stranger"].registered
+    assert np.all(shifts["stranger"].at(np.array([500.0, 1500.0])) == 0.0)  # left where GPS put it
+    assert np.nanmax(shifts["stranger"].correlation) < 0.5
+    true = np.array([offsets[i](1200.0) for i in range(3)])
+    got = np.array([shifts[f"d{i}"].at(1200.0) for i in range(3)])
+    assert np.max(np.abs((true - true.mean()) - got)) < 0.05
+
+
+def test_a_pass_that_correlates_with_nothing_leaves_every_pass_unregistered():
+    rng = np.random.default_rng(7)
+    xr, zr = _road()
+    profiles = [
+        _pass(f"d{i}", xr, zr, 200, 2200, lambda x: 0 * x, rng, noise=5.0) for i in range(3)
+    ]
+    shifts = register_passes(profiles)
+    assert not any(s.registered for s in shifts.values())  # noise alone never registers
+
+
+def test_moving_a_pass_keeps_its_holes_and_is_exact_without_a_shift():
+    rng = np.random.default_rng(8)
+    xr, zr = _road(800.0)
+    p = _pass("d0", xr, zr, 100, 700, lambda x: 0 * x, rng)
+    z = p.tracks["avg"].copy()
+    z[4000:4100] = np.nan  # 5 m the identifier did not rate (a gap)
+    p = PassProfile("d0", p.start_m, DX, {"avg": z})
+    other = _pass("d1", xr, zr, 100, 700, lambda x: 1.3 + 0 * x, rng)
+    shifts = register_passes([p, other])
+    assert shifts["d0"].registered and abs(shifts["d0"].at(400.0) - (-0.65)) < 0.03
+    grid, tracks = registered_tracks(p, shifts["d0"])
+    moved = tracks["avg"]
+    hole = (grid > p.start_m + 4000 * DX - 0.6) & (grid < p.start_m + 4099 * DX - 0.7)
+    assert np.all(np.isnan(moved[hole]))  # no road invented across the gap
+    assert np.isfinite(moved).sum() >= np.isfinite(z).sum() - 30
+    s0 = shifts["d0"]
+    still = Shift(s0.centre_m, 0 * s0.window_shift_m, s0.correlation, True)
+    grid0, tracks0 = registered_tracks(p, still)
+    np.testing.assert_allclose(grid0, p.x_m, atol=1e-9)
+    np.testing.assert_allclose(tracks0["avg"], z, atol=1e-12, equal_nan=True)
