@@ -10,12 +10,17 @@ WGS 84 degrees, roughness in m/km):
 * ``segments``: one row per pass over a station (drive, vehicle, station, route start/end,
   drive time, start/end coordinates on the route, HRI, its sigma, IRI per track, Gd(n0), ISO
   class, valid fraction);
+* ``profiles``: each done drive's rated profile (route distance of its first sample as GPS
+  placed it, spacing, track names, float32 elevations in m), for registration;
+* ``registration``: per pass and station, the pass's shift into the passes' common frame (m)
+  and its HRI rated there (see :mod:`road_id.fleet.registration`), what the merge uses;
 * ``merged``: one row per station (see :mod:`road_id.fleet.network`) with its route geometry;
 * ``vehicle_gains``: the gains applied to vehicles of unknown payload.
 
 Privacy: ids are HMAC-SHA256 pseudonyms keyed by a secret kept outside the database (a key
 file), so the database alone does not tie a row to a file or a car; no GPS fix or raw track is
-stored, only station results placed on the route, and stations within the trimmed stretch at
+stored, only station results placed on the route and the rated profiles in route distance
+(no time, no coordinate), and stations within the trimmed stretch at
 each trip's start and end are never computed.
 
 Every write is one transaction: a drive and its segments appear together or not at all, and the

@@ -5,11 +5,14 @@ Two of the five vehicles carry a payload their vehicle model does not know (150 
 drives go through the real CLI (``road-id batch --manifest`` on a local 2-worker cluster) with
 the default identifier (``grnn-smoother``, its model trained at 200 Hz, the drives' rate) and
 the merged HRI per 100 m station is compared with the HRI of the true road's axle average.
-The merge removes the payload vehicles' gain error and weights each drive by its measured
-scatter; what it cannot remove is the error all passes share: the identifiers' 0.5-30 m band
-misses the long waves the IRI reads (0.3 % of HRI on this road) and the passes' errors over
-one station are correlated (the same road), so the slowest passes of known payload, the
-best, still have a lower RMS error than the merged map (docs/fleet.md section 6).
+The merge first registers the passes to each other by their profiles (GPS had them 1.5 m RMS
+off; the test checks their relative positions against the truth), then removes the payload
+vehicles' gain error and weights each drive by its measured scatter. What it cannot remove is
+the error all passes share: the common frame is the mean of the drives' GPS placements (0.37 m
+RMS off here, a 0.37 % floor on this road), the identifiers' 0.5-30 m band misses the long
+waves the IRI reads (0.3 % of HRI) and the identifiers' own errors over one station are
+correlated (the same road and car). A pass whose GPS happened to place it within a few
+centimetres reads better than the map (docs/fleet.md sections 3 and 6).
 
 ``ROAD_ID_FLEET_METHOD=grnn`` or ``kalman`` runs the same acceptance with another identifier.
 """

@@ -136,6 +136,10 @@ def test_no_position_from_the_trimmed_stretches_in_database_or_exports(tmp_path)
             points += [row[:2], row[2:]]
         for (g,) in store.con.execute("SELECT geometry_json FROM merged").fetchall():
             points += json.loads(g)
+        # The stored profile (route distance, no coordinate) stays out of the trimmed stretches.
+        start, dx, n = store.con.execute(
+            "SELECT start_m, dx_m, n_samples FROM profiles"
+        ).fetchone()
         columns = {
             c[0]
             for c in store.con.execute(
@@ -154,3 +158,4 @@ def test_no_position_from_the_trimmed_stretches_in_database_or_exports(tmp_path)
     assert len(points) > 10 and off.max() < 0.05
     # The trip ran from route distance 0 to 900 m: nothing within 200 m of either end.
     assert s.min() >= 200.0 and s.max() <= 700.0
+    assert start >= 200.0 and start + dx * (n - 1) <= 700.0
