@@ -199,4 +199,10 @@ def run(args: argparse.Namespace) -> int:
         f"{len(summary.failed)} failed; {summary.n_stations} stations merged -> "
         f"{summary.database}"
     )
+    if summary.unregistered:
+        print(
+            f"registration: {summary.n_registered} drives placed by their profiles; kept where "
+            f"GPS placed them (their profile matches no other pass: another road, a drive too "
+            f"noisy, or too few passes): {', '.join(summary.unregistered)}"
+        )
     return 0

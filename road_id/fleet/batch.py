@@ -57,6 +57,8 @@ class BatchSummary:
     skipped: list[str] = field(default_factory=list)
     failed: list[tuple[str, str]] = field(default_factory=list)
     n_stations: int = 0
+    n_registered: int = 0  # drives the merge placed by their profiles (road_id.fleet.registration)
+    unregistered: list[str] = field(default_factory=list)  # inputs kept where GPS placed them
     database: Path | None = None
 
 
@@ -275,4 +277,8 @@ def run_batch(
                 submit_next()
         merged, _ = store.merge(stretches)
         summary.n_stations = len(merged)
+        summary.n_registered, unregistered = store.unregistered_drives()
+        summary.unregistered = [
+            seen.get(d, f"drive {d} of an earlier batch") for d in unregistered
+        ]
     return summary

@@ -30,7 +30,7 @@ it) and said so.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.ndimage import median_filter, uniform_filter1d
@@ -44,9 +44,11 @@ MAX_SHIFT_M = 15.0  # about 5 times a GPS placement's along-route error
 REFINE_SHIFT_M = 2.0
 HIGH_PASS_M = 10.0  # waves longer than this hardly locate a pass; removed before correlating
 MIN_CORRELATION = 0.8
-MIN_WINDOWS = 3
+MIN_WINDOWS = 2
+MAX_PAIR_SPREAD_M = 0.5  # a pass with only two windows: they must agree this well
 MIN_REFERENCE_FRACTION = 0.9  # of a window's lags the reference must cover
 ROUNDS = 3
+ANCHOR_TRIES = 3
 
 
 @dataclass(frozen=True)
@@ -174,62 +176,105 @@ def _clean(raw: np.ndarray) -> np.ndarray:
     return np.interp(idx, idx[ok], out[ok]) if ok.any() else np.zeros(raw.size)
 
 
+def _measure(
+    lat: _Lattice, i: int, centres: np.ndarray, shift: Shift, ref: np.ndarray, reach: int
+) -> Shift:
+    """Shift of pass ``i`` against ``ref`` (the common frame on the lattice), window by window.
+
+    Lags of up to ``reach`` samples around ``shift``; the windows that count are cleaned and
+    filled (see module), too few leave the pass unregistered.
+    """
+    dx, half = lat.dx, int(round(WINDOW_M / (2 * lat.dx)))
+    raw, corr = np.full(centres.size, np.nan), np.full(centres.size, np.nan)
+    for j, centre in enumerate(centres):
+        own = int(round(centre / dx)) - lat.first[i]
+        window = lat.y[i][own - half : own + half]
+        if window.size < 2 * half or not np.all(np.isfinite(window)):
+            continue
+        s0 = int(round(float(shift.at(centre)) / dx))
+        a = own + lat.first[i] - lat.lo + s0 - half - reach
+        b = a + 2 * half + 2 * reach
+        if a < 0 or b > lat.n:
+            continue
+        lag, corr[j] = _peak(ref[a:b], window)
+        if np.isfinite(lag) and corr[j] >= MIN_CORRELATION:
+            raw[j] = (s0 + lag) * dx
+    found = raw[np.isfinite(raw)]
+    if found.size >= MIN_WINDOWS and (found.size > 2 or np.ptp(found) <= MAX_PAIR_SPREAD_M):
+        return Shift(centres, _clean(raw), corr, True)
+    return Shift(centres, np.zeros(centres.size), corr, False)
+
+
+def _first_round(lat: _Lattice, centres: list[np.ndarray]) -> list[Shift]:
+    """Register every pass to one anchor pass, wide lags; the anchor the most passes match.
+
+    Anchors are tried longest coverage first (at most ``ANCHOR_TRIES``), stopping at one that
+    at least half of the other passes match: a pass of another road cannot be the anchor.
+    """
+    reach = int(round(MAX_SHIFT_M / lat.dx))
+    order = np.argsort([-np.isfinite(y).sum() for y in lat.y], kind="stable")
+    best: tuple[int, list[Shift]] | None = None
+    for anchor in order[:ANCHOR_TRIES]:
+        zero = Shift(
+            centres[anchor], np.zeros(centres[anchor].size), centres[anchor] * np.nan, True
+        )
+        ref = lat.placed(anchor, zero)[0]
+        shifts = [
+            zero if i == anchor else _measure(lat, i, c, _unmoved(c), ref, reach)
+            for i, c in enumerate(centres)
+        ]
+        matched = sum(s.registered for s in shifts) - 1
+        if best is None or matched > best[0]:
+            best = (matched, shifts)
+        if 2 * matched >= len(centres) - 1:
+            break
+    matched, shifts = best
+    if matched == 0:  # nothing matched any anchor: nobody is registered
+        return [replace(s, registered=False) for s in shifts]
+    return shifts
+
+
+def _unmoved(centres: np.ndarray) -> Shift:
+    return Shift(centres, np.zeros(centres.size), np.full(centres.size, np.nan), True)
+
+
 def register_passes(profiles: Sequence[PassProfile]) -> dict[str, Shift]:
     """Register every pass to the others (see module); returns each drive's :class:`Shift`."""
     if len(profiles) < 2:
         return {}
     lat = _Lattice(profiles)
-    dx, half = lat.dx, int(round(WINDOW_M / (2 * lat.dx)))
-    step = STEP_M
     centres = []
     for i in range(len(profiles)):
         x = lat.x(i)
-        k0, k1 = np.ceil((x[0] + WINDOW_M / 2) / step), np.floor((x[-1] - WINDOW_M / 2) / step)
-        centres.append(step * np.arange(k0, k1 + 1))
-    zero = [Shift(c, np.zeros(c.size), np.full(c.size, np.nan), True) for c in centres]
-    shifts = list(zero)
-    anchor = int(np.argmax([np.isfinite(y).sum() for y in lat.y]))
-    for round_ in range(ROUNDS):
+        k0 = np.ceil((x[0] + WINDOW_M / 2) / STEP_M)
+        k1 = np.floor((x[-1] - WINDOW_M / 2) / STEP_M)
+        centres.append(STEP_M * np.arange(k0, k1 + 1))
+    shifts = _gauge(_first_round(lat, centres))
+    for _ in range(ROUNDS - 1):
+        # Gauss-Seidel: each pass is measured against the others as they are now, its new shift
+        # in the sum before the next pass is measured (updating all at once makes two passes
+        # that only overlap each other swap their error instead of losing it).
         total, count = np.zeros(lat.n), np.zeros(lat.n)
-        for i, s in enumerate(shifts):  # the sum, not every placed pass: memory O(route)
-            own, has = lat.placed(i, s)
-            total[has] += own[has]
-            count += has
-        anchored = lat.placed(anchor, shifts[anchor])[0] if round_ == 0 else None
-        reach = int(round((MAX_SHIFT_M if round_ == 0 else REFINE_SHIFT_M) / dx))
-        new = []
-        for i, (c, s) in enumerate(zip(centres, shifts)):
-            if round_ == 0:
-                ref = anchored if i != anchor else None
-            else:
+        for i, s in enumerate(shifts):  # the registered passes' sum: memory O(route)
+            if s.registered:
                 own, has = lat.placed(i, s)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    ref = np.where(
-                        count - has > 0, (total - np.where(has, own, 0.0)) / (count - has), np.nan
-                    )
-            raw, corr = np.full(c.size, np.nan), np.full(c.size, np.nan)
-            if ref is not None:
-                for j, centre in enumerate(c):
-                    own_i = int(round(centre / dx)) - lat.first[i]
-                    window = lat.y[i][own_i - half : own_i + half]
-                    if window.size < 2 * half or not np.all(np.isfinite(window)):
-                        continue
-                    s0 = int(round(s.at(centre) / dx))
-                    a = own_i + lat.first[i] - lat.lo + s0 - half - reach
-                    b = a + 2 * half + 2 * reach
-                    if a < 0 or b > lat.n:
-                        continue
-                    lag, corr[j] = _peak(ref[a:b], window)
-                    if np.isfinite(lag) and corr[j] >= MIN_CORRELATION:
-                        raw[j] = (s0 + lag) * dx
-            counted = np.isfinite(raw).sum()
-            if i == anchor and round_ == 0:
-                new.append(Shift(c, np.zeros(c.size), corr, True))
-            elif counted >= MIN_WINDOWS:
-                new.append(Shift(c, _clean(raw), corr, True))
-            else:
-                new.append(Shift(c, np.zeros(c.size), corr, False))
-        shifts = _gauge(new)
+                total[has] += own[has]
+                count += has
+        for i, (c, s) in enumerate(zip(centres, shifts)):
+            if s.registered:  # leave the pass itself out of its reference
+                own, has = lat.placed(i, s)
+                total[has] -= own[has]
+                count -= has
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ref = np.where(count > 0, total / count, np.nan)
+            reach = REFINE_SHIFT_M if s.registered else MAX_SHIFT_M
+            start = s if s.registered else _unmoved(c)
+            shifts[i] = _measure(lat, i, c, start, ref, int(round(reach / lat.dx)))
+            if shifts[i].registered:
+                own, has = lat.placed(i, shifts[i])
+                total[has] += own[has]
+                count += has
+        shifts = _gauge(shifts)
     return {p.drive_id: s for p, s in zip(profiles, shifts)}
 
 

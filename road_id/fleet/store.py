@@ -353,6 +353,14 @@ class SegmentStore:
                 )
         return merged, gains
 
+    def unregistered_drives(self) -> tuple[int, list[str]]:
+        """Return how many drives the last merge registered and the ids of those it could not."""
+        rows = self.con.execute(
+            "SELECT drive_id, bool_and(shift_m IS NULL) FROM registration GROUP BY drive_id "
+            "ORDER BY drive_id"
+        ).fetchall()
+        return sum(not r[1] for r in rows), [r[0] for r in rows if r[1]]
+
     def merged_rows(self) -> list[dict]:
         """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
         cur = self.con.execute(f"SELECT {', '.join(MERGED_COLUMNS)} FROM merged ORDER BY station")

@@ -77,6 +77,26 @@ def test_a_pass_of_another_road_is_not_registered_and_the_rest_are():
     assert np.max(np.abs((true - true.mean()) - got)) < 0.05
 
 
+def test_the_longest_pass_of_another_road_is_no_anchor_and_far_passes_still_register():
+    """A stranger covers the most road; one pass overlaps only passes the anchor does not."""
+    rng = np.random.default_rng(9)
+    xr, zr = _road()
+    xo, zo = _road(seed=98)
+    offsets = _offsets(rng, 4)
+    spans = [(200, 1200), (300, 1400), (1000, 2300), (200, 900)]
+    profiles = [
+        _pass(f"d{i}", xr, zr, a, b, off, rng)
+        for i, ((a, b), off) in enumerate(zip(spans, offsets))
+    ]
+    profiles.insert(0, _pass("stranger", xo, zo, 100, 2300, lambda x: 0 * x, rng))
+    shifts = register_passes(profiles)
+    assert not shifts["stranger"].registered
+    assert all(shifts[f"d{i}"].registered for i in range(4))
+    for i, j, c in [(0, 1, 600.0), (0, 3, 500.0), (1, 2, 1150.0), (2, 0, 1100.0)]:
+        rel = (offsets[i](c) - offsets[j](c)) - (shifts[f"d{i}"].at(c) - shifts[f"d{j}"].at(c))
+        assert abs(rel) < 0.05, (i, j, rel)
+
+
 def test_a_pass_that_correlates_with_nothing_leaves_every_pass_unregistered():
     rng = np.random.default_rng(7)
     xr, zr = _road()
@@ -107,3 +127,61 @@ def test_moving_a_pass_keeps_its_holes_and_is_exact_without_a_shift():
     grid0, tracks0 = registered_tracks(p, still)
     np.testing.assert_allclose(grid0, p.x_m, atol=1e-9)
     np.testing.assert_allclose(tracks0["avg"], z, atol=1e-12, equal_nan=True)
+
+
+def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
+    short_drives, tmp_path, capsys
+):
+    """Five 600 m passes at 70-90 km/h, a shorter 1 kHz one at 50 km/h, one of another road."""
+    from road_id.cli import main
+    from road_id.fleet.store import SegmentStore
+    from test.fleet.conftest import simulate
+
+    short = tmp_path / "short_1khz.csv"
+    assert (
+        main(
+            [
+                "simulate",
+                "--route",
+                "default",
+                "--road-seed",
+                "3",
+                "--seed",
+                "30",
+                "--rate-hz",
+                "1000",
+                "--noise",
+                "0.03",
+                "--length-m",
+                "450",
+                "--speed-kmh",
+                "50",
+                "--out",
+                str(short),
+            ]
+        )
+        == 0
+    )
+    stranger = simulate(tmp_path / "stranger.csv", length_m=600, seed=31, road_seed=9)
+    inputs = [*map(str, short_drives), str(short), str(stranger)]
+    out = tmp_path / "out"
+    args = ["batch", *inputs, "--out", str(out), "--workers", "1", "--method", "kalman"]
+    assert main([*args, "--trim-m", "100"]) == 0
+    printed = capsys.readouterr().out
+    assert "registration: 6 drives placed by their profiles" in printed
+    assert printed.strip().endswith("stranger.csv")  # named, kept where GPS placed it
+    with SegmentStore(out / "segments.duckdb", read_only=True) as store:
+        rows = store.con.execute(
+            "SELECT r.drive_id, r.station, r.shift_m, s.start_m, s.end_m, s.t_start_s, "
+            "s.t_end_s, d.length_m / d.duration_s FROM registration r "
+            "JOIN segments s USING (drive_id, station) JOIN drives d USING (drive_id) "
+            "WHERE r.shift_m IS NOT NULL"
+        ).fetchall()
+    by_station: dict[int, list[tuple[float, float]]] = {}
+    for _, station, shift, a, b, ta, tb, speed in rows:  # each drive starts at route 0
+        by_station.setdefault(station, []).append((0.5 * (speed * (ta + tb) - a - b), shift))
+    rel = []
+    for pairs in by_station.values():
+        true, got = np.array(pairs).T
+        rel += list((true - true.mean()) - got)
+    assert len(rel) >= 12 and np.sqrt(np.mean(np.square(rel))) < 0.05
