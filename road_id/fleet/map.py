@@ -36,6 +36,7 @@ PROPERTIES = (
     "n_vehicles",
     "repeatability_m_per_km",
     "repeatability_cv",
+    "frame_sigma_m",
 )
 
 
@@ -168,6 +169,7 @@ def popup_html(p: dict) -> str:
             "repeatability",
             f"{_fmt(p['repeatability_m_per_km'], '.2f', ' m/km')} ({_fmt(cv, '.1f', ' %')})",
         ),
+        ("placed to", _fmt(p.get("frame_sigma_m"), ".2f", " m (1-sigma, passes registered)")),
     ]
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
     return f"<table class='road-id-popup'>{body}</table>"

@@ -31,6 +31,7 @@ weighted geometric mean, and the ISO class from it.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -73,6 +74,7 @@ class MergedStation:
     n_vehicles: int
     repeatability_m_per_km: float | None
     repeatability_cv: float | None
+    frame_sigma_m: float | None = None  # 1-sigma of where the passes' common frame puts it
 
 
 @dataclass(frozen=True)
@@ -169,9 +171,17 @@ def drive_scatter_sigmas(passes: list[Pass], payload_known: dict[str, bool]) -> 
 
 
 def merge_passes(
-    passes: list[Pass], payload_known: dict[str, bool]
+    passes: list[Pass],
+    payload_known: dict[str, bool],
+    frame: Mapping[int, tuple[float, float]] | None = None,
 ) -> tuple[list[MergedStation], list[VehicleGain]]:
-    """Return merged stations (in station order) and the vehicle gains that were applied."""
+    """Return merged stations (in station order) and the vehicle gains that were applied.
+
+    ``frame`` per station: the registered passes' common frame's placement 1-sigma (m) and
+    the relative HRI sigma it causes (:mod:`road_id.fleet.registered_passes`); the latter is
+    added in quadrature to the merged sigma, which the passes' scatter alone would understate:
+    every pass shares the frame.
+    """
     passes = drive_scatter_sigmas(passes, payload_known)
     gains = vehicle_gains(passes, payload_known)
     factor = {g.vehicle_id: g.gain for g in gains}
@@ -190,6 +200,8 @@ def merge_passes(
             rep = float(np.std(h, ddof=1))
             sigma = rep / np.sqrt(n)
             rep_cv = rep / mean if mean > 0 else None
+        frame_m, frame_rel = (frame or {}).get(k, (None, 0.0))
+        sigma = float(np.hypot(sigma, frame_rel * mean))
 
         def track(name: str) -> float | None:
             vals = [
@@ -217,6 +229,7 @@ def merge_passes(
                 n_vehicles=len({p.vehicle_id for p in group}),
                 repeatability_m_per_km=rep,
                 repeatability_cv=rep_cv,
+                frame_sigma_m=frame_m,
             )
         )
     return merged, gains

@@ -12,17 +12,27 @@ from __future__ import annotations
 
 import warnings
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from road_id.errors import UserError
 from road_id.fleet.network import Pass
-from road_id.fleet.registration import PassProfile, register_passes, registered_tracks
+from road_id.fleet.registration import PassProfile, Shift, register_passes, registered_tracks
 from road_id.fleet.stations import Stretch, rate_stretches
 from road_id.roughness import RoughnessWarning
 from road_id.roughness.iri import STARTUP_LENGTH_M
+
+FRAME_PASSES = 4  # passes rated again to measure what the frame's uncertainty does to the HRI
+
+
+@dataclass(frozen=True)
+class FrameUncertainty:
+    """The common frame at one station: its placement 1-sigma (m) and the HRI's (relative)."""
+
+    sigma_m: float
+    relative_hri_sigma: float
 
 
 @dataclass(frozen=True)
@@ -36,10 +46,80 @@ class RegisteredPass:
     hri_m_per_km: float
 
 
+def _rate(profile: PassProfile, shift: Shift, wanted: Sequence[Stretch]) -> dict:
+    """Rate ``wanted`` stretches on the profile moved by ``shift``: rows by index and track."""
+    grid, tracks = registered_tracks(profile, shift)
+    if not wanted or not grid.size or grid[-1] - grid[0] < STARTUP_LENGTH_M:
+        return {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RoughnessWarning)
+        try:
+            return rate_stretches(grid, tracks, wanted)
+        except UserError:
+            return {}
+
+
+def _hri(row: dict) -> float | None:
+    main = row.get("hri") or row.get("single")
+    if main is None or not np.isfinite(main.iri_m_per_km) or main.iri_m_per_km <= 0:
+        return None
+    return float(main.iri_m_per_km)
+
+
+def frame_uncertainty(
+    rows: Sequence[RegisteredPass],
+    profiles: Sequence[PassProfile],
+    shifts: Mapping[str, Shift],
+    by_index: Mapping[int, Stretch],
+) -> dict[int, FrameUncertainty]:
+    """How well the common frame places each station, and what that does to its HRI.
+
+    The frame is the mean of the registered passes' GPS placements, so its 1-sigma at a station
+    is the standard deviation of their shifts there (the spread of their GPS errors) over the
+    square root of their number. Its effect on the HRI is measured, not modelled: up to
+    ``FRAME_PASSES`` registered passes (the longest) are rated again with the frame moved by
+    plus and minus that sigma; half the change (RMS over those passes), relative to the HRI.
+    """
+    at: dict[int, list[float]] = defaultdict(list)
+    for r in rows:
+        if r.shift_m is not None:
+            at[r.station].append(r.shift_m)
+    sigma_m = {k: float(np.std(v, ddof=1) / np.sqrt(len(v))) for k, v in at.items() if len(v) > 1}
+    if not sigma_m:
+        return {}
+    stations = sorted(sigma_m)
+    centres = np.array([0.5 * (by_index[k].start_m + by_index[k].end_m) for k in stations])
+    moves = np.array([sigma_m[k] for k in stations])
+    registered = [p for p in profiles if p.drive_id in shifts and shifts[p.drive_id].registered]
+    registered.sort(key=lambda p: -p.size)
+    changes: dict[int, list[float]] = defaultdict(list)
+    for p in registered[:FRAME_PASSES]:
+        s = shifts[p.drive_id]
+        wanted = [by_index[k] for k in stations]
+        moved = []
+        for sign in (1.0, -1.0):
+            extra = np.interp(s.centre_m + s.window_shift_m, centres, moves)
+            moved.append(
+                _rate(p, replace(s, window_shift_m=s.window_shift_m + sign * extra), wanted)
+            )
+        for k in stations:
+            h_up, h_down = _hri(moved[0].get(k, {})), _hri(moved[1].get(k, {}))
+            if h_up is not None and h_down is not None:
+                changes[k].append(abs(h_up - h_down) / (h_up + h_down))
+    return {
+        k: FrameUncertainty(sigma_m[k], float(np.sqrt(np.mean(np.square(changes[k])))))
+        for k in stations
+        if changes.get(k)
+    }
+
+
 def registered_passes(
     passes: Sequence[Pass], profiles: Sequence[PassProfile], stretches: Sequence[Stretch]
-) -> tuple[list[Pass], list[RegisteredPass]]:
-    """Return the passes rated at their registered positions, and what was done per pass."""
+) -> tuple[list[Pass], list[RegisteredPass], dict[int, FrameUncertainty]]:
+    """Return the passes rated where registered, what was done per pass, and the frame's sigma.
+
+    The last is the common frame's uncertainty per station (:func:`frame_uncertainty`).
+    """
     shifts = register_passes(profiles)
     by_index = {st.index: st for st in stretches}
     by_drive: dict[str, list[Pass]] = defaultdict(list)
@@ -50,33 +130,20 @@ def registered_passes(
     rows: list[RegisteredPass] = []
     for drive_id, mine in by_drive.items():
         shift = shifts.get(drive_id)
-        rated = {}
-        if shift is not None and shift.registered:
-            grid, tracks = registered_tracks(stored[drive_id], shift)
-            wanted = [by_index[p.station] for p in mine if p.station in by_index]
-            if grid.size and grid[-1] - grid[0] >= STARTUP_LENGTH_M and wanted:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RoughnessWarning)
-                    try:
-                        rated = rate_stretches(grid, tracks, wanted)
-                    except UserError:
-                        rated = {}
+        moved = shift is not None and shift.registered
+        wanted = [by_index[p.station] for p in mine if p.station in by_index]
+        rated = _rate(stored[drive_id], shift, wanted) if moved else {}
         for p in mine:
             row = rated.get(p.station, {})
-            main = row.get("hri") or row.get("single")
+            hri = _hri(row)
             st = by_index.get(p.station)
-            centre = None if st is None else 0.5 * (st.start_m + st.end_m)
-            at = (
-                float(shift.at(centre))
-                if shift is not None and shift.registered and centre
-                else None
-            )
-            if main is None or not np.isfinite(main.iri_m_per_km) or main.iri_m_per_km <= 0:
+            at = float(shift.at(0.5 * (st.start_m + st.end_m))) if moved and st else None
+            if hri is None:
                 out.append(p)
                 rows.append(RegisteredPass(drive_id, p.station, at, False, p.hri))
                 continue
+            main = row.get("hri") or row.get("single")
             left, right = row.get("left"), row.get("right")
-            hri = float(main.iri_m_per_km)
             out.append(
                 replace(
                     p,
@@ -88,4 +155,4 @@ def registered_passes(
                 )
             )
             rows.append(RegisteredPass(drive_id, p.station, at, True, hri))
-    return out, rows
+    return out, rows, frame_uncertainty(rows, profiles, shifts, by_index)

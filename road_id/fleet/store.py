@@ -69,7 +69,9 @@ CREATE TABLE IF NOT EXISTS merged (
     station INTEGER PRIMARY KEY, segment_id TEXT, start_m DOUBLE, end_m DOUBLE, geometry_json TEXT,
     hri_m_per_km DOUBLE, sigma_hri_m_per_km DOUBLE, iri_left_m_per_km DOUBLE,
     iri_right_m_per_km DOUBLE, gd_n0_m3 DOUBLE, iso_class TEXT, n_passes INTEGER,
-    n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE);
+    n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE,
+    frame_sigma_m DOUBLE);
+ALTER TABLE merged ADD COLUMN IF NOT EXISTS frame_sigma_m DOUBLE;
 CREATE TABLE IF NOT EXISTS profiles (
     drive_id TEXT PRIMARY KEY, start_m DOUBLE NOT NULL, dx_m DOUBLE NOT NULL,
     n_samples INTEGER NOT NULL, tracks TEXT NOT NULL, elevation_m BLOB NOT NULL);
@@ -113,6 +115,7 @@ MERGED_COLUMNS = (
     "n_vehicles",
     "repeatability_m_per_km",
     "repeatability_cv",
+    "frame_sigma_m",
 )
 DB_NAME = "segments.duckdb"
 KEY_NAME = "pseudonym.key"
@@ -318,8 +321,10 @@ class SegmentStore:
         """
         by_index = {st.index: st for st in stretches}
         passes, known = self.passes()
-        passes, registered = registered_passes(passes, self.profiles(), stretches)
-        merged, gains = merge_passes(passes, known)
+        passes, registered, frame = registered_passes(passes, self.profiles(), stretches)
+        merged, gains = merge_passes(
+            passes, known, {k: (f.sigma_m, f.relative_hri_sigma) for k, f in frame.items()}
+        )
         with self.transaction() as con:
             con.execute("DELETE FROM merged")
             con.execute("DELETE FROM vehicle_gains")

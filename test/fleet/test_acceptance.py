@@ -117,6 +117,15 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
         f"{max(reg_rms[d] for d in reg_rms if d not in unknown):.4f}"
     )
     assert rel_rms < 0.05 and gps > 1.0
+    # The merged sigma carries the common frame's uncertainty, estimated from the passes' spread.
+    frame_sigma = np.median([m["frame_sigma_m"] for m in merged])
+    z = err / np.array([m["sigma_hri_m_per_km"] / m["hri_m_per_km"] for m in merged])
+    print(
+        f"frame sigma {frame_sigma:.2f} m (true frame error {frame:.2f} m RMS); merged error "
+        f"{np.sqrt(np.mean(z**2)):.2f} sigma RMS"
+    )
+    assert 0.5 < frame_sigma / frame < 2.0
+    assert np.sqrt(np.mean(z**2)) < 2.5  # 3.9 without the frame's share
     assert within >= 0.95
     # The merged map's bias (measured: grnn-smoother -0.34 %, kalman +0.04 %, grnn -1.06 %; the
     # default read -1.4 % before the spline onto the rating grid and the drives' own-rate model).
