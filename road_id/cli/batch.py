@@ -205,4 +205,9 @@ def run(args: argparse.Namespace) -> int:
             f"GPS placed them (their profile matches no other pass: another road, a drive too "
             f"noisy, or too few passes): {', '.join(summary.unregistered)}"
         )
+    if summary.n_without_profile:
+        print(
+            f"registration: {summary.n_without_profile} drives of earlier batches have no stored "
+            "profile and stay where GPS placed them; rerun them into a new database to register"
+        )
     return 0

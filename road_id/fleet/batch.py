@@ -59,6 +59,7 @@ class BatchSummary:
     n_stations: int = 0
     n_registered: int = 0  # drives the merge placed by their profiles (road_id.fleet.registration)
     unregistered: list[str] = field(default_factory=list)  # inputs kept where GPS placed them
+    n_without_profile: int = 0  # drives stored by a version that kept no profile
     database: Path | None = None
 
 
@@ -277,8 +278,7 @@ def run_batch(
                 submit_next()
         merged, _ = store.merge(stretches)
         summary.n_stations = len(merged)
-        summary.n_registered, unregistered = store.unregistered_drives()
-        summary.unregistered = [
-            seen.get(d, f"drive {d} of an earlier batch") for d in unregistered
-        ]
+        summary.n_registered, unmatched, no_profile = store.unregistered_drives()
+        summary.unregistered = [seen.get(d, f"drive {d} of an earlier batch") for d in unmatched]
+        summary.n_without_profile = len(no_profile)
     return summary

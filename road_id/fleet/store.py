@@ -358,13 +358,19 @@ class SegmentStore:
                 )
         return merged, gains
 
-    def unregistered_drives(self) -> tuple[int, list[str]]:
-        """Return how many drives the last merge registered and the ids of those it could not."""
+    def unregistered_drives(self) -> tuple[int, list[str], list[str]]:
+        """Return how many drives the last merge registered, and the ids of those it did not.
+
+        Two lists: drives whose profile matched no other pass, and drives stored without a
+        profile (by a version before registration).
+        """
         rows = self.con.execute(
-            "SELECT drive_id, bool_and(shift_m IS NULL) FROM registration GROUP BY drive_id "
-            "ORDER BY drive_id"
+            "SELECT r.drive_id, bool_and(r.shift_m IS NULL), any_value(p.drive_id IS NULL) "
+            "FROM registration r LEFT JOIN profiles p USING (drive_id) GROUP BY r.drive_id "
+            "ORDER BY r.drive_id"
         ).fetchall()
-        return sum(not r[1] for r in rows), [r[0] for r in rows if r[1]]
+        n = sum(not r[1] for r in rows)
+        return n, [r[0] for r in rows if r[1] and not r[2]], [r[0] for r in rows if r[2]]
 
     def merged_rows(self) -> list[dict]:
         """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
