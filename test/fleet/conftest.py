@@ -34,6 +34,7 @@ def simulate(
     road_seed: int = 3,
     speed_kmh: float = 80,
     start: list[str] | None = None,
+    rate_hz: float = 200,
 ) -> Path:
     from road_id.cli import main
 
@@ -46,7 +47,7 @@ def simulate(
         "--seed",
         str(seed),
         "--rate-hz",
-        "200",
+        str(rate_hz),
         "--noise",
         "0.03",
         "--length-m",

@@ -137,30 +137,8 @@ def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
     from road_id.fleet.store import SegmentStore
     from test.fleet.conftest import simulate
 
-    short = tmp_path / "short_1khz.csv"
-    assert (
-        main(
-            [
-                "simulate",
-                "--route",
-                "default",
-                "--road-seed",
-                "3",
-                "--seed",
-                "30",
-                "--rate-hz",
-                "1000",
-                "--noise",
-                "0.03",
-                "--length-m",
-                "450",
-                "--speed-kmh",
-                "50",
-                "--out",
-                str(short),
-            ]
-        )
-        == 0
+    short = simulate(
+        tmp_path / "short_1khz.csv", length_m=450, seed=30, speed_kmh=50, rate_hz=1000
     )
     stranger = simulate(tmp_path / "stranger.csv", length_m=600, seed=31, road_seed=9)
     inputs = [*map(str, short_drives), str(short), str(stranger)]
