@@ -31,14 +31,14 @@ backward time jump resets the identifier; standstill holds
 (no new road); IMU samples wait (up to ``odom_timeout_s``) for the first odometry, and for fresh
 odometry when it goes stale (older than ``odom_stale_s``): no road is produced on an old speed.
 ``/diagnostics`` is WARN or ERROR with the reason whenever any of this happens
-(:func:`road_id.nodes.common.health.identifier_status`).
+(:func:`road_id.nodes.common.health.identifier_status`). When the input stops for
+``idle_flush_s``, the road still held is published (:mod:`.road_identifier_worker`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import queue
-import threading
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -74,6 +74,7 @@ from road_id.nodes.road_identifier_calibration import IdentifierCalibration
 from road_id.nodes.road_identifier_outputs import IdentifierOutputs
 from road_id.nodes.road_identifier_params import POSE_SPECS, SPECS, check_combination
 from road_id.nodes.road_identifier_position import IdentifierPosition
+from road_id.nodes.road_identifier_worker import IdentifierWorker
 from road_id.nodes.startup import StopRequest, run_node
 from road_id.nodes.vehicle_simulator import sensor_qos
 from road_id.plausibility import beyond_range
@@ -81,7 +82,9 @@ from road_id.roughness import StreamingRoughness
 from road_id.streaming import BodyStreamConverter, ImuStreamConverter, RateGate
 
 
-class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPosition, Node):
+class RoadIdentifier(
+    IdentifierWorker, IdentifierOutputs, IdentifierCalibration, IdentifierPosition, Node
+):
     """Vibration in, road out; :meth:`start_worker` moves identification off the callbacks."""
 
     def __init__(self, **kwargs) -> None:
@@ -146,6 +149,8 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
         self.identified_t: float | None = None  # stamp of the newest sample identified (s)
         self.last_output_wall: float | None = None  # monotonic time of the newest profile
         self.feeding_since_wall: float | None = None  # road output expected since (monotonic)
+        self.last_input_wall: float | None = None  # monotonic time of the newest sample
+        self._idle_flushed = False  # the road held was published since the newest sample
         self._batch: list = []
         self._work: queue.SimpleQueue | None = (
             None  # set by start_worker(); None = identify in the callback
@@ -280,6 +285,7 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
 
     def _accept(self, t: float, sample: tuple) -> None:
         self.counts["received"] += 1
+        self.mark_input()
         self.newest_input_t = t
         if self.speed is None or (
             self.uses_odometry and t - self.odom[0] > float(self.p["odom_stale_s"])
@@ -433,45 +439,6 @@ class RoadIdentifier(IdentifierOutputs, IdentifierCalibration, IdentifierPositio
         self.converter.reset()
         self.rate_gate.reset()
 
-    # ------------------------------------------------------------------ worker
-    def start_worker(self) -> None:
-        """Identify in a worker thread: message callbacks only queue samples (a few microseconds).
-
-        They never wait for a sliding-window update (10-20 ms every 0.25 s).
-        """
-        self._work = queue.SimpleQueue()
-        self._worker = threading.Thread(
-            target=self._run_worker, name="road_identifier-worker", daemon=True
-        )
-        self._worker.start()
-
-    def stop_worker(self, timeout_s: float = 5.0) -> None:
-        """Identify what is queued (up to ``timeout_s``), then end the worker: before teardown."""
-        if self._work is not None:
-            self._flush_batch()
-            self._work.put(("stop", None, None))
-            self._worker.join(timeout_s)
-            self._work = None
-        self._publish_tail()
-        self.stop_calibration()
-
-    def _run_worker(self) -> None:
-        while True:
-            kind, arr, odom = self._work.get()
-            if kind == "stop":
-                return
-            try:
-                if kind == "reset":
-                    self._reset_state()
-                else:
-                    self._identify(arr, odom)
-            except Exception as exc:  # keep identifying; logged and diagnosed, never silent
-                self.counts["errors"] += 1
-                self.last_error = f"{type(exc).__name__}: {exc}"
-                self.get_logger().error(
-                    f"identification failed on a block of {len(arr)} samples: {exc!r}"
-                )
-
 
 def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
     from rclpy.experimental import EventsExecutor
@@ -485,6 +452,7 @@ def _spin(node: RoadIdentifier, stop: StopRequest) -> None:
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
+            node.check_idle()
     finally:
         node.stop_worker()  # before the context goes: the worker still publishes what it finishes
         executor.shutdown(timeout_sec=1.0)

@@ -42,6 +42,13 @@ SPECS: dict[str, ParamSpec] = {
         low_open=True,
         live=True,
     ),
+    "idle_flush_s": ParamSpec(
+        5.0,
+        "no input for this long (wall clock, s): publish the road held and start a new record "
+        "with the next sample; 0 never",
+        low=0.0,
+        live=True,
+    ),
     "odom_timeout_s": ParamSpec(
         5.0,
         "how long IMU samples wait for odometry before they are dropped, s",

@@ -200,6 +200,30 @@ def test_the_road_before_a_gap_and_at_stop_is_published_not_dropped(ros, micro_c
     node.destroy_node()
 
 
+def test_the_road_held_is_published_when_the_input_stops(ros, micro_car):
+    # A bag ends: nothing more comes, the node does not stop. After idle_flush_s of silence the
+    # road it holds (kalman: ~12 s behind the input) goes out, once; later input starts afresh.
+    node = _node("kalman", speed_kmh=80.0, idle_flush_s=2.0)
+    out = _collect(node)
+    c = _drive(micro_car, 300.0)
+    _feed_imu(node, c, range(len(c)))
+    node._flush_batch()
+    published = sum(len(e) for e in out)
+    now = node.last_input_wall
+    assert not node.check_idle(now + 1.9)  # not yet
+    assert node.check_idle(now + 2.1)
+    assert node.counts["resets"] == 1 and "no input for 2 s" in node.last_reset
+    tail = np.concatenate([e.distance_m for e in out])
+    assert tail.size > published + 200  # the held stretch, published without a stop
+    assert tail.max() > U * c.time_s[-1] - BAND_MARGIN_M - 5.0
+    assert np.all(np.diff(tail) > 0)  # nothing published twice
+    assert not node.check_idle(now + 60.0)  # once per silence
+    node.set_parameters([Parameter("idle_flush_s", value=0.0)])
+    _feed_imu(node, c, range(0, 5), t0_ns=1_000_000_000_000 + 100_000_000_000)
+    assert not node.check_idle(node.last_input_wall + 1e6)  # 0 disables it
+    node.destroy_node()
+
+
 def test_imu_waits_for_odometry_then_uses_its_distance(ros, micro_car, ridge_model_file):
     node = _node(model_file=ridge_model_file)
     out = _collect(node)
