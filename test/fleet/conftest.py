@@ -35,6 +35,7 @@ def simulate(
     speed_kmh: float = 80,
     start: list[str] | None = None,
     rate_hz: float = 200,
+    imu_rate_hz: float | None = None,
 ) -> Path:
     from road_id.cli import main
 
@@ -46,8 +47,7 @@ def simulate(
         str(road_seed),
         "--seed",
         str(seed),
-        "--rate-hz",
-        str(rate_hz),
+        *(["--imu-rate-hz", str(imu_rate_hz)] if imu_rate_hz else ["--rate-hz", str(rate_hz)]),
         "--noise",
         "0.03",
         "--length-m",

@@ -132,7 +132,11 @@ def test_moving_a_pass_keeps_its_holes_and_is_exact_without_a_shift():
 def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
     short_drives, tmp_path, capsys
 ):
-    """Five 600 m passes at 70-90 km/h, a shorter 1 kHz one at 50 km/h, one of another road."""
+    """Register a mixed fleet: 200 Hz, 1 kHz, a jittered lossy IMU, a pass of another road.
+
+    Five 600 m passes at 70-90 km/h, a shorter one at 1 kHz and 50 km/h, an IMU at 397.3 Hz with
+    jittered stamps and 1 % of its samples dropped, and a pass of another road.
+    """
     from road_id.cli import main
     from road_id.fleet.store import SegmentStore
     from test.fleet.conftest import simulate
@@ -140,13 +144,21 @@ def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
     short = simulate(
         tmp_path / "short_1khz.csv", length_m=450, seed=30, speed_kmh=50, rate_hz=1000
     )
+    jittery = simulate(
+        tmp_path / "imu_397hz.csv",
+        length_m=600,
+        seed=32,
+        speed_kmh=60,
+        imu_rate_hz=397.3,
+        start=["--jitter-s", "0.0002", "--drop-fraction", "0.01"],
+    )
     stranger = simulate(tmp_path / "stranger.csv", length_m=600, seed=31, road_seed=9)
-    inputs = [*map(str, short_drives), str(short), str(stranger)]
+    inputs = [*map(str, short_drives), str(short), str(jittery), str(stranger)]
     out = tmp_path / "out"
     args = ["batch", *inputs, "--out", str(out), "--workers", "1", "--method", "kalman"]
     assert main([*args, "--trim-m", "100"]) == 0
     printed = capsys.readouterr().out
-    assert "registration: 6 drives placed by their profiles" in printed
+    assert "registration: 7 drives placed by their profiles" in printed
     assert printed.strip().endswith("stranger.csv")  # named, kept where GPS placed it
     with SegmentStore(out / "segments.duckdb", read_only=True) as store:
         rows = store.con.execute(
