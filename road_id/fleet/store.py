@@ -10,12 +10,17 @@ WGS 84 degrees, roughness in m/km):
 * ``segments``: one row per pass over a station (drive, vehicle, station, route start/end,
   drive time, start/end coordinates on the route, HRI, its sigma, IRI per track, Gd(n0), ISO
   class, valid fraction);
+* ``profiles``: each done drive's rated profile (route distance of its first sample as GPS
+  placed it, spacing, track names, float32 elevations in m), for registration;
+* ``registration``: per pass and station, the pass's shift into the passes' common frame (m)
+  and its HRI rated there (see :mod:`road_id.fleet.registration`), what the merge uses;
 * ``merged``: one row per station (see :mod:`road_id.fleet.network`) with its route geometry;
 * ``vehicle_gains``: the gains applied to vehicles of unknown payload.
 
 Privacy: ids are HMAC-SHA256 pseudonyms keyed by a secret kept outside the database (a key
 file), so the database alone does not tie a row to a file or a car; no GPS fix or raw track is
-stored, only station results placed on the route, and stations within the trimmed stretch at
+stored, only station results placed on the route and the rated profiles in route distance
+(no time, no coordinate), and stations within the trimmed stretch at
 each trip's start and end are never computed.
 
 Every write is one transaction: a drive and its segments appear together or not at all, and the
@@ -36,10 +41,13 @@ from dataclasses import asdict
 from pathlib import Path
 
 import duckdb
+import numpy as np
 
 from road_id.errors import UserError
 from road_id.fleet.drive_segments import DriveResult
 from road_id.fleet.network import MergedStation, Pass, VehicleGain, merge_passes
+from road_id.fleet.registered_passes import registered_passes
+from road_id.fleet.registration import PassProfile
 from road_id.fleet.stations import Stretch
 
 SCHEMA = """
@@ -61,7 +69,15 @@ CREATE TABLE IF NOT EXISTS merged (
     station INTEGER PRIMARY KEY, segment_id TEXT, start_m DOUBLE, end_m DOUBLE, geometry_json TEXT,
     hri_m_per_km DOUBLE, sigma_hri_m_per_km DOUBLE, iri_left_m_per_km DOUBLE,
     iri_right_m_per_km DOUBLE, gd_n0_m3 DOUBLE, iso_class TEXT, n_passes INTEGER,
-    n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE);
+    n_vehicles INTEGER, repeatability_m_per_km DOUBLE, repeatability_cv DOUBLE,
+    frame_sigma_m DOUBLE);
+ALTER TABLE merged ADD COLUMN IF NOT EXISTS frame_sigma_m DOUBLE;
+CREATE TABLE IF NOT EXISTS profiles (
+    drive_id TEXT PRIMARY KEY, start_m DOUBLE NOT NULL, dx_m DOUBLE NOT NULL,
+    n_samples INTEGER NOT NULL, tracks TEXT NOT NULL, elevation_m BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS registration (
+    drive_id TEXT NOT NULL, station INTEGER NOT NULL, shift_m DOUBLE, registered BOOLEAN,
+    hri_m_per_km DOUBLE, PRIMARY KEY (drive_id, station));
 CREATE TABLE IF NOT EXISTS vehicle_gains (
     vehicle_id TEXT PRIMARY KEY, gain DOUBLE, n_stations INTEGER, estimated BOOLEAN);
 """
@@ -99,6 +115,7 @@ MERGED_COLUMNS = (
     "n_vehicles",
     "repeatability_m_per_km",
     "repeatability_cv",
+    "frame_sigma_m",
 )
 DB_NAME = "segments.duckdb"
 KEY_NAME = "pseudonym.key"
@@ -214,7 +231,10 @@ class SegmentStore:
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
+            con.execute("DELETE FROM profiles WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
+            if result.profile is not None:
+                self._profile(con, drive_id, result.profile)
             p = result.placement
             con.execute(
                 "INSERT INTO drives VALUES (?, ?, 'done', NULL, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -238,6 +258,34 @@ class SegmentStore:
             marks = ", ".join("?" * (len(SEGMENT_COLUMNS) + 2))
             con.executemany(f"INSERT INTO segments VALUES ({marks})", rows)
 
+    @staticmethod
+    def _profile(con, drive_id: str, profile: PassProfile) -> None:
+        names = list(profile.tracks)
+        data = np.stack([np.asarray(profile.tracks[k], dtype="<f4") for k in names])
+        con.execute(
+            "INSERT INTO profiles VALUES (?, ?, ?, ?, ?, ?)",
+            [
+                drive_id,
+                profile.start_m,
+                profile.dx_m,
+                profile.size,
+                ",".join(names),
+                data.tobytes(),
+            ],
+        )
+
+    def profiles(self) -> list[PassProfile]:
+        """Every done drive's rated profile (route distance as GPS placed it), by drive id."""
+        rows = self.con.execute(
+            "SELECT drive_id, start_m, dx_m, n_samples, tracks, elevation_m FROM profiles "
+            "ORDER BY drive_id"
+        ).fetchall()
+        out = []
+        for drive_id, start, dx, n, names, blob in rows:
+            data = np.frombuffer(blob, dtype="<f4").reshape(-1, n).astype(float)
+            out.append(PassProfile(drive_id, start, dx, dict(zip(names.split(","), data))))
+        return out
+
     def write_failure(
         self, drive_id: str, vehicle_id: str, digest: str, payload_known: bool, reason: str
     ) -> None:
@@ -248,6 +296,7 @@ class SegmentStore:
         with self.transaction() as con:
             self._vehicle(con, vehicle_id, digest, payload_known)
             con.execute("DELETE FROM segments WHERE drive_id = ?", [drive_id])
+            con.execute("DELETE FROM profiles WHERE drive_id = ?", [drive_id])
             con.execute("DELETE FROM drives WHERE drive_id = ?", [drive_id])
             con.execute(
                 "INSERT INTO drives (drive_id, vehicle_id, status, reason) "
@@ -272,10 +321,22 @@ class SegmentStore:
         """
         by_index = {st.index: st for st in stretches}
         passes, known = self.passes()
-        merged, gains = merge_passes(passes, known)
+        passes, registered, frame = registered_passes(passes, self.profiles(), stretches)
+        merged, gains = merge_passes(
+            passes, known, {k: (f.sigma_m, f.relative_hri_sigma) for k, f in frame.items()}
+        )
         with self.transaction() as con:
             con.execute("DELETE FROM merged")
             con.execute("DELETE FROM vehicle_gains")
+            con.execute("DELETE FROM registration")
+            if registered:
+                con.executemany(
+                    "INSERT INTO registration VALUES (?, ?, ?, ?, ?)",
+                    [
+                        [r.drive_id, r.station, r.shift_m, r.registered, r.hri_m_per_km]
+                        for r in registered
+                    ],
+                )
             rows = []
             for m in merged:
                 st = by_index[m.station]
@@ -297,6 +358,20 @@ class SegmentStore:
                 )
         return merged, gains
 
+    def unregistered_drives(self) -> tuple[int, list[str], list[str]]:
+        """Return how many drives the last merge registered, and the ids of those it did not.
+
+        Two lists: drives whose profile matched no other pass, and drives stored without a
+        profile (by a version before registration).
+        """
+        rows = self.con.execute(
+            "SELECT r.drive_id, bool_and(r.shift_m IS NULL), any_value(p.drive_id IS NULL) "
+            "FROM registration r LEFT JOIN profiles p USING (drive_id) GROUP BY r.drive_id "
+            "ORDER BY r.drive_id"
+        ).fetchall()
+        n = sum(not r[1] for r in rows)
+        return n, [r[0] for r in rows if r[1] and not r[2]], [r[0] for r in rows if r[2]]
+
     def merged_rows(self) -> list[dict]:
         """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
         cur = self.con.execute(f"SELECT {', '.join(MERGED_COLUMNS)} FROM merged ORDER BY station")
@@ -311,5 +386,7 @@ class SegmentStore:
             "segments": "drive_id, station",
             "merged": "station",
             "vehicle_gains": "vehicle_id",
+            "profiles": "drive_id",
+            "registration": "drive_id, station",
         }[name]
         return self.con.execute(f"SELECT * FROM {name} ORDER BY {order}").fetchall()
