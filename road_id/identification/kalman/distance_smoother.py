@@ -21,9 +21,10 @@ import numpy as np
 
 from road_id.identification.kalman.blocks import ForwardBlocks, SteadyBlocks
 from road_id.identification.kalman.config import AA_CUTOFF_FRACTION, KalmanConfig, RoadEstimate
+from road_id.identification.kalman.covariance import GridCovariance
 from road_id.identification.kalman.drift import ACCEL_STEPS, calm_speed
 from road_id.identification.kalman.lowrank import LowRankDeviation
-from road_id.identification.kalman.smoother import RoadKalman, _inverse
+from road_id.identification.kalman.smoother import RoadKalman
 from road_id.identification.kalman.steady import (
     SCHEDULE_BINS,
     SpeedTable,
@@ -85,6 +86,8 @@ class DistanceKalman(RoadKalman):
         self.table = SpeedTable(vehicle, config, self, noise_std_in, dt_in_s, cutoff_hz, horizon)
         self.cols = self.table.cols
         self.idx_all = self.meas_state[self.rows_all]
+        self.cov = GridCovariance(self.nv, self.M, self.rho, self.idx_all, self.R[self.rows_all])
+        self._cov_at = (self.cols[:, None] * self.n + self.cols[None, :]).ravel()  # cols x cols
         self.n_steady = 0  # steps on a steady-state gain (for the benchmarks)
         self.min_rate_hz = cutoff_hz / UNDERSAMPLED  # slowest cell rate measured (1/s)
         # "tv": the filter holds its full covariance self.P; "lr": a low-rank deviation from
@@ -109,15 +112,20 @@ class DistanceKalman(RoadKalman):
         """Run :meth:`step_at` over a batch of steps; steady runs go a block at a time."""
         parts = []
         i, count = 0, times.size
+        rows = self.rows_all
+        complete = valid[:, rows].all(axis=1).tolist()  # every channel measured
+        if extra is not None:  # ... and none bridged
+            complete = (np.array(complete) & ~(extra[:, rows] > 0).any(axis=1)).tolist()
+        scaled = values[:, rows] / self.meas_scale[rows]
         while i < count:
             run = self._steady_run(times[i:], valid[i:], None if extra is None else extra[i:])
             if run:  # (its state updates are made: step_at must not repeat them)
                 parts.extend(self._steady_steps(times[i : i + run], values[i : i + run]))
                 i += run
                 continue
-            parts.append(
-                self.step_at(times[i], values[i], valid[i], None if extra is None else extra[i])
-            )
+            e = None if extra is None else extra[i]
+            y = scaled[i] if complete[i] else None
+            parts.append(self.step_at(float(times[i]), values[i], valid[i], e, y))
             i += 1
         return RoadEstimate.concatenate(parts)
 
@@ -228,24 +236,35 @@ class DistanceKalman(RoadKalman):
         return out
 
     def step_at(
-        self, time_s: float, y: np.ndarray, valid: np.ndarray, extra_var: np.ndarray | None
+        self,
+        time_s: float,
+        y: np.ndarray,
+        valid: np.ndarray,
+        extra_var: np.ndarray | None,
+        y_full: np.ndarray | None = None,
     ) -> RoadEstimate | None:
         """Step to the next grid cell (front axle at ``(k + 1) h``), reached at ``time_s``.
 
         ``y`` (3,) the filtered channels there, ``valid`` (3,) which are measured, ``extra_var``
-        their variance from bridged samples (input units). Returns the estimates that became
-        final, if any.
+        their variance from bridged samples (input units); ``y_full``, when every channel is
+        measured and none bridged: ``y`` of the used channels in the scaled states' units.
+        Returns the estimates that became final, if any.
         """
         k = self.k + 1
         distance = k * self.h
         if k and (time_s - self.time) * self.min_rate_hz > 1.0:
             valid = np.zeros(3, dtype=bool)  # too slow for the anti-alias band: not measured
-        rows = self.rows_all[valid[self.rows_all]]
-        bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
-        full = rows.size == self.rows_all.size and not bridged
+            y_full = None
+        if y_full is not None:
+            rows, full = self.rows_all, True
+        else:
+            rows = self.rows_all[valid[self.rows_all]]
+            bridged = extra_var is not None and bool(np.any(extra_var[rows] > 0))
+            full = rows.size == self.rows_all.size and not bridged
         P_pred = None
         if k == 0:
             self._initialise(0.0)
+            self.P = 0.5 * (self.P + self.P.T)  # exactly symmetric, as the updates keep it
             model = StepModel(dt_s=0.0, A=np.eye(self.n), Q=np.zeros((self.n, self.n)))
             x_pred, P_pred = self.x, self.P
         else:
@@ -275,19 +294,19 @@ class DistanceKalman(RoadKalman):
                 if switch:
                     self._lr.rebase(model)
                 else:
-                    self.P, self._mode = self._lr.filtered(), "tv"  # back to the full covariance
+                    self.P, self._mode = _symmetric(self._lr.filtered()), "tv"  # the full one
                     self._on, self._scheduled = None, False
             elif self._mode == "ss" and (model is not self._last or not full) and not switch:
                 prev = self._last  # leave the steady state: its filtered covariance
-                self.P, self._mode = prev.P - prev.K @ prev.P[self.idx_all], "tv"
+                self.P, self._mode = _symmetric(prev.P - prev.K @ prev.P[self.idx_all]), "tv"
                 self._on, self._scheduled = None, False
             if self._mode == "tv":
-                P_pred = self._propagate(model, self.P)
+                P_pred = self.cov.propagate(model, self.P)
                 if full and target is not None and k % 8 == 0 and not (scheduled and near):
-                    steady = self.table.solve(target)
+                    steady = self.table.solve(target, P_pred)
                     if steady is not model:  # its transition, for the backward pass
                         model, x_pred = steady, steady.A @ self.x
-                        P_pred = self._propagate(model, self.P)
+                        P_pred = self.cov.propagate(model, self.P)
                     self._lr = LowRankDeviation.of(
                         P_pred, model, self.idx_all, self.cols, self.table.R
                     )
@@ -295,28 +314,30 @@ class DistanceKalman(RoadKalman):
                         self._mode, P_pred = "lr", None
                         self._on, self._scheduled = target, scheduled
         self.k, self.time = k, time_s
-        idx = self.meas_state[rows]
+        idx = self.idx_all if y_full is not None else self.meas_state[rows]
         cols = self.cols
         st = _DStep(
-            model=model,
-            steady=self._mode == "ss",
-            idx=idx,
-            K=None,
-            c=None,
-            full=full,
-            missing=rows.size < self.rows_all.size,
-            time_s=time_s,
-            distance_m=distance,
-            pred=x_pred[cols],
-            gain=model.gain if P_pred is None else P_pred[:, cols],
-            cov=None if P_pred is None else P_pred[cols][:, cols],  # steady: the table
+            model,
+            self._mode == "ss",
+            idx,
+            None,
+            None,
+            full,
+            rows.size < self.rows_all.size,
+            time_s,
+            distance,
+            x_pred[cols],
+            model.gain if P_pred is None else P_pred[:, cols],
+            None if P_pred is None else P_pred.take(self._cov_at).reshape(2, 2),  # steady: table
         )
         if not rows.size:
             self.x = x_pred
             if self._mode == "tv":
-                self.P = 0.5 * (P_pred + P_pred.T)
+                self.P = P_pred
         else:
-            nu = y[rows] / self.meas_scale[rows] - x_pred[idx]
+            if y_full is None:
+                y_full = y[rows] / self.meas_scale[rows]
+            nu = y_full - x_pred[idx]
             if self._mode == "tv":
                 K, st.c = self._update_full(P_pred, rows, idx, nu, extra_var)
             elif self._mode == "lr":
@@ -335,44 +356,15 @@ class DistanceKalman(RoadKalman):
         return self._close_blocks(time_s, distance)
 
     def _update_full(self, P_pred, rows, idx, nu, extra_var):
-        """Update the full covariance; return the gain and ``S^-1 nu``.
-
-        ``P_pred - K S K'`` (the optimal gain's short form of the Joseph update, the same to
-        rounding and half its cost), symmetrised.
-        """
-        R = self.R[rows]
-        if extra_var is not None:
-            R = R + extra_var[rows] / self.meas_scale[rows] ** 2
-        PHt = P_pred[:, idx]
-        S = PHt[idx] + np.diag(R)
-        S_inv = _inverse(S)
-        K = PHt @ S_inv
-        P = P_pred - K @ PHt.T
-        P += P.T
-        P *= 0.5
-        self.P = P
+        """Update the full covariance (``P_pred`` in place); return the gain and ``S^-1 nu``."""
+        R = None
+        if rows.size < self.rows_all.size or extra_var is not None:
+            R = self.R[rows]
+            if extra_var is not None:
+                R = R + extra_var[rows] / self.meas_scale[rows] ** 2
+        K, S_inv = self.cov.update(P_pred, idx, R)
+        self.P = P_pred
         return K, S_inv @ nu
-
-    def _propagate(self, model: StepModel, P: np.ndarray) -> np.ndarray:
-        """Return ``A P A' + Q``; the road rows of A shift each track by one cell."""
-        nv = self.nv
-        X = np.empty_like(P)
-        X[:nv] = model.A[:nv] @ P
-        self._shift_rows(P[nv:], X[nv:])
-        out = np.empty_like(P)
-        Xt = X.T
-        out[:nv] = model.A[:nv] @ Xt
-        self._shift_rows(Xt[nv:], out[nv:])
-        out += model.Q  # symmetrised by the update's Joseph form
-        return out
-
-    def _shift_rows(self, src: np.ndarray, dst: np.ndarray) -> None:
-        """Set dst = F src for the road grid's shift F (each track moves a cell, AR(1) ahead)."""
-        M = self.M
-        dst[: M - 1] = src[1:M]
-        dst[M - 1] = self.rho * src[M - 1]
-        dst[M : 2 * M - 1] = src[M + 1 :]
-        dst[2 * M - 1] = self.rho * src[2 * M - 1]
 
     def _close_blocks(self, time_s: float, distance_m: float) -> RoadEstimate | None:
         """Close a block after block_m / block_s; publish the oldest closed one after its lag."""
@@ -408,13 +400,13 @@ class DistanceKalman(RoadKalman):
         outs = np.empty((N, 2))  # g' lam of each step: the published correction
         lam = np.zeros(self.n)
         i = N - 1
+        nxt = None
         while i >= 0:
             st = steps[i]
-            nxt = steps[i + 1] if i + 1 < N else None
             model = st.model
             if (
-                nxt is not None
-                and st.steady
+                st.steady
+                and nxt is not None
                 and nxt.model is model
                 and (model.blocks is not None or model.steps >= BLOCKS_AFTER)
             ):
@@ -425,14 +417,15 @@ class DistanceKalman(RoadKalman):
                     model.blocks = SteadyBlocks(model.G, self.idx_all, model.gain)
                 c = np.array([steps[t].c for t in range(j, i + 1)])
                 outs[j : i + 1], lam = model.blocks.run(c, lam)  # lam: step j's
-                i = j - 1
+                i, nxt = j - 1, steps[j]
                 continue
             if nxt is not None:
-                lam = nxt.model.A.T @ lam
+                lam = np.dot(lam, nxt.model.A)  # A' lam (a vector-matrix product is faster)
             if st.K is not None:
-                lam[st.idx] += st.c - st.K.T @ lam
-            outs[i] = st.gain.T @ lam
-            i -= 1
+                lam[st.idx] += st.c - np.dot(lam, st.K)
+            if i < count:  # (the lag's steps are not published from this pass)
+                np.dot(lam, st.gain, out=outs[i])
+            i, nxt = i - 1, st
         cov = np.full((count, 2, 2), np.nan)
         run = 0
         for i in range(N - 1, -1, -1):
@@ -480,3 +473,8 @@ def steady_cutoff(speed_mps: np.ndarray, h: float) -> float | None:
     if slow < MIN_SLOW_SPEED_MPS:
         return None
     return AA_CUTOFF_FRACTION * slow / h
+
+
+def _symmetric(P: np.ndarray) -> np.ndarray:
+    """Return ``(P + P') / 2``."""
+    return 0.5 * (P + P.T)
