@@ -2,10 +2,10 @@
 
 GPS places a drive on the route to 1-2 m (:mod:`road_id.fleet.placement`: the receiver's error
 wanders over tens of seconds, so a drive's fit averages only a few of its correlation times).
-That error matters to a rating: a 100 m station read 1.7 m off the true one has its HRI off by
-1.4 % on the acceptance fleet's road (a stretch of profile leaves at one end and another enters
-at the other), 4-5 times what the identifiers get wrong. Averaging misplaced passes blurs the
-station ends rather than placing them.
+That error matters to a rating: on the acceptance fleet's road, passes GPS placed 1.5 m RMS off
+read their 100 m stations' HRI 1.0 % RMS off for it alone (a stretch of profile leaves at one end
+and another enters at the other), 3-4 times what the identifiers get wrong. Averaging misplaced
+passes blurs the station ends rather than placing them.
 
 Every pass measured the same road, so their profiles say where they were relative to each
 other: the offset that maximises the normalised cross-correlation of two passes' profiles over
