@@ -42,6 +42,8 @@ SIGMA_FLOOR = 0.005  # relative: the estimate's sigma never claims better than 0
 GRID_DX_M = 0.05  # divides the IRI's 250 mm moving average exactly (0.1 m is 2.5 samples)
 PLACEMENT_GUARD_SIGMAS = 3.0  # trimmed stretch widened by 3 x the placement's residual RMS
 MIN_GUARD_M = 5.0
+PROFILE_MARGIN_M = 10.0  # profile kept beyond the rated stations, for registration
+PROFILE_QUANTUM_M = 10.0  # the kept profile's ends lie on this grid of route distance
 
 
 @dataclass
@@ -141,10 +143,15 @@ def drive_segments(
             f"no whole {what} left after trimming {trim_m:g} m at each end of a "
             f"{s_last - s_first:.0f} m drive"
         )
-    # The grid is the route's 0.05 m lattice over all of [lo, hi], not only the rated stations:
-    # the profile beyond them is what lets the merge rate a pass that registration moves.
+    # The grid is the route's 0.05 m lattice over the rated stations and up to PROFILE_MARGIN_M
+    # beyond them (what lets the merge rate a pass that registration moves), its ends on a
+    # PROFILE_QUANTUM_M grid inside [lo, hi]: the stored profile's extent must not tell where
+    # the trip started or ended more finely than that.
+    q = PROFILE_QUANTUM_M
+    first = max(min(st.start_m for st in covered) - PROFILE_MARGIN_M, np.ceil(lo / q - 1e-9) * q)
+    last = min(max(st.end_m for st in covered) + PROFILE_MARGIN_M, np.floor(hi / q + 1e-9) * q)
     grid = GRID_DX_M * np.arange(
-        np.ceil(lo / GRID_DX_M - 1e-6), np.floor(hi / GRID_DX_M + 1e-6) + 1
+        np.ceil(first / GRID_DX_M - 1e-6), np.floor(last / GRID_DX_M + 1e-6) + 1
     )
     inside = np.ones(grid.size, dtype=bool)
     for a, b in est.gaps:  # no road is invented across a gap of the estimate

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from road_id.errors import UserError
+from road_id.fleet.drive_segments import GRID_DX_M
 from road_id.fleet.network import Pass
 from road_id.fleet.registration import PassProfile, Shift, register_passes, registered_tracks
 from road_id.fleet.stations import Stretch, rate_stretches
@@ -47,9 +48,17 @@ class RegisteredPass:
 
 
 def _rate(profile: PassProfile, shift: Shift, wanted: Sequence[Stretch]) -> dict:
-    """Rate ``wanted`` stretches on the profile moved by ``shift``: rows by index and track."""
+    """Rate ``wanted`` stretches on the profile moved by ``shift``: rows by index and track.
+
+    Only whole stretches, as a drive's own rating (a stretch the moved profile reaches into
+    only partly is left out, not rated on the part it covers).
+    """
     grid, tracks = registered_tracks(profile, shift)
-    if not wanted or not grid.size or grid[-1] - grid[0] < STARTUP_LENGTH_M:
+    if not grid.size or grid[-1] - grid[0] < STARTUP_LENGTH_M:
+        return {}
+    tol = 1e-6 * profile.dx_m
+    wanted = [st for st in wanted if st.start_m >= grid[0] - tol and st.end_m <= grid[-1] + tol]
+    if not wanted:
         return {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RoughnessWarning)
@@ -57,6 +66,14 @@ def _rate(profile: PassProfile, shift: Shift, wanted: Sequence[Stretch]) -> dict
             return rate_stretches(grid, tracks, wanted)
         except UserError:
             return {}
+
+
+def _on_lattice(profile: PassProfile) -> bool:
+    """Whether the profile is on the rating grid's lattice (``GRID_DX_M`` from route 0)."""
+    dx = GRID_DX_M
+    return abs(profile.dx_m - dx) <= 1e-9 * dx and (
+        abs(profile.start_m / dx - round(profile.start_m / dx)) <= 1e-6
+    )
 
 
 def _hri(row: dict) -> float | None:
@@ -76,9 +93,11 @@ def frame_uncertainty(
 
     The frame is the mean of the registered passes' GPS placements, so its 1-sigma at a station
     is the standard deviation of their shifts there (the spread of their GPS errors) over the
-    square root of their number. Its effect on the HRI is measured, not modelled: up to
-    ``FRAME_PASSES`` registered passes (the longest) are rated again with the frame moved by
-    plus and minus that sigma; half the change (RMS over those passes), relative to the HRI.
+    square root of their number; that assumes independent GPS errors (two passes recorded by one
+    receiver at once would claim a perfect frame). Its effect on the HRI is measured, not
+    modelled: up to ``FRAME_PASSES`` registered passes that rated the station (the longest
+    first) are rated again with the frame moved by plus and minus that sigma; half the change
+    (RMS over those passes), relative to the HRI.
     """
     at: dict[int, list[float]] = defaultdict(list)
     for r in rows:
@@ -90,19 +109,28 @@ def frame_uncertainty(
     stations = sorted(sigma_m)
     centres = np.array([0.5 * (by_index[k].start_m + by_index[k].end_m) for k in stations])
     moves = np.array([sigma_m[k] for k in stations])
-    registered = [p for p in profiles if p.drive_id in shifts and shifts[p.drive_id].registered]
+    rated_by: dict[str, set[int]] = defaultdict(set)
+    for r in rows:
+        if r.registered and r.station in sigma_m:
+            rated_by[r.drive_id].add(r.station)
+    registered = [p for p in profiles if rated_by.get(p.drive_id)]
     registered.sort(key=lambda p: -p.size)
     changes: dict[int, list[float]] = defaultdict(list)
-    for p in registered[:FRAME_PASSES]:
+    for p in registered:  # each station by its first FRAME_PASSES passes
+        mine = [
+            k for k in stations if k in rated_by[p.drive_id] and len(changes[k]) < FRAME_PASSES
+        ]
+        if not mine:
+            continue
         s = shifts[p.drive_id]
-        wanted = [by_index[k] for k in stations]
+        wanted = [by_index[k] for k in mine]
         moved = []
         for sign in (1.0, -1.0):
             extra = np.interp(s.centre_m + s.window_shift_m, centres, moves)
             moved.append(
                 _rate(p, replace(s, window_shift_m=s.window_shift_m + sign * extra), wanted)
             )
-        for k in stations:
+        for k in mine:
             h_up, h_down = _hri(moved[0].get(k, {})), _hri(moved[1].get(k, {}))
             if h_up is not None and h_down is not None:
                 changes[k].append(abs(h_up - h_down) / (h_up + h_down))
@@ -120,7 +148,8 @@ def registered_passes(
 
     The last is the common frame's uncertainty per station (:func:`frame_uncertainty`).
     """
-    shifts = register_passes(profiles)
+    on_lattice = [p for p in profiles if _on_lattice(p)]  # others stay GPS-placed
+    shifts = register_passes(on_lattice)
     by_index = {st.index: st for st in stretches}
     by_drive: dict[str, list[Pass]] = defaultdict(list)
     for p in passes:

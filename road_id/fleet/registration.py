@@ -17,20 +17,24 @@ at ``x + s(x)``. The common frame is the mean of the passes' GPS placements (the
 passes registered at a window sum to zero there), so its error is their mean error: GPS errors
 of independent drives average out (about 1.6 m / sqrt(N)), the relative positions are exact.
 
-Per window (``WINDOW_M`` long, every ``STEP_M``), the pass's high-passed profile is correlated
-with a reference over lags up to ``MAX_SHIFT_M`` (the first round, against the pass with the
-longest coverage) or ``REFINE_SHIFT_M`` around the current shift (the next rounds, against the
-mean of the other passes in the common frame). A window counts when its peak correlation is at
-least ``MIN_CORRELATION`` and not at the edge of the lags; a pass's windows are then cleaned
-of single outliers (a running median of three) and the gaps between them filled linearly. A
-pass with fewer than ``MIN_WINDOWS`` windows that count is not registered (kept where GPS put
-it) and said so.
+Per window (``WINDOW_M`` long, every ``STEP_M``; at least ``MIN_WINDOW_FRACTION`` of its
+samples present), the pass's high-passed profile is correlated with a reference over lags up to
+``MAX_SHIFT_M`` (the first round, against an anchor pass: :func:`_anchor_group`) or
+``REFINE_SHIFT_M`` around the current shift (the next rounds, Gauss-Seidel, against the mean
+of the other registered passes in the common frame; a pass not registered yet searches the wide
+lags again). A window counts when its peak correlation is at least ``MIN_CORRELATION`` and not
+at the edge of the lags; a pass's windows are then cleaned of single outliers (a running median
+of three) and the gaps between them filled linearly. A pass is registered with at least
+``MIN_WINDOWS`` windows that count (two must agree within ``MAX_PAIR_SPREAD_M``), or, when it has
+room for one window only, with one of correlation ``SINGLE_WINDOW_CORRELATION``; else it is
+kept where GPS put it and said so. Passes that no pass links to the first anchor's group form
+groups of their own, each in the frame of its own passes' mean placement.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import median_filter, uniform_filter1d
@@ -46,7 +50,9 @@ HIGH_PASS_M = 10.0  # waves longer than this hardly locate a pass; removed befor
 MIN_CORRELATION = 0.8
 MIN_WINDOWS = 2
 MAX_PAIR_SPREAD_M = 0.5  # a pass with only two windows: they must agree this well
+SINGLE_WINDOW_CORRELATION = 0.9  # a pass with room for one window only: a stronger match
 MIN_REFERENCE_FRACTION = 0.9  # of a window's lags the reference must cover
+MIN_WINDOW_FRACTION = 0.95  # of a window's samples the pass must have
 ROUNDS = 3
 ANCHOR_TRIES = 3
 
@@ -152,11 +158,14 @@ def _peak(reference: np.ndarray, window: np.ndarray) -> tuple[float, float]:
     lags = reference.size - window.size + 1
     if ok.mean() < MIN_REFERENCE_FRACTION or lags < 3:
         return np.nan, np.nan
+    own = float(np.sum(window**2))
+    if not own > 0:  # a flat window locates nothing
+        return np.nan, np.nan
     r = np.where(ok, reference, 0.0)
     num = correlate(r, window, mode="valid")
     energy = np.concatenate([[0.0], np.cumsum(r**2)])
     norm = np.sqrt(np.maximum(energy[window.size :] - energy[:lags], 1e-300))
-    ncc = num / (norm * np.sqrt(np.sum(window**2)))
+    ncc = num / (norm * np.sqrt(own))
     k = int(np.argmax(ncc))
     if k == 0 or k == lags - 1:
         return np.nan, float(ncc[k])
@@ -189,8 +198,10 @@ def _measure(
     for j, centre in enumerate(centres):
         own = int(round(centre / dx)) - lat.first[i]
         window = lat.y[i][own - half : own + half]
-        if window.size < 2 * half or not np.all(np.isfinite(window)):
+        finite = np.isfinite(window)
+        if window.size < 2 * half or finite.mean() < MIN_WINDOW_FRACTION:
             continue
+        window = np.where(finite, window, 0.0)  # a few missing samples: left out
         s0 = int(round(float(shift.at(centre)) / dx))
         a = own + lat.first[i] - lat.lo + s0 - half - reach
         b = a + 2 * half + 2 * reach
@@ -200,42 +211,59 @@ def _measure(
         if np.isfinite(lag) and corr[j] >= MIN_CORRELATION:
             raw[j] = (s0 + lag) * dx
     found = raw[np.isfinite(raw)]
-    if found.size >= MIN_WINDOWS and (found.size > 2 or np.ptp(found) <= MAX_PAIR_SPREAD_M):
+    single = centres.size == 1 and found.size == 1 and corr[0] >= SINGLE_WINDOW_CORRELATION
+    pair_ok = found.size > 2 or (found.size == 2 and np.ptp(found) <= MAX_PAIR_SPREAD_M)
+    if single or (found.size >= MIN_WINDOWS and pair_ok):
         return Shift(centres, _clean(raw), corr, True)
     return Shift(centres, np.zeros(centres.size), corr, False)
 
 
 def _first_round(lat: _Lattice, centres: list[np.ndarray]) -> list[Shift]:
-    """Register every pass to one anchor pass, wide lags; the anchor the most passes match.
+    """Register the passes to anchor passes, wide lags: one group per anchor.
 
-    Anchors are tried longest coverage first (at most ``ANCHOR_TRIES``), stopping at one that
-    at least half of the other passes match: a pass of another road cannot be the anchor.
+    The passes one anchor matches form a group; the passes left try again among themselves, so
+    stretches of the route that no pass links (two groups that do not overlap) are each
+    registered (each in its own frame, the mean of its passes' placements).
     """
-    reach = int(round(MAX_SHIFT_M / lat.dx))
-    order = np.argsort([-np.isfinite(y).sum() for y in lat.y], kind="stable")
-    best: tuple[int, list[Shift]] | None = None
-    for anchor in order[:ANCHOR_TRIES]:
-        zero = Shift(
-            centres[anchor], np.zeros(centres[anchor].size), centres[anchor] * np.nan, True
-        )
-        ref = lat.placed(anchor, zero)[0]
-        shifts = [
-            zero if i == anchor else _measure(lat, i, c, _unmoved(c), ref, reach)
-            for i, c in enumerate(centres)
-        ]
-        matched = sum(s.registered for s in shifts) - 1
-        if best is None or matched > best[0]:
-            best = (matched, shifts)
-        if 2 * matched >= len(centres) - 1:
+    shifts = [_unmoved(c, registered=False) for c in centres]
+    left = list(range(len(centres)))
+    while len(left) >= 2:
+        group = _anchor_group(lat, centres, left)
+        if not group:
             break
-    matched, shifts = best
-    if matched == 0:  # nothing matched any anchor: nobody is registered
-        return [replace(s, registered=False) for s in shifts]
+        for i, s in group.items():
+            shifts[i] = s
+        left = [i for i in left if i not in group]
     return shifts
 
 
-def _unmoved(centres: np.ndarray) -> Shift:
-    return Shift(centres, np.zeros(centres.size), np.full(centres.size, np.nan), True)
+def _anchor_group(lat: _Lattice, centres: list[np.ndarray], candidates: list[int]) -> dict:
+    """Return the passes of ``candidates`` one anchor matches (anchor included), {} if none.
+
+    Anchors are tried longest coverage first (at most ``ANCHOR_TRIES``), stopping at one that
+    at least half of the other candidates match: a pass of another road cannot be the anchor.
+    """
+    reach = int(round(MAX_SHIFT_M / lat.dx))
+    order = sorted(candidates, key=lambda i: -int(np.isfinite(lat.y[i]).sum()))
+    best: dict[int, Shift] = {}
+    for anchor in order[:ANCHOR_TRIES]:
+        zero = _unmoved(centres[anchor])
+        ref = lat.placed(anchor, zero)[0]
+        found = {anchor: zero}
+        for i in candidates:
+            if i != anchor:
+                s = _measure(lat, i, centres[i], _unmoved(centres[i]), ref, reach)
+                if s.registered:
+                    found[i] = s
+        if len(found) > max(len(best), 1):
+            best = found
+        if 2 * (len(found) - 1) >= len(candidates) - 1:
+            break
+    return best
+
+
+def _unmoved(centres: np.ndarray, registered: bool = True) -> Shift:
+    return Shift(centres, np.zeros(centres.size), np.full(centres.size, np.nan), registered)
 
 
 def register_passes(profiles: Sequence[PassProfile]) -> dict[str, Shift]:

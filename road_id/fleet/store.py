@@ -373,9 +373,20 @@ class SegmentStore:
         return n, [r[0] for r in rows if r[1] and not r[2]], [r[0] for r in rows if r[2]]
 
     def merged_rows(self) -> list[dict]:
-        """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order."""
-        cur = self.con.execute(f"SELECT {', '.join(MERGED_COLUMNS)} FROM merged ORDER BY station")
-        return [dict(zip(MERGED_COLUMNS, r)) for r in cur.fetchall()]
+        """Return the merged stations as dicts of :data:`MERGED_COLUMNS`, in station order.
+
+        A column a database written by an older version lacks (opened read-only, not migrated)
+        reads as None.
+        """
+        have = {
+            r[0]
+            for r in self.con.execute(
+                "SELECT column_name FROM information_schema.columns WHERE table_name = 'merged'"
+            ).fetchall()
+        }
+        names = [c for c in MERGED_COLUMNS if c in have]
+        cur = self.con.execute(f"SELECT {', '.join(names)} FROM merged ORDER BY station")
+        return [{c: None for c in MERGED_COLUMNS} | dict(zip(names, r)) for r in cur.fetchall()]
 
     def table(self, name: str) -> list[tuple]:
         """Every row of a table in a fixed order (for comparisons and exports)."""
