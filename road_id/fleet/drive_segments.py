@@ -13,7 +13,9 @@ and an uncertainty of the HRI:
 ``sigma_hri = hri * max(rms(sigma_avg) / rms(avg), SIGMA_FLOOR)`` over the station, the
 estimate's own 1-sigma relative to the profile it estimates (a small relative error of the
 profile scales the quarter car's rectified slope, hence the HRI, by the same factor).
-Nothing of the GPS fixes is kept beyond the placement.
+Nothing of the GPS fixes is kept beyond the placement. The rated profile (route distance, the
+rated stations and up to ``PROFILE_MARGIN_M`` beyond them, ends on a ``PROFILE_QUANTUM_M`` grid)
+is returned too, for registering the passes to each other (:mod:`road_id.fleet.registration`).
 """
 
 from __future__ import annotations

@@ -158,4 +158,7 @@ def test_no_position_from_the_trimmed_stretches_in_database_or_exports(tmp_path)
     assert len(points) > 10 and off.max() < 0.05
     # The trip ran from route distance 0 to 900 m: nothing within 200 m of either end.
     assert s.min() >= 200.0 and s.max() <= 700.0
-    assert start >= 200.0 and start + dx * (n - 1) <= 700.0
+    end = start + dx * (n - 1)
+    assert start >= 200.0 and end <= 700.0
+    # Its ends lie on a 10 m grid, so they do not give away where the trimmed stretches end.
+    assert abs(start / 10 - round(start / 10)) < 1e-6 and abs(end / 10 - round(end / 10)) < 1e-6
