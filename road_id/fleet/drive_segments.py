@@ -55,7 +55,7 @@ class StationSegment:
     station: int
     start_m: float
     end_m: float
-    t_start_s: float  # drive time (s from its first sample) at the station's start
+    t_start_s: float  # drive time (s) at the station's start, from the first rated station's
     t_end_s: float
     start_lat_deg: float
     start_lon_deg: float
@@ -178,6 +178,11 @@ def drive_segments(
         for st in covered
         if st.index in rated
     }
+    # Times count from the first rated station's start, not from the drive's first sample: with
+    # the stations' route positions and the drive's speed, the latter would tell where the trip
+    # started (within the trimmed stretch).
+    first_start = min(e["start"] for e in by_station.values()) if by_station else 0.0
+    t_ref = float(np.interp((first_start - place.offset_m) / place.scale, est.distance_m, t_est))
     segments = []
     for k, e in sorted(by_station.items()):
         main = e.get("hri") or e.get("single")
@@ -193,8 +198,8 @@ def drive_segments(
                 station=k,
                 start_m=float(e["start"]),
                 end_m=float(e["end"]),
-                t_start_s=float(np.interp(d0, est.distance_m, t_est) - m.time_s[0]),
-                t_end_s=float(np.interp(d1, est.distance_m, t_est) - m.time_s[0]),
+                t_start_s=float(np.interp(d0, est.distance_m, t_est) - t_ref),
+                t_end_s=float(np.interp(d1, est.distance_m, t_est) - t_ref),
                 start_lat_deg=float(lat0),
                 start_lon_deg=float(lon0),
                 end_lat_deg=float(lat1),

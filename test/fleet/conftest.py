@@ -290,3 +290,31 @@ def dask_cluster(tmp_path_factory):
     cluster = Cluster(tmp_path_factory.mktemp("cluster"), 2)
     yield cluster
     cluster.stop()
+
+
+def placement_errors(paths, key_file: Path, route) -> dict:
+    """Per drive id: the error (m) of its GPS placement at route distance x, as a function of x.
+
+    For simulated drives that start at route 0 with an exact odometer: a sample GPS placed at
+    route distance x was truly at its odometry distance, ``(x - offset) / scale``. The
+    placement is the batch's own (:func:`road_id.fleet.placement.place_on_route`), the drive id
+    its pseudonym under ``key_file``.
+    """
+    import numpy as np
+
+    from road_id.fleet.batch import input_digest
+    from road_id.fleet.placement import place_on_route
+    from road_id.fleet.store import load_key, pseudonym
+    from road_id.io.drives import read_drive_csv
+    from road_id.series import trapezoid_distance
+
+    key = load_key(key_file)
+    out = {}
+    for path in paths:
+        m = (drive := read_drive_csv(path)).measurements
+        odo = trapezoid_distance(m.time_s, m.speed_mps)
+        p = place_on_route(drive.fixes, m.time_s, odo, route)
+        out[pseudonym(key, "drive", input_digest(path))] = lambda x, p=p: (
+            (np.asarray(x, float) - p.offset_m) / p.scale - np.asarray(x, float)
+        )
+    return out

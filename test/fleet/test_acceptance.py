@@ -29,6 +29,7 @@ from road_id.cli import main
 from road_id.fleet.simulate import FleetScenario, true_station_hri, write_fleet
 from road_id.fleet.store import SegmentStore
 from road_id.io.route import read_route
+from test.fleet.conftest import placement_errors
 
 
 @pytest.mark.slow
@@ -66,7 +67,7 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
         gains = store.table("vehicle_gains")
         moved = store.con.execute(
             "SELECT r.drive_id, r.station, r.shift_m, r.registered, r.hri_m_per_km, "
-            "s.start_m, s.end_m, s.t_start_s, s.t_end_s, d.length_m / d.duration_s "
+            "s.start_m, s.end_m "
             "FROM registration r JOIN segments s USING (drive_id, station) "
             "JOIN drives d USING (drive_id)"
         ).fetchall()
@@ -91,12 +92,15 @@ def test_fleet_merge_meets_the_acceptance(micro_car, tmp_path, capsys):
         f"{max(pass_rms.values()):.4f}; gains {[round(g[1], 3) for g in gains]}"
     )
     # Registration: every pass was moved to where the passes agree it was. The drives start at
-    # route 0 at a known constant speed, so where each really was is known: GPS had them 1-2 m
+    # route 0 with an exact odometer, so where each really was is known: GPS had them 1-2 m
     # off, registration puts them relative to each other to centimetres.
     assert all(r[3] for r in moved) and len(moved) == len(passes)
+    placed = placement_errors(
+        sorted((tmp_path / "drives").glob("*.csv")), out / "pseudonym.key", route
+    )
     true_offset = defaultdict(dict)
-    for drive_id, station, shift, _, _, a, b, ta, tb, speed in moved:
-        true_offset[station][drive_id] = (0.5 * (speed * (ta + tb) - a - b), shift)
+    for drive_id, station, shift, _, _, a, b in moved:
+        true_offset[station][drive_id] = (float(placed[drive_id](0.5 * (a + b))), shift)
     rel = []
     for by_drive in true_offset.values():
         o, s = np.array(list(by_drive.values())).T

@@ -136,6 +136,10 @@ def test_no_position_from_the_trimmed_stretches_in_database_or_exports(tmp_path)
             points += [row[:2], row[2:]]
         for (g,) in store.con.execute("SELECT geometry_json FROM merged").fetchall():
             points += json.loads(g)
+        # Times count from the first rated station, not from the trip's start: with the stations'
+        # positions and the speed they would tell where it started.
+        (t_first,) = store.con.execute("SELECT min(t_start_s) FROM segments").fetchone()
+        assert t_first == 0.0
         # The stored profile (route distance, no coordinate) stays out of the trimmed stretches.
         start, dx, n = store.con.execute(
             "SELECT start_m, dx_m, n_samples FROM profiles"

@@ -139,7 +139,8 @@ def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
     """
     from road_id.cli import main
     from road_id.fleet.store import SegmentStore
-    from test.fleet.conftest import simulate
+    from road_id.io.route import read_route
+    from test.fleet.conftest import placement_errors, simulate
 
     short = simulate(
         tmp_path / "short_1khz.csv", length_m=450, seed=30, speed_kmh=50, rate_hz=1000
@@ -162,20 +163,19 @@ def test_batch_registers_a_mixed_fleet_and_names_the_pass_it_cannot(
     assert printed.strip().endswith("stranger.csv")  # named, kept where GPS placed it
     with SegmentStore(out / "segments.duckdb", read_only=True) as store:
         rows = store.con.execute(
-            "SELECT r.drive_id, r.station, r.shift_m, s.start_m, s.end_m, s.t_start_s, "
-            "s.t_end_s, d.length_m / d.duration_s FROM registration r "
-            "JOIN segments s USING (drive_id, station) JOIN drives d USING (drive_id) "
-            "WHERE r.shift_m IS NOT NULL"
+            "SELECT r.drive_id, r.station, r.shift_m, s.start_m, s.end_m FROM registration r "
+            "JOIN segments s USING (drive_id, station) WHERE r.shift_m IS NOT NULL"
         ).fetchall()
+    placed = placement_errors(inputs, out / "pseudonym.key", read_route("default"))
     by_station: dict[int, list[tuple[float, float]]] = {}
-    for _, station, shift, a, b, ta, tb, speed in rows:  # each drive starts at route 0
-        by_station.setdefault(station, []).append((0.5 * (speed * (ta + tb) - a - b), shift))
+    for drive_id, station, shift, a, b in rows:
+        by_station.setdefault(station, []).append((float(placed[drive_id](0.5 * (a + b))), shift))
     rel = []
     for pairs in by_station.values():
         true, got = np.array(pairs).T
         rel += list((true - true.mean()) - got)
-    # GPS drifts by up to a metre over one of these short passes' 100 m windows: 6 cm RMS here,
-    # 1.4 cm on the 5 km passes of the acceptance
+    # A short drive's GPS fit gets its scale wrong by up to 1 % (its profile stretched by a metre
+    # over one 100 m window): 6 cm RMS here, 1.4 cm on the 5 km passes of the acceptance
     assert len(rel) >= 12 and np.sqrt(np.mean(np.square(rel))) < 0.1
 
 
